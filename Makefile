@@ -1,0 +1,48 @@
+# Set-up and the standing jobs. Everything runs from .venv, created on first use.
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+# The exact pin takes the local CPU wheel; anything looser can pull a multi-GB CUDA build.
+TORCH_PIN := torch==2.13.0
+EXAMPLE := examples/inverted_pendulum.json
+
+.PHONY: setup demo test lint bench graphviz clean
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet "$(TORCH_PIN)" -e ".[train,sklearn,dev]"
+	touch $(STAMP)
+
+# graphviz's `dot` renders SVG/PNG; installed with apt when we are root, else explained.
+graphviz:
+	@if command -v dot >/dev/null 2>&1; then :; \
+	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+	  echo "installing graphviz (dot) with apt-get"; \
+	  (apt-get update -qq && apt-get install -y -qq --no-install-recommends graphviz >/dev/null) \
+	    || echo "note: apt-get could not install graphviz; SVG/PNG rendering will be unavailable"; \
+	else \
+	  echo "note: graphviz's dot is missing; to render SVG/PNG install it (Debian/Ubuntu: sudo apt-get install graphviz)"; \
+	fi
+
+setup: $(STAMP) graphviz
+
+demo: setup
+	$(BIN)/icct info $(EXAMPLE)
+	$(BIN)/icct eval $(EXAMPLE) --input cart_position=0.1,pole_angle=0.05,cart_velocity=0,pole_angular_velocity=0.5
+	$(BIN)/icct prune $(EXAMPLE) --domain pole_angle=0.02:0.2 -o $(VENV)/demo_pruned.json
+	$(BIN)/icct info $(VENV)/demo_pruned.json
+	$(BIN)/icct specialize examples/lane_change.json --fix driver_style=0.5 --prune -o $(VENV)/demo_person.json
+	$(BIN)/icct info $(VENV)/demo_person.json
+
+test: setup
+	$(BIN)/python -m pytest
+
+lint: setup
+	$(BIN)/ruff check .
+
+bench: setup
+	$(BIN)/python bench/ir_eval.py
+
+clean:
+	rm -rf $(VENV) .pytest_cache .ruff_cache .hypothesis

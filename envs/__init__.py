@@ -1,0 +1,1 @@
+"""Gymnasium environments with feature schemas (DESIGN.md section 9); not implemented yet."""

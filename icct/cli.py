@@ -1,0 +1,241 @@
+"""The ``icct`` command.
+
+Every bad argument or file ends with exit status 2 and one line ``icct: error: ...`` on
+stderr (a traceback only with ``--debug``); output files are written atomically, so a
+failed command never leaves a half-written file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Callable, Sequence
+from typing import Any, NoReturn
+
+from . import __version__
+from .ir import (
+    IRError,
+    Policy,
+    dumps,
+    evaluate,
+    in_domain,
+    leaf_index,
+    load,
+    prune,
+    simplify,
+    specialize,
+    stats,
+)
+from .ir.jsonio import write_text_atomic
+from .specs import parse_box, parse_values
+
+EXIT_USAGE = 2
+
+
+class UsageError(Exception):
+    """A bad command line; reported like any other bad input."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:
+        raise UsageError(message)
+
+
+def _json_number(x: float) -> float | None:
+    """JSON has no NaN or infinity: such values are written as null."""
+    return float(x) if math.isfinite(x) else None
+
+
+def _print_json(value: Any) -> None:
+    print(json.dumps(value, indent=2, ensure_ascii=False, allow_nan=False))
+
+
+def _write_policy(policy: Policy, out: str | None) -> None:
+    if out is None or out == "-":
+        sys.stdout.write(dumps(policy))
+    else:
+        write_text_atomic(out, dumps(policy))
+
+
+def _fmt(x: float | None) -> str:
+    return "unbounded" if x is None else repr(x)
+
+
+def cmd_info(args: argparse.Namespace) -> int:
+    policy = load(args.policy)
+    s = stats(policy)
+    if args.json:
+        _print_json({
+            "name": policy.name,
+            "depth": s.depth,
+            "leaves": s.leaves,
+            "splits": s.splits,
+            "inputs": list(policy.input_names),
+            "outputs": list(policy.output_names),
+            "actions": None if policy.actions is None else list(policy.actions),
+            "features_used": list(s.features_used),
+            "active_parameters": s.active_parameters,
+        })
+        return 0
+    print(f"policy {policy.name}" + (f": {policy.description}" if policy.description else ""))
+    print(f"  depth {s.depth}, {s.leaves} leaves ({s.constant_leaves} constant, "
+          f"{s.linear_leaves} linear, {s.categorical_leaves} categorical), {s.splits} splits, "
+          f"{s.active_parameters} active parameters")
+    print("inputs (declared domain, closed):")
+    used = set(s.features_used)
+    for inp in policy.inputs:
+        unit = f" [{inp.unit}]" if inp.unit else ""
+        role = "" if inp.role == "state" else f" role={inp.role}"
+        note = "" if inp.name in used else "  (not used)"
+        print(f"  {inp.name}{unit}: {_fmt(inp.low)} .. {_fmt(inp.high)}{role}{note}")
+    if policy.actions is not None:
+        print(f"actions: {', '.join(policy.actions)}")
+    else:
+        print("outputs (deployed transform):")
+        for out in policy.outputs:
+            unit = f" [{out.unit}]" if out.unit else ""
+            t = out.transform
+            how = "identity" if t.kind == "identity" else f"{t.kind} [{t.low!r}, {t.high!r}]"
+            print(f"  {out.name}{unit}: {how}")
+    return 0
+
+
+def cmd_eval(args: argparse.Namespace) -> int:
+    policy = load(args.policy)
+    values = parse_values(policy, args.input, finite=False, complete=True)
+    x = [values[name] for name in policy.input_names]
+    leaf = leaf_index(policy, x)
+    inside = in_domain(policy, x)
+    result = evaluate(policy, x)
+    if args.json:
+        doc: dict[str, Any]
+        if policy.actions is not None:
+            doc = {"action": policy.actions[result]}
+        else:
+            doc = {"outputs": {o.name: _json_number(v) for o, v in zip(policy.outputs, result,
+                                                                        strict=True)}}
+        doc.update({"leaf": leaf, "in_domain": inside})
+        _print_json(doc)
+        return 0
+    if policy.actions is not None:
+        print(f"action = {policy.actions[result]}")
+    else:
+        for out, v in zip(policy.outputs, result, strict=True):
+            print(f"{out.name} = {float(v)!r}" + (f" {out.unit}" if out.unit else ""))
+    print(f"leaf {leaf}" + ("" if inside else "  (input is outside the declared domain: "
+                                              "no verified property covers it)"))
+    return 0
+
+
+def _report_rewrite(args: argparse.Namespace, before: Policy, after: Policy) -> int:
+    _write_policy(after, args.output)
+    a, b = stats(before), stats(after)
+    summary = {"nodes_before": a.nodes, "nodes_after": b.nodes, "leaves_before": a.leaves,
+               "leaves_after": b.leaves, "inputs_after": list(after.input_names),
+               "output": args.output}
+    if args.json:
+        _print_json(summary)
+    elif args.output not in (None, "-"):
+        print(f"{a.nodes} nodes ({a.leaves} leaves) -> {b.nodes} nodes ({b.leaves} leaves); "
+              f"wrote {args.output}")
+    return 0
+
+
+def _needs_file_for_json(args: argparse.Namespace) -> None:
+    if args.json and args.output in (None, "-"):
+        raise UsageError("--json prints a summary: give -o FILE for the policy itself")
+
+
+def cmd_prune(args: argparse.Namespace) -> int:
+    _needs_file_for_json(args)
+    policy = load(args.policy)
+    domain = parse_box(policy, args.domain) if args.domain else None
+    result = prune(policy, domain)
+    if args.simplify:
+        result = simplify(result)
+    return _report_rewrite(args, policy, result)
+
+
+def cmd_specialize(args: argparse.Namespace) -> int:
+    _needs_file_for_json(args)
+    policy = load(args.policy)
+    fixed = parse_values(policy, args.fix, finite=True, complete=False)
+    result = specialize(policy, fixed)
+    if args.prune:
+        result = simplify(prune(result))
+    return _report_rewrite(args, policy, result)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="icct", description="Verify, render and compile tree policies "
+                     "stored in the icct tree IR (JSON).")
+    parser.add_argument("--version", action="version", version=f"icct {__version__}")
+    parser.add_argument("--debug", action="store_true",
+                        help="show a traceback instead of a one-line error")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+
+    def command(name: str, handler: Callable[[argparse.Namespace], int],
+                help_text: str) -> argparse.ArgumentParser:
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        p.add_argument("policy", metavar="POLICY", help="policy file (icct tree IR, JSON)")
+        p.set_defaults(handler=handler)
+        return p
+
+    p = command("info", cmd_info, "Show a policy's inputs, outputs and size.")
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+
+    p = command("eval", cmd_eval, "Evaluate a policy on one input (deployed outputs).")
+    p.add_argument("--input", required=True, metavar="SPEC",
+                   help="every input as name=value,... (nan and inf allowed)")
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+
+    p = command("prune", cmd_prune, "Contextual pruning: drop what no domain input reaches.")
+    p.add_argument("--domain", metavar="SPEC",
+                   help="narrow the declared domain: name=lo:hi,... (empty side: unbounded)")
+    p.add_argument("--simplify", action="store_true",
+                   help="also merge splits whose two subtrees are identical")
+    p.add_argument("-o", "--output", metavar="FILE", help="write the result here (default: stdout)")
+    p.add_argument("--json", action="store_true", help="print a summary as JSON (needs -o)")
+
+    p = command("specialize", cmd_specialize,
+                "Fix some inputs and fold them away (e.g. a person embedding).")
+    p.add_argument("--fix", required=True, metavar="SPEC", help="name=value,... to fix")
+    p.add_argument("--prune", action="store_true",
+                   help="also prune and simplify the result on its declared domain")
+    p.add_argument("-o", "--output", metavar="FILE", help="write the result here (default: stdout)")
+    p.add_argument("--json", action="store_true", help="print a summary as JSON (needs -o)")
+    return parser
+
+
+def _one_line(message: str) -> str:
+    return message.replace("\r", "\\r").replace("\n", "\\n")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; returns the exit status."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in argv
+    try:
+        args = build_parser().parse_args(argv)
+        return int(args.handler(args))
+    except (IRError, UsageError) as exc:
+        if debug:
+            raise
+        print(f"icct: error: {_one_line(str(exc))}", file=sys.stderr)
+        return EXIT_USAGE
+    except OSError as exc:
+        if debug:
+            raise
+        where = f" {exc.filename!r}" if exc.filename else ""
+        print(f"icct: error: cannot write{where}: {exc.strerror or exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("icct: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

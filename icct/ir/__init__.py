@@ -1,0 +1,65 @@
+"""The typed tree IR: model, JSON I/O, validation, the reference evaluator, tree operations.
+
+Imports only the standard library and numpy (scikit-learn only inside ``from_sklearn``).
+"""
+
+from .boxes import Box, Interval, declared_domain, domain_box, leaf_boxes, node_boxes
+from .errors import IRError
+from .evaluate import action_name, apply_transform, evaluate, in_domain, leaf_index, path
+from .jsonio import digest, dump, dumps, from_document, load, loads, to_document
+from .model import (
+    CategoricalLeaf,
+    ConstantLeaf,
+    Input,
+    LinearLeaf,
+    LinearOutput,
+    Output,
+    Policy,
+    Split,
+    Term,
+    Transform,
+)
+from .prune import prune
+from .simplify import simplify
+from .sklearn import from_sklearn
+from .specialize import specialize
+from .stats import Stats, stats
+
+__all__ = [
+    "Box",
+    "CategoricalLeaf",
+    "ConstantLeaf",
+    "IRError",
+    "Input",
+    "Interval",
+    "LinearLeaf",
+    "LinearOutput",
+    "Output",
+    "Policy",
+    "Split",
+    "Stats",
+    "Term",
+    "Transform",
+    "action_name",
+    "apply_transform",
+    "declared_domain",
+    "digest",
+    "domain_box",
+    "dump",
+    "dumps",
+    "evaluate",
+    "from_document",
+    "from_sklearn",
+    "in_domain",
+    "leaf_boxes",
+    "leaf_index",
+    "load",
+    "loads",
+    "node_boxes",
+    "path",
+    "prune",
+    "simplify",
+    "specialize",
+    "stats",
+    "to_document",
+]

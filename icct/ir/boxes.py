@@ -1,0 +1,192 @@
+"""Input boxes with exact open/closed ends, and the box of inputs reaching each node.
+
+The domain is a set of finite reals; an infinite end is always open. A split ``x <= t``
+gives its true child ``(.., t]`` and its false child ``(t, ..)``; ``x < t`` gives
+``(.., t)`` and ``[t, ..)``. Inputs are float64, so a node is reachable exactly when its
+box contains a float64 (``(1.0, nextafter(1.0, 2.0))`` contains reals but no double).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .errors import IRError
+from .model import Policy, Split
+
+
+@dataclass(frozen=True)
+class Interval:
+    """A set of reals between ``low`` and ``high``; each end open or closed."""
+
+    low: float = -math.inf
+    high: float = math.inf
+    low_closed: bool = False
+    high_closed: bool = False
+
+    def __post_init__(self) -> None:
+        if math.isnan(self.low) or math.isnan(self.high):
+            raise IRError("interval ends must not be NaN")
+        if math.isinf(self.low):
+            object.__setattr__(self, "low_closed", False)
+        if math.isinf(self.high):
+            object.__setattr__(self, "high_closed", False)
+
+    @classmethod
+    def closed(cls, low: float | None, high: float | None) -> Interval:
+        """``[low, high]``, with ``None`` for an unbounded end."""
+        lo = -math.inf if low is None else float(low)
+        hi = math.inf if high is None else float(high)
+        return cls(lo, hi, low is not None, high is not None)
+
+    def float_bounds(self) -> tuple[float, float]:
+        """Smallest and largest float64 inside (low > high when there is none)."""
+        lo = self.low if self.low_closed else math.nextafter(self.low, math.inf)
+        hi = self.high if self.high_closed else math.nextafter(self.high, -math.inf)
+        return lo, hi
+
+    def is_empty(self) -> bool:
+        """True when no float64 lies inside."""
+        lo, hi = self.float_bounds()
+        return not lo <= hi
+
+    def contains(self, x: Any) -> Any:
+        """Membership of a number or an array of numbers (NaN is never inside)."""
+        x = np.asarray(x, dtype=np.float64)
+        above = x >= self.low if self.low_closed else x > self.low
+        below = x <= self.high if self.high_closed else x < self.high
+        return above & below
+
+    def intersect(self, other: Interval) -> Interval:
+        """Both intervals at once; an end shared by the two is closed only if closed in both."""
+        if self.low == other.low:
+            low, low_closed = self.low, self.low_closed and other.low_closed
+        else:
+            low, low_closed = max((self.low, self.low_closed), (other.low, other.low_closed))
+        if self.high == other.high:
+            high, high_closed = self.high, self.high_closed and other.high_closed
+        else:
+            high, high_closed = min((self.high, self.high_closed), (other.high, other.high_closed))
+        return Interval(low, high, low_closed, high_closed)
+
+    def split(self, op: str, threshold: float) -> tuple[Interval, Interval]:
+        """The parts of this interval where ``x op threshold`` holds and where it fails."""
+        t = float(threshold)
+        if op == "<=":
+            true, false = Interval(-math.inf, t, False, True), Interval(t, math.inf, False, False)
+        else:
+            true, false = Interval(-math.inf, t, False, False), Interval(t, math.inf, True, False)
+        return self.intersect(true), self.intersect(false)
+
+    def __str__(self) -> str:
+        lo = "(-inf" if math.isinf(self.low) else f"{'[' if self.low_closed else '('}{self.low!r}"
+        hi = "inf)" if math.isinf(self.high) else f"{self.high!r}{']' if self.high_closed else ')'}"
+        return f"{lo}, {hi}"
+
+
+@dataclass(frozen=True)
+class Box:
+    """A product of intervals, one per policy input, in input order."""
+
+    intervals: tuple[Interval, ...]
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "intervals", tuple(self.intervals))
+
+    def __iter__(self) -> Iterator[Interval]:
+        return iter(self.intervals)
+
+    def __len__(self) -> int:
+        return len(self.intervals)
+
+    def __getitem__(self, i: int) -> Interval:
+        return self.intervals[i]
+
+    def is_empty(self) -> bool:
+        return any(iv.is_empty() for iv in self.intervals)
+
+    def contains(self, X: Any) -> Any:
+        """Membership of one input (bool) or each row of a batch (bool array)."""
+        X = np.asarray(X, dtype=np.float64)
+        single = X.ndim == 1
+        X2 = X.reshape(1, -1) if single else X
+        if X2.shape[1] != len(self.intervals):
+            raise IRError(f"expected {len(self.intervals)} inputs, got {X2.shape[1]}")
+        ok = np.ones(X2.shape[0], dtype=bool)
+        for i, iv in enumerate(self.intervals):
+            ok &= iv.contains(X2[:, i])
+        return bool(ok[0]) if single else ok
+
+    def intersect(self, other: Box) -> Box:
+        return Box(tuple(a.intersect(b) for a, b in zip(self, other, strict=True)))
+
+    def with_interval(self, i: int, interval: Interval) -> Box:
+        ivs = list(self.intervals)
+        ivs[i] = interval
+        return Box(tuple(ivs))
+
+
+Bounds = Mapping[str, tuple[float | None, float | None]]
+
+
+def declared_domain(policy: Policy) -> Box:
+    """The policy's declared operating domain (closed where bounded)."""
+    return Box(tuple(Interval.closed(i.low, i.high) for i in policy.inputs))
+
+
+def domain_box(policy: Policy, domain: Box | Bounds | None = None) -> Box:
+    """Declared domain, intersected with ``domain`` (a Box, or name -> (low, high) with
+    None for unbounded ends, closed)."""
+    box = declared_domain(policy)
+    if domain is None:
+        return box
+    if isinstance(domain, Box):
+        if len(domain) != len(policy.inputs):
+            raise IRError(f"domain box has {len(domain)} intervals, the policy "
+                          f"{len(policy.inputs)} inputs")
+        return box.intersect(domain)
+    for name, (low, high) in domain.items():
+        i = policy.input_index(name)
+        for end in (low, high):
+            if end is not None and not math.isfinite(end):
+                raise IRError(f"domain of {name!r}: ends must be finite numbers (use None "
+                              "for unbounded)")
+        if low is not None and high is not None and low > high:
+            raise IRError(f"domain of {name!r}: low {low!r} > high {high!r}")
+        box = box.with_interval(i, box[i].intersect(Interval.closed(low, high)))
+        if box[i].is_empty():
+            raise IRError(f"domain of {name!r} does not meet the declared domain "
+                          f"{declared_domain(policy)[i]}")
+    return box
+
+
+def node_boxes(policy: Policy, domain: Box | Bounds | None = None) -> dict[int, Box]:
+    """Box of domain inputs reaching each reachable node (one top-down pass)."""
+    root = domain_box(policy, domain)
+    if root.is_empty():
+        return {}
+    boxes: dict[int, Box] = {0: root}
+    for i, node in enumerate(policy.nodes):
+        box = boxes.get(i)
+        if box is None or not isinstance(node, Split):
+            continue
+        true_iv, false_iv = box[node.feature].split(node.op, node.threshold)
+        if not true_iv.is_empty():
+            boxes[node.true] = box.with_interval(node.feature, true_iv)
+        if not false_iv.is_empty():
+            boxes[node.false] = box.with_interval(node.feature, false_iv)
+    return boxes
+
+
+def leaf_boxes(policy: Policy, domain: Box | Bounds | None = None) -> dict[int, Box]:
+    """For every leaf reached by some domain input: the exact box of inputs reaching it.
+
+    Leaves no domain input reaches are absent. Keys are leaf node ids, in node order.
+    """
+    boxes = node_boxes(policy, domain)
+    return {i: boxes[i] for i in policy.leaf_ids() if i in boxes}
+

@@ -1,0 +1,16 @@
+"""The one error type of the IR: every bad file, argument or tree raises it."""
+
+from __future__ import annotations
+
+
+class IRError(ValueError):
+    """An invalid policy, file or argument.
+
+    ``path`` is the JSON path of the offending value (``$.nodes[3].split.threshold``),
+    or ``None`` when the problem is not tied to one place in a file.
+    """
+
+    def __init__(self, message: str, path: str | None = None) -> None:
+        self.path = path
+        self.reason = message
+        super().__init__(f"{path}: {message}" if path else message)

@@ -1,0 +1,237 @@
+"""The reference evaluator: the one definition of what a policy computes.
+
+Semantics (DESIGN.md section 2): inputs are converted to float64 and compared in float64
+against the stored thresholds; NaN compares false and goes to the ``false`` child. A linear
+leaf computes ``((bias + c0·x0) + c1·x1) + ...`` in float64, in the order of its terms; the
+output transform is applied last (NaN leaf values stay NaN through every transform). A
+discrete policy deploys the argmax of the leaf's probabilities, lowest index on ties.
+
+Batches are evaluated level by level with numpy: every split ``x < t`` is rewritten as the
+equivalent ``x <= nextafter(t, -inf)`` (identical for every float64 ``x``, NaN included), and
+leaves point to themselves, so one gather-and-compare per tree level routes the whole batch.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .errors import IRError
+from .model import ConstantLeaf, LinearLeaf, Policy, Split, Transform
+
+_CHUNK = 1 << 15
+
+
+@dataclass(frozen=True)
+class _Routing:
+    """Flat arrays for batch routing; leaves are self-loops."""
+
+    feature: np.ndarray  # (N,) intp; 0 for leaves
+    threshold: np.ndarray  # (N,) float64, "<=" form; +inf for leaves
+    children: np.ndarray  # (2N,) intp: [2i] false child, [2i+1] true child
+    depth: int
+    leaf_number: np.ndarray  # (N,) intp: position among leaves, -1 for splits
+
+
+@dataclass(frozen=True)
+class _Leaves:
+    """Leaf tables, indexed by leaf number."""
+
+    bias: np.ndarray  # (L, m) constant values or linear biases; (L, k) probs if discrete
+    term_feature: np.ndarray  # (L, m, S) intp
+    term_coef: np.ndarray  # (L, m, S) float64
+    term_used: np.ndarray  # (L, m, S) bool
+    action: np.ndarray  # (L,) argmax action, discrete policies only
+
+
+def _routing(policy: Policy) -> _Routing:
+    cached = policy._cache.get("routing")
+    if cached is not None:
+        return cached
+    nodes = policy.nodes
+    n = len(nodes)
+    feature = np.zeros(n, dtype=np.intp)
+    threshold = np.full(n, np.inf)
+    children = np.repeat(np.arange(n, dtype=np.intp), 2)
+    leaf_number = np.full(n, -1, dtype=np.intp)
+    depth = np.zeros(n, dtype=np.intp)
+    leaves = 0
+    for i, node in enumerate(nodes):
+        if isinstance(node, Split):
+            feature[i] = node.feature
+            t = float(node.threshold)
+            threshold[i] = t if node.op == "<=" else np.nextafter(t, -np.inf)
+            children[2 * i] = node.false
+            children[2 * i + 1] = node.true
+            depth[node.true] = depth[node.false] = depth[i] + 1
+        else:
+            leaf_number[i] = leaves
+            leaves += 1
+    routing = _Routing(feature, threshold, children, int(depth.max()), leaf_number)
+    policy._cache["routing"] = routing
+    return routing
+
+
+def _leaves(policy: Policy) -> _Leaves:
+    cached = policy._cache.get("leaves")
+    if cached is not None:
+        return cached
+    leaves = [policy.nodes[i] for i in policy.leaf_ids()]
+    n_leaves = len(leaves)
+    if policy.is_discrete:
+        probs = np.array([leaf.probs for leaf in leaves], dtype=np.float64)
+        empty = np.zeros((n_leaves, 0, 0))
+        table = _Leaves(probs, empty.astype(np.intp), empty, empty.astype(bool),
+                        np.argmax(probs, axis=1))
+    else:
+        m = len(policy.outputs)
+        slots = max((len(o.terms) for leaf in leaves if isinstance(leaf, LinearLeaf)
+                     for o in leaf.outputs), default=0)
+        bias = np.zeros((n_leaves, m))
+        tf = np.zeros((n_leaves, m, slots), dtype=np.intp)
+        tc = np.zeros((n_leaves, m, slots))
+        tu = np.zeros((n_leaves, m, slots), dtype=bool)
+        for li, leaf in enumerate(leaves):
+            if isinstance(leaf, ConstantLeaf):
+                bias[li] = leaf.values
+                continue
+            for j, out in enumerate(leaf.outputs):
+                bias[li, j] = out.bias
+                for s, term in enumerate(out.terms):
+                    tf[li, j, s], tc[li, j, s], tu[li, j, s] = term.feature, term.coef, True
+        table = _Leaves(bias, tf, tc, tu, np.zeros(0, dtype=np.intp))
+    policy._cache["leaves"] = table
+    return table
+
+
+def as_inputs(policy: Policy, x: Any) -> tuple[np.ndarray, bool]:
+    """``x`` as a float64 (B, n) array, and whether it was a single input."""
+    try:
+        arr = np.asarray(x, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise IRError(f"inputs must be numbers: {exc}") from None
+    n = len(policy.inputs)
+    if arr.ndim == 1 and arr.shape[0] == n:
+        return arr.reshape(1, n), True
+    if arr.ndim == 2 and arr.shape[1] == n:
+        return arr, False
+    raise IRError(f"expected {n} inputs per row (shape ({n},) or (batch, {n})), "
+                  f"got shape {arr.shape}")
+
+
+def _route(policy: Policy, X: np.ndarray) -> np.ndarray:
+    r = _routing(policy)
+    rows = X.shape[0]
+    node = np.zeros(rows, dtype=np.intp)
+    if r.depth == 0 or rows == 0:
+        return node
+    flat = X.reshape(-1)
+    base = np.arange(rows, dtype=np.intp) * X.shape[1]
+    for _ in range(r.depth):
+        go_true = flat[base + r.feature[node]] <= r.threshold[node]
+        node = r.children[2 * node + go_true]
+    return node
+
+
+def leaf_index(policy: Policy, x: Any) -> Any:
+    """Node id of the leaf each input reaches: an int for one input, an array for a batch."""
+    X, single = as_inputs(policy, x)
+    nodes = _route(policy, X)
+    return int(nodes[0]) if single else nodes
+
+
+def path(policy: Policy, x: Any) -> list[int]:
+    """Node ids visited by one input, root first, leaf last."""
+    X, single = as_inputs(policy, x)
+    if not single:
+        raise IRError("path takes one input, not a batch")
+    row = X[0]
+    visited = [0]
+    node = policy.nodes[0]
+    while isinstance(node, Split):
+        v = row[node.feature]
+        nxt = node.true if (v <= node.threshold if node.op == "<=" else v < node.threshold) \
+            else node.false
+        visited.append(nxt)
+        node = policy.nodes[nxt]
+    return visited
+
+
+def apply_transform(transform: Transform, u: np.ndarray) -> np.ndarray:
+    """Deployed output y from leaf values u (float64; NaN stays NaN)."""
+    if transform.kind == "identity":
+        return u
+    low, high = float(transform.low), float(transform.high)  # type: ignore[arg-type]
+    if transform.kind == "clip":
+        return np.minimum(np.maximum(u, low), high)
+    return low + (0.5 * (np.tanh(u) + 1.0)) * (high - low)
+
+
+def _leaf_values(policy: Policy, X: np.ndarray, leaf_numbers: np.ndarray) -> np.ndarray:
+    table = _leaves(policy)
+    u = table.bias[leaf_numbers]
+    slots = table.term_coef.shape[2]
+    if slots == 0:
+        return u
+    rows = np.arange(X.shape[0], dtype=np.intp)[:, None]
+    with np.errstate(invalid="ignore", over="ignore"):
+        for s in range(slots):
+            used = table.term_used[leaf_numbers, :, s]
+            if not used.any():
+                continue
+            values = X[rows, table.term_feature[leaf_numbers, :, s]]
+            np.add(u, table.term_coef[leaf_numbers, :, s] * values, out=u, where=used)
+    return u
+
+
+def _evaluate_rows(policy: Policy, X: np.ndarray, raw: bool) -> np.ndarray:
+    leaf_numbers = _routing(policy).leaf_number[_route(policy, X)]
+    if policy.is_discrete:
+        table = _leaves(policy)
+        return table.bias[leaf_numbers] if raw else table.action[leaf_numbers]
+    u = _leaf_values(policy, X, leaf_numbers)
+    if raw:
+        return u
+    for j, out in enumerate(policy.outputs):
+        u[:, j] = apply_transform(out.transform, u[:, j])
+    return u
+
+
+def evaluate(policy: Policy, x: Any, *, raw: bool = False) -> Any:
+    """Deployed outputs of one input (shape (m,)) or a batch (shape (B, m)).
+
+    Discrete policies give the action index (an int, or an int array for a batch).
+    ``raw=True`` gives the leaf values before the transform (continuous) or the leaf's
+    probabilities (discrete) instead.
+    """
+    X, single = as_inputs(policy, x)
+    if X.shape[0] <= _CHUNK:
+        result = _evaluate_rows(policy, X, raw)
+    else:
+        result = np.concatenate([_evaluate_rows(policy, X[i:i + _CHUNK], raw)
+                                 for i in range(0, X.shape[0], _CHUNK)])
+    if not single:
+        return result
+    return int(result[0]) if result.ndim == 1 else result[0]
+
+
+def in_domain(policy: Policy, x: Any) -> Any:
+    """Whether each input is finite and inside the declared domain (closed bounds)."""
+    X, single = as_inputs(policy, x)
+    ok = np.isfinite(X).all(axis=1)
+    for i, inp in enumerate(policy.inputs):
+        if inp.low is not None:
+            ok &= X[:, i] >= inp.low
+        if inp.high is not None:
+            ok &= X[:, i] <= inp.high
+    return bool(ok[0]) if single else ok
+
+
+def action_name(policy: Policy, action: int) -> str:
+    """Name of a discrete action index."""
+    if policy.actions is None:
+        raise IRError("the policy is continuous: it has no actions")
+    return policy.actions[action]
+

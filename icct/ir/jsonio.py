@@ -1,0 +1,358 @@
+"""JSON form of the IR: strict loading, canonical bit-exact writing, content digest.
+
+``dumps`` writes floats with ``repr`` (shortest text that reads back to the same double),
+``null`` for unbounded domain ends, one node per line, keys in a fixed order; so
+``loads(dumps(p)) == p`` and ``dumps(loads(s)) == s`` for every canonical text ``s``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from .errors import IRError
+from .model import (
+    FORMAT,
+    VERSION,
+    CategoricalLeaf,
+    ConstantLeaf,
+    Input,
+    LinearLeaf,
+    LinearOutput,
+    Node,
+    Output,
+    Policy,
+    Split,
+    Term,
+    Transform,
+    thaw,
+)
+
+_MAX_EXACT_INT = 2**53
+
+
+class _Reject(Exception):
+    """Raised inside the json hooks; turned into an IRError by ``loads``."""
+
+
+def _no_constants(token: str) -> Any:
+    raise _Reject(f"{token} is not valid JSON (JSON has no NaN or infinity; use null for "
+                  "an unbounded domain end)")
+
+
+def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    obj: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in obj:
+            raise _Reject(f"duplicate key {key!r} in one object")
+        obj[key] = value
+    return obj
+
+
+def _parse_float(text: str) -> float:
+    value = float(text)
+    if not math.isfinite(value):
+        raise _Reject(f"number {text} is out of the float64 range")
+    return value
+
+
+def _parse_int(text: str) -> int:
+    if len(text.lstrip("-")) > 400:
+        raise _Reject("integer literal too long")
+    return int(text)
+
+
+class _Reader:
+    """Typed access to a decoded JSON document, with the JSON path in every error."""
+
+    def obj(self, value: Any, path: str, required: tuple[str, ...],
+            optional: tuple[str, ...] = ()) -> dict[str, Any]:
+        if not isinstance(value, dict):
+            raise IRError(f"expected an object, got {_kind(value)}", path)
+        for key in required:
+            if key not in value:
+                raise IRError(f"missing field {key!r}", path)
+        allowed = set(required) | set(optional)
+        for key in value:
+            if key not in allowed:
+                raise IRError(f"unknown field {key!r} (allowed: {', '.join(sorted(allowed))})",
+                              f"{path}.{key}")
+        return value
+
+    def list(self, value: Any, path: str) -> list[Any]:
+        if not isinstance(value, list):
+            raise IRError(f"expected a list, got {_kind(value)}", path)
+        return value
+
+    def str(self, value: Any, path: str) -> str:
+        if not isinstance(value, str):
+            raise IRError(f"expected a string, got {_kind(value)}", path)
+        return value
+
+    def num(self, value: Any, path: str) -> float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise IRError(f"expected a number, got {_kind(value)}", path)
+        if isinstance(value, int) and abs(value) > _MAX_EXACT_INT and float(value) != value:
+            raise IRError(f"integer {value} is not exactly representable as a float64", path)
+        return float(value)
+
+    def opt_num(self, value: Any, path: str) -> float | None:
+        return None if value is None else self.num(value, path)
+
+    def int(self, value: Any, path: str) -> int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise IRError(f"expected an integer, got {_kind(value)}", path)
+        return value
+
+
+def _kind(value: Any) -> str:
+    if value is None:
+        return "null"
+    return {bool: "a boolean", int: "an integer", float: "a number", str: "a string",
+            list: "a list", dict: "an object"}.get(type(value), type(value).__name__)
+
+
+def _transform(r: _Reader, value: Any, path: str) -> Transform:
+    kind = r.str(r.obj(value, path, ("kind",), ("low", "high"))["kind"], f"{path}.kind")
+    if kind == "identity":
+        r.obj(value, path, ("kind",))
+        return Transform()
+    if kind in ("clip", "tanh_affine"):
+        r.obj(value, path, ("kind", "low", "high"))
+        return Transform(kind, r.num(value["low"], f"{path}.low"),
+                         r.num(value["high"], f"{path}.high"))
+    raise IRError(f"unknown transform kind {kind!r} (identity, clip, tanh_affine)",
+                  f"{path}.kind")
+
+
+def _input(r: _Reader, value: Any, path: str) -> Input:
+    d = r.obj(value, path, ("name",), ("unit", "low", "high", "role", "description"))
+    return Input(
+        name=r.str(d["name"], f"{path}.name"),
+        unit=r.str(d.get("unit", ""), f"{path}.unit"),
+        low=r.opt_num(d.get("low"), f"{path}.low"),
+        high=r.opt_num(d.get("high"), f"{path}.high"),
+        role=r.str(d.get("role", "state"), f"{path}.role"),  # type: ignore[arg-type]
+        description=None if d.get("description") is None
+        else r.str(d["description"], f"{path}.description"),
+    )
+
+
+def _output(r: _Reader, value: Any, path: str) -> Output:
+    d = r.obj(value, path, ("name",), ("unit", "transform", "description"))
+    return Output(
+        name=r.str(d["name"], f"{path}.name"),
+        unit=r.str(d.get("unit", ""), f"{path}.unit"),
+        transform=Transform() if d.get("transform") is None
+        else _transform(r, d["transform"], f"{path}.transform"),
+        description=None if d.get("description") is None
+        else r.str(d["description"], f"{path}.description"),
+    )
+
+
+def _leaf(r: _Reader, value: Any, path: str) -> Node:
+    kind = r.str(r.obj(value, path, ("kind",), ("values", "outputs", "probs"))["kind"],
+                 f"{path}.kind")
+    if kind == "constant":
+        d = r.obj(value, path, ("kind", "values"))
+        vals = r.list(d["values"], f"{path}.values")
+        return ConstantLeaf(tuple(r.num(v, f"{path}.values[{k}]") for k, v in enumerate(vals)))
+    if kind == "linear":
+        d = r.obj(value, path, ("kind", "outputs"))
+        outs = []
+        for j, o in enumerate(r.list(d["outputs"], f"{path}.outputs")):
+            opath = f"{path}.outputs[{j}]"
+            od = r.obj(o, opath, ("bias",), ("terms",))
+            terms = []
+            for k, t in enumerate(r.list(od.get("terms", []), f"{opath}.terms")):
+                tpath = f"{opath}.terms[{k}]"
+                td = r.obj(t, tpath, ("feature", "coef"))
+                terms.append(Term(r.int(td["feature"], f"{tpath}.feature"),
+                                  r.num(td["coef"], f"{tpath}.coef")))
+            outs.append(LinearOutput(r.num(od["bias"], f"{opath}.bias"), tuple(terms)))
+        return LinearLeaf(tuple(outs))
+    if kind == "categorical":
+        d = r.obj(value, path, ("kind", "probs"))
+        probs = r.list(d["probs"], f"{path}.probs")
+        return CategoricalLeaf(tuple(r.num(p, f"{path}.probs[{k}]")
+                                     for k, p in enumerate(probs)))
+    raise IRError(f"unknown leaf kind {kind!r} (constant, linear, categorical)", f"{path}.kind")
+
+
+def _node(r: _Reader, value: Any, path: str) -> Node:
+    if isinstance(value, dict) and "leaf" in value:
+        return _leaf(r, r.obj(value, path, ("leaf",))["leaf"], f"{path}.leaf")
+    if isinstance(value, dict) and "split" in value:
+        d = r.obj(value, path, ("split", "true", "false"))
+        spath = f"{path}.split"
+        s = r.obj(d["split"], spath, ("feature", "op", "threshold"))
+        return Split(
+            feature=r.int(s["feature"], f"{spath}.feature"),
+            op=r.str(s["op"], f"{spath}.op"),  # type: ignore[arg-type]
+            threshold=r.num(s["threshold"], f"{spath}.threshold"),
+            true=r.int(d["true"], f"{path}.true"),
+            false=r.int(d["false"], f"{path}.false"),
+        )
+    if isinstance(value, dict):
+        raise IRError("a node needs either a 'split' (with 'true'/'false') or a 'leaf'", path)
+    raise IRError(f"expected an object, got {_kind(value)}", path)
+
+
+def from_document(doc: Any) -> Policy:
+    """Policy from an already decoded JSON value (strictly checked)."""
+    r = _Reader()
+    d = r.obj(doc, "$", ("format", "version", "name", "inputs", "outputs", "nodes"),
+              ("description", "actions", "metadata"))
+    if d["format"] != FORMAT:
+        raise IRError(f"format must be {FORMAT!r}, got {d['format']!r}", "$.format")
+    if isinstance(d["version"], bool) or d["version"] != VERSION:
+        raise IRError(f"unsupported version {d['version']!r} (this reader knows {VERSION})",
+                      "$.version")
+    actions = d.get("actions")
+    if actions is not None:
+        actions = tuple(r.str(a, f"$.actions[{k}]")
+                        for k, a in enumerate(r.list(actions, "$.actions")))
+    metadata = d.get("metadata", {})
+    if not isinstance(metadata, dict):
+        raise IRError(f"expected an object, got {_kind(metadata)}", "$.metadata")
+    return Policy(
+        name=r.str(d["name"], "$.name"),
+        description=None if d.get("description") is None
+        else r.str(d["description"], "$.description"),
+        inputs=tuple(_input(r, v, f"$.inputs[{i}]")
+                     for i, v in enumerate(r.list(d["inputs"], "$.inputs"))),
+        outputs=tuple(_output(r, v, f"$.outputs[{j}]")
+                      for j, v in enumerate(r.list(d["outputs"], "$.outputs"))),
+        actions=actions,
+        nodes=tuple(_node(r, v, f"$.nodes[{i}]")
+                    for i, v in enumerate(r.list(d["nodes"], "$.nodes"))),
+        metadata=metadata,
+    )
+
+
+def loads(text: str | bytes) -> Policy:
+    """Policy from JSON text; IRError (with the JSON path) on anything invalid."""
+    if isinstance(text, bytes):
+        try:
+            text = text.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise IRError(f"not UTF-8 text: {exc.reason} at byte {exc.start}") from None
+    try:
+        doc = json.loads(text, parse_constant=_no_constants, object_pairs_hook=_unique_keys,
+                         parse_float=_parse_float, parse_int=_parse_int)
+    except json.JSONDecodeError as exc:
+        raise IRError(f"invalid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}") \
+            from None
+    except _Reject as exc:
+        raise IRError(f"invalid JSON: {exc}") from None
+    except RecursionError:
+        raise IRError("invalid JSON: nested too deeply") from None
+    return from_document(doc)
+
+
+def load(path: str | os.PathLike[str]) -> Policy:
+    """Policy from a JSON file; IRError names the file on any problem."""
+    try:
+        data = Path(path).read_bytes()
+    except OSError as exc:
+        raise IRError(f"cannot read policy file {os.fspath(path)!r}: {exc.strerror}") from None
+    try:
+        return loads(data)
+    except IRError as exc:
+        raise IRError(f"{os.fspath(path)}: {exc}") from None
+
+
+def _num(x: float | None) -> Any:
+    return None if x is None else float(x)
+
+
+def _transform_doc(t: Transform) -> dict[str, Any]:
+    if t.kind == "identity":
+        return {"kind": "identity"}
+    return {"kind": t.kind, "low": float(t.low), "high": float(t.high)}  # type: ignore[arg-type]
+
+
+def _node_doc(node: Node) -> dict[str, Any]:
+    if isinstance(node, Split):
+        return {"split": {"feature": node.feature, "op": node.op,
+                          "threshold": float(node.threshold)},
+                "true": node.true, "false": node.false}
+    if isinstance(node, ConstantLeaf):
+        return {"leaf": {"kind": "constant", "values": [float(v) for v in node.values]}}
+    if isinstance(node, LinearLeaf):
+        return {"leaf": {"kind": "linear", "outputs": [
+            {"bias": float(o.bias),
+             "terms": [{"feature": t.feature, "coef": float(t.coef)} for t in o.terms]}
+            for o in node.outputs]}}
+    return {"leaf": {"kind": "categorical", "probs": [float(p) for p in node.probs]}}
+
+
+def to_document(policy: Policy) -> dict[str, Any]:
+    """The JSON value of a policy (plain dicts and lists, keys in canonical order)."""
+    doc: dict[str, Any] = {"format": FORMAT, "version": VERSION, "name": policy.name}
+    if policy.description is not None:
+        doc["description"] = policy.description
+    inputs = []
+    for inp in policy.inputs:
+        d = {"name": inp.name, "unit": inp.unit, "low": _num(inp.low), "high": _num(inp.high),
+             "role": inp.role}
+        if inp.description is not None:
+            d["description"] = inp.description
+        inputs.append(d)
+    outputs = []
+    for out in policy.outputs:
+        d = {"name": out.name, "unit": out.unit, "transform": _transform_doc(out.transform)}
+        if out.description is not None:
+            d["description"] = out.description
+        outputs.append(d)
+    doc["inputs"] = inputs
+    doc["outputs"] = outputs
+    doc["actions"] = None if policy.actions is None else list(policy.actions)
+    doc["nodes"] = [_node_doc(n) for n in policy.nodes]
+    doc["metadata"] = thaw(policy.metadata)
+    return doc
+
+
+def _line(value: Any) -> str:
+    return json.dumps(value, ensure_ascii=False, allow_nan=False)
+
+
+def dumps(policy: Policy) -> str:
+    """Canonical JSON text: one input, output and node per line, ending in a newline."""
+    doc = to_document(policy)
+    parts = []
+    for key, value in doc.items():
+        if key in ("inputs", "outputs", "nodes") and value:
+            items = ",\n".join(f"    {_line(v)}" for v in value)
+            parts.append(f"  {_line(key)}: [\n{items}\n  ]")
+        else:
+            parts.append(f"  {_line(key)}: {_line(value)}")
+    return "{\n" + ",\n".join(parts) + "\n}\n"
+
+
+def dump(policy: Policy, path: str | os.PathLike[str]) -> None:
+    """Write the canonical JSON atomically: the file is either fully written or untouched."""
+    write_text_atomic(path, dumps(policy))
+
+
+def write_text_atomic(path: str | os.PathLike[str], text: str) -> None:
+    """Write ``text`` to a temporary file beside ``path`` and rename it into place."""
+    target = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", dir=target.parent or ".")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.replace(tmp, target)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def digest(policy: Policy) -> str:
+    """sha256 (hex) of the canonical JSON text: the identity generated code refers to."""
+    return hashlib.sha256(dumps(policy).encode("utf-8")).hexdigest()

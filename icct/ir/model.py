@@ -1,0 +1,256 @@
+"""The typed tree IR, version 1: immutable objects mirroring the JSON form.
+
+A ``Policy`` maps an input vector (float64, length ``len(inputs)``) to a continuous output
+vector or, when ``actions`` is set, to a discrete action. ``nodes[0]`` is the root; a
+``Split`` sends an input to ``true`` when ``x[feature] op threshold`` holds (NaN: false).
+Constructing a ``Policy`` validates it (see ``icct.ir.validate``), so every ``Policy``
+object that exists is a valid tree.
+"""
+
+from __future__ import annotations
+
+import numbers
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Any, Literal
+
+from .errors import IRError
+
+FORMAT = "icct.tree"
+VERSION = 1
+
+Op = Literal["<=", "<"]
+Role = Literal["state", "embedding"]
+TransformKind = Literal["identity", "clip", "tanh_affine"]
+
+OPS: tuple[str, ...] = ("<=", "<")
+ROLES: tuple[str, ...] = ("state", "embedding")
+TRANSFORM_KINDS: tuple[str, ...] = ("identity", "clip", "tanh_affine")
+
+
+def _real(value: Any) -> Any:
+    """Any real number (numpy scalars included) as a Python float; other values untouched
+    so that validation can name them."""
+    if isinstance(value, numbers.Real) and not isinstance(value, bool):
+        return float(value)
+    return value
+
+
+def _integer(value: Any) -> Any:
+    """Any integer (numpy integers included) as a Python int; other values untouched."""
+    if isinstance(value, numbers.Integral) and not isinstance(value, bool):
+        return int(value)
+    return value
+
+
+def _set(obj: object, **values: Any) -> None:
+    for key, value in values.items():
+        object.__setattr__(obj, key, value)
+
+
+@dataclass(frozen=True)
+class Input:
+    """One input feature and its declared operating domain (closed; ``None`` = unbounded)."""
+
+    name: str
+    unit: str = ""
+    low: float | None = None
+    high: float | None = None
+    role: Role = "state"
+    description: str | None = None
+
+    def __post_init__(self) -> None:
+        _set(self, low=None if self.low is None else _real(self.low),
+             high=None if self.high is None else _real(self.high))
+
+
+@dataclass(frozen=True)
+class Transform:
+    """What the deployed controller applies to a leaf value u.
+
+    identity: y = u;  clip: y = min(max(u, low), high);
+    tanh_affine: y = low + 0.5·(tanh(u) + 1)·(high − low), evaluated in that order.
+    """
+
+    kind: TransformKind = "identity"
+    low: float | None = None
+    high: float | None = None
+
+    def __post_init__(self) -> None:
+        _set(self, low=None if self.low is None else _real(self.low),
+             high=None if self.high is None else _real(self.high))
+
+
+IDENTITY = Transform()
+
+
+@dataclass(frozen=True)
+class Output:
+    """One continuous output and the transform that is really deployed."""
+
+    name: str
+    unit: str = ""
+    transform: Transform = IDENTITY
+    description: str | None = None
+
+
+@dataclass(frozen=True)
+class Split:
+    """Go to ``true`` iff ``x[feature] op threshold`` (float64; NaN compares false)."""
+
+    feature: int
+    op: Op
+    threshold: float
+    true: int
+    false: int
+
+    def __post_init__(self) -> None:
+        _set(self, feature=_integer(self.feature), threshold=_real(self.threshold),
+             true=_integer(self.true), false=_integer(self.false))
+
+
+@dataclass(frozen=True)
+class ConstantLeaf:
+    """One constant value per output."""
+
+    values: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        _set(self, values=tuple(_real(v) for v in self.values))
+
+
+@dataclass(frozen=True)
+class Term:
+    """``coef · x[feature]`` inside a linear leaf."""
+
+    feature: int
+    coef: float
+
+    def __post_init__(self) -> None:
+        _set(self, feature=_integer(self.feature), coef=_real(self.coef))
+
+
+@dataclass(frozen=True)
+class LinearOutput:
+    """u = bias + Σ coef·x[feature], summed left to right in the order of ``terms``."""
+
+    bias: float
+    terms: tuple[Term, ...] = ()
+
+    def __post_init__(self) -> None:
+        _set(self, bias=_real(self.bias), terms=tuple(self.terms))
+
+
+@dataclass(frozen=True)
+class LinearLeaf:
+    """One sparse affine controller per output."""
+
+    outputs: tuple[LinearOutput, ...]
+
+    def __post_init__(self) -> None:
+        _set(self, outputs=tuple(self.outputs))
+
+
+@dataclass(frozen=True)
+class CategoricalLeaf:
+    """A distribution over the policy's actions; the deployed action is the argmax
+    (lowest index on ties)."""
+
+    probs: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        _set(self, probs=tuple(_real(p) for p in self.probs))
+
+
+Leaf = ConstantLeaf | LinearLeaf | CategoricalLeaf
+Node = Split | ConstantLeaf | LinearLeaf | CategoricalLeaf
+
+
+def freeze(value: Any) -> Any:
+    """Deep read-only copy of a JSON value (dicts become mapping proxies, lists tuples)."""
+    if isinstance(value, Mapping):
+        return MappingProxyType({k: freeze(v) for k, v in value.items()})
+    if isinstance(value, list | tuple):
+        return tuple(freeze(v) for v in value)
+    return value
+
+
+def thaw(value: Any) -> Any:
+    """Plain JSON value (dicts and lists) from a frozen one."""
+    if isinstance(value, Mapping):
+        return {k: thaw(v) for k, v in value.items()}
+    if isinstance(value, tuple):
+        return [thaw(v) for v in value]
+    return value
+
+
+@dataclass(frozen=True)
+class Policy:
+    """A validated tree policy. Continuous when ``actions`` is None, else discrete."""
+
+    name: str
+    inputs: tuple[Input, ...]
+    outputs: tuple[Output, ...]
+    nodes: tuple[Node, ...]
+    actions: tuple[str, ...] | None = None
+    description: str | None = None
+    metadata: Mapping[str, Any] = field(default_factory=dict, hash=False)
+    _cache: dict[str, Any] = field(
+        default_factory=dict, init=False, repr=False, compare=False, hash=False
+    )
+
+    def __post_init__(self) -> None:
+        _set(self, inputs=tuple(self.inputs), outputs=tuple(self.outputs),
+             nodes=tuple(self.nodes), metadata=freeze(self.metadata))
+        if self.actions is not None:
+            _set(self, actions=tuple(self.actions))
+        from .validate import check_policy
+
+        check_policy(self)
+
+    @property
+    def is_discrete(self) -> bool:
+        return self.actions is not None
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        return tuple(i.name for i in self.inputs)
+
+    @property
+    def output_names(self) -> tuple[str, ...]:
+        return tuple(o.name for o in self.outputs)
+
+    def input_index(self, name: str) -> int:
+        """Index of the input called ``name``; IRError naming the valid names otherwise."""
+        for i, inp in enumerate(self.inputs):
+            if inp.name == name:
+                return i
+        raise IRError(f"unknown input {name!r}; inputs are: {', '.join(self.input_names)}")
+
+    def output_index(self, name: str) -> int:
+        """Index of the output called ``name``; IRError naming the valid names otherwise."""
+        for j, out in enumerate(self.outputs):
+            if out.name == name:
+                return j
+        known = ", ".join(self.output_names) or "(none: the policy is discrete)"
+        raise IRError(f"unknown output {name!r}; outputs are: {known}")
+
+    def leaf_ids(self) -> tuple[int, ...]:
+        """Node ids of all leaves, in node order."""
+        return tuple(i for i, n in enumerate(self.nodes) if not isinstance(n, Split))
+
+    def replace(self, **changes: Any) -> Policy:
+        """A new validated policy with some fields changed (metadata is kept unless given)."""
+        fields = {
+            "name": self.name,
+            "inputs": self.inputs,
+            "outputs": self.outputs,
+            "nodes": self.nodes,
+            "actions": self.actions,
+            "description": self.description,
+            "metadata": thaw(self.metadata),
+        }
+        fields.update(changes)
+        return Policy(**fields)
+

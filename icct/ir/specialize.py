@@ -1,0 +1,71 @@
+"""Partial evaluation: fix some inputs (e.g. a PNT person embedding) and fold them away."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from fractions import Fraction
+
+from .errors import IRError
+from .model import LinearLeaf, LinearOutput, Node, Policy, Split, Term, thaw
+from .rebuild import rebuild
+
+
+def _fold(out: LinearOutput, fixed: dict[int, float], new_index: dict[int, int]) -> LinearOutput:
+    """Fixed terms folded into the bias, computed exactly and rounded once."""
+    folded = [t for t in out.terms if t.feature in fixed]
+    bias = out.bias
+    if folded:
+        exact = Fraction(out.bias) + sum(Fraction(t.coef) * Fraction(fixed[t.feature])
+                                         for t in folded)
+        bias = float(exact)
+        if not math.isfinite(bias):
+            raise IRError("folding the fixed inputs overflows a linear leaf's bias")
+    terms = tuple(Term(new_index[t.feature], t.coef) for t in out.terms
+                  if t.feature not in fixed)
+    return LinearOutput(bias, terms)
+
+
+def specialize(policy: Policy, fixed: Mapping[str, float]) -> Policy:
+    """The policy with the named inputs fixed to finite values inside their domain.
+
+    Splits on fixed inputs are decided (float64 comparison, as the evaluator does) and
+    vanish; fixed linear terms fold into the biases (exact sum, one rounding, so a leaf
+    value may differ from the original's by float64 reassociation only); the fixed inputs
+    leave the input list. Routing is identical: every remaining input reaches the
+    specialized copy of the leaf the full input reaches.
+    """
+    values: dict[int, float] = {}
+    for name, value in fixed.items():
+        i = policy.input_index(name)
+        v = float(value)
+        inp = policy.inputs[i]
+        if not math.isfinite(v):
+            raise IRError(f"fixed value of {name!r} must be finite, got {v!r}")
+        if (inp.low is not None and v < inp.low) or (inp.high is not None and v > inp.high):
+            raise IRError(f"fixed value {v!r} of {name!r} is outside its declared domain "
+                          f"[{inp.low}, {inp.high}]")
+        values[i] = v
+    new_index: dict[int, int] = {}
+    for i in range(len(policy.inputs)):
+        if i not in values:
+            new_index[i] = len(new_index)
+
+    def follow(_: int, split: Split) -> int | None:
+        if split.feature not in values:
+            return None
+        v, t = values[split.feature], split.threshold
+        holds = v <= t if split.op == "<=" else v < t
+        return split.true if holds else split.false
+
+    def fold(_: int, leaf: Node) -> Node:
+        if isinstance(leaf, LinearLeaf):
+            return LinearLeaf(tuple(_fold(o, values, new_index) for o in leaf.outputs))
+        return leaf
+
+    nodes = rebuild(policy.nodes, follow, fold, new_index.__getitem__)
+    metadata = thaw(policy.metadata)
+    metadata["specialized"] = {**metadata.get("specialized", {}),
+                               **{policy.inputs[i].name: v for i, v in values.items()}}
+    inputs = [inp for i, inp in enumerate(policy.inputs) if i not in values]
+    return policy.replace(nodes=nodes, inputs=inputs, metadata=metadata)

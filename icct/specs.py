@@ -1,0 +1,78 @@
+"""Command-line value syntax: points ``name=value,...`` and boxes ``name=lo:hi,...``.
+
+An empty side of ``lo:hi`` is unbounded (``gap=:5`` is gap <= 5). Names are the policy's
+input names; a name containing ``,`` ``=`` or ``:`` cannot be written in this syntax.
+"""
+
+from __future__ import annotations
+
+import math
+
+from .ir import IRError, Policy
+
+
+def _pairs(spec: str, what: str) -> list[tuple[str, str]]:
+    pairs: list[tuple[str, str]] = []
+    seen: set[str] = set()
+    for part in spec.split(","):
+        if not part.strip():
+            raise IRError(f"{what} {spec!r}: empty entry (write name=value,name=value)")
+        name, sep, value = part.partition("=")
+        name = name.strip()
+        if not sep or not name:
+            raise IRError(f"{what} {spec!r}: {part.strip()!r} is not of the form name=value")
+        if name in seen:
+            raise IRError(f"{what} {spec!r}: {name!r} is given twice")
+        seen.add(name)
+        pairs.append((name, value.strip()))
+    return pairs
+
+
+def _number(text: str, name: str, finite: bool) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise IRError(f"value of {name!r}: {text!r} is not a number") from None
+    if finite and not math.isfinite(value):
+        raise IRError(f"value of {name!r} must be finite, got {text!r}")
+    return value
+
+
+def _check_names(policy: Policy, names: list[str]) -> None:
+    known = set(policy.input_names)
+    for name in names:
+        if name not in known:
+            policy.input_index(name)  # raises with the list of valid names
+
+
+def parse_values(policy: Policy, spec: str, *, finite: bool, complete: bool) -> dict[str, float]:
+    """``name=value,...``: values for some (or, with ``complete``, all) inputs.
+
+    NaN and infinities are accepted unless ``finite`` (they are out of domain, and the
+    evaluator still routes them: NaN goes to the false child).
+    """
+    pairs = _pairs(spec, "input values")
+    _check_names(policy, [n for n, _ in pairs])
+    values = {name: _number(text, name, finite) for name, text in pairs}
+    if complete:
+        missing = [n for n in policy.input_names if n not in values]
+        if missing:
+            raise IRError(f"missing values for inputs: {', '.join(missing)}")
+    return values
+
+
+def parse_box(policy: Policy, spec: str) -> dict[str, tuple[float | None, float | None]]:
+    """``name=lo:hi,...``: closed bounds per input, an empty side meaning unbounded."""
+    pairs = _pairs(spec, "box")
+    _check_names(policy, [n for n, _ in pairs])
+    box: dict[str, tuple[float | None, float | None]] = {}
+    for name, text in pairs:
+        lo_text, sep, hi_text = text.partition(":")
+        if not sep:
+            raise IRError(f"bounds of {name!r}: {text!r} is not of the form lo:hi")
+        lo = _number(lo_text, name, True) if lo_text.strip() else None
+        hi = _number(hi_text, name, True) if hi_text.strip() else None
+        if lo is not None and hi is not None and lo > hi:
+            raise IRError(f"bounds of {name!r}: low {lo!r} > high {hi!r}")
+        box[name] = (lo, hi)
+    return box
