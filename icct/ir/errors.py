@@ -7,10 +7,13 @@ class IRError(ValueError):
     """An invalid policy, file or argument.
 
     ``path`` is the JSON path of the offending value (``$.nodes[3].split.threshold``),
-    or ``None`` when the problem is not tied to one place in a file.
+    or ``None`` when the problem is not tied to one place in a file; ``source`` names the
+    file it came from, when there is one.
     """
 
-    def __init__(self, message: str, path: str | None = None) -> None:
+    def __init__(self, message: str, path: str | None = None, source: str | None = None) -> None:
         self.path = path
         self.reason = message
-        super().__init__(f"{path}: {message}" if path else message)
+        self.source = source
+        where = ": ".join(p for p in (source, path) if p)
+        super().__init__(f"{where}: {message}" if where else message)

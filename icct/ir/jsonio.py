@@ -61,9 +61,11 @@ def _parse_float(text: str) -> float:
     return value
 
 
-def _parse_int(text: str) -> int:
+def _parse_int(text: str) -> int | float:
     if len(text.lstrip("-")) > 400:
         raise _Reject("integer literal too long")
+    if text == "-0":
+        return -0.0  # keep the sign of a negative zero written without a fraction
     return int(text)
 
 
@@ -97,9 +99,13 @@ class _Reader:
     def num(self, value: Any, path: str) -> float:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise IRError(f"expected a number, got {_kind(value)}", path)
-        if isinstance(value, int) and abs(value) > _MAX_EXACT_INT and float(value) != value:
+        try:
+            as_float = float(value)
+        except OverflowError:
+            raise IRError("integer is out of the float64 range", path) from None
+        if isinstance(value, int) and abs(value) > _MAX_EXACT_INT and as_float != value:
             raise IRError(f"integer {value} is not exactly representable as a float64", path)
-        return float(value)
+        return as_float
 
     def opt_num(self, value: Any, path: str) -> float | None:
         return None if value is None else self.num(value, path)
@@ -210,7 +216,7 @@ def from_document(doc: Any) -> Policy:
               ("description", "actions", "metadata"))
     if d["format"] != FORMAT:
         raise IRError(f"format must be {FORMAT!r}, got {d['format']!r}", "$.format")
-    if isinstance(d["version"], bool) or d["version"] != VERSION:
+    if type(d["version"]) is not int or d["version"] != VERSION:
         raise IRError(f"unsupported version {d['version']!r} (this reader knows {VERSION})",
                       "$.version")
     actions = d.get("actions")
@@ -237,7 +243,9 @@ def from_document(doc: Any) -> Policy:
 
 def loads(text: str | bytes) -> Policy:
     """Policy from JSON text; IRError (with the JSON path) on anything invalid."""
-    if isinstance(text, bytes):
+    if not isinstance(text, str | bytes | bytearray):
+        raise IRError(f"expected JSON text (str or bytes), got {type(text).__name__}")
+    if isinstance(text, bytes | bytearray):
         try:
             text = text.decode("utf-8")
         except UnicodeDecodeError as exc:
@@ -264,7 +272,7 @@ def load(path: str | os.PathLike[str]) -> Policy:
     try:
         return loads(data)
     except IRError as exc:
-        raise IRError(f"{os.fspath(path)}: {exc}") from None
+        raise IRError(exc.reason, exc.path, source=os.fspath(path)) from None
 
 
 def _num(x: float | None) -> Any:

@@ -167,12 +167,18 @@ Leaf = ConstantLeaf | LinearLeaf | CategoricalLeaf
 Node = Split | ConstantLeaf | LinearLeaf | CategoricalLeaf
 
 
-def freeze(value: Any) -> Any:
+MAX_METADATA_DEPTH = 64
+
+
+def freeze(value: Any, depth: int = 0) -> Any:
     """Deep read-only copy of a JSON value (dicts become mapping proxies, lists tuples)."""
+    if depth > MAX_METADATA_DEPTH:
+        raise IRError(f"metadata is nested deeper than {MAX_METADATA_DEPTH} levels",
+                      "$.metadata")
     if isinstance(value, Mapping):
-        return MappingProxyType({k: freeze(v) for k, v in value.items()})
+        return MappingProxyType({k: freeze(v, depth + 1) for k, v in value.items()})
     if isinstance(value, list | tuple):
-        return tuple(freeze(v) for v in value)
+        return tuple(freeze(v, depth + 1) for v in value)
     return value
 
 

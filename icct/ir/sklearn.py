@@ -30,10 +30,11 @@ def _f32_threshold(threshold: float) -> tuple[str, float]:
     t = float(threshold)
     if not np.isfinite(t):
         raise IRError(f"threshold {t!r} is not finite")
-    f = np.float32(t) if abs(t) < _F32_OVERFLOW else np.float32(np.copysign(np.inf, t))
-    if float(f) > t:
-        f = np.nextafter(f, np.float32(-np.inf))
-    g = np.nextafter(f, np.float32(np.inf))
+    with np.errstate(over="ignore"):  # float32 overflow to ±inf is intended here
+        f = np.float32(t) if abs(t) < _F32_OVERFLOW else np.float32(np.copysign(np.inf, t))
+        if float(f) > t:
+            f = np.nextafter(f, np.float32(-np.inf))
+        g = np.nextafter(f, np.float32(np.inf))
     lo = -_F32_OVERFLOW if np.isneginf(f) else float(f)
     hi = _F32_OVERFLOW if np.isposinf(g) else float(g)
     midpoint = (lo + hi) / 2.0

@@ -42,10 +42,20 @@ def _index(value: object, path: str) -> int:
     return value
 
 
-def _name(value: object, path: str) -> str:
+def _text(value: object, path: str) -> str:
+    """A string that can be written as UTF-8 (no lone surrogates from \\ud800 escapes)."""
     if not isinstance(value, str):
         raise IRError(f"expected a string, got {type(value).__name__}", path)
-    if not value.strip():
+    try:
+        value.encode("utf-8")
+    except UnicodeEncodeError:
+        raise IRError("not valid Unicode text (a lone surrogate escape)", path) from None
+    return value
+
+
+def _name(value: object, path: str) -> str:
+    _text(value, path)
+    if not value.strip():  # type: ignore[union-attr]
         raise IRError("name must not be empty", path)
     return value
 
@@ -61,8 +71,9 @@ def _unique(names: list[str], path: str, what: str) -> None:
 
 def _check_input(inp: Input, path: str) -> None:
     _name(inp.name, f"{path}.name")
-    if not isinstance(inp.unit, str):
-        raise IRError("unit must be a string", f"{path}.unit")
+    _text(inp.unit, f"{path}.unit")
+    if inp.description is not None:
+        _text(inp.description, f"{path}.description")
     low = None if inp.low is None else _finite(inp.low, f"{path}.low")
     high = None if inp.high is None else _finite(inp.high, f"{path}.high")
     if low is not None and high is not None and low > high:
@@ -74,8 +85,9 @@ def _check_input(inp: Input, path: str) -> None:
 
 def _check_output(out: Output, path: str) -> None:
     _name(out.name, f"{path}.name")
-    if not isinstance(out.unit, str):
-        raise IRError("unit must be a string", f"{path}.unit")
+    _text(out.unit, f"{path}.unit")
+    if out.description is not None:
+        _text(out.description, f"{path}.description")
     t, tpath = out.transform, f"{path}.transform"
     if t.kind not in TRANSFORM_KINDS:
         raise IRError(f"kind must be one of {', '.join(TRANSFORM_KINDS)}, got {t.kind!r}",
@@ -183,9 +195,12 @@ def _check_json(value: object, path: str) -> None:
             for key, item in v.items():
                 if not isinstance(key, str):
                     raise IRError("metadata keys must be strings", p)
+                _text(key, p)
                 stack.append((item, f"{p}.{key}"))
         elif isinstance(v, tuple | list):
             stack.extend((item, f"{p}[{k}]") for k, item in enumerate(v))
+        elif isinstance(v, str):
+            _text(v, p)
         elif isinstance(v, float) and not math.isfinite(v):
             raise IRError(f"metadata numbers must be finite, got {v!r}", p)
         elif v is not None and not isinstance(v, str | int | float):
@@ -195,8 +210,8 @@ def _check_json(value: object, path: str) -> None:
 def check_policy(policy: Policy) -> None:
     """Raise IRError (with the JSON path) unless ``policy`` satisfies every IR rule."""
     _name(policy.name, "$.name")
-    if policy.description is not None and not isinstance(policy.description, str):
-        raise IRError("description must be a string", "$.description")
+    if policy.description is not None:
+        _text(policy.description, "$.description")
     for i, inp in enumerate(policy.inputs):
         _check_input(inp, f"$.inputs[{i}]")
     for j, out in enumerate(policy.outputs):

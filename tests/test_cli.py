@@ -1,0 +1,177 @@
+"""The icct command: documented JSON forms, results equal to the Python API, clean errors."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from icct.cli import main
+from icct.ir import evaluate, leaf_index, load, prune, specialize, stats
+
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+PENDULUM = str(EXAMPLES / "inverted_pendulum.json")
+LANE = str(EXAMPLES / "lane_change.json")
+POINT = "cart_position=0.1,pole_angle=0.05,cart_velocity=0,pole_angular_velocity=0.5"
+
+
+def run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_info_json_has_the_documented_keys(capsys: pytest.CaptureFixture[str]) -> None:
+    code, out, _ = run(capsys, "info", PENDULUM, "--json")
+    doc = json.loads(out)
+    p, s = load(PENDULUM), stats(load(PENDULUM))
+    assert code == 0
+    assert {k: doc[k] for k in ("depth", "leaves", "splits")} == \
+        {"depth": s.depth, "leaves": s.leaves, "splits": s.splits}
+    assert doc["inputs"] == list(p.input_names) and doc["outputs"] == ["force"]
+    assert doc["actions"] is None and doc["features_used"] == list(s.features_used)
+    lane = json.loads(run(capsys, "info", LANE, "--json")[1])
+    assert lane["actions"] == ["keep_lane", "change_left", "slow_down"] and lane["outputs"] == []
+
+
+def test_info_text_names_inputs_and_transform(capsys: pytest.CaptureFixture[str]) -> None:
+    code, out, _ = run(capsys, "info", PENDULUM)
+    assert code == 0 and "pole_angle [rad]: -0.2 .. 0.2" in out and "tanh_affine [-3.0, 3.0]" in out
+
+
+def test_eval_json_equals_the_evaluator(capsys: pytest.CaptureFixture[str]) -> None:
+    p = load(PENDULUM)
+    x = [0.1, 0.05, 0.0, 0.5]
+    code, out, _ = run(capsys, "eval", PENDULUM, "--input", POINT, "--json")
+    doc = json.loads(out)
+    assert code == 0
+    assert doc["outputs"]["force"] == float(evaluate(p, x)[0])
+    assert doc["leaf"] == leaf_index(p, x) and doc["in_domain"] is True
+    lane = load(LANE)
+    code, out, _ = run(capsys, "eval", LANE, "--input",
+                       "headway=10,left_gap=30,speed=20,driver_style=0.5", "--json")
+    doc = json.loads(out)
+    assert doc["action"] == lane.actions[evaluate(lane, [10, 30, 20, 0.5])]
+
+
+def test_eval_out_of_domain_and_nan(capsys: pytest.CaptureFixture[str]) -> None:
+    code, out, _ = run(capsys, "eval", PENDULUM, "--input",
+                       "cart_position=5,pole_angle=nan,cart_velocity=0,pole_angular_velocity=0",
+                       "--json")
+    doc = json.loads(out)
+    assert code == 0 and doc["in_domain"] is False
+    assert doc["leaf"] == leaf_index(load(PENDULUM), [5.0, np.nan, 0.0, 0.0])
+    code, out, _ = run(capsys, "eval", PENDULUM, "--input", POINT.replace("0.05", "0.5"))
+    assert code == 0 and "outside the declared domain" in out
+
+
+def test_prune_writes_an_equivalent_policy(tmp_path: Path,
+                                           capsys: pytest.CaptureFixture[str]) -> None:
+    target = tmp_path / "pruned.json"
+    code, out, _ = run(capsys, "prune", PENDULUM, "--domain", "pole_angle=0.02:",
+                       "-o", str(target), "--json")
+    summary = json.loads(out)
+    got = load(target)
+    assert code == 0
+    assert got == prune(load(PENDULUM), {"pole_angle": (0.02, None)})
+    assert summary["nodes_after"] == len(got.nodes) < summary["nodes_before"]
+
+
+def test_prune_to_stdout(capsys: pytest.CaptureFixture[str]) -> None:
+    code, out, _ = run(capsys, "prune", PENDULUM)
+    assert code == 0 and json.loads(out)["format"] == "icct.tree"
+
+
+def test_specialize_with_prune(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    target = tmp_path / "person.json"
+    code, _, _ = run(capsys, "specialize", LANE, "--fix", "driver_style=0.5", "--prune",
+                     "-o", str(target))
+    got = load(target)
+    assert code == 0 and "driver_style" not in got.input_names
+    lane = load(LANE)
+    assert got.nodes == specialize(lane, {"driver_style": 0.5}).nodes or \
+        len(got.nodes) <= len(lane.nodes)
+    X = np.random.default_rng(0).uniform([0, 0, 0], [100, 100, 40], (500, 3))
+    full = np.hstack([X, np.full((500, 1), 0.5)])
+    np.testing.assert_array_equal(evaluate(got, X), evaluate(lane, full))
+
+
+BAD = [
+    ("missing file", ["info", "/nonexistent/p.json"], "cannot read policy file"),
+    ("not json", ["info", "{PYPROJECT}"], "invalid JSON"),
+    ("unknown input", ["eval", PENDULUM, "--input", "speed=1"], "unknown input 'speed'"),
+    ("missing input", ["eval", PENDULUM, "--input", "pole_angle=0"], "missing values"),
+    ("not a number", ["eval", PENDULUM, "--input", POINT.replace("0.05", "abc")],
+     "not a number"),
+    ("bad pair", ["eval", PENDULUM, "--input", "pole_angle"], "name=value"),
+    ("twice", ["eval", PENDULUM, "--input", POINT + ",pole_angle=1"], "given twice"),
+    ("bad box", ["prune", PENDULUM, "--domain", "pole_angle=1"], "lo:hi"),
+    ("reversed box", ["prune", PENDULUM, "--domain", "pole_angle=0.1:0"], "low"),
+    ("disjoint box", ["prune", PENDULUM, "--domain", "pole_angle=1:2"], "does not meet"),
+    ("inf fix", ["specialize", PENDULUM, "--fix", "pole_angle=inf"], "finite"),
+    ("fix outside", ["specialize", PENDULUM, "--fix", "pole_angle=3"], "outside"),
+    ("no command", [], "required"),
+    ("unknown command", ["frobnicate"], "invalid choice"),
+    ("unknown flag", ["info", PENDULUM, "--nope"], "unrecognized"),
+    ("json needs -o", ["prune", PENDULUM, "--json"], "-o FILE"),
+]
+
+
+@pytest.mark.parametrize(("argv", "fragment"), [b[1:] for b in BAD], ids=[b[0] for b in BAD])
+def test_bad_input_gives_one_line_and_status_2(argv: list[str], fragment: str, tmp_path: Path,
+                                               capsys: pytest.CaptureFixture[str]) -> None:
+    pyproject = str(Path(__file__).resolve().parent.parent / "pyproject.toml")
+    argv = [a.replace("{PYPROJECT}", pyproject) for a in argv]
+    target = tmp_path / "out.json"
+    if argv and argv[0] in ("prune", "specialize") and "-o" not in argv and "--json" not in argv:
+        argv += ["-o", str(target)]
+    code, out, err = run(capsys, *argv)
+    assert code == 2
+    assert err.count("\n") == 1 and err.startswith("icct: error: ") and fragment in err, err
+    assert "Traceback" not in err and out == ""
+    assert not target.exists()
+
+
+def test_invalid_policy_file_error_names_file_and_json_path(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    doc = json.loads(Path(PENDULUM).read_text())
+    doc["nodes"][1]["split"]["feature"] = 9
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps(doc))
+    code, _, err = run(capsys, "info", str(bad))
+    assert code == 2 and str(bad) in err and "$.nodes[1].split.feature" in err
+
+
+def test_failed_write_leaves_no_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    target = tmp_path / "missing_dir" / "out.json"
+    code, _, err = run(capsys, "prune", PENDULUM, "-o", str(target))
+    assert code == 2 and err.startswith("icct: error: cannot write")
+    assert not target.parent.exists()
+
+
+def test_existing_output_is_untouched_on_error(tmp_path: Path,
+                                               capsys: pytest.CaptureFixture[str]) -> None:
+    target = tmp_path / "out.json"
+    target.write_text("keep me")
+    code, _, _ = run(capsys, "specialize", PENDULUM, "--fix", "nope=1", "-o", str(target))
+    assert code == 2 and target.read_text() == "keep me"
+    assert [p.name for p in tmp_path.iterdir()] == ["out.json"]
+
+
+def test_console_script_runs_without_traceback() -> None:
+    exe = shutil.which("icct", path=str(Path(sys.executable).parent))
+    assert exe is not None, "the icct console script is installed with the project"
+    ok = subprocess.run([exe, "info", PENDULUM, "--json"], capture_output=True, text=True)
+    assert ok.returncode == 0 and json.loads(ok.stdout)["leaves"] == 4
+    bad = subprocess.run([exe, "eval", PENDULUM, "--input", "x=1"], capture_output=True,
+                         text=True)
+    assert bad.returncode == 2 and bad.stderr.startswith("icct: error:")
+    assert "Traceback" not in bad.stderr
+    debug = subprocess.run([exe, "--debug", "eval", PENDULUM, "--input", "x=1"],
+                           capture_output=True, text=True)
+    assert debug.returncode != 0 and "Traceback" in debug.stderr

@@ -1,0 +1,20 @@
+"""The IR stays light: importing it (or the CLI) never imports torch or scikit-learn."""
+
+from __future__ import annotations
+
+import importlib.util
+import subprocess
+import sys
+
+import pytest
+
+
+@pytest.mark.parametrize("module", ["icct", "icct.ir", "icct.cli", "verify", "export"])
+def test_import_does_not_pull_heavy_libraries(module: str) -> None:
+    # The check only means something where torch is installed, as in the dev environment.
+    assert importlib.util.find_spec("torch") is not None, "dev environment must have torch"
+    code = (f"import sys, {module}; "
+            "print(','.join(m for m in ('torch', 'sklearn') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True)
+    assert out.stdout.strip() == ""
