@@ -10,6 +10,7 @@ those float32 values and the doubles next to the midpoints.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Iterable
 
@@ -25,7 +26,10 @@ from icct.ir import IRError, Split, dumps, evaluate, from_sklearn, leaf_index, l
 
 F32_MAX = float(np.finfo(np.float32).max)
 F32_TINY = float(np.finfo(np.float32).smallest_subnormal)
-SETTINGS = settings(max_examples=40, deadline=None)
+SETTINGS = settings(max_examples=50, deadline=None)
+# scikit-learn's finiteness check sums the input and may overflow on values near 3e38.
+pytestmark = pytest.mark.filterwarnings("ignore:overflow encountered in reduce",
+                                        "ignore:invalid value encountered in reduce")
 
 # Where neighbouring float32 values are far enough apart (more than scikit-learn's
 # FEATURE_THRESHOLD, 1e-7) for a split to fall exactly on their float64 midpoint.
@@ -35,7 +39,8 @@ MAGNITUDES = [1e-44, 1e-40, 1e-30, 1e-7, 1e-3, 1.0, 3.0, 1e3, 1e10, 1e30, 1e38]
 
 
 def f32_step(value: float, steps: int) -> float:
-    """The float32 ``steps`` float32 values away from float32(value), clamped to finite."""
+    """The float32 ``steps`` float32 values away from float32(value); stepping stops
+    before leaving the finite float32 range."""
     with np.errstate(over="ignore"):
         v = np.float32(value)
     toward = np.float32(np.inf if steps > 0 else -np.inf)
@@ -160,7 +165,7 @@ def threshold_values(t: float) -> list[float]:
     consecutive ones and the doubles next to each midpoint; all within float32 range."""
     ladder = sorted({f32_step(t, k) for k in range(-3, 4)})
     values = {t, math.nextafter(t, -math.inf), math.nextafter(t, math.inf), *ladder}
-    for a, b in zip(ladder, ladder[1:], strict=False):
+    for a, b in itertools.pairwise(ladder):
         mid = (a + b) / 2.0  # exact: two float32 values sum exactly in float64
         values |= {mid, math.nextafter(mid, -math.inf), math.nextafter(mid, math.inf)}
     return sorted(v for v in values if abs(v) <= F32_MAX)
@@ -460,6 +465,8 @@ def test_feature_names_in_are_the_default() -> None:
         {"domain": {"x0": (1.0, 0.0)}},
         {"feature_names": ["a", "a", "b"]},
         {"feature_names": ["a", "", "b"]},
+        {"action_names": ["a", "b"]},
+        {"units": {"nope": "m"}},
     ],
 )
 def test_bad_regressor_arguments_raise_irerror(kwargs: dict[str, object]) -> None:
@@ -467,10 +474,28 @@ def test_bad_regressor_arguments_raise_irerror(kwargs: dict[str, object]) -> Non
         from_sklearn(small_regressor(3), **kwargs)
 
 
-@pytest.mark.parametrize("names", [["a"], ["a", "b", "c", "d"], ["a", "a", "b"]])
+@pytest.mark.parametrize("names", [[], ["a"], ["a", "b", "c", "d"], ["a", "a", "b"]])
 def test_bad_action_names_raise_irerror(names: list[str]) -> None:
     with pytest.raises(IRError):
         from_sklearn(small_classifier(), action_names=names)
+
+
+def test_output_names_on_a_classifier_raise_irerror() -> None:
+    with pytest.raises(IRError, match="output_names"):
+        from_sklearn(small_classifier(), output_names=["y"])
+
+
+def test_tree_fitted_with_missing_values_imports_and_agrees() -> None:
+    """A split that only separates NaN is stored with threshold +inf by scikit-learn."""
+    rng = np.random.default_rng(3)
+    X = rng.normal(size=(200, 2))
+    X[rng.random(200) < 0.3, 0] = np.nan
+    y = np.where(np.isnan(X[:, 0]), 5.0, X[:, 1])
+    est = DecisionTreeRegressor(max_depth=4, random_state=0).fit(X, y)
+    assert np.isinf(est.tree_.threshold).any()
+    policy = from_sklearn(est)
+    Q = rng.normal(size=(2000, 2)) * 3
+    np.testing.assert_array_equal(evaluate(policy, Q)[:, 0], est.predict(Q))
 
 
 @pytest.mark.parametrize(

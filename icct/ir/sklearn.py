@@ -7,7 +7,8 @@ replaced by the point where float32 rounding changes sides: with ``f`` the large
 exactly when ``x`` rounds to ``f`` or below, i.e. ``x < (f+g)/2``, or ``x <= (f+g)/2`` when
 ``f`` has an even significand (round-half-to-even sends the midpoint to ``f``). The midpoint
 is exact in float64. NaN differs: scikit-learn may send it either way per node
-(``missing_go_to_left``), the IR always sends it to the false child.
+(``missing_go_to_left``), the IR always sends it to the false child. A split scikit-learn
+stores with threshold +inf (it separates missing values only) becomes ``x <= DBL_MAX``.
 """
 
 from __future__ import annotations
@@ -28,6 +29,10 @@ _F32_OVERFLOW = 2.0**128  # the first power of two past float32's largest finite
 def _f32_threshold(threshold: float) -> tuple[str, float]:
     """(op, t) with ``x op t`` == ``float32(x) <= threshold`` for every float64 x."""
     t = float(threshold)
+    if t == np.inf:
+        # A split that only separates missing values: every number goes left. The largest
+        # double agrees on every input scikit-learn accepts (it rejects infinities).
+        return "<=", float(np.finfo(np.float64).max)
     if not np.isfinite(t):
         raise IRError(f"threshold {t!r} is not finite")
     with np.errstate(over="ignore"):  # float32 overflow to ±inf is intended here
@@ -93,13 +98,21 @@ def from_sklearn(
         raise IRError("multi-output classifiers are not supported (the IR has one action)")
     values = np.asarray(tree.value)
     if classifier:
+        if output_names is not None:
+            raise IRError("output_names is for regressors; a classifier has action_names")
         labels = [str(c) for c in estimator.classes_]
-        actions = _names(action_names, len(labels), "", "action") if action_names else labels
+        actions = labels if action_names is None else \
+            _names(action_names, len(labels), "", "action")
         outputs: list[Output] = []
     else:
+        if action_names is not None:
+            raise IRError("action_names is for classifiers; a regressor has output_names")
         actions = None
         out_names = _names(output_names, int(tree.n_outputs), "y", "output")
         outputs = [Output(n, units.get(n, "")) for n in out_names]
+    unknown_units = sorted(set(units) - set(inputs_names) - {o.name for o in outputs})
+    if unknown_units:
+        raise IRError(f"units names unknown inputs or outputs: {', '.join(unknown_units)}")
 
     # scikit-learn numbers a node when it is created, after its parent: its ids already
     # satisfy the IR's "children after parent" rule, so nodes keep their ids.
