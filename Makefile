@@ -27,13 +27,18 @@ graphviz:
 
 setup: $(STAMP) graphviz
 
+DEMO := build/demo
+POINT := cart_position=0.1,pole_angle=0.05,cart_velocity=0,pole_angular_velocity=0.5
+
 demo: setup
+	@mkdir -p $(DEMO)
 	$(BIN)/icct info $(EXAMPLE)
-	$(BIN)/icct eval $(EXAMPLE) --input cart_position=0.1,pole_angle=0.05,cart_velocity=0,pole_angular_velocity=0.5
-	$(BIN)/icct prune $(EXAMPLE) --domain pole_angle=0.02:0.2 -o $(VENV)/demo_pruned.json
-	$(BIN)/icct info $(VENV)/demo_pruned.json
-	$(BIN)/icct specialize examples/lane_change.json --fix driver_style=0.5 --prune -o $(VENV)/demo_person.json
-	$(BIN)/icct info $(VENV)/demo_person.json
+	$(BIN)/icct eval $(EXAMPLE) --input $(POINT)
+	$(BIN)/icct eval $(EXAMPLE) --input $(POINT) --json
+	$(BIN)/icct prune $(EXAMPLE) --domain pole_angle=0.02:0.2 -o $(DEMO)/pendulum_pruned.json
+	$(BIN)/icct info $(DEMO)/pendulum_pruned.json
+	$(BIN)/icct specialize examples/lane_change.json --fix driver_style=0.5 --prune -o $(DEMO)/lane_change_person.json
+	$(BIN)/icct info $(DEMO)/lane_change_person.json --json
 
 test: setup
 	$(BIN)/python -m pytest
@@ -45,4 +50,4 @@ bench: setup
 	$(BIN)/python bench/ir_eval.py
 
 clean:
-	rm -rf $(VENV) .pytest_cache .ruff_cache .hypothesis
+	rm -rf $(VENV) build .pytest_cache .ruff_cache .hypothesis

@@ -15,6 +15,7 @@ from collections.abc import Callable, Sequence
 from typing import Any, NoReturn
 
 from . import __version__
+from .batch import read_inputs, results_csv
 from .ir import (
     IRError,
     Policy,
@@ -59,6 +60,10 @@ def _write_policy(policy: Policy, out: str | None) -> None:
         write_text_atomic(out, dumps(policy))
 
 
+def _count(n: int, one: str, many: str | None = None) -> str:
+    return f"{n} {one if n == 1 else many or one + 's'}"
+
+
 def _fmt(x: float | None) -> str:
     return "unbounded" if x is None else repr(x)
 
@@ -80,9 +85,9 @@ def cmd_info(args: argparse.Namespace) -> int:
         })
         return 0
     print(f"policy {policy.name}" + (f": {policy.description}" if policy.description else ""))
-    print(f"  depth {s.depth}, {s.leaves} leaves ({s.constant_leaves} constant, "
-          f"{s.linear_leaves} linear, {s.categorical_leaves} categorical), {s.splits} splits, "
-          f"{s.active_parameters} active parameters")
+    print(f"  depth {s.depth}, {_count(s.leaves, 'leaf', 'leaves')} ({s.constant_leaves} "
+          f"constant, {s.linear_leaves} linear, {s.categorical_leaves} categorical), "
+          f"{_count(s.splits, 'split')}, {_count(s.active_parameters, 'active parameter')}")
     print("inputs (declared domain, closed):")
     used = set(s.features_used)
     for inp in policy.inputs:
@@ -103,7 +108,18 @@ def cmd_info(args: argparse.Namespace) -> int:
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
+    if (args.input is None) == (args.csv is None):
+        raise UsageError("give exactly one of --input SPEC and --csv FILE")
     policy = load(args.policy)
+    if args.csv is not None:
+        if args.json:
+            raise UsageError("--json is for one --input; --csv writes CSV")
+        text = results_csv(policy, read_inputs(policy, args.csv))
+        if args.output in (None, "-"):
+            sys.stdout.write(text)
+        else:
+            write_text_atomic(args.output, text)
+        return 0
     values = parse_values(policy, args.input, finite=False, complete=True)
     x = [values[name] for name in policy.input_names]
     leaf = leaf_index(policy, x)
@@ -138,7 +154,8 @@ def _report_rewrite(args: argparse.Namespace, before: Policy, after: Policy) -> 
     if args.json:
         _print_json(summary)
     elif args.output not in (None, "-"):
-        print(f"{a.nodes} nodes ({a.leaves} leaves) -> {b.nodes} nodes ({b.leaves} leaves); "
+        print(f"{_count(a.nodes, 'node')} ({_count(a.leaves, 'leaf', 'leaves')}) -> "
+              f"{_count(b.nodes, 'node')} ({_count(b.leaves, 'leaf', 'leaves')}); "
               f"wrote {args.output}")
     return 0
 
@@ -188,8 +205,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="machine-readable output")
 
     p = command("eval", cmd_eval, "Evaluate a policy on one input (deployed outputs).")
-    p.add_argument("--input", required=True, metavar="SPEC",
+    p.add_argument("--input", metavar="SPEC",
                    help="every input as name=value,... (nan and inf allowed)")
+    p.add_argument("--csv", metavar="FILE",
+                   help="evaluate every row of a CSV file whose header names the inputs")
+    p.add_argument("-o", "--output", metavar="FILE",
+                   help="with --csv: write the results here (default: stdout)")
     p.add_argument("--json", action="store_true", help="machine-readable output")
 
     p = command("prune", cmd_prune, "Contextual pruning: drop what no domain input reaches.")

@@ -175,3 +175,47 @@ def test_console_script_runs_without_traceback() -> None:
     debug = subprocess.run([exe, "--debug", "eval", PENDULUM, "--input", "x=1"],
                            capture_output=True, text=True)
     assert debug.returncode != 0 and "Traceback" in debug.stderr
+
+
+def test_eval_csv_equals_the_evaluator(tmp_path: Path,
+                                       capsys: pytest.CaptureFixture[str]) -> None:
+    p = load(PENDULUM)
+    rng = np.random.default_rng(1)
+    X = rng.uniform(-0.3, 0.3, (50, 4))
+    X[0, 1] = np.nan
+    order = [2, 0, 3, 1]  # columns in another order than the policy's inputs
+    lines = [",".join(p.input_names[i] for i in order)]
+    lines += [",".join(repr(float(row[i])) for i in order) for row in X]
+    src = tmp_path / "in.csv"
+    src.write_text("\n".join(lines) + "\n")
+    target = tmp_path / "out.csv"
+    code, _, _ = run(capsys, "eval", PENDULUM, "--csv", str(src), "-o", str(target))
+    rows = [r.split(",") for r in target.read_text().splitlines()]
+    assert code == 0
+    assert rows[0] == [*p.input_names, "force", "leaf", "in_domain"]
+    got = np.array([[float(c) for c in r[:5]] for r in rows[1:]])
+    np.testing.assert_array_equal(got[:, :4], X)
+    np.testing.assert_array_equal(got[:, 4], evaluate(p, X)[:, 0])
+    assert [int(r[5]) for r in rows[1:]] == list(leaf_index(p, X))
+    assert rows[1][6] == "false"
+
+
+@pytest.mark.parametrize(("content", "fragment"), [
+    ("", "empty file"),
+    ("cart_position,pole_angle\n0,0\n", "missing columns"),
+    ("cart_position,pole_angle,cart_velocity,pole_angular_velocity,t\n", "unknown input"),
+    ("cart_position,pole_angle,cart_velocity,pole_angular_velocity\n0,0,x,0\n", "line 2"),
+    ("cart_position,pole_angle,cart_velocity,pole_angular_velocity\n0,0,0\n", "3 cells"),
+])
+def test_eval_csv_errors(content: str, fragment: str, tmp_path: Path,
+                         capsys: pytest.CaptureFixture[str]) -> None:
+    src = tmp_path / "in.csv"
+    src.write_text(content)
+    target = tmp_path / "out.csv"
+    code, _, err = run(capsys, "eval", PENDULUM, "--csv", str(src), "-o", str(target))
+    assert code == 2 and fragment in err and err.count("\n") == 1 and not target.exists()
+
+
+def test_eval_needs_exactly_one_source(capsys: pytest.CaptureFixture[str]) -> None:
+    assert run(capsys, "eval", PENDULUM)[0] == 2
+    assert run(capsys, "eval", PENDULUM, "--input", POINT, "--csv", "x.csv")[0] == 2
