@@ -56,7 +56,7 @@ def oracle(policy: Policy, x: list[float]) -> tuple[int, list[float] | int, list
         if t.kind == "identity" or math.isnan(u):
             y = u
         elif t.kind == "clip":
-            y = min(max(u, t.low), t.high)
+            y = t.low if u < t.low else (t.high if u > t.high else u)
         else:
             y = t.low + (0.5 * (math.tanh(u) + 1.0)) * (t.high - t.low)
         deployed.append(y)
@@ -81,13 +81,8 @@ def test_batch_evaluator_matches_scalar_oracle(policy: Policy, seed: int) -> Non
         else:
             # Same operations in the same order: bit-identical before the transform.
             np.testing.assert_array_equal(raw, want_raw)
-            # tanh may differ by one ulp between libms; near saturation tanh(u) + 1
-            # cancels, so the tolerance is a few ulp of the output range, not of y.
-            for y, w, out in zip(result, want, policy.outputs, strict=True):
-                t = out.transform
-                scale = 1.0 if t.kind != "tanh_affine" else max(1.0, abs(t.low), abs(t.high))
-                close = abs(y - w) <= 4 * np.finfo(float).eps * scale
-                assert y == w or (np.isnan(y) and np.isnan(w)) or close, (y, w)
+            # The same operations in the same order, tanh included: bit-identical.
+            np.testing.assert_array_equal(result, want)
 
 
 @settings(max_examples=40, deadline=None)
@@ -126,6 +121,21 @@ def test_nan_goes_to_the_false_child_and_infinities_compare_as_numbers() -> None
 def test_negative_zero_threshold_is_zero() -> None:
     p = _stump("<=", -0.0)
     assert list(evaluate(p, [[0.0], [-0.0], [5e-324]])[:, 0]) == [1.0, 1.0, 2.0]
+
+
+def test_clip_keeps_the_sign_of_a_zero_equal_to_a_bound() -> None:
+    for low, u in ((0.0, -0.0), (-0.0, 0.0)):
+        p = Policy("c", [Input("x")], [Output("y", transform=Transform("clip", low, 1.0))],
+                   [ConstantLeaf([u])])
+        assert str(evaluate(p, [0.0])[0]) == str(u)
+
+
+def test_tanh_is_the_c_library_tanh() -> None:
+    p = Policy("t", [Input("x")], [Output("y", transform=Transform("tanh_affine", -1.0, 1.0))],
+               [LinearLeaf([LinearOutput(0.0, [Term(0, 1.0)])])])
+    us = np.linspace(-20, 20, 4001)
+    want = [-1.0 + (0.5 * (math.tanh(u) + 1.0)) * 2.0 for u in us]
+    np.testing.assert_array_equal(evaluate(p, us.reshape(-1, 1))[:, 0], want)
 
 
 def test_transforms_are_applied_last() -> None:

@@ -28,7 +28,7 @@ from tests.strategies import policies
 
 FLOATS = st.floats(allow_nan=False, allow_infinity=False)
 NAMES = st.text(st.characters(exclude_categories=("Cs",)), min_size=1, max_size=12).filter(
-    lambda s: s.strip() != "")
+    lambda s: s.strip() == s != "")
 JSON_VALUES = st.recursive(
     st.none() | st.booleans() | st.integers(-2**60, 2**60) | FLOATS | st.text(max_size=8),
     lambda inner: st.lists(inner, max_size=3) | st.dictionaries(st.text(max_size=5), inner,

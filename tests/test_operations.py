@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from fractions import Fraction
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -92,13 +94,19 @@ def test_specialize_equals_evaluating_with_the_fixed_values(policy: Policy, seed
         candidates = [v for v in at_thresholds if in_domain(policy, _with(row, i, v))]
         fixed[n] = data.draw(st.sampled_from([float(row[i]), *candidates]))
     spec = specialize(policy, fixed)
+    fixed_idx = {policy.input_index(n) for n in fixed}
     keep = [i for i, n in enumerate(policy.input_names) if n not in fixed]
     assert spec.input_names == tuple(policy.input_names[i] for i in keep)
     full = X.copy()
     for n, v in fixed.items():
         full[:, policy.input_index(n)] = v
     want, got = evaluate(policy, full), evaluate(spec, full[:, keep])
-    if policy.is_discrete:
+    leading = all(
+        all(t.feature in fixed_idx for t in o.terms[:k])
+        for node in policy.nodes if isinstance(node, LinearLeaf) for o in node.outputs
+        for k in [sum(t.feature in fixed_idx for t in o.terms)])
+    if policy.is_discrete or leading:
+        # Nothing to reassociate: every fixed term comes before the free ones.
         np.testing.assert_array_equal(got, want)
     else:
         # Folding reassociates float64 sums; routing is exact, values within rounding.
@@ -111,15 +119,30 @@ def test_specialize_equals_evaluating_with_the_fixed_values(policy: Policy, seed
     assert dict(spec.metadata["specialized"]) == fixed
 
 
-def test_specialize_folds_linear_terms_exactly_once() -> None:
-    leaf = LinearLeaf([LinearOutput(0.1, [Term(0, 0.2), Term(1, 3.0)])])
-    p = Policy("p", [Input("w"), Input("x")], [Output("y")], [leaf])
-    spec = specialize(p, {"w": 0.3})
-    (out,) = spec.nodes[0].outputs
-    # exact 0.1 + 0.2·0.3 rounded once, not fl(0.1 + fl(0.2·0.3))
-    from fractions import Fraction
-    assert out.bias == float(Fraction(0.1) + Fraction(0.2) * Fraction(0.3))
-    assert out.terms == (Term(0, 3.0),)
+def test_specialize_folds_leading_terms_as_the_evaluator_and_later_ones_exactly() -> None:
+    w = 1.0000000000000002
+    leading = LinearLeaf([LinearOutput(0.1, [Term(0, 0.3), Term(1, 1.0)])])
+    p = Policy("p", [Input("w"), Input("x")], [Output("y")], [leading])
+    (out,) = specialize(p, {"w": w}).nodes[0].outputs
+    assert out.bias == 0.1 + 0.3 * w and out.terms == (Term(0, 1.0),)
+    later = LinearLeaf([LinearOutput(0.1, [Term(1, 1.0), Term(0, 0.3)])])
+    q = Policy("q", [Input("w"), Input("x")], [Output("y")], [later])
+    (out,) = specialize(q, {"w": w}).nodes[0].outputs
+    assert out.bias == float(Fraction(0.1) + Fraction(0.3) * Fraction(w))
+    assert out.bias != 0.1 + 0.3 * w  # the two rules really differ here
+
+
+def test_specialize_keeps_the_sign_of_zero() -> None:
+    leaf = LinearLeaf([LinearOutput(-0.0, [Term(0, -1.0)])])
+    p = Policy("p", [Input("w")], [Output("y")], [leaf])
+    assert str(evaluate(specialize(p, {"w": 0.0}), np.zeros((1, 0)))[0, 0]) == \
+        str(evaluate(p, [0.0])[0]) == "-0.0"
+
+
+def test_specialize_ignores_whatever_metadata_holds() -> None:
+    p = Policy("p", [Input("w"), Input("x")], [Output("y")], [ConstantLeaf([1.0])],
+               metadata={"specialized": "by hand"})
+    assert dict(specialize(p, {"w": 0.5}).metadata["specialized"]) == {"w": 0.5}
 
 
 def test_specialize_rejects_bad_values() -> None:

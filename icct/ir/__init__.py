@@ -3,7 +3,7 @@
 Imports only the standard library and numpy (scikit-learn only inside ``from_sklearn``).
 """
 
-from .boxes import Box, Interval, declared_domain, domain_box, leaf_boxes, node_boxes
+from .boxes import Box, Interval, declared_domain, domain_box, leaf_boxes, node_boxes, reachable
 from .errors import IRError
 from .evaluate import action_name, apply_transform, evaluate, in_domain, leaf_index, path
 from .jsonio import digest, dump, dumps, from_document, load, loads, to_document
@@ -58,6 +58,7 @@ __all__ = [
     "node_boxes",
     "path",
     "prune",
+    "reachable",
     "simplify",
     "specialize",
     "stats",

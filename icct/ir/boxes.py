@@ -140,7 +140,7 @@ def declared_domain(policy: Policy) -> Box:
 
 def domain_box(policy: Policy, domain: Box | Bounds | None = None) -> Box:
     """Declared domain, intersected with ``domain`` (a Box, or name -> (low, high) with
-    None for unbounded ends, closed)."""
+    None for unbounded ends, closed). IRError if the result holds no float64."""
     box = declared_domain(policy)
     if domain is None:
         return box
@@ -148,15 +148,18 @@ def domain_box(policy: Policy, domain: Box | Bounds | None = None) -> Box:
         if len(domain) != len(policy.inputs):
             raise IRError(f"domain box has {len(domain)} intervals, the policy "
                           f"{len(policy.inputs)} inputs")
-        return box.intersect(domain)
-    for name, (low, high) in domain.items():
+        box = box.intersect(domain)
+        for i, iv in enumerate(box):
+            if iv.is_empty():
+                raise IRError(f"domain box does not meet the declared domain of "
+                              f"{policy.inputs[i].name!r}")
+        return box
+    if not isinstance(domain, Mapping):
+        raise IRError(f"domain must be a Box or a mapping name -> (low, high), "
+                      f"got {type(domain).__name__}")
+    for name, bounds in domain.items():
         i = policy.input_index(name)
-        for end in (low, high):
-            if end is not None and not math.isfinite(end):
-                raise IRError(f"domain of {name!r}: ends must be finite numbers (use None "
-                              "for unbounded)")
-        if low is not None and high is not None and low > high:
-            raise IRError(f"domain of {name!r}: low {low!r} > high {high!r}")
+        low, high = _bounds(name, bounds)
         box = box.with_interval(i, box[i].intersect(Interval.closed(low, high)))
         if box[i].is_empty():
             raise IRError(f"domain of {name!r} does not meet the declared domain "
@@ -164,22 +167,65 @@ def domain_box(policy: Policy, domain: Box | Bounds | None = None) -> Box:
     return box
 
 
-def node_boxes(policy: Policy, domain: Box | Bounds | None = None) -> dict[int, Box]:
-    """Box of domain inputs reaching each reachable node (one top-down pass)."""
+def _bounds(name: str, bounds: Any) -> tuple[float | None, float | None]:
+    try:
+        low, high = bounds
+        ends = tuple(None if e is None else float(e) for e in (low, high))
+    except (TypeError, ValueError, OverflowError):
+        raise IRError(f"domain of {name!r} must be a pair (low, high) of numbers or None, "
+                      f"got {bounds!r}") from None
+    for end in ends:
+        if end is not None and not math.isfinite(end):
+            raise IRError(f"domain of {name!r}: ends must be finite numbers (use None "
+                          "for unbounded)")
+    if ends[0] is not None and ends[1] is not None and ends[0] > ends[1]:
+        raise IRError(f"domain of {name!r}: low {ends[0]!r} > high {ends[1]!r}")
+    return ends
+
+
+def _walk(policy: Policy,
+          domain: Box | Bounds | None) -> Iterator[tuple[int, list[Interval]]]:
+    """Every node some domain input reaches, in preorder, with the intervals of the inputs
+    reaching it.
+
+    Depth-first with undo: the yielded list is live (it changes as the walk goes on; copy
+    what you keep), so the walk itself costs O(nodes + inputs) time and O(depth + inputs)
+    memory.
+    """
     root = domain_box(policy, domain)
     if root.is_empty():
-        return {}
-    boxes: dict[int, Box] = {0: root}
-    for i, node in enumerate(policy.nodes):
-        box = boxes.get(i)
-        if box is None or not isinstance(node, Split):
+        return
+    ivs = list(root)
+    nodes = policy.nodes
+    # entries: (node, feature, interval) = set ivs[feature] = interval, then visit node;
+    # node -1 restores ivs[feature] = interval after both subtrees of a split are done.
+    stack: list[tuple[int, int, Interval | None]] = [(0, -1, None)]
+    while stack:
+        i, f, iv = stack.pop()
+        if i < 0:
+            ivs[f] = iv  # type: ignore[assignment]
             continue
-        true_iv, false_iv = box[node.feature].split(node.op, node.threshold)
-        if not true_iv.is_empty():
-            boxes[node.true] = box.with_interval(node.feature, true_iv)
-        if not false_iv.is_empty():
-            boxes[node.false] = box.with_interval(node.feature, false_iv)
-    return boxes
+        if f >= 0:
+            stack.append((-1, f, ivs[f]))
+            ivs[f] = iv  # type: ignore[assignment]
+        node = nodes[i]
+        yield i, ivs
+        if isinstance(node, Split):
+            true_iv, false_iv = ivs[node.feature].split(node.op, node.threshold)
+            if not false_iv.is_empty():
+                stack.append((node.false, node.feature, false_iv))
+            if not true_iv.is_empty():
+                stack.append((node.true, node.feature, true_iv))
+
+
+def reachable(policy: Policy, domain: Box | Bounds | None = None) -> set[int]:
+    """Ids of the nodes some domain input reaches."""
+    return {i for i, _ in _walk(policy, domain)}
+
+
+def node_boxes(policy: Policy, domain: Box | Bounds | None = None) -> dict[int, Box]:
+    """Box of domain inputs reaching each reachable node (memory O(nodes·inputs))."""
+    return {i: Box(tuple(ivs)) for i, ivs in _walk(policy, domain)}
 
 
 def leaf_boxes(policy: Policy, domain: Box | Bounds | None = None) -> dict[int, Box]:
@@ -187,6 +233,6 @@ def leaf_boxes(policy: Policy, domain: Box | Bounds | None = None) -> dict[int, 
 
     Leaves no domain input reaches are absent. Keys are leaf node ids, in node order.
     """
-    boxes = node_boxes(policy, domain)
-    return {i: boxes[i] for i in policy.leaf_ids() if i in boxes}
-
+    boxes = {i: Box(tuple(ivs)) for i, ivs in _walk(policy, domain)
+             if not isinstance(policy.nodes[i], Split)}
+    return dict(sorted(boxes.items()))

@@ -3,8 +3,9 @@
 Semantics (DESIGN.md section 2): inputs are converted to float64 and compared in float64
 against the stored thresholds; NaN compares false and goes to the ``false`` child. A linear
 leaf computes ``((bias + c0·x0) + c1·x1) + ...`` in float64, in the order of its terms; the
-output transform is applied last (NaN leaf values stay NaN through every transform). A
-discrete policy deploys the argmax of the leaf's probabilities, lowest index on ties.
+output transform is applied last (NaN leaf values stay NaN through every transform; tanh is
+the C library's, as generated C calls it). A discrete policy deploys the argmax of the leaf's
+probabilities, lowest index on ties.
 
 Batches are evaluated level by level with numpy: every split ``x < t`` is rewritten as the
 equivalent ``x <= nextafter(t, -inf)`` (identical for every float64 ``x``, NaN included), and
@@ -13,6 +14,7 @@ leaves point to themselves, so one gather-and-compare per tree level routes the 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -62,7 +64,7 @@ def _routing(policy: Policy) -> _Routing:
         if isinstance(node, Split):
             feature[i] = node.feature
             t = float(node.threshold)
-            threshold[i] = t if node.op == "<=" else np.nextafter(t, -np.inf)
+            threshold[i] = t if node.op == "<=" else math.nextafter(t, -math.inf)
             children[2 * i] = node.false
             children[2 * i + 1] = node.true
             depth[node.true] = depth[node.false] = depth[i] + 1
@@ -109,9 +111,12 @@ def _leaves(policy: Policy) -> _Leaves:
 def as_inputs(policy: Policy, x: Any) -> tuple[np.ndarray, bool]:
     """``x`` as a float64 (B, n) array, and whether it was a single input."""
     try:
-        arr = np.asarray(x, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise IRError(f"inputs must be numbers: {exc}") from None
+        raw = np.asarray(x)
+        if raw.dtype.kind not in "biuf":
+            raise TypeError(f"got {raw.dtype} values")
+        arr = raw.astype(np.float64, copy=False)
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise IRError(f"inputs must be real numbers: {exc}") from None
     n = len(policy.inputs)
     if arr.ndim == 1 and arr.shape[0] == n:
         return arr.reshape(1, n), True
@@ -131,7 +136,10 @@ def _route(policy: Policy, X: np.ndarray) -> np.ndarray:
     base = np.arange(rows, dtype=np.intp) * X.shape[1]
     for _ in range(r.depth):
         go_true = flat[base + r.feature[node]] <= r.threshold[node]
-        node = r.children[2 * node + go_true]
+        moved = r.children[2 * node + go_true]
+        if np.array_equal(moved, node):  # only leaves map to themselves: all rows are done
+            break
+        node = moved
     return node
 
 
@@ -159,14 +167,30 @@ def path(policy: Policy, x: Any) -> list[int]:
     return visited
 
 
+def tanh(u: np.ndarray) -> np.ndarray:
+    """The C library's tanh (Python's ``math.tanh``), element by element.
+
+    numpy's vectorized tanh differs from it by one ulp on many inputs, and by CPU; the
+    reference uses the one that generated C code calls.
+    """
+    flat = np.asarray(u, dtype=np.float64).reshape(-1)
+    out = np.fromiter(map(math.tanh, flat.tolist()), dtype=np.float64, count=flat.size)
+    return out.reshape(np.shape(u))
+
+
 def apply_transform(transform: Transform, u: np.ndarray) -> np.ndarray:
-    """Deployed output y from leaf values u (float64; NaN stays NaN)."""
+    """Deployed output y from leaf values u (float64; NaN stays NaN).
+
+    clip: ``low if u < low else (high if u > high else u)``, so a value equal to a bound
+    keeps its own sign of zero. tanh_affine: ``low + (0.5·(tanh(u) + 1))·(high − low)``;
+    rounding can put y up to an ulp outside [low, high].
+    """
     if transform.kind == "identity":
         return u
     low, high = float(transform.low), float(transform.high)  # type: ignore[arg-type]
     if transform.kind == "clip":
-        return np.minimum(np.maximum(u, low), high)
-    return low + (0.5 * (np.tanh(u) + 1.0)) * (high - low)
+        return np.where(u < low, low, np.where(u > high, high, u))
+    return low + (0.5 * (tanh(u) + 1.0)) * (high - low)
 
 
 def _leaf_values(policy: Policy, X: np.ndarray, leaf_numbers: np.ndarray) -> np.ndarray:

@@ -32,41 +32,68 @@ from .model import (
     Transform,
     thaw,
 )
+from .validate import MAX_INT_DIGITS
 
 _MAX_EXACT_INT = 2**53
 
 
-class _Reject(Exception):
-    """Raised inside the json hooks; turned into an IRError by ``loads``."""
+class _Bad:
+    """A value the JSON decoder must not turn into a number or an object; reported with its
+    JSON path by ``_check_tokens`` once the document is decoded."""
+
+    def __init__(self, message: str) -> None:
+        self.message = message
 
 
-def _no_constants(token: str) -> Any:
-    raise _Reject(f"{token} is not valid JSON (JSON has no NaN or infinity; use null for "
-                  "an unbounded domain end)")
+class _Object(dict):  # type: ignore[type-arg]
+    """A decoded JSON object that remembers a key it saw twice."""
+
+    duplicate: str | None = None
 
 
-def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
-    obj: dict[str, Any] = {}
+def _constant(token: str) -> _Bad:
+    return _Bad(f"{token} is not valid JSON (JSON has no NaN or infinity; use null for an "
+                "unbounded domain end)")
+
+
+def _object(pairs: list[tuple[str, Any]]) -> _Object:
+    obj = _Object()
     for key, value in pairs:
-        if key in obj:
-            raise _Reject(f"duplicate key {key!r} in one object")
+        if key in obj and obj.duplicate is None:
+            obj.duplicate = key
         obj[key] = value
     return obj
 
 
-def _parse_float(text: str) -> float:
+def _parse_float(text: str) -> float | _Bad:
     value = float(text)
     if not math.isfinite(value):
-        raise _Reject(f"number {text} is out of the float64 range")
+        return _Bad(f"number {text} is out of the float64 range")
     return value
 
 
-def _parse_int(text: str) -> int | float:
-    if len(text.lstrip("-")) > 400:
-        raise _Reject("integer literal too long")
+def _parse_int(text: str) -> int | float | _Bad:
+    if len(text.lstrip("-")) > MAX_INT_DIGITS:
+        return _Bad(f"integer literal with more than {MAX_INT_DIGITS} digits")
     if text == "-0":
         return -0.0  # keep the sign of a negative zero written without a fraction
     return int(text)
+
+
+def _check_tokens(doc: Any) -> None:
+    """Raise IRError at the JSON path of the first NaN/infinity token, out-of-range number
+    or duplicate key anywhere in the document."""
+    stack: list[tuple[Any, str]] = [(doc, "$")]
+    while stack:
+        value, path = stack.pop()
+        if isinstance(value, _Bad):
+            raise IRError(value.message, path)
+        if isinstance(value, _Object):
+            if value.duplicate is not None:
+                raise IRError(f"duplicate key {value.duplicate!r} in one object", path)
+            stack.extend((v, f"{path}.{k}") for k, v in reversed(value.items()))
+        elif isinstance(value, list):
+            stack.extend((v, f"{path}[{i}]") for i, v in reversed(list(enumerate(value))))
 
 
 class _Reader:
@@ -119,8 +146,11 @@ class _Reader:
 def _kind(value: Any) -> str:
     if value is None:
         return "null"
-    return {bool: "a boolean", int: "an integer", float: "a number", str: "a string",
-            list: "a list", dict: "an object"}.get(type(value), type(value).__name__)
+    for kind, name in ((bool, "a boolean"), (int, "an integer"), (float, "a number"),
+                       (str, "a string"), (list, "a list"), (dict, "an object")):
+        if isinstance(value, kind):
+            return name
+    return type(value).__name__
 
 
 def _transform(r: _Reader, value: Any, path: str) -> Transform:
@@ -251,15 +281,14 @@ def loads(text: str | bytes) -> Policy:
         except UnicodeDecodeError as exc:
             raise IRError(f"not UTF-8 text: {exc.reason} at byte {exc.start}") from None
     try:
-        doc = json.loads(text, parse_constant=_no_constants, object_pairs_hook=_unique_keys,
+        doc = json.loads(text, parse_constant=_constant, object_pairs_hook=_object,
                          parse_float=_parse_float, parse_int=_parse_int)
     except json.JSONDecodeError as exc:
         raise IRError(f"invalid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}") \
             from None
-    except _Reject as exc:
-        raise IRError(f"invalid JSON: {exc}") from None
     except RecursionError:
         raise IRError("invalid JSON: nested too deeply") from None
+    _check_tokens(doc)
     return from_document(doc)
 
 

@@ -33,7 +33,10 @@ def _real(value: Any) -> Any:
     """Any real number (numpy scalars included) as a Python float; other values untouched
     so that validation can name them."""
     if isinstance(value, numbers.Real) and not isinstance(value, bool):
-        return float(value)
+        try:
+            return float(value)
+        except OverflowError:
+            return value  # an integer beyond float64: validation reports it
     return value
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import replace
 
-from .boxes import Bounds, Box, domain_box, node_boxes
+from .boxes import Bounds, Box, domain_box, reachable
 from .model import Node, Policy, Split
 from .rebuild import rebuild
 
@@ -20,10 +20,10 @@ def prune(policy: Policy, domain: Box | Bounds | None = None) -> Policy:
     outside it the two policies may differ.
     """
     box = domain_box(policy, domain)
-    boxes = node_boxes(policy, box)
+    reached = reachable(policy, box)
 
     def follow(i: int, split: Split) -> int | None:
-        true_ok, false_ok = split.true in boxes, split.false in boxes
+        true_ok, false_ok = split.true in reached, split.false in reached
         if true_ok and false_ok:
             return None
         return split.true if true_ok else split.false

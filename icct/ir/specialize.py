@@ -12,16 +12,25 @@ from .rebuild import rebuild
 
 
 def _fold(out: LinearOutput, fixed: dict[int, float], new_index: dict[int, int]) -> LinearOutput:
-    """Fixed terms folded into the bias, computed exactly and rounded once."""
-    folded = [t for t in out.terms if t.feature in fixed]
+    """Fixed terms folded into the bias.
+
+    Fixed terms before the first free term are added in float64 in their order, exactly as
+    the evaluator adds them, so a leaf whose fixed terms all lead computes bit-identical
+    values. Fixed terms after a free term are summed exactly and rounded once into the bias
+    (the only place where specializing reassociates a float64 sum).
+    """
     bias = out.bias
-    if folded:
-        exact = Fraction(out.bias) + sum(Fraction(t.coef) * Fraction(fixed[t.feature])
-                                         for t in folded)
-        bias = float(exact)
-        if not math.isfinite(bias):
-            raise IRError("folding the fixed inputs overflows a linear leaf's bias")
-    terms = tuple(Term(new_index[t.feature], t.coef) for t in out.terms
+    k = 0
+    while k < len(out.terms) and out.terms[k].feature in fixed:
+        bias = bias + out.terms[k].coef * fixed[out.terms[k].feature]
+        k += 1
+    later = [t for t in out.terms[k:] if t.feature in fixed]
+    if later:
+        bias = float(Fraction(bias) + sum(Fraction(t.coef) * Fraction(fixed[t.feature])
+                                          for t in later))
+    if not math.isfinite(bias):
+        raise IRError("folding the fixed inputs overflows a linear leaf's bias")
+    terms = tuple(Term(new_index[t.feature], t.coef) for t in out.terms[k:]
                   if t.feature not in fixed)
     return LinearOutput(bias, terms)
 
@@ -30,15 +39,19 @@ def specialize(policy: Policy, fixed: Mapping[str, float]) -> Policy:
     """The policy with the named inputs fixed to finite values inside their domain.
 
     Splits on fixed inputs are decided (float64 comparison, as the evaluator does) and
-    vanish; fixed linear terms fold into the biases (exact sum, one rounding, so a leaf
-    value may differ from the original's by float64 reassociation only); the fixed inputs
-    leave the input list. Routing is identical: every remaining input reaches the
-    specialized copy of the leaf the full input reaches.
+    vanish; fixed linear terms fold into the biases (see ``_fold``: bit-identical unless a
+    fixed term follows a free one, then float64 reassociation only); the fixed inputs leave
+    the input list. Routing is identical: every remaining input reaches the specialized
+    copy of the leaf the full input reaches. The fixed values are recorded in
+    ``metadata["specialized"]``.
     """
     values: dict[int, float] = {}
     for name, value in fixed.items():
         i = policy.input_index(name)
-        v = float(value)
+        try:
+            v = float(value)
+        except (TypeError, ValueError, OverflowError):
+            raise IRError(f"fixed value of {name!r} must be a number, got {value!r}") from None
         inp = policy.inputs[i]
         if not math.isfinite(v):
             raise IRError(f"fixed value of {name!r} must be finite, got {v!r}")
@@ -65,7 +78,8 @@ def specialize(policy: Policy, fixed: Mapping[str, float]) -> Policy:
 
     nodes = rebuild(policy.nodes, follow, fold, new_index.__getitem__)
     metadata = thaw(policy.metadata)
-    metadata["specialized"] = {**metadata.get("specialized", {}),
+    earlier = metadata.get("specialized")
+    metadata["specialized"] = {**(earlier if isinstance(earlier, dict) else {}),
                                **{policy.inputs[i].name: v for i, v in values.items()}}
     inputs = [inp for i, inp in enumerate(policy.inputs) if i not in values]
     return policy.replace(nodes=nodes, inputs=inputs, metadata=metadata)

@@ -26,14 +26,19 @@ if TYPE_CHECKING:
     from .model import Input, Output, Policy
 
 PROB_SUM_TOLERANCE = 1e-9
+MAX_INT_DIGITS = 400  # longest integer literal a policy file may hold
 
 
 def _finite(value: object, path: str) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise IRError(f"expected a number, got {type(value).__name__}", path)
-    if not math.isfinite(value):
+    try:
+        number = float(value)
+    except OverflowError:
+        raise IRError("integer is out of the float64 range", path) from None
+    if not math.isfinite(number):
         raise IRError(f"expected a finite number, got {value!r}", path)
-    return float(value)
+    return number
 
 
 def _index(value: object, path: str) -> int:
@@ -54,10 +59,12 @@ def _text(value: object, path: str) -> str:
 
 
 def _name(value: object, path: str) -> str:
-    _text(value, path)
-    if not value.strip():  # type: ignore[union-attr]
+    name = _text(value, path)
+    if not name.strip():
         raise IRError("name must not be empty", path)
-    return value
+    if name != name.strip():
+        raise IRError(f"name {name!r} must not start or end with whitespace", path)
+    return name
 
 
 def _unique(names: list[str], path: str, what: str) -> None:
@@ -102,6 +109,9 @@ def _check_output(out: Output, path: str) -> None:
         raise IRError(f"clip needs low <= high, got {low!r} > {high!r}", f"{tpath}.low")
     if t.kind == "tanh_affine" and not low < high:
         raise IRError(f"tanh_affine needs low < high, got {low!r} >= {high!r}", f"{tpath}.low")
+    if t.kind == "tanh_affine" and not math.isfinite(high - low):
+        raise IRError(f"tanh_affine span high - low overflows float64 ({low!r}, {high!r})",
+                      f"{tpath}.high")
 
 
 def _check_leaf(node: object, path: str, n_in: int, n_out: int, n_act: int | None) -> None:
@@ -188,6 +198,8 @@ def _check_nodes(policy: Policy) -> None:
 def _check_json(value: object, path: str) -> None:
     """Metadata must be plain JSON: objects with string keys, lists, strings, finite
     numbers, booleans and null."""
+    if not isinstance(value, Mapping):
+        raise IRError(f"metadata must be an object, got {type(value).__name__}", path)
     stack = [(value, path)]
     while stack:
         v, p = stack.pop()
@@ -203,6 +215,8 @@ def _check_json(value: object, path: str) -> None:
             _text(v, p)
         elif isinstance(v, float) and not math.isfinite(v):
             raise IRError(f"metadata numbers must be finite, got {v!r}", p)
+        elif isinstance(v, int) and not isinstance(v, bool) and abs(v) >= 10**MAX_INT_DIGITS:
+            raise IRError(f"integer with more than {MAX_INT_DIGITS} digits", p)
         elif v is not None and not isinstance(v, str | int | float):
             raise IRError(f"metadata must be plain JSON, got {type(v).__name__}", p)
 
