@@ -16,19 +16,21 @@ def read_inputs(policy: Policy, path: str | os.PathLike[str]) -> np.ndarray:
     """(rows, n) float64 inputs from a CSV file with a header of input names (any order).
 
     Every input needs a column and every column must name an input; cells are numbers
-    (``nan`` and ``inf`` allowed: such rows are out of domain).
+    (``nan`` and ``inf`` allowed: such rows are out of domain). A UTF-8 byte-order mark
+    and blank lines are ignored.
     """
     source = os.fspath(path)
     try:
-        with open(source, newline="", encoding="utf-8") as fh:
-            rows = list(csv.reader(fh))
+        with open(source, newline="", encoding="utf-8-sig") as fh:
+            reader = csv.reader(fh)
+            rows = [(reader.line_num, row) for row in reader if row]  # skip blank lines
     except OSError as exc:
         raise IRError(f"cannot read input file {source!r}: {exc.strerror}") from None
     except (UnicodeDecodeError, csv.Error) as exc:
         raise IRError(f"{source}: not a readable CSV file: {exc}") from None
     if not rows:
         raise IRError(f"{source}: empty file (expected a header of input names)")
-    header = [h.strip() for h in rows[0]]
+    header = [h.strip() for h in rows[0][1]]
     unknown = [h for h in header if h not in policy.input_names]
     if unknown:
         raise IRError(f"{source}: unknown input column {unknown[0]!r}; inputs are: "
@@ -40,15 +42,16 @@ def read_inputs(policy: Policy, path: str | os.PathLike[str]) -> np.ndarray:
         raise IRError(f"{source}: missing columns for inputs: {', '.join(missing)}")
     order = [header.index(n) for n in policy.input_names]
     X = np.empty((len(rows) - 1, len(order)))
-    for r, row in enumerate(rows[1:], start=2):
+    for k, (line, row) in enumerate(rows[1:]):
         if len(row) != len(header):
-            raise IRError(f"{source}: line {r} has {len(row)} cells, the header {len(header)}")
+            raise IRError(f"{source}: line {line} has {len(row)} cells, the header "
+                          f"{len(header)}")
         for i, c in enumerate(order):
             try:
-                X[r - 2, i] = float(row[c])
+                X[k, i] = float(row[c])
             except ValueError:
-                raise IRError(f"{source}: line {r}, column {header[c]!r}: {row[c]!r} is not "
-                              "a number") from None
+                raise IRError(f"{source}: line {line}, column {header[c]!r}: {row[c]!r} is "
+                              "not a number") from None
     return X
 
 
@@ -60,7 +63,11 @@ def results_csv(policy: Policy, X: np.ndarray) -> str:
     out = io.StringIO()
     writer = csv.writer(out, lineterminator="\n")
     results = ["action"] if policy.is_discrete else list(policy.output_names)
-    writer.writerow([*policy.input_names, *results, "leaf", "in_domain"])
+    header = [*policy.input_names, *results, "leaf", "in_domain"]
+    if len(set(header)) != len(header):
+        raise IRError("cannot write the results as CSV: an input or output is named like "
+                      "one of the result columns action, leaf, in_domain")
+    writer.writerow(header)
     for k in range(X.shape[0]):
         values = [policy.actions[result[k]]] if policy.actions is not None \
             else [_number(v) for v in result[k]]

@@ -11,6 +11,7 @@ import argparse
 import json
 import math
 import sys
+import traceback
 from collections.abc import Callable, Sequence
 from typing import Any, NoReturn
 
@@ -33,6 +34,7 @@ from .ir.jsonio import write_text_atomic
 from .specs import parse_box, parse_values
 
 EXIT_USAGE = 2
+EXIT_INTERNAL = 4
 
 
 class UsageError(Exception):
@@ -111,6 +113,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
     if (args.input is None) == (args.csv is None):
         raise UsageError("give exactly one of --input SPEC and --csv FILE")
     policy = load(args.policy)
+    if args.csv is None and args.output is not None:
+        raise UsageError("-o is for --csv results; one --input prints to stdout")
     if args.csv is not None:
         if args.json:
             raise UsageError("--json is for one --input; --csv writes CSV")
@@ -189,14 +193,17 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="icct", description="Verify, render and compile tree policies "
                      "stored in the icct tree IR (JSON).")
     parser.add_argument("--version", action="version", version=f"icct {__version__}")
+    common = _Parser(add_help=False)
+    common.add_argument("--debug", action="store_true",
+                        help="also show the traceback of an error")
     parser.add_argument("--debug", action="store_true",
-                        help="show a traceback instead of a one-line error")
+                        help="also show the traceback of an error")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
 
     def command(name: str, handler: Callable[[argparse.Namespace], int],
                 help_text: str) -> argparse.ArgumentParser:
-        p = sub.add_parser(name, help=help_text, description=help_text)
+        p = sub.add_parser(name, help=help_text, description=help_text, parents=[common])
         p.add_argument("policy", metavar="POLICY", help="policy file (icct tree IR, JSON)")
         p.set_defaults(handler=handler)
         return p
@@ -231,31 +238,39 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+# Characters str.splitlines() breaks at: escaped so an error stays on one line.
+_LINE_BREAKS = {c: repr(c)[1:-1] if c.isascii() else f"\\u{ord(c):04x}"
+                for c in "\n\r\x0b\x0c\x1c\x1d\x1e\x85\u2028\u2029"}
+
+
 def _one_line(message: str) -> str:
-    return message.replace("\r", "\\r").replace("\n", "\\n")
+    return message.translate(str.maketrans(_LINE_BREAKS))
+
+
+def _fail(message: str, status: int, debug: bool) -> int:
+    if debug:
+        traceback.print_exc()
+    print(f"icct: {_one_line(message)}", file=sys.stderr)
+    return status
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; returns the exit status."""
+    """Run the command line; returns the exit status (2 for any bad input)."""
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in argv
     try:
         args = build_parser().parse_args(argv)
         return int(args.handler(args))
     except (IRError, UsageError) as exc:
-        if debug:
-            raise
-        print(f"icct: error: {_one_line(str(exc))}", file=sys.stderr)
-        return EXIT_USAGE
+        return _fail(f"error: {exc}", EXIT_USAGE, debug)
     except OSError as exc:
-        if debug:
-            raise
         where = f" {exc.filename!r}" if exc.filename else ""
-        print(f"icct: error: cannot write{where}: {exc.strerror or exc}", file=sys.stderr)
-        return EXIT_USAGE
+        return _fail(f"error: cannot write{where}: {exc.strerror or exc}", EXIT_USAGE, debug)
     except KeyboardInterrupt:
-        print("icct: interrupted", file=sys.stderr)
-        return 130
+        return _fail("interrupted", 130, debug)
+    except Exception as exc:  # a bug, not bad input: say so, in one line
+        return _fail(f"internal error (please report; --debug shows the traceback): "
+                     f"{type(exc).__name__}: {exc}", EXIT_INTERNAL, debug)
 
 
 if __name__ == "__main__":

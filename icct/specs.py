@@ -1,7 +1,8 @@
 """Command-line value syntax: points ``name=value,...`` and boxes ``name=lo:hi,...``.
 
-An empty side of ``lo:hi`` is unbounded (``gap=:5`` is gap <= 5). Names are the policy's
-input names; a name containing ``,`` ``=`` or ``:`` cannot be written in this syntax.
+An empty side of ``lo:hi`` is unbounded (``gap=:5`` is gap <= 5); an empty spec gives no
+values. Names are the policy's input names; a name containing ``,`` or ``=`` cannot be
+written in this syntax (use the Python API for such policies).
 """
 
 from __future__ import annotations
@@ -14,6 +15,8 @@ from .ir import IRError, Policy
 def _pairs(spec: str, what: str) -> list[tuple[str, str]]:
     pairs: list[tuple[str, str]] = []
     seen: set[str] = set()
+    if not spec.strip():
+        return pairs  # no values at all (a policy without inputs, or nothing to narrow)
     for part in spec.split(","):
         if not part.strip():
             raise IRError(f"{what} {spec!r}: empty entry (write name=value,name=value)")
@@ -30,6 +33,8 @@ def _pairs(spec: str, what: str) -> list[tuple[str, str]]:
 
 def _number(text: str, name: str, finite: bool) -> float:
     try:
+        if "_" in text:
+            raise ValueError(text)  # float() reads "1_0" as 10; a typo should not pass
         value = float(text)
     except ValueError:
         raise IRError(f"value of {name!r}: {text!r} is not a number") from None

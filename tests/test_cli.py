@@ -219,3 +219,82 @@ def test_eval_csv_errors(content: str, fragment: str, tmp_path: Path,
 def test_eval_needs_exactly_one_source(capsys: pytest.CaptureFixture[str]) -> None:
     assert run(capsys, "eval", PENDULUM)[0] == 2
     assert run(capsys, "eval", PENDULUM, "--input", POINT, "--csv", "x.csv")[0] == 2
+
+
+def test_eval_csv_skips_bom_and_blank_lines_and_counts_real_lines(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    src = tmp_path / "in.csv"
+    names = "cart_position,pole_angle,cart_velocity,pole_angular_velocity"
+    src.write_text("\ufeff" + names + "\n\n0,0,0,0\n\n", encoding="utf-8")
+    code, out, _ = run(capsys, "eval", PENDULUM, "--csv", str(src))
+    assert code == 0 and len(out.splitlines()) == 2
+    src.write_text(names + "\n\n0,0,0,0\n\n0,x,0,0\n")
+    code, _, err = run(capsys, "eval", PENDULUM, "--csv", str(src))
+    assert code == 2 and "line 5" in err
+
+
+def test_debug_anywhere_shows_the_traceback_and_keeps_status_2(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    code, _, err = run(capsys, "info", "/nonexistent.json", "--debug")
+    assert code == 2 and "Traceback" in err and err.rstrip().endswith(
+        "icct: error: cannot read policy file '/nonexistent.json': No such file or directory")
+
+
+def test_a_bug_is_reported_in_one_line_with_its_own_status(
+        monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+    import icct.cli
+
+    def broken(_: object) -> object:
+        raise RuntimeError("boom")
+
+    monkeypatch.setattr(icct.cli, "stats", broken)
+    code, _, err = run(capsys, "info", PENDULUM)
+    assert code == icct.cli.EXIT_INTERNAL and err.count("\n") == 1
+    assert "internal error" in err and "RuntimeError: boom" in err
+
+
+def test_errors_stay_on_one_line_whatever_the_names(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from icct.ir import ConstantLeaf, Input, Output, Policy, dump
+    p = Policy("p", [Input("a\u2028b"), Input("c\x0bd"), Input("e\nf")], [Output("y")],
+               [ConstantLeaf([0.0])])
+    dump(p, tmp_path / "p.json")
+    code, _, err = run(capsys, "eval", str(tmp_path / "p.json"), "--input", "z=1")
+    assert code == 2 and len(err.splitlines()) == 1 and "\\u2028" in err
+
+
+def test_policy_without_inputs_evaluates_with_an_empty_spec(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from icct.ir import ConstantLeaf, Output, Policy, dump
+    dump(Policy("c", [], [Output("y")], [ConstantLeaf([4.0])]), tmp_path / "c.json")
+    code, out, _ = run(capsys, "eval", str(tmp_path / "c.json"), "--input", "", "--json")
+    assert code == 0 and json.loads(out)["outputs"] == {"y": 4.0}
+
+
+def test_output_files_keep_mode_follow_symlinks_and_name_the_given_path(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    target = tmp_path / "out.json"
+    target.write_text("old")
+    target.chmod(0o644)
+    assert run(capsys, "prune", PENDULUM, "-o", str(target))[0] == 0
+    assert target.stat().st_mode & 0o777 == 0o644 and load(target).name == "inverted_pendulum"
+    real = tmp_path / "real.json"
+    real.write_text("old")
+    link = tmp_path / "link.json"
+    link.symlink_to(real)
+    assert run(capsys, "prune", PENDULUM, "-o", str(link))[0] == 0
+    assert link.is_symlink() and load(real).name == "inverted_pendulum"
+    for bad, says in ((str(tmp_path), f"cannot write {str(tmp_path)!r}: is a directory"),
+                      ("", "cannot write: empty output path")):
+        code, _, err = run(capsys, "prune", PENDULUM, "-o", bad)
+        assert code == 2 and says in err, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["link.json", "out.json", "real.json"]
+
+
+@pytest.mark.parametrize("argv", [
+    ["eval", PENDULUM, "--input", POINT, "-o", "x.csv"],
+    ["eval", PENDULUM, "--input", POINT.replace("0.05", "5_0")],
+])
+def test_more_bad_arguments(argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:
+    code, _, err = run(capsys, *argv)
+    assert code == 2 and err.startswith("icct: error:")

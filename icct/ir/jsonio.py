@@ -7,10 +7,12 @@
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import json
 import math
 import os
+import stat
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -378,15 +380,40 @@ def dump(policy: Policy, path: str | os.PathLike[str]) -> None:
 
 
 def write_text_atomic(path: str | os.PathLike[str], text: str) -> None:
-    """Write ``text`` to a temporary file beside ``path`` and rename it into place."""
-    target = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", dir=target.parent or ".")
+    """Write ``text`` to ``path`` so that the file is either complete or untouched.
+
+    The text goes to a temporary file beside the target, which is then renamed over it.
+    A symlink is written through (its target is replaced); an existing file keeps its
+    permission bits, a new one gets the usual ones (0666 less the umask). OSError names
+    the path the caller gave.
+    """
+    shown = os.fspath(path)
+    if not shown:
+        raise OSError(errno.ENOENT, "empty output path", shown)
+    target = Path(os.path.realpath(shown))
+    if target.is_dir():
+        raise OSError(errno.EISDIR, "is a directory", shown)
+    try:
+        mode = stat.S_IMODE(target.stat().st_mode)
+    except FileNotFoundError:
+        umask = os.umask(0)
+        os.umask(umask)
+        mode = 0o666 & ~umask
+    except OSError as exc:
+        raise OSError(exc.errno, exc.strerror, shown) from None
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", dir=target.parent)
+    except OSError as exc:
+        raise OSError(exc.errno, exc.strerror, shown) from None
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as fh:
             fh.write(text)
+        os.chmod(tmp, mode)
         os.replace(tmp, target)
-    except BaseException:
+    except BaseException as exc:
         Path(tmp).unlink(missing_ok=True)
+        if isinstance(exc, OSError):
+            raise OSError(exc.errno, exc.strerror, shown) from None
         raise
 
 
