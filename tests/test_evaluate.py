@@ -181,7 +181,8 @@ def test_large_batches_are_chunked_consistently() -> None:
     np.testing.assert_array_equal(evaluate(p, X)[:, 0], np.where(X[:, 0] < 0, 1.0, 2.0))
 
 
-@pytest.mark.parametrize("bad", [[1.0, 2.0], [[1.0, 2.0]], "x", [["a"]], np.zeros((2, 2, 1))])
+@pytest.mark.parametrize("bad", [[1.0, 2.0], [[1.0, 2.0]], "x", [["a"]], np.zeros((2, 2, 1)),
+                                 ["0.5"], [None], [10**400], np.array([1j])])
 def test_wrong_shapes_and_types_raise_irerror(bad: object) -> None:
     with pytest.raises(IRError):
         evaluate(_stump("<=", 0.0), bad)

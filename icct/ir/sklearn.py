@@ -139,5 +139,7 @@ def from_sklearn(
         actions=actions,
         nodes=nodes,
         metadata={"source": "sklearn", "estimator": kind,
-                  "threshold_rule": "float32(x) <= t rewritten exactly for float64 x"},
+                  "threshold_rule": "float32(x) <= t rewritten exactly for float64 x",
+                  "nan_routing": "the IR sends NaN to the false child; scikit-learn routes "
+                                 "missing values per node"},
     )
