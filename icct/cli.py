@@ -208,6 +208,12 @@ def build_parser() -> argparse.ArgumentParser:
         p.set_defaults(handler=handler)
         return p
 
+    def rewrite_outputs(p: argparse.ArgumentParser) -> None:
+        """Options of the commands that write a new policy."""
+        p.add_argument("-o", "--output", metavar="FILE",
+                       help="write the result here (default: stdout)")
+        p.add_argument("--json", action="store_true", help="print a summary as JSON (needs -o)")
+
     p = command("info", cmd_info, "Show a policy's inputs, outputs and size.")
     p.add_argument("--json", action="store_true", help="machine-readable output")
 
@@ -225,16 +231,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help="narrow the declared domain: name=lo:hi,... (empty side: unbounded)")
     p.add_argument("--simplify", action="store_true",
                    help="also merge splits whose two subtrees are identical")
-    p.add_argument("-o", "--output", metavar="FILE", help="write the result here (default: stdout)")
-    p.add_argument("--json", action="store_true", help="print a summary as JSON (needs -o)")
+    rewrite_outputs(p)
 
     p = command("specialize", cmd_specialize,
                 "Fix some inputs and fold them away (e.g. a person embedding).")
     p.add_argument("--fix", required=True, metavar="SPEC", help="name=value,... to fix")
     p.add_argument("--prune", action="store_true",
                    help="also prune and simplify the result on its declared domain")
-    p.add_argument("-o", "--output", metavar="FILE", help="write the result here (default: stdout)")
-    p.add_argument("--json", action="store_true", help="print a summary as JSON (needs -o)")
+    rewrite_outputs(p)
     return parser
 
 
