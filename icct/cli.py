@@ -8,6 +8,7 @@ failed command never leaves a half-written file.
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import math
 import sys
@@ -20,11 +21,12 @@ from .batch import read_inputs, results_csv
 from .ir import (
     IRError,
     Policy,
+    Split,
     dumps,
     evaluate,
     in_domain,
-    leaf_index,
     load,
+    path,
     prune,
     simplify,
     specialize,
@@ -126,7 +128,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
         return 0
     values = parse_values(policy, args.input, finite=False, complete=True)
     x = [values[name] for name in policy.input_names]
-    leaf = leaf_index(policy, x)
+    visited = path(policy, x)
+    leaf = visited[-1]
     inside = in_domain(policy, x)
     result = evaluate(policy, x)
     if args.json:
@@ -136,16 +139,23 @@ def cmd_eval(args: argparse.Namespace) -> int:
         else:
             doc = {"outputs": {o.name: _json_number(v) for o, v in zip(policy.outputs, result,
                                                                         strict=True)}}
-        doc.update({"leaf": leaf, "in_domain": inside})
+        doc.update({"leaf": leaf, "in_domain": inside, "path": visited})
         _print_json(doc)
         return 0
+    for node_id, nxt in itertools.pairwise(visited):
+        split = policy.nodes[node_id]
+        assert isinstance(split, Split)
+        inp = policy.inputs[split.feature]
+        holds = nxt == split.true
+        print(f"node {node_id}: {inp.name} = {x[split.feature]!r} {split.op} "
+              f"{split.threshold!r} is {'true' if holds else 'false'} -> node {nxt}")
+    print(f"leaf {leaf}" + ("" if inside else "  (input is outside the declared domain: "
+                                              "no verified property covers it)"))
     if policy.actions is not None:
         print(f"action = {policy.actions[result]}")
     else:
         for out, v in zip(policy.outputs, result, strict=True):
             print(f"{out.name} = {float(v)!r}" + (f" {out.unit}" if out.unit else ""))
-    print(f"leaf {leaf}" + ("" if inside else "  (input is outside the declared domain: "
-                                              "no verified property covers it)"))
     return 0
 
 

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from icct.cli import main
-from icct.ir import evaluate, leaf_index, load, prune, specialize, stats
+from icct.ir import evaluate, leaf_index, load, path, prune, specialize, stats
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 PENDULUM = str(EXAMPLES / "inverted_pendulum.json")
@@ -52,6 +52,11 @@ def test_eval_json_equals_the_evaluator(capsys: pytest.CaptureFixture[str]) -> N
     assert code == 0
     assert doc["outputs"]["force"] == float(evaluate(p, x)[0])
     assert doc["leaf"] == leaf_index(p, x) and doc["in_domain"] is True
+    assert doc["path"] == path(p, x)
+    code, out, _ = run(capsys, "eval", PENDULUM, "--input", POINT)
+    lines = out.splitlines()
+    assert lines[0] == "node 0: pole_angle = 0.05 <= 0.013 is false -> node 4"
+    assert lines[-1] == f"force = {float(evaluate(p, x)[0])!r} N"
     lane = load(LANE)
     code, out, _ = run(capsys, "eval", LANE, "--input",
                        "headway=10,left_gap=30,speed=20,driver_style=0.5", "--json")
