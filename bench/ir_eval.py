@@ -32,7 +32,6 @@ import math
 import os
 import platform
 import statistics
-import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -41,8 +40,6 @@ from typing import Any
 import numpy as np
 import sklearn
 from sklearn.tree import DecisionTreeRegressor
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from icct.ir import (
     Input,
