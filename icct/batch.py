@@ -10,6 +10,7 @@ import os
 import numpy as np
 
 from .ir import IRError, Policy, evaluate, in_domain, leaf_index
+from .specs import parse_number
 
 
 def read_inputs(policy: Policy, path: str | os.PathLike[str]) -> np.ndarray:
@@ -47,11 +48,8 @@ def read_inputs(policy: Policy, path: str | os.PathLike[str]) -> np.ndarray:
             raise IRError(f"{source}: line {line} has {len(row)} cells, the header "
                           f"{len(header)}")
         for i, c in enumerate(order):
-            try:
-                X[k, i] = float(row[c])
-            except ValueError:
-                raise IRError(f"{source}: line {line}, column {header[c]!r}: {row[c]!r} is "
-                              "not a number") from None
+            X[k, i] = parse_number(row[c].strip(), f"{source}: line {line}, column "
+                                                   f"{header[c]!r}")
     return X
 
 

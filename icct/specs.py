@@ -31,16 +31,24 @@ def _pairs(spec: str, what: str) -> list[tuple[str, str]]:
     return pairs
 
 
-def _number(text: str, name: str, finite: bool) -> float:
+def parse_number(text: str, what: str, finite: bool = False) -> float:
+    """A decimal number as Python writes it, or nan/inf unless ``finite``.
+
+    Stricter than ``float``: ``1_0`` (which ``float`` reads as 10) is refused as a typo.
+    """
     try:
         if "_" in text:
-            raise ValueError(text)  # float() reads "1_0" as 10; a typo should not pass
+            raise ValueError(text)
         value = float(text)
     except ValueError:
-        raise IRError(f"value of {name!r}: {text!r} is not a number") from None
+        raise IRError(f"{what}: {text!r} is not a number") from None
     if finite and not math.isfinite(value):
-        raise IRError(f"value of {name!r} must be finite, got {text!r}")
+        raise IRError(f"{what} must be finite, got {text!r}")
     return value
+
+
+def _number(text: str, name: str, finite: bool) -> float:
+    return parse_number(text, f"value of {name!r}", finite)
 
 
 def _check_names(policy: Policy, names: list[str]) -> None:

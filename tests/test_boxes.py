@@ -109,3 +109,12 @@ def test_infinite_ends_are_open() -> None:
     iv = Interval.closed(None, 2.0)
     assert iv == Interval(-math.inf, 2.0, False, True)
     assert not iv.contains(-math.inf) and iv.contains(-1e308) and not iv.contains(math.nan)
+
+
+def test_leaf_boxes_are_in_node_order_and_a_disjoint_box_is_an_error() -> None:
+    p = Policy("p", [Input("x", low=0.0, high=1.0)], [Output("y")],
+               [Split(0, "<=", 0.5, 1, 4), Split(0, "<=", 0.25, 2, 3), ConstantLeaf([1.0]),
+                ConstantLeaf([2.0]), ConstantLeaf([3.0])])
+    assert list(leaf_boxes(p)) == [2, 3, 4]
+    with pytest.raises(IRError, match="does not meet"):
+        leaf_boxes(p, Box([Interval(2.0, 3.0, True, True)]))

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from icct.cli import main
-from icct.ir import evaluate, leaf_index, load, path, prune, specialize, stats
+from icct.ir import evaluate, in_domain, leaf_index, load, path, prune, simplify, specialize, stats
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 PENDULUM = str(EXAMPLES / "inverted_pendulum.json")
@@ -92,15 +92,13 @@ def test_prune_to_stdout(capsys: pytest.CaptureFixture[str]) -> None:
     assert code == 0 and json.loads(out)["format"] == "icct.tree"
 
 
-def test_specialize_with_prune(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_specialize_equals_evaluating_with_the_fixed_value(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     target = tmp_path / "person.json"
     code, _, _ = run(capsys, "specialize", LANE, "--fix", "driver_style=0.5", "--prune",
                      "-o", str(target))
-    got = load(target)
-    assert code == 0 and "driver_style" not in got.input_names
-    lane = load(LANE)
-    assert got.nodes == specialize(lane, {"driver_style": 0.5}).nodes or \
-        len(got.nodes) <= len(lane.nodes)
+    got, lane = load(target), load(LANE)
+    assert code == 0 and got.input_names == ("headway", "left_gap", "speed")
     X = np.random.default_rng(0).uniform([0, 0, 0], [100, 100, 40], (500, 3))
     full = np.hstack([X, np.full((500, 1), 0.5)])
     np.testing.assert_array_equal(evaluate(got, X), evaluate(lane, full))
@@ -303,3 +301,77 @@ def test_output_files_keep_mode_follow_symlinks_and_name_the_given_path(
 def test_more_bad_arguments(argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:
     code, _, err = run(capsys, *argv)
     assert code == 2 and err.startswith("icct: error:")
+
+
+def test_specialize_prune_and_prune_simplify_do_what_they_say(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    lane = load(LANE)
+    plain, pruned = tmp_path / "plain.json", tmp_path / "pruned.json"
+    run(capsys, "specialize", LANE, "--fix", "driver_style=0.5", "-o", str(plain))
+    code, out, _ = run(capsys, "specialize", LANE, "--fix", "driver_style=0.5", "--prune",
+                       "-o", str(pruned), "--json")
+    assert code == 0 and json.loads(out)["inputs_after"] == ["headway", "left_gap", "speed"]
+    assert load(plain) == specialize(lane, {"driver_style": 0.5})
+    assert load(pruned) == simplify(prune(load(plain)))
+    assert len(load(pruned).nodes) < len(load(plain).nodes)
+    target = tmp_path / "ps.json"
+    run(capsys, "prune", LANE, "--domain", "speed=:30", "--simplify", "-o", str(target))
+    assert load(target) == simplify(prune(lane, {"speed": (None, 30.0)}))
+
+
+def test_info_text_of_a_discrete_policy(capsys: pytest.CaptureFixture[str]) -> None:
+    code, out, _ = run(capsys, "info", LANE)
+    assert code == 0 and "actions: keep_lane, change_left, slow_down" in out
+    assert "driver_style: -1.0 .. 1.0 role=embedding" in out
+
+
+def test_spec_syntax_details(capsys: pytest.CaptureFixture[str]) -> None:
+    spaced = " cart_position = 0.1 , pole_angle=0.05,cart_velocity=0,pole_angular_velocity=0.5"
+    code, out, _ = run(capsys, "eval", PENDULUM, "--input", spaced, "--json")
+    assert code == 0 and json.loads(out)["leaf"] == 6
+    code, _, err = run(capsys, "eval", PENDULUM, "--input", POINT.replace(",", ",,", 1))
+    assert code == 2 and "empty entry" in err
+
+
+def test_eval_csv_flags_and_discrete_actions(tmp_path: Path,
+                                             capsys: pytest.CaptureFixture[str]) -> None:
+    lane = load(LANE)
+    rng = np.random.default_rng(2)
+    X = rng.uniform([-10, 0, 0, -1.5], [110, 100, 40, 1.5], (80, 4))
+    src = tmp_path / "in.csv"
+    src.write_text(",".join(lane.input_names) + "\n" +
+                   "\n".join(",".join(repr(float(v)) for v in row) for row in X) + "\n")
+    code, out, _ = run(capsys, "eval", LANE, "--csv", str(src))
+    rows = [r.split(",") for r in out.splitlines()[1:]]
+    assert code == 0
+    assert [r[4] for r in rows] == [lane.actions[a] for a in evaluate(lane, X)]
+    assert [r[6] == "true" for r in rows] == list(in_domain(lane, X))
+    assert 0 < sum(r[6] == "true" for r in rows) < len(rows)
+
+
+def test_eval_csv_refuses_ambiguous_result_columns(tmp_path: Path,
+                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    from icct.ir import ConstantLeaf, Input, Output, Policy, dump
+    dump(Policy("p", [Input("leaf")], [Output("y")], [ConstantLeaf([0.0])]), tmp_path / "p.json")
+    (tmp_path / "in.csv").write_text("leaf\n1\n")
+    code, _, err = run(capsys, "eval", str(tmp_path / "p.json"), "--csv", str(tmp_path / "in.csv"))
+    assert code == 2 and "result columns" in err
+
+
+def test_output_to_a_fifo_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import os
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    code, _, err = run(capsys, "prune", PENDULUM, "-o", str(fifo))
+    assert code == 2 and "not a regular file" in err and not fifo.is_file()
+
+
+def test_new_output_files_get_the_umask_mode(tmp_path: Path,
+                                             capsys: pytest.CaptureFixture[str]) -> None:
+    import os
+    old = os.umask(0o027)
+    try:
+        assert run(capsys, "prune", PENDULUM, "-o", str(tmp_path / "new.json"))[0] == 0
+    finally:
+        os.umask(old)
+    assert (tmp_path / "new.json").stat().st_mode & 0o777 == 0o640

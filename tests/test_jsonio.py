@@ -114,3 +114,9 @@ def test_dump_writes_atomically(tmp_path: Path) -> None:
     target = tmp_path / "p.json"
     dump(p, target)
     assert load(target) == p and [f.name for f in tmp_path.iterdir()] == ["p.json"]
+
+
+def test_negative_zero_written_as_an_integer_keeps_its_sign() -> None:
+    text = dumps(Policy("p", [Input("x")], [Output("y")], [ConstantLeaf([1.0])]))
+    back = loads(text.replace('"values": [1.0]', '"values": [-0]'))
+    assert str(back.nodes[0].values[0]) == "-0.0"

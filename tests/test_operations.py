@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from fractions import Fraction
 
 import numpy as np
@@ -10,6 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from icct.ir import (
+    CategoricalLeaf,
     ConstantLeaf,
     Input,
     IRError,
@@ -223,3 +225,72 @@ def test_stats_counts_a_complete_icct_like_tree() -> None:
     assert (s.depth, s.leaves, s.splits, s.linear_leaves) == (3, 8, 7, 8)
     assert s.active_parameters == 2 * (n_leaves - 1) + (2 * e + 1) * d_a * n_leaves
     assert s.features_used == tuple(f"x{i}" for i in range(n_in))
+
+
+def test_stats_of_a_mixed_unbalanced_tree() -> None:
+    """Counted by hand: the false branch is the deep one, leaves of two kinds."""
+    p = Policy("m", [Input("a"), Input("b"), Input("c")], [Output("y"), Output("z")],
+               [Split(0, "<=", 0.0, 1, 2),
+                ConstantLeaf([1.0, 2.0]),
+                Split(1, "<", 1.0, 3, 4),
+                LinearLeaf([LinearOutput(0.0, [Term(2, 1.0)]), LinearOutput(1.0)]),
+                Split(0, "<=", 2.0, 5, 6),
+                ConstantLeaf([0.0, 0.0]),
+                ConstantLeaf([3.0, 4.0])])
+    s = stats(p)
+    assert (s.depth, s.nodes, s.leaves, s.splits) == (3, 7, 4, 3)
+    assert (s.constant_leaves, s.linear_leaves, s.categorical_leaves) == (3, 1, 0)
+    assert s.features_used == ("a", "b", "c")  # c is read only by a linear term
+    assert s.active_parameters == 3 * 2 + 3 * 2 + (1 + 2) + 1
+    d = Policy("d", [Input("a")], [], [Split(0, "<=", 0.0, 1, 2), CategoricalLeaf([1.0, 0.0]),
+                                      CategoricalLeaf([0.5, 0.5])], actions=["l", "r"])
+    assert stats(d).active_parameters == 2 + 2 + 2 and stats(d).categorical_leaves == 2
+
+
+def test_simplify_merges_equivalent_spellings() -> None:
+    t = 0.5
+    below = math.nextafter(t, -math.inf)
+    leaf = ConstantLeaf([1.0])
+
+    def two(a: Split, b: Split) -> Policy:
+        return Policy("p", [Input("x"), Input("w")], [Output("y")],
+                      [Split(1, "<=", 0.0, 1, 4), a, leaf, ConstantLeaf([2.0]), b,
+                       leaf, ConstantLeaf([2.0])])
+
+    same_zero = two(Split(0, "<=", -0.0, 2, 3), Split(0, "<=", 0.0, 5, 6))
+    assert len(simplify(same_zero).nodes) == 3
+    same_cut = two(Split(0, "<", t, 2, 3), Split(0, "<=", below, 5, 6))
+    assert len(simplify(same_cut).nodes) == 3
+    different = two(Split(0, "<", t, 2, 3), Split(0, "<=", t, 5, 6))
+    assert len(simplify(different).nodes) == 7
+    as_constant = Policy("p", [Input("x")], [Output("y")],
+                         [Split(0, "<=", 0.0, 1, 2), ConstantLeaf([1.5]),
+                          LinearLeaf([LinearOutput(1.5)])])
+    assert simplify(as_constant).nodes == (ConstantLeaf([1.5]),)
+
+
+def test_chained_specialize_keeps_every_fixed_value() -> None:
+    p = Policy("p", [Input("a"), Input("b"), Input("c")], [Output("y")], [ConstantLeaf([0.0])])
+    twice = specialize(specialize(p, {"a": 1.0}), {"b": 2.0})
+    assert dict(twice.metadata["specialized"]) == {"a": 1.0, "b": 2.0}
+    assert twice.input_names == ("c",)
+
+
+@pytest.mark.parametrize("bad", [
+    lambda: Split(0, "<=", math.nan, 1, 2),
+    lambda: Split(0, "<=", math.inf, 1, 2),
+])
+def test_policies_built_in_python_are_validated_too(bad) -> None:
+    with pytest.raises(IRError, match=r"\$\.nodes\[0\]\.split\.threshold"):
+        Policy("p", [Input("x")], [Output("y")], [bad(), ConstantLeaf([0.0]),
+                                                  ConstantLeaf([1.0])])
+    with pytest.raises(IRError, match=r"\$\.nodes\[0\]\.leaf\.outputs\[0\]\.bias"):
+        Policy("p", [Input("x")], [Output("y")], [LinearLeaf([LinearOutput(math.inf)])])
+    with pytest.raises(IRError, match=r"\$\.nodes\[0\]\.leaf\.values\[0\]"):
+        Policy("p", [Input("x")], [Output("y")], [ConstantLeaf([math.nan])])
+    with pytest.raises(IRError, match=r"\$\.metadata\.a\[1\]"):
+        Policy("p", [Input("x")], [Output("y")], [ConstantLeaf([0.0])],
+               metadata={"a": [1.0, math.nan]})
+    with pytest.raises(IRError, match="plain JSON"):
+        Policy("p", [Input("x")], [Output("y")], [ConstantLeaf([0.0])],
+               metadata={"a": object()})

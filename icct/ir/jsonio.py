@@ -384,17 +384,21 @@ def write_text_atomic(path: str | os.PathLike[str], text: str) -> None:
 
     The text goes to a temporary file beside the target, which is then renamed over it.
     A symlink is written through (its target is replaced); an existing file keeps its
-    permission bits, a new one gets the usual ones (0666 less the umask). OSError names
-    the path the caller gave.
+    permission bits, a new one gets the usual ones (0666 less the umask); anything but a
+    regular file (a directory, a device, a FIFO) is refused. OSError names the path the
+    caller gave.
     """
     shown = os.fspath(path)
     if not shown:
         raise OSError(errno.ENOENT, "empty output path", shown)
     target = Path(os.path.realpath(shown))
-    if target.is_dir():
-        raise OSError(errno.EISDIR, "is a directory", shown)
     try:
-        mode = stat.S_IMODE(target.stat().st_mode)
+        info = target.stat()
+        if stat.S_ISDIR(info.st_mode):
+            raise OSError(errno.EISDIR, "is a directory", shown)
+        if not stat.S_ISREG(info.st_mode):
+            raise OSError(errno.EINVAL, "not a regular file (a rename would replace it)", shown)
+        mode = stat.S_IMODE(info.st_mode)
     except FileNotFoundError:
         umask = os.umask(0)
         os.umask(umask)
