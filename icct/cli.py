@@ -1,8 +1,9 @@
 """The ``icct`` command.
 
 Every bad argument or file ends with exit status 2 and one line ``icct: error: ...`` on
-stderr (a traceback only with ``--debug``); output files are written atomically, so a
-failed command never leaves a half-written file.
+stderr (plus the traceback with ``--debug``); a bug in icct ends with status 4 and one line
+``icct: internal error ...``. Output files are written atomically, so a failed command
+never leaves a half-written file.
 """
 
 from __future__ import annotations
