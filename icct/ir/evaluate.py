@@ -195,18 +195,23 @@ def apply_transform(transform: Transform, u: np.ndarray) -> np.ndarray:
 
 def _leaf_values(policy: Policy, X: np.ndarray, leaf_numbers: np.ndarray) -> np.ndarray:
     table = _leaves(policy)
-    u = table.bias[leaf_numbers]
+    u = table.bias.take(leaf_numbers, axis=0)
     slots = table.term_coef.shape[2]
     if slots == 0:
         return u
-    rows = np.arange(X.shape[0], dtype=np.intp)[:, None]
+    flat = X.reshape(-1)
+    base = (np.arange(X.shape[0], dtype=np.intp) * X.shape[1])[:, None]
     with np.errstate(invalid="ignore", over="ignore"):
         for s in range(slots):
-            used = table.term_used[leaf_numbers, :, s]
+            used = table.term_used[:, :, s]
             if not used.any():
                 continue
-            values = X[rows, table.term_feature[leaf_numbers, :, s]]
-            np.add(u, table.term_coef[leaf_numbers, :, s] * values, out=u, where=used)
+            feature = table.term_feature[:, :, s].take(leaf_numbers, axis=0)
+            term = table.term_coef[:, :, s].take(leaf_numbers, axis=0) * flat[base + feature]
+            if used.all():  # e.g. every e-feature ICCT leaf: no padding to skip
+                u += term
+            else:
+                np.add(u, term, out=u, where=used.take(leaf_numbers, axis=0))
     return u
 
 
