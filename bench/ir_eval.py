@@ -7,6 +7,8 @@ Cases, each timed against scikit-learn's ``predict`` in the same run:
   output linear in 2 distinct features. No scikit-learn tree has linear leaves, so the
   reference is ``predict`` on a same-shaped constant-leaf depth-4 ``DecisionTreeRegressor``
   (12 features, 2 outputs).
+- ``icct16-raw``: the same tree timed with ``raw=True`` (leaf values before the transform),
+  which shows what the exact per-element C-library ``tanh`` of the deployed outputs costs.
 - ``depth4-const``: that reference tree itself, imported with ``from_sklearn`` (same tree on
   both sides).
 - ``depth12-tree``: a depth-12 ``DecisionTreeRegressor`` (200k samples, 10 features)
@@ -169,18 +171,22 @@ def main(argv: list[str] | None = None) -> int:
     linear = icct_tree(rng)
     const_ir, big_ir = from_sklearn(small), from_sklearn(big)
 
-    # case -> (IR policy, sklearn estimator timed as the reference, inputs, IR checked against)
-    cases: dict[str, tuple[Policy, DecisionTreeRegressor, int, DecisionTreeRegressor | None]] = {
-        "icct16-linear": (linear, small, 12, None),
-        "depth4-const": (const_ir, small, 12, small),
-        "depth12-tree": (big_ir, big, 10, big),
+    # case -> (IR policy, sklearn estimator timed as the reference, inputs, IR checked
+    # against, raw: time the leaf values before the transform)
+    Case = tuple[Policy, DecisionTreeRegressor, int, DecisionTreeRegressor | None, bool]
+    cases: dict[str, Case] = {
+        "icct16-linear": (linear, small, 12, None, False),
+        "icct16-raw": (linear, small, 12, None, True),
+        "depth4-const": (const_ir, small, 12, small, False),
+        "depth12-tree": (big_ir, big, 10, big, False),
     }
-    checks = sanity({k: (p, chk, n) for k, (p, _, n, chk) in cases.items()}, rng, max(BATCHES))
+    checks = sanity({k: (p, chk, n) for k, (p, _, n, chk, raw) in cases.items() if not raw},
+                    rng, max(BATCHES))
     for name, line in checks.items():
         print(f"sanity {name}: {line}")
 
     trees = {}
-    for name, (policy, est, n_in, _) in cases.items():
+    for name, (policy, est, n_in, _, _) in cases.items():
         s = stats(policy)
         trees[name] = {"ir_depth": s.depth, "ir_leaves": s.leaves, "inputs": n_in,
                        "sklearn_reference_depth": int(est.get_depth()),
@@ -191,10 +197,11 @@ def main(argv: list[str] | None = None) -> int:
     print()
     print(header)
     print("-" * len(header))
-    for name, (policy, est, n_in, _) in cases.items():
+    for name, (policy, est, n_in, _, raw) in cases.items():
         for batch in BATCHES:
             X = rng.normal(size=(batch, n_in))
-            t_icct = seconds_per_call(lambda p=policy, X=X: evaluate(p, X), repeats, min_run)
+            t_icct = seconds_per_call(lambda p=policy, X=X, r=raw: evaluate(p, X, raw=r),
+                                      repeats, min_run)
             t_sk = seconds_per_call(lambda e=est, X=X: e.predict(X), repeats, min_run)
             row = {"case": name, "batch": batch,
                    "icct_inputs_per_s": batch / t_icct, "sklearn_inputs_per_s": batch / t_sk,
