@@ -10,7 +10,8 @@ EXAMPLE := examples/inverted_pendulum.json
 .PHONY: setup demo test lint bench graphviz clean
 
 $(STAMP): pyproject.toml
-	$(PYTHON) -m venv $(VENV) || { echo "'$(PYTHON) -m venv' failed: install Python's venv module (Debian/Ubuntu: apt-get install python3-venv) or set PYTHON=/path/to/python3.11"; rm -rf $(VENV); exit 1; }
+	@echo "$(PYTHON) -m venv $(VENV)"
+	@$(PYTHON) -m venv $(VENV) || { echo "'$(PYTHON) -m venv' failed: install Python's venv module (Debian/Ubuntu: apt-get install python3-venv) or set PYTHON=/path/to/python3.11"; rm -rf $(VENV); exit 1; }
 	$(BIN)/python -m pip install --quiet "$(TORCH_PIN)" -e ".[train,sklearn,dev]"
 	touch $(STAMP)
 
