@@ -206,6 +206,7 @@ def test_eval_csv_equals_the_evaluator(tmp_path: Path,
 @pytest.mark.parametrize(("content", "fragment"), [
     ("", "empty file"),
     ("cart_position,pole_angle\n0,0\n", "missing columns"),
+    ("cart_position,pole_angle,cart_velocity,pole_angular_velocity,pole_angle\n", "twice"),
     ("cart_position,pole_angle,cart_velocity,pole_angular_velocity,t\n", "unknown input"),
     ("cart_position,pole_angle,cart_velocity,pole_angular_velocity\n0,0,x,0\n", "line 2"),
     ("cart_position,pole_angle,cart_velocity,pole_angular_velocity\n0,0,0\n", "3 cells"),
@@ -314,9 +315,16 @@ def test_specialize_prune_and_prune_simplify_do_what_they_say(
     assert load(plain) == specialize(lane, {"driver_style": 0.5})
     assert load(pruned) == simplify(prune(load(plain)))
     assert len(load(pruned).nodes) < len(load(plain).nodes)
+    from icct.ir import ConstantLeaf, Input, Output, Policy, Split, dump
+    twins = Policy("t", [Input("x", low=0.0, high=1.0), Input("w")], [Output("y")],
+                   [Split(1, "<=", 0.0, 1, 2), ConstantLeaf([1.0]),
+                    Split(0, "<=", 5.0, 3, 4), ConstantLeaf([1.0]), ConstantLeaf([2.0])])
+    dump(twins, tmp_path / "twins.json")
     target = tmp_path / "ps.json"
-    run(capsys, "prune", LANE, "--domain", "speed=:30", "--simplify", "-o", str(target))
-    assert load(target) == simplify(prune(lane, {"speed": (None, 30.0)}))
+    for extra, nodes in (([], 3), (["--simplify"], 1)):
+        run(capsys, "prune", str(tmp_path / "twins.json"), *extra, "-o", str(target))
+        assert len(load(target).nodes) == nodes
+    assert load(target) == simplify(prune(twins))
 
 
 def test_info_text_of_a_discrete_policy(capsys: pytest.CaptureFixture[str]) -> None:
