@@ -5,7 +5,7 @@ Imports only the standard library and numpy (scikit-learn only inside ``from_skl
 
 from .boxes import Box, Interval, declared_domain, domain_box, leaf_boxes, node_boxes, reachable
 from .errors import IRError
-from .evaluate import action_name, apply_transform, evaluate, in_domain, leaf_index, path
+from .evaluate import apply_transform, evaluate, in_domain, leaf_index, path
 from .jsonio import digest, dump, dumps, from_document, load, loads, to_document
 from .model import (
     CategoricalLeaf,
@@ -40,7 +40,6 @@ __all__ = [
     "Stats",
     "Term",
     "Transform",
-    "action_name",
     "apply_transform",
     "declared_domain",
     "digest",

@@ -257,10 +257,3 @@ def in_domain(policy: Policy, x: Any) -> Any:
             ok &= X[:, i] <= inp.high
     return bool(ok[0]) if single else ok
 
-
-def action_name(policy: Policy, action: int) -> str:
-    """Name of a discrete action index."""
-    if policy.actions is None:
-        raise IRError("the policy is continuous: it has no actions")
-    return policy.actions[action]
-

@@ -237,14 +237,6 @@ class Policy:
                 return i
         raise IRError(f"unknown input {name!r}; inputs are: {', '.join(self.input_names)}")
 
-    def output_index(self, name: str) -> int:
-        """Index of the output called ``name``; IRError naming the valid names otherwise."""
-        for j, out in enumerate(self.outputs):
-            if out.name == name:
-                return j
-        known = ", ".join(self.output_names) or "(none: the policy is discrete)"
-        raise IRError(f"unknown output {name!r}; outputs are: {known}")
-
     def leaf_ids(self) -> tuple[int, ...]:
         """Node ids of all leaves, in node order."""
         return tuple(i for i, n in enumerate(self.nodes) if not isinstance(n, Split))
