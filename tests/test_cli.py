@@ -247,13 +247,14 @@ def test_debug_anywhere_shows_the_traceback_and_keeps_status_2(
 def test_a_bug_is_reported_in_one_line_with_its_own_status(
         monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
     import icct.cli
+    import icct.cli.ir_commands
 
     def broken(_: object) -> object:
         raise RuntimeError("boom")
 
-    monkeypatch.setattr(icct.cli, "stats", broken)
+    monkeypatch.setattr(icct.cli.ir_commands, "stats", broken)
     code, _, err = run(capsys, "info", PENDULUM)
-    assert code == icct.cli.EXIT_INTERNAL and err.count("\n") == 1
+    assert code == icct.cli.common.EXIT_INTERNAL and err.count("\n") == 1
     assert "internal error" in err and "RuntimeError: boom" in err
 
 

@@ -1,29 +1,15 @@
-"""The ``icct`` command.
-
-Every bad argument or file ends with exit status 2 and one line ``icct: error: ...`` on
-stderr (plus the traceback with ``--debug``); a bug in icct ends with status 4 and one line
-``icct: internal error ...``. Output files are written atomically, so a failed command
-never leaves a half-written file.
-"""
+"""The commands that inspect and rewrite a policy: info, eval, prune, specialize."""
 
 from __future__ import annotations
 
 import argparse
 import itertools
-import json
-import math
-import sys
-import traceback
-from collections.abc import Callable, Sequence
-from typing import Any, NoReturn
+from typing import Any
 
-from . import __version__
-from .batch import read_inputs, results_csv
-from .ir import (
-    IRError,
+from ..batch import read_inputs, results_csv
+from ..ir import (
     Policy,
     Split,
-    dumps,
     evaluate,
     in_domain,
     load,
@@ -33,51 +19,24 @@ from .ir import (
     specialize,
     stats,
 )
-from .ir.jsonio import write_text_atomic
-from .specs import parse_box, parse_values
-
-EXIT_USAGE = 2
-EXIT_INTERNAL = 4
-
-
-class UsageError(Exception):
-    """A bad command line; reported like any other bad input."""
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> NoReturn:
-        raise UsageError(message)
-
-
-def _json_number(x: float) -> float | None:
-    """JSON has no NaN or infinity: such values are written as null."""
-    return float(x) if math.isfinite(x) else None
-
-
-def _print_json(value: Any) -> None:
-    print(json.dumps(value, indent=2, ensure_ascii=False, allow_nan=False))
-
-
-def _write_policy(policy: Policy, out: str | None) -> None:
-    if out is None or out == "-":
-        sys.stdout.write(dumps(policy))
-    else:
-        write_text_atomic(out, dumps(policy))
-
-
-def _count(n: int, one: str, many: str | None = None) -> str:
-    return f"{n} {one if n == 1 else many or one + 's'}"
-
-
-def _fmt(x: float | None) -> str:
-    return "unbounded" if x is None else repr(x)
+from ..specs import parse_box, parse_values
+from .common import (
+    AddCommand,
+    UsageError,
+    count,
+    fmt,
+    json_number,
+    print_json,
+    write_policy,
+    write_text,
+)
 
 
 def cmd_info(args: argparse.Namespace) -> int:
     policy = load(args.policy)
     s = stats(policy)
     if args.json:
-        _print_json({
+        print_json({
             "name": policy.name,
             "depth": s.depth,
             "leaves": s.leaves,
@@ -90,16 +49,16 @@ def cmd_info(args: argparse.Namespace) -> int:
         })
         return 0
     print(f"policy {policy.name}" + (f": {policy.description}" if policy.description else ""))
-    print(f"  depth {s.depth}, {_count(s.leaves, 'leaf', 'leaves')} ({s.constant_leaves} "
+    print(f"  depth {s.depth}, {count(s.leaves, 'leaf', 'leaves')} ({s.constant_leaves} "
           f"constant, {s.linear_leaves} linear, {s.categorical_leaves} categorical), "
-          f"{_count(s.splits, 'split')}, {_count(s.active_parameters, 'active parameter')}")
+          f"{count(s.splits, 'split')}, {count(s.active_parameters, 'active parameter')}")
     print("inputs (declared domain, closed):")
     used = set(s.features_used)
     for inp in policy.inputs:
         unit = f" [{inp.unit}]" if inp.unit else ""
         role = "" if inp.role == "state" else f" role={inp.role}"
         note = "" if inp.name in used else "  (not used)"
-        print(f"  {inp.name}{unit}: {_fmt(inp.low)} .. {_fmt(inp.high)}{role}{note}")
+        print(f"  {inp.name}{unit}: {fmt(inp.low)} .. {fmt(inp.high)}{role}{note}")
     if policy.actions is not None:
         print(f"actions: {', '.join(policy.actions)}")
     else:
@@ -121,11 +80,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
     if args.csv is not None:
         if args.json:
             raise UsageError("--json is for one --input; --csv writes CSV")
-        text = results_csv(policy, read_inputs(policy, args.csv))
-        if args.output in (None, "-"):
-            sys.stdout.write(text)
-        else:
-            write_text_atomic(args.output, text)
+        write_text(results_csv(policy, read_inputs(policy, args.csv)), args.output)
         return 0
     values = parse_values(policy, args.input, finite=False, complete=True)
     x = [values[name] for name in policy.input_names]
@@ -138,10 +93,10 @@ def cmd_eval(args: argparse.Namespace) -> int:
         if policy.actions is not None:
             doc = {"action": policy.actions[result]}
         else:
-            doc = {"outputs": {o.name: _json_number(v) for o, v in zip(policy.outputs, result,
+            doc = {"outputs": {o.name: json_number(v) for o, v in zip(policy.outputs, result,
                                                                         strict=True)}}
         doc.update({"leaf": leaf, "in_domain": inside, "path": visited})
-        _print_json(doc)
+        print_json(doc)
         return 0
     for node_id, nxt in itertools.pairwise(visited):
         split = policy.nodes[node_id]
@@ -161,16 +116,16 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
 
 def _report_rewrite(args: argparse.Namespace, before: Policy, after: Policy) -> int:
-    _write_policy(after, args.output)
+    write_policy(after, args.output)
     a, b = stats(before), stats(after)
     summary = {"nodes_before": a.nodes, "nodes_after": b.nodes, "leaves_before": a.leaves,
                "leaves_after": b.leaves, "inputs_after": list(after.input_names),
                "output": args.output}
     if args.json:
-        _print_json(summary)
+        print_json(summary)
     elif args.output not in (None, "-"):
-        print(f"{_count(a.nodes, 'node')} ({_count(a.leaves, 'leaf', 'leaves')}) -> "
-              f"{_count(b.nodes, 'node')} ({_count(b.leaves, 'leaf', 'leaves')}); "
+        print(f"{count(a.nodes, 'node')} ({count(a.leaves, 'leaf', 'leaves')}) -> "
+              f"{count(b.nodes, 'node')} ({count(b.leaves, 'leaf', 'leaves')}); "
               f"wrote {args.output}")
     return 0
 
@@ -200,25 +155,8 @@ def cmd_specialize(args: argparse.Namespace) -> int:
     return _report_rewrite(args, policy, result)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="icct", description="Verify, render and compile tree policies "
-                     "stored in the icct tree IR (JSON).")
-    parser.add_argument("--version", action="version", version=f"icct {__version__}")
-    common = _Parser(add_help=False)
-    common.add_argument("--debug", action="store_true",
-                        help="also show the traceback of an error")
-    parser.add_argument("--debug", action="store_true",
-                        help="also show the traceback of an error")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    sub.required = True
 
-    def command(name: str, handler: Callable[[argparse.Namespace], int],
-                help_text: str) -> argparse.ArgumentParser:
-        p = sub.add_parser(name, help=help_text, description=help_text, parents=[common])
-        p.add_argument("policy", metavar="POLICY", help="policy file (icct tree IR, JSON)")
-        p.set_defaults(handler=handler)
-        return p
-
+def register(command: AddCommand) -> None:
     def rewrite_outputs(p: argparse.ArgumentParser) -> None:
         """Options of the commands that write a new policy."""
         p.add_argument("-o", "--output", metavar="FILE",
@@ -250,43 +188,3 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--prune", action="store_true",
                    help="also prune and simplify the result on its declared domain")
     rewrite_outputs(p)
-    return parser
-
-
-# Characters str.splitlines() breaks at: escaped so an error stays on one line.
-_LINE_BREAKS = {c: repr(c)[1:-1] if c.isascii() else f"\\u{ord(c):04x}"
-                for c in "\n\r\x0b\x0c\x1c\x1d\x1e\x85\u2028\u2029"}
-
-
-def _one_line(message: str) -> str:
-    return message.translate(str.maketrans(_LINE_BREAKS))
-
-
-def _fail(message: str, status: int, debug: bool) -> int:
-    if debug:
-        traceback.print_exc()
-    print(f"icct: {_one_line(message)}", file=sys.stderr)
-    return status
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; returns the exit status (2 for any bad input)."""
-    argv = list(sys.argv[1:] if argv is None else argv)
-    debug = "--debug" in argv
-    try:
-        args = build_parser().parse_args(argv)
-        return int(args.handler(args))
-    except (IRError, UsageError) as exc:
-        return _fail(f"error: {exc}", EXIT_USAGE, debug)
-    except OSError as exc:
-        where = f" {exc.filename!r}" if exc.filename else ""
-        return _fail(f"error: cannot write{where}: {exc.strerror or exc}", EXIT_USAGE, debug)
-    except KeyboardInterrupt:
-        return _fail("interrupted", 130, debug)
-    except Exception as exc:  # a bug, not bad input: say so, in one line
-        return _fail(f"internal error (please report; --debug shows the traceback): "
-                     f"{type(exc).__name__}: {exc}", EXIT_INTERNAL, debug)
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -1,0 +1,83 @@
+"""The ``icct`` command.
+
+Every bad argument or file ends with exit status 2 and one line ``icct: error: ...`` on
+stderr (plus the traceback with ``--debug``); a bug in icct ends with status 4 and one line
+``icct: internal error ...``. Output files are written atomically, so a failed command
+never leaves a half-written file. Each group of commands lives in its own module and adds
+itself with ``register``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import traceback
+from collections.abc import Sequence
+
+from .. import __version__
+from ..ir import IRError
+from . import ir_commands
+from .common import EXIT_INTERNAL, EXIT_USAGE, Handler, Parser, UsageError
+
+__all__ = ["build_parser", "main"]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = Parser(prog="icct", description="Verify, render and compile tree policies "
+                    "stored in the icct tree IR (JSON).")
+    parser.add_argument("--version", action="version", version=f"icct {__version__}")
+    common = Parser(add_help=False)
+    common.add_argument("--debug", action="store_true",
+                        help="also show the traceback of an error")
+    parser.add_argument("--debug", action="store_true",
+                        help="also show the traceback of an error")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
+    sub.required = True
+
+    def command(name: str, handler: Handler, help_text: str) -> argparse.ArgumentParser:
+        p = sub.add_parser(name, help=help_text, description=help_text, parents=[common])
+        p.add_argument("policy", metavar="POLICY", help="policy file (icct tree IR, JSON)")
+        p.set_defaults(handler=handler)
+        return p
+
+    ir_commands.register(command)
+    return parser
+
+
+# Characters str.splitlines() breaks at: escaped so an error stays on one line.
+_LINE_BREAKS = {c: repr(c)[1:-1] if c.isascii() else f"\\u{ord(c):04x}"
+                for c in "\n\r\x0b\x0c\x1c\x1d\x1e\x85\u2028\u2029"}
+
+
+def _one_line(message: str) -> str:
+    return message.translate(str.maketrans(_LINE_BREAKS))
+
+
+def _fail(message: str, status: int, debug: bool) -> int:
+    if debug:
+        traceback.print_exc()
+    print(f"icct: {_one_line(message)}", file=sys.stderr)
+    return status
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; returns the exit status (2 for any bad input)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in argv
+    try:
+        args = build_parser().parse_args(argv)
+        return int(args.handler(args))
+    except (IRError, UsageError) as exc:
+        return _fail(f"error: {exc}", EXIT_USAGE, debug)
+    except OSError as exc:
+        where = f" {exc.filename!r}" if exc.filename else ""
+        return _fail(f"error: cannot write{where}: {exc.strerror or exc}", EXIT_USAGE, debug)
+    except KeyboardInterrupt:
+        return _fail("interrupted", 130, debug)
+    except Exception as exc:  # a bug, not bad input: say so, in one line
+        return _fail(f"internal error (please report; --debug shows the traceback): "
+                     f"{type(exc).__name__}: {exc}", EXIT_INTERNAL, debug)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

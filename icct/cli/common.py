@@ -1,0 +1,65 @@
+"""What every ``icct`` command shares: the usage error, JSON printing, number formatting."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Callable
+from typing import Any, NoReturn, Protocol
+
+from ..ir import Policy, dumps
+from ..ir.jsonio import write_text_atomic
+
+EXIT_USAGE = 2
+EXIT_INTERNAL = 4
+
+Handler = Callable[[argparse.Namespace], int]
+
+
+class UsageError(Exception):
+    """A bad command line; reported like any other bad input."""
+
+
+class Parser(argparse.ArgumentParser):
+    """An argument parser that raises UsageError instead of exiting."""
+
+    def error(self, message: str) -> NoReturn:
+        raise UsageError(message)
+
+
+class AddCommand(Protocol):
+    """Adds a sub-command that takes a POLICY argument and runs ``handler``."""
+
+    def __call__(self, name: str, handler: Handler, help_text: str) -> argparse.ArgumentParser:
+        ...
+
+
+def json_number(x: float) -> float | None:
+    """JSON has no NaN or infinity: such values are written as null."""
+    return float(x) if math.isfinite(x) else None
+
+
+def print_json(value: Any) -> None:
+    print(json.dumps(value, indent=2, ensure_ascii=False, allow_nan=False))
+
+
+def write_text(text: str, out: str | None) -> None:
+    """Write to ``out`` atomically, or to stdout when ``out`` is None or '-'."""
+    if out is None or out == "-":
+        sys.stdout.write(text)
+    else:
+        write_text_atomic(out, text)
+
+
+def write_policy(policy: Policy, out: str | None) -> None:
+    write_text(dumps(policy), out)
+
+
+def count(n: int, one: str, many: str | None = None) -> str:
+    return f"{n} {one if n == 1 else many or one + 's'}"
+
+
+def fmt(x: float | None) -> str:
+    return "unbounded" if x is None else repr(x)
