@@ -1,4 +1,31 @@
-"""Analyses of an IR policy (output ranges, minimal perturbations, property checks).
+"""Analyses of an IR policy: exact output bounds, minimal adversarial perturbations,
+property checks (leaf boxes and z3), and the jumps at leaf boundaries.
 
-Planned in DESIGN.md sections 4-5; nothing is implemented here yet. Never imports torch.
+Never imports torch; cvxpy is imported only for L1/L2 robustness.
 """
+
+from .check import PropertyResult, check
+from .errors import PropertyError
+from .expressions import parse
+from .properties import Property, PropertySet, load_properties, loads_properties
+from .ranges import ActionWitness, Extreme, OutputRange, output_range, reachable_actions
+from .robustness import Perturbation, min_perturbation, min_perturbation_batch
+
+__all__ = [
+    "ActionWitness",
+    "Extreme",
+    "OutputRange",
+    "Perturbation",
+    "Property",
+    "PropertyError",
+    "PropertyResult",
+    "PropertySet",
+    "check",
+    "load_properties",
+    "loads_properties",
+    "min_perturbation",
+    "min_perturbation_batch",
+    "output_range",
+    "parse",
+    "reachable_actions",
+]
