@@ -74,18 +74,20 @@ def parse_values(policy: Policy, spec: str, *, finite: bool, complete: bool) -> 
     return values
 
 
+def parse_range(text: str, what: str) -> tuple[float | None, float | None]:
+    """``lo:hi``, closed, an empty side meaning unbounded; finite numbers only."""
+    lo_text, sep, hi_text = text.partition(":")
+    if not sep:
+        raise IRError(f"{what}: {text!r} is not of the form lo:hi")
+    lo = parse_number(lo_text.strip(), what, True) if lo_text.strip() else None
+    hi = parse_number(hi_text.strip(), what, True) if hi_text.strip() else None
+    if lo is not None and hi is not None and lo > hi:
+        raise IRError(f"{what}: low {lo!r} > high {hi!r}")
+    return lo, hi
+
+
 def parse_box(policy: Policy, spec: str) -> dict[str, tuple[float | None, float | None]]:
     """``name=lo:hi,...``: closed bounds per input, an empty side meaning unbounded."""
     pairs = _pairs(spec, "box")
     _check_names(policy, [n for n, _ in pairs])
-    box: dict[str, tuple[float | None, float | None]] = {}
-    for name, text in pairs:
-        lo_text, sep, hi_text = text.partition(":")
-        if not sep:
-            raise IRError(f"bounds of {name!r}: {text!r} is not of the form lo:hi")
-        lo = _number(lo_text, name, True) if lo_text.strip() else None
-        hi = _number(hi_text, name, True) if hi_text.strip() else None
-        if lo is not None and hi is not None and lo > hi:
-            raise IRError(f"bounds of {name!r}: low {lo!r} > high {hi!r}")
-        box[name] = (lo, hi)
-    return box
+    return {name: parse_range(text, f"bounds of {name!r}") for name, text in pairs}

@@ -10,10 +10,12 @@ from .expressions import parse
 from .properties import Property, PropertySet, load_properties, loads_properties
 from .ranges import ActionWitness, Extreme, OutputRange, output_range, reachable_actions
 from .robustness import Perturbation, min_perturbation, min_perturbation_batch
+from .switching import Jump, switching
 
 __all__ = [
     "ActionWitness",
     "Extreme",
+    "Jump",
     "OutputRange",
     "Perturbation",
     "Property",
@@ -28,4 +30,5 @@ __all__ = [
     "output_range",
     "parse",
     "reachable_actions",
+    "switching",
 ]

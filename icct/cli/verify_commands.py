@@ -1,0 +1,280 @@
+"""The verification commands: bounds, robustness, verify, switching.
+
+``verify`` exits 0 when every property is proved, 1 when any is violated, 3 when none is
+violated but some are unknown (DESIGN.md section 10).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import xml.etree.ElementTree as ET
+from typing import Any
+
+from ..batch import read_inputs
+from ..ir import Policy, load
+from ..ir.jsonio import write_text_atomic
+from ..specs import parse_box, parse_range, parse_values
+from .common import AddCommand, UsageError, json_number, print_json, write_text
+
+EXIT_VIOLATED = 1
+EXIT_UNKNOWN = 3
+
+
+def _point(policy: Policy, x: tuple[float, ...] | None) -> dict[str, float | None] | None:
+    if x is None:
+        return None
+    return {inp.name: json_number(v) for inp, v in zip(policy.inputs, x, strict=True)}
+
+
+def _short(x: float) -> str:
+    return format(x, ".6g")
+
+
+def _named(policy: Policy, x: tuple[float, ...]) -> str:
+    """``name = value unit, ...`` for a human reader (``--json`` has the exact doubles)."""
+    return ", ".join(f"{inp.name} = {_short(v)}" + (f" {inp.unit}" if inp.unit else "")
+                     for inp, v in zip(policy.inputs, x, strict=True))
+
+
+def _unit(policy: Policy, j: int) -> str:
+    unit = policy.outputs[j].unit
+    return f" {unit}" if unit else ""
+
+
+def cmd_bounds(args: argparse.Namespace) -> int:
+    from verify import output_range, reachable_actions
+
+    policy = load(args.policy)
+    box = parse_box(policy, args.box) if args.box else None
+    if policy.is_discrete:
+        actions = reachable_actions(policy, box)
+        if args.json:
+            print_json({"actions": [{"name": a.action, "witness": _point(policy, a.witness),
+                                     "leaf": a.leaf} for a in actions]})
+            return 0
+        print(f"actions taken in the region ({len(actions)} of {len(policy.actions or ())}):")
+        for a in actions:
+            print(f"  {a.action}: e.g. at {_named(policy, a.witness)} (leaf {a.leaf})")
+        return 0
+    ranges = output_range(policy, box)
+    if args.json:
+        print_json({"outputs": [{
+            "name": r.output, "min": json_number(r.min.value), "max": json_number(r.max.value),
+            "argmin": _point(policy, r.min.witness), "argmax": _point(policy, r.max.witness),
+            "min_leaf": r.min.leaf, "max_leaf": r.max.leaf,
+            "min_open_end": r.min.open_end, "max_open_end": r.max.open_end,
+            "method": r.method} for r in ranges]})
+        return 0
+    print(f"deployed output bounds over {'the box' if box else 'the declared domain'} "
+          f"({ranges[0].method if ranges else 'no outputs'}):")
+    for j, r in enumerate(ranges):
+        print(f"  {r.output}: {r.min.value!r} .. {r.max.value!r}{_unit(policy, j)}")
+        for label, ext in (("min", r.min), ("max", r.max)):
+            note = ("  (next to an open end: in real arithmetic a limit, not attained)"
+                    if ext.open_end else "")
+            print(f"    {label} at {_named(policy, ext.witness)} (leaf {ext.leaf}){note}")
+    return 0
+
+
+def cmd_robustness(args: argparse.Namespace) -> int:
+    from verify import min_perturbation_batch
+
+    if (args.point is None) == (args.csv is None):
+        raise UsageError("give exactly one of --point SPEC and --csv FILE")
+    policy = load(args.policy)
+    allowed = parse_range(args.allowed, "--allowed")
+    features = [f.strip() for f in args.features.split(",")] if args.features else None
+    domain = parse_box(policy, args.domain) if args.domain else None
+    if args.point is not None:
+        values = parse_values(policy, args.point, finite=True, complete=True)
+        X = [[values[name] for name in policy.input_names]]
+    else:
+        X = read_inputs(policy, args.csv)
+    results = min_perturbation_batch(policy, X, args.output, allowed, norm=args.norm,
+                                     features=features, domain=domain)
+    if args.csv is not None:
+        lines = [",".join([*policy.input_names, "radius", "leaf", "value",
+                           *(f"witness_{n}" for n in policy.input_names)])]
+        for x, r in zip(X, results, strict=True):
+            cells = [repr(float(v)) for v in x]
+            cells += ["" if r.radius is None else repr(r.radius),
+                      "" if r.leaf is None else str(r.leaf),
+                      "" if r.value is None else repr(r.value)]
+            cells += [""] * len(x) if r.witness is None else [repr(v) for v in r.witness]
+            lines.append(",".join(cells))
+        write_text("\n".join(lines) + "\n", args.out)
+        return 0
+    r = results[0]
+    if args.json:
+        print_json({"radius": None if r.radius is None else json_number(r.radius),
+                    "witness": _point(policy, r.witness), "leaf": r.leaf,
+                    "value": None if r.value is None else json_number(r.value),
+                    "norm": r.norm, "method": r.method})
+        return 0
+    lo, hi = ("-inf" if allowed[0] is None else repr(allowed[0]),
+              "inf" if allowed[1] is None else repr(allowed[1]))
+    if r.radius is None:
+        print(f"robust: no input of the domain within any distance takes {args.output} "
+              f"outside [{lo}, {hi}] ({r.method})")
+        return 0
+    norm = "∞" if args.norm == "inf" else args.norm
+    print(f"smallest L{norm} perturbation taking {args.output} outside [{lo}, {hi}]: "
+          f"{r.radius!r} ({r.method})")
+    assert r.witness is not None and r.value is not None
+    print(f"  at {_named(policy, r.witness)} (leaf {r.leaf}): {args.output} = {r.value!r}")
+    return 0
+
+
+def _junit(policy_path: str, results: tuple[Any, ...], policy: Policy) -> str:
+    violated = sum(r.status == "violated" for r in results)
+    unknown = sum(r.status == "unknown" for r in results)
+    suite = ET.Element("testsuite", name=f"icct verify {policy.name}", tests=str(len(results)),
+                       failures=str(violated), errors=str(unknown), skipped="0",
+                       time=f"{sum(r.seconds for r in results):.6f}")
+    for r in results:
+        case = ET.SubElement(suite, "testcase", classname=policy.name, name=r.name,
+                             time=f"{r.seconds:.6f}")
+        if r.status == "violated":
+            failure = ET.SubElement(case, "failure", message=f"violated ({r.method})",
+                                    type="violated")
+            failure.text = f"counterexample: {_named(policy, r.counterexample)}"
+        elif r.status == "unknown":
+            error = ET.SubElement(case, "error", message=f"unknown: {r.reason}", type="unknown")
+            error.text = f"{r.method}: {r.reason}"
+    root = ET.Element("testsuites")
+    root.append(suite)
+    ET.indent(root)
+    return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, "unicode") + "\n"
+
+
+def _result_json(policy: Policy, r: Any) -> dict[str, Any]:
+    doc: dict[str, Any] = {"name": r.name, "status": r.status, "method": r.method,
+                           "counterexample": _point(policy, r.counterexample),
+                           "seconds": r.seconds, "leaf": r.leaf, "reason": r.reason}
+    if policy.is_discrete:
+        doc["action"] = r.action
+    else:
+        doc["outputs"] = (None if r.outputs is None else
+                          {o.name: json_number(v) for o, v in zip(policy.outputs, r.outputs,
+                                                                   strict=True)})
+    return doc
+
+
+def cmd_verify(args: argparse.Namespace) -> int:
+    from verify import check, load_properties
+
+    policy = load(args.policy)
+    props = load_properties(policy, args.properties)
+    quiet = args.json == "-"
+    width = max(len(p.name) for p in props.properties)
+    if not quiet:
+        print(f"{policy.name}: {len(props.properties)} properties from {args.properties}")
+
+    def show(r: Any) -> None:
+        if quiet:
+            return
+        print(f"  {r.status.upper():<9} {r.name:<{width}}  {r.seconds * 1000:8.1f} ms  {r.method}",
+              flush=True)
+        if r.status == "violated":
+            print(f"            counterexample: {_named(policy, r.counterexample)} "
+                  f"(leaf {r.leaf})")
+            if r.action is not None:
+                print(f"            action = {r.action}")
+            elif r.outputs is not None:
+                outs = ", ".join(f"{o.name} = {_short(v)}" + _unit(policy, j)
+                                 for j, (o, v) in enumerate(zip(policy.outputs, r.outputs,
+                                                                strict=True)))
+                print(f"            {outs}")
+        elif r.reason:
+            print(f"            {r.reason}")
+
+    results = check(policy, props, method=args.method, on_result=show)
+    proved = sum(r.status == "proved" for r in results)
+    violated = sum(r.status == "violated" for r in results)
+    unknown = len(results) - proved - violated
+    if not quiet:
+        print(f"{proved} proved, {violated} violated, {unknown} unknown")
+    if args.json is not None:
+        doc = {"policy": args.policy, "properties": [_result_json(policy, r) for r in results]}
+        text = json.dumps(doc, indent=2, ensure_ascii=False, allow_nan=False) + "\n"
+        write_text(text, args.json)
+    if args.junit is not None:
+        write_text_atomic(args.junit, _junit(args.policy, results, policy))
+    return EXIT_VIOLATED if violated else EXIT_UNKNOWN if unknown else 0
+
+
+def cmd_switching(args: argparse.Namespace) -> int:
+    from verify.switching import switching
+
+    policy = load(args.policy)
+    box = parse_box(policy, args.box) if args.box else None
+    jumps = switching(policy, box)
+    if args.top is not None:
+        jumps = jumps[:args.top]
+    if args.json:
+        print_json({"jumps": [{"output": j.output, "low_leaf": j.low_leaf,
+                               "high_leaf": j.high_leaf, "feature": j.feature, "at": j.at,
+                               "jump": json_number(j.jump), "bound": json_number(j.bound),
+                               "exact": j.exact, "witness": _point(policy, j.witness)}
+                              for j in jumps]})
+        return 0
+    if not jumps:
+        print("no neighbouring leaves: the policy is one leaf on this region")
+        return 0
+    for j in jumps:
+        k = policy.output_names.index(j.output)
+        bound = "" if j.exact else f" (bound {_short(j.bound)})"
+        print(f"{j.output}: jumps {_short(j.jump)}{_unit(policy, k)}{bound} between leaves "
+              f"{j.low_leaf} and {j.high_leaf} where {j.feature} crosses {j.at!r}, "
+              f"at {_named(policy, j.witness)}")
+    return 0
+
+
+def _positive_int(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError("must be at least 1")
+    return n
+
+
+def register(command: AddCommand) -> None:
+    p = command("bounds", cmd_bounds,
+                "Exact min and max of every deployed output over a box (discrete: the actions).")
+    p.add_argument("--box", metavar="SPEC",
+                   help="name=lo:hi,... narrowing the declared domain (empty side: unbounded)")
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+
+    p = command("robustness", cmd_robustness,
+                "Smallest input change that takes an output outside an allowed range.")
+    p.add_argument("--point", metavar="SPEC", help="the input, every name=value")
+    p.add_argument("--csv", metavar="FILE", help="many points: a CSV whose header names the "
+                   "inputs (results as CSV, one row per point)")
+    p.add_argument("--output", required=True, metavar="NAME", help="the output to keep in range")
+    p.add_argument("--allowed", required=True, metavar="LO:HI",
+                   help="the allowed range (closed; empty side: unbounded)")
+    p.add_argument("--norm", choices=["inf", "1", "2"], default="inf",
+                   help="distance (default inf: the largest change of any one input)")
+    p.add_argument("--features", metavar="A,B",
+                   help="only these inputs may change (default: all)")
+    p.add_argument("--domain", metavar="SPEC",
+                   help="narrow the declared domain the perturbed input must stay in")
+    p.add_argument("-o", "--out", metavar="FILE", help="with --csv: write the results here")
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+
+    p = command("verify", cmd_verify,
+                "Check a property file: exit 0 all proved, 1 some violated, 3 some unknown.")
+    p.add_argument("properties", metavar="PROPS.toml", help="property file (TOML)")
+    p.add_argument("--json", metavar="FILE", help="write the results as JSON ('-': stdout only)")
+    p.add_argument("--junit", metavar="FILE", help="write JUnit XML: one test case per property")
+    p.add_argument("--method", choices=["auto", "box", "smt"], default="auto",
+                   help="auto: leaf boxes where exact, z3 otherwise (default)")
+
+    p = command("switching", cmd_switching,
+                "How far each output jumps between neighbouring leaves.")
+    p.add_argument("--box", metavar="SPEC", help="name=lo:hi,... narrowing the declared domain")
+    p.add_argument("--top", type=_positive_int, metavar="N", help="only the N largest jumps")
+    p.add_argument("--json", action="store_true", help="machine-readable output")
