@@ -1,0 +1,8 @@
+"""The one error type of the export package."""
+
+from __future__ import annotations
+
+
+class ExportError(ValueError):
+    """A policy or an option that cannot be rendered or compiled as asked; the message says
+    what to change."""
