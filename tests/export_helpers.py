@@ -14,16 +14,34 @@ from types import ModuleType
 
 import numpy as np
 import pytest
+from hypothesis import strategies as st
 
 from export import generate_c, generate_python
 from export.floats import float_at_least, float_at_most
 from export.plan import leaf_terms
-from icct.ir import CategoricalLeaf, Policy, Split, leaf_index
-from tests.strategies import domain_samples, threshold_probes
+from icct.ir import CategoricalLeaf, Input, Policy, Split, leaf_index
+from tests.strategies import domain_samples, policies, threshold_probes
 
 CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2"]
 GCC = shutil.which("gcc")
 needs_gcc = pytest.mark.skipif(GCC is None, reason="gcc is not installed")
+
+
+@st.composite
+def export_policies(draw: st.DrawFn, discrete: bool | None = None) -> Policy:
+    """``policies()`` whose domain bounds are sometimes arbitrary doubles (not float32
+    values), so the float variant's rounded bounds are exercised too."""
+    policy = draw(policies(discrete=discrete))
+    if not draw(st.booleans()):
+        return policy
+    bound = st.none() | st.floats(-3, 3, allow_nan=False)
+    inputs = []
+    for inp in policy.inputs:
+        lo, hi = draw(bound), draw(bound)
+        if lo is not None and hi is not None and lo > hi:
+            lo, hi = hi, lo
+        inputs.append(Input(inp.name, inp.unit, lo, hi, inp.role))
+    return policy.replace(inputs=inputs)
 
 
 @dataclass(frozen=True)

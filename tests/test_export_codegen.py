@@ -37,6 +37,7 @@ from tests.export_helpers import (
     Unit,
     compile_units,
     double_probes,
+    export_policies,
     float_probes,
     float_tolerance,
     import_module,
@@ -44,7 +45,6 @@ from tests.export_helpers import (
     run_units,
     same_doubles,
 )
-from tests.strategies import policies
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 FLOAT32_MAX = float(np.finfo(np.float32).max)
@@ -80,7 +80,7 @@ def check_c_results(u: Unit, X: np.ndarray, got: dict[str, np.ndarray]) -> None:
 # No shrinking: every step would compile again (a failure prints the whole example).
 @settings(max_examples=12, suppress_health_check=[HealthCheck.too_slow], deadline=None,
           phases=[Phase.explicit, Phase.reuse, Phase.generate])
-@given(st.lists(policies(), min_size=1, max_size=5), st.integers(0, 2**31))
+@given(st.lists(export_policies(), min_size=1, max_size=5), st.integers(0, 2**31))
 def test_generated_c_matches_reference(trees: list[Policy], seed: int) -> None:
     units = [Unit(p, dtype, mode, f"p{k}_{dtype}_{mode}")
              for k, p in enumerate(trees) for dtype in ("double", "float")
@@ -95,7 +95,7 @@ def test_generated_c_matches_reference(trees: list[Policy], seed: int) -> None:
 
 
 @settings(max_examples=25, suppress_health_check=[HealthCheck.too_slow], deadline=None)
-@given(policies(), st.integers(0, 2**31))
+@given(export_policies(), st.integers(0, 2**31))
 def test_generated_python_matches_reference(policy: Policy, seed: int) -> None:
     X = double_probes(policy, seed, count=60)
     want = evaluate(policy, X)
