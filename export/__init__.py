@@ -2,7 +2,9 @@
 of IR policies (DESIGN.md sections 6-7). Imports icct.ir and graphviz, never torch."""
 
 from .c_codegen import generate_c
+from .dot import render, to_dot
 from .errors import ExportError
 from .python_codegen import generate_python
+from .text import to_text
 
-__all__ = ["ExportError", "generate_c", "generate_python"]
+__all__ = ["ExportError", "generate_c", "generate_python", "render", "to_dot", "to_text"]

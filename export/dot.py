@@ -1,0 +1,150 @@
+"""Graphviz pictures of a policy: DOT text, and SVG/PNG through the ``dot`` program.
+
+Splits read "name ≤ threshold unit" (the IR's operator), the edge to the true child is
+"yes" and the other "no"; leaves show their controller equations ("force = 2.1·pole_angle
++ 0.2", the transform noted) or, for discrete policies, the top actions with their
+probabilities. Node ids are ``n<IR node id>``, so they are stable. Thresholds follow the
+rule of ``export.numbers``. ``highlight`` (an input vector) colours the path it takes and
+the leaf it reaches, and the caption states the input and what the policy deploys.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import graphviz
+
+from icct.ir import CategoricalLeaf, Policy, Split, evaluate, in_domain, path
+
+from .errors import ExportError
+from .numbers import Numbers
+from .plan import argmax
+from .text import consequences, name_text, unit_text
+
+FORMATS = ("svg", "png")
+PATH_COLOUR = "#c0392b"
+LEAF_FILL = "#f4f6f8"
+HIT_FILL = "#fde2dc"
+TOP_ACTIONS = 3
+
+
+def _q(text: str) -> str:
+    """A DOT quoted string showing ``text`` literally: quotes and backslashes escaped, and
+    every character that is not printable shown as an escape, never a line break."""
+    out = []
+    for ch in text:
+        if ch in '"\\':
+            out.append("\\" + ch)
+        elif ch.isprintable():
+            out.append(ch)
+        else:
+            out.append(f"\\\\u{ord(ch):04x}")
+    return '"' + "".join(out) + '"'
+
+
+def _label(lines: Sequence[str]) -> str:
+    """Lines joined by DOT's centred line break ``\\n`` (each line already quoted-safe)."""
+    return '"' + "\\n".join(_q(line)[1:-1] for line in lines) + '"'
+
+
+def _split_label(policy: Policy, node: Split, numbers: Numbers) -> list[str]:
+    inp = policy.inputs[node.feature]
+    op = "≤" if node.op == "<=" else "<"
+    t = numbers.boundary(node.feature, node.threshold, le=node.op == "<=")
+    unit = f" {unit_text(inp.unit)}" if inp.unit else ""
+    return [f"{name_text(inp.name)} {op} {t}{unit}"]
+
+
+def _leaf_label(policy: Policy, i: int, numbers: Numbers) -> list[str]:
+    node = policy.nodes[i]
+    lines = [f"leaf {i}"]
+    if isinstance(node, CategoricalLeaf):
+        assert policy.actions is not None
+        best = argmax(node.probs)
+        order = sorted(range(len(node.probs)), key=lambda k: (k != best, -node.probs[k], k))
+        for k in order[:TOP_ACTIONS]:
+            if k == best or node.probs[k] > 0:
+                lines.append(f"{name_text(policy.actions[k])}: {numbers.value(node.probs[k])}")
+        return lines
+    for phrase in consequences(policy, i, numbers):
+        for how in (", squashed by tanh into ", ", clipped to "):
+            head, sep, tail = phrase.rpartition(how)
+            if sep:
+                lines += [head, f"({how[2:]}{tail})"]
+                break
+        else:
+            lines.append(phrase)
+    return lines
+
+
+def to_dot(policy: Policy, *, precision: int | None = 4,
+           highlight: Sequence[float] | None = None) -> str:
+    """DOT text for ``policy``. ``precision``: significant digits of the numbers (``None``:
+    exact); thresholds get more digits whenever fewer would misstate a decision (see
+    ``export.numbers``). ``highlight``: one input vector whose path and leaf are coloured."""
+    numbers = Numbers(policy, precision)
+    visited: set[int] = set()
+    caption = [f"policy {name_text(policy.name)}"]
+    if highlight is not None:
+        try:
+            visited = set(path(policy, list(highlight)))
+        except Exception as exc:  # IRError: wrong length or not numbers
+            raise ExportError(f"highlight: {exc}") from None
+        x = [float(v) for v in highlight]
+        shown = ", ".join(f"{name_text(inp.name)}={numbers.value(v)}"
+                          for inp, v in zip(policy.inputs, x, strict=True))
+        result = evaluate(policy, x)
+        if policy.is_discrete:
+            assert policy.actions is not None
+            got = f"action {name_text(policy.actions[int(result)])}"
+        else:
+            got = ", ".join(f"{name_text(o.name)} = {numbers.value(float(v))}"
+                            for o, v in zip(policy.outputs, result, strict=True))
+        note = "" if in_domain(policy, x) else " (outside the declared domain)"
+        caption.append(f"highlighted input: {shown}{note}")
+        caption.append(f"deployed: {got}")
+    lines = [f"digraph {_q(policy.name)} {{",
+             f"  graph [label={_label(caption)}, labelloc=t, fontname=\"Helvetica\"];",
+             '  node [shape=box, style="rounded", fontname="Helvetica", fontsize=11];',
+             '  edge [fontname="Helvetica", fontsize=10];']
+    for i, node in enumerate(policy.nodes):
+        on = i in visited
+        if isinstance(node, Split):
+            attrs = f"label={_label(_split_label(policy, node, numbers))}"
+            if on:
+                attrs += f', color="{PATH_COLOUR}", penwidth=2'
+        else:
+            fill = HIT_FILL if on else LEAF_FILL
+            attrs = (f'label={_label(_leaf_label(policy, i, numbers))}, '
+                     f'style="rounded,filled", fillcolor="{fill}"')
+            if on:
+                attrs += f', color="{PATH_COLOUR}", penwidth=2.5'
+        lines.append(f"  n{i} [{attrs}];")
+    for i, node in enumerate(policy.nodes):
+        if isinstance(node, Split):
+            for child, word in ((node.true, "yes"), (node.false, "no")):
+                extra = (f', color="{PATH_COLOUR}", fontcolor="{PATH_COLOUR}", penwidth=2'
+                         if i in visited and child in visited else "")
+                lines.append(f'  n{i} -> n{child} [label="{word}"{extra}];')
+    lines.append("}")
+    return "\n".join(lines) + "\n"
+
+
+def render(policy: Policy, fmt: str = "svg", *, precision: int | None = 4,
+           highlight: Sequence[float] | None = None) -> bytes:
+    """The picture as SVG or PNG bytes, drawn by Graphviz's ``dot`` program.
+
+    ExportError when ``dot`` is not installed (it names the package to install) or fails.
+    """
+    if fmt not in FORMATS:
+        raise ExportError(f"format must be one of {', '.join(FORMATS)}, got {fmt!r}")
+    source = to_dot(policy, precision=precision, highlight=highlight)
+    try:
+        return graphviz.Source(source).pipe(format=fmt, engine="dot")
+    except graphviz.ExecutableNotFound:
+        raise ExportError("Graphviz's 'dot' program was not found on PATH; install Graphviz "
+                          "(Debian/Ubuntu: sudo apt-get install graphviz; macOS: brew "
+                          "install graphviz) or use the dot/text formats") from None
+    except graphviz.CalledProcessError as exc:
+        detail = (exc.stderr or b"").decode("utf-8", "replace").strip().splitlines()
+        raise ExportError(f"dot failed: {detail[-1] if detail else exc}") from None
