@@ -14,11 +14,12 @@ import sys
 import traceback
 from collections.abc import Sequence
 
+from export.errors import ExportError
 from verify.errors import PropertyError
 
 from .. import __version__
 from ..ir import IRError
-from . import ir_commands, verify_commands
+from . import export_commands, ir_commands, verify_commands
 from .common import EXIT_INTERNAL, EXIT_USAGE, Handler, Parser, UsageError
 
 __all__ = ["build_parser", "main"]
@@ -44,6 +45,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     ir_commands.register(command)
     verify_commands.register(command)
+    export_commands.register(command)
     return parser
 
 
@@ -70,7 +72,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         args = build_parser().parse_args(argv)
         return int(args.handler(args))
-    except (IRError, PropertyError, UsageError) as exc:
+    except (ExportError, IRError, PropertyError, UsageError) as exc:
         return _fail(f"error: {exc}", EXIT_USAGE, debug)
     except OSError as exc:
         where = f" {exc.filename!r}" if exc.filename else ""
