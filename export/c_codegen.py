@@ -189,14 +189,15 @@ class _Writer:
         return "\n".join(parts)
 
     def status(self) -> list[str]:
-        """The domain check: one ``&`` term per input, no branch."""
+        """The domain check, short-circuit: in the usual in-domain case every branch goes
+        the same way and is predicted (measured faster than a branch-free ``&`` chain)."""
         if not self.p.inputs:
             return ["    const int status = 0;", "    (void)in;"]
         terms = []
         for i, inp in enumerate(self.p.inputs):
             lo, hi = self.real.bounds(inp.low, inp.high)
-            terms.append(f"(in[{i}] >= {lo}) & (in[{i}] <= {hi})")
-        body = " &\n        ".join(terms)
+            terms.append(f"in[{i}] >= {lo} && in[{i}] <= {hi}")
+        body = " &&\n        ".join(terms)
         return [f"    const int status = !(\n        {body});"]
 
     def leaf_values(self, i: int, indent: str) -> list[str]:
