@@ -33,25 +33,18 @@ import json
 import math
 import os
 import platform
-import statistics
 import time
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import sklearn
+from benchlib import icct_tree, seconds_per_call
 from sklearn.tree import DecisionTreeRegressor
 
 from icct.ir import (
-    Input,
-    LinearLeaf,
-    LinearOutput,
-    Output,
     Policy,
     Split,
-    Term,
-    Transform,
     evaluate,
     from_sklearn,
     stats,
@@ -59,27 +52,6 @@ from icct.ir import (
 
 RESULTS = Path(__file__).resolve().parent / "results" / "ir_eval.json"
 BATCHES = (1, 1_000, 10_000, 100_000)
-
-
-def icct_tree(rng: np.random.Generator, n_in: int = 12, depth: int = 4) -> Policy:
-    """A complete linear-leaf tree in ICCT's heap order (node i: children 2i+1, 2i+2)."""
-    n_splits = 2**depth - 1
-    nodes: list[Any] = []
-    for i in range(n_splits):
-        op = "<=" if i % 2 == 0 else "<"
-        nodes.append(Split(int(rng.integers(n_in)), op, float(rng.normal()),
-                           2 * i + 1, 2 * i + 2))
-    for _ in range(2**depth):
-        outs = []
-        for _ in range(2):
-            features = rng.choice(n_in, size=2, replace=False)
-            terms = tuple(Term(int(f), float(rng.normal())) for f in features)
-            outs.append(LinearOutput(float(rng.normal()), terms))
-        nodes.append(LinearLeaf(tuple(outs)))
-    inputs = [Input(f"s{i}") for i in range(n_in)]
-    outputs = [Output("throttle", transform=Transform("tanh_affine", -1.0, 1.0)),
-               Output("steer", transform=Transform("tanh_affine", -0.5, 0.5))]
-    return Policy("icct16", inputs, outputs, nodes, metadata={"source": "bench"})
 
 
 def scalar_eval(policy: Policy, x: np.ndarray) -> list[float]:
@@ -97,27 +69,6 @@ def scalar_eval(policy: Policy, x: np.ndarray) -> list[float]:
         low, high = out.transform.low, out.transform.high
         ys.append(low + (0.5 * (math.tanh(u) + 1.0)) * (high - low))
     return ys
-
-
-def seconds_per_call(fn: Callable[[], Any], repeats: int, min_run: float) -> float:
-    """Median seconds per call of ``fn`` over ``repeats`` runs, after a warm-up."""
-    fn()
-    loops = 1
-    while True:
-        start = time.perf_counter()
-        for _ in range(loops):
-            fn()
-        elapsed = time.perf_counter() - start
-        if elapsed >= min_run:
-            break
-        loops *= 2 if elapsed == 0 else max(2, min(100, math.ceil(1.2 * min_run / elapsed)))
-    runs = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        for _ in range(loops):
-            fn()
-        runs.append((time.perf_counter() - start) / loops)
-    return statistics.median(runs)
 
 
 def fit_trees(rng: np.random.Generator, n_big: int) -> tuple[DecisionTreeRegressor,

@@ -22,6 +22,7 @@ from icct.ir import (
     Term,
     Transform,
     evaluate,
+    evaluate_in_leaves,
     in_domain,
     leaf_index,
     path,
@@ -83,6 +84,9 @@ def test_batch_evaluator_matches_scalar_oracle(policy: Policy, seed: int) -> Non
             np.testing.assert_array_equal(raw, want_raw)
             # The same operations in the same order, tanh included: bit-identical.
             np.testing.assert_array_equal(result, want)
+    # Told the leaf, evaluate_in_leaves computes what routing to it gives, bit for bit.
+    np.testing.assert_array_equal(evaluate_in_leaves(policy, X, leaves), results)
+    np.testing.assert_array_equal(evaluate_in_leaves(policy, X, leaves, raw=True), raws)
 
 
 @settings(max_examples=40, deadline=None)
@@ -186,6 +190,16 @@ def test_large_batches_are_chunked_consistently() -> None:
 def test_wrong_shapes_and_types_raise_irerror(bad: object) -> None:
     with pytest.raises(IRError):
         evaluate(_stump("<=", 0.0), bad)
+
+
+def test_evaluate_in_leaves_needs_a_leaf_per_row() -> None:
+    policy = _stump("<=", 0.0)
+    with pytest.raises(IRError, match="one leaf node id per row"):
+        evaluate_in_leaves(policy, [[0.5], [0.2]], [1])
+    with pytest.raises(IRError, match="one leaf node id per row"):
+        evaluate_in_leaves(policy, [[0.5]], [0])  # node 0 is a split
+    # the leaf decides, not the input: 0.5 routes to leaf 2, computed here by leaf 1
+    assert evaluate_in_leaves(policy, [[0.5]], [1])[0, 0] == 1.0
 
 
 def test_path_is_root_to_leaf() -> None:

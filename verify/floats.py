@@ -11,11 +11,13 @@ what the controller really computes, including the ulp by which tanh_affine may 
 
 from __future__ import annotations
 
+import functools
+import math
 import struct
 
 import numpy as np
 
-from icct.ir import Transform, apply_transform
+from icct.ir import Transform
 
 DBL_MAX = float(np.finfo(np.float64).max)
 
@@ -33,10 +35,17 @@ def _from_key(k: int) -> float:
 
 
 def deployed(transform: Transform, u: float) -> float:
-    """The deployed output for one leaf value, exactly as the reference computes it."""
-    return float(apply_transform(transform, np.array([u], dtype=np.float64))[0])
+    """The deployed output for one leaf value: the same float64 operations, in the same
+    order, as the reference ``icct.ir.apply_transform`` (which the tests hold it to)."""
+    if transform.kind == "identity":
+        return u
+    low, high = float(transform.low), float(transform.high)  # type: ignore[arg-type]
+    if transform.kind == "clip":
+        return low if u < low else (high if u > high else u)
+    return low + (0.5 * (math.tanh(u) + 1.0)) * (high - low)
 
 
+@functools.lru_cache(maxsize=4096)
 def first_above(transform: Transform, b: float) -> float | None:
     """Smallest finite double u with deployed(u) > b, or None when no finite u gives it."""
     lo, hi = _key(-DBL_MAX), _key(DBL_MAX)
@@ -53,6 +62,7 @@ def first_above(transform: Transform, b: float) -> float | None:
     return _from_key(hi)
 
 
+@functools.lru_cache(maxsize=4096)
 def last_below(transform: Transform, a: float) -> float | None:
     """Largest finite double u with deployed(u) < a, or None when no finite u gives it."""
     lo, hi = _key(-DBL_MAX), _key(DBL_MAX)

@@ -21,9 +21,12 @@ from icct.ir import (
     IRError,
     LinearLeaf,
     Policy,
+    domain_box,
     leaf_boxes,
 )
 from icct.ir.boxes import Bounds
+
+_CACHE_SIZE = 16  # regions kept per policy
 
 
 @dataclass(frozen=True)
@@ -45,8 +48,19 @@ class Regions:
 def regions(policy: Policy, box: Box | Bounds | None = None) -> Regions:
     """Every leaf reached from ``box`` ∩ domain, with its float bounds and linear form.
 
-    IRError when ``box`` does not meet the declared domain."""
-    boxes = leaf_boxes(policy, box)
+    IRError when ``box`` does not meet the declared domain. Cached on the policy per region
+    (policies are immutable), so repeated queries on one region pay for it once."""
+    region = domain_box(policy, box)
+    cache = policy._cache.setdefault("verify.regions", {})
+    if region not in cache:
+        if len(cache) >= _CACHE_SIZE:
+            cache.pop(next(iter(cache)))
+        cache[region] = _regions(policy, region)
+    return cache[region]
+
+
+def _regions(policy: Policy, region: Box) -> Regions:
+    boxes = leaf_boxes(policy, region)
     n = len(policy.inputs)
     m = len(policy.actions) if policy.actions is not None else len(policy.outputs)
     L = len(boxes)
@@ -70,5 +84,7 @@ def regions(policy: Policy, box: Box | Bounds | None = None) -> Regions:
                     coef[r, j, term.feature] = term.coef
         else:  # pragma: no cover - leaf_boxes yields leaves only
             raise IRError(f"node {node_id} is not a leaf")
-    return Regions(np.array(list(boxes), dtype=np.intp), lo, hi, open_low, open_high,
-                   bias, coef)
+    arrays = (np.array(list(boxes), dtype=np.intp), lo, hi, open_low, open_high, bias, coef)
+    for a in arrays:
+        a.setflags(write=False)  # shared through the cache
+    return Regions(*arrays)

@@ -32,7 +32,16 @@ from typing import Any, Literal
 
 import numpy as np
 
-from icct.ir import Box, IRError, Policy, evaluate, leaf_index
+from icct.ir import (
+    Box,
+    IRError,
+    Policy,
+    apply_transform,
+    domain_box,
+    evaluate,
+    evaluate_in_leaves,
+    leaf_index,
+)
 from icct.ir.boxes import Bounds
 
 from .floats import DBL_MAX, first_above, last_below
@@ -41,7 +50,9 @@ from .regions import Regions, regions
 Norm = Literal["inf", "1", "2"]
 NORMS: tuple[str, ...] = ("inf", "1", "2")
 _CHUNK_ELEMENTS = 1 << 21  # points × leaves × inputs per vectorized chunk
-_BRACKET = 2.0 ** -40  # relative width around t* bisected over the doubles
+_BRACKET = 2.0 ** -46  # relative width around t* searched over the doubles
+_GRID = 256  # most probes per bracket and round of that search
+_GRID_ROWS = 1 << 14  # probes per round over all brackets
 
 
 @dataclass(frozen=True)
@@ -242,39 +253,58 @@ def _bisect(policy: Policy, q: _Query, side: _Leaves, p_idx: np.ndarray, r_idx: 
     lo, hi = side.lo[0, r_idx], side.hi[0, r_idx]
     c = side.c[0, r_idx]
     mov = np.broadcast_to(side.mov[0, 0], x.shape)
+    leaf = side.reg.leaf[r_idx]
+    transform = policy.outputs[q.output].transform
 
     def vertex(t: np.ndarray, k: np.ndarray) -> np.ndarray:
         """Vertices at radius t for the pairs ``k``: each coordinate the double nearest its
         extreme that is still within t of x."""
         t = t[:, None]
         xk, lok, hik, ck = x[k], lo[k], hi[k], c[k]
-        up = np.minimum(hik, _down_add(xk, t))
-        down = np.maximum(lok, _up_sub(xk, t))
+        # clipped to the box both ways: d is rounded, and x + d may fall short of lo
+        up = np.clip(_down_add(xk, t), lok, hik)
+        down = np.clip(_up_sub(xk, t), lok, hik)
         moved = np.where(ck > 0, up, np.where(ck < 0, down, np.clip(xk, lok, hik)))
         return np.where(mov[k], moved, xk)
 
     def bad(t: np.ndarray, k: np.ndarray) -> np.ndarray:
-        return _outside(q, evaluate(policy, vertex(t, k))[:, q.output])
+        """Whether the vertex at t leaves [a, b]; it lies in the pair's leaf by construction."""
+        u = evaluate_in_leaves(policy, vertex(t, k), leaf[k], raw=True)[:, q.output]
+        return _outside(q, apply_transform(transform, u))
 
-    everyone = np.arange(len(p_idx))
+    K = len(p_idx)
+    everyone = np.arange(K)
     d = side.d[p_idx, r_idx]
     # A tight bracket around the real crossing t*; where rounding puts the float crossing
     # outside it, fall back to [d, inf] (inf: every coordinate saturated, known bad).
     lo_t = np.maximum(d, tstar * (1 - _BRACKET))
     hi_t = np.maximum(lo_t, np.minimum(tstar * (1 + _BRACKET), saturate))
-    hi_t = np.where(bad(hi_t, everyone), hi_t, np.inf)
-    retreat = bad(lo_t, everyone)
-    lo_t = np.where(retreat, d, lo_t)
-    at_d = retreat & bad(lo_t, everyone)
+    first = bad(np.concatenate([hi_t, lo_t, d]), np.tile(everyone, 3)).reshape(3, K)
+    hi_t = np.where(first[0], hi_t, np.inf)
+    lo_t = np.where(first[1], d, lo_t)
+    at_d = first[1] & first[2]
     hi_t = np.where(at_d, d, hi_t)
-    # Bisect over the doubles themselves: t >= 0, so their bits order like int64.
+    # Search the doubles themselves: t >= 0, so their bits order like int64. Each round
+    # probes _GRID points of every open bracket in one batch and keeps the sub-bracket
+    # where the outcome flips (it is monotone in t).
     lo_k, hi_k = lo_t.view(np.int64).copy(), hi_t.view(np.int64).copy()
     open_ = np.flatnonzero(~at_d & (hi_k - lo_k > 1))
+    grid = int(np.clip(_GRID_ROWS // max(1, K), 2, _GRID))  # few pairs: wide rounds
+    steps = np.arange(1, grid, dtype=np.int64)
     while open_.size:  # invariant: bad(hi), not bad(lo)
-        mid_k = lo_k[open_] + (hi_k[open_] - lo_k[open_]) // 2
-        is_bad = bad(mid_k.view(np.float64), open_)
-        hi_k[open_[is_bad]] = mid_k[is_bad]
-        lo_k[open_[~is_bad]] = mid_k[~is_bad]
+        width = (hi_k[open_] - lo_k[open_])[:, None]
+        stride = np.where(width >= grid, width // grid, 1)  # no int64 overflow
+        probe = np.clip(lo_k[open_, None] + stride * steps, lo_k[open_, None] + 1,
+                        hi_k[open_, None] - 1)  # (K, G-1), ascending
+        owners = np.repeat(open_, len(steps))
+        is_bad = bad(probe.reshape(-1).view(np.float64), owners).reshape(probe.shape)
+        first_bad = np.where(is_bad.any(axis=1), is_bad.argmax(axis=1), len(steps))
+        rows = np.arange(len(open_))
+        new_hi = np.where(first_bad < len(steps),
+                          probe[rows, np.minimum(first_bad, len(steps) - 1)], hi_k[open_])
+        new_lo = np.where(first_bad > 0, probe[rows, np.maximum(first_bad - 1, 0)],
+                          lo_k[open_])
+        hi_k[open_], lo_k[open_] = new_hi, new_lo
         open_ = open_[hi_k[open_] - lo_k[open_] > 1]
     witness = vertex(hi_k.view(np.float64), everyone)
     return _linf_distance(witness, x), witness
@@ -320,13 +350,14 @@ def min_perturbation_batch(policy: Policy, X: Any, output: str | int,
         raise IRError(f"unknown norm {norm!r}; use one of: {', '.join(NORMS)}")
     q = _query(policy, output, allowed, features)
     X = _points(policy, X)
-    reg = regions(policy, domain)
+    region = domain_box(policy, domain)
+    reg = regions(policy, region)
     results: list[Perturbation | None] = [None] * X.shape[0]
     if len(reg) == 0:
         return [Perturbation(None, None, None, None, norm, _method(norm))] * X.shape[0]
     # Points already outside the range (inside the region): radius 0, witness the point.
     y0 = evaluate(policy, X)[:, q.output]
-    zero = reg_contains(reg, X) & _outside(q, y0)
+    zero = region.contains(X) & _outside(q, y0)
     leaf0 = leaf_index(policy, X)
     for p in np.flatnonzero(zero):
         results[p] = Perturbation(0.0, tuple(X[p].tolist()), int(leaf0[p]), float(y0[p]),
@@ -363,10 +394,3 @@ def _method(norm: str) -> str:
     kind = "LP" if norm == "1" else "SOCP"
     return f"cvxpy per leaf ({kind}), solver tolerance; witness replayed"
 
-
-def reg_contains(reg: Regions, X: np.ndarray) -> np.ndarray:
-    """Rows of X inside the region some leaf box covers (the domain ∩ the given box)."""
-    inside = np.zeros(X.shape[0], dtype=bool)
-    for r in range(len(reg)):
-        inside |= ((reg.lo[r] <= X) & (reg.hi[r] >= X)).all(axis=1)
-    return inside

@@ -5,7 +5,14 @@ Imports only the standard library and numpy (scikit-learn only inside ``from_skl
 
 from .boxes import Box, Interval, declared_domain, domain_box, leaf_boxes, node_boxes, reachable
 from .errors import IRError
-from .evaluate import apply_transform, evaluate, in_domain, leaf_index, path
+from .evaluate import (
+    apply_transform,
+    evaluate,
+    evaluate_in_leaves,
+    in_domain,
+    leaf_index,
+    path,
+)
 from .jsonio import digest, dump, dumps, from_document, load, loads, to_document
 from .model import (
     CategoricalLeaf,
@@ -47,6 +54,7 @@ __all__ = [
     "dump",
     "dumps",
     "evaluate",
+    "evaluate_in_leaves",
     "from_document",
     "from_sklearn",
     "in_domain",

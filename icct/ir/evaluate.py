@@ -216,7 +216,11 @@ def _leaf_values(policy: Policy, X: np.ndarray, leaf_numbers: np.ndarray) -> np.
 
 
 def _evaluate_rows(policy: Policy, X: np.ndarray, raw: bool) -> np.ndarray:
-    leaf_numbers = _routing(policy).leaf_number[_route(policy, X)]
+    return _leaf_outputs(policy, X, _routing(policy).leaf_number[_route(policy, X)], raw)
+
+
+def _leaf_outputs(policy: Policy, X: np.ndarray, leaf_numbers: np.ndarray,
+                  raw: bool) -> np.ndarray:
     if policy.is_discrete:
         table = _leaves(policy)
         return table.bias[leaf_numbers] if raw else table.action[leaf_numbers]
@@ -244,6 +248,19 @@ def evaluate(policy: Policy, x: Any, *, raw: bool = False) -> Any:
     if not single:
         return result
     return int(result[0]) if result.ndim == 1 else result[0]
+
+
+def evaluate_in_leaves(policy: Policy, X: Any, leaves: Any, *, raw: bool = False) -> np.ndarray:
+    """Outputs of each row of the batch ``X`` computed by the leaf ``leaves[row]`` (node ids),
+    exactly as ``evaluate`` computes them for an input that reaches that leaf.
+
+    For analyses that already know the leaf (a point of its box): skips the routing.
+    """
+    X2, _ = as_inputs(policy, X)
+    numbers = _routing(policy).leaf_number[np.asarray(leaves, dtype=np.intp)]
+    if X2.shape[0] != numbers.shape[0] or (numbers < 0).any():
+        raise IRError("evaluate_in_leaves needs one leaf node id per row")
+    return _leaf_outputs(policy, X2, numbers, raw)
 
 
 def in_domain(policy: Policy, x: Any) -> Any:
