@@ -6,6 +6,7 @@ STAMP := $(VENV)/.installed
 # The exact pin takes the local CPU wheel; anything looser can pull a multi-GB CUDA build.
 TORCH_PIN := torch==2.13.0
 EXAMPLE := examples/inverted_pendulum.json
+PROPS := examples/inverted_pendulum.props.toml
 
 .PHONY: setup demo test lint bench graphviz clean
 
@@ -40,6 +41,12 @@ demo: setup
 	$(BIN)/icct info $(DEMO)/pendulum_pruned.json
 	$(BIN)/icct specialize examples/lane_change.json --fix driver_style=0.5 --prune -o $(DEMO)/lane_change_person.json
 	$(BIN)/icct info $(DEMO)/lane_change_person.json --json
+	$(BIN)/icct bounds $(EXAMPLE)
+	$(BIN)/icct robustness $(EXAMPLE) --point $(POINT) --output force --allowed 0:
+	$(BIN)/icct switching $(EXAMPLE) --top 3
+	@# The example property file has violated properties on purpose: exit status 1 is expected.
+	$(BIN)/icct verify $(EXAMPLE) $(PROPS) --json $(DEMO)/verify.json --junit $(DEMO)/verify.xml; \
+	  test $$? -eq 1
 
 test: setup
 	$(BIN)/python -m pytest
