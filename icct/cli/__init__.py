@@ -49,6 +49,24 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+# Options whose value may start with "-" (``--allowed -1:1``, ``--point x=-2,...``), which
+# argparse would otherwise take for an option: attached as ``--allowed=-1:1``.
+_SIGNED_VALUES = frozenset({"--allowed", "--box", "--domain", "--fix", "--highlight",
+                            "--input", "--point"})
+
+
+def _attach_values(argv: list[str]) -> list[str]:
+    out: list[str] = []
+    it = iter(argv)
+    for arg in it:
+        if arg in _SIGNED_VALUES:
+            value = next(it, None)
+            out.append(arg if value is None else f"{arg}={value}")
+        else:
+            out.append(arg)
+    return out
+
+
 # Characters str.splitlines() breaks at: escaped so an error stays on one line.
 _LINE_BREAKS = {c: repr(c)[1:-1] if c.isascii() else f"\\u{ord(c):04x}"
                 for c in "\n\r\x0b\x0c\x1c\x1d\x1e\x85\u2028\u2029"}
@@ -70,7 +88,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in argv
     try:
-        args = build_parser().parse_args(argv)
+        args = build_parser().parse_args(_attach_values(argv))
         return int(args.handler(args))
     except (ExportError, IRError, PropertyError, UsageError) as exc:
         return _fail(f"error: {exc}", EXIT_USAGE, debug)
