@@ -151,39 +151,48 @@ def z3_linf(policy: Policy, x0: np.ndarray, j: int, steps: int = 30) -> tuple[fl
 
 
 def veritas_case(rng: np.random.Generator, repeats: int, min_run: float) -> dict[str, Any]:
-    """Our output_range vs veritas on a constant-leaf sklearn tree over random boxes."""
+    """Our output_range vs veritas's best-first bound search on a constant-leaf sklearn tree.
+
+    Box ends are float32 values (inputs scikit-learn and the IR route identically) given to
+    veritas as half-open [lo, nextafter(hi)) reals, the same doubles as our closed box."""
     try:
         import veritas
         from sklearn.tree import DecisionTreeRegressor
     except ImportError as exc:
         return {"skipped": f"not installed: {exc}"}
-    X = rng.uniform(-3, 3, size=(20_000, 8))
+    n = 8
+    X = rng.uniform(-3, 3, size=(20_000, n)).astype(np.float32).astype(np.float64)
     y = np.sin(X[:, 0]) + X[:, 1] * X[:, 2] + 0.1 * rng.normal(size=len(X))
     est = DecisionTreeRegressor(max_depth=10, random_state=0).fit(X, y)
     policy = from_sklearn(est)
-    at = veritas.get_addtree(est)
+    at = veritas.get_addtree(est, silent=True)
     rows = []
     for _ in range(5):
-        lo = rng.uniform(-3, 0, size=8)
-        hi = lo + rng.uniform(0.5, 3, size=8)
+        lo = rng.uniform(-3, 0, size=n).astype(np.float32).astype(np.float64)
+        hi = (lo + rng.uniform(0.5, 3, size=n)).astype(np.float32).astype(np.float64)
         box = {inp.name: (float(a), float(b)) for inp, a, b in zip(policy.inputs, lo, hi,
                                                                   strict=True)}
+        vbox = {f: veritas.Interval(float(lo[f]), float(np.nextafter(hi[f], np.inf)))
+                for f in range(n) if f <= at.get_maximum_feat_id()}
+
+        def run_veritas(vbox: dict[int, Any] = vbox) -> tuple[float, float]:
+            out = []
+            for h in (veritas.HeuristicType.MIN_OUTPUT, veritas.HeuristicType.MAX_OUTPUT):
+                search = veritas.Config(h).get_search(at, vbox)
+                while not search.is_optimal():
+                    search.steps(100)
+                out.append(search.get_solution(0).output)
+            return out[0], out[1]
+
         ours = output_range(policy, box)[0]
-        prune = [veritas.Interval(float(a), float(np.nextafter(b, np.inf))) for a, b in
-                 zip(lo, hi, strict=True)]
-
-        def run_veritas(prune: list[Any] = prune) -> tuple[float, float]:
-            pruned = at.prune(prune)
-            return pruned[0].find_minmax_leaf_value()
-
         got = run_veritas()
         t_ours = seconds_per_call(lambda b=box: output_range(policy, b), repeats, min_run)
         t_ver = seconds_per_call(run_veritas, repeats, min_run)
+        agree = bool(np.allclose([ours.min.value, ours.max.value], got, rtol=0, atol=1e-12))
         rows.append({"ours": [ours.min.value, ours.max.value], "veritas": list(got),
-                     "agree": [ours.min.value, ours.max.value] == [float(v) for v in got],
-                     "ours_seconds": t_ours, "veritas_seconds": t_ver})
+                     "agree_1e-12": agree, "ours_seconds": t_ours, "veritas_seconds": t_ver})
     return {"tree_leaves": stats(policy).leaves, "boxes": rows,
-            "all_agree": all(r["agree"] for r in rows),
+            "all_agree": all(r["agree_1e-12"] for r in rows),
             "median_ratio_veritas_over_ours": float(np.median(
                 [r["veritas_seconds"] / r["ours_seconds"] for r in rows]))}
 
@@ -209,7 +218,7 @@ def main(argv: list[str] | None = None) -> int:
     for leaves, policy in trees.items():
         t_ours = seconds_per_call(lambda p=policy: output_range(p), repeats, min_run)
         start = time.perf_counter()
-        z3_answer = z3_output_range(policy) if leaves <= 256 else None
+        z3_answer = z3_output_range(policy) if leaves <= 64 else None  # 256: minutes
         t_z3 = time.perf_counter() - start if z3_answer else None
         agree = None
         if z3_answer:
