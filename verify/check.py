@@ -235,7 +235,12 @@ def _decide(policy: Policy, region: Box, prop: Property, method: Method) -> Prop
     verdict, x, reason = find_violation(policy, region, prop.assume, prop.guarantee,
                                         prop.timeout)
     if verdict == "unsat":
-        return PropertyResult(prop.name, "proved", SMT_METHOD, 0.0)
+        # Say so when the proof holds only because no input meets the assumption.
+        inhabited, _, _ = find_violation(policy, region, prop.assume, Const(False),
+                                         prop.timeout)
+        note = "vacuous: no input of the domain meets the assumption" \
+            if inhabited == "unsat" else None
+        return PropertyResult(prop.name, "proved", SMT_METHOD, 0.0, reason=note)
     if verdict == "unknown":
         return PropertyResult(prop.name, "unknown", SMT_METHOD, 0.0, reason=reason)
     assert x is not None
