@@ -37,6 +37,9 @@ from .errors import PropertyError
 VarKind = Literal["x", "y", "p"]  # input, deployed output, action probability
 Var = tuple[VarKind, int]
 KEYWORDS = frozenset({"and", "or", "not", "true", "false", "prob", "action"})
+MAX_NESTING = 100  # parentheses, "not" and signs; deeper is refused, not a RecursionError
+MAX_EXPONENT = 1000  # |decimal exponent| of a number; 1e999999999 would need a huge integer
+MAX_DIGITS = 1000
 
 
 @dataclass(frozen=True)
@@ -183,6 +186,7 @@ class _Parser:
         self.fail = _Fail(where, text)
         self.toks = _tokens(text, self.fail)
         self.i = 0
+        self.depth = 0
         self.names = self._names()
 
     def _names(self) -> dict[str, Var]:
@@ -247,12 +251,20 @@ class _Parser:
             args.append(self.as_formula(self.negation(), tok))
         return And(tuple(args))
 
+    def nest(self, tok: _Token) -> None:
+        self.depth += 1
+        if self.depth > MAX_NESTING:
+            self.fail(tok.col, f"nested more than {MAX_NESTING} levels deep")
+
     def negation(self) -> Value:
         tok = self.peek()
         if tok.kind == "name" and tok.text == "not":
             self.take()
+            self.nest(tok)
             nxt = self.peek()
-            return Not(self.as_formula(self.negation(), nxt))
+            result = Not(self.as_formula(self.negation(), nxt))
+            self.depth -= 1
+            return result
         return self.comparison()
 
     def comparison(self) -> Value:
@@ -304,20 +316,24 @@ class _Parser:
         tok = self.peek()
         if tok.kind == "op" and tok.text in ("-", "+"):
             self.take()
+            self.nest(tok)
             nxt = self.peek()
             lin = self.arith(self.unary(), nxt)
+            self.depth -= 1
             return _Num(lin.scale(Fraction(-1 if tok.text == "-" else 1)))
         return self.atom()
 
     def atom(self) -> Value:
         tok = self.take()
         if tok.kind == "number":
-            return _Num(Linear.constant(Fraction(tok.text)))
+            return _Num(Linear.constant(self.number(tok)))
         if tok.kind == "string":
             return _Num(string=tok.text[1:-1])
         if tok.kind == "op" and tok.text == "(":
+            self.nest(tok)
             inner = self.formula()
             self.expect(")", tok)
+            self.depth -= 1
             return inner
         if tok.kind == "quoted":
             return self.variable(tok.text[1:-1], tok)
@@ -341,6 +357,14 @@ class _Parser:
         found = "the end" if tok.kind == "end" else repr(tok.text)
         self.fail(tok.col, f"expected a number, a name or '(', found {found}")
         raise AssertionError  # unreachable: fail raises
+
+    def number(self, tok: _Token) -> Fraction:
+        """The exact value of a decimal, refusing exponents that need a gigantic integer."""
+        mantissa, _, exponent = tok.text.lower().partition("e")
+        if len(mantissa) > MAX_DIGITS or (exponent and abs(int(exponent)) > MAX_EXPONENT):
+            self.fail(tok.col, f"number {tok.text[:20]!r} is out of range (at most "
+                      f"{MAX_DIGITS} digits, exponents within ±{MAX_EXPONENT})")
+        return Fraction(tok.text)
 
     def prob(self, tok: _Token) -> _Num:
         if self.policy.actions is None:

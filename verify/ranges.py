@@ -12,6 +12,7 @@ controller computes, not an estimate in real arithmetic.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,7 +20,7 @@ import numpy as np
 from icct.ir import Box, IRError, Policy, evaluate, leaf_index
 from icct.ir.boxes import Bounds
 
-from .floats import nearest_to_zero
+from .floats import DBL_MAX, nearest_to_zero
 from .regions import Regions, regions
 
 METHOD = "leaf boxes (exact)"
@@ -67,16 +68,47 @@ def vertices(reg: Regions, j: int, upward: bool) -> tuple[np.ndarray, np.ndarray
     return x, open_end.any(axis=1)
 
 
+def nan_witness(reg: Regions, j: int) -> tuple[int, np.ndarray] | None:
+    """A leaf row and an input of its box where output j's leaf sum is inf − inf = NaN, or
+    None when it is finite or ±inf everywhere.
+
+    The sum runs left to right, each input once, so the prefix sums range over
+    [s_min, s_max] (taken at the prefix's extreme vertices) independently of the next term:
+    NaN is possible exactly when one side of the prefix reaches an infinity the next term
+    can cancel."""
+    for r in range(len(reg)):
+        terms = reg.terms[r][j]
+        lo, hi = reg.lo[r], reg.hi[r]
+        if all(abs(c) * max(abs(float(lo[f])), abs(float(hi[f]))) < DBL_MAX / (2 * len(terms) + 2)
+               for f, c in terms):
+            continue  # no product or partial sum can overflow
+        top = np.clip(0.0, lo, hi)  # the prefix at its maximum, and at its minimum
+        bottom = top.copy()
+        s_max = s_min = float(reg.bias[r, j])
+        for f, c in terms:
+            a, b = float(lo[f]), float(hi[f])  # Python floats: overflow is inf, silently
+            t_max, t_min = (c * b, c * a) if c > 0 else (c * a, c * b)
+            if s_max == math.inf and t_min == -math.inf:
+                x = top.copy()
+                x[f] = lo[f] if c > 0 else hi[f]
+                return r, x
+            if s_min == -math.inf and t_max == math.inf:
+                x = bottom.copy()
+                x[f] = hi[f] if c > 0 else lo[f]
+                return r, x
+            s_max, s_min = s_max + t_max, s_min + t_min
+            top[f], bottom[f] = (hi[f], lo[f]) if c > 0 else (lo[f], hi[f])
+    return None
+
+
 def _extreme(policy: Policy, reg: Regions, j: int, upward: bool) -> Extreme:
     X, open_end = vertices(reg, j, upward)
     reached = leaf_index(policy, X)
     if not np.array_equal(reached, reg.leaf):
         raise RuntimeError("a leaf-box vertex routed to another leaf (please report)")
     y = evaluate(policy, X)[:, j]
-    # NaN (overflow, inf - inf, inside a leaf) wins: the deployed output is NaN there.
-    # Otherwise the first extreme, i.e. the lowest leaf id on ties.
-    nan = np.flatnonzero(np.isnan(y))
-    r = int(nan[0]) if nan.size else int(np.argmax(y) if upward else np.argmin(y))
+    # first extreme, i.e. the lowest leaf id on ties (NaN is excluded by nan_witness)
+    r = int(np.argmax(y) if upward else np.argmin(y))
     return Extreme(float(y[r]), tuple(float(v) for v in X[r]), int(reg.leaf[r]),
                    bool(open_end[r]))
 
@@ -85,16 +117,29 @@ def output_range(policy: Policy, box: Box | Bounds | None = None) -> tuple[Outpu
     """Exact min and max of every deployed output over ``box`` ∩ the declared domain.
 
     ``box`` is a Box or a mapping name -> (low, high) (closed, None = unbounded). Each bound
-    comes with an input attaining it and the leaf it reaches. IRError for a discrete policy
+    comes with an input attaining it and the leaf it reaches. Where the deployed output can be
+    NaN somewhere in the region (inf − inf in a leaf sum, on huge or unbounded domains),
+    both bounds are NaN with an input giving it. IRError for a discrete policy
     (see ``reachable_actions``) or a box that does not meet the domain.
     """
     if policy.is_discrete:
         raise IRError("a discrete policy has no continuous outputs to bound; "
                       "use reachable_actions (or `icct bounds`, which lists the actions)")
     reg = regions(policy, box)
-    return tuple(OutputRange(out.name, _extreme(policy, reg, j, False),
-                             _extreme(policy, reg, j, True))
-                 for j, out in enumerate(policy.outputs))
+    ranges = []
+    for j, out in enumerate(policy.outputs):
+        nan = nan_witness(reg, j)
+        if nan is not None:  # inf − inf inside the region: no bound is a number
+            r, x = nan
+            y = float(evaluate(policy, x)[j])
+            if not math.isnan(y):
+                raise RuntimeError("a NaN witness failed its replay (please report)")
+            ext = Extreme(y, tuple(float(v) for v in x), int(reg.leaf[r]), False)
+            ranges.append(OutputRange(out.name, ext, ext))
+            continue
+        ranges.append(OutputRange(out.name, _extreme(policy, reg, j, False),
+                                  _extreme(policy, reg, j, True)))
+    return tuple(ranges)
 
 
 def reachable_actions(policy: Policy,

@@ -40,6 +40,7 @@ class Regions:
     open_high: np.ndarray  # (L, n) bool
     bias: np.ndarray  # (L, m) leaf value at x = 0 (constant leaves: the value); discrete: probs
     coef: np.ndarray  # (L, m, n) coefficient of each input (0 where absent)
+    terms: tuple[tuple[tuple[tuple[int, float], ...], ...], ...]  # [leaf][output]: in order
 
     def __len__(self) -> int:
         return len(self.leaf)
@@ -67,12 +68,16 @@ def _regions(policy: Policy, region: Box) -> Regions:
     lo, hi = np.empty((L, n)), np.empty((L, n))
     open_low, open_high = np.zeros((L, n), bool), np.zeros((L, n), bool)
     bias, coef = np.zeros((L, m)), np.zeros((L, m, n))
+    terms: list[tuple[tuple[tuple[int, float], ...], ...]] = []
     for r, (node_id, leaf_box) in enumerate(boxes.items()):
         for i, iv in enumerate(leaf_box):
             lo[r, i], hi[r, i] = iv.float_bounds()
             open_low[r, i] = not iv.low_closed and np.isfinite(iv.low)
             open_high[r, i] = not iv.high_closed and np.isfinite(iv.high)
         node = policy.nodes[node_id]
+        terms.append(tuple(tuple((t.feature, float(t.coef)) for t in out.terms)
+                           for out in node.outputs) if isinstance(node, LinearLeaf)
+                     else ((),) * m)
         if isinstance(node, ConstantLeaf):
             bias[r] = node.values
         elif isinstance(node, CategoricalLeaf):
@@ -87,4 +92,4 @@ def _regions(policy: Policy, region: Box) -> Regions:
     arrays = (np.array(list(boxes), dtype=np.intp), lo, hi, open_low, open_high, bias, coef)
     for a in arrays:
         a.setflags(write=False)  # shared through the cache
-    return Regions(*arrays)
+    return Regions(*arrays, tuple(terms))
