@@ -44,6 +44,15 @@ demo: setup
 	$(BIN)/icct bounds $(EXAMPLE)
 	$(BIN)/icct robustness $(EXAMPLE) --point $(POINT) --output force --allowed 0:
 	$(BIN)/icct switching $(EXAMPLE) --top 3
+	@if command -v dot >/dev/null 2>&1; then \
+	  $(BIN)/icct render $(EXAMPLE) --format svg --highlight $(POINT) -o $(DEMO)/pendulum.svg \
+	    && echo "wrote $(DEMO)/pendulum.svg"; \
+	else echo "skipping the SVG: graphviz's dot is missing"; fi
+	$(BIN)/icct render $(EXAMPLE) --format text
+	$(BIN)/icct codegen $(EXAMPLE) --lang c --prefix pendulum -o $(DEMO)
+	cc -std=c99 -Wall -Wextra -pedantic -O2 -I$(DEMO) -o $(DEMO)/run_pendulum \
+	  examples/run_pendulum_controller.c $(DEMO)/pendulum.c -lm
+	$(DEMO)/run_pendulum 0.1 0.05 0 0.5
 	@# The example property file has violated properties on purpose: exit status 1 is expected.
 	$(BIN)/icct verify $(EXAMPLE) $(PROPS) --json $(DEMO)/verify.json --junit $(DEMO)/verify.xml; \
 	  test $$? -eq 1
@@ -56,6 +65,8 @@ lint: setup
 
 bench: setup
 	$(BIN)/python bench/ir_eval.py
+	$(BIN)/python bench/verify.py
+	$(BIN)/python bench/codegen.py
 
 clean:
 	rm -rf $(VENV) build .pytest_cache .ruff_cache .hypothesis
