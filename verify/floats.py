@@ -77,8 +77,3 @@ def last_below(transform: Transform, a: float) -> float | None:
         else:
             hi = mid
     return _from_key(lo)
-
-
-def nearest_to_zero(lo: float, hi: float) -> float:
-    """The point of [lo, hi] closest to 0: a readable witness coordinate when any will do."""
-    return min(max(0.0, lo), hi)

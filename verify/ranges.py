@@ -17,10 +17,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from icct.ir import Box, IRError, Policy, evaluate, leaf_index
+from icct.ir import Box, IRError, Policy, evaluate, evaluate_in_leaves, leaf_index
 from icct.ir.boxes import Bounds
 
-from .floats import DBL_MAX, nearest_to_zero
+from .floats import DBL_MAX
 from .regions import Regions, regions
 
 METHOD = "leaf boxes (exact)"
@@ -62,8 +62,7 @@ def vertices(reg: Regions, j: int, upward: bool) -> tuple[np.ndarray, np.ndarray
     c = reg.coef[:, j, :]
     if not upward:
         c = -c
-    neutral = np.vectorize(nearest_to_zero)(reg.lo, reg.hi) if reg.lo.size else reg.lo
-    x = np.where(c > 0, reg.hi, np.where(c < 0, reg.lo, neutral))
+    x = np.where(c > 0, reg.hi, np.where(c < 0, reg.lo, np.clip(0.0, reg.lo, reg.hi)))
     open_end = ((c > 0) & reg.open_high) | ((c < 0) & reg.open_low)
     return x, open_end.any(axis=1)
 
@@ -76,12 +75,13 @@ def nan_witness(reg: Regions, j: int) -> tuple[int, np.ndarray] | None:
     [s_min, s_max] (taken at the prefix's extreme vertices) independently of the next term:
     NaN is possible exactly when one side of the prefix reaches an infinity the next term
     can cancel."""
-    for r in range(len(reg)):
+    with np.errstate(over="ignore"):
+        reach = np.abs(reg.coef[:, j, :]) * np.maximum(np.abs(reg.lo), np.abs(reg.hi))
+    # below this no product or partial sum of the at most n terms can overflow
+    safe = DBL_MAX / (2 * reg.coef.shape[2] + 2)
+    for r in np.flatnonzero((reach >= safe).any(axis=1)):
         terms = reg.terms[r][j]
         lo, hi = reg.lo[r], reg.hi[r]
-        if all(abs(c) * max(abs(float(lo[f])), abs(float(hi[f]))) < DBL_MAX / (2 * len(terms) + 2)
-               for f, c in terms):
-            continue  # no product or partial sum can overflow
         top = np.clip(0.0, lo, hi)  # the prefix at its maximum, and at its minimum
         bottom = top.copy()
         s_max = s_min = float(reg.bias[r, j])
@@ -103,14 +103,13 @@ def nan_witness(reg: Regions, j: int) -> tuple[int, np.ndarray] | None:
 
 def _extreme(policy: Policy, reg: Regions, j: int, upward: bool) -> Extreme:
     X, open_end = vertices(reg, j, upward)
-    reached = leaf_index(policy, X)
-    if not np.array_equal(reached, reg.leaf):
-        raise RuntimeError("a leaf-box vertex routed to another leaf (please report)")
-    y = evaluate(policy, X)[:, j]
+    y = evaluate_in_leaves(policy, X, reg.leaf)[:, j]  # each vertex lies in its leaf's box
     # first extreme, i.e. the lowest leaf id on ties (NaN is excluded by nan_witness)
     r = int(np.argmax(y) if upward else np.argmin(y))
-    return Extreme(float(y[r]), tuple(float(v) for v in X[r]), int(reg.leaf[r]),
-                   bool(open_end[r]))
+    witness = X[r]
+    if leaf_index(policy, witness) != reg.leaf[r] or evaluate(policy, witness)[j] != y[r]:
+        raise RuntimeError("a bound's witness failed its replay (please report)")
+    return Extreme(float(y[r]), tuple(witness.tolist()), int(reg.leaf[r]), bool(open_end[r]))
 
 
 def output_range(policy: Policy, box: Box | Bounds | None = None) -> tuple[OutputRange, ...]:
@@ -149,7 +148,7 @@ def reachable_actions(policy: Policy,
     if not policy.is_discrete:
         raise IRError("reachable_actions is for discrete policies; use output_range")
     reg = regions(policy, box)
-    X = np.vectorize(nearest_to_zero)(reg.lo, reg.hi) if reg.lo.size else reg.lo
+    X = np.clip(0.0, reg.lo, reg.hi)  # the point of each leaf box nearest zero
     actions = evaluate(policy, X) if len(reg) else np.zeros(0, dtype=np.intp)
     found: dict[int, ActionWitness] = {}
     for r, a in enumerate(actions.tolist()):

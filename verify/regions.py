@@ -10,6 +10,7 @@ real arithmetic the bound there is a supremum, not attained.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -18,11 +19,10 @@ from icct.ir import (
     Box,
     CategoricalLeaf,
     ConstantLeaf,
-    IRError,
     LinearLeaf,
     Policy,
+    Split,
     domain_box,
-    leaf_boxes,
 )
 from icct.ir.boxes import Bounds
 
@@ -60,24 +60,28 @@ def regions(policy: Policy, box: Box | Bounds | None = None) -> Regions:
     return cache[region]
 
 
-def _regions(policy: Policy, region: Box) -> Regions:
-    boxes = leaf_boxes(policy, region)
+@dataclass(frozen=True)
+class _LeafForms:
+    """Every leaf's linear form, by leaf position (node order); region-independent."""
+
+    leaf: np.ndarray  # (L,) node ids
+    row: dict[int, int]  # node id -> position
+    bias: np.ndarray  # (L, m)
+    coef: np.ndarray  # (L, m, n)
+    terms: tuple[tuple[tuple[tuple[int, float], ...], ...], ...]
+
+
+def _leaf_forms(policy: Policy) -> _LeafForms:
+    cached = policy._cache.get("verify.leaf_forms")
+    if cached is not None:
+        return cached
     n = len(policy.inputs)
     m = len(policy.actions) if policy.actions is not None else len(policy.outputs)
-    L = len(boxes)
-    lo, hi = np.empty((L, n)), np.empty((L, n))
-    open_low, open_high = np.zeros((L, n), bool), np.zeros((L, n), bool)
-    bias, coef = np.zeros((L, m)), np.zeros((L, m, n))
+    ids = [i for i, node in enumerate(policy.nodes) if not isinstance(node, Split)]
+    bias, coef = np.zeros((len(ids), m)), np.zeros((len(ids), m, n))
     terms: list[tuple[tuple[tuple[int, float], ...], ...]] = []
-    for r, (node_id, leaf_box) in enumerate(boxes.items()):
-        for i, iv in enumerate(leaf_box):
-            lo[r, i], hi[r, i] = iv.float_bounds()
-            open_low[r, i] = not iv.low_closed and np.isfinite(iv.low)
-            open_high[r, i] = not iv.high_closed and np.isfinite(iv.high)
+    for r, node_id in enumerate(ids):
         node = policy.nodes[node_id]
-        terms.append(tuple(tuple((t.feature, float(t.coef)) for t in out.terms)
-                           for out in node.outputs) if isinstance(node, LinearLeaf)
-                     else ((),) * m)
         if isinstance(node, ConstantLeaf):
             bias[r] = node.values
         elif isinstance(node, CategoricalLeaf):
@@ -87,9 +91,85 @@ def _regions(policy: Policy, region: Box) -> Regions:
                 bias[r, j] = out.bias
                 for term in out.terms:
                     coef[r, j, term.feature] = term.coef
-        else:  # pragma: no cover - leaf_boxes yields leaves only
-            raise IRError(f"node {node_id} is not a leaf")
-    arrays = (np.array(list(boxes), dtype=np.intp), lo, hi, open_low, open_high, bias, coef)
+        terms.append(tuple(tuple((t.feature, float(t.coef)) for t in out.terms)
+                           for out in node.outputs) if isinstance(node, LinearLeaf)
+                     else ((),) * m)
+    forms = _LeafForms(np.array(ids, dtype=np.intp), {k: r for r, k in enumerate(ids)},
+                       bias, coef, tuple(terms))
+    policy._cache["verify.leaf_forms"] = forms
+    return forms
+
+
+def leaf_float_bounds(policy: Policy, region: Box) -> tuple[list[int], np.ndarray, np.ndarray,
+                                                             np.ndarray, np.ndarray]:
+    """The leaves some double of ``region`` reaches, in node order, with each leaf's smallest
+    and largest double per input and whether that end comes from a strict (open) split.
+
+    The same sets as ``icct.ir.leaf_boxes`` (the tests hold them equal), computed on the
+    doubles directly: ``x <= t`` bounds the true side by t and the false side by the double
+    after t; ``x < t`` the true side by the double before t and the false side by t.
+    """
+    lo: list[float] = []
+    hi: list[float] = []
+    olo: list[bool] = []
+    ohi: list[bool] = []
+    for iv in region:
+        a, b = iv.float_bounds()
+        lo.append(a)
+        hi.append(b)
+        olo.append(not iv.low_closed and math.isfinite(iv.low))
+        ohi.append(not iv.high_closed and math.isfinite(iv.high))
+    found: list[tuple[int, list[float], list[float], list[bool], list[bool]]] = []
+    if any(a > b for a, b in zip(lo, hi, strict=True)):
+        return _as_arrays(found, len(lo))
+    nodes = policy.nodes
+    # entries: (node, feature, low, high, open low, open high): set the feature's bounds,
+    # then visit the node; node -1 restores them after both subtrees are done.
+    stack: list[tuple[int, int, float, float, bool, bool]] = [(0, -1, 0.0, 0.0, False, False)]
+    while stack:
+        i, f, a, b, oa, ob = stack.pop()
+        if i < 0:
+            lo[f], hi[f], olo[f], ohi[f] = a, b, oa, ob
+            continue
+        if f >= 0:
+            stack.append((-1, f, lo[f], hi[f], olo[f], ohi[f]))
+            lo[f], hi[f], olo[f], ohi[f] = a, b, oa, ob
+        node = nodes[i]
+        if not isinstance(node, Split):
+            found.append((i, lo.copy(), hi.copy(), olo.copy(), ohi.copy()))
+            continue
+        g, t = node.feature, float(node.threshold)
+        strict = node.op == "<"
+        cut_hi = math.nextafter(t, -math.inf) if strict else t  # true side: x <= cut_hi
+        cut_lo = t if strict else math.nextafter(t, math.inf)  # false side: x >= cut_lo
+        if cut_lo <= hi[g]:
+            new_lo = max(lo[g], cut_lo)
+            o = olo[g] if new_lo > cut_lo else (not strict if new_lo > lo[g]
+                                                 else olo[g] and not strict)
+            stack.append((node.false, g, new_lo, hi[g], o, ohi[g]))
+        if lo[g] <= cut_hi:
+            new_hi = min(hi[g], cut_hi)
+            o = ohi[g] if new_hi < cut_hi else (strict if new_hi < hi[g] else ohi[g] and strict)
+            stack.append((node.true, g, lo[g], new_hi, olo[g], o))
+    found.sort(key=lambda leaf: leaf[0])
+    return _as_arrays(found, len(lo))
+
+
+def _as_arrays(found: list[tuple[int, list[float], list[float], list[bool], list[bool]]],
+               n: int) -> tuple[list[int], np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    ids = [leaf[0] for leaf in found]
+    shape = (len(found), n)
+    arrays = [np.array([leaf[k] for leaf in found], dtype=np.float64 if k < 3 else bool)
+              .reshape(shape) for k in (1, 2, 3, 4)]
+    return ids, arrays[0], arrays[1], arrays[2], arrays[3]
+
+
+def _regions(policy: Policy, region: Box) -> Regions:
+    ids, lo, hi, open_low, open_high = leaf_float_bounds(policy, region)
+    forms = _leaf_forms(policy)
+    rows = np.array([forms.row[i] for i in ids], dtype=np.intp)
+    arrays = (np.array(ids, dtype=np.intp), lo, hi, open_low, open_high,
+              forms.bias[rows], forms.coef[rows])
     for a in arrays:
         a.setflags(write=False)  # shared through the cache
-    return Regions(*arrays, tuple(terms))
+    return Regions(*arrays, tuple(forms.terms[r] for r in rows))
