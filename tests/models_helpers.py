@@ -9,6 +9,9 @@ from icct.ir import Policy, Split
 
 REL_BAND = 1e-6
 
+# Small tensors: one thread is fastest, and the cores are shared.
+torch.set_num_threads(1)
+
 
 def randomize_signs(model: torch.nn.Module, seed: int) -> None:
     """Node weights and steepness of both signs, so every export direction occurs."""

@@ -1,0 +1,147 @@
+"""The commands that learn and run tree policies: train, export, rollout.
+
+torch and stable-baselines3 are imported inside the handlers, so every other command (and
+``icct --help``) starts without them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import Any
+
+from ..ir import load
+from .common import AddCommand, Handler, UsageError, print_json, write_policy
+
+
+@contextmanager
+def _usage_errors() -> Iterator[None]:
+    """Training errors (bad env id, run dir, settings) reported as usage errors."""
+    from ..train import TrainError
+
+    try:
+        yield
+    except (TrainError, ValueError) as exc:
+        raise UsageError(str(exc)) from None
+
+
+def _features(text: str) -> int | None:
+    if text == "all":
+        return None
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a number of features >= 0 or 'all', "
+                                         f"got {text!r}")
+    return value
+
+
+def _train(args: argparse.Namespace) -> int:
+    from ..train import TrainConfig, train_run
+
+    config = TrainConfig(env_id=args.env, algo=args.algo, leaves=args.leaves,
+                         features=args.features, steps=args.steps, seed=args.seed,
+                         eval_every=args.eval_every, eval_episodes=args.eval_episodes,
+                         learning_starts=args.learning_starts, batch_size=args.batch_size,
+                         learning_rate=args.lr, gumbel=args.gumbel, l1=args.l1)
+    with _usage_errors():
+        summary = train_run(config, args.output, stream=None if args.quiet else sys.stderr)
+    torch_r, ir_r = summary["final"]["torch"], summary["final"]["ir"]
+    if args.json:
+        print_json({"run": args.output, "train_seconds": summary["train_seconds"],
+                    "env_steps_per_second": summary["env_steps_per_second"],
+                    "torch_returns": torch_r, "ir_returns": ir_r})
+    else:
+        print(f"trained {args.algo} with a {args.leaves}-leaf tree on {args.env}: "
+              f"{args.steps} steps in {summary['train_seconds']:.1f} s "
+              f"({summary['env_steps_per_second']:.0f} steps/s)")
+        print(f"evaluation return over {len(torch_r)} episodes: torch model "
+              f"{sum(torch_r) / len(torch_r):.1f}, IR policy {sum(ir_r) / len(ir_r):.1f}")
+        print(f"wrote {args.output}/: model.zip policy.json evaluations.json "
+              f"learning_curve.png")
+    return 0
+
+
+def _export(args: argparse.Namespace) -> int:
+    from ..train import export_run
+
+    with _usage_errors():
+        policy = export_run(args.run_dir)
+    write_policy(policy, args.output)
+    return 0
+
+
+def _rollout(args: argparse.Namespace) -> int:
+    from ..train import rollout
+
+    policy = load(args.policy)
+    with _usage_errors():
+        returns = rollout(policy, args.env, args.episodes, args.seed)
+    mean = sum(returns) / len(returns)
+    if args.json:
+        print_json({"env": args.env, "returns": returns, "mean": mean})
+    else:
+        for i, r in enumerate(returns):
+            print(f"episode {i} (seed {args.seed + i}): return {r:.2f}")
+        print(f"mean return over {len(returns)} episodes: {mean:.2f}")
+    return 0
+
+
+def _positive(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return value
+
+
+def register(command: AddCommand, sub: Any) -> None:
+    """Add ``train`` and ``export`` (no POLICY argument) to ``sub`` and ``rollout``
+    through ``command``."""
+
+    def plain(name: str, handler: Handler, help_text: str) -> argparse.ArgumentParser:
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        p.add_argument("--debug", action="store_true",
+                       help="also show the traceback of an error")
+        p.set_defaults(handler=handler)
+        return p
+
+    t = plain("train", _train, "Train a tree policy with stable-baselines3 (SAC with an ICCT "
+              "actor, or PPO with an IDCT) and write a run directory.")
+    t.add_argument("--env", required=True, help="Gymnasium environment id")
+    t.add_argument("--algo", choices=("sac", "ppo"), default="sac",
+                   help="sac (continuous actions, ICCT) or ppo (discrete actions, IDCT)")
+    t.add_argument("--leaves", type=_positive, default=4, help="leaves (a power of two)")
+    t.add_argument("--features", type=_features, default=2,
+                   help="features per leaf controller: 0 (static), e, or 'all' (complete)")
+    t.add_argument("--steps", type=_positive, default=20_000, help="environment steps")
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--eval-every", type=_positive, default=5_000, metavar="STEPS")
+    t.add_argument("--eval-episodes", type=_positive, default=5, metavar="N")
+    t.add_argument("--learning-starts", type=int, default=1_000, metavar="STEPS",
+                   help="SAC: random steps before learning")
+    t.add_argument("--batch-size", type=_positive, default=256)
+    t.add_argument("--lr", type=float, default=5e-4, help="learning rate")
+    t.add_argument("--gumbel", action="store_true", help="Gumbel-softmax argmax (ablation)")
+    t.add_argument("--l1", type=float, default=0.0,
+                   help="ICCT-L1-sparse penalty (needs --features all)")
+    t.add_argument("--json", action="store_true", help="print the summary as JSON")
+    t.add_argument("--quiet", action="store_true", help="no progress bar")
+    t.add_argument("-o", "--output", required=True, metavar="RUN_DIR")
+
+    e = plain("export", _export, "Export the tree of a training run to the IR (JSON).")
+    e.add_argument("run_dir", metavar="RUN_DIR", help="a directory written by 'icct train'")
+    e.add_argument("-o", "--output", metavar="FILE", help="output file (default: stdout)")
+
+    r = command("rollout", _rollout, "Drive a Gymnasium environment with the IR policy "
+                "alone (the reference evaluator) and print the episode returns.")
+    r.add_argument("--env", required=True, help="Gymnasium environment id")
+    r.add_argument("--episodes", type=_positive, default=5)
+    r.add_argument("--seed", type=int, default=0, help="seed of the first episode's reset")
+    r.add_argument("--json", action="store_true")
