@@ -19,7 +19,7 @@ from verify.errors import PropertyError
 
 from .. import __version__
 from ..ir import IRError
-from . import export_commands, ir_commands, verify_commands
+from . import export_commands, ir_commands, train_commands, verify_commands
 from .common import EXIT_INTERNAL, EXIT_USAGE, Handler, Parser, UsageError
 
 __all__ = ["build_parser", "main"]
@@ -46,6 +46,7 @@ def build_parser() -> argparse.ArgumentParser:
     ir_commands.register(command)
     verify_commands.register(command)
     export_commands.register(command)
+    train_commands.register(command, sub)
     return parser
 
 
