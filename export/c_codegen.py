@@ -13,13 +13,20 @@ each threshold is replaced by the float ``F`` with ``f <= F`` iff ``(double)f op
 (``tanhf``); the outputs differ from the reference by rounding only: for a leaf
 ``u = b + sum c_k x_k`` and ``S = |b| + sum |c_k x_k|``, ``|y_float - y| <= 2^-20 (1 + S)``
 for identity and clip, times ``max(1, high - low)`` plus ``2^-20 (|low| + |high|)`` for
-tanh_affine (as long as nothing overflows float).
+tanh_affine (as long as nothing overflows float at run time). A policy with a leaf or
+tanh_affine constant (or span) beyond the float range is refused for the float variant.
+
+Contraction: GCC obeys the pragma even under ``-ffp-contract=fast`` (checked); clang's
+``-ffp-contract=fast`` disregards every pragma by design, so do not use it (nor
+``-ffast-math``) for the double variant.
 
 No allocation, no recursion, no mutable globals; only ``<math.h>``. The same policy and
 options always give the same bytes, and the files name the IR's sha256.
 """
 
 from __future__ import annotations
+
+import math
 
 from icct.ir import CategoricalLeaf, LinearLeaf, Policy, Split, Transform, digest
 
@@ -59,9 +66,18 @@ class _Real:
         self.suffix = "f" if self.is_float else ""
         self.tanh = "tanhf" if self.is_float else "tanh"
 
-    def lit(self, x: float) -> str:
-        """A leaf or transform constant (nearest float in the float variant)."""
-        return c_float(nearest_float32(x)) if self.is_float else c_double(x)
+    def lit(self, x: float, clip: bool = False) -> str:
+        """A leaf or transform constant (nearest float in the float variant; ExportError
+        when a finite constant other than a ``clip`` bound is beyond the float range,
+        where the controller would compute with an infinity instead)."""
+        if not self.is_float:
+            return c_double(x)
+        f = nearest_float32(x)
+        if math.isinf(f) and math.isfinite(x) and not clip:
+            raise ExportError(f"the constant {x!r} is beyond the range of float (largest "
+                              f"{FLOAT_MAX!r}): the float variant cannot compute this "
+                              "policy; use dtype 'double'")
+        return c_float(f)
 
     def exact(self, x: float) -> str:
         """A value that is already of this type (a rounded threshold or bound)."""
@@ -228,7 +244,9 @@ class _Writer:
             return u
         assert t.low is not None and t.high is not None
         if t.kind == "clip":
-            lo, hi = r.lit(t.low), r.lit(t.high)
+            # a clip bound beyond the float range may round to an infinity: it never binds
+            # a finite float, as the IR's bound never binds a value float can hold
+            lo, hi = r.lit(t.low, clip=True), r.lit(t.high, clip=True)
             return f"{u} < {lo} ? {lo} : ({u} > {hi} ? {hi} : {u})"
         lo = r.lit(t.low)
         span = (r.lit(nearest_float32(t.high) - nearest_float32(t.low)) if r.is_float

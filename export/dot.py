@@ -37,8 +37,10 @@ def _q(text: str) -> str:
             out.append("\\" + ch)
         elif ch.isprintable():
             out.append(ch)
-        else:
+        elif ord(ch) < 0x10000:
             out.append(f"\\\\u{ord(ch):04x}")
+        else:
+            out.append(f"\\\\U{ord(ch):08x}")
     return '"' + "".join(out) + '"'
 
 

@@ -68,7 +68,9 @@ def nearest_float32(x: float) -> float:
 def c_double(x: float) -> str:
     """A C99 hexadecimal literal for a finite double, read back bit-exactly; negative
     values in parentheses so the literal can stand anywhere in an expression."""
-    if not math.isfinite(x):
+    if math.isnan(x):
+        raise ValueError("NaN has no place in generated code")
+    if math.isinf(x):
         return "HUGE_VAL" if x > 0 else "(-HUGE_VAL)"
     text = _trim_hex(x.hex())
     return f"({text})" if text.startswith("-") else text
@@ -76,7 +78,9 @@ def c_double(x: float) -> str:
 
 def c_float(x: float) -> str:
     """A C99 hexadecimal float literal for a float32 value (``HUGE_VALF`` for infinity)."""
-    if not math.isfinite(x):
+    if math.isnan(x):
+        raise ValueError("NaN has no place in generated code")
+    if math.isinf(x):
         return "HUGE_VALF" if x > 0 else "(-HUGE_VALF)"
     if _to_float32(x) != x:
         raise ValueError(f"{x!r} is not a float32 value")
@@ -93,6 +97,12 @@ def _trim_hex(text: str) -> str:
 
 
 def py_float(x: float) -> str:
-    """A Python literal read back bit-exactly (``repr``); negative values in parentheses."""
-    text = repr(float(x))
+    """A Python literal read back bit-exactly (``repr``; an infinity as ``math.inf``);
+    negative values in parentheses."""
+    x = float(x)
+    if math.isnan(x):
+        raise ValueError("NaN has no place in generated code")
+    if math.isinf(x):
+        return "math.inf" if x > 0 else "(-math.inf)"
+    text = repr(x)
     return f"({text})" if text.startswith("-") else text

@@ -70,7 +70,9 @@ class Numbers:
         """A coefficient, bias or output value: ``precision`` significant digits."""
         if self.precision is None or not math.isfinite(x):
             return exact(x)
-        return "0" if x == 0 else _tidy(f"{x:.{self.precision}g}")
+        text = "0" if x == 0 else _tidy(f"{x:.{self.precision}g}")
+        # a finite number never prints as one that reads back as infinity
+        return text if math.isfinite(float(text)) else exact(x)
 
     def boundary(self, feature: int, t: float, le: bool) -> str:
         """Threshold or bound ``t`` of input ``feature``; ``le``: the boundary splits
@@ -84,8 +86,8 @@ class Numbers:
         return exact(t)
 
     def _faithful(self, feature: int, t: float, le: bool, d: float) -> bool:
-        if (d > t) if le else (d < t):
-            return False
+        if not math.isfinite(d) or ((d > t) if le else (d < t)):
+            return False  # "1.798e308" for the largest double would read back as inf
         marks = self.landmarks[feature]
         lo, hi = min(d, t), max(d, t)
         # landmarks in [lo, hi] other than t itself break the order

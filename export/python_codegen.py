@@ -16,6 +16,7 @@ from .names import check_prefix, py_comment, py_string
 from .plan import argmax, choose_mode, deployed, leaf_terms, node_note, preorder
 
 NESTED_LIMIT = 90  # CPython refuses more than 100 levels of indentation
+SUM_CHUNK = 64  # terms per statement: CPython's compiler recurses once per term of a sum
 DOUBLE_MAX = 1.7976931348623157e308
 
 _HEAD = '''\
@@ -59,8 +60,12 @@ class _Writer:
         else:
             lines += [f"OUTPUTS = ({''.join(py_string(n) + ', ' for n in p.output_names)})",
                       f"N_OUT = {len(p.outputs)}"]
-        lines += ["", "", "def _inputs(x):",
-                  "    values = [float(v) for v in x]",
+        lines += ["", "", "def _real(v):",
+                  "    if isinstance(v, (str, bytes, bytearray)):",
+                  '        raise TypeError(f"inputs must be real numbers, got {v!r}")',
+                  "    return float(v)", "", "",
+                  "def _inputs(x):",
+                  "    values = [v if type(v) is float else _real(v) for v in x]",
                   "    if len(values) != N_IN:",
                   '        raise ValueError(f"expected {N_IN} inputs, got {len(values)}")',
                   "    return values", "", ""]
@@ -136,10 +141,9 @@ class _Writer:
                         if not terms:
                             lines.append(f"{pad}y{j} = {py_float(deployed(self.p, j, bias))}")
                             continue
-                        expr = " + ".join([py_float(bias)] +
-                                          [f"{py_float(c)} * x{f}" for f, c in terms])
+                        lines += _sum_lines(pad, py_float(bias),
+                                            [f"{py_float(c)} * x{f}" for f, c in terms])
                         t = self.p.outputs[j].transform
-                        lines.append(f"{pad}u = {expr}")
                         lines.append(f"{pad}y{j} = {self.transform(t, 'u')}")
         return lines
 
@@ -197,3 +201,14 @@ class _Writer:
                 lines += [f"    v, fixed = u[{j}]",
                           f"    y{j} = v if fixed else {self.transform(o.transform, 'v')}"]
         return lines + self.result()
+
+
+def _sum_lines(pad: str, bias: str, products: list[str]) -> list[str]:
+    """``u = ((bias + p0) + p1) + ...`` as statements of at most ``SUM_CHUNK`` terms each
+    (``u = u + p64 + ...`` continues the same left-to-right sum): one expression with
+    thousands of terms overflows CPython's compiler."""
+    lines = []
+    for k in range(0, len(products), SUM_CHUNK):
+        head = bias if k == 0 else "u"
+        lines.append(f"{pad}u = {' + '.join([head, *products[k:k + SUM_CHUNK]])}")
+    return lines

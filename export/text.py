@@ -49,8 +49,11 @@ def unit_text(unit: str) -> str:
 
 
 def _json(text: str) -> str:
+    """A JSON string literal for ``text`` that ``json.loads`` reads back exactly; printable
+    characters as themselves, the others as ``\\uXXXX`` escapes (a surrogate pair beyond
+    U+FFFF, as JSON requires)."""
     quoted = json.dumps(text, ensure_ascii=False)
-    return "".join(ch if ch.isprintable() else f"\\u{ord(ch):04x}" for ch in quoted)
+    return "".join(ch if ch.isprintable() else json.dumps(ch)[1:-1] for ch in quoted)
 
 
 @dataclass(frozen=True)
