@@ -19,7 +19,9 @@ runs after a warm-up). Before timing, every C and Python result is checked again
 reference (bit-exact for double and Python, the stated tolerance scale for float) and
 m2cgen's against ``predict``.
 
-Torch is not timed: the torch learners (icct.models) do not exist yet.
+When torch is installed, the crisp ``icct.models.ICCT`` module that ``from_policy`` loads
+from ``icct16`` (float64) is timed too, one row per call and batched; its output is the leaf
+value before the transform, checked against ``evaluate(..., raw=True)``.
 
 Run from the repository root::
 
@@ -159,6 +161,33 @@ def ours(workdir: Path, policy: Policy, prefix: str, dtype: str, mode: str, X: n
     return ns, check
 
 
+def time_torch(policy: Policy, X: np.ndarray, big: np.ndarray, repeats: int, min_run: float,
+               add: Any) -> str:
+    """Time the crisp torch module of ``policy`` (float64, no grad) when torch is present."""
+    try:
+        import torch
+
+        from icct.models import from_policy
+    except ImportError:
+        return "not timed: torch is not installed"
+    model = from_policy(policy, dtype=torch.float64).eval()
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # one small row per call: threads only add hand-off cost
+    xs, batch = torch.from_numpy(np.ascontiguousarray(X)), torch.from_numpy(big)
+    with torch.no_grad():
+        err = float(np.max(np.abs(model(xs).numpy() - evaluate(policy, X, raw=True))))
+        check = f"max |leaf value - reference raw| = {err:.1e}"
+        rows = [xs[i:i + 1] for i in range(1000)]
+        it = iter(range(10**12))
+        t = seconds_per_call(lambda: model(rows[next(it) % 1000]), repeats, min_run)
+        add("icct16", "torch ICCT module, one row per call", t * 1e9, check)
+        t = seconds_per_call(lambda: model(batch), repeats, min_run) / len(big)
+        add("icct16", "torch ICCT module, 10k-row batch", t * 1e9, check)
+    torch.set_num_threads(threads)
+    return (f"timed (torch {torch.__version__}, crisp module from from_policy, float64, "
+            "one thread)")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer calls and runs")
@@ -200,6 +229,7 @@ def main(argv: list[str] | None = None) -> int:
         big = rng.normal(size=(10_000, 12))
         t = seconds_per_call(lambda: evaluate(icct, big), repeats, min_run) / len(big)
         add("icct16", "reference evaluate, 10k-row batch", t * 1e9, "(the reference)")
+        torch_note = time_torch(icct, X, big, repeats, min_run, add)
         for mode in ("nested", "table"):
             ns, check = ours(work, const, f"const_{mode}", "double", mode, X, calls, runs)
             add("const16", f"generated C double {mode}", ns, check)
@@ -219,7 +249,7 @@ def main(argv: list[str] | None = None) -> int:
           f"{best_c:.1f} ns -> {'met' if goals['icct16_c_double_under_20ns'] else 'NOT met'}")
     print(f"goal: at least as fast as m2cgen on const16: {ours_const:.1f} vs {m2c:.1f} ns -> "
           f"{'met' if goals['const16_at_least_as_fast_as_m2cgen'] else 'NOT met'}")
-    print("torch: not timed (the torch learners do not exist yet)")
+    print(f"torch: {torch_note}")
     gcc = subprocess.run([shutil.which("gcc") or "gcc", "--version"], capture_output=True,
                          text=True).stdout.splitlines()[0]
     result = {
@@ -234,7 +264,7 @@ def main(argv: list[str] | None = None) -> int:
         "trees": {"icct16": {"depth": stats(icct).depth, "leaves": stats(icct).leaves},
                   "const16": {"depth": stats(const).depth, "leaves": stats(const).leaves}},
         "goals": goals,
-        "torch": "not timed: the torch learners (icct.models) do not exist yet",
+        "torch": torch_note,
         "results": rows,
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
