@@ -180,7 +180,8 @@ def _header(policy: Policy, numbers: Numbers, count: int) -> list[str]:
     lines.append("Every input is taken to lie in its declared domain: "
                  + ", ".join(_domain_text(policy, numbers)) + ".")
     what = "action" if policy.is_discrete else "outputs"
-    lines.append(f"There are {count} rules, one per leaf of the tree; exactly one of them "
+    rules = "There is 1 rule" if count == 1 else f"There are {count} rules"
+    lines.append(f"{rules}, one per leaf that inputs in the domain reach; exactly one of them "
                  f"applies to each input in the domain and gives the deployed {what}.")
     if any(o.transform.kind == "tanh_affine" for o in policy.outputs):
         lines.append("\"u, squashed by tanh into [a, b]\" means a + (tanh(u) + 1)·(b - a)/2.")
@@ -224,13 +225,16 @@ def _md(text: str) -> str:
 
 
 def _markdown(policy: Policy, numbers: Numbers, found: list[Rule], header: list[str]) -> str:
-    lines = [f"# Policy {_md(policy.name)}", ""]
+    # names as in the paragraph form (JSON-quoted unless plain), so that a line break in a
+    # name cannot end the heading or a table row
+    lines = [f"# Policy {_md(name_text(policy.name))}", ""]
     if policy.description:
         lines += [_md(" ".join(policy.description.split())), ""]
     lines += ["| input | unit | declared domain |", "|---|---|---|"]
     for i, (inp, iv) in enumerate(zip(policy.inputs, declared_domain(policy), strict=True)):
-        lines.append(f"| {_md(inp.name)} | {_md(inp.unit)} | {_interval(numbers, i, iv)} |")
-    lines += ["", f"## Rules ({len(found)}, one per leaf)", "", header[2], ""]
+        unit = _md(unit_text(inp.unit)) if inp.unit else ""
+        lines.append(f"| {_md(name_text(inp.name))} | {unit} | {_interval(numbers, i, iv)} |")
+    lines += ["", f"## Rules ({len(found)}, one per reachable leaf)", "", header[2], ""]
     if len(header) > 3:
         lines += [header[3], ""]
     for k, rule in enumerate(found, start=1):

@@ -178,3 +178,27 @@ def test_nan_never_becomes_a_literal() -> None:
             f(math.nan)
     assert py_float(-math.inf) == "(-math.inf)" and py_float(math.inf) == "math.inf"
     assert generate_python(lowest_threshold(), mode="table")  # no NameError source
+
+
+def test_markdown_names_cannot_break_the_heading_or_the_table() -> None:
+    # Was: a name or unit holding a line break started a new heading, list or table row.
+    policy = Policy("t\n# Injected heading", [Input("a\n| x | y |", "m\n\n- list", -1.0, 1.0),
+                                              Input("b")], [Output("y")],
+                    [Split(0, "<=", 0.0, 1, 2), ConstantLeaf((1.0,)), ConstantLeaf((2.0,))])
+    lines = to_text(policy, "markdown").splitlines()
+    assert [line for line in lines if line.startswith("#")] == [
+        lines[0], "## Rules (2, one per reachable leaf)"]
+    assert not any(line.startswith("- ") for line in lines)
+    table = [line for line in lines if line.startswith("|")]
+    assert len(table) == 2 + len(policy.inputs)
+    for row in table:
+        assert len(re.findall(r"(?<!\\)\|", row)) == 4, row
+
+
+def test_one_rule_is_one_rule() -> None:
+    policy = Policy("c", [Input("x")], [Output("y")], [ConstantLeaf((1.0,))])
+    assert "There is 1 rule, one per leaf" in to_text(policy)
+    lane = to_text(Policy("d", [Input("x", "", 0.0, 1.0)], [Output("y")],
+                          [Split(0, "<=", 2.0, 1, 2), ConstantLeaf((1.0,)),
+                           ConstantLeaf((2.0,))]))
+    assert "There is 1 rule" in lane and "In every case, y = 1." in lane  # leaf 2 unreachable
