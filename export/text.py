@@ -56,6 +56,13 @@ def _json(text: str) -> str:
     return "".join(ch if ch.isprintable() else json.dumps(ch)[1:-1] for ch in quoted)
 
 
+def free_text(text: str) -> str:
+    """Free text (a description) on one line: runs of white space as one space, other
+    non-printable characters (terminal escapes, controls) as ``\\uXXXX`` escapes."""
+    return "".join(ch if ch.isprintable() else json.dumps(ch)[1:-1]
+                   for ch in " ".join(text.split()))
+
+
 @dataclass(frozen=True)
 class Condition:
     """Bounds on one input from a leaf box; None where the domain already implies them."""
@@ -176,7 +183,7 @@ def _sentence(policy: Policy, rule: Rule) -> str:
 
 def _header(policy: Policy, numbers: Numbers, count: int) -> list[str]:
     lines = [f"Policy {name_text(policy.name)}"
-             + (f": {' '.join(policy.description.split())}" if policy.description else ".")]
+             + (f": {free_text(policy.description)}" if policy.description else ".")]
     lines.append("Every input is taken to lie in its declared domain: "
                  + ", ".join(_domain_text(policy, numbers)) + ".")
     what = "action" if policy.is_discrete else "outputs"
@@ -229,7 +236,7 @@ def _markdown(policy: Policy, numbers: Numbers, found: list[Rule], header: list[
     # name cannot end the heading or a table row
     lines = [f"# Policy {_md(name_text(policy.name))}", ""]
     if policy.description:
-        lines += [_md(" ".join(policy.description.split())), ""]
+        lines += [_md(free_text(policy.description)), ""]
     lines += ["| input | unit | declared domain |", "|---|---|---|"]
     for i, (inp, iv) in enumerate(zip(policy.inputs, declared_domain(policy), strict=True)):
         unit = _md(unit_text(inp.unit)) if inp.unit else ""

@@ -202,3 +202,14 @@ def test_one_rule_is_one_rule() -> None:
                           [Split(0, "<=", 2.0, 1, 2), ConstantLeaf((1.0,)),
                            ConstantLeaf((2.0,))]))
     assert "There is 1 rule" in lane and "In every case, y = 1." in lane  # leaf 2 unreachable
+
+
+def test_descriptions_carry_no_terminal_escapes() -> None:
+    # Was: the description went out verbatim apart from white space, so "\x1b[2J" in a
+    # policy file cleared the terminal of whoever ran `icct render --format text`.
+    policy = Policy("e", [Input("x")], [Output("y")], [ConstantLeaf((1.0,))],
+                    description="clear\x1b[2J\x07 me\u2028now\u200f")
+    for style in ("paragraph", "rules", "markdown"):
+        text = to_text(policy, style)
+        assert all(ch.isprintable() or ch == "\n" for ch in text), (style, text)
+    assert "clear\\u001b[2J\\u0007 me now\\u200f" in to_text(policy)
