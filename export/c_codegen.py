@@ -32,6 +32,7 @@ from icct.ir import CategoricalLeaf, LinearLeaf, Policy, Split, Transform, diges
 
 from .errors import ExportError
 from .floats import (
+    DOUBLE_MAX,
     FLOAT_MAX,
     c_double,
     c_float,
@@ -46,7 +47,6 @@ from .plan import argmax, choose_mode, deployed, leaf_terms, node_note, preorder
 
 DTYPES = ("double", "float")
 NESTED_LIMIT = 100  # C99 promises 127 nested blocks; keep a margin
-DOUBLE_MAX = 1.7976931348623157e308
 
 _NO_CONTRACT = """\
 #if defined(__clang__)

@@ -10,10 +10,12 @@ for every float ``f`` (NaN and infinities included).
 from __future__ import annotations
 
 import math
+import sys
 
 import numpy as np
 
 FLOAT_MAX = float(np.finfo(np.float32).max)
+DOUBLE_MAX = sys.float_info.max
 
 
 def _to_float32(x: float) -> float:
