@@ -19,7 +19,13 @@ from verify.errors import PropertyError
 
 from .. import __version__
 from ..ir import IRError
-from . import export_commands, ir_commands, train_commands, verify_commands
+from . import (
+    closed_loop_commands,
+    export_commands,
+    ir_commands,
+    train_commands,
+    verify_commands,
+)
 from .common import EXIT_INTERNAL, EXIT_USAGE, Handler, Parser, UsageError
 
 __all__ = ["build_parser", "main"]
@@ -47,6 +53,7 @@ def build_parser() -> argparse.ArgumentParser:
     verify_commands.register(command)
     export_commands.register(command)
     train_commands.register(command, sub)
+    closed_loop_commands.register(command)
     return parser
 
 
