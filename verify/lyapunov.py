@@ -1,0 +1,250 @@
+"""Per-leaf linear analysis and Lyapunov stability certificates of the closed loop.
+
+Each leaf l gives the plant an affine feedback, so the closed loop is piecewise affine:
+x⁺ = M_l x + e_l on the leaf's region. The transform is linearized at leaf value 0
+(identity: exact; clip: slope 1, unsaturated; tanh_affine: slope (high − low)/2, offset
+(low + high)/2), so for clip and tanh_affine the modes are the small-signal model, and
+every result says so. These are numerical (floating-point SDP / eigenvalue) results, not
+exact proofs: a certificate is accepted only after its LMIs are re-checked independently
+by the eigenvalues of the residual matrices (tolerance ``TOL``).
+
+- ``leaf_analysis``: each mode's poles (python-control), its equilibrium and whether it lies
+  in the leaf's region, against an LQR gain for the same plant.
+- ``common_lyapunov``: P ≻ 0 with M_lᵀ P M_l − P ≺ 0 for every mode: the linear parts are
+  exponentially stable under arbitrary switching (offsets e_l not covered).
+- ``piecewise_lyapunov``: V_l(x) = [x;1]ᵀ P_l [x;1] on each leaf's region (needs C = I),
+  with the S-procedure on the box regions for V_l ≥ |x|² and V_j(x⁺) ≤ V_l(x) − β|x|² for
+  x in region l with x⁺ in region j: every trajectory that stays in the domain converges
+  exponentially to the origin (which must be an equilibrium).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import control
+import cvxpy as cp
+import numpy as np
+
+from icct.ir import Policy, Transform, evaluate, leaf_index
+
+from .plants import Plant, PlantError
+from .regions import regions
+
+TOL = 1e-7  # accepted negative eigenvalue of a residual (numerical certificate)
+
+
+@dataclass(frozen=True)
+class Mode:
+    """One leaf's closed loop x⁺ = M x + e (transforms linearized at u = 0)."""
+
+    leaf: int
+    M: np.ndarray
+    e: np.ndarray
+    gain: np.ndarray  # u ≈ gain·x + offset, in state coordinates
+    offset: np.ndarray
+    lo: np.ndarray  # the leaf's region (observation space, float bounds)
+    hi: np.ndarray
+
+
+@dataclass(frozen=True)
+class LeafAnalysis:
+    leaf: int
+    poles: np.ndarray
+    stable: bool  # every pole strictly inside the unit circle
+    equilibrium: np.ndarray | None  # None when I − M is singular
+    inside: bool  # the equilibrium's observation reaches this leaf
+    gain_vs_lqr: float  # ‖gain − (−K_lqr)‖ / ‖K_lqr‖
+
+
+@dataclass(frozen=True)
+class PlantAnalysis:
+    leaves: list[LeafAnalysis]
+    lqr_gain: np.ndarray  # u = −K x
+    lqr_poles: np.ndarray
+    method: str
+
+
+@dataclass(frozen=True)
+class Certificate:
+    status: str  # "certified" | "not certified" | "not applicable"
+    method: str
+    proves: str
+    region: str
+    P: list[np.ndarray] | None
+    min_eigenvalue: float | None  # smallest eigenvalue over the re-checked LMIs
+    reason: str | None = None
+
+
+def _slope(t: Transform) -> tuple[float, float]:
+    if t.kind == "tanh_affine":
+        low, high = float(t.low), float(t.high)  # type: ignore[arg-type]
+        return 0.5 * (high - low), 0.5 * (low + high)
+    return 1.0, 0.0
+
+
+def modes(policy: Policy, plant: Plant) -> list[Mode]:
+    """The closed-loop mode of every leaf reachable in the declared domain."""
+    plant = plant.bind(policy)
+    R = regions(policy)
+    out = []
+    for r in range(len(R)):
+        s = np.array([_slope(o.transform) for o in policy.outputs])
+        gain = (s[:, :1] * R.coef[r]) @ plant.C
+        offset = s[:, 0] * (R.bias[r] + R.coef[r] @ plant.d) + s[:, 1]
+        out.append(Mode(int(R.leaf[r]), plant.A + plant.B @ gain, plant.c + plant.B @ offset,
+                        gain, offset, R.lo[r], R.hi[r]))
+    return out
+
+
+def _method(policy: Policy) -> str:
+    kinds = {o.transform.kind for o in policy.outputs}
+    return ("exact piecewise-affine modes" if kinds <= {"identity"} else
+            "modes linearized at leaf value 0 (" + ", ".join(sorted(kinds - {"identity"})) +
+            " replaced by its slope)")
+
+
+def leaf_analysis(policy: Policy, plant: Plant, Q: np.ndarray | None = None,
+                  R: np.ndarray | None = None) -> PlantAnalysis:
+    """Poles and equilibrium of each leaf's closed loop, compared with discrete LQR (Q, R
+    default identity)."""
+    plant = plant.bind(policy)
+    Q = np.eye(plant.n) if Q is None else Q
+    R = np.eye(plant.B.shape[1]) if R is None else R
+    K, _, lqr_poles = control.dlqr(plant.A, plant.B, Q, R)
+    dt = True if plant.dt is None else plant.dt
+    out = []
+    for m in modes(policy, plant):
+        poles = control.ss(m.M, plant.B, np.eye(plant.n), 0, dt).poles()
+        try:
+            eq = np.linalg.solve(np.eye(plant.n) - m.M, m.e)
+        except np.linalg.LinAlgError:
+            eq = None
+        inside = eq is not None and bool(leaf_index(policy, plant.observe(eq)) == m.leaf)
+        diff = float(np.linalg.norm(m.gain + K) / max(np.linalg.norm(K), 1e-300))
+        out.append(LeafAnalysis(m.leaf, poles, bool(np.all(np.abs(poles) < 1)), eq, inside,
+                                diff))
+    return PlantAnalysis(out, np.asarray(K), np.asarray(lqr_poles), _method(policy))
+
+
+def _solve(problem: cp.Problem) -> str | None:
+    for solver in ("CLARABEL", "SCS"):
+        try:
+            problem.solve(solver=solver)
+        except cp.error.SolverError:
+            continue
+        if problem.status in ("optimal", "optimal_inaccurate"):
+            return solver
+    return None
+
+
+def _min_eig(S: np.ndarray) -> float:
+    return float(np.linalg.eigvalsh((S + S.T) / 2).min())
+
+
+def common_lyapunov(matrices: list[np.ndarray], *, decay: float = 1e-4) -> Certificate:
+    """P ⪰ I with Mᵀ P M − P ⪯ −decay·I for every M, re-checked by eigenvalues."""
+    n = matrices[0].shape[0]
+    method = "common quadratic Lyapunov function, LMI (cvxpy)"
+    proves = ("x⁺ = M_σ x is exponentially stable under arbitrary switching among the modes"
+              " (affine offsets not covered)")
+    P = cp.Variable((n, n), symmetric=True)
+    cons = [P >> np.eye(n)] + [M.T @ P @ M - P << -decay * np.eye(n) for M in matrices]
+    solver = _solve(cp.Problem(cp.Minimize(0), cons))
+    if solver is None or P.value is None:
+        return Certificate("not certified", method, proves, "whole state space", None, None,
+                           "the LMI is infeasible (or the solvers failed)")
+    Pv = (P.value + P.value.T) / 2
+    worst = min([_min_eig(Pv - np.eye(n) * 0.999)]
+                + [_min_eig(Pv - M.T @ Pv @ M) for M in matrices])
+    ok = worst >= -TOL and _min_eig(Pv) > 0 and all(
+        _min_eig(Pv - M.T @ Pv @ M) > 0 for M in matrices)
+    return Certificate("certified" if ok else "not certified", f"{method} with {solver}",
+                       proves, "whole state space", [Pv], worst,
+                       None if ok else "the solver's P fails the eigenvalue re-check")
+
+
+def _box_quadratics(lo: np.ndarray, hi: np.ndarray) -> list[np.ndarray]:
+    """(x_k − lo_k)(hi_k − x_k) ≥ 0 as [x;1]ᵀ Q_k [x;1] ≥ 0."""
+    n = len(lo)
+    out = []
+    for k in range(n):
+        Q = np.zeros((n + 1, n + 1))
+        Q[k, k] = -1.0
+        Q[k, n] = Q[n, k] = (lo[k] + hi[k]) / 2
+        Q[n, n] = -lo[k] * hi[k]
+        out.append(Q)
+    return out
+
+
+def piecewise_lyapunov(policy: Policy, plant: Plant, *, decay: float = 1e-4) -> Certificate:
+    """Piecewise-quadratic Lyapunov function over the leaf regions (S-procedure)."""
+    plant = plant.bind(policy)
+    method = "piecewise-quadratic Lyapunov function, S-procedure over leaf regions (cvxpy); "
+    method += _method(policy)
+    region = "the policy's declared domain (C = I: regions in state space)"
+    proves = ("every closed-loop trajectory that stays in the domain converges exponentially "
+              "to the origin")
+
+    def na(reason: str) -> Certificate:
+        return Certificate("not applicable", method, proves, region, None, None, reason)
+
+    if not (np.array_equal(plant.C, np.eye(plant.n)) and not plant.d.any()):
+        return na("needs the observation to be the state (C = I, d = 0)")
+    ms = modes(policy, plant)
+    if any(not (np.isfinite(m.lo).all() and np.isfinite(m.hi).all()) for m in ms):
+        return na("needs a bounded domain")
+    origin = np.zeros(plant.n)
+    if any(m.e.any() for m in ms if (m.lo <= 0).all() and (m.hi >= 0).all()) or \
+            np.any(np.asarray(evaluate(policy, origin, raw=True)) != 0):
+        return na("the origin is not an equilibrium of the closed loop")
+    n1 = plant.n + 1
+    E = np.zeros((n1, n1))
+    E[:plant.n, :plant.n] = np.eye(plant.n)
+    bars = []
+    for m in ms:
+        Ab = np.eye(n1)
+        Ab[:plant.n, :plant.n], Ab[:plant.n, plant.n] = m.M, m.e
+        bars.append(Ab)
+    Qs = [_box_quadratics(m.lo, m.hi) for m in ms]
+    Ps = [cp.Variable((n1, n1), symmetric=True) for _ in ms]
+    cons, lmis = [], []  # lmis: (expression builder on values) for the re-check
+
+    def s_term(quads: list[np.ndarray]) -> tuple[cp.Expression, cp.Variable]:
+        tau = cp.Variable(len(quads), nonneg=True)
+        return sum(tau[k] * q for k, q in enumerate(quads)), tau
+
+    for i in range(len(ms)):
+        term, tau = s_term(Qs[i])
+        cons.append(Ps[i] - E - term >> 0)
+        lmis.append((lambda i=i, tau=tau: Ps[i].value - E - sum(
+            t * q for t, q in zip(tau.value, Qs[i], strict=True)), tau))
+        for j in range(len(ms)):
+            A = bars[i]
+            quads = Qs[i] + [A.T @ q @ A for q in Qs[j]]
+            term, tau = s_term(quads)
+            cons.append(Ps[i] - A.T @ Ps[j] @ A - decay * E - term >> 0)
+            lmis.append((lambda i=i, j=j, A=A, tau=tau, quads=quads: Ps[i].value - A.T @ Ps[
+                j].value @ A - decay * E - sum(t * q for t, q in zip(tau.value, quads,
+                                                                      strict=True)), tau))
+    solver = _solve(cp.Problem(cp.Minimize(0), cons))
+    if solver is None or any(P.value is None for P in Ps):
+        return Certificate("not certified", method, proves, region, None, None,
+                           "the LMIs are infeasible (or the solvers failed)")
+    worst = min(_min_eig(build()) for build, _ in lmis)
+    negative = min(float(tau.value.min()) for _, tau in lmis)
+    ok = worst >= -TOL and negative >= -TOL
+    return Certificate("certified" if ok else "not certified", method + f" with {solver}",
+                       proves, region, [P.value for P in Ps], worst,
+                       None if ok else "the solver's solution fails the eigenvalue re-check")
+
+
+def stability(policy: Policy, plant: Plant) -> Certificate:
+    """A common quadratic certificate for the modes, else a piecewise-quadratic one."""
+    ms = modes(policy, plant)
+    if not ms:
+        raise PlantError("the policy has no reachable leaf")
+    common = common_lyapunov([m.M for m in ms])
+    if common.status == "certified":
+        return common
+    return piecewise_lyapunov(policy, plant)
