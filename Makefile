@@ -53,6 +53,9 @@ demo: setup
 	cc -std=c99 -Wall -Wextra -pedantic -O2 -I$(DEMO) -o $(DEMO)/run_pendulum \
 	  examples/run_pendulum_controller.c $(DEMO)/pendulum.c -lm
 	$(DEMO)/run_pendulum 0.1 0.05 0 0.5
+	$(BIN)/icct closed-loop $(EXAMPLE) examples/cartpole_plant.toml \
+	  --init cart_position=-0.05:0.05,pole_angle=-0.02:0.02,cart_velocity=-0.05:0.05,pole_angular_velocity=-0.05:0.05 \
+	  --safe "-0.2 <= pole_angle <= 0.2" --horizon 20
 	@# The example property file has violated properties on purpose: exit status 1 is expected.
 	$(BIN)/icct verify $(EXAMPLE) $(PROPS) --json $(DEMO)/verify.json --junit $(DEMO)/verify.xml; \
 	  test $$? -eq 1

@@ -1,4 +1,5 @@
-"""The IR stays light: importing it (or the CLI) never imports torch or scikit-learn."""
+"""The IR stays light: importing it (or the CLI, verify, export) never imports torch,
+scikit-learn, or the slow-to-import cvxpy and python-control (loaded when first used)."""
 
 from __future__ import annotations
 
@@ -14,7 +15,8 @@ def test_import_does_not_pull_heavy_libraries(module: str) -> None:
     # The check only means something where torch is installed, as in the dev environment.
     assert importlib.util.find_spec("torch") is not None, "dev environment must have torch"
     code = (f"import sys, {module}; "
-            "print(','.join(m for m in ('torch', 'sklearn') if m in sys.modules))")
+            "print(','.join(m for m in ('torch', 'sklearn', 'cvxpy', 'control', 'stable_baselines3')"
+            " if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True)
     assert out.stdout.strip() == ""

@@ -211,6 +211,8 @@ def _replay(policy: Policy, region: Box, prop: Property,
 
 
 def _decide(policy: Policy, region: Box, prop: Property, method: Method) -> PropertyResult:
+    if any(kind != "x" for kind, _ in variables(prop.assume)) or mentions_action(prop.assume):
+        raise PropertyError(f"property {prop.name!r}: the assumption may only mention inputs")
     box = _assumption_box(policy, region, prop.assume)
     box_ok = box is not None and _box_shaped_guarantee(policy, prop.guarantee)
     if method == "box" and not box_ok:
@@ -230,8 +232,6 @@ def _decide(policy: Policy, region: Box, prop: Property, method: Method) -> Prop
             raise RuntimeError(f"property {prop.name!r}: a leaf-box counterexample failed its "
                                "replay (please report)")
         return _with(replayed, BOX_METHOD)
-    if policy.is_discrete and mentions_action(prop.assume):
-        raise PropertyError(f"property {prop.name!r}: the assumption may only mention inputs")
     verdict, x, reason = find_violation(policy, region, prop.assume, prop.guarantee,
                                         prop.timeout)
     if verdict == "unsat":
