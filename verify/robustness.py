@@ -45,6 +45,7 @@ from icct.ir import (
 from icct.ir.boxes import Bounds
 
 from .floats import DBL_MAX, first_above, last_below
+from .ranges import nan_witness
 from .regions import Regions, regions
 
 Norm = Literal["inf", "1", "2"]
@@ -352,6 +353,12 @@ def min_perturbation_batch(policy: Policy, X: Any, output: str | int,
     X = _points(policy, X)
     region = domain_box(policy, domain)
     reg = regions(policy, region)
+    nan = nan_witness(reg, q.output)
+    if nan is not None:  # no radius would be right without the distance to the NaN set
+        r, x = nan
+        raise IRError(f"output {policy.outputs[q.output].name!r} is NaN (float overflow, "
+                      f"inf - inf) in leaf {int(reg.leaf[r])} at {tuple(x.tolist())!r}: "
+                      "bound the domain to analyse robustness")
     results: list[Perturbation | None] = [None] * X.shape[0]
     if len(reg) == 0:
         return [Perturbation(None, None, None, None, norm, _method(norm))] * X.shape[0]
