@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 
 from ..ir import load
-from .common import AddCommand, UsageError, json_number, print_json
+from .common import AddCommand, UsageError, int_at_least, json_number, print_json
 
 EXIT_UNSAFE = 1
 EXIT_UNKNOWN = 3
@@ -46,16 +46,6 @@ def cmd_closed_loop(args: argparse.Namespace) -> int:
     return _EXIT[r.status]
 
 
-def _horizon(text: str) -> int:
-    try:
-        n = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
-    if n < 0:
-        raise argparse.ArgumentTypeError("must be at least 0")
-    return n
-
-
 def _seconds(text: str) -> float:
     try:
         t = float(text)
@@ -75,7 +65,7 @@ def register(command: AddCommand) -> None:
                    help="initial states: name=lo:hi for every state")
     p.add_argument("--safe", required=True, metavar="EXPR",
                    help="safe set over the state names, e.g. '-0.2 <= pole_angle <= 0.2'")
-    p.add_argument("--horizon", required=True, type=_horizon, metavar="N",
+    p.add_argument("--horizon", required=True, type=int_at_least(0), metavar="N",
                    help="number of steps")
     p.add_argument("--method", choices=["bmc", "intervals"], default="bmc",
                    help="bmc: z3 bounded model checking (default); intervals: box "

@@ -36,6 +36,20 @@ class AddCommand(Protocol):
         ...
 
 
+def int_at_least(low: int) -> Callable[[str], int]:
+    """An argparse type: a whole number >= ``low``, with a message saying so otherwise."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") \
+                from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f"must be at least {low}, got {value}")
+        return value
+    return parse
+
+
 def json_number(x: float) -> float | None:
     """JSON has no NaN or infinity: such values are written as null."""
     return float(x) if math.isfinite(x) else None

@@ -13,7 +13,7 @@ from contextlib import contextmanager
 from typing import Any
 
 from ..ir import load
-from .common import AddCommand, Handler, UsageError, print_json, write_policy
+from .common import AddCommand, Handler, UsageError, int_at_least, print_json, write_policy
 
 
 @contextmanager
@@ -91,16 +91,6 @@ def _rollout(args: argparse.Namespace) -> int:
     return 0
 
 
-def _positive(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        value = 0
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
-    return value
-
-
 def register(command: AddCommand, sub: Any) -> None:
     """Add ``train`` and ``export`` (no POLICY argument) to ``sub`` and ``rollout``
     through ``command``."""
@@ -117,16 +107,16 @@ def register(command: AddCommand, sub: Any) -> None:
     t.add_argument("--env", required=True, help="Gymnasium environment id")
     t.add_argument("--algo", choices=("sac", "ppo"), default="sac",
                    help="sac (continuous actions, ICCT) or ppo (discrete actions, IDCT)")
-    t.add_argument("--leaves", type=_positive, default=4, help="leaves (a power of two)")
+    t.add_argument("--leaves", type=int_at_least(1), default=4, help="leaves (a power of two)")
     t.add_argument("--features", type=_features, default=2,
                    help="features per leaf controller: 0 (static), e, or 'all' (complete)")
-    t.add_argument("--steps", type=_positive, default=20_000, help="environment steps")
+    t.add_argument("--steps", type=int_at_least(1), default=20_000, help="environment steps")
     t.add_argument("--seed", type=int, default=0)
-    t.add_argument("--eval-every", type=_positive, default=5_000, metavar="STEPS")
-    t.add_argument("--eval-episodes", type=_positive, default=5, metavar="N")
+    t.add_argument("--eval-every", type=int_at_least(1), default=5_000, metavar="STEPS")
+    t.add_argument("--eval-episodes", type=int_at_least(1), default=5, metavar="N")
     t.add_argument("--learning-starts", type=int, default=1_000, metavar="STEPS",
                    help="SAC: random steps before learning")
-    t.add_argument("--batch-size", type=_positive, default=256)
+    t.add_argument("--batch-size", type=int_at_least(1), default=256)
     t.add_argument("--lr", type=float, default=5e-4, help="learning rate")
     t.add_argument("--gumbel", action="store_true", help="Gumbel-softmax argmax (ablation)")
     t.add_argument("--l1", type=float, default=0.0,
@@ -142,6 +132,6 @@ def register(command: AddCommand, sub: Any) -> None:
     r = command("rollout", _rollout, "Drive a Gymnasium environment with the IR policy "
                 "alone (the reference evaluator) and print the episode returns.")
     r.add_argument("--env", required=True, help="Gymnasium environment id")
-    r.add_argument("--episodes", type=_positive, default=5)
+    r.add_argument("--episodes", type=int_at_least(1), default=5)
     r.add_argument("--seed", type=int, default=0, help="seed of the first episode's reset")
     r.add_argument("--json", action="store_true")

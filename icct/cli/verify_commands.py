@@ -15,7 +15,7 @@ from ..batch import read_inputs
 from ..ir import Policy, load
 from ..ir.jsonio import write_text_atomic
 from ..specs import parse_box, parse_range, parse_values
-from .common import AddCommand, UsageError, json_number, print_json, write_text
+from .common import AddCommand, UsageError, int_at_least, json_number, print_json, write_text
 
 EXIT_VIOLATED = 1
 EXIT_UNKNOWN = 3
@@ -231,16 +231,6 @@ def cmd_switching(args: argparse.Namespace) -> int:
     return 0
 
 
-def _positive_int(text: str) -> int:
-    try:
-        n = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
-    if n < 1:
-        raise argparse.ArgumentTypeError("must be at least 1")
-    return n
-
-
 def register(command: AddCommand) -> None:
     p = command("bounds", cmd_bounds,
                 "Exact min and max of every deployed output over a box (discrete: the actions).")
@@ -276,5 +266,5 @@ def register(command: AddCommand) -> None:
     p = command("switching", cmd_switching,
                 "How far each output jumps between neighbouring leaves.")
     p.add_argument("--box", metavar="SPEC", help="name=lo:hi,... narrowing the declared domain")
-    p.add_argument("--top", type=_positive_int, metavar="N", help="only the N largest jumps")
+    p.add_argument("--top", type=int_at_least(1), metavar="N", help="only the N largest jumps")
     p.add_argument("--json", action="store_true", help="machine-readable output")
