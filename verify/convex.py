@@ -11,6 +11,7 @@ cvxpy is imported here only, on first use (it takes about a second to import).
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -49,8 +50,9 @@ def _solve(x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, movable: np.ndarray,
 
 
 def _distance(a: np.ndarray, b: np.ndarray, norm: str) -> float:
-    d = np.abs(a - b)
-    return float(d.sum() if norm == "1" else np.sqrt((d * d).sum()))
+    """‖a − b‖ without underflow (a subnormal step squared is 0): fsum / hypot."""
+    d = np.abs(a - b).tolist()
+    return math.fsum(d) if norm == "1" else math.hypot(*d)
 
 
 def min_perturbation_convex(policy: Policy, reg: Regions, q: _Query, x0: np.ndarray,
