@@ -14,9 +14,9 @@ import pytest
 def test_import_does_not_pull_heavy_libraries(module: str) -> None:
     # The check only means something where torch is installed, as in the dev environment.
     assert importlib.util.find_spec("torch") is not None, "dev environment must have torch"
+    heavy = ("torch", "sklearn", "cvxpy", "control", "stable_baselines3")
     code = (f"import sys, {module}; "
-            "print(','.join(m for m in ('torch', 'sklearn', 'cvxpy', 'control', 'stable_baselines3')"
-            " if m in sys.modules))")
+            f"print(','.join(m for m in {heavy!r} if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True)
     assert out.stdout.strip() == ""
