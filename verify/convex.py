@@ -46,7 +46,8 @@ def _solve(x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, movable: np.ndarray,
         return None
     if problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or x.value is None:
         return None
-    return np.clip(np.asarray(x.value, dtype=np.float64), lo, hi)
+    # the solver meets equalities only to its tolerance: fixed inputs are put back exactly
+    return np.where(movable, np.clip(np.asarray(x.value, dtype=np.float64), lo, hi), x0)
 
 
 def _distance(a: np.ndarray, b: np.ndarray, norm: str) -> float:
