@@ -99,7 +99,7 @@ def queries(draw: st.DrawFn, policy: Policy, seed: int
     V = np.concatenate([vertices(fb.lo, fb.hi) for fb in leaf_float_boxes(policy).values()])
     Y = evaluate(policy, V)[:, j]
     Y = Y[np.isfinite(Y)]
-    y_lo, y_hi = min(float(Y.min()), y0), max(float(Y.max()), y0)
+    y_lo, y_hi = float(Y.min(initial=y0)), float(Y.max(initial=y0))  # Y may be empty (all inf)
 
     rng = np.random.default_rng(seed)  # spread evenly (hypothesis favours 0 and the ends)
 
