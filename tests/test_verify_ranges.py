@@ -121,13 +121,13 @@ def check_output_range(policy: Policy, box: dict | None, seed: int) -> None:
             assert ext.open_end == bool(at_open.any()), (ext, fb)
 
 
-@settings(max_examples=120, deadline=None)
+@settings(max_examples=200, deadline=None)
 @given(continuous_policies(), st.integers(0, 2**32 - 1))
 def test_output_range_equals_sampling_and_leaf_box_vertices(policy: Policy, seed: int) -> None:
     check_output_range(policy, None, seed)
 
 
-@settings(max_examples=80, deadline=None)
+@settings(max_examples=150, deadline=None)
 @given(st.data(), st.integers(0, 2**32 - 1))
 def test_output_range_over_random_sub_boxes(data: st.DataObject, seed: int) -> None:
     policy = data.draw(continuous_policies(max_depth=4))
@@ -280,7 +280,7 @@ def f32_around(t: float) -> tuple[float, float]:
     return float(f), float(np.nextafter(f, np.float32(np.inf)))
 
 
-@settings(max_examples=30, deadline=None)
+@settings(max_examples=40, deadline=None)
 @given(st.integers(0, 2**32 - 1), st.integers(1, 4), st.integers(1, 7))
 def test_output_range_equals_veritas_on_sklearn_trees(seed: int, n: int, depth: int) -> None:
     """scikit-learn decides ``float32(x) <= t``; veritas is given ``x < nextafter(t)``, i.e.

@@ -22,7 +22,7 @@ from fractions import Fraction
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from icct.ir import (
@@ -81,9 +81,12 @@ def outside(y: np.ndarray, allowed: Allowed) -> np.ndarray:
 # Queries
 
 
+KINDS = ("both",) * 4 + ("upper", "lower", "outside", "none")
+
+
 @st.composite
-def queries(draw: st.DrawFn, policy: Policy, seed: int
-            ) -> tuple[np.ndarray, int, Allowed, np.ndarray]:
+def queries(draw: st.DrawFn, policy: Policy, seed: int, kinds: tuple[str, ...] = KINDS,
+            restrict: bool = True) -> tuple[np.ndarray, int, Allowed, np.ndarray]:
     """x0 (in the domain; often on a threshold or next to it), an output, an allowed
     range around (sometimes not around) the output at x0, and which inputs may move.
 
@@ -108,7 +111,7 @@ def queries(draw: st.DrawFn, policy: Policy, seed: int
             return y0 + side * draw(st.sampled_from([0.0, 0.5, float(rng.uniform(0, 3))]))
         return y0 + side * float(rng.uniform(0.02, 1.1)) * abs(extreme - y0)
 
-    kind = draw(st.sampled_from(["both"] * 4 + ["upper", "lower", "outside", "none"]))
+    kind = draw(st.sampled_from(kinds))
     a: float | None = end(y_lo, -1.0)
     b: float | None = end(y_hi, 1.0)
     if kind == "upper":
@@ -121,7 +124,7 @@ def queries(draw: st.DrawFn, policy: Policy, seed: int
     elif kind == "none":
         a = b = None
     movable = np.ones(len(policy.inputs), dtype=bool)
-    if draw(st.booleans()):
+    if restrict and draw(st.booleans()):
         movable = np.array(draw(st.lists(st.booleans(), min_size=len(movable),
                                          max_size=len(movable))))
     return x0, j, (a, b), movable
@@ -221,10 +224,16 @@ def check_result(policy: Policy, x0: np.ndarray, j: int, allowed: Allowed,
     if radius is None:
         assert witness is None and res.leaf is None and res.value is None  # type: ignore[attr-defined]
         check_nothing_leaves(policy, x0, j, allowed, movable, math.inf, seed, box)
-        if box is None:
-            fixed = {n: (float(v), float(v)) for n, v, m in
-                     zip(policy.input_names, x0, movable, strict=True) if not m}
-            r = output_range(policy, fixed)[j]
+        # output_range over the reachable region (box ∩ domain, fixed inputs at x0) agrees.
+        reach = dict(box or {})
+        for name, v, m in zip(policy.input_names, x0.tolist(), movable, strict=True):
+            if not m:
+                lo, hi = reach.get(name, (None, None))
+                if (lo is not None and v < lo) or (hi is not None and v > hi):
+                    return  # x0 is outside the box on a fixed input: nothing is reachable
+                reach[name] = (v, v)
+        if region(policy, reach) is not None:
+            r = output_range(policy, reach)[j]
             ends = np.array([r.min.value, r.max.value])
             assert not outside(ends, allowed).any(), "output_range says the range is left"
         return
@@ -298,7 +307,7 @@ def perturb(policy: Policy, j: int, box: dict | None, call: Callable[[], object]
 # L∞
 
 
-@settings(max_examples=45, deadline=None)
+@settings(max_examples=80, deadline=None)
 @given(st.data(), st.integers(0, 2**32 - 1))
 def test_linf_radius_equals_lp_per_leaf(data: st.DataObject, seed: int) -> None:
     policy = data.draw(continuous_policies(max_depth=4, max_inputs=5, bounded=True))
@@ -311,7 +320,7 @@ def test_linf_radius_equals_lp_per_leaf(data: st.DataObject, seed: int) -> None:
         check_result(policy, x0, j, allowed, movable, res, seed)
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=120, deadline=None)
 @given(st.data(), st.integers(0, 2**32 - 1))
 def test_linf_witness_replays_and_nothing_closer_leaves(data: st.DataObject,
                                                         seed: int) -> None:
@@ -329,7 +338,7 @@ def test_linf_witness_replays_and_nothing_closer_leaves(data: st.DataObject,
         check_result(policy, x0, j, allowed, movable, res, seed, box)
 
 
-@settings(max_examples=30, deadline=None)
+@settings(max_examples=50, deadline=None)
 @given(st.data(), st.integers(0, 2**32 - 1))
 def test_batch_equals_one_point_at_a_time(data: st.DataObject, seed: int) -> None:
     policy = data.draw(continuous_policies(max_depth=4))
@@ -361,7 +370,7 @@ def test_batch_equals_one_point_at_a_time(data: st.DataObject, seed: int) -> Non
 
 
 @pytest.mark.parametrize("norm", ["1", "2"])
-@settings(max_examples=12, deadline=None)
+@settings(max_examples=20, deadline=None)
 @given(data=st.data(), seed=st.integers(0, 2**32 - 1))
 def test_l1_l2_radius_equals_exact_per_leaf_and_bounds_linf(norm: str, data: st.DataObject,
                                                             seed: int) -> None:
@@ -369,7 +378,16 @@ def test_l1_l2_radius_equals_exact_per_leaf_and_bounds_linf(norm: str, data: st.
     for L1, KKT projection for L2) are matched to 1e-6. The L∞ radius is exact and
     ‖v‖₁ >= ‖v‖₂ >= ‖v‖∞, so neither radius may be smaller than it."""
     policy = data.draw(continuous_policies(max_depth=3, max_inputs=3, bounded=True))
-    x0, j, allowed, movable = data.draw(queries(policy, seed))
+    x0, j, allowed, movable = data.draw(queries(
+        policy, seed, kinds=("both", "both", "upper", "lower"), restrict=data.draw(
+            st.integers(0, 3)) == 0))
+    # Mostly questions where a linear leaf whose output varies has to be solved for (cvxpy
+    # is slow: spend it where it matters).
+    V = np.concatenate([vertices(fb.lo, fb.hi) for fb in leaf_float_boxes(policy).values()])
+    Y = evaluate(policy, V)[:, j]
+    linear = [k for k in leaf_float_boxes(policy) if isinstance(policy.nodes[k], LinearLeaf)
+              and (leaf_affine(policy, k, j)[1] != 0).any()]
+    assume((linear and Y.max() > Y.min()) or data.draw(st.integers(0, 4)) == 0)
     features = feature_names(policy, movable)
     res = min_perturbation(policy, x0, j, allowed, norm=norm, features=features)  # type: ignore[arg-type]
     assert_matches_reference(res.radius, per_leaf_reference(
@@ -496,3 +514,18 @@ def test_l2_radius_of_a_tiny_perturbation_is_not_zero() -> None:
     for norm in ("inf", "1", "2"):
         res = min_perturbation(p, [0.0], "y", (None, 0.5), norm=norm)  # type: ignore[arg-type]
         assert res.witness == (5e-324,) and res.radius == 5e-324, (norm, res)
+
+
+@pytest.mark.parametrize("coef", [1.0, 1e-6, 1e-200, 1e6])
+def test_norms_agree_in_one_dimension_at_any_scale(coef: float) -> None:
+    """One input: every norm of a move is its length, so the L1, L2 and L∞ radii are equal
+    (up to cvxpy's tolerance: 1e-6, as in the per-leaf comparison): y = coef·x on [-3, 0]
+    from x = -1 first exceeds -coef/2 just past x = -1/2, whatever the coefficient's scale
+    (a solver left unscaled reads coef·x >= rhs with coef = 1e-200 as met anywhere)."""
+    p = Policy("p", [Input("x", low=-3.0, high=0.0)], [Output("y")],
+               [LinearLeaf((LinearOutput(0.0, (Term(0, coef),)),))])
+    exact = min_perturbation(p, [-1.0], "y", (None, -coef / 2)).radius
+    assert exact is not None and abs(exact - 0.5) <= 1e-15
+    for norm in ("1", "2"):
+        res = min_perturbation(p, [-1.0], "y", (None, -coef / 2), norm=norm)  # type: ignore[arg-type]
+        assert res.radius is not None and abs(res.radius - exact) <= 1e-6 * exact, (norm, res)
