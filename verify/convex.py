@@ -77,10 +77,17 @@ def min_perturbation_convex(policy: Policy, reg: Regions, q: _Query, x0: np.ndar
                 continue
             c = sign * reg.coef[r, q.output]
             rhs = sign * threshold - sign * reg.bias[r, q.output]
-            if np.any(c[q.movable] != 0):
-                x = _solve(x0, reg.lo[r], reg.hi[r], q.movable, c, rhs, norm)
-            else:  # a constant in x: every point of the leaf box is outside the range
-                x = np.where(q.movable, np.clip(x0, reg.lo[r], reg.hi[r]), x0)
+            nearest = np.where(q.movable, np.clip(x0, reg.lo[r], reg.hi[r]), x0)
+            worst = np.where(c > 0, reg.lo[r], np.where(c < 0, reg.hi[r], 0.0))
+            if float(c @ np.where(q.movable, worst, x0)) >= rhs:
+                x = nearest  # the whole leaf box is outside the range: the box's nearest point
+            elif np.any(c[q.movable] != 0):
+                # scaled to a largest coefficient of 1: the solver's tolerances are absolute,
+                # and would take c·x >= rhs with tiny c as already met
+                scale = float(np.max(np.abs(c[q.movable])))
+                x = _solve(x0, reg.lo[r], reg.hi[r], q.movable, c / scale, rhs / scale, norm)
+            else:  # a constant in the movable inputs
+                x = nearest
             if x is None:
                 x = extreme[r]
             for step in _PUSH:
