@@ -8,19 +8,9 @@ are bounded by what an episode reaches, or unbounded where nothing limits them.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 from icct.ir import Input, Output
 
-
-@dataclass(frozen=True)
-class Schema:
-    """Names, units and ranges of an environment's observation and action vectors."""
-
-    inputs: tuple[Input, ...]
-    outputs: tuple[Output, ...] = ()
-    actions: tuple[str, ...] | None = None
-
+from .schema import Schema
 
 SCHEMAS: dict[str, Schema] = {
     "InvertedPendulum-v5": Schema(
