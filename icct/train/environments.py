@@ -1,10 +1,12 @@
-"""Making Gymnasium environments with one clear error for a bad id."""
+"""Making Gymnasium environments (``icct/...`` ids included) with one clear error for a bad id."""
 
 from __future__ import annotations
 
 import os
 
 import gymnasium as gym
+
+import envs  # noqa: F401  (registers the icct/... environments)
 
 from .errors import TrainError
 

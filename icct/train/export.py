@@ -7,8 +7,9 @@ from typing import Any
 import gymnasium as gym
 from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.vec_env import DummyVecEnv
 
-from envs.classic import schema
+from envs import schema_for, schema_of
 
 from ..ir import Input, Output, Policy, Transform
 from ..models import ICCT, IDCT, to_policy
@@ -31,10 +32,13 @@ def _bound(value: float) -> float | None:
 def export_agent(agent: BaseAlgorithm, env_id: str, *, name: str | None = None,
                  metadata: dict[str, Any] | None = None) -> Policy:
     """The deployed policy of ``agent`` as IR: SAC's squashed Gaussian deploys
-    ``tanh_affine`` onto the action box; names and domains come from the schema of
-    ``env_id`` (the observation space's bounds and x0../y0.. otherwise)."""
+    ``tanh_affine`` onto the action box; names and domains come from the schema of the
+    agent's environment, else of ``env_id`` (the observation space's bounds and x0../y0..
+    when there is none)."""
     tree = tree_of(agent)
-    known = schema(env_id)
+    vec_env = agent.get_env()
+    known = schema_of(vec_env.envs[0]) if isinstance(vec_env, DummyVecEnv) \
+        else schema_for(env_id)
     obs_space, act_space = agent.observation_space, agent.action_space
     if known is not None:
         inputs: list[Input] = list(known.inputs)
