@@ -1,0 +1,117 @@
+"""Offline PNT training (Algorithm 3, chapters 6.2.2, 6.2.4 and 6.5).
+
+Every training demonstrator p has an embedding ω_p (a learned parameter, initialised with
+uniform random values in [0, 1] and kept in [0, 1] by projection after every step). A batch
+of (person, decision) rows is fed to the tree as ``[features, ω_p]``; the loss is the
+cross-entropy of the demonstrated class plus ``mi_weight`` times the posterior's squared
+error (the mutual-information term, eq. 6.2-6.3), which reaches θ through the predicted PMF,
+ω through its target and ζ through q. The posterior is switched on only after
+``pretrain_epochs`` epochs of the policy alone (chapter 6.5). θ, ω and ζ have their own
+learning rates (Adam). ``embedding_dim = 0`` trains the DDT baseline: no ω, no posterior.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any, TextIO
+
+import numpy as np
+import torch
+
+from .datasets.base import Dataset
+from .model import PNT
+from .posterior import Posterior, mutual_information_loss
+from .progress import Progress
+from .samples import classes, training_rows
+
+
+@dataclass(frozen=True)
+class PNTConfig:
+    """Model size and training budget."""
+
+    depth: int = 4
+    embedding_dim: int = 2
+    epochs: int = 60
+    pretrain_epochs: int = 20
+    batch_size: int = 32
+    lr_theta: float = 1e-2
+    lr_omega: float = 1e-1
+    lr_zeta: float = 1e-2
+    mi_weight: float = 0.1
+    alpha: float = 1.0
+    online_lr: float = 0.5
+    seed: int = 0
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+@dataclass
+class TrainedPNT:
+    """A trained PNT: the tree, the posterior (None without embeddings) and the training
+    demonstrators' embeddings (P, d)."""
+
+    model: PNT
+    posterior: Posterior | None
+    embeddings: torch.Tensor
+    config: PNTConfig
+
+    def mean_embedding(self) -> torch.Tensor:
+        """Ω̄, the start of a new person's embedding (Algorithm 4)."""
+        if self.embeddings.shape[0] == 0:
+            return self.embeddings.new_zeros(self.model.embedding_dim)
+        return self.embeddings.mean(dim=0)
+
+
+def _stack_rows(dataset: Dataset) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    xs, ys, ps = [], [], []
+    for p, person in enumerate(dataset.train):
+        x, y, _ = training_rows(dataset, person)
+        xs.append(x)
+        ys.append(y)
+        ps.append(np.full(len(y), p))
+    return (torch.tensor(np.concatenate(xs), dtype=torch.float32),
+            torch.tensor(np.concatenate(ys)), torch.tensor(np.concatenate(ps)))
+
+
+def log_likelihood(pmf: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
+    """Mean log-probability of ``labels`` under the PMF (clamped away from log 0)."""
+    return torch.log(pmf.gather(1, labels[:, None]).clamp_min(1e-8)).mean()
+
+
+def train_pnt(dataset: Dataset, config: PNTConfig,
+              stream: TextIO | None = None) -> TrainedPNT:
+    """Train a PNT on ``dataset.train`` (deterministic for a given ``config.seed``)."""
+    torch.manual_seed(config.seed)
+    generator = torch.Generator().manual_seed(config.seed)
+    x, y, person = _stack_rows(dataset)
+    n_features, n_classes, d = x.shape[1], len(classes(dataset)), config.embedding_dim
+    model = PNT(n_features, n_classes, d, config.depth, config.alpha)
+    embeddings = torch.nn.Parameter(torch.rand(len(dataset.train), d, generator=generator))
+    posterior = Posterior(n_features, n_classes, d) if d > 0 else None
+    groups: list[dict[str, Any]] = [{"params": model.parameters(), "lr": config.lr_theta}]
+    if posterior is not None:
+        groups += [{"params": [embeddings], "lr": config.lr_omega},
+                   {"params": posterior.parameters(), "lr": config.lr_zeta}]
+    optimizer = torch.optim.Adam(groups)
+    bar = Progress(f"pnt {dataset.name}", config.epochs, stream)
+    for epoch in range(config.epochs):
+        order = torch.randperm(len(y), generator=generator)
+        total = 0.0
+        for start in range(0, len(y), config.batch_size):
+            rows = order[start:start + config.batch_size]
+            omega = embeddings[person[rows]]
+            pmf = model(torch.cat([x[rows], omega], dim=1))
+            loss = -log_likelihood(pmf, y[rows])
+            if posterior is not None and epoch >= config.pretrain_epochs:
+                loss = loss + config.mi_weight * mutual_information_loss(
+                    posterior, x[rows], pmf, omega)
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+            with torch.no_grad():
+                embeddings.clamp_(0.0, 1.0)
+            total += float(loss.detach()) * len(rows)
+        bar.advance(f"loss {total / len(y):.4f}")
+    model.eval()
+    return TrainedPNT(model, posterior, embeddings.detach().clone(), config)
