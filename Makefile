@@ -8,12 +8,12 @@ TORCH_PIN := torch==2.13.0
 EXAMPLE := examples/inverted_pendulum.json
 PROPS := examples/inverted_pendulum.props.toml
 
-.PHONY: setup demo test lint bench graphviz clean
+.PHONY: setup demo tour test lint bench graphviz clean
 
 $(STAMP): pyproject.toml
 	@echo "$(PYTHON) -m venv $(VENV)"
 	@$(PYTHON) -m venv $(VENV) || { echo "'$(PYTHON) -m venv' failed: install Python's venv module (Debian/Ubuntu: apt-get install python3-venv) or set PYTHON=/path/to/python3.11"; rm -rf $(VENV); exit 1; }
-	$(BIN)/python -m pip install --quiet "$(TORCH_PIN)" -e ".[train,sklearn,dev]"
+	$(BIN)/python -m pip install --quiet "$(TORCH_PIN)" -e ".[train,envs,sklearn,dev]"
 	touch $(STAMP)
 
 # graphviz's `dot` renders SVG/PNG; installed with apt when we are root, else explained.
@@ -30,34 +30,44 @@ graphviz:
 setup: $(STAMP) graphviz
 
 DEMO := build/demo
+# About 3 minutes of SAC on 2 cores; the demo's summary says what return it reached.
+DEMO_STEPS ?= 15000
 POINT := cart_position=0.1,pole_angle=0.05,cart_velocity=0,pole_angular_velocity=0.5
+TOUR := build/tour
 
+# The whole pipeline: train an ICCT on icct/InvertedPendulum-v5, export, render, bound,
+# verify, generate C and Python and check them bit for bit against the IR.
 demo: setup
-	@mkdir -p $(DEMO)
+	rm -rf $(DEMO)
+	$(BIN)/icct demo --steps $(DEMO_STEPS) -o $(DEMO)
+
+# Every command one by one on the shipped, hand-written example policy (no training).
+tour: setup
+	@mkdir -p $(TOUR)
 	$(BIN)/icct info $(EXAMPLE)
 	$(BIN)/icct eval $(EXAMPLE) --input $(POINT)
 	$(BIN)/icct eval $(EXAMPLE) --input $(POINT) --json
-	$(BIN)/icct prune $(EXAMPLE) --domain pole_angle=0.02:0.2 -o $(DEMO)/pendulum_pruned.json
-	$(BIN)/icct info $(DEMO)/pendulum_pruned.json
-	$(BIN)/icct specialize examples/lane_change.json --fix driver_style=0.5 --prune -o $(DEMO)/lane_change_person.json
-	$(BIN)/icct info $(DEMO)/lane_change_person.json --json
+	$(BIN)/icct prune $(EXAMPLE) --domain pole_angle=0.02:0.2 -o $(TOUR)/pendulum_pruned.json
+	$(BIN)/icct info $(TOUR)/pendulum_pruned.json
+	$(BIN)/icct specialize examples/lane_change.json --fix driver_style=0.5 --prune -o $(TOUR)/lane_change_person.json
+	$(BIN)/icct info $(TOUR)/lane_change_person.json --json
 	$(BIN)/icct bounds $(EXAMPLE)
 	$(BIN)/icct robustness $(EXAMPLE) --point $(POINT) --output force --allowed 0:
 	$(BIN)/icct switching $(EXAMPLE) --top 3
 	@if command -v dot >/dev/null 2>&1; then \
-	  $(BIN)/icct render $(EXAMPLE) --format svg --highlight $(POINT) -o $(DEMO)/pendulum.svg \
-	    && echo "wrote $(DEMO)/pendulum.svg"; \
+	  $(BIN)/icct render $(EXAMPLE) --format svg --highlight $(POINT) -o $(TOUR)/pendulum.svg \
+	    && echo "wrote $(TOUR)/pendulum.svg"; \
 	else echo "skipping the SVG: graphviz's dot is missing"; fi
 	$(BIN)/icct render $(EXAMPLE) --format text
-	$(BIN)/icct codegen $(EXAMPLE) --lang c --prefix pendulum -o $(DEMO)
-	cc -std=c99 -Wall -Wextra -pedantic -O2 -I$(DEMO) -o $(DEMO)/run_pendulum \
-	  examples/run_pendulum_controller.c $(DEMO)/pendulum.c -lm
-	$(DEMO)/run_pendulum 0.1 0.05 0 0.5
+	$(BIN)/icct codegen $(EXAMPLE) --lang c --prefix pendulum -o $(TOUR)
+	cc -std=c99 -Wall -Wextra -pedantic -O2 -I$(TOUR) -o $(TOUR)/run_pendulum \
+	  examples/run_pendulum_controller.c $(TOUR)/pendulum.c -lm
+	$(TOUR)/run_pendulum 0.1 0.05 0 0.5
 	$(BIN)/icct closed-loop $(EXAMPLE) examples/cartpole_plant.toml \
 	  --init cart_position=-0.05:0.05,pole_angle=-0.02:0.02,cart_velocity=-0.05:0.05,pole_angular_velocity=-0.05:0.05 \
 	  --safe "-0.2 <= pole_angle <= 0.2" --horizon 20
 	@# The example property file has violated properties on purpose: exit status 1 is expected.
-	$(BIN)/icct verify $(EXAMPLE) $(PROPS) --json $(DEMO)/verify.json --junit $(DEMO)/verify.xml; \
+	$(BIN)/icct verify $(EXAMPLE) $(PROPS) --json $(TOUR)/verify.json --junit $(TOUR)/verify.xml; \
 	  test $$? -eq 1
 
 test: setup

@@ -91,9 +91,21 @@ def _rollout(args: argparse.Namespace) -> int:
     return 0
 
 
+def _demo(args: argparse.Namespace) -> int:
+    from ..demo import DemoConfig, run_demo
+
+    config = DemoConfig(env_id=args.env, leaves=args.leaves, features=args.features,
+                        steps=args.steps, seed=args.seed)
+    if args.properties is not None:
+        config.properties = args.properties
+    with _usage_errors():
+        run_demo(args.output, config, progress=None if args.quiet else sys.stderr)
+    return 0
+
+
 def register(command: AddCommand, sub: Any) -> None:
-    """Add ``train`` and ``export`` (no POLICY argument) to ``sub`` and ``rollout``
-    through ``command``."""
+    """Add ``train``, ``export`` and ``demo`` (no POLICY argument) to ``sub`` and
+    ``rollout`` through ``command``."""
 
     def plain(name: str, handler: Handler, help_text: str) -> argparse.ArgumentParser:
         p = sub.add_parser(name, help=help_text, description=help_text)
@@ -128,6 +140,21 @@ def register(command: AddCommand, sub: Any) -> None:
     e = plain("export", _export, "Export the tree of a training run to the IR (JSON).")
     e.add_argument("run_dir", metavar="RUN_DIR", help="a directory written by 'icct train'")
     e.add_argument("-o", "--output", metavar="FILE", help="output file (default: stdout)")
+
+    d = plain("demo", _demo, "The whole pipeline: train an ICCT, export it, render it, bound "
+              "and verify it, generate C and Python and check them against the IR.")
+    d.add_argument("--env", default="icct/InvertedPendulum-v5", help="Gymnasium environment "
+                   "id with a schema (default: %(default)s)")
+    d.add_argument("--leaves", type=int_at_least(1), default=4)
+    d.add_argument("--features", type=int_at_least(0), default=2)
+    d.add_argument("--steps", type=int_at_least(1), default=15_000,
+                   help="training steps (default: %(default)s, about 3 minutes)")
+    d.add_argument("--seed", type=int, default=0)
+    d.add_argument("--properties", metavar="FILE",
+                   help="property file (default: the built-in pendulum properties)")
+    d.add_argument("--quiet", action="store_true", help="no progress bar")
+    d.add_argument("-o", "--output", default="build/demo", metavar="DIR",
+                   help="where to write everything (default: %(default)s)")
 
     r = command("rollout", _rollout, "Drive a Gymnasium environment with the IR policy "
                 "alone (the reference evaluator) and print the episode returns.")

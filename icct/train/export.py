@@ -47,7 +47,7 @@ def export_agent(agent: BaseAlgorithm, env_id: str, *, name: str | None = None,
         inputs = [Input(f"x{i}", low=_bound(lo), high=_bound(hi))
                   for i, (lo, hi) in enumerate(zip(lows, highs, strict=True))]
     meta = {"env": env_id, "algo": type(agent).__name__.lower(), **(metadata or {})}
-    label = name or env_id.lower().replace("-", "_")
+    label = name or env_id.rsplit("/", 1)[-1].lower().replace("-", "_")
     if isinstance(tree, IDCT):
         assert isinstance(act_space, gym.spaces.Discrete)
         actions = known.actions if known is not None and known.actions else None

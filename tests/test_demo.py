@@ -1,0 +1,65 @@
+"""``icct demo``: the whole pipeline on a tiny training budget (the plumbing, not the return)."""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from icct.cli import main
+from icct.demo import DemoConfig, probes, run_demo
+from icct.ir import Split, load
+
+
+def test_demo_pipeline_writes_everything_and_generated_code_matches(tmp_path: Path) -> None:
+    out = io.StringIO()
+    summary = run_demo(tmp_path / "demo", DemoConfig(steps=300, probes=400), out=out,
+                       progress=None)
+    root = tmp_path / "demo"
+    for name in ("run/model.zip", "run/policy.json", "run/learning_curve.png", "policy.txt",
+                 "c/controller.c", "c/controller.h", "python/controller.py", "summary.json"):
+        assert (root / name).is_file(), name
+    assert json.loads((root / "summary.json").read_text()) == summary
+    policy = load(root / "run" / "policy.json")
+    splits = sum(isinstance(n, Split) for n in policy.nodes)
+    assert summary["probes"] == 400 + 3 * splits
+    assert summary["python_identical"] == summary["probes"]
+    if shutil.which("cc") or shutil.which("gcc"):
+        assert summary["c_identical"] == summary["probes"]
+    assert len(summary["return_torch"]) == len(summary["return_ir"]) == 5
+    assert set(summary["properties"].values()) <= {"proved", "violated", "unknown"}
+    assert summary["properties"]["force within actuator limits"] == "proved"
+    lo, hi = summary["bounds"]["force"]
+    assert -3.0 <= lo <= hi <= 3.0
+    text = out.getvalue()
+    assert "[6/6] summary" in text and "bit-identical" in text
+
+
+def test_probes_hit_every_threshold_and_its_neighbours(tmp_path: Path) -> None:
+    policy = load(Path(__file__).parent.parent / "examples" / "inverted_pendulum.json")
+    X = probes(policy, 50, seed=1)
+    for node in policy.nodes:
+        if isinstance(node, Split):
+            t = node.threshold
+            column = X[:, node.feature]
+            for v in (math.nextafter(t, -math.inf), t, math.nextafter(t, math.inf)):
+                assert np.any(column == v)
+    inside = [(X[:50, i] >= f.low) & (X[:50, i] <= f.high) for i, f in enumerate(policy.inputs)]
+    assert np.all(inside)
+
+
+def test_a_bad_property_file_fails_before_training(tmp_path: Path,
+                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    props = tmp_path / "bad.toml"
+    props.write_text('[[property]]\nname = "p"\nguarantee = "thrust <= 1"\n')
+    code = main(["demo", "--steps", "100", "--properties", str(props), "-o",
+                 str(tmp_path / "out"), "--quiet"])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert err.startswith("icct: error:") and "thrust" in err and err.count("\n") == 1
+    assert not (tmp_path / "out").exists()
