@@ -23,6 +23,7 @@ from . import (
     closed_loop_commands,
     export_commands,
     ir_commands,
+    pnt_commands,
     train_commands,
     verify_commands,
 )
@@ -54,6 +55,7 @@ def build_parser() -> argparse.ArgumentParser:
     export_commands.register(command)
     train_commands.register(command, sub)
     closed_loop_commands.register(command)
+    pnt_commands.register(command, sub)
     return parser
 
 

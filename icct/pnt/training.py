@@ -79,9 +79,10 @@ def log_likelihood(pmf: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
     return torch.log(pmf.gather(1, labels[:, None]).clamp_min(1e-8)).mean()
 
 
-def train_pnt(dataset: Dataset, config: PNTConfig,
-              stream: TextIO | None = None) -> TrainedPNT:
-    """Train a PNT on ``dataset.train`` (deterministic for a given ``config.seed``)."""
+def train_pnt(dataset: Dataset, config: PNTConfig, stream: TextIO | None = None,
+              label: str = "pnt") -> TrainedPNT:
+    """Train a PNT on ``dataset.train`` (deterministic for a given ``config.seed``); a
+    progress bar called ``label`` goes to ``stream``."""
     torch.manual_seed(config.seed)
     generator = torch.Generator().manual_seed(config.seed)
     x, y, person = _stack_rows(dataset)
@@ -94,7 +95,7 @@ def train_pnt(dataset: Dataset, config: PNTConfig,
         groups += [{"params": [embeddings], "lr": config.lr_omega},
                    {"params": posterior.parameters(), "lr": config.lr_zeta}]
     optimizer = torch.optim.Adam(groups)
-    bar = Progress(f"pnt {dataset.name}", config.epochs, stream)
+    bar = Progress(f"{label} {dataset.name}", config.epochs, stream)
     for epoch in range(config.epochs):
         order = torch.randperm(len(y), generator=generator)
         total = 0.0

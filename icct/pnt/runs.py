@@ -1,0 +1,163 @@
+"""PNT run directories: train on a dataset, write the IR policy and the metrics; reload.
+
+``RUN_DIR/policy.json`` is the discretized PNT as an IR policy (ω inputs with role
+"embedding"), ``metrics.json`` the held-out accuracies (protocol in
+``icct.pnt.evaluation``) and the baselines', ``embeddings.json`` every training person's
+learned ω and every held-out person's inferred ω, ``model.pt`` the torch state needed to
+re-evaluate. The dataset is not stored: it is regenerated from its name, seed and sizes.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Any, TextIO
+
+import torch
+
+from ..ir import Policy, dumps, load
+from ..ir.jsonio import write_text_atomic
+from .baselines import baseline_accuracies
+from .datasets import MAKERS, Dataset, make_dataset
+from .evaluation import ADAPT_FRACTION, evaluate_heldout
+from .export import dataset_policy, person_policy
+from .model import PNT
+from .posterior import Posterior
+from .training import PNTConfig, TrainedPNT, train_pnt
+
+PROTOCOL = (f"held-out demonstrators never seen in training; for each, omega starts at the "
+            f"mean training embedding and is inferred by Algorithm 4 (one SGD step per "
+            f"observed decision, theta fixed) over the first {ADAPT_FRACTION:.0%} of their "
+            f"decisions in time order; accuracy is measured on the remaining later decisions "
+            f"with that omega fixed (discretized tree: the omega inferred with the PNT); "
+            f"accuracy_online is Algorithm 4's predict-then-update accuracy on the first part")
+
+CONFIGS: dict[str, PNTConfig] = {
+    "lowdim": PNTConfig(depth=4, embedding_dim=2, epochs=60, pretrain_epochs=20),
+}
+QUICK_SIZES: dict[str, dict[str, int]] = {"lowdim": {"n_train": 30, "n_test": 20}}
+
+
+class RunError(ValueError):
+    """A bad run directory or dataset name."""
+
+
+def dataset_names() -> list[str]:
+    return list(MAKERS)
+
+
+def _dataset(name: str, seed: int, sizes: dict[str, int]) -> Dataset:
+    if name not in MAKERS:
+        raise RunError(f"unknown dataset {name!r}; choose from {', '.join(MAKERS)}")
+    return make_dataset(name, seed, **sizes)
+
+
+def settings(name: str, seed: int, quick: bool = False,
+             epochs: int | None = None) -> tuple[PNTConfig, dict[str, int]]:
+    """The PNT configuration and dataset sizes of a run (``quick``: a small budget)."""
+    if name not in CONFIGS:
+        raise RunError(f"unknown dataset {name!r}; choose from {', '.join(CONFIGS)}")
+    config = replace(CONFIGS[name], seed=seed)
+    if quick:
+        config = replace(config, epochs=max(2, config.epochs // 3),
+                         pretrain_epochs=config.pretrain_epochs // 3)
+    if epochs is not None:
+        config = replace(config, epochs=epochs,
+                         pretrain_epochs=min(config.pretrain_epochs, epochs // 2))
+    return config, dict(QUICK_SIZES.get(name, {})) if quick else {}
+
+
+def _write_json(path: Path, value: Any) -> None:
+    write_text_atomic(path, json.dumps(value, indent=2, allow_nan=False) + "\n")
+
+
+def train_run(name: str, seed: int, run_dir: str | Path, *, quick: bool = False,
+              epochs: int | None = None, baselines: bool = True,
+              stream: TextIO | None = None) -> dict[str, Any]:
+    """Train a PNT (and the baselines) on dataset ``name`` and write ``run_dir``."""
+    config, sizes = settings(name, seed, quick, epochs)
+    dataset = _dataset(name, seed, sizes)
+    out = Path(run_dir)
+    if out.exists() and not out.is_dir():
+        raise RunError(f"{str(out)!r} exists and is not a directory")
+    out.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    trained = train_pnt(dataset, config, stream)
+    seconds = time.perf_counter() - start
+    policy = dataset_policy(trained.model, dataset)
+    heldout = evaluate_heldout(trained, dataset, policy)
+    inferred = heldout.pop("embeddings")
+    metrics: dict[str, Any] = {
+        "dataset": name, "seed": seed, "sizes": sizes, "protocol": PROTOCOL, **heldout,
+        "baselines": baseline_accuracies(dataset, config, stream) if baselines else {},
+        "train_people": len(dataset.train), "heldout_people": len(dataset.test),
+        "train_seconds": seconds, "config": config.as_dict()}
+    torch.save({"model": trained.model.state_dict(), "embeddings": trained.embeddings,
+                "posterior": None if trained.posterior is None
+                else trained.posterior.state_dict(),
+                "shape": [trained.model.n_features, trained.model.n_classes,
+                          trained.model.embedding_dim, trained.model.depth],
+                "config": config.as_dict(), "dataset": name, "seed": seed, "sizes": sizes},
+               out / "model.pt")
+    write_text_atomic(out / "policy.json", dumps(policy))
+    _write_json(out / "embeddings.json", {
+        "train": trained.embeddings.double().tolist(), "heldout": inferred,
+        "train_strategies": [p.strategy for p in dataset.train],
+        "heldout_strategies": [p.strategy for p in dataset.test]})
+    _write_json(out / "metrics.json", metrics)
+    return metrics
+
+
+def load_run(run_dir: str | Path) -> tuple[TrainedPNT, Dataset, Policy]:
+    """The trained PNT, its regenerated dataset and the exported policy of ``run_dir``."""
+    out = Path(run_dir)
+    files = [out / f for f in ("model.pt", "policy.json")]
+    missing = [str(f) for f in files if not f.is_file()]
+    if missing:
+        raise RunError(f"{str(out)!r} is not a PNT run directory (missing {', '.join(missing)})")
+    try:
+        state = torch.load(out / "model.pt", weights_only=True)
+    except Exception as exc:
+        raise RunError(f"cannot read {str(out / 'model.pt')!r}: {exc}") from None
+    config = PNTConfig(**state["config"])
+    n_features, n_classes, d, depth = state["shape"]
+    model = PNT(n_features, n_classes, d, depth, config.alpha)
+    model.load_state_dict(state["model"])
+    model.eval()
+    posterior = None
+    if state["posterior"] is not None:
+        posterior = Posterior(n_features, n_classes, d)
+        posterior.load_state_dict(state["posterior"])
+    dataset = _dataset(state["dataset"], state["seed"], state["sizes"])
+    return TrainedPNT(model, posterior, state["embeddings"], config), dataset, load(files[1])
+
+
+def evaluate_run(run_dir: str | Path) -> dict[str, Any]:
+    """Re-run the held-out protocol on ``run_dir`` (the IR policy through the reference
+    evaluator); the baselines' accuracies are read from its metrics.json."""
+    trained, dataset, policy = load_run(run_dir)
+    result = evaluate_heldout(trained, dataset, policy)
+    result.pop("embeddings")
+    metrics_file = Path(run_dir) / "metrics.json"
+    recorded = json.loads(metrics_file.read_text()) if metrics_file.is_file() else {}
+    return {"dataset": dataset.name, **result, "baselines": recorded.get("baselines", {})}
+
+
+def person_tree(run_dir: str | Path, person: str) -> Policy:
+    """The tree of one person of a run: ``train:I`` (learned ω) or ``heldout:I`` (ω
+    inferred by the held-out protocol), specialized and named after them."""
+    group, _, index = person.partition(":")
+    embeddings_file = Path(run_dir) / "embeddings.json"
+    if not embeddings_file.is_file():
+        raise RunError(f"{str(run_dir)!r} is not a PNT run directory (no embeddings.json)")
+    table = json.loads(embeddings_file.read_text())
+    if group not in ("train", "heldout") or not index.isdigit():
+        raise RunError(f"a person is written train:I or heldout:I, got {person!r}")
+    rows = table[group]
+    if int(index) >= len(rows):
+        raise RunError(f"there are {len(rows)} {group} people, {person!r} is not one")
+    policy = load(Path(run_dir) / "policy.json")
+    mine = person_policy(policy, rows[int(index)])
+    return mine.replace(name=f"{policy.name}_{group}{index}")
