@@ -31,7 +31,10 @@ from .simulation import STEP_LENGTH, Session, Traffic, VehicleType
 
 AV_ID = "rl_0"
 SPEED_MODE_RIGHT_OF_WAY = 25  # Flow's "right_of_way": safe speed, right of way, red lights
-LANE_CHANGE_NO_LC_SAFE = 512  # Flow's "no_lc_safe": only requested changes, kept safe
+LANE_CHANGE_NO_LC_SAFE = 512  # Flow's "no_lc_safe": humans never change lane on their own
+# The AV's requested changes only avoid immediate collisions: under 512 SUMO also demands the
+# new follower's brake gap, which the evenly spaced two-lane ring almost never offers.
+LANE_CHANGE_AV = 256
 
 
 @dataclass(frozen=True)
@@ -54,12 +57,15 @@ class LoopTrafficEnv(gymnasium.Env):
     layout: ClassVar[Layout]
     idm: ClassVar[IDM] = IDM()
 
-    def __init__(self, all_human: bool = False, sumo_seed: int = 0,
+    def __init__(self, seed: int | None = None, all_human: bool = False, sumo_seed: int = 0,
                  backend: str = "libsumo") -> None:
-        """``all_human`` drives the AV by the Python IDM too (a baseline; actions ignored)."""
+        """``seed`` seeds the generator at the first reset that is given none;
+        ``all_human`` drives the AV by the Python IDM too (a baseline; actions ignored);
+        ``sumo_seed`` is SUMO's --seed; ``backend`` "libsumo" or "traci" (slower, same run)."""
         if importlib.util.find_spec(backend) is None:
             raise ImportError(f"the SUMO environments need {backend}: pip install "
                               f"eclipse-sumo==1.28.0 {backend}==1.28.0 sumolib==1.28.0")
+        self._first_seed = seed
         self.all_human = all_human
         self.sumo_seed = sumo_seed
         self.backend = backend
@@ -173,6 +179,10 @@ class LoopTrafficEnv(gymnasium.Env):
     def reset(self, *, seed: int | None = None,
               options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         """Re-place every car at rest (no SUMO restart), then run the warmup steps."""
+        if seed is None:
+            seed, self._first_seed = self._first_seed, None
+        else:
+            self._first_seed = None
         super().reset(seed=seed)
         if self.session is None:
             self._open()
@@ -182,7 +192,7 @@ class LoopTrafficEnv(gymnasium.Env):
         self.loop_length = self._lengths[loop]
         self.session.insert(self._placements(loop),
                             {"human": SPEED_MODE_RIGHT_OF_WAY, "av": SPEED_MODE_RIGHT_OF_WAY},
-                            LANE_CHANGE_NO_LC_SAFE)
+                            {"human": LANE_CHANGE_NO_LC_SAFE, "av": LANE_CHANGE_AV})
         self.traffic = self.session.traffic(self.ids)
         for _ in range(self.layout.warmup):
             self._advance(None)

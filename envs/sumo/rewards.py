@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -9,8 +11,9 @@ def desired_velocity(speeds: np.ndarray, target: float, crashed: bool) -> float:
     """max(‖v*·1‖ − ‖v − v*·1‖, 0) / ‖v*·1‖: 1 when every car drives at ``target``."""
     if crashed or speeds.size == 0:
         return 0.0
-    best = float(np.linalg.norm(np.full(speeds.shape, target)))
-    return max(best - float(np.linalg.norm(speeds - target)), 0.0) / best
+    best = math.sqrt(speeds.size) * target
+    deviation = speeds - target
+    return max(best - math.sqrt(float(deviation @ deviation)), 0.0) / best
 
 
 def wave_attenuation(speeds: np.ndarray, accels: np.ndarray, crashed: bool) -> float:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import importlib
+import math
 import os
 import sys
 from dataclasses import dataclass
@@ -169,8 +170,9 @@ class Session:
         raise ValueError(f"position {position} is before the loop's start")
 
     def insert(self, cars: list[tuple[str, str, str, float, int]], speed_modes: dict[str, int],
-               lane_change_mode: int) -> None:
-        """Add (id, route, vtype, position on first edge, lane) cars and one step to insert them.
+               lane_change_modes: dict[str, int]) -> None:
+        """Add (id, route, vtype, position on first edge, lane) cars, one step to insert them,
+        then set each one's speed and lane-change modes (by vtype) and subscribe to its state.
 
         Raises when any car was left pending (too small a gap), instead of reading SUMO's
         sentinel values for it later.
@@ -186,9 +188,8 @@ class Session:
                                f"{', '.join(pending)}; give them larger gaps")
         tc = self.tc
         for car_id, _, vtype, _, _ in cars:
-            if vtype in speed_modes:
-                vehicle.setSpeedMode(car_id, speed_modes[vtype])
-            vehicle.setLaneChangeMode(car_id, lane_change_mode)
+            vehicle.setSpeedMode(car_id, speed_modes[vtype])
+            vehicle.setLaneChangeMode(car_id, lane_change_modes[vtype])
             vehicle.subscribe(car_id, [tc.VAR_SPEED, tc.VAR_LANE_ID, tc.VAR_LANEPOSITION,
                                        tc.VAR_LANE_INDEX])
             vehicle.subscribeLeader(car_id, 10_000.0)
@@ -202,24 +203,28 @@ class Session:
         """The subscribed state of cars ``ids``; raises if one has left the simulation."""
         tc = self.tc
         results = self.sumo.vehicle.getAllSubscriptionResults()
-        missing = [car for car in ids if car not in results]
-        if missing:
-            raise RuntimeError(f"cars left the simulation: {', '.join(missing)}")
+        try:
+            rows = [results[car] for car in ids]
+        except KeyError as error:
+            raise RuntimeError(f"car {error} has left the simulation") from None
         index = {car: k for k, car in enumerate(ids)}
-        rows = [results[car] for car in ids]
-        leaders = [row[tc.VAR_LEADER] for row in rows]
-        speed = np.array([row[tc.VAR_SPEED] for row in rows])
-        if np.any(speed == PENDING_SENTINEL):
+        offsets = self._offsets
+        speed, position, lane, leader, gap = [], [], [], [], []
+        for row in rows:
+            speed.append(row[tc.VAR_SPEED])
+            position.append(offsets[row[tc.VAR_LANE_ID]] + row[tc.VAR_LANEPOSITION])
+            lane.append(row[tc.VAR_LANE_INDEX])
+            lead = row[tc.VAR_LEADER]
+            if lead and lead[0]:
+                leader.append(index.get(lead[0]))
+                gap.append(lead[1])
+            else:
+                leader.append(None)
+                gap.append(math.inf)
+        if PENDING_SENTINEL in speed:
             raise RuntimeError("SUMO returned its pending-vehicle sentinel for a car's speed")
-        return Traffic(
-            ids=ids,
-            speed=speed,
-            position=np.array([self._offsets[row[tc.VAR_LANE_ID]] + row[tc.VAR_LANEPOSITION]
-                               for row in rows]),
-            lane=np.array([row[tc.VAR_LANE_INDEX] for row in rows]),
-            leader=tuple(index.get(lead[0]) if lead else None for lead in leaders),
-            gap=np.array([lead[1] if lead and lead[0] else np.inf for lead in leaders]),
-        )
+        return Traffic(ids=ids, speed=np.array(speed), position=np.array(position),
+                       lane=np.array(lane), leader=tuple(leader), gap=np.array(gap))
 
     def slow_down(self, ids: tuple[str, ...], speeds: np.ndarray) -> None:
         """Flow's acceleration application: reach each speed within 1 ms (slowDown)."""
