@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from hypothesis import given, settings
 
 from icct.ir import (
     ConstantLeaf,
@@ -21,10 +22,13 @@ from icct.ir import (
     evaluate,
     leaf_index,
     loads,
+    simplify,
+    stats,
 )
 from icct.models import ICCT, IDCT, from_policy, to_policy
 
 from .models_helpers import near_threshold, probe_inputs, randomize_signs
+from .strategies import policies
 
 ROWS = 10_000
 
@@ -144,12 +148,21 @@ def test_user_tree_loads_and_computes_the_same() -> None:
     assert np.array_equal(evaluate(again, x), evaluate(policy, x))
 
 
-def test_incomplete_tree_is_refused() -> None:
-    nodes = (Split(0, "<=", 0.0, 1, 2), ConstantLeaf((1.0,)),
-             Split(0, "<=", 1.0, 3, 4), ConstantLeaf((2.0,)), ConstantLeaf((3.0,)))
-    policy = Policy("p", (Input("x"),), (Output("y"),), nodes)
-    with pytest.raises(IRError, match="not complete"):
-        from_policy(policy)
+@settings(max_examples=60, deadline=None)
+@given(policy=policies(max_depth=4))
+def test_incomplete_tree_is_completed_without_changing_the_function(policy: Policy) -> None:
+    model = from_policy(policy)
+    x = probe_inputs(policy, 300, seed=11)
+    with torch.no_grad():
+        got = model(torch.as_tensor(x)).numpy()
+    # torch sums a leaf's terms in its own order: equal up to rounding, routing exact
+    np.testing.assert_allclose(got, evaluate(policy, x, raw=True), rtol=1e-9, atol=1e-12)
+    again = to_policy(model, template=policy)
+    folded = simplify(again)
+    assert stats(folded).leaves <= stats(policy).leaves
+    want = np.asarray(evaluate(policy, x, raw=True))
+    for p in (again, folded):
+        np.testing.assert_allclose(evaluate(p, x, raw=True), want, rtol=1e-9, atol=1e-12)
 
 
 def test_names_and_transform_reach_the_ir() -> None:

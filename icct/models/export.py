@@ -140,22 +140,24 @@ def to_policy(model: ICCT | IDCT, *, template: Policy | None = None, name: str =
                   tuple(actions) if actions is not None else None, metadata=meta)
 
 
-def _heap_order(policy: Policy) -> tuple[list[int], list[int]]:
+def _heap_order(policy: Policy) -> tuple[list[int | None], list[int]]:
     """Node ids of the splits and of the leaves in ICCT heap order (left = the child the
-    model sends ``x_k <= t`` / ``x_k >= t`` to); IRError unless the tree is complete."""
-    level = [0]
-    splits: list[int] = []
-    while all(isinstance(policy.nodes[i], Split) for i in level):
-        splits.extend(level)
+    model sends ``x_k <= t`` / ``x_k >= t`` to). A leaf above the deepest level is repeated
+    below a stand-in split (None) with itself on both sides, so the module is complete
+    and computes the same function."""
+    level: list[int] = [0]
+    splits: list[int | None] = []
+    while any(isinstance(policy.nodes[i], Split) for i in level):
         nxt = []
         for i in level:
             s = policy.nodes[i]
-            assert isinstance(s, Split)
-            nxt.extend((s.true, s.false) if s.op == "<=" else (s.false, s.true))
+            if isinstance(s, Split):
+                splits.append(i)
+                nxt.extend((s.true, s.false) if s.op == "<=" else (s.false, s.true))
+            else:
+                splits.append(None)
+                nxt.extend((i, i))
         level = nxt
-    if any(isinstance(policy.nodes[i], Split) for i in level):
-        raise IRError("the tree is not complete (its leaves are not all at the same depth); "
-                      "an ICCT/IDCT module needs a complete tree")
     return splits, level
 
 
@@ -163,9 +165,12 @@ def from_policy(policy: Policy, *, dtype: torch.dtype = torch.float64) -> ICCT |
     """An ICCT (continuous) or IDCT (discrete) module computing ``policy``'s leaf values
     (before the output transform), for fine-tuning an edited tree.
 
-    The tree must be complete. Linear leaves with fewer terms than the most have are padded
-    with zero coefficients; an all-terms-in-order tree loads as complete leaves. In float64
-    the module re-exports to the same policy for trees this module exported.
+    A tree that is not complete (pruned or edited) is completed: a shallow leaf is
+    repeated below stand-in splits on ``x0 <= 0`` whose two sides are the same leaf, so the
+    function is unchanged (``icct.ir.simplify`` folds the copies back after re-export).
+    Linear leaves with fewer terms than the most have are padded with zero coefficients;
+    an all-terms-in-order tree loads as complete leaves. In float64 the module re-exports
+    to the same policy for complete trees this module exported.
     """
     splits, leaf_ids = _heap_order(policy)
     n = len(policy.inputs)
@@ -179,6 +184,10 @@ def from_policy(policy: Policy, *, dtype: torch.dtype = torch.float64) -> ICCT |
     with torch.no_grad():
         weight = torch.zeros_like(model.node_weight)
         for pos, i in enumerate(splits):
+            if i is None:  # stand-in: both sides hold the same leaf
+                weight[pos, 0] = -1.0
+                model.comparator[pos] = 0.0
+                continue
             s = policy.nodes[i]
             assert isinstance(s, Split)
             sign = -1.0 if s.op == "<=" else 1.0  # "<=": left iff -x >= -t
