@@ -76,7 +76,9 @@ def test_observations_stay_in_declared_ranges(env_id: str, seed: int,
             if step % 10 == 0:  # a held action, then a fresh random one (out of range too)
                 action = rng.uniform(-4.0, 4.0, env.action_space.shape)
             obs, _, terminated, _, _ = env.step(action)
-            assert not terminated
+            if terminated:  # a crash (a cut-in on the two-lane ring can cause one)
+                assert np.all(obs >= low) and np.all(obs <= high), (step, obs)
+                obs, _ = env.reset()
     finally:
         env.close()
 
