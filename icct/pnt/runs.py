@@ -36,8 +36,14 @@ PROTOCOL = (f"held-out demonstrators never seen in training; for each, omega sta
 
 CONFIGS: dict[str, PNTConfig] = {
     "lowdim": PNTConfig(depth=4, embedding_dim=2, epochs=60, pretrain_epochs=20),
+    "scheduling": PNTConfig(depth=5, embedding_dim=3, epochs=12, pretrain_epochs=4,
+                            batch_size=256),
+    "taxi": PNTConfig(depth=5, embedding_dim=3, epochs=30, pretrain_epochs=10,
+                      online_lr=0.05),
 }
-QUICK_SIZES: dict[str, dict[str, int]] = {"lowdim": {"n_train": 30, "n_test": 20}}
+QUICK_SIZES: dict[str, dict[str, int]] = {"lowdim": {"n_train": 30, "n_test": 20},
+                                          "scheduling": {"n_train": 30, "n_test": 10},
+                                          "taxi": {"n_train": 20, "n_test": 10}}
 
 
 class RunError(ValueError):

@@ -6,8 +6,11 @@ from collections.abc import Callable
 
 from .base import Dataset, Person
 from .lowdim import make_lowdim
+from .scheduling import make_scheduling
+from .taxi import make_taxi
 
-MAKERS: dict[str, Callable[..., Dataset]] = {"lowdim": make_lowdim}
+MAKERS: dict[str, Callable[..., Dataset]] = {"lowdim": make_lowdim, "scheduling": make_scheduling,
+                                           "taxi": make_taxi}
 
 
 def make_dataset(name: str, seed: int, **sizes: int) -> Dataset:
@@ -17,4 +20,5 @@ def make_dataset(name: str, seed: int, **sizes: int) -> Dataset:
     return MAKERS[name](seed, **sizes)
 
 
-__all__ = ["MAKERS", "Dataset", "Person", "make_dataset", "make_lowdim"]
+__all__ = ["MAKERS", "Dataset", "Person", "make_dataset", "make_lowdim", "make_scheduling",
+           "make_taxi"]
