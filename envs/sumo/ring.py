@@ -13,7 +13,10 @@
 - ``MultiLaneRingEnv`` (icct/MultiLaneRing-v0): two lanes, 230 m, limit 12 m/s, 21 cars on
   SUMO's IDM (Flow's SUMO defaults) + 1 AV; observation speeds/12, positions/230, lane/2;
   action [acceleration ±3, lane change ±1 → −1 below −0.5, +1 above 0.5, else 0];
-  desired_velocity with v* = 5. Warmup 750, horizon 1500.
+  desired_velocity with v* = 5. Warmup 750, horizon 1500. Nothing here is random (SUMO's
+  IDM has no noise, the start is even), so every seed gives the same trajectory. The AV's
+  lane changes only avoid immediate collisions (lane-change mode 256), so a cut-in can
+  make a follower crash, which ends the episode.
 """
 
 from __future__ import annotations
