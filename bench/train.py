@@ -42,8 +42,8 @@ ENV = "InvertedPendulum-v5"
 RESULTS = Path(__file__).parent / "results"
 
 BUDGETS = {
-    "full": {"throughput_steps": 2000, "throughput_repeats": 2, "seeds": 3, "steps": 12_000,
-             "eval_every": 2_000, "eval_episodes": 5, "learning_starts": 1_000,
+    "full": {"throughput_steps": 2000, "throughput_repeats": 3, "seeds": 3, "steps": 40_000,
+             "eval_every": 4_000, "eval_episodes": 5, "learning_starts": 1_000,
              "batch_size": 256},
     "quick": {"throughput_steps": 800, "throughput_repeats": 1, "seeds": 3, "steps": 1_500,
               "eval_every": 500, "eval_episodes": 2, "learning_starts": 500,
