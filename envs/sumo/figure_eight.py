@@ -19,23 +19,22 @@ import numpy as np
 from envs.schema import Schema
 
 from . import networks
-from .loop_env import Layout, LoopTrafficEnv
-from .rewards import desired_velocity
-from .ring import _accel_output, speed_position_inputs
-from .simulation import Traffic
+from .loop_env import Layout
+from .ring import AllCarsEnv, _accel_output, speed_position_inputs
 
 
-class FigureEightEnv(LoopTrafficEnv):
+class FigureEightEnv(AllCarsEnv):
     """Flow's figure-eight preset."""
 
     layout = Layout(humans=13, human_driver="python", lanes=1, speed_limit=30.0,
                     warmup=0, horizon=1500)
+    speed_scale = 30.0
     target_velocity = 20.0
 
     @property
     def schema(self) -> Schema:
         return Schema(
-            inputs=speed_position_inputs(self.ids, self.layout.speed_limit, "the loop length"),
+            inputs=speed_position_inputs(self.ids, self.speed_scale, "the loop length"),
             outputs=(_accel_output(3.0),))
 
     def _action_space(self) -> gymnasium.spaces.Box:
@@ -44,17 +43,11 @@ class FigureEightEnv(LoopTrafficEnv):
     def _network(self) -> networks.Network:
         return networks.figure_eight(radius=30.0, speed=self.layout.speed_limit)
 
-    def _observe(self, traffic: Traffic) -> np.ndarray:
-        return np.concatenate([traffic.speed / self.layout.speed_limit,
-                               traffic.position / self.loop_length])
-
-    def _reward(self, traffic: Traffic, action: np.ndarray, crashed: bool) -> float:
-        return desired_velocity(traffic.speed, self.target_velocity, crashed)
-
 
 class FigureEightAccelEnv(FigureEightEnv):
     """The ICCT preset: speed limit 12 m/s, speeds/12, v* = 5."""
 
     layout = Layout(humans=13, human_driver="python", lanes=1, speed_limit=12.0,
                     warmup=0, horizon=1500)
+    speed_scale = 12.0
     target_velocity = 5.0

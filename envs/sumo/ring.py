@@ -53,6 +53,21 @@ def speed_position_inputs(ids: tuple[str, ...], speed_scale: float,
     return speeds + positions
 
 
+class AllCarsEnv(LoopTrafficEnv):
+    """Flow's AccelEnv MDP: every car's speed/``speed_scale`` then position/loop length,
+    and the desired_velocity reward with v* = ``target_velocity``."""
+
+    speed_scale: float
+    target_velocity: float
+
+    def _observe(self, traffic: Traffic) -> np.ndarray:
+        return np.concatenate([traffic.speed / self.speed_scale,
+                               traffic.position / self.loop_length])
+
+    def _reward(self, traffic: Traffic, action: np.ndarray, crashed: bool) -> float:
+        return desired_velocity(traffic.speed, self.target_velocity, crashed)
+
+
 class WaveAttenuationRingEnv(LoopTrafficEnv):
     """Flow's WaveAttenuationPOEnv: the AV sees only itself and its leader."""
 
@@ -102,7 +117,7 @@ class WaveAttenuationRingEnv(LoopTrafficEnv):
         return wave_attenuation(traffic.speed, action, crashed)
 
 
-class AccelRingEnv(LoopTrafficEnv):
+class AccelRingEnv(AllCarsEnv):
     """The ICCT preset of Flow's AccelEnv on a 230 m ring: the AV sees every car."""
 
     layout = Layout(humans=21, human_driver="python", lanes=1, speed_limit=30.0,
@@ -121,13 +136,6 @@ class AccelRingEnv(LoopTrafficEnv):
 
     def _network(self) -> networks.Network:
         return networks.rings((self.length,), lanes=1, speed=self.layout.speed_limit)
-
-    def _observe(self, traffic: Traffic) -> np.ndarray:
-        return np.concatenate([traffic.speed / self.speed_scale,
-                               traffic.position / self.loop_length])
-
-    def _reward(self, traffic: Traffic, action: np.ndarray, crashed: bool) -> float:
-        return desired_velocity(traffic.speed, self.target_velocity, crashed)
 
 
 class MultiLaneRingEnv(LoopTrafficEnv):
