@@ -36,6 +36,16 @@ class AddCommand(Protocol):
         ...
 
 
+def add_plain(sub: Any, name: str, handler: Handler,
+              help_text: str) -> argparse.ArgumentParser:
+    """A sub-command of ``sub`` without the POLICY argument (it takes a run directory or
+    nothing), with ``--debug`` like every command."""
+    p = sub.add_parser(name, help=help_text, description=help_text)
+    p.add_argument("--debug", action="store_true", help="also show the traceback of an error")
+    p.set_defaults(handler=handler)
+    return p
+
+
 def int_at_least(low: int) -> Callable[[str], int]:
     """An argparse type: a whole number >= ``low``, with a message saying so otherwise."""
     def parse(text: str) -> int:

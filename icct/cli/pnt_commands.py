@@ -11,9 +11,18 @@ import argparse
 import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
+from functools import partial
 from typing import Any
 
-from .common import AddCommand, Parser, UsageError, int_at_least, print_json, write_policy
+from .common import (
+    AddCommand,
+    Parser,
+    UsageError,
+    add_plain,
+    int_at_least,
+    print_json,
+    write_policy,
+)
 
 DATASETS = ("lowdim", "scheduling", "taxi")
 
@@ -87,12 +96,7 @@ def register(command: AddCommand, sub: Any) -> None:
     pnt = group.add_subparsers(dest="pnt_command", metavar="SUBCOMMAND", parser_class=Parser)
     pnt.required = True
 
-    def plain(name: str, handler: Any, help_text: str) -> argparse.ArgumentParser:
-        p = pnt.add_parser(name, help=help_text, description=help_text)
-        p.add_argument("--debug", action="store_true",
-                       help="also show the traceback of an error")
-        p.set_defaults(handler=handler)
-        return p
+    plain = partial(add_plain, pnt)
 
     t = plain("train", _train, "Train a PNT and the baselines on a generated dataset; write "
               "RUN_DIR/policy.json (the discretized PNT as IR) and RUN_DIR/metrics.json.")

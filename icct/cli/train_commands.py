@@ -10,10 +10,18 @@ import argparse
 import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
+from functools import partial
 from typing import Any
 
 from ..ir import load
-from .common import AddCommand, Handler, UsageError, int_at_least, print_json, write_policy
+from .common import (
+    AddCommand,
+    UsageError,
+    add_plain,
+    int_at_least,
+    print_json,
+    write_policy,
+)
 
 
 @contextmanager
@@ -107,12 +115,7 @@ def register(command: AddCommand, sub: Any) -> None:
     """Add ``train``, ``export`` and ``demo`` (no POLICY argument) to ``sub`` and
     ``rollout`` through ``command``."""
 
-    def plain(name: str, handler: Handler, help_text: str) -> argparse.ArgumentParser:
-        p = sub.add_parser(name, help=help_text, description=help_text)
-        p.add_argument("--debug", action="store_true",
-                       help="also show the traceback of an error")
-        p.set_defaults(handler=handler)
-        return p
+    plain = partial(add_plain, sub)
 
     t = plain("train", _train, "Train a tree policy with stable-baselines3 (SAC with an ICCT "
               "actor, or PPO with an IDCT) and write a run directory.")

@@ -41,7 +41,10 @@ def _array(t: torch.Tensor) -> np.ndarray:
     return t.detach().cpu().double().numpy()
 
 
-def _split(i: int, weight: np.ndarray, comparator: float, alpha: float) -> Split:
+def crisp_split(i: int, weight: np.ndarray, comparator: float, alpha: float) -> Split:
+    """Heap node ``i`` of a crisp tree that goes left iff α·(w_k·x_k − c) >= 0 for the
+    feature k of largest |w|, as an IR split: threshold c/w_k, and the operator and sides
+    chosen so a tie goes left, as the model sends it (shared by ICCT/IDCT and PNT)."""
     k = int(np.argmax(np.abs(weight)))
     w = float(weight[k])
     left, right = 2 * i + 1, 2 * i + 2
@@ -61,7 +64,8 @@ def _split(i: int, weight: np.ndarray, comparator: float, alpha: float) -> Split
 def _splits(model: ICCT | IDCT) -> list[Split]:
     weight, comp, alpha = (_array(p) for p in
                            (model.node_weight, model.comparator, model.alpha))
-    return [_split(i, weight[i], float(comp[i]), float(alpha[i])) for i in range(model.n_nodes)]
+    return [crisp_split(i, weight[i], float(comp[i]), float(alpha[i]))
+            for i in range(model.n_nodes)]
 
 
 def _icct_leaves(model: ICCT) -> list[Leaf]:

@@ -33,6 +33,17 @@ Mode = Literal["crisp", "soft"]
 MODES = ("crisp", "soft")
 
 
+def leaf_weights(left: Tensor, depth: int) -> Tensor:
+    """(B, 2**depth) leaf weights of a complete heap-ordered tree from (B, nodes) probabilities
+    of going left: each leaf's weight is the product along its path."""
+    weight = left.new_ones((left.shape[0], 1))
+    for level in range(depth):
+        first = 2**level - 1
+        p = left[:, first:first + 2**level]
+        weight = torch.stack([weight * p, weight * (1 - p)], dim=2).reshape(left.shape[0], -1)
+    return weight
+
+
 def check_leaves(leaves: int) -> int:
     """The depth of a complete tree with ``leaves`` leaves; ValueError unless a power of two."""
     if isinstance(leaves, bool) or not isinstance(leaves, int) or leaves < 1 \
@@ -82,13 +93,7 @@ class _Tree(nn.Module):
 
     def route(self, x: Tensor) -> Tensor:
         """(B, leaves): the weight of each leaf (one-hot when crisp)."""
-        left = self.go_left(x)
-        weight = x.new_ones((x.shape[0], 1))
-        for level in range(self.depth):
-            first = 2**level - 1
-            p = left[:, first:first + 2**level]
-            weight = torch.stack([weight * p, weight * (1 - p)], dim=2).reshape(x.shape[0], -1)
-        return weight
+        return leaf_weights(self.go_left(x), self.depth)
 
     def leaf_index(self, x: Tensor) -> Tensor:
         """(B,) heap node id of the leaf each input reaches in the crisp tree (the post-hoc

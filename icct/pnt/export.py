@@ -17,7 +17,7 @@ import numpy as np
 
 from ..ir import CategoricalLeaf, Input, Policy, specialize
 from ..ir.model import Node
-from ..models.export import _split
+from ..models.export import crisp_split
 from .datasets.base import Bounds, Dataset
 from .model import PNT
 from .samples import classes, feature_bounds, feature_names
@@ -38,7 +38,7 @@ def _nodes(model: PNT) -> list[Node]:
     for i, k in enumerate(picked):
         weight = np.zeros(model.n_inputs)
         weight[k] = beta[i, k]
-        nodes.append(_split(i, weight, float(phi[i, k]), alpha))
+        nodes.append(crisp_split(i, weight, float(phi[i, k]), alpha))
     logits = model.leaf_logits.detach().double().numpy()
     for row in logits:
         probs = np.zeros(model.n_classes)

@@ -21,6 +21,7 @@ import torch
 from torch import Tensor, nn
 
 from ..models.argmax import diff_argmax
+from ..models.tree import leaf_weights
 
 
 class PNT(nn.Module):
@@ -70,13 +71,7 @@ class PNT(nn.Module):
 
     def route(self, x: Tensor) -> Tensor:
         """(B, leaves): the probability of reaching each leaf (one-hot when discretized)."""
-        left = self.go_left(x)
-        weight = x.new_ones((x.shape[0], 1))
-        for level in range(self.depth):
-            first = 2**level - 1
-            p = left[:, first:first + 2**level]
-            weight = torch.stack([weight * p, weight * (1 - p)], dim=2).reshape(x.shape[0], -1)
-        return weight
+        return leaf_weights(self.go_left(x), self.depth)
 
     def leaf_pmf(self) -> Tensor:
         """(leaves, classes): each leaf's PMF (one-hot of the argmax when discretized)."""
