@@ -10,7 +10,9 @@ of the Inverted Pendulum row of Table 7.1 (ICCT, 4 leaves, 2-feature leaves).
    of the exported IR policy (``icct.train.rollout``, the reference evaluator) on the same
    episode seeds, and the first evaluation step whose mean return reached 1000 (the
    episode cap). The dissertation trains 500k steps with batch 1024 and 10k random steps;
-   this budget is far smaller and stated in the results.
+   this budget is far smaller and stated in the results. For context, SB3's default MLP
+   actor is trained with the same SAC settings and budget on seed 0 and evaluated the same
+   way: it tells whether the budget or the tree holds the return back.
 
 torch runs on one thread (fastest for these sizes on shared cores; see train_run).
 
@@ -18,6 +20,7 @@ Run from the repository root::
 
     .venv/bin/python bench/train.py           # writes bench/results/train.json
     .venv/bin/python bench/train.py --quick   # writes bench/results/train-quick.json
+    .venv/bin/python bench/train.py --part mlp_reference   # one part, merged into the JSON
 """
 
 from __future__ import annotations
@@ -33,10 +36,20 @@ import time
 from pathlib import Path
 from typing import Any
 
+# bench/envs.py would shadow the ``envs`` package that icct.train imports: the repository first.
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
 import torch
 from stable_baselines3 import SAC
 
-from icct.train import TrainConfig, make_env, make_sac, train_run
+from icct.train import (
+    EvaluationCallback,
+    TrainConfig,
+    make_env,
+    make_sac,
+    train_run,
+)
+from icct.train.runs import EVAL_SEED
 
 ENV = "InvertedPendulum-v5"
 RESULTS = Path(__file__).parent / "results"
@@ -101,26 +114,56 @@ def reproduction(budget: dict[str, Any]) -> list[dict[str, Any]]:
     return rows
 
 
+def mlp_reference(budget: dict[str, Any], seed: int = 0) -> dict[str, Any]:
+    """SAC with SB3's MLP actor, same settings and evaluation as the ICCT runs."""
+    agent = SAC("MlpPolicy", make_env(ENV), seed=seed, learning_rate=5e-4,
+                batch_size=budget["batch_size"], tau=0.01, gamma=0.99,
+                learning_starts=budget["learning_starts"], device="cpu", verbose=0)
+    callback = EvaluationCallback(ENV, budget["eval_every"], budget["eval_episodes"],
+                                  EVAL_SEED, budget["steps"], None)
+    start = time.perf_counter()
+    agent.learn(total_timesteps=budget["steps"], callback=callback)
+    curve = [(e["step"], e["mean"]) for e in callback.evaluations]
+    reached = next((step for step, mean in curve if mean >= 1000), None)
+    row = {"seed": seed, "final_mean": curve[-1][1], "steps_to_1000": reached, "curve": curve,
+           "train_seconds": time.perf_counter() - start}
+    print(f"  MLP actor, seed {seed}: final {row['final_mean']:.1f}, reached 1000 at "
+          f"{reached} steps ({row['train_seconds']:.0f} s)", flush=True)
+    return row
+
+
+PARTS = ("throughput", "reproduction", "mlp_reference")
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="a small budget (smoke run)")
+    parser.add_argument("--part", choices=(*PARTS, "all"), default="all",
+                        help="run one part only; its result replaces that part in the JSON")
     args = parser.parse_args()
     name = "quick" if args.quick else "full"
     budget = BUDGETS[name]
     torch.set_num_threads(1)
-    print(f"budget ({name}): {budget}")
-    speed = throughput(budget)
-    print(f"SAC env steps/s on {ENV}: ICCT actor {speed['icct_steps_per_s']:.1f}, "
-          f"MLP actor {speed['mlp_steps_per_s']:.1f}, ratio {speed['ratio']:.2f} "
-          f"(goal >= 0.7)", flush=True)
-    print(f"Table 7.1 Inverted Pendulum row, ICCT 4 leaves e=2, {budget['seeds']} seeds x "
-          f"{budget['steps']} steps:")
-    rows = reproduction(budget)
-    result = {"budget": budget, "env": ENV, "throughput": speed, "reproduction": rows,
-              "machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
-                          "torch": torch.__version__, "load": os.getloadavg()}}
-    RESULTS.mkdir(exist_ok=True)
     out = RESULTS / ("train-quick.json" if args.quick else "train.json")
+    result = json.loads(out.read_text()) if args.part != "all" and out.exists() else {}
+    if result.get("budget", budget) != budget:
+        parser.error(f"{out} was written with another budget; run --part all")
+    print(f"budget ({name}): {budget}")
+    if args.part in ("throughput", "all"):
+        speed = result["throughput"] = throughput(budget)
+        print(f"SAC env steps/s on {ENV}: ICCT actor {speed['icct_steps_per_s']:.1f}, "
+              f"MLP actor {speed['mlp_steps_per_s']:.1f}, ratio {speed['ratio']:.2f} "
+              f"(goal >= 0.7)", flush=True)
+    if args.part in ("reproduction", "all"):
+        print(f"Table 7.1 Inverted Pendulum row, ICCT 4 leaves e=2, {budget['seeds']} seeds "
+              f"x {budget['steps']} steps:")
+        result["reproduction"] = reproduction(budget)
+    if args.part in ("mlp_reference", "all"):
+        result["mlp_reference"] = mlp_reference(budget)
+    result.update(budget=budget, env=ENV, machine={
+        "cpus": os.cpu_count(), "python": platform.python_version(),
+        "torch": torch.__version__, "load": os.getloadavg()})
+    RESULTS.mkdir(exist_ok=True)
     out.write_text(json.dumps(result, indent=2) + "\n")
     print(f"wrote {out}")
     return 0
