@@ -31,5 +31,10 @@ class Posterior(nn.Module):
 def mutual_information_loss(posterior: Posterior, state: Tensor, action_pmf: Tensor,
                             embedding: Tensor) -> Tensor:
     """The negative of the lower bound L_G of eq. 6.2 up to constants: the mean squared
-    error between q's sample (its mean, σ_p = 0) and the embedding used (Theorem 6.2.1)."""
-    return ((posterior(state, action_pmf) - embedding) ** 2).sum(dim=1).mean()
+    error between q's sample (its mean, σ_p = 0) and the embedding used (Theorem 6.2.1).
+
+    The embedding is the target, held fixed (detached): the bound treats H(ω) as a
+    constant, and letting the loss move ω toward q's output instead collapses every
+    person's ω onto one point, which makes ω useless to the tree. ω still gets this
+    term's gradient through ``action_pmf``, the policy's output for that ω."""
+    return ((posterior(state, action_pmf) - embedding.detach()) ** 2).sum(dim=1).mean()
