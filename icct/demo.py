@@ -26,7 +26,7 @@ import numpy as np
 
 from envs import schema_for
 from export import generate_c, generate_python, to_text
-from verify import check, load_properties, output_range
+from verify import PropertySet, check, load_properties, loads_properties, output_range
 
 from .ir import ConstantLeaf, Policy, Split, evaluate, load, stats
 from .ir.jsonio import write_text_atomic
@@ -64,7 +64,8 @@ class DemoConfig:
     features: int = 2
     steps: int = 15_000
     seed: int = 0
-    properties: Path = DEFAULT_PROPERTIES
+    properties: Path | None = None  # None: the pendulum file for the default env, else
+    # one "within the action box" property per output
     probes: int = 5_000
 
 
@@ -140,6 +141,12 @@ def run_python(policy: Policy, workdir: Path, X: np.ndarray) -> np.ndarray:
     return np.array([module.evaluate(list(row))[1] for row in X], dtype=np.float64)
 
 
+def _property_file(config: DemoConfig) -> Path | None:
+    if config.properties is not None:
+        return config.properties
+    return DEFAULT_PROPERTIES if config.env_id == DEFAULT_ENV else None
+
+
 def _check_properties(config: DemoConfig) -> None:
     """PropertyError now, not after training, when the property file does not fit the
     environment's inputs and outputs (checked against a stand-in policy with its names)."""
@@ -147,9 +154,25 @@ def _check_properties(config: DemoConfig) -> None:
     if schema is None or not schema.outputs:
         raise TrainError(f"{config.env_id!r} has no schema with continuous outputs; the "
                          f"demo needs one (e.g. {DEFAULT_ENV})")
-    stand_in = Policy(name="schema", inputs=schema.inputs, outputs=schema.outputs,
-                      nodes=(ConstantLeaf((0.0,) * len(schema.outputs)),))
-    load_properties(stand_in, config.properties)
+    path = _property_file(config)
+    if path is not None:
+        stand_in = Policy(name="schema", inputs=schema.inputs, outputs=schema.outputs,
+                          nodes=(ConstantLeaf((0.0,) * len(schema.outputs)),))
+        load_properties(stand_in, path)
+
+
+def _properties(policy: Policy, config: DemoConfig) -> tuple[str, PropertySet]:
+    """The property file's properties, or each output within its deployed transform's box."""
+    path = _property_file(config)
+    if path is not None:
+        return str(path), load_properties(policy, path)
+    lines = []
+    for out in policy.outputs:
+        t = out.transform
+        if t.low is not None and t.high is not None:
+            lines += ["[[property]]", f"name = {json.dumps(out.name + ' within its action box')}",
+                      f"guarantee = {json.dumps(f'{t.low!r} <= `{out.name}` <= {t.high!r}')}"]
+    return "each output within its action box", loads_properties(policy, "\n".join(lines))
 
 
 def _mean(values: list[float]) -> str:
@@ -187,8 +210,9 @@ def run_demo(out_dir: str | Path, config: DemoConfig | None = None,
         print(f"{r.output}: min {r.min.value!r} (leaf {r.min.leaf}), max {r.max.value!r} "
               f"(leaf {r.max.leaf})", file=out)
 
-    stage(f"checking {config.properties}")
-    results = check(policy, load_properties(policy, config.properties))
+    source, properties = _properties(policy, config)
+    stage(f"checking {source}")
+    results = check(policy, properties)
     for res in results:
         where = ""
         if res.counterexample is not None:

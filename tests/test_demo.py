@@ -63,3 +63,12 @@ def test_a_bad_property_file_fails_before_training(tmp_path: Path,
     err = capsys.readouterr().err
     assert err.startswith("icct: error:") and "thrust" in err and err.count("\n") == 1
     assert not (tmp_path / "out").exists()
+
+
+def test_another_env_is_checked_against_its_action_box(tmp_path: Path) -> None:
+    summary = run_demo(tmp_path / "lander", DemoConfig(env_id="icct/LunarLanderContinuous-v3",
+                                                       steps=200, probes=100),
+                       out=io.StringIO(), progress=None)
+    assert summary["properties"] == {"main_engine within its action box": "proved",
+                                     "lateral_engine within its action box": "proved"}
+    assert set(summary["bounds"]) == {"main_engine", "lateral_engine"}

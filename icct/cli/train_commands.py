@@ -154,7 +154,8 @@ def register(command: AddCommand, sub: Any) -> None:
                    help="training steps (default: %(default)s, about 3 minutes)")
     d.add_argument("--seed", type=int, default=0)
     d.add_argument("--properties", metavar="FILE",
-                   help="property file (default: the built-in pendulum properties)")
+                   help="property file (default: the built-in pendulum properties for the "
+                   "default env, else each output within its action box)")
     d.add_argument("--quiet", action="store_true", help="no progress bar")
     d.add_argument("-o", "--output", default="build/demo", metavar="DIR",
                    help="where to write everything (default: %(default)s)")
