@@ -20,13 +20,15 @@ def test_scheduling_demonstrators_choose_by_eq_6_7() -> None:
     data = make_dataset("scheduling", 5, n_train=12, n_test=3)
     for person in data.train + data.test:
         rho1, rho2, rho3 = person.strategy["rho"]
+        assert {rho1, rho2, rho3} <= {0, 1}
         assert person.options is not None and person.options.shape[1:] == (20, 14)
         assert len(set(person.actions.tolist())) == person.decisions  # each task once
         for t, a in enumerate(person.actions):
             f = person.options[t]
             j = np.rint(f[:, COL["id"]] * 19)
-            h_id = (rho3 * j - (1 - rho3) * j) / 19
-            score = -rho1 * f[:, COL["deadline"]] - rho2 * f[:, COL["distance"]] + h_id
+            h_id = (rho3 * j - (1 - rho3) * j) / (20 * 7)
+            score = (-rho1 * np.rint(80 * f[:, COL["deadline"]])
+                     - rho2 * np.rint(6 * f[:, COL["distance"]]) / 7 + h_id)
             ok = f[:, COL["available"]] == 1
             assert ok[a] and f[a, COL["enabled"]] == 1 and f[a, COL["occupied"]] == 0
             assert score[a] >= score[ok].max() - 1e-12

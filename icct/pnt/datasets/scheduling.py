@@ -10,11 +10,29 @@ picks one by eq. 6.7:
 
     argmax_j  ρ1·H_EDF(j) + ρ2·H_dist(j) + H_ID(j, ρ3)
 
-with H_EDF = −(deadline − now)/HORIZON, H_dist = −travel/6 and
-H_ID = (ρ3·j + (1 − ρ3)·(−j))/19 (the dissertation's terms, scaled so that each spans about
-one unit); ρ1, ρ2 ~ U(0, 2) and ρ3 ~ Bernoulli(1/2) are drawn per demonstrator, and a
-demonstrator is one schedule. Decisions are recorded with 14 features per task (the 13 of
-the notes plus "available", their conjunction) and a context [agent, time, done].
+with H_EDF = −(deadline − now) in time units, H_dist = −travel/(MAX_TRAVEL + 1) and
+H_ID = (ρ3·j + (1 − ρ3)·(−j))/(TASKS·(MAX_TRAVEL + 1)), and ρ1, ρ2, ρ3 ~ Bernoulli(1/2)
+drawn independently per demonstrator; a demonstrator is one schedule. Decisions are
+recorded with 14 features per task (the 13 of the notes plus "available", their
+conjunction) and a context [agent, time, done].
+
+Choices the chapter leaves open, and why:
+
+- ρ1, ρ2 ∈ {0, 1}. The chapter says only "ρ1, ρ2 ∈ R drawn from a multivariate random
+  distribution"; the reference generator draws its EDF and distance weights from {0, 1}.
+  With continuous weights on terms of comparable scale the rule is an oblique, person-
+  specific linear comparison of three pairwise features: a CART given every person's true ρ
+  as input (150/100 schedules, seeds 0 and 1) reached only 52-53% at depth 6, 74-75% at
+  depth 10 and at most 80% unbounded, so no depth-6 tree could reach the dissertation's
+  96-99%. With the choices here the same oracle reaches 75-79%, 92% and 96-97%.
+- The terms are scaled so each breaks the ties of the one before (a deadline differs by at
+  least one time unit, a distance by at least 1/(MAX_TRAVEL + 1), an index term by less):
+  the rule is lexicographic — earliest deadline first if ρ1, else nearest first if ρ2,
+  then lowest or highest index by ρ3 — which axis-aligned splits on the pairwise
+  differences can represent. The eight types (about six in effect, deadline ties being
+  rare) keep every heuristic of eq. 6.7 active; the reference generator, despite computing
+  the weighted score, picks the lowest or highest index among the candidates (ρ3 alone),
+  which we do not copy.
 """
 
 from __future__ import annotations
@@ -33,14 +51,16 @@ OPTION_BOUNDS = ((0.0, 1.0),) * 8 + ((-1.0, 1.0), (0.0, 1.0), (0.0, 1.0), (-1.0,
 CONTEXT_NAMES = ("agent", "time", "done")
 
 
-def _score(rho: tuple[float, float, int], slack: np.ndarray, travel: np.ndarray) -> np.ndarray:
+def _score(rho: tuple[int, int, int], slack: np.ndarray, travel: np.ndarray) -> np.ndarray:
     j = np.arange(TASKS)
-    h_id = (rho[2] * j + (1 - rho[2]) * (-j)) / (TASKS - 1)
-    return rho[0] * (-slack / HORIZON) + rho[1] * (-travel / MAX_TRAVEL) + h_id
+    h_edf = -slack
+    h_dist = -travel / (MAX_TRAVEL + 1)
+    h_id = (rho[2] * j + (1 - rho[2]) * (-j)) / (TASKS * (MAX_TRAVEL + 1))
+    return rho[0] * h_edf + rho[1] * h_dist + h_id
 
 
 def _schedule(rng: np.random.Generator) -> Person:
-    rho = (float(rng.uniform(0, 2)), float(rng.uniform(0, 2)), int(rng.integers(0, 2)))
+    rho = (int(rng.integers(0, 2)), int(rng.integers(0, 2)), int(rng.integers(0, 2)))
     cell = rng.integers(0, GRID, size=(TASKS, 2))
     duration = rng.integers(1, 6, size=TASKS)
     deadline = rng.integers(15, HORIZON, size=TASKS)
