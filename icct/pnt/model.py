@@ -8,6 +8,12 @@ followed by the person embedding. Decision node i gives the probability of going
 feature in the forward pass. Leaves hold logits whose softmax is the leaf's action PMF; the
 output is the routing-weighted sum of the leaf PMFs.
 
+Departure (training only): while ``selector_tau`` is set, the selector is the soft
+``softmax(ψ_i / τ)`` instead of the straight-through one-hot, so a node compares a blend of
+features and every feature's ψ gets the gradient of its share of the comparison. Training
+anneals τ and then returns to the hard selector (``icct.pnt.training``); with the hard
+straight-through selector from the start most nodes kept their random initial feature.
+
 ``discretized()`` (chapter 6.2.3) is the same parameters read as a decision tree: α → ∞
 (go left iff ``α·(β_ik·x_k − φ_ik) >= 0``, a tie goes left, through the straight-through
 argmax of ``icct.models.argmax``) and each leaf's PMF replaced by the one-hot of its argmax.
@@ -44,6 +50,7 @@ class PNT(nn.Module):
         self.alpha = nn.Parameter(torch.tensor(float(alpha)))
         self.leaf_logits = nn.Parameter(0.1 * torch.randn(2**depth, n_classes))
         self.crisp = False
+        self.selector_tau: float | None = None
 
     @property
     def n_inputs(self) -> int:
@@ -63,7 +70,10 @@ class PNT(nn.Module):
 
     def go_left(self, x: Tensor) -> Tensor:
         """(B, nodes): probability of going left, exactly 0 or 1 when discretized."""
-        select = diff_argmax(self.psi)
+        if self.selector_tau is not None and not self.crisp:
+            select = torch.softmax(self.psi / self.selector_tau, dim=1)
+        else:
+            select = diff_argmax(self.psi)
         comp = self.alpha * (x @ (select * self.beta).T - (select * self.phi).sum(dim=1))
         if not self.crisp:
             return torch.sigmoid(comp)
