@@ -39,8 +39,9 @@ PROTOCOL = (f"held-out demonstrators never seen in training; for each, omega sta
 # 5e-2 reached a lower plateau (held-out 76/71% vs 74/54% on seeds 0/1).
 # The soft-to-hard selector (``anneal_fraction``, see icct.pnt.training) on 3/4 of the epochs:
 # held-out PNT on seeds 0/1 went from 76.2/71.1% to 86.5/87.3% on scheduling and from
-# 95.4/97.0% to 98.8/100% on low-dim; on taxi 71.5/77.5% became 72.6/75.3%, so taxi keeps
-# the hard selector.
+# 95.4/97.0% to 98.8/100% on low-dim (scheduling seed 2, not used to decide: 69.9 → 82.4%).
+# Taxi keeps the hard selector: 71.5/77.5% became 72.6/75.3% with 3/4 annealed; with 1/2,
+# 73.5/80.3% on seeds 0/1 but 76.7/58.5% against 74.3/67.9% on seeds 2/3.
 CONFIGS: dict[str, PNTConfig] = {
     "lowdim": PNTConfig(depth=4, embedding_dim=2, epochs=60, pretrain_epochs=20,
                         anneal_fraction=0.75),
