@@ -7,6 +7,10 @@ Every seed regenerates the dataset and retrains everything through ``icct.pnt.ru
 demonstrator inferred by Algorithm 4 from their earlier half, later half scored). The budget
 (model size, epochs, people, seeds) is written into the results. torch runs on one thread.
 
+The run settings in ``icct.pnt.runs`` were chosen by comparing ideas on seeds 0-3 (held-out
+people included), so the table is measured on seeds from 100 on, which played no part in
+those choices (``--first-seed`` to change).
+
 Run from the repository root::
 
     .venv/bin/python bench/pnt.py           # writes bench/results/pnt.json
@@ -56,6 +60,8 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="small datasets and budget")
     parser.add_argument("--seeds", type=int, default=None, help="seeds per dataset")
+    parser.add_argument("--first-seed", type=int, default=100,
+                        help="first seed (default 100: none used to choose the settings)")
     args = parser.parse_args()
     torch.set_num_threads(1)
     seeds = args.seeds or (2 if args.quick else 3)
@@ -63,7 +69,7 @@ def main() -> int:
     for name in DATASETS:
         runs, budget = [], None
         start = time.perf_counter()
-        for seed in range(seeds):
+        for seed in range(args.first_seed, args.first_seed + seeds):
             with tempfile.TemporaryDirectory() as tmp:
                 metrics = train_run(name, seed, tmp, quick=args.quick)
             config, sizes = settings(name, seed, args.quick)
@@ -97,7 +103,8 @@ def main() -> int:
               f"{results[n]['seconds']:.0f} s")
     out = Path(__file__).parent / "results" / ("pnt-quick.json" if args.quick else "pnt.json")
     out.write_text(json.dumps({
-        "protocol": PROTOCOL, "seeds": seeds, "quick": args.quick,
+        "protocol": PROTOCOL, "seeds": list(range(args.first_seed, args.first_seed + seeds)),
+        "quick": args.quick,
         "dissertation_baselines_mapping": "cart = Vanilla DT, mlp = Sammut et al., "
         "kmeans_mlp = Nikolaidis et al., ddt = DDT (Table 6.1)",
         "machine": {"python": platform.python_version(), "torch": torch.__version__,

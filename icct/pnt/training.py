@@ -25,10 +25,10 @@ from typing import Any, TextIO
 import numpy as np
 import torch
 
+from ..progress import Progress
 from .datasets.base import Dataset
 from .model import PNT
 from .posterior import Posterior, mutual_information_loss
-from .progress import Progress
 from .samples import classes, training_rows
 
 
@@ -113,7 +113,7 @@ def train_pnt(dataset: Dataset, config: PNTConfig, stream: TextIO | None = None,
         groups += [{"params": [embeddings], "lr": config.lr_omega},
                    {"params": posterior.parameters(), "lr": config.lr_zeta}]
     optimizer = torch.optim.Adam(groups)
-    bar = Progress(f"{label} {dataset.name}", config.epochs, stream)
+    bar = Progress(f"{label} {dataset.name}", config.epochs, stream, unit="epochs")
     for epoch in range(config.epochs):
         model.selector_tau = selector_tau(config, epoch)
         order = torch.randperm(len(y), generator=generator)
