@@ -21,6 +21,7 @@ Run from the repository root::
     .venv/bin/python bench/train.py           # writes bench/results/train.json
     .venv/bin/python bench/train.py --quick   # writes bench/results/train-quick.json
     .venv/bin/python bench/train.py --part mlp_reference   # one part, merged into the JSON
+    .venv/bin/python bench/train.py --budget reference --part reproduction   # batch 1024
 """
 
 from __future__ import annotations
@@ -61,6 +62,10 @@ BUDGETS = {
     "quick": {"throughput_steps": 800, "throughput_repeats": 1, "seeds": 3, "steps": 1_500,
               "eval_every": 500, "eval_episodes": 2, "learning_starts": 500,
               "batch_size": 256},
+    # The reference code's batch and random steps (notes/reference-code.md), one seed.
+    "reference": {"throughput_steps": 2000, "throughput_repeats": 1, "seeds": 1,
+                  "steps": 40_000, "eval_every": 4_000, "eval_episodes": 5,
+                  "learning_starts": 10_000, "batch_size": 1024},
 }
 
 
@@ -138,13 +143,15 @@ PARTS = ("throughput", "reproduction", "mlp_reference")
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="a small budget (smoke run)")
+    parser.add_argument("--budget", choices=sorted(BUDGETS), default=None,
+                        help="a named budget (default: full; --quick is --budget quick)")
     parser.add_argument("--part", choices=(*PARTS, "all"), default="all",
                         help="run one part only; its result replaces that part in the JSON")
     args = parser.parse_args()
-    name = "quick" if args.quick else "full"
+    name = args.budget or ("quick" if args.quick else "full")
     budget = BUDGETS[name]
     torch.set_num_threads(1)
-    out = RESULTS / ("train-quick.json" if args.quick else "train.json")
+    out = RESULTS / ("train.json" if name == "full" else f"train-{name}.json")
     result = json.loads(out.read_text()) if args.part != "all" and out.exists() else {}
     if result.get("budget", budget) != budget:
         parser.error(f"{out} was written with another budget; run --part all")
