@@ -20,3 +20,13 @@ def test_import_does_not_pull_heavy_libraries(module: str) -> None:
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True)
     assert out.stdout.strip() == ""
+
+
+def test_import_envs_registers_without_loading_any_simulator() -> None:
+    simulators = ("torch", "highway_env", "libsumo", "traci", "mujoco", "Box2D", "pygame")
+    code = ("import sys, gymnasium, envs; "
+            "assert 'icct/Ring-v0' in gymnasium.registry; "
+            f"print(','.join(m for m in {simulators!r} if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True)
+    assert out.stdout.strip() == ""
