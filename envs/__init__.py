@@ -52,10 +52,16 @@ def schema_of(env: gymnasium.Env) -> Schema | None:
 
 def schema_for(env_id: str) -> Schema | None:
     """The schema of ``env_id``: Gymnasium's own ids from the table in ``envs.classic``,
-    any other id by making the environment once and reading it (None if it has none)."""
+    any other id by making the environment once and reading it (None if it has none).
+    ValueError naming the id when Gymnasium cannot make it."""
     if env_id in SCHEMAS:
         return SCHEMAS[env_id]
-    env = gymnasium.make(env_id)
+    try:
+        env = gymnasium.make(env_id)
+    except gymnasium.error.Error as exc:
+        raise ValueError(f"cannot make environment {env_id!r}: {exc}") from None
+    except ImportError as exc:
+        raise ValueError(f"environment {env_id!r} needs a missing package: {exc}") from None
     try:
         return schema_of(env)
     finally:

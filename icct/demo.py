@@ -183,17 +183,21 @@ def _mean(values: list[float]) -> str:
 def run_demo(out_dir: str | Path, config: DemoConfig | None = None,
              out: TextIO = sys.stdout, progress: TextIO | None = sys.stderr) -> dict[str, Any]:
     """Run every stage, writing into ``out_dir``; returns the summary (also ``summary.json``).
-    The property file is read before training, so a bad one fails fast."""
+    The settings, the output directory and the property file are checked before training,
+    so a mistake in them fails at once."""
     config = config or DemoConfig()
     root = Path(out_dir)
+    if root.exists() and not root.is_dir():
+        raise TrainError(f"{str(root)!r} exists and is not a directory")
+    train = TrainConfig(config.env_id, "sac", leaves=config.leaves, features=config.features,
+                        steps=config.steps, seed=config.seed,
+                        eval_every=max(1, config.steps // 5))
+    train.check()
     _check_properties(config)
     stage = Stage(out, 6)
     stage(f"training SAC with a {config.leaves}-leaf ICCT ({config.features}-feature leaves) "
           f"on {config.env_id} for {config.steps} steps")
-    run = train_run(TrainConfig(config.env_id, "sac", leaves=config.leaves,
-                                features=config.features, steps=config.steps,
-                                seed=config.seed, eval_every=max(1, config.steps // 5)),
-                    root / "run", stream=progress)
+    run = train_run(train, root / "run", stream=progress)
     policy = load(root / "run" / "policy.json")
     tree = stats(policy)
     print(f"wrote {root / 'run'}/ (model.zip, policy.json, evaluations.json, "

@@ -72,3 +72,28 @@ def test_another_env_is_checked_against_its_action_box(tmp_path: Path) -> None:
     assert summary["properties"] == {"main_engine within its action box": "proved",
                                      "lateral_engine within its action box": "proved"}
     assert set(summary["bounds"]) == {"main_engine", "lateral_engine"}
+
+
+@pytest.mark.parametrize("argv", [
+    ["--env", "NoSuch-v0"],
+    ["--env", "CartPole-v1"],
+    ["--features", "99"],
+    ["--leaves", "3"],
+])
+def test_bad_settings_fail_before_training(argv: list[str], tmp_path: Path,
+                                           capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["demo", *argv, "--steps", "100", "-o", str(tmp_path / "out"), "--quiet"]) == 2
+    captured = capsys.readouterr()
+    assert captured.err.startswith("icct: error:") and captured.err.count("\n") == 1
+    assert "training" not in captured.out
+    assert not (tmp_path / "out").exists()
+
+
+def test_an_output_path_that_is_a_file_fails_before_training(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    target = tmp_path / "afile"
+    target.write_text("keep")
+    assert main(["demo", "--steps", "100", "-o", str(target), "--quiet"]) == 2
+    captured = capsys.readouterr()
+    assert "not a directory" in captured.err and "training" not in captured.out
+    assert target.read_text() == "keep"

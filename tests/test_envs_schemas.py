@@ -176,3 +176,8 @@ def test_lunar_lander_is_the_continuous_variant() -> None:
     assert env.unwrapped.continuous
     assert env.action_space.shape == (2,)
     env.close()
+
+
+def test_schema_for_an_unknown_id_names_it() -> None:
+    with pytest.raises(ValueError, match="NoSuch-v0"):
+        envs.schema_for("NoSuch-v0")

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 from icct.cli import main
 from icct.ir import evaluate, load
@@ -73,8 +75,41 @@ def test_bad_input_is_one_line_and_status_2(argv: list[str], tmp_path: Path,
     assert err.startswith("icct: error: ") and err.count("\n") == 1
 
 
-@pytest.mark.parametrize("person", ["heldout:999", "someone", "train:x"])
+@pytest.mark.parametrize("person", ["heldout:999", "someone", "train:x", "heldout:²"])
 def test_bad_person_is_a_usage_error(run_dir: Path, person: str,
                                      capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["pnt", "specialize", str(run_dir), "--person", person]) == 2
     assert capsys.readouterr().err.startswith("icct: error: ")
+
+
+@pytest.mark.parametrize("damage", [
+    ("embeddings.json", '{"train": []}'),
+    ("embeddings.json", "[1, 2]"),
+    ("embeddings.json", "{not json"),
+])
+def test_a_damaged_run_directory_is_a_usage_error(run_dir: Path, tmp_path: Path,
+                                                  damage: tuple[str, str],
+                                                  capsys: pytest.CaptureFixture[str]) -> None:
+    copy = tmp_path / "run"
+    shutil.copytree(run_dir, copy)
+    name, text = damage
+    (copy / name).write_text(text)
+    assert main(["pnt", "specialize", str(copy), "--person", "heldout:0"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("icct: error: ") and err.count("\n") == 1
+
+
+def test_a_model_file_of_something_else_is_a_usage_error(run_dir: Path, tmp_path: Path,
+                                                         capsys: pytest.CaptureFixture[str]
+                                                         ) -> None:
+    copy = tmp_path / "run"
+    shutil.copytree(run_dir, copy)
+    torch.save({"weights": torch.zeros(3)}, copy / "model.pt")
+    assert main(["pnt", "evaluate", str(copy)]) == 2
+    err = capsys.readouterr().err
+    assert "is not a PNT run's model" in err and err.count("\n") == 1
+
+
+def test_a_run_directory_holds_no_staging_leftovers(run_dir: Path) -> None:
+    assert sorted(p.name for p in run_dir.iterdir()) == sorted(
+        ["model.pt", "policy.json", "embeddings.json", "metrics.json"])

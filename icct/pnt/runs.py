@@ -10,6 +10,9 @@ re-evaluate. The dataset is not stored: it is regenerated from its name, seed an
 from __future__ import annotations
 
 import json
+import os
+import shutil
+import tempfile
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -98,7 +101,6 @@ def train_run(name: str, seed: int, run_dir: str | Path, *, quick: bool = False,
     out = Path(run_dir)
     if out.exists() and not out.is_dir():
         raise RunError(f"{str(out)!r} exists and is not a directory")
-    out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
     trained = train_pnt(dataset, config, stream)
     seconds = time.perf_counter() - start
@@ -110,20 +112,32 @@ def train_run(name: str, seed: int, run_dir: str | Path, *, quick: bool = False,
         "baselines": baseline_accuracies(dataset, config, stream) if baselines else {},
         "train_people": len(dataset.train), "heldout_people": len(dataset.test),
         "train_seconds": seconds, "config": config.as_dict()}
-    torch.save({"model": trained.model.state_dict(), "embeddings": trained.embeddings,
-                "posterior": None if trained.posterior is None
-                else trained.posterior.state_dict(),
-                "shape": [trained.model.n_features, trained.model.n_classes,
-                          trained.model.embedding_dim, trained.model.depth],
-                "config": config.as_dict(), "dataset": name, "seed": seed, "sizes": sizes},
-               out / "model.pt")
-    write_text_atomic(out / "policy.json", dumps(policy))
-    _write_json(out / "embeddings.json", {
-        "train": trained.embeddings.double().tolist(), "heldout": inferred,
-        "train_strategies": [p.strategy for p in dataset.train],
-        "heldout_strategies": [p.strategy for p in dataset.test]})
-    _write_json(out / "metrics.json", metrics)
+    out.mkdir(parents=True, exist_ok=True)
+    # Every file is written into a staging directory inside it first and then moved in, so an
+    # interrupted run never leaves a half-written file or a new model beside an old policy.
+    staging = Path(tempfile.mkdtemp(dir=out, prefix=".staging-"))
+    try:
+        torch.save({"model": trained.model.state_dict(), "embeddings": trained.embeddings,
+                    "posterior": None if trained.posterior is None
+                    else trained.posterior.state_dict(),
+                    "shape": [trained.model.n_features, trained.model.n_classes,
+                              trained.model.embedding_dim, trained.model.depth],
+                    "config": config.as_dict(), "dataset": name, "seed": seed,
+                    "sizes": sizes}, staging / "model.pt")
+        write_text_atomic(staging / "policy.json", dumps(policy))
+        _write_json(staging / "embeddings.json", {
+            "train": trained.embeddings.double().tolist(), "heldout": inferred,
+            "train_strategies": [p.strategy for p in dataset.train],
+            "heldout_strategies": [p.strategy for p in dataset.test]})
+        _write_json(staging / "metrics.json", metrics)
+        for file in RUN_FILES:
+            os.replace(staging / file, out / file)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
     return metrics
+
+
+RUN_FILES = ("model.pt", "policy.json", "embeddings.json", "metrics.json")
 
 
 def load_run(run_dir: str | Path) -> tuple[TrainedPNT, Dataset, Policy]:
@@ -137,17 +151,22 @@ def load_run(run_dir: str | Path) -> tuple[TrainedPNT, Dataset, Policy]:
         state = torch.load(out / "model.pt", weights_only=True)
     except Exception as exc:
         raise RunError(f"cannot read {str(out / 'model.pt')!r}: {exc}") from None
-    config = PNTConfig(**state["config"])
-    n_features, n_classes, d, depth = state["shape"]
-    model = PNT(n_features, n_classes, d, depth, config.alpha)
-    model.load_state_dict(state["model"])
+    try:
+        config = PNTConfig(**state["config"])
+        n_features, n_classes, d, depth = state["shape"]
+        model = PNT(n_features, n_classes, d, depth, config.alpha)
+        model.load_state_dict(state["model"])
+        posterior = None
+        if state["posterior"] is not None:
+            posterior = Posterior(n_features, n_classes, d)
+            posterior.load_state_dict(state["posterior"])
+        dataset = _dataset(state["dataset"], state["seed"], state["sizes"])
+        trained = TrainedPNT(model, posterior, state["embeddings"], config)
+    except (KeyError, TypeError, ValueError, RuntimeError) as exc:
+        raise RunError(f"{str(out / 'model.pt')!r} is not a PNT run's model: "
+                       f"{type(exc).__name__}: {exc}") from None
     model.eval()
-    posterior = None
-    if state["posterior"] is not None:
-        posterior = Posterior(n_features, n_classes, d)
-        posterior.load_state_dict(state["posterior"])
-    dataset = _dataset(state["dataset"], state["seed"], state["sizes"])
-    return TrainedPNT(model, posterior, state["embeddings"], config), dataset, load(files[1])
+    return trained, dataset, load(files[1])
 
 
 def evaluate_run(run_dir: str | Path) -> dict[str, Any]:
@@ -168,10 +187,12 @@ def person_tree(run_dir: str | Path, person: str) -> Policy:
     embeddings_file = Path(run_dir) / "embeddings.json"
     if not embeddings_file.is_file():
         raise RunError(f"{str(run_dir)!r} is not a PNT run directory (no embeddings.json)")
-    table = json.loads(embeddings_file.read_text())
-    if group not in ("train", "heldout") or not index.isdigit():
+    if group not in ("train", "heldout") or not (index.isascii() and index.isdigit()):
         raise RunError(f"a person is written train:I or heldout:I, got {person!r}")
-    rows = table[group]
+    table = json.loads(embeddings_file.read_text())
+    rows = table.get(group) if isinstance(table, dict) else None
+    if not isinstance(rows, list):
+        raise RunError(f"{str(embeddings_file)!r} has no list of {group} embeddings")
     if int(index) >= len(rows):
         raise RunError(f"there are {len(rows)} {group} people, {person!r} is not one")
     policy = load(Path(run_dir) / "policy.json")
