@@ -15,6 +15,7 @@ one throw-away env in the parent process to read the spaces, and that must not s
 
 from __future__ import annotations
 
+import abc
 import importlib.util
 import math
 from dataclasses import dataclass
@@ -50,7 +51,7 @@ class Layout:
     bunching: float = 0.0  # metres of the loop left empty at reset (Flow's InitialConfig)
 
 
-class LoopTrafficEnv(gymnasium.Env):
+class LoopTrafficEnv(gymnasium.Env, abc.ABC):
     """Base class: a loop network, its cars, stepping and reset; subclasses define the MDP."""
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
@@ -85,21 +86,25 @@ class LoopTrafficEnv(gymnasium.Env):
 
     # --- what subclasses define -------------------------------------------------------
     @property
+    @abc.abstractmethod
     def schema(self) -> Schema:
         """The observation and action vectors as IR inputs/outputs."""
-        raise NotImplementedError
 
+    @abc.abstractmethod
     def _action_space(self) -> gymnasium.spaces.Box:
-        raise NotImplementedError
+        """The scenario's action space."""
 
+    @abc.abstractmethod
     def _network(self) -> networks.Network:
-        raise NotImplementedError
+        """The road network (built or taken from the cache)."""
 
+    @abc.abstractmethod
     def _observe(self, traffic: Traffic) -> np.ndarray:
-        raise NotImplementedError
+        """The observation of the current traffic."""
 
+    @abc.abstractmethod
     def _reward(self, traffic: Traffic, action: np.ndarray, crashed: bool) -> float:
-        raise NotImplementedError
+        """The reward of the step that led to ``traffic``."""
 
     def _choose_loop(self) -> str:
         """The loop this episode runs on (one per network unless a subclass draws one)."""
