@@ -14,12 +14,56 @@ from __future__ import annotations
 import functools
 import math
 import struct
+from collections.abc import Sequence
+from fractions import Fraction
 
 import numpy as np
 
 from icct.ir import Transform
 
 DBL_MAX = float(np.finfo(np.float64).max)
+UNIT_ROUNDOFF = Fraction(1, 2**53)  # u of float64
+TINY = Fraction(1, 2**1074)  # smallest subnormal: the absolute error of an underflowing op
+
+
+def float_down(q: Fraction) -> float:
+    """Largest double <= q."""
+    f = float(q)
+    return f if Fraction(f) <= q else math.nextafter(f, -math.inf)
+
+
+def float_up(q: Fraction) -> float:
+    """Smallest double >= q."""
+    f = float(q)
+    return f if Fraction(f) >= q else math.nextafter(f, math.inf)
+
+
+def rounding_bound(bias: float, coefs: Sequence[float], magnitudes: Sequence[float]) -> Fraction:
+    """A bound on |float64 leaf sum − exact sum| for ``((bias + c0·x0) + c1·x1) + ...`` with
+    |xᵢ| ≤ magnitudes[i]: 2(k+1)·u·(|bias| + Σ|cᵢ|·mᵢ) + 2(k+1)·2⁻¹⁰⁷⁴ for k terms (the
+    standard bound for a left-to-right sum of products, with a factor 2 of headroom, and one
+    underflow error per operation); 0 for a leaf without terms (the bias is exact)."""
+    k = len(coefs)
+    if not k:
+        return Fraction(0)
+    size = abs(Fraction(bias)) + sum((abs(Fraction(c)) * Fraction(m)
+                                      for c, m in zip(coefs, magnitudes, strict=True)),
+                                     Fraction(0))
+    return 2 * (k + 1) * UNIT_ROUNDOFF * size + 2 * (k + 1) * TINY
+
+
+def rounding_bounds(bias: np.ndarray, coef: np.ndarray, n_terms: np.ndarray,
+                    magnitudes: np.ndarray) -> np.ndarray:
+    """``rounding_bound`` for many leaves at once, as float64 upper bounds: bias (L,),
+    coef (L, n) with zeros where a term is absent, n_terms (L,), magnitudes (L, n). Computed
+    in float with the size's own rounding covered (relative 1e-10 ≫ (n+4)·u), +inf where it
+    overflows."""
+    k = n_terms.astype(np.float64)
+    with np.errstate(over="ignore", invalid="ignore"):
+        size = np.abs(bias) + (np.abs(coef) * magnitudes).sum(axis=1)
+        eps = 2 * (k + 1) * 2.0**-53 * size * (1 + 1e-10) + 4 * (k + 1) * 2.0**-1074
+    eps = np.where(np.isnan(eps), np.inf, eps)
+    return np.where(n_terms > 0, eps, 0.0)
 
 
 def _key(x: float) -> int:
@@ -77,3 +121,22 @@ def last_below(transform: Transform, a: float) -> float | None:
         else:
             hi = mid
     return _from_key(lo)
+
+
+def leaf_value_condition(transform: Transform, op: str, v: Fraction) -> tuple[str, float] | bool:
+    """``y op v`` for the deployed output y = transform(u) of a float leaf value u, as the
+    exactly equivalent condition ``u op' edge`` on u (op' one of <, <=, >, >=), or a constant
+    truth value when no finite u or every finite u satisfies it. ``op``: <=, <, >=, >.
+
+    y > v holds iff y > float_down(v) (no double lies strictly between v and it), iff
+    u >= first_above(float_down(v)); y < v iff u <= last_below(float_up(v)); <= and >= are
+    their negations."""
+    if op in ("<=", ">"):
+        edge = first_above(transform, float_down(v))
+        if edge is None:
+            return op == "<="
+        return ("<", edge) if op == "<=" else (">=", edge)
+    edge = last_below(transform, float_up(v))
+    if edge is None:
+        return op == ">="
+    return ("<=", edge) if op == "<" else (">", edge)

@@ -27,47 +27,53 @@ from fractions import Fraction
 
 import z3
 
-from icct.ir import Box, CategoricalLeaf, ConstantLeaf, LinearLeaf, Policy, Split
+from icct.ir import Box, CategoricalLeaf, ConstantLeaf, LinearLeaf, Policy, Split, Transform
 
 from .expressions import ActionIs, And, Compare, Const, Formula, Linear, Not, Or, Var, nnf
-from .floats import DBL_MAX, first_above, last_below
-
-_U = Fraction(1, 2**53)  # unit roundoff of float64
-_TINY = Fraction(1, 2**1074)  # smallest subnormal: absolute error of an underflowing op
+from .floats import DBL_MAX, leaf_value_condition, rounding_bound
 
 
 class Unsupported(Exception):
     """A construct the encoding cannot decide exactly; the message says which."""
 
 
-def _real(x: float | Fraction) -> z3.ArithRef:
+def real(x: float | Fraction) -> z3.ArithRef:
+    """The exact rational value of a double (or a Fraction) as a z3 constant."""
     q = Fraction(x)
     return z3.RealVal(f"{q.numerator}/{q.denominator}")
 
 
-def float_down(q: Fraction) -> float:
-    """Largest double <= q."""
-    f = float(q)
-    return f if Fraction(f) <= q else math.nextafter(f, -math.inf)
-
-
-def float_up(q: Fraction) -> float:
-    """Smallest double >= q."""
-    f = float(q)
-    return f if Fraction(f) >= q else math.nextafter(f, math.inf)
+def pow2_up(q: Fraction) -> Fraction:
+    """The smallest power of two >= q (0 for 0): a bound with a short z3 representation."""
+    if q <= 0:
+        return Fraction(0)
+    e = q.numerator.bit_length() - q.denominator.bit_length()
+    p = Fraction(2) ** e
+    while p < q:
+        p *= 2
+    return p
 
 
 class Encoding:
-    """The z3 terms of one policy over one region (built lazily, per quantity used)."""
+    """The z3 terms of one policy over one region (built lazily, per quantity used).
 
-    def __init__(self, policy: Policy, region: Box) -> None:
-        self.policy, self.region = policy, region
-        self.x = [z3.Real(f"x{i}") for i in range(len(policy.inputs))]
-        self._terms: dict[Var | str, z3.ExprRef] = {}
+    ``inputs``: z3 terms to use as the policy's inputs (default fresh variables x0, x1, ...);
+    ``tag`` goes into the names of the variables it creates, so several encodings (one per
+    closed-loop step) share a solver. ``uniform_rounding``: one rounding bound for every leaf
+    of an output, the largest leaf bound rounded up to a power of two (looser, but z3's
+    simplex is much faster on it once steps are chained) instead of one bound per leaf."""
+
+    def __init__(self, policy: Policy, region: Box, *, inputs: list[z3.ArithRef] | None = None,
+                 tag: str = "", uniform_rounding: bool = False) -> None:
+        self.policy, self.region, self.tag = policy, region, tag
+        self.uniform_rounding = uniform_rounding
+        self.x = inputs if inputs is not None else [z3.Real(f"x{i}")
+                                                    for i in range(len(policy.inputs))]
+        self._terms: dict[Var | str | tuple[str, int], z3.ExprRef] = {}
         self.constraints: list[z3.BoolRef] = []
         for i, iv in enumerate(region):
             lo, hi = iv.float_bounds()
-            self.constraints += [self.x[i] >= _real(lo), self.x[i] <= _real(hi)]
+            self.constraints += [self.x[i] >= real(lo), self.x[i] <= real(hi)]
         for node in policy.nodes:
             if isinstance(node, Split):
                 t = float(node.threshold)
@@ -75,12 +81,12 @@ class Encoding:
                 if node.op == "<=":
                     above = math.nextafter(t, math.inf)
                     if math.isfinite(above):
-                        self.constraints.append(z3.Or(x <= _real(t), x >= _real(above)))
+                        self.constraints.append(z3.Or(x <= real(t), x >= real(above)))
                 else:
                     below = math.nextafter(t, -math.inf)
                     if math.isfinite(below):
-                        self.constraints.append(z3.Or(x <= _real(below), x >= _real(t)))
-        self._magnitude = [max(abs(lo), abs(hi)) for lo, hi in
+                        self.constraints.append(z3.Or(x <= real(below), x >= real(t)))
+        self.magnitudes = [max(abs(lo), abs(hi)) for lo, hi in
                            (iv.float_bounds() for iv in region)]
 
     def _tree(self, leaf_term: dict[int, z3.ExprRef]) -> z3.ExprRef:
@@ -89,7 +95,7 @@ class Encoding:
         for i in range(len(self.policy.nodes) - 1, -1, -1):
             node = self.policy.nodes[i]
             if isinstance(node, Split):
-                x, t = self.x[node.feature], _real(node.threshold)
+                x, t = self.x[node.feature], real(node.threshold)
                 cond = x <= t if node.op == "<=" else x < t
                 term[i] = z3.If(cond, term[node.true], term[node.false])
         return term[0]
@@ -100,35 +106,36 @@ class Encoding:
     def leaf_value(self, j: int) -> tuple[z3.ExprRef, z3.ExprRef]:
         """Exact leaf value of output j and its float rounding bound, as tree terms."""
         values: dict[int, z3.ExprRef] = {}
-        bounds: dict[int, z3.ExprRef] = {}
+        bounds: dict[int, Fraction] = {}
         for i in self._leaves():
             node = self.policy.nodes[i]
             if isinstance(node, ConstantLeaf):
-                values[i], bounds[i] = _real(node.values[j]), _real(0)
+                values[i], bounds[i] = real(node.values[j]), Fraction(0)
                 continue
             assert isinstance(node, LinearLeaf)
             out = node.outputs[j]
-            expr: z3.ArithRef = _real(out.bias)
-            size = abs(Fraction(out.bias))
+            expr: z3.ArithRef = real(out.bias)
             for term in out.terms:
-                expr = expr + _real(term.coef) * self.x[term.feature]
-                reach = abs(term.coef) * self._magnitude[term.feature]
+                expr = expr + real(term.coef) * self.x[term.feature]
+                reach = abs(term.coef) * self.magnitudes[term.feature]
                 if term.coef != 0 and not reach < DBL_MAX / 4:
                     raise Unsupported(f"output {self.policy.outputs[j].name!r}: an input with "
                                       "an unbounded (or huge) range can overflow its leaf sum; "
                                       "bound the domain")
-                size += abs(Fraction(term.coef)) * Fraction(self._magnitude[term.feature])
-            k = len(out.terms)
-            eps = 2 * (k + 1) * _U * size + 2 * (k + 1) * _TINY if k else Fraction(0)
-            values[i], bounds[i] = expr, _real(eps)
-        return self._tree(values), self._tree(bounds)
+            values[i] = expr
+            bounds[i] = rounding_bound(out.bias, [t.coef for t in out.terms],
+                                       [self.magnitudes[t.feature] for t in out.terms])
+        if self.uniform_rounding:
+            eps = real(pow2_up(max(bounds.values(), default=Fraction(0))))
+            return self._tree(values), eps
+        return self._tree(values), self._tree({i: real(e) for i, e in bounds.items()})
 
     def float_value(self, j: int) -> z3.ArithRef:
         """A variable standing for output j's float64 leaf value (within ε of the exact)."""
         key = ("y", j)
         if key not in self._terms:
             exact, eps = self.leaf_value(j)
-            u = z3.Real(f"u{j}")
+            u = z3.Real(f"u{self.tag}_{j}" if self.tag else f"u{j}")
             self.constraints += [u >= exact - eps, u <= exact + eps]
             self._terms[key] = u
         return self._terms[key]  # type: ignore[return-value]
@@ -140,7 +147,7 @@ class Encoding:
         if t.kind == "identity":
             return u
         if t.kind == "clip":
-            lo, hi = _real(t.low), _real(t.high)  # type: ignore[arg-type]
+            lo, hi = real(t.low), real(t.high)  # type: ignore[arg-type]
             return z3.If(u < lo, lo, z3.If(u > hi, hi, u))
         raise Unsupported(f"tanh_affine output {self.policy.outputs[j].name!r} inside a linear "
                           "expression: state its bounds alone (e.g. "
@@ -153,7 +160,7 @@ class Encoding:
             for i in self._leaves():
                 node = self.policy.nodes[i]
                 assert isinstance(node, CategoricalLeaf)
-                values[i] = _real(node.probs[k])
+                values[i] = real(node.probs[k])
             self._terms[key] = self._tree(values)
         return self._terms[key]  # type: ignore[return-value]
 
@@ -169,10 +176,10 @@ class Encoding:
         return self._terms["action"]  # type: ignore[return-value]
 
     def linear(self, lin: Linear) -> z3.ArithRef:
-        expr: z3.ArithRef = _real(lin.const)
+        expr: z3.ArithRef = real(lin.const)
         for (kind, idx), coef in lin.terms:
             v = self.x[idx] if kind == "x" else self.output(idx) if kind == "y" else self.prob(idx)
-            expr = expr + _real(coef) * v
+            expr = expr + real(coef) * v
         return expr
 
     def formula(self, f: Formula, margin: Fraction = Fraction(0)) -> z3.BoolRef:
@@ -196,7 +203,7 @@ class Encoding:
         if tanh_vars and len(f.lin.terms) == 1:
             return self.tanh_compare(f, margin)
         e = self.linear(f.lin)
-        m = _real(margin)
+        m = real(margin)
         if f.op == "==":
             return e == 0
         return e + m <= 0 if (f.op == "<=" or margin) else e < 0
@@ -209,23 +216,20 @@ class Encoding:
         op = f.op if k > 0 else {"<=": ">=", "<": ">", "==": "=="}[f.op]
         t = self.policy.outputs[j].transform
         u = self.float_value(j)
-        m = _real(margin)
+        m = real(margin)
         if op == "==":
             return z3.And(self._tanh_atom(u, "<=", v, t, m), self._tanh_atom(u, ">=", v, t, m))
         return self._tanh_atom(u, op, v, t, m)
 
     @staticmethod
-    def _tanh_atom(u: z3.ArithRef, op: str, v: Fraction, t: object,
+    def _tanh_atom(u: z3.ArithRef, op: str, v: Fraction, t: Transform,
                    m: z3.ArithRef) -> z3.BoolRef:
-        if op in ("<=", ">"):  # y > v  <=>  y > float_down(v)  <=>  u >= first_above
-            edge = first_above(t, float_down(v))  # type: ignore[arg-type]
-            if edge is None:
-                return z3.BoolVal(op == "<=")
-            return u + m < _real(edge) if op == "<=" else u - m >= _real(edge)
-        edge = last_below(t, float_up(v))  # type: ignore[arg-type]  # y < v <=> u <= edge
-        if edge is None:
-            return z3.BoolVal(op == ">=")
-        return u + m <= _real(edge) if op == "<" else u - m > _real(edge)
+        cond = leaf_value_condition(t, op, v)
+        if isinstance(cond, bool):
+            return z3.BoolVal(cond)
+        rel, edge = cond
+        e = real(edge)
+        return {"<": u + m < e, "<=": u + m <= e, ">": u - m > e, ">=": u - m >= e}[rel]
 
 
 def find_violation(policy: Policy, region: Box, assume: Formula, guarantee: Formula,
