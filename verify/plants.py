@@ -93,6 +93,20 @@ class Plant:
             xs[k + 1] = self.step(xs[k], u)
         return xs
 
+    def simulate_many(self, policy: Policy, X0: np.ndarray, steps: int) -> np.ndarray:
+        """Trajectories (B, steps+1, n) from many initial states at once: a fast screen.
+        The matrix products are batched, so the rounding may differ from ``simulate`` in the
+        last bits; a trajectory that matters is simulated again with ``simulate``."""
+        X0 = np.atleast_2d(np.asarray(X0, dtype=np.float64))
+        xs = np.empty((X0.shape[0], steps + 1, self.n))
+        xs[:, 0] = X0
+        with np.errstate(all="ignore"):
+            for k in range(steps):
+                obs = xs[:, k] @ self.C.T + self.d
+                u = np.asarray(evaluate(policy, obs), dtype=float).reshape(len(X0), -1)
+                xs[:, k + 1] = xs[:, k] @ self.A.T + u @ self.B.T + self.c
+        return xs
+
     def to_statespace(self) -> control.StateSpace:
         """The plant as a discrete python-control system (without the affine terms)."""
         dt = True if self.dt is None else self.dt
