@@ -521,9 +521,7 @@ def test_non_box_properties_by_z3_agree_with_dense_sampling() -> None:
         ps = loads_properties(policy, toml_file([("n", a, g)]))
         with pytest.raises(PropertyError, match="box-shaped"):
             check(policy, ps, method="box")
-        (r,) = check(policy, ps)
-        (rs,) = check(policy, ps, method="smt")
-        assert (r.status, r.method) == (rs.status, rs.method)
+        (r,) = check(policy, ps, method="smt")
         context = f"{render(a)} => {render(g)}: {r}"
         if has_tanh_mix:
             assert r.status == "unknown", context

@@ -142,6 +142,11 @@ def _junit(policy_path: str, results: tuple[Any, ...], policy: Policy) -> str:
         elif r.status == "unknown":
             error = ET.SubElement(case, "error", message=f"unknown: {r.reason}", type="unknown")
             error.text = f"{r.method}: {r.reason}"
+        elif r.vacuous:
+            ET.SubElement(case, "properties").append(
+                ET.Element("property", name="vacuous", value="true"))
+            out = ET.SubElement(case, "system-out")
+            out.text = f"proved vacuously: {r.reason}"
     root = ET.Element("testsuites")
     root.append(suite)
     ET.indent(root)
@@ -149,7 +154,8 @@ def _junit(policy_path: str, results: tuple[Any, ...], policy: Policy) -> str:
 
 
 def _result_json(policy: Policy, r: Any) -> dict[str, Any]:
-    doc: dict[str, Any] = {"name": r.name, "status": r.status, "method": r.method,
+    doc: dict[str, Any] = {"name": r.name, "status": r.status, "vacuous": r.vacuous,
+                           "method": r.method,
                            "counterexample": _point(policy, r.counterexample),
                            "seconds": r.seconds, "leaf": r.leaf, "reason": r.reason}
     if policy.is_discrete:
@@ -174,7 +180,8 @@ def cmd_verify(args: argparse.Namespace) -> int:
     def show(r: Any) -> None:
         if quiet:
             return
-        print(f"  {r.status.upper():<9} {r.name:<{width}}  {r.seconds * 1000:8.1f} ms  {r.method}",
+        status = "VACUOUS" if r.vacuous else r.status.upper()
+        print(f"  {status:<9} {r.name:<{width}}  {r.seconds * 1000:8.1f} ms  {r.method}",
               flush=True)
         if r.status == "violated":
             print(f"            counterexample: {_named(policy, r.counterexample)} "
@@ -193,15 +200,19 @@ def cmd_verify(args: argparse.Namespace) -> int:
     proved = sum(r.status == "proved" for r in results)
     violated = sum(r.status == "violated" for r in results)
     unknown = len(results) - proved - violated
+    vacuous = sum(r.vacuous for r in results)
     if not quiet:
-        print(f"{proved} proved, {violated} violated, {unknown} unknown")
+        print(f"{proved} proved ({vacuous} vacuously), {violated} violated, {unknown} unknown"
+              if vacuous else f"{proved} proved, {violated} violated, {unknown} unknown")
     if args.json is not None:
         doc = {"policy": args.policy, "properties": [_result_json(policy, r) for r in results]}
         text = json.dumps(doc, indent=2, ensure_ascii=False, allow_nan=False) + "\n"
         write_text(text, args.json)
     if args.junit is not None:
         write_text_atomic(args.junit, _junit(args.policy, results, policy))
-    return EXIT_VIOLATED if violated else EXIT_UNKNOWN if unknown else 0
+    if violated or (args.strict and vacuous):
+        return EXIT_VIOLATED
+    return EXIT_UNKNOWN if unknown else 0
 
 
 def cmd_switching(args: argparse.Namespace) -> int:
@@ -260,8 +271,12 @@ def register(command: AddCommand) -> None:
     p.add_argument("properties", metavar="PROPS.toml", help="property file (TOML)")
     p.add_argument("--json", metavar="FILE", help="write the results as JSON ('-': stdout only)")
     p.add_argument("--junit", metavar="FILE", help="write JUnit XML: one test case per property")
-    p.add_argument("--method", choices=["auto", "box", "smt"], default="auto",
-                   help="auto: leaf boxes where exact, z3 otherwise (default)")
+    p.add_argument("--method", choices=["auto", "box", "lp", "smt"], default="auto",
+                   help="box: exact leaf-box bounds (box-shaped properties); lp: exact LPs per "
+                   "leaf (linear properties); smt: z3; auto: box, then lp, then z3 (default)")
+    p.add_argument("--strict", action="store_true",
+                   help="a vacuous proof (no input of the domain meets the assumption) counts "
+                   "as a failure: exit 1")
 
     p = command("switching", cmd_switching,
                 "How far each output jumps between neighbouring leaves.")
