@@ -24,6 +24,7 @@ from . import (
     export_commands,
     ir_commands,
     pnt_commands,
+    review_commands,
     train_commands,
     verify_commands,
 )
@@ -56,6 +57,7 @@ def build_parser() -> argparse.ArgumentParser:
     train_commands.register(command, sub)
     closed_loop_commands.register(command)
     pnt_commands.register(command, sub)
+    review_commands.register(command)
     return parser
 
 

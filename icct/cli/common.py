@@ -5,8 +5,11 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
+import tempfile
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any, NoReturn, Protocol
 
 from ..ir import Policy, dumps
@@ -75,6 +78,32 @@ def write_text(text: str, out: str | None) -> None:
         sys.stdout.write(text)
     else:
         write_text_atomic(out, text)
+
+
+def write_bytes(data: bytes, out: str | None, binary: bool = True) -> None:
+    """Write ``data`` to ``out`` atomically (temporary file renamed over it), or stdout
+    (refused for ``binary`` data when stdout is a terminal)."""
+    if out is None or out == "-":
+        if binary and sys.stdout.isatty():
+            raise UsageError("refusing to write a PNG to a terminal: give -o FILE")
+        sys.stdout.buffer.write(data)
+        sys.stdout.flush()
+        return
+    target = Path(out)
+    if target.is_dir():
+        raise OSError(21, "is a directory", out)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", dir=target.parent or ".")
+    except OSError as exc:
+        raise OSError(exc.errno, exc.strerror, out) from None
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, target)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
 
 
 def write_policy(policy: Policy, out: str | None) -> None:

@@ -3,9 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import os
-import sys
-import tempfile
 from pathlib import Path
 
 from export import generate_c, generate_python, render, to_dot, to_text
@@ -14,7 +11,7 @@ from export.numbers import MAX_DIGITS
 from ..ir import digest, load
 from ..ir.jsonio import write_text_atomic
 from ..specs import parse_values
-from .common import AddCommand, UsageError, write_text
+from .common import AddCommand, UsageError, write_bytes, write_text
 
 PICTURES = ("svg", "png")
 TEXTS = {"text": "paragraph", "rules": "rules", "markdown": "markdown"}
@@ -34,32 +31,6 @@ def _precision(text: str) -> int | None:
     return value
 
 
-def _write_bytes(data: bytes, out: str | None, binary: bool) -> None:
-    """Write ``data`` to ``out`` atomically (temporary file renamed over it), or stdout
-    (refused for ``binary`` data when stdout is a terminal)."""
-    if out is None or out == "-":
-        if binary and sys.stdout.isatty():
-            raise UsageError("refusing to write a PNG to a terminal: give -o FILE")
-        sys.stdout.buffer.write(data)
-        sys.stdout.flush()
-        return
-    target = Path(out)
-    if target.is_dir():
-        raise OSError(21, "is a directory", out)
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", dir=target.parent or ".")
-    except OSError as exc:
-        raise OSError(exc.errno, exc.strerror, out) from None
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, target)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def cmd_render(args: argparse.Namespace) -> int:
     policy = load(args.policy)
     precision = _precision(args.precision)
@@ -74,7 +45,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     elif args.format == "dot":
         write_text(to_dot(policy, precision=precision, highlight=highlight), args.output)
     else:
-        _write_bytes(render(policy, args.format, precision=precision, highlight=highlight),
+        write_bytes(render(policy, args.format, precision=precision, highlight=highlight),
                      args.output, binary=args.format == "png")
     return 0
 

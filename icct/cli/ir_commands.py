@@ -10,6 +10,7 @@ from ..batch import read_inputs, results_csv
 from ..ir import (
     Policy,
     Split,
+    digest,
     evaluate,
     in_domain,
     load,
@@ -38,6 +39,7 @@ def cmd_info(args: argparse.Namespace) -> int:
     if args.json:
         print_json({
             "name": policy.name,
+            "sha256": digest(policy),
             "depth": s.depth,
             "leaves": s.leaves,
             "splits": s.splits,

@@ -20,7 +20,9 @@ from .common import (
     add_plain,
     int_at_least,
     print_json,
+    write_bytes,
     write_policy,
+    write_text,
 )
 
 
@@ -84,18 +86,38 @@ def _export(args: argparse.Namespace) -> int:
 
 
 def _rollout(args: argparse.Namespace) -> int:
-    from ..train import rollout
+    from ..train.rollout import record
 
     policy = load(args.policy)
+    if args.plot is not None and not args.plot.endswith(".png"):
+        raise UsageError(f"--plot writes a PNG: give a file name ending in .png, "
+                         f"got {args.plot!r}")
     with _usage_errors():
-        returns = rollout(policy, args.env, args.episodes, args.seed)
-    mean = sum(returns) / len(returns)
+        trace = record(policy, args.env, args.episodes, args.seed)
+    summary = trace.summary()
+    if args.record is not None:
+        write_text(trace.csv(), args.record)
+    if args.plot is not None:
+        from ..review.plots import png, trace_plot
+
+        write_bytes(png(trace_plot(trace)), args.plot)
+    returns = summary["returns"]
     if args.json:
-        print_json({"env": args.env, "returns": returns, "mean": mean})
-    else:
-        for i, r in enumerate(returns):
-            print(f"episode {i} (seed {args.seed + i}): return {r:.2f}")
-        print(f"mean return over {len(returns)} episodes: {mean:.2f}")
+        print_json({"env": args.env, "returns": returns, "mean": summary["mean_return"],
+                    "steps": summary["steps"],
+                    "steps_outside_domain": summary["steps_outside_domain"],
+                    "leaf_visits": summary["leaf_visits"]})
+        return 0
+    for i, r in enumerate(returns):
+        print(f"episode {i} (seed {args.seed + i}): return {r:.2f}")
+    print(f"mean return over {len(returns)} episodes: {summary['mean_return']:.2f}")
+    outside = summary["steps_outside_domain"]
+    print(f"{outside} of {summary['steps']} steps had an observation outside the policy's "
+          "declared domain" + (" (no verified property covers those)" if outside else ""))
+    print(f"leaves used: {summary['leaves_visited']} of {summary['leaves']}")
+    for path in (args.record, args.plot):
+        if path not in (None, "-"):
+            print(f"wrote {path}")
     return 0
 
 
@@ -165,4 +187,8 @@ def register(command: AddCommand, sub: Any) -> None:
     r.add_argument("--env", required=True, help="Gymnasium environment id")
     r.add_argument("--episodes", type=int_at_least(1), default=5)
     r.add_argument("--seed", type=int, default=0, help="seed of the first episode's reset")
+    r.add_argument("--record", metavar="TRACE.csv", help="write every step (inputs, outputs, "
+                   "reward, leaf, in_domain) as CSV ('-': stdout)")
+    r.add_argument("--plot", metavar="TRACE.png", help="draw the steps (inputs against their "
+                   "domain, outputs, leaf) as a PNG")
     r.add_argument("--json", action="store_true")
