@@ -8,12 +8,12 @@ TORCH_PIN := torch==2.13.0
 EXAMPLE := examples/inverted_pendulum.json
 PROPS := examples/inverted_pendulum.props.toml
 
-.PHONY: setup demo tour test lint bench graphviz clean
+.PHONY: setup demo tour test lint bench graphviz chromium clean
 
 $(STAMP): pyproject.toml
 	@echo "$(PYTHON) -m venv $(VENV)"
 	@$(PYTHON) -m venv $(VENV) || { echo "'$(PYTHON) -m venv' failed: install Python's venv module (Debian/Ubuntu: apt-get install python3-venv) or set PYTHON=/path/to/python3.11"; rm -rf $(VENV); exit 1; }
-	$(BIN)/python -m pip install --quiet "$(TORCH_PIN)" -e ".[train,envs,sumo,sklearn,dev]"
+	$(BIN)/python -m pip install --quiet "$(TORCH_PIN)" -e ".[train,envs,sumo,sklearn,studio,dev]"
 	touch $(STAMP)
 
 # graphviz's `dot` renders SVG/PNG; installed with apt when we are root, else explained.
@@ -27,7 +27,20 @@ graphviz:
 	  echo "note: graphviz's dot is missing; to render SVG/PNG install it (Debian/Ubuntu: sudo apt-get install graphviz)"; \
 	fi
 
-setup: $(STAMP) graphviz
+# Debian's chromium for the studio's and the report's browser tests (Playwright drives
+# /usr/bin/chromium; it never downloads a browser of its own); installed with apt when root.
+chromium:
+	@if command -v chromium >/dev/null 2>&1; then :; \
+	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+	  echo "installing chromium with apt-get"; \
+	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq \
+	    --no-install-recommends chromium fonts-dejavu-core >/dev/null) \
+	    || echo "note: apt-get could not install chromium; the browser tests will be skipped"; \
+	else \
+	  echo "note: chromium is missing; the browser tests are skipped (Debian/Ubuntu: sudo apt-get install chromium)"; \
+	fi
+
+setup: $(STAMP) graphviz chromium
 
 DEMO := build/demo
 # About 3 minutes of SAC on 2 cores; the demo's summary says what return it reached.

@@ -241,6 +241,24 @@ class Policy:
         """Node ids of all leaves, in node order."""
         return tuple(i for i, n in enumerate(self.nodes) if not isinstance(n, Split))
 
+    # Jupyter display. The IR is the bottom layer: ``icct.ir`` never imports ``export`` when
+    # it is loaded (that would make every import of the IR pay for Graphviz and the
+    # verifier, and tie the layers in a cycle). The picture is drawn by a lazy import on
+    # first display instead of a hook that ``export`` registers on import, so that a
+    # notebook that only imported ``icct.ir`` shows the tree too.
+
+    def _repr_svg_(self) -> str | None:
+        """The tree as SVG (None without Graphviz's dot: Jupyter then shows the next form)."""
+        from icct.review.notebook import policy_svg
+
+        return policy_svg(self)
+
+    def _repr_html_(self) -> str:
+        """The tree's picture, its inputs with their domains, its outputs and sha256."""
+        from icct.review.notebook import policy_html
+
+        return policy_html(self)
+
     def replace(self, **changes: Any) -> Policy:
         """A new validated policy with some fields changed (metadata is kept unless given)."""
         fields = {

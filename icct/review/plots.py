@@ -129,10 +129,10 @@ def output_map(policy: Policy, x_name: str, y_name: str, *, output: str | None =
         held[name] = float(v)
     j = 0
     if not policy.is_discrete:
-        j = policy.output_names.index(output) if output is not None else 0
         if output is not None and output not in policy.output_names:
             raise IRError(f"unknown output {output!r}; outputs are: "
                           f"{', '.join(policy.output_names)}")
+        j = policy.output_names.index(output) if output is not None else 0
     elif output is not None:
         raise IRError("a discrete policy has no continuous output to map; its action is drawn")
     x_lo, x_hi = axis_range(policy, ix, box)

@@ -214,6 +214,8 @@ def serve(session: Session, port: int = 0, open_browser: bool = True) -> int:
         threading.Timer(0.5, webbrowser.open, args=(url,)).start()
     try:
         server.run(sockets=[sock])
+    except KeyboardInterrupt:  # uvicorn re-raises Ctrl-C after its graceful shutdown
+        pass
     finally:
         sock.close()
     print("icct studio: stopped", file=sys.stderr)
