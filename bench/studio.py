@@ -32,8 +32,7 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))  # icct, verify, export
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # icct, verify, export
 
 from starlette.testclient import TestClient
 
@@ -41,6 +40,7 @@ from icct.ir import Split, dump, load, loads
 from icct.review.studio.server import create_app
 from icct.review.studio.session import Session
 
+ROOT = Path(__file__).resolve().parent.parent
 RUNS = 15
 TOKEN = "bench"
 PROPS = {

@@ -152,9 +152,12 @@ def test_icct_report_writes_the_file(tmp_path: Path, capsys: pytest.CaptureFixtu
                  "cart_position=-0.05:0.05,pole_angle=-0.02:0.02,cart_velocity=-0.05:0.05,"
                  "pole_angular_velocity=-0.05:0.05", "--safe", "-0.2 <= pole_angle <= 0.2",
                  "--horizon", "5", "--closed-loop-method", "intervals", "--map",
-                 "pole_angle,cart_velocity", "-o", str(out)]) == 0
+                 "pole_angle,cart_velocity", "--env", "icct/InvertedPendulum-v5", "--episodes",
+                 "2", "-o", str(out)]) == 0
     text = out.read_text()
     assert "Closed loop" in text and "intervals" in text.lower()
+    assert "Rollouts in icct/InvertedPendulum-v5" in text
+    assert "of the visited states lay inside the declared domain" in text
     assert "over pole_angle and cart_velocity" in text
     assert capsys.readouterr().out.strip() == f"wrote {out}"
 

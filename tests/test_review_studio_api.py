@@ -223,3 +223,51 @@ def test_the_page_runs_under_a_strict_content_security_policy(studio: Any) -> No
     assert r.text.count(f'nonce="{nonce}"') == 2  # the one style and the one script
     assert "{{" not in r.text
     assert client.get("/").headers["content-security-policy"] != csp  # a nonce per page
+
+
+@pytest.mark.parametrize(("argv", "message"), [
+    (["--properties", "no/such.toml"], "cannot read property file"),
+    (["--env", "NoSuchEnv-v9"], "NoSuchEnv-v9"),
+    (["--port", "70000"], "0..65535"),
+])
+def test_studio_bad_input_exits_2_before_serving(argv: list[str], message: str,
+                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    from icct.cli import main
+
+    assert main(["studio", "examples/inverted_pendulum.json", "--no-browser", *argv]) == 2
+    captured = capsys.readouterr()
+    assert captured.err.startswith("icct: error:") and message in captured.err
+    assert captured.err.count("\n") == 1 and "icct studio: http" not in captured.out
+
+
+def test_studio_refuses_a_port_in_use(tmp_path: Path,
+                                      capsys: pytest.CaptureFixture[str]) -> None:
+    import socket
+
+    from icct.cli import main
+
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen(1)
+        port = taken.getsockname()[1]
+        assert main(["studio", "examples/inverted_pendulum.json", "--no-browser", "--port",
+                     str(port), "-o", str(tmp_path / "s.json")]) == 2
+    assert f"cannot listen on 127.0.0.1:{port}" in capsys.readouterr().err
+
+
+def test_rollout_of_the_working_policy(tmp_path: Path) -> None:
+    policy = load("examples/inverted_pendulum.json")
+    session = Session(policy, save_path=tmp_path / "s.json", env_id="icct/InvertedPendulum-v5")
+    client = TestClient(create_app(session, TOKEN), base_url=BASE,
+                        headers={"Authorization": f"Bearer {TOKEN}"})
+    assert client.post("/api/rollout", json={"episodes": 0}).status_code == 422
+    assert client.post("/api/rollout", json={"episodes": "2"}).status_code == 422
+    r = client.post("/api/rollout", json={"episodes": 2})
+    assert r.status_code == 200
+    doc = r.json()
+    assert doc["episodes"] == 2 and len(doc["returns"]) == 2
+    assert sum(doc["leaf_visits"].values()) == doc["steps"]
+    assert 0.0 <= doc["share_inside_domain"] <= 1.0
+    assert doc["plot"].startswith("data:image/png;base64,")
+    report = client.get("/api/report").text
+    assert "Rollouts in icct/InvertedPendulum-v5" in report
