@@ -73,12 +73,32 @@ def test_studio_edit_a_threshold_and_see_the_verdict_change(studio: tuple[str, P
         page.fill("#threshold", "1e999")
         page.click("#apply")
         assert "not a finite number" in page.inner_text("#editor-error")
+        # a leaf's law: without the cart_velocity term leaf 3 is gentle near upright
+        gentle = page.locator("tr.property[data-name='gentle near upright']")
+        assert gentle.locator(".verdict .badge").inner_text() == "violated"
+        page.click("#picture g.node[data-node='3']")
+        page.fill("#coef-0-1", "0")
+        page.click("#apply")
+        page.wait_for_selector("tr.property.changed[data-name='gentle near upright']")
+        assert gentle.locator(".verdict .badge").inner_text() == "proved"
+        # prune: the subtree at node 4 becomes a copy of leaf 5
+        page.click("#picture g.node[data-node='4']")
+        page.select_option("#replace-with", "5")
+        page.click("#replace")
+        page.wait_for_selector("#edits li:nth-child(3)")
+        assert page.locator("#picture g.node").count() == 5
+        assert "replaced by a leaf" in page.inner_text("#changes")
+        page.click("#undo")
+        page.wait_for_selector("#picture g.node[data-node='6']")
+        page.click("#redo")
+        page.wait_for_selector("#edits li:nth-child(3)")
         page.click("#save")
         page.wait_for_selector("#banner.ok")
         assert problems == []
     edited = load(saved)
     assert edited.metadata["edited_from"] == digest(load(PENDULUM))
-    assert edited.nodes[0].threshold == 0.15
+    assert edited.nodes[0].threshold == 0.15 and len(edited.nodes) == 5
+    assert [e["kind"] for e in edited.metadata["edits"]] == ["split", "leaf", "pruned"]
 
 
 def test_report_renders_without_console_errors(tmp_path: Path) -> None:

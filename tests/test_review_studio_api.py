@@ -271,3 +271,9 @@ def test_rollout_of_the_working_policy(tmp_path: Path) -> None:
     assert doc["plot"].startswith("data:image/png;base64,")
     report = client.get("/api/report").text
     assert "Rollouts in icct/InvertedPendulum-v5" in report
+
+
+def test_websockets_are_refused(studio: Any) -> None:
+    client, _, _ = studio
+    with pytest.raises(Exception), client.websocket_connect(f"/?token={TOKEN}"):  # noqa: B017
+        pass

@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING, Any
 from export import to_text
 from icct import __version__
 from icct.ir import Policy, stats
+from icct.ir.model import thaw
 
 from . import plots
 from .analysis import analyse, verdict_counts
@@ -104,7 +105,7 @@ def _header(policy: Policy, sha: str, source: str | None, when: dt.datetime) -> 
     meta = ""
     if policy.metadata:
         meta = (f"<tr><th>metadata</th><td><code>"
-                f"{esc(json.dumps(dict(_plain(policy.metadata)), ensure_ascii=False))}"
+                f"{esc(json.dumps(thaw(policy.metadata), ensure_ascii=False))}"
                 "</code></td></tr>")
     kind = (f"discrete, actions: {', '.join(policy.actions or ())}" if policy.is_discrete
             else "continuous outputs")
@@ -114,12 +115,6 @@ def _header(policy: Policy, sha: str, source: str | None, when: dt.datetime) -> 
 {s.active_parameters} active parameters ({esc(kind)})</td></tr>{meta}
 <tr><th>generated</th><td>{esc(when.isoformat(timespec="seconds"))} by icct {esc(__version__)}
 </td></tr></table>"""
-
-
-def _plain(value: Any) -> Any:
-    from icct.ir.model import thaw
-
-    return thaw(value)
 
 
 def _interface(policy: Policy) -> str:

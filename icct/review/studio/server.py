@@ -62,6 +62,9 @@ class Guard:
         return None
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] == "websocket":  # the studio has none: refuse before any route
+            await send({"type": "websocket.close", "code": 1008})
+            return
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
@@ -92,17 +95,19 @@ async def _body(request: Request) -> bytes:
     return b"".join(chunks)
 
 
-def _page(nonce: str) -> str:
+def _page_template() -> str:
+    """The page with its CSS and JS inlined (read once, from the package itself)."""
     static = resources.files(__package__) / "static"
     page = (static / "page.html").read_text(encoding="utf-8")
     return (page.replace("{{CSS}}", (static / "studio.css").read_text(encoding="utf-8"))
-            .replace("{{JS}}", (static / "studio.js").read_text(encoding="utf-8"))
-            .replace("{{NONCE}}", nonce))
+            .replace("{{JS}}", (static / "studio.js").read_text(encoding="utf-8")))
 
 
 def create_app(session: Session, token: str,
                hosts: frozenset[str] = frozenset({HOST, "localhost"})) -> ASGIApp:
     """The studio as an ASGI app answering only requests that carry ``token``."""
+
+    template = _page_template()
 
     def json_response(value: Any) -> Response:
         text = json.dumps(value, ensure_ascii=False, allow_nan=False)
@@ -113,7 +118,7 @@ def create_app(session: Session, token: str,
         csp = (f"default-src 'none'; script-src 'nonce-{nonce}'; style-src 'nonce-{nonce}'; "
                "img-src 'self' data:; connect-src 'self'; base-uri 'none'; "
                "form-action 'none'; frame-ancestors 'none'")
-        return HTMLResponse(_page(nonce), headers={**_HEADERS,
+        return HTMLResponse(template.replace("{{NONCE}}", nonce), headers={**_HEADERS,
                                                    "Content-Security-Policy": csp})
 
     async def get_policy(request: Request) -> Response:

@@ -24,6 +24,8 @@ from ..analysis import analyse, compare
 from ..edits import diff
 from ..picture import tree_svg
 
+PLOT_CACHE = 16  # output maps kept (PNG bytes, about 40 kB each)
+
 
 class StudioError(Exception):
     """A refused request: the HTTP status and one line saying why."""
@@ -65,6 +67,7 @@ class Session:
         self.history: list[State] = [first]
         self.index = 0
         self._pictures: dict[str, tuple[str | None, str | None]] = {}
+        self._plots: dict[tuple[str, str | None, str | None, str | None], bytes] = {}
         self._trace: Any = None
 
     # ------------------------------------------------------------------ state
@@ -197,10 +200,14 @@ class Session:
 
     def plot(self, x: str | None, y: str | None, output: str | None) -> bytes:
         """PNG of the working policy's output map over inputs x and y (defaults: the two
-        the tree uses most), counterexamples marked."""
+        the tree uses most), counterexamples marked; the last few are kept, so undo and
+        redo redraw at once."""
         with self._lock:
             state = self.current
             policy = state.policy
+            key = (state.analysis["sha256"], x, y, output)
+            if key in self._plots:
+                return self._plots[key]
             try:
                 if x is None or y is None:
                     x, y = plots.default_axes(policy)
@@ -210,7 +217,11 @@ class Session:
                 fig = plots.output_map(policy, x, y, output=output or None, marks=marks)
             except IRError as exc:
                 raise StudioError(422, str(exc)) from None
-            return plots.png(fig)
+            data = plots.png(fig)
+            if len(self._plots) >= PLOT_CACHE:
+                del self._plots[next(iter(self._plots))]
+            self._plots[key] = data
+            return data
 
     def rollout(self, episodes: int, seed: int = 0) -> dict[str, Any]:
         """Episodes of the working policy in the session's environment: the summary and
