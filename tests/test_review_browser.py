@@ -66,7 +66,8 @@ def test_studio_edit_a_threshold_and_see_the_verdict_change(studio: tuple[str, P
         assert "was proved" in row.locator(".verdict").inner_text()
         assert "pole_angle <= 0.013 → pole_angle <= 0.15" in page.inner_text("#changes")
         assert page.locator("#picture g.node.touched").count() == 4
-        page.wait_for_selector("#plot[data-loaded]")
+        sha = page.get_attribute("#sha", "title")
+        page.wait_for_selector(f"#plot[data-loaded='{sha}']")  # the map of the edited tree
         BUILD.mkdir(exist_ok=True)
         page.screenshot(path=str(BUILD / "studio.png"), full_page=True)
         # a bad number is refused on the page, and nothing changes
