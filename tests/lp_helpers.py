@@ -18,7 +18,7 @@ Matrix = list[list[Fraction]]
 def _solve(A: Matrix, b: list[Fraction]) -> list[Fraction] | None:
     """The unique solution of the square system A z = b (Gauss–Jordan), or None."""
     n = len(A)
-    M = [row[:] + [b[i]] for i, row in enumerate(A)]
+    M = [[*row, b[i]] for i, row in enumerate(A)]
     for col in range(n):
         pivot = next((r for r in range(col, n) if M[r][col] != 0), None)
         if pivot is None:
