@@ -96,7 +96,7 @@ def test_the_report_is_self_contained_and_complete() -> None:
     assert len(rows) == len(props.properties)
     for result in verify.check(policy, props):
         assert result.name in body
-    for word in ("proved", "violated", "leaf boxes (exact)", "z3"):
+    for word in ("proved", "violated", "leaf boxes (exact)", "LP per leaf"):
         assert word in body
     # the exact bounds, as shortest round-trip doubles
     (force,) = verify.output_range(policy)
