@@ -1,7 +1,7 @@
 """Linear programs whose answers are proofs: HiGHS finds them, exact bounds confirm them.
 
 Every LP here is ``max cᵀz  s.t.  G z ≤ h,  lo ≤ z ≤ hi`` with float64 data taken as the exact
-rationals they store and a finite box. HiGHS (through ``scipy.optimize.linprog``) solves in
+rationals they store and a finite box. HiGHS (``highspy``) solves in
 floating point with tolerances, so its optimum may be slightly wrong; it is used only as a
 hint. The answer that counts is a rigorous upper bound from its dual multipliers, the
 safe-bound argument of Neumaier & Shcherbina (Math. Programming 99, 2004): for any y ≥ 0
@@ -32,9 +32,9 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import highspy
 import numpy as np
 import scipy.sparse as sp
-from scipy.optimize import linprog
 
 U = 2.0**-53  # unit roundoff of float64
 ETA = 2.0**-1074  # smallest subnormal: the absolute error of an underflowing operation
@@ -70,20 +70,36 @@ class Solution:
 
 def upper_bound(lp: LP, y: np.ndarray) -> float:
     """A rigorous upper bound on the LP's optimum from multipliers y (clipped to y ≥ 0)."""
-    y = np.where(np.isfinite(y) & (y > 0), y, 0.0)
-    m, n = lp.G.shape
-    with np.errstate(all="ignore"):
-        r = lp.c - lp.G.T @ y
-        e_r = 4 * gamma(m + 2) * (np.abs(lp.c) + np.abs(lp.G).T @ y) + 4 * (m + 2) * ETA
-        rl, rh = r - e_r, r + e_r
-        corners = np.maximum(np.maximum(rl * lp.lo, rl * lp.hi),
-                             np.maximum(rh * lp.lo, rh * lp.hi))
-        dual = y * lp.h
-        total = float(dual.sum() + corners.sum())
-        err = float(4 * gamma(m + n + 2) * (np.abs(dual).sum() + np.abs(corners).sum())
-                    + 4 * (m + n + 2) * ETA)
-    bound = math.nextafter(total + err, math.inf)
-    return bound if math.isfinite(bound) else math.inf
+    return float(upper_bounds([lp], [y])[0])
+
+
+def upper_bounds(lps: Sequence[LP], ys: Sequence[np.ndarray]) -> np.ndarray:
+    """``upper_bound`` of many LPs, vectorized over the LPs of each shape."""
+    out = np.empty(len(lps))
+    groups: dict[tuple[int, int], list[int]] = {}
+    for i, lp in enumerate(lps):
+        groups.setdefault(lp.G.shape, []).append(i)
+    for (m, n), idx in groups.items():
+        c = np.array([lps[i].c for i in idx]).reshape(len(idx), n)
+        G = np.array([lps[i].G for i in idx]).reshape(len(idx), m, n)
+        h = np.array([lps[i].h for i in idx]).reshape(len(idx), m)
+        lo = np.array([lps[i].lo for i in idx]).reshape(len(idx), n)
+        hi = np.array([lps[i].hi for i in idx]).reshape(len(idx), n)
+        y = np.array([ys[i] for i in idx], dtype=np.float64).reshape(len(idx), m)
+        y = np.where(np.isfinite(y) & (y > 0), y, 0.0)
+        with np.errstate(all="ignore"):
+            r = c - np.einsum("bmn,bm->bn", G, y)
+            e_r = 4 * gamma(m + 2) * (np.abs(c) + np.einsum("bmn,bm->bn", np.abs(G), y)) \
+                + 4 * (m + 2) * ETA
+            rl, rh = r - e_r, r + e_r
+            corners = np.maximum(np.maximum(rl * lo, rl * hi), np.maximum(rh * lo, rh * hi))
+            dual = y * h
+            total = dual.sum(axis=1) + corners.sum(axis=1)
+            err = 4 * gamma(m + n + 2) * (np.abs(dual).sum(axis=1) + np.abs(corners).sum(axis=1)) \
+                + 4 * (m + n + 2) * ETA
+            bound = np.nextafter(total + err, np.inf)
+        out[idx] = np.where(np.isfinite(bound), bound, np.inf)
+    return out
 
 
 def maximize(lps: Sequence[LP]) -> list[Solution]:
@@ -95,31 +111,53 @@ def maximize(lps: Sequence[LP]) -> list[Solution]:
         sols = [_solve_blocks([lp]) or [(math.nan, None, np.zeros(len(lp.h)))]
                 for lp in lps]
         sols = [s[0] for s in sols]  # type: ignore[index]
-    return [Solution(upper_bound(lp, y), value, x, y)
-            for lp, (value, x, y) in zip(lps, sols, strict=True)]
+    bounds = upper_bounds(lps, [y for _, _, y in sols])
+    return [Solution(float(b), value, x, y)
+            for b, (value, x, y) in zip(bounds, sols, strict=True)]
 
 
 def _solve_blocks(lps: Sequence[LP]) -> list[tuple[float, np.ndarray | None, np.ndarray]] | None:
     """HiGHS on the block-diagonal LP; None unless it ends optimal."""
     c = np.concatenate([lp.c for lp in lps])
-    lo = np.concatenate([lp.lo for lp in lps])
-    hi = np.concatenate([lp.hi for lp in lps])
-    h = np.concatenate([lp.h for lp in lps])
-    blocks = [sp.csr_matrix(lp.G) if lp.G.shape[0] else sp.csr_matrix((0, lp.G.shape[1]))
-              for lp in lps]
-    A = sp.block_diag(blocks, format="csr") if len(blocks) > 1 else blocks[0]
-    if not np.isfinite(c).all() or not np.isfinite(h).all():
+    if not np.isfinite(c).all() or not all(np.isfinite(lp.h).all() for lp in lps):
         return None
-    res = linprog(-c, A_ub=A if A.shape[0] else None, b_ub=h if A.shape[0] else None,
-                  bounds=np.column_stack([lo, hi]), method="highs")
-    if res.status != 0 or res.x is None:
+    rows, cols, vals = [], [], []
+    row = col = 0
+    for lp in lps:
+        r, k = np.nonzero(lp.G)
+        rows.append(r + row)
+        cols.append(k + col)
+        vals.append(lp.G[r, k])
+        row, col = row + lp.G.shape[0], col + lp.G.shape[1]
+    A = sp.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                      shape=(row, col))
+    model = highspy.HighsLp()
+    model.num_col_, model.num_row_ = col, row
+    model.col_cost_ = -c  # minimize -cᵀz
+    model.col_lower_ = np.concatenate([lp.lo for lp in lps])
+    model.col_upper_ = np.concatenate([lp.hi for lp in lps])
+    model.row_lower_ = np.full(row, -highspy.kHighsInf)
+    model.row_upper_ = np.concatenate([lp.h for lp in lps])
+    model.a_matrix_.format_ = highspy.MatrixFormat.kColwise
+    model.a_matrix_.start_ = A.indptr
+    model.a_matrix_.index_ = A.indices
+    model.a_matrix_.value_ = A.data
+    solver = highspy.Highs()
+    solver.setOptionValue("output_flag", False)
+    if solver.passModel(model) == highspy.HighsStatus.kError:  # (kWarning: tiny values dropped)
         return None
-    y_all = -np.asarray(res.ineqlin.marginals) if A.shape[0] else np.zeros(0)
+    solver.run()
+    if solver.getModelStatus() != highspy.HighsModelStatus.kOptimal:
+        return None
+    solution = solver.getSolution()
+    x_all = np.asarray(solution.col_value, dtype=np.float64)
+    # minimization: a binding <= row has dual <= 0; the multipliers of max cᵀz are -dual
+    y_all = -np.asarray(solution.row_dual, dtype=np.float64) if row else np.zeros(0)
     out = []
     col = row = 0
     for lp in lps:
         n, m = len(lp.c), len(lp.h)
-        x = np.asarray(res.x[col:col + n], dtype=np.float64)
+        x = x_all[col:col + n]
         out.append((float(lp.c @ x), x, y_all[row:row + m]))
         col, row = col + n, row + m
     return out

@@ -16,9 +16,9 @@ import itertools
 import math
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from fractions import Fraction
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -41,6 +41,9 @@ class ClosedLoopResult:
     step: int | None  # first violating step (unsafe), or the step that stayed open (unknown)
     reason: str | None
     seconds: float
+    stats: tuple[Any, ...] = field(default=(), compare=False, repr=False)  # per step
+    sets: list[Any] | None = field(default=None, compare=False, repr=False)  # for pictures
+    invariant: Any = field(default=None, compare=False)  # horizon inf: {"A", "b"}
 
 
 def state_policy(plant: Plant) -> Policy:

@@ -1,0 +1,283 @@
+"""Closed-loop reachability by polytopes (``method="polytopes"``): exact up to rounding for
+trees whose outputs are identity or clip, a sound enclosure for tanh_affine.
+
+From the initial box, every step maps each piece (``pieces.py``) through the leaf cells and
+clip pieces it meets, so the reachable set is a union of affine images of polytopes with no
+wrapping. Each step checks, by LPs with rigorous bounds, that every piece's states satisfy
+the safe set and that its observations lie in the policy's declared domain (steps 0..N−1).
+To keep the number of pieces bounded, pieces are merged into one template polyhedron (box
+and octagon directions, supports by LP) when there are more than ``max_pieces``, and a piece
+whose polytope has grown many rows is re-based the same way.
+
+A check that fails yields a candidate: when the piece's base coordinates are still the
+initial state, the LP's point is a concrete initial state and is simulated in float64 with
+the reference evaluator; if that trajectory violates, it is the counterexample ("unsafe").
+Otherwise the initial box is split in two along the input that matters most for the failed
+check and each half is analysed again (refinement), until every part is proved, a
+counterexample replays, or the time runs out ("unknown" with the number of steps proved for
+the whole initial box).
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from fractions import Fraction
+
+import numpy as np
+
+from icct.ir import Policy
+
+from ..expressions import Formula, nnf
+from ..lp_properties import Case, cases
+from ..plants import Plant
+from .common import ClosedLoopResult, Deadline, falsify, replay, state_policy
+from .pieces import (
+    Affine,
+    Loop,
+    Piece,
+    constrain,
+    nonempty,
+    obs_ranges,
+    step,
+    supports,
+    witness,
+)
+
+MAX_PIECES = 16
+MAX_ROWS = 64
+MAX_DEPTH = 12  # halvings of the initial box
+METHOD = ("polytopes: piecewise-affine reachability by LPs per leaf piece (rigorous bounds), "
+          "exact rational plant, float64 controller (observations rounded, leaf rounding "
+          "bounded)")
+
+Progress = Callable[[int, int, int, float], None]  # step, horizon, pieces, seconds so far
+
+
+@dataclass(frozen=True)
+class StepStats:
+    step: int
+    pieces: int
+    seconds: float
+
+
+@dataclass
+class _Run:
+    """The reach analysis of one initial box."""
+
+    status: str  # "safe" | "unsafe" | "open" | "timeout"
+    proved: int  # steps 0..proved-1 hold for every state of the box (states and domain)
+    trajectory: np.ndarray | None = None
+    step: int | None = None
+    reason: str | None = None
+    split: int | None = None  # the input to split the box along, for "open"
+    sets: list[list[Piece]] | None = None
+    stats: list[StepStats] | None = None
+
+
+def directions(n: int) -> np.ndarray:
+    """Template directions: ±eᵢ (first), then ±eᵢ ± eⱼ for up to 6 states."""
+    eye = np.eye(n)
+    rows = [*eye, *(-eye)]
+    if n <= 6:
+        for i, j in itertools.combinations(range(n), 2):
+            for si, sj in ((1, 1), (1, -1), (-1, 1), (-1, -1)):
+                v = np.zeros(n)
+                v[i], v[j] = si, sj
+                rows.append(v)
+    return np.array(rows)
+
+
+def hull(pieces: list[Piece], origin: int, H: np.ndarray) -> Piece:
+    """One template polyhedron {x : H x ≤ h} containing every piece (h by rigorous LPs;
+    H's first 2n rows are ±eᵢ), with the facet directions of the pieces' base boxes added:
+    a piece that is an affine image of a box is then contained tightly."""
+    n = H.shape[1]
+    extra = []
+    for p in sorted(pieces, key=lambda p: -float(np.prod(p.hi - p.lo)))[:4]:
+        with np.errstate(all="ignore"):
+            try:
+                inv = np.linalg.inv(p.T)
+            except np.linalg.LinAlgError:
+                continue
+        norms = np.abs(inv).max(axis=1, keepdims=True)
+        if np.isfinite(inv).all() and (norms > 0).all() and np.linalg.cond(p.T) < 1e10:
+            extra += [*(inv / norms), *(-inv / norms)]
+    D = np.vstack([H, *([np.array(extra)] if extra else [])])
+    f = Affine(D, np.zeros(len(D)), np.zeros(len(D)))
+    h = np.max(np.array(supports([(p, f) for p in pieces])), axis=0)
+    hi, lo = h[:n], -h[n:2 * n]
+    return Piece(D[2 * n:], h[2 * n:], lo, hi, np.eye(n), np.zeros(n), np.zeros(n), origin)
+
+
+def merge(pieces: list[Piece], origin: int, H: np.ndarray, limit: int) -> list[Piece]:
+    """At most ``limit`` pieces: those in the same leaf merged into one hull each (all of
+    them into one if there are still too many)."""
+    groups: dict[int | None, list[Piece]] = {}
+    for p in pieces:
+        groups.setdefault(p.leaf, []).append(p)
+    if len(groups) > limit:
+        return [hull(pieces, origin, H)]
+    return [g[0] if len(g) == 1 else hull(g, origin, H) for g in groups.values()]
+
+
+def unsafe_rows(plant: Plant, safe: Formula) -> list[Case]:
+    """The complement of the safe set as cases of rows over the state."""
+    return cases(state_policy(plant), nnf(safe, True))
+
+
+def _case_affine(case: Case, n: int, mag: np.ndarray) -> Affine:
+    """The rows of a case (Σ k x + c <= 0, strict ones relaxed) as float data with the
+    rounding of their rational coefficients in ``err``."""
+    A = np.zeros((len(case.rows), n))
+    a0 = np.zeros(len(case.rows))
+    err = np.zeros(len(case.rows))
+    for r, row in enumerate(case.rows):
+        for i, k in row.x:
+            A[r, i] = float(k)
+            err[r] += float(abs(k - Fraction(A[r, i]))) * 2 * mag[i]
+        a0[r] = float(row.const)
+        err[r] += float(abs(row.const - Fraction(a0[r]))) * 2 + 1e-300
+    return Affine(A, a0, err)
+
+
+def _domain_rows(policy: Policy) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    lo = np.array([-np.inf if i.low is None else i.low for i in policy.inputs])
+    hi = np.array([np.inf if i.high is None else i.high for i in policy.inputs])
+    return lo, hi, np.isfinite(lo) | np.isfinite(hi)
+
+
+def polytopes(policy: Policy, plant: Plant, init: tuple[np.ndarray, np.ndarray], safe: Formula,
+              horizon: int, *, deadline: Deadline, max_pieces: int = MAX_PIECES,
+              progress: Progress | None = None, keep_sets: bool = False) -> ClosedLoopResult:
+    """Safety of ``safe`` for ``horizon`` steps from the box ``init`` (see the module)."""
+    start = time.perf_counter()
+    plant = plant.bind(policy)
+    loop = Loop(policy, plant)
+    bad = unsafe_rows(plant, safe)
+    lo0, hi0 = (np.asarray(a, float) for a in init)
+    queue: list[tuple[np.ndarray, np.ndarray, int, int]] = [(lo0, hi0, 0, 0)]
+    proved = horizon
+    first: _Run | None = None
+    parts = 0
+    reason = None
+    while queue:
+        lo, hi, depth, inherited = queue.pop()
+        run = _reach(loop, bad, safe, (lo, hi), horizon, deadline, max_pieces,
+                     progress if depth == 0 else None, keep_sets and depth == 0)
+        first = first or run
+        parts += 1
+        if run.status == "unsafe":
+            return ClosedLoopResult("unsafe", METHOD, run.trajectory, run.step, run.reason,
+                                    time.perf_counter() - start, stats=tuple(first.stats or ()),
+                                    sets=first.sets)
+        if run.status == "safe":
+            continue
+        if run.status == "timeout" or depth >= MAX_DEPTH or deadline.passed():
+            proved = min(proved, max(run.proved, inherited))
+            reason = run.reason if run.status == "timeout" else (
+                f"{run.reason}; the initial box was split {depth} times without deciding it")
+            proved = min([proved, *(q[3] for q in queue)])
+            queue.clear()
+            break
+        proved_here = max(run.proved, inherited)
+        k = run.split if run.split is not None else int(np.argmax((hi - lo) / np.maximum(
+            hi0 - lo0, 1e-300)))
+        mid = (lo[k] + hi[k]) / 2
+        left_hi, right_lo = hi.copy(), lo.copy()
+        left_hi[k], right_lo[k] = mid, mid
+        queue += [(right_lo, hi, depth + 1, proved_here), (lo, left_hi, depth + 1, proved_here)]
+    seconds = time.perf_counter() - start
+    assert first is not None
+    extra = {"stats": tuple(first.stats or ()), "sets": first.sets}
+    if reason is None:
+        note = None if parts == 1 else f"proved on {parts} parts of the initial box"
+        return ClosedLoopResult("safe", METHOD, None, None, note, seconds, **extra)
+    found = falsify(policy, plant, init, safe, horizon)
+    if found is not None:
+        return ClosedLoopResult("unsafe", METHOD + "; counterexample by simulation", *found,
+                                time.perf_counter() - start, **extra)
+    return ClosedLoopResult("unknown", METHOD, None, proved,
+                            f"{reason}; steps 0..{proved - 1} proved safe for every initial "
+                            f"state" if proved > 0 else reason, seconds, **extra)
+
+
+def _reach(loop: Loop, bad: list[Case], safe: Formula, box: tuple[np.ndarray, np.ndarray],
+           horizon: int, deadline: Deadline, max_pieces: int, progress: Progress | None,
+           keep_sets: bool) -> _Run:
+    policy, plant = loop.policy, loop.plant
+    n = plant.n
+    H = directions(n)
+    d_lo, d_hi, bounded = _domain_rows(policy)
+    pieces = [Piece.box(*box)]
+    sets: list[list[Piece]] | None = [pieces] if keep_sets else None
+    stats: list[StepStats] = []
+    t0 = time.perf_counter()
+
+    def candidate(piece: Piece, xi: np.ndarray | None, k: int, what: str) -> _Run:
+        """Replay the candidate if it is an initial state; else ask for a split."""
+        if xi is not None and piece.origin == 0:
+            x0 = np.clip(xi, box[0], box[1])
+            found = replay(policy, plant, safe, x0, horizon)
+            if found is not None:
+                return _Run("unsafe", k, found[0], found[1], found[2] + " (replayed in float64)")
+        split = None
+        if piece.origin == 0:
+            influence = np.abs(piece.T).sum(axis=0) * (box[1] - box[0])
+            split = int(np.argmax(influence))
+        return _Run("open", k, reason=f"the {what} at step {k} could not be proved",
+                    split=split, sets=sets, stats=stats)
+
+    violated = _check_safe(pieces, bad, n)
+    if violated is not None:
+        return candidate(pieces[violated[0]], violated[1], 0, "safe set")
+    for k in range(horizon):
+        if deadline.passed():
+            return _Run("timeout", k, reason=f"timeout at step {k} of {horizon}", sets=sets,
+                        stats=stats)
+        ranges = obs_ranges(loop, pieces)
+        for i, (zl, zh) in enumerate(ranges):
+            outside = bounded & ((zl < d_lo) | (zh > d_hi))
+            if outside.any():
+                r = int(np.flatnonzero(outside)[0])
+                sign = 1.0 if zh[r] > d_hi[r] else -1.0
+                obs = loop.observation()
+                f = Affine(sign * obs.A[r:r + 1], sign * obs.a0[r:r + 1], obs.err[r:r + 1])
+                return candidate(pieces[i], witness(pieces[i], f), k,
+                                 "observation's domain check")
+        succ = step(loop, pieces, ranges)
+        pieces = [s.piece for s in succ]
+        violated = _check_safe(pieces, bad, n)
+        if violated is not None:
+            return candidate(pieces[violated[0]], violated[1], k + 1, "safe set")
+        if len(pieces) > max_pieces:
+            pieces = merge(pieces, k + 1, H, max_pieces)
+        pieces = [hull([p], k + 1, H) if p.G.shape[0] > MAX_ROWS else p for p in pieces]
+        if sets is not None:
+            sets.append(pieces)
+        stats.append(StepStats(k + 1, len(pieces), time.perf_counter() - t0))
+        if progress is not None:
+            progress(k + 1, horizon, len(pieces), time.perf_counter() - t0)
+    return _Run("safe", horizon, sets=sets, stats=stats)
+
+
+def _check_safe(pieces: list[Piece], bad: list[Case], n: int
+                ) -> tuple[int, np.ndarray | None] | None:
+    """None when every piece is proved inside the safe set; else a piece index and a
+    candidate base point of it outside (the solver's)."""
+    if not bad:
+        return None
+    tests = []
+    for i, p in enumerate(pieces):
+        mag = p.state_mag()
+        for case in bad:
+            f = _case_affine(case, n, mag)
+            tests.append((i, constrain(p, f, np.zeros(len(f.a0)))))
+    alive = nonempty([t[1] for t in tests])
+    for (i, piece), ok in zip(tests, alive, strict=True):
+        if ok:
+            return i, witness(piece)
+    return None
+
