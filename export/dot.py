@@ -14,12 +14,13 @@ from collections.abc import Sequence
 
 import graphviz
 
+from icct.display import name_text, unit_text
 from icct.ir import CategoricalLeaf, Policy, Split, evaluate, in_domain, path
 
 from .errors import ExportError
 from .numbers import Numbers
 from .plan import argmax
-from .text import consequences, name_text, unit_text
+from .text import consequences
 
 FORMATS = ("svg", "png")
 PATH_COLOUR = "#c0392b"

@@ -22,6 +22,7 @@ from __future__ import annotations
 import bisect
 import math
 
+from icct.display import number
 from icct.ir import Policy, Split
 
 from .errors import ExportError
@@ -38,7 +39,7 @@ def check_precision(precision: int | None) -> int | None:
 
 
 def exact(x: float) -> str:
-    return "0" if x == 0 else _tidy(repr(float(x)))
+    return "0" if x == 0 else number(x)
 
 
 def _tidy(text: str) -> str:

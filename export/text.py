@@ -18,10 +18,10 @@ strings. Rules hold for inputs in the declared domain (stated in the header).
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass
 
+from icct.display import free_text, name_text, unit_text
 from icct.ir import Box, CategoricalLeaf, Interval, Policy, declared_domain, leaf_boxes
 
 from .errors import ExportError
@@ -29,38 +29,6 @@ from .numbers import Numbers
 from .plan import argmax, deployed, leaf_terms
 
 STYLES = ("paragraph", "rules", "markdown")
-_WORDS = frozenset({"If", "if", "and", "then", "In", "every", "case"})
-
-
-def name_text(name: str) -> str:
-    """A name as written in text: bare if it is a plain identifier, else a JSON string
-    (every non-printable character escaped)."""
-    if name.isidentifier() and name not in _WORDS:
-        return name
-    return _json(name)
-
-
-def unit_text(unit: str) -> str:
-    """A unit after a number: bare if it is one plain token, else a JSON string."""
-    if unit and all(ch.isprintable() and not ch.isspace() for ch in unit) \
-            and not any(ch in unit for ch in ',;"\\') and not unit.endswith("."):
-        return unit
-    return _json(unit)
-
-
-def _json(text: str) -> str:
-    """A JSON string literal for ``text`` that ``json.loads`` reads back exactly; printable
-    characters as themselves, the others as ``\\uXXXX`` escapes (a surrogate pair beyond
-    U+FFFF, as JSON requires)."""
-    quoted = json.dumps(text, ensure_ascii=False)
-    return "".join(ch if ch.isprintable() else json.dumps(ch)[1:-1] for ch in quoted)
-
-
-def free_text(text: str) -> str:
-    """Free text (a description) on one line: runs of white space as one space, other
-    non-printable characters (terminal escapes, controls) as ``\\uXXXX`` escapes."""
-    return "".join(ch if ch.isprintable() else json.dumps(ch)[1:-1]
-                   for ch in " ".join(text.split()))
 
 
 @dataclass(frozen=True)

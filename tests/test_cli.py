@@ -41,7 +41,7 @@ def test_info_json_has_the_documented_keys(capsys: pytest.CaptureFixture[str]) -
 
 def test_info_text_names_inputs_and_transform(capsys: pytest.CaptureFixture[str]) -> None:
     code, out, _ = run(capsys, "info", PENDULUM)
-    assert code == 0 and "pole_angle [rad]: -0.2 .. 0.2" in out and "tanh_affine [-3.0, 3.0]" in out
+    assert code == 0 and "pole_angle [rad]: -0.2 .. 0.2" in out and "tanh_affine [-3, 3]" in out
 
 
 def test_eval_json_equals_the_evaluator(capsys: pytest.CaptureFixture[str]) -> None:
@@ -331,7 +331,7 @@ def test_specialize_prune_and_prune_simplify_do_what_they_say(
 def test_info_text_of_a_discrete_policy(capsys: pytest.CaptureFixture[str]) -> None:
     code, out, _ = run(capsys, "info", LANE)
     assert code == 0 and "actions: keep_lane, change_left, slow_down" in out
-    assert "driver_style: -1.0 .. 1.0 role=embedding" in out
+    assert "driver_style: -1 .. 1 role=embedding" in out
 
 
 def test_spec_syntax_details(capsys: pytest.CaptureFixture[str]) -> None:

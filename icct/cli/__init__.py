@@ -10,6 +10,7 @@ itself with ``register``.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import traceback
 from collections.abc import Sequence
@@ -18,6 +19,7 @@ from export.errors import ExportError
 from verify.errors import PropertyError
 
 from .. import __version__
+from ..display import printable
 from ..ir import IRError
 from . import (
     closed_loop_commands,
@@ -27,7 +29,15 @@ from . import (
     train_commands,
     verify_commands,
 )
-from .common import EXIT_INTERNAL, EXIT_USAGE, Handler, Parser, UsageError
+from .common import (
+    EXIT_BROKEN_PIPE,
+    EXIT_INTERNAL,
+    EXIT_USAGE,
+    Handler,
+    Parser,
+    PrintableStream,
+    UsageError,
+)
 
 __all__ = ["build_parser", "main"]
 
@@ -77,29 +87,37 @@ def _attach_values(argv: list[str]) -> list[str]:
     return out
 
 
-# Characters str.splitlines() breaks at: escaped so an error stays on one line.
-_LINE_BREAKS = {c: repr(c)[1:-1] if c.isascii() else f"\\u{ord(c):04x}"
-                for c in "\n\r\x0b\x0c\x1c\x1d\x1e\x85\u2028\u2029"}
-
-
-def _one_line(message: str) -> str:
-    return message.translate(str.maketrans(_LINE_BREAKS))
-
-
 def _fail(message: str, status: int, debug: bool) -> int:
     if debug:
         traceback.print_exc()
-    print(f"icct: {_one_line(message)}", file=sys.stderr)
+    print(f"icct: {printable(message)}", file=sys.stderr)  # one line, whatever the message
     return status
+
+
+def _broken_pipe() -> int:
+    """The reader of stdout went away (``icct ... | head``): stop quietly, as Unix tools
+    do, with the status of a process ended by SIGPIPE."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())  # nothing left to flush at exit
+    except (OSError, ValueError):
+        pass
+    return EXIT_BROKEN_PIPE
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status (2 for any bad input)."""
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in argv
+    stdout = sys.stdout
+    sys.stdout = PrintableStream(stdout)  # type: ignore[assignment]
     try:
         args = build_parser().parse_args(_attach_values(argv))
-        return int(args.handler(args))
+        status = int(args.handler(args))
+        sys.stdout.flush()
+        return status
+    except BrokenPipeError:
+        return _broken_pipe()
     except (ExportError, IRError, PropertyError, UsageError) as exc:
         return _fail(f"error: {exc}", EXIT_USAGE, debug)
     except OSError as exc:
@@ -110,6 +128,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except Exception as exc:  # a bug, not bad input: say so, in one line
         return _fail(f"internal error (please report; --debug shows the traceback): "
                      f"{type(exc).__name__}: {exc}", EXIT_INTERNAL, debug)
+    finally:
+        sys.stdout = stdout
 
 
 if __name__ == "__main__":

@@ -1,4 +1,5 @@
-"""What every ``icct`` command shares: the usage error, JSON printing, number formatting."""
+"""What every ``icct`` command shares: the usage error, JSON printing, and how numbers and
+names from input files are shown (``icct.display``: exact numbers, escaped names)."""
 
 from __future__ import annotations
 
@@ -6,14 +7,16 @@ import argparse
 import json
 import math
 import sys
-from collections.abc import Callable
-from typing import Any, NoReturn, Protocol
+from collections.abc import Callable, Sequence
+from typing import Any, NoReturn, Protocol, TextIO
 
+from ..display import name_text, number, printable, unit_text
 from ..ir import Policy, dumps
 from ..ir.jsonio import write_text_atomic
 
 EXIT_USAGE = 2
 EXIT_INTERNAL = 4
+EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE, as a shell reports a tool ended by a closed pipe
 
 Handler = Callable[[argparse.Namespace], int]
 
@@ -65,8 +68,13 @@ def json_number(x: float) -> float | None:
     return float(x) if math.isfinite(x) else None
 
 
+def json_text(value: Any) -> str:
+    """Indented JSON; characters that are not printable escaped (still the same strings)."""
+    return printable(json.dumps(value, indent=2, ensure_ascii=False, allow_nan=False), "\n")
+
+
 def print_json(value: Any) -> None:
-    print(json.dumps(value, indent=2, ensure_ascii=False, allow_nan=False))
+    print(json_text(value))
 
 
 def write_text(text: str, out: str | None) -> None:
@@ -86,4 +94,31 @@ def count(n: int, one: str, many: str | None = None) -> str:
 
 
 def fmt(x: float | None) -> str:
-    return "unbounded" if x is None else repr(x)
+    return "unbounded" if x is None else number(x)
+
+
+def with_unit(text: str, unit: str) -> str:
+    """``text`` followed by ``unit`` (escaped), if there is one."""
+    return f"{text} {unit_text(unit)}" if unit else text
+
+
+def named(policy: Policy, x: Sequence[float]) -> str:
+    """``name = value unit, ...`` of one input, every value exact (it reads back as the
+    same double, so pasting it into ``icct eval`` replays the result)."""
+    return ", ".join(with_unit(f"{name_text(inp.name)} = {number(v)}", inp.unit)
+                     for inp, v in zip(policy.inputs, x, strict=True))
+
+
+class PrintableStream:
+    """A text stream that shows every non-printable character but the line break as an
+    escape (``icct.display``): the last guard between file content and a terminal."""
+
+    def __init__(self, stream: TextIO) -> None:
+        self._stream = stream
+
+    def write(self, text: str) -> int:
+        self._stream.write(printable(text, "\n"))
+        return len(text)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._stream, name)

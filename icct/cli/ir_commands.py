@@ -7,6 +7,7 @@ import itertools
 from typing import Any
 
 from ..batch import read_inputs, results_csv
+from ..display import free_text, name_text, number, printable, unit_text
 from ..ir import (
     Policy,
     Split,
@@ -15,6 +16,7 @@ from ..ir import (
     load,
     path,
     prune,
+    reachable,
     simplify,
     specialize,
     stats,
@@ -27,19 +29,31 @@ from .common import (
     fmt,
     json_number,
     print_json,
+    with_unit,
     write_policy,
     write_text,
 )
 
 
+def _reachable_leaves(policy: Policy) -> list[int]:
+    reached = reachable(policy)
+    return [i for i in policy.leaf_ids() if i in reached]
+
+
+def _bracket(unit: str) -> str:
+    return f" [{unit_text(unit)}]" if unit else ""
+
+
 def cmd_info(args: argparse.Namespace) -> int:
     policy = load(args.policy)
     s = stats(policy)
+    live = _reachable_leaves(policy)
     if args.json:
         print_json({
             "name": policy.name,
             "depth": s.depth,
             "leaves": s.leaves,
+            "reachable_leaves": len(live),
             "splits": s.splits,
             "inputs": list(policy.input_names),
             "outputs": list(policy.output_names),
@@ -48,26 +62,36 @@ def cmd_info(args: argparse.Namespace) -> int:
             "active_parameters": s.active_parameters,
         })
         return 0
-    print(f"policy {policy.name}" + (f": {policy.description}" if policy.description else ""))
+    print(f"policy {name_text(policy.name)}"
+          + (f": {free_text(policy.description)}" if policy.description else ""))
     print(f"  depth {s.depth}, {count(s.leaves, 'leaf', 'leaves')} ({s.constant_leaves} "
           f"constant, {s.linear_leaves} linear, {s.categorical_leaves} categorical), "
           f"{count(s.splits, 'split')}, {count(s.active_parameters, 'active parameter')}")
+    dead = [i for i in policy.leaf_ids() if i not in set(live)]
+    if dead:
+        which = (f"leaf {dead[0]} is" if len(dead) == 1
+                 else f"leaves {', '.join(map(str, dead))} are")
+        print(f"  {len(live)} of {count(s.leaves, 'leaf', 'leaves')} reachable in the "
+              f"declared domain: {which} never reached (`icct prune` removes "
+              f"{'it' if len(dead) == 1 else 'them'})")
     print("inputs (declared domain, closed):")
     used = set(s.features_used)
     for inp in policy.inputs:
-        unit = f" [{inp.unit}]" if inp.unit else ""
         role = "" if inp.role == "state" else f" role={inp.role}"
         note = "" if inp.name in used else "  (not used)"
-        print(f"  {inp.name}{unit}: {fmt(inp.low)} .. {fmt(inp.high)}{role}{note}")
+        about = f"  ({free_text(inp.description)})" if inp.description else ""
+        print(f"  {name_text(inp.name)}{_bracket(inp.unit)}: {fmt(inp.low)} .. "
+              f"{fmt(inp.high)}{role}{note}{about}")
     if policy.actions is not None:
-        print(f"actions: {', '.join(policy.actions)}")
+        print(f"actions: {', '.join(map(name_text, policy.actions))}")
     else:
         print("outputs (deployed transform):")
         for out in policy.outputs:
-            unit = f" [{out.unit}]" if out.unit else ""
             t = out.transform
-            how = "identity" if t.kind == "identity" else f"{t.kind} [{t.low!r}, {t.high!r}]"
-            print(f"  {out.name}{unit}: {how}")
+            how = ("identity" if t.kind == "identity"
+                   else f"{t.kind} [{fmt(t.low)}, {fmt(t.high)}]")
+            about = f"  ({free_text(out.description)})" if out.description else ""
+            print(f"  {name_text(out.name)}{_bracket(out.unit)}: {how}{about}")
     return 0
 
 
@@ -103,15 +127,15 @@ def cmd_eval(args: argparse.Namespace) -> int:
         assert isinstance(split, Split)
         inp = policy.inputs[split.feature]
         holds = nxt == split.true
-        print(f"node {node_id}: {inp.name} = {x[split.feature]!r} {split.op} "
-              f"{split.threshold!r} is {'true' if holds else 'false'} -> node {nxt}")
+        print(f"node {node_id}: {name_text(inp.name)} = {number(x[split.feature])} {split.op} "
+              f"{number(split.threshold)} is {'true' if holds else 'false'} -> node {nxt}")
     print(f"leaf {leaf}" + ("" if inside else "  (input is outside the declared domain: "
                                               "no verified property covers it)"))
     if policy.actions is not None:
-        print(f"action = {policy.actions[result]}")
+        print(f"action = {name_text(policy.actions[result])}")
     else:
         for out, v in zip(policy.outputs, result, strict=True):
-            print(f"{out.name} = {float(v)!r}" + (f" {out.unit}" if out.unit else ""))
+            print(with_unit(f"{name_text(out.name)} = {number(v)}", out.unit))
     return 0
 
 
@@ -126,7 +150,7 @@ def _report_rewrite(args: argparse.Namespace, before: Policy, after: Policy) -> 
     elif args.output not in (None, "-"):
         print(f"{count(a.nodes, 'node')} ({count(a.leaves, 'leaf', 'leaves')}) -> "
               f"{count(b.nodes, 'node')} ({count(b.leaves, 'leaf', 'leaves')}); "
-              f"wrote {args.output}")
+              f"wrote {printable(args.output)}")
     return 0
 
 

@@ -7,15 +7,26 @@ violated but some are unknown (DESIGN.md section 10).
 from __future__ import annotations
 
 import argparse
-import json
 import xml.etree.ElementTree as ET
 from typing import Any
 
 from ..batch import read_inputs
+from ..display import name_text, number, printable
 from ..ir import Policy, load
 from ..ir.jsonio import write_text_atomic
 from ..specs import parse_box, parse_range, parse_values
-from .common import AddCommand, UsageError, int_at_least, json_number, print_json, write_text
+from .common import (
+    AddCommand,
+    UsageError,
+    count,
+    int_at_least,
+    json_number,
+    json_text,
+    named,
+    print_json,
+    with_unit,
+    write_text,
+)
 
 EXIT_VIOLATED = 1
 EXIT_UNKNOWN = 3
@@ -27,19 +38,10 @@ def _point(policy: Policy, x: tuple[float, ...] | None) -> dict[str, float | Non
     return {inp.name: json_number(v) for inp, v in zip(policy.inputs, x, strict=True)}
 
 
-def _short(x: float) -> str:
-    return format(x, ".6g")
-
-
-def _named(policy: Policy, x: tuple[float, ...]) -> str:
-    """``name = value unit, ...`` for a human reader (``--json`` has the exact doubles)."""
-    return ", ".join(f"{inp.name} = {_short(v)}" + (f" {inp.unit}" if inp.unit else "")
-                     for inp, v in zip(policy.inputs, x, strict=True))
-
-
-def _unit(policy: Policy, j: int) -> str:
-    unit = policy.outputs[j].unit
-    return f" {unit}" if unit else ""
+def _output(policy: Policy, j: int, value: float) -> str:
+    """``name = value unit`` of output ``j``, the value exact."""
+    out = policy.outputs[j]
+    return with_unit(f"{name_text(out.name)} = {number(value)}", out.unit)
 
 
 def cmd_bounds(args: argparse.Namespace) -> int:
@@ -55,7 +57,7 @@ def cmd_bounds(args: argparse.Namespace) -> int:
             return 0
         print(f"actions taken in the region ({len(actions)} of {len(policy.actions or ())}):")
         for a in actions:
-            print(f"  {a.action}: e.g. at {_named(policy, a.witness)} (leaf {a.leaf})")
+            print(f"  {name_text(a.action)}: e.g. at {named(policy, a.witness)} (leaf {a.leaf})")
         return 0
     ranges = output_range(policy, box)
     if args.json:
@@ -69,11 +71,12 @@ def cmd_bounds(args: argparse.Namespace) -> int:
     print(f"deployed output bounds over {'the box' if box else 'the declared domain'} "
           f"({ranges[0].method if ranges else 'no outputs'}):")
     for j, r in enumerate(ranges):
-        print(f"  {r.output}: {r.min.value!r} .. {r.max.value!r}{_unit(policy, j)}")
+        span = f"{number(r.min.value)} .. {number(r.max.value)}"
+        print(f"  {name_text(r.output)}: {with_unit(span, policy.outputs[j].unit)}")
         for label, ext in (("min", r.min), ("max", r.max)):
             note = ("  (next to an open end: in real arithmetic a limit, not attained)"
                     if ext.open_end else "")
-            print(f"    {label} at {_named(policy, ext.witness)} (leaf {ext.leaf}){note}")
+            print(f"    {label} at {named(policy, ext.witness)} (leaf {ext.leaf}){note}")
     return 0
 
 
@@ -112,36 +115,40 @@ def cmd_robustness(args: argparse.Namespace) -> int:
                     "value": None if r.value is None else json_number(r.value),
                     "norm": r.norm, "method": r.method})
         return 0
-    lo, hi = ("-inf" if allowed[0] is None else repr(allowed[0]),
-              "inf" if allowed[1] is None else repr(allowed[1]))
+    lo, hi = ("-inf" if allowed[0] is None else number(allowed[0]),
+              "inf" if allowed[1] is None else number(allowed[1]))
+    j = policy.output_names.index(args.output)
+    name = name_text(args.output)
     if r.radius is None:
-        print(f"robust: no input of the domain within any distance takes {args.output} "
+        print(f"robust: no input of the domain within any distance takes {name} "
               f"outside [{lo}, {hi}] ({r.method})")
         return 0
     norm = "∞" if args.norm == "inf" else args.norm
-    print(f"smallest L{norm} perturbation taking {args.output} outside [{lo}, {hi}]: "
-          f"{r.radius!r} ({r.method})")
+    print(f"smallest L{norm} perturbation taking {name} outside [{lo}, {hi}]: "
+          f"{number(r.radius)} ({r.method})")
     assert r.witness is not None and r.value is not None
-    print(f"  at {_named(policy, r.witness)} (leaf {r.leaf}): {args.output} = {r.value!r}")
+    print(f"  at {named(policy, r.witness)} (leaf {r.leaf}): {_output(policy, j, r.value)}")
     return 0
 
 
 def _junit(policy_path: str, results: tuple[Any, ...], policy: Policy) -> str:
     violated = sum(r.status == "violated" for r in results)
     unknown = sum(r.status == "unknown" for r in results)
-    suite = ET.Element("testsuite", name=f"icct verify {policy.name}", tests=str(len(results)),
-                       failures=str(violated), errors=str(unknown), skipped="0",
-                       time=f"{sum(r.seconds for r in results):.6f}")
+    # XML 1.0 cannot hold most control characters at all: names are shown escaped
+    suite = ET.Element("testsuite", name=f"icct verify {printable(policy.name)}",
+                       tests=str(len(results)), failures=str(violated), errors=str(unknown),
+                       skipped="0", time=f"{sum(r.seconds for r in results):.6f}")
     for r in results:
-        case = ET.SubElement(suite, "testcase", classname=policy.name, name=r.name,
-                             time=f"{r.seconds:.6f}")
+        case = ET.SubElement(suite, "testcase", classname=printable(policy.name),
+                             name=printable(r.name), time=f"{r.seconds:.6f}")
         if r.status == "violated":
             failure = ET.SubElement(case, "failure", message=f"violated ({r.method})",
                                     type="violated")
-            failure.text = f"counterexample: {_named(policy, r.counterexample)}"
+            failure.text = f"counterexample: {named(policy, r.counterexample)}"
         elif r.status == "unknown":
-            error = ET.SubElement(case, "error", message=f"unknown: {r.reason}", type="unknown")
-            error.text = f"{r.method}: {r.reason}"
+            reason = printable(r.reason or "")
+            error = ET.SubElement(case, "error", message=f"unknown: {reason}", type="unknown")
+            error.text = f"{r.method}: {reason}"
     root = ET.Element("testsuites")
     root.append(suite)
     ET.indent(root)
@@ -167,27 +174,26 @@ def cmd_verify(args: argparse.Namespace) -> int:
     policy = load(args.policy)
     props = load_properties(policy, args.properties)
     quiet = args.json == "-"
-    width = max(len(p.name) for p in props.properties)
+    width = max(len(printable(p.name)) for p in props.properties)
     if not quiet:
-        print(f"{policy.name}: {len(props.properties)} properties from {args.properties}")
+        print(f"{name_text(policy.name)}: {count(len(props.properties), 'property', 'properties')}"
+              f" from {printable(args.properties)}")
 
     def show(r: Any) -> None:
         if quiet:
             return
-        print(f"  {r.status.upper():<9} {r.name:<{width}}  {r.seconds * 1000:8.1f} ms  {r.method}",
-              flush=True)
+        print(f"  {r.status.upper():<9} {printable(r.name):<{width}}  "
+              f"{r.seconds * 1000:8.1f} ms  {r.method}", flush=True)
         if r.status == "violated":
-            print(f"            counterexample: {_named(policy, r.counterexample)} "
+            print(f"            counterexample: {named(policy, r.counterexample)} "
                   f"(leaf {r.leaf})")
             if r.action is not None:
-                print(f"            action = {r.action}")
+                print(f"            action = {name_text(r.action)}")
             elif r.outputs is not None:
-                outs = ", ".join(f"{o.name} = {_short(v)}" + _unit(policy, j)
-                                 for j, (o, v) in enumerate(zip(policy.outputs, r.outputs,
-                                                                strict=True)))
+                outs = ", ".join(_output(policy, j, v) for j, v in enumerate(r.outputs))
                 print(f"            {outs}")
         elif r.reason:
-            print(f"            {r.reason}")
+            print(f"            {printable(r.reason)}")
 
     results = check(policy, props, method=args.method, on_result=show)
     proved = sum(r.status == "proved" for r in results)
@@ -197,8 +203,7 @@ def cmd_verify(args: argparse.Namespace) -> int:
         print(f"{proved} proved, {violated} violated, {unknown} unknown")
     if args.json is not None:
         doc = {"policy": args.policy, "properties": [_result_json(policy, r) for r in results]}
-        text = json.dumps(doc, indent=2, ensure_ascii=False, allow_nan=False) + "\n"
-        write_text(text, args.json)
+        write_text(json_text(doc) + "\n", args.json)
     if args.junit is not None:
         write_text_atomic(args.junit, _junit(args.policy, results, policy))
     return EXIT_VIOLATED if violated else EXIT_UNKNOWN if unknown else 0
@@ -223,11 +228,11 @@ def cmd_switching(args: argparse.Namespace) -> int:
         print("no neighbouring leaves: the policy is one leaf on this region")
         return 0
     for j in jumps:
-        k = policy.output_names.index(j.output)
-        bound = "" if j.exact else f" (bound {_short(j.bound)})"
-        print(f"{j.output}: jumps {_short(j.jump)}{_unit(policy, k)}{bound} between leaves "
-              f"{j.low_leaf} and {j.high_leaf} where {j.feature} crosses {j.at!r}, "
-              f"at {_named(policy, j.witness)}")
+        unit = policy.outputs[policy.output_names.index(j.output)].unit
+        bound = "" if j.exact else f" (at most {with_unit(number(j.bound), unit)})"
+        print(f"{name_text(j.output)}: jumps {with_unit(number(j.jump), unit)}{bound} between "
+              f"leaves {j.low_leaf} and {j.high_leaf} where {name_text(j.feature)} crosses "
+              f"{number(j.at)}, at {named(policy, j.witness)}")
     return 0
 
 
