@@ -5,7 +5,11 @@ Splits read "name ≤ threshold unit" (the IR's operator), the edge to the true 
 + 0.2", the transform noted) or, for discrete policies, the top actions with their
 probabilities. Node ids are ``n<IR node id>``, so they are stable. Thresholds follow the
 rule of ``export.numbers``. ``highlight`` (an input vector) colours the path it takes and
-the leaf it reaches, and the caption states the input and what the policy deploys.
+the leaf it reaches, and the caption states the input and what the policy deploys. Nodes
+no input of the declared domain reaches (``icct.ir.reachable``) are drawn grey and dashed,
+with the edges into them, and the caption counts the leaves reached apart from the others.
+Pictures are refused past ``MAX_PICTURE_NODES`` nodes: Graphviz's layout time grows much
+faster than the tree (a complete tree of 1,023 nodes takes about 2 s here, 4,095 nodes 28 s).
 """
 
 from __future__ import annotations
@@ -15,7 +19,7 @@ from collections.abc import Sequence
 import graphviz
 
 from icct.display import name_text, unit_text
-from icct.ir import CategoricalLeaf, Policy, Split, evaluate, in_domain, path
+from icct.ir import CategoricalLeaf, Policy, Split, evaluate, in_domain, path, reachable
 
 from .errors import ExportError
 from .numbers import Numbers
@@ -26,7 +30,10 @@ FORMATS = ("svg", "png")
 PATH_COLOUR = "#c0392b"
 LEAF_FILL = "#f4f6f8"
 HIT_FILL = "#fde2dc"
+DEAD_COLOUR = "#a0a0a0"
+DEAD_FILL = "#fafafa"
 TOP_ACTIONS = 3
+MAX_PICTURE_NODES = 1023  # a complete tree of 512 leaves
 
 
 def _q(text: str) -> str:
@@ -106,6 +113,14 @@ def to_dot(policy: Policy, *, precision: int | None = 4,
         note = "" if in_domain(policy, x) else " (outside the declared domain)"
         caption.append(f"highlighted input: {shown}{note}")
         caption.append(f"deployed: {got}")
+    live = reachable(policy)
+    leaves = policy.leaf_ids()
+    dead_leaves = [i for i in leaves if i not in live]
+    if dead_leaves:
+        caption.append(f"{len(leaves) - len(dead_leaves)} of {len(leaves)} leaves are reached "
+                       f"from the declared domain; grey: never reached "
+                       f"(leaf {', '.join(map(str, dead_leaves))})")
+    dead = f', color="{DEAD_COLOUR}", fontcolor="{DEAD_COLOUR}"'
     lines = [f"digraph {_q(policy.name)} {{",
              f"  graph [label={_label(caption)}, labelloc=t, fontname=\"Helvetica\"];",
              '  node [shape=box, style="rounded", fontname="Helvetica", fontsize=11];',
@@ -114,20 +129,28 @@ def to_dot(policy: Policy, *, precision: int | None = 4,
         on = i in visited
         if isinstance(node, Split):
             attrs = f"label={_label(_split_label(policy, node, numbers))}"
-            if on:
-                attrs += f', color="{PATH_COLOUR}", penwidth=2'
+            if i not in live:
+                attrs += f', style="rounded,dashed"{dead}'
         else:
-            fill = HIT_FILL if on else LEAF_FILL
-            attrs = (f'label={_label(_leaf_label(policy, i, numbers))}, '
-                     f'style="rounded,filled", fillcolor="{fill}"')
-            if on:
-                attrs += f', color="{PATH_COLOUR}", penwidth=2.5'
+            label = _leaf_label(policy, i, numbers)
+            if i not in live:
+                label[0] += " (never reached)"
+            fill = HIT_FILL if on else LEAF_FILL if i in live else DEAD_FILL
+            style = "rounded,filled" if i in live else "rounded,filled,dashed"
+            attrs = f'label={_label(label)}, style="{style}", fillcolor="{fill}"'
+            if i not in live:
+                attrs += dead
+        if on:
+            attrs += f', color="{PATH_COLOUR}", penwidth={2 if isinstance(node, Split) else 2.5}'
         lines.append(f"  n{i} [{attrs}];")
     for i, node in enumerate(policy.nodes):
         if isinstance(node, Split):
             for child, word in ((node.true, "yes"), (node.false, "no")):
-                extra = (f', color="{PATH_COLOUR}", fontcolor="{PATH_COLOUR}", penwidth=2'
-                         if i in visited and child in visited else "")
+                extra = ""
+                if i in visited and child in visited:
+                    extra = f', color="{PATH_COLOUR}", fontcolor="{PATH_COLOUR}", penwidth=2'
+                elif child not in live:
+                    extra = f', style="dashed"{dead}'
                 lines.append(f'  n{i} -> n{child} [label="{word}"{extra}];')
     lines.append("}")
     return "\n".join(lines) + "\n"
@@ -141,6 +164,11 @@ def render(policy: Policy, fmt: str = "svg", *, precision: int | None = 4,
     """
     if fmt not in FORMATS:
         raise ExportError(f"format must be one of {', '.join(FORMATS)}, got {fmt!r}")
+    if len(policy.nodes) > MAX_PICTURE_NODES:
+        raise ExportError(f"the policy has {len(policy.nodes):,} nodes; pictures stop at "
+                          f"{MAX_PICTURE_NODES:,} (Graphviz would take minutes): prune it "
+                          "to a narrower domain first, or write it as text (paragraph, "
+                          "rules, markdown) or as dot source")
     source = to_dot(policy, precision=precision, highlight=highlight)
     try:
         return graphviz.Source(source).pipe(format=fmt, engine="dot")

@@ -149,15 +149,28 @@ def _sentence(policy: Policy, rule: Rule) -> str:
     return f"If {conds}, then {then}."
 
 
-def _header(policy: Policy, numbers: Numbers, count: int) -> list[str]:
+def unreached(policy: Policy, found: list[Rule]) -> str:
+    """`` Leaf 8 is never reached (no rule).`` for the leaves without a rule, or ``""``."""
+    have = {r.leaf for r in found}
+    dead = [str(i) for i in policy.leaf_ids() if i not in have]
+    if not dead:
+        return ""
+    if len(dead) == 1:
+        return f" Leaf {dead[0]} is never reached (no rule)."
+    return f" Leaves {', '.join(dead)} are never reached (no rules)."
+
+
+def _header(policy: Policy, numbers: Numbers, found: list[Rule]) -> list[str]:
     lines = [f"Policy {name_text(policy.name)}"
              + (f": {free_text(policy.description)}" if policy.description else ".")]
     lines.append("Every input is taken to lie in its declared domain: "
                  + ", ".join(_domain_text(policy, numbers)) + ".")
     what = "action" if policy.is_discrete else "outputs"
+    count = len(found)
     rules = "There is 1 rule" if count == 1 else f"There are {count} rules"
     lines.append(f"{rules}, one per leaf that inputs in the domain reach; exactly one of them "
-                 f"applies to each input in the domain and gives the deployed {what}.")
+                 f"applies to each input in the domain and gives the deployed {what}."
+                 + unreached(policy, found))
     if any(o.transform.kind == "tanh_affine" for o in policy.outputs):
         lines.append("\"u, squashed by tanh into [a, b]\" means a + (tanh(u) + 1)·(b - a)/2.")
     return lines
@@ -174,7 +187,7 @@ def to_text(policy: Policy, style: str = "paragraph", *, precision: int | None =
     if style == "rules":
         return _rules_text(policy, precision)
     found = rules(policy, precision)
-    header = _header(policy, numbers, len(found))
+    header = _header(policy, numbers, found)
     if style == "paragraph":
         return "\n\n".join([*header, *(_sentence(policy, r) for r in found)]) + "\n"
     return _markdown(policy, numbers, found, header)
@@ -182,9 +195,12 @@ def to_text(policy: Policy, style: str = "paragraph", *, precision: int | None =
 
 def _rules_text(policy: Policy, precision: int | None) -> str:
     numbers = Numbers(policy, precision)
+    found = rules(policy, precision, times="*")
     lines = [f"# policy {name_text(policy.name)}: inputs in their declared domain "
              f"({', '.join(_domain_text(policy, numbers, le='<='))})"]
-    for k, rule in enumerate(rules(policy, precision, times="*"), start=1):
+    if unreached(policy, found):
+        lines.append(f"#{unreached(policy, found)}")
+    for k, rule in enumerate(found, start=1):
         conds = " and ".join(condition_text(policy, c, le="<=", ge=">=", with_unit=False)
                              for c in rule.conditions) or "always"
         lines.append(f"rule {k} (leaf {rule.leaf}): if {conds} then "
