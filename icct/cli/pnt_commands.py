@@ -79,10 +79,13 @@ def _evaluate(args: argparse.Namespace) -> int:
 
 
 def _specialize(args: argparse.Namespace) -> int:
+    from ..ir import prune, simplify
     from ..pnt.runs import person_tree
 
     with _usage_errors():
         policy = person_tree(args.run_dir, args.person)
+    if args.prune:
+        policy = simplify(prune(policy))
     write_policy(policy, args.output)
     return 0
 
@@ -102,7 +105,8 @@ def register(command: AddCommand, sub: Any) -> None:
               "RUN_DIR/policy.json (the discretized PNT as IR) and RUN_DIR/metrics.json.")
     t.add_argument("--dataset", required=True, metavar="|".join(DATASETS),
                    help="which generated dataset")
-    t.add_argument("--seed", type=int, default=0, help="seed of the data and of training")
+    t.add_argument("--seed", type=int_at_least(0), default=0,
+                   help="seed of the data and of training")
     t.add_argument("--epochs", type=int_at_least(1), help="override the training epochs")
     t.add_argument("--quick", action="store_true", help="small dataset and budget")
     t.add_argument("--no-baselines", action="store_true", help="skip the baselines")
@@ -118,4 +122,6 @@ def register(command: AddCommand, sub: Any) -> None:
               "with their embedding fixed and folded away).")
     s.add_argument("run_dir", metavar="RUN_DIR")
     s.add_argument("--person", required=True, metavar="train:I|heldout:I")
+    s.add_argument("--prune", action="store_true",
+                   help="also prune and simplify the tree on its declared domain")
     s.add_argument("-o", "--output", metavar="FILE", help="output file (default: stdout)")

@@ -5,8 +5,10 @@ from __future__ import annotations
 import math
 from dataclasses import replace
 
+from ..display import name_text, number
 from .boxes import Bounds, Box, domain_box, reachable
 from .model import Node, Policy, Split
+from .provenance import derived_description
 from .rebuild import rebuild
 
 
@@ -17,7 +19,8 @@ def prune(policy: Policy, domain: Box | Bounds | None = None) -> Policy:
     domain vanish, and so do the branches they never take. A given ``domain`` (name ->
     (low, high), closed, None for unbounded) is intersected with the declared one, and the
     result declares that narrower domain (open ends as the nearest float64 inside), since
-    outside it the two policies may differ.
+    outside it the two policies may differ. The description says what was pruned
+    (``icct.ir.provenance``).
     """
     box = domain_box(policy, domain)
     reached = reachable(policy, box)
@@ -33,10 +36,24 @@ def prune(policy: Policy, domain: Box | Bounds | None = None) -> Policy:
 
     nodes = rebuild(policy.nodes, follow, keep)
     if domain is None:
-        return policy.replace(nodes=nodes)
+        result = policy.replace(nodes=nodes)
+        return result.replace(description=derived_description(
+            policy, result, "Pruned to its declared domain"))
     inputs = []
+    narrowed = []
     for inp, iv in zip(policy.inputs, box, strict=True):
         low, high = iv.float_bounds()
-        inputs.append(replace(inp, low=low if math.isfinite(iv.low) else None,
-                              high=high if math.isfinite(iv.high) else None))
-    return policy.replace(nodes=nodes, inputs=inputs)
+        new = replace(inp, low=low if math.isfinite(iv.low) else None,
+                      high=high if math.isfinite(iv.high) else None)
+        if (new.low, new.high) != (inp.low, inp.high):
+            narrowed.append(f"{name_text(inp.name)} in [{_end(new.low, '-inf')}, "
+                            f"{_end(new.high, 'inf')}]")
+        inputs.append(new)
+    result = policy.replace(nodes=nodes, inputs=inputs)
+    what = (f"Pruned to {', '.join(narrowed)}" if narrowed
+            else "Pruned to its declared domain")
+    return result.replace(description=derived_description(policy, result, what))
+
+
+def _end(x: float | None, unbounded: str) -> str:
+    return unbounded if x is None else number(x)

@@ -6,8 +6,10 @@ import math
 from collections.abc import Mapping
 from fractions import Fraction
 
+from ..display import name_text, number
 from .errors import IRError
 from .model import LinearLeaf, LinearOutput, Node, Policy, Split, Term, thaw
+from .provenance import derived_description
 from .rebuild import rebuild
 
 
@@ -43,7 +45,7 @@ def specialize(policy: Policy, fixed: Mapping[str, float]) -> Policy:
     fixed term follows a free one, then float64 reassociation only); the fixed inputs leave
     the input list. Routing is identical: every remaining input reaches the specialized
     copy of the leaf the full input reaches. The fixed values are recorded in
-    ``metadata["specialized"]``.
+    ``metadata["specialized"]``, and the description says so (``icct.ir.provenance``).
     """
     values: dict[int, float] = {}
     for name, value in fixed.items():
@@ -82,4 +84,8 @@ def specialize(policy: Policy, fixed: Mapping[str, float]) -> Policy:
     metadata["specialized"] = {**(earlier if isinstance(earlier, dict) else {}),
                                **{policy.inputs[i].name: v for i, v in values.items()}}
     inputs = [inp for i, inp in enumerate(policy.inputs) if i not in values]
-    return policy.replace(nodes=nodes, inputs=inputs, metadata=metadata)
+    result = policy.replace(nodes=nodes, inputs=inputs, metadata=metadata)
+    fixed_text = ", ".join(f"{name_text(policy.inputs[i].name)} = {number(v)}"
+                           for i, v in values.items())
+    what = f"Specialized with {fixed_text}" if values else "Specialized"
+    return result.replace(description=derived_description(policy, result, what))
