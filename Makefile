@@ -52,7 +52,7 @@ tour: setup
 	$(BIN)/icct specialize examples/lane_change.json --fix driver_style=0.5 --prune -o $(TOUR)/lane_change_person.json
 	$(BIN)/icct info $(TOUR)/lane_change_person.json --json
 	$(BIN)/icct bounds $(EXAMPLE)
-	$(BIN)/icct robustness $(EXAMPLE) --point $(POINT) --output force --allowed 0:
+	$(BIN)/icct robustness $(EXAMPLE) --point $(POINT) --allowed force=0:
 	$(BIN)/icct switching $(EXAMPLE) --top 3
 	@if command -v dot >/dev/null 2>&1; then \
 	  $(BIN)/icct render $(EXAMPLE) --format svg --highlight $(POINT) -o $(TOUR)/pendulum.svg \

@@ -8,7 +8,9 @@ written in this syntax (use the Python API for such policies).
 from __future__ import annotations
 
 import math
+import re
 
+from .display import number
 from .ir import IRError, Policy
 
 
@@ -31,19 +33,30 @@ def _pairs(spec: str, what: str) -> list[tuple[str, str]]:
     return pairs
 
 
-def parse_number(text: str, what: str, finite: bool = False) -> float:
-    """A decimal number as Python writes it, or nan/inf unless ``finite``.
+# The numbers of the files icct reads (JSON, TOML, CSV cells): an ASCII decimal, or one of
+# TOML's words for the infinities and NaN. Python's float() also takes "1_0", "Infinity",
+# "  5 " and other scripts' digits ("١٢" is 12); none of those is a number here.
+_DECIMAL = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?", re.ASCII)
+_WORDS = {"inf": math.inf, "+inf": math.inf, "-inf": -math.inf,
+          "nan": math.nan, "+nan": math.nan, "-nan": math.nan}
 
-    Stricter than ``float``: ``1_0`` (which ``float`` reads as 10) is refused as a typo.
-    """
-    try:
-        if "_" in text:
-            raise ValueError(text)
+
+def parse_number(text: str, what: str, finite: bool = False) -> float:
+    """A number as the files icct reads write it: a decimal in ASCII digits (``-2``,
+    ``0.5``, ``.5``, ``1e-3``) or ``inf``, ``-inf``, ``nan`` (TOML's words), the latter
+    refused when ``finite``. A decimal beyond the float64 range (``1e999``) is refused as
+    the policy loader refuses it, not read as infinity."""
+    if _DECIMAL.fullmatch(text):
         value = float(text)
-    except ValueError:
-        raise IRError(f"{what}: {text!r} is not a number") from None
+        if math.isinf(value):
+            raise IRError(f"{what}: {text!r} is out of the float64 range")
+    elif text in _WORDS:
+        value = _WORDS[text]
+    else:
+        raise IRError(f"{what}: {text!r} is not a number (write e.g. 2, -0.5, 1e-3"
+                      f"{'' if finite else ', inf or nan'})")
     if finite and not math.isfinite(value):
-        raise IRError(f"{what} must be finite, got {text!r}")
+        raise IRError(f"{what} must be a finite number, got {text!r}")
     return value
 
 
@@ -75,14 +88,21 @@ def parse_values(policy: Policy, spec: str, *, finite: bool, complete: bool) -> 
 
 
 def parse_range(text: str, what: str) -> tuple[float | None, float | None]:
-    """``lo:hi``, closed, an empty side meaning unbounded; finite numbers only."""
+    """``lo:hi``, closed; an empty side, ``-inf`` (low) or ``inf`` (high) is unbounded, as
+    in a property file's ``[domain]``."""
     lo_text, sep, hi_text = text.partition(":")
     if not sep:
         raise IRError(f"{what}: {text!r} is not of the form lo:hi")
-    lo = parse_number(lo_text.strip(), what, True) if lo_text.strip() else None
-    hi = parse_number(hi_text.strip(), what, True) if hi_text.strip() else None
+    lo, hi = (parse_number(t.strip(), what) if t.strip() else None
+              for t in (lo_text, hi_text))
+    if any(end is not None and math.isnan(end) for end in (lo, hi)):
+        raise IRError(f"{what}: {text!r}: an end is nan")
+    if lo == math.inf or hi == -math.inf:
+        raise IRError(f"{what}: {text!r} holds no number (low inf or high -inf)")
+    lo = None if lo == -math.inf else lo
+    hi = None if hi == math.inf else hi
     if lo is not None and hi is not None and lo > hi:
-        raise IRError(f"{what}: low {lo!r} > high {hi!r}")
+        raise IRError(f"{what}: low {number(lo)} > high {number(hi)}")
     return lo, hi
 
 
@@ -91,3 +111,19 @@ def parse_box(policy: Policy, spec: str) -> dict[str, tuple[float | None, float 
     pairs = _pairs(spec, "box")
     _check_names(policy, [n for n, _ in pairs])
     return {name: parse_range(text, f"bounds of {name!r}") for name, text in pairs}
+
+
+def parse_allowed(policy: Policy, spec: str) -> tuple[str, tuple[float | None, float | None]]:
+    """``output=lo:hi``: one output of the policy and its allowed range (``parse_range``)."""
+    example = f"{(policy.output_names or ('y',))[0]}=-1:1"
+    if "=" not in spec:
+        raise IRError(f"--allowed {spec!r}: write the output and its range, OUTPUT=LO:HI "
+                      f"(e.g. {example})")
+    pairs = _pairs(spec, "--allowed")
+    if len(pairs) != 1:
+        raise IRError(f"--allowed {spec!r}: expected one OUTPUT=LO:HI (e.g. {example})")
+    name, text = pairs[0]
+    if name not in policy.output_names:
+        raise IRError(f"--allowed: unknown output {name!r}; outputs: "
+                      f"{', '.join(policy.output_names)}")
+    return name, parse_range(text, f"--allowed {name}")

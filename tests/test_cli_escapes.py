@@ -59,13 +59,13 @@ def _point() -> str:
     ["info"], ["info", "--json"], ["eval", "--input", "POINT"],
     ["eval", "--input", "POINT", "--json"], ["bounds"], ["bounds", "--json"],
     ["switching"], ["switching", "--json"],
-    ["robustness", "--point", "POINT", "--output", "y\u202e", "--allowed", "0:"],
+    ["robustness", "--point", "POINT", "--allowed", "y\u202e=0:"],
     ["verify", "PROPS"], ["verify", "PROPS", "--json", "-"],
     ["render", "--format", "text"], ["render", "--format", "rules"],
     ["render", "--format", "markdown"], ["render", "--format", "dot"], ["prune"],
     # errors quoting names from the file
-    ["eval", "--input", "zz\x1b[2J=1"], ["robustness", "--point", "POINT", "--output",
-                                         "nope\x1b[1A", "--allowed", "0:"],
+    ["eval", "--input", "zz\x1b[2J=1"], ["robustness", "--point", "POINT", "--allowed",
+                                         "nope\x1b[1A=0:"],
 ])
 def test_no_command_prints_a_control_character(argv: list[str], files: tuple[str, str],
                                                capsys: pytest.CaptureFixture[str]) -> None:

@@ -87,10 +87,9 @@ def test_bounds_text_is_the_exact_extreme_at_the_printed_witness(
 def test_robustness_text_radius_and_witness_are_exact(
         capsys: pytest.CaptureFixture[str]) -> None:
     policy = load(PENDULUM)
-    _, out = run(capsys, "robustness", PENDULUM, "--point", POINT, "--output", "force",
-                 "--allowed", "0:")
-    _, doc = run(capsys, "robustness", PENDULUM, "--point", POINT, "--output", "force",
-                 "--allowed", "0:", "--json")
+    _, out = run(capsys, "robustness", PENDULUM, "--point", POINT, "--allowed", "force=0:")
+    _, doc = run(capsys, "robustness", PENDULUM, "--point", POINT, "--allowed", "force=0:",
+                 "--json")
     r = json.loads(doc)
     radius = float(re.search(r"outside \[0, inf\]: (\S+) ", out).group(1))  # type: ignore
     assert radius == r["radius"]

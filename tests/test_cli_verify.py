@@ -71,8 +71,8 @@ def test_bounds_box_narrows_and_discrete_lists_actions(
 def test_robustness_witness_leaves_the_range_at_its_radius(
         capsys: pytest.CaptureFixture[str]) -> None:
     p = load(PENDULUM)
-    code, out, _ = run(capsys, "robustness", PENDULUM, "--point", POINT, "--output", "force",
-                       "--allowed", "0:", "--json")
+    code, out, _ = run(capsys, "robustness", PENDULUM, "--point", POINT, "--allowed", "force=0:",
+                       "--json")
     doc = json.loads(out)
     assert code == 0 and doc["norm"] == "inf"
     w = np.array([doc["witness"][n] for n in p.input_names])
@@ -88,19 +88,18 @@ def test_robustness_witness_leaves_the_range_at_its_radius(
 
 def test_robustness_reports_null_when_nothing_leaves_the_range(
         capsys: pytest.CaptureFixture[str]) -> None:
-    code, out, _ = run(capsys, "robustness", PENDULUM, "--point", POINT, "--output", "force",
-                       "--allowed", "-3:3", "--json")
+    code, out, _ = run(capsys, "robustness", PENDULUM, "--point", POINT,
+                       "--allowed", "force=-3:3", "--json")
     doc = json.loads(out)
     assert code == 0 and doc["radius"] is None and doc["witness"] is None
-    code, out, _ = run(capsys, "robustness", PENDULUM, "--point", POINT, "--output", "force",
-                       "--allowed", "-3:3")
+    code, out, _ = run(capsys, "robustness", PENDULUM, "--point", POINT, "--allowed", "force=-3:3")
     assert code == 0 and out.startswith("robust")
 
 
 def test_robustness_features_and_csv(capsys: pytest.CaptureFixture[str],
                                      tmp_path: Path) -> None:
-    code, out, _ = run(capsys, "robustness", PENDULUM, "--point", POINT, "--output", "force",
-                       "--allowed", "0:", "--features", "cart_velocity", "--json")
+    code, out, _ = run(capsys, "robustness", PENDULUM, "--point", POINT, "--allowed", "force=0:",
+                       "--features", "cart_velocity", "--json")
     doc = json.loads(out)
     assert code == 0
     if doc["witness"] is not None:
@@ -110,8 +109,8 @@ def test_robustness_features_and_csv(capsys: pytest.CaptureFixture[str],
     csv.write_text("cart_position,pole_angle,cart_velocity,pole_angular_velocity\n"
                    "0.1,0.05,0,0.5\n0,0,0,0\n")
     out_csv = tmp_path / "radii.csv"
-    code, _, _ = run(capsys, "robustness", PENDULUM, "--csv", str(csv), "--output", "force",
-                     "--allowed", "-1:1", "-o", str(out_csv))
+    code, _, _ = run(capsys, "robustness", PENDULUM, "--csv", str(csv), "--allowed", "force=-1:1",
+                     "-o", str(out_csv))
     lines = out_csv.read_text().splitlines()
     assert code == 0 and len(lines) == 3 and lines[0].split(",")[4] == "radius"
     assert lines[1].split(",")[4] == "0.0"  # force at the first point is 2.79: outside
@@ -200,14 +199,14 @@ def test_switching_json(capsys: pytest.CaptureFixture[str]) -> None:
 
 
 @pytest.mark.parametrize(("argv", "needle"), [
-    (["robustness", PENDULUM, "--point", POINT, "--output", "forc", "--allowed", "0:1"],
+    (["robustness", PENDULUM, "--point", POINT, "--allowed", "forc=0:1"],
      "unknown output 'forc'"),
-    (["robustness", PENDULUM, "--point", POINT, "--output", "force", "--allowed", "1"],
+    (["robustness", PENDULUM, "--point", POINT, "--allowed", "force=1"],
      "not of the form lo:hi"),
-    (["robustness", PENDULUM, "--point", POINT, "--output", "force", "--allowed", "2:1"],
-     "low 2.0 > high 1.0"),
-    (["robustness", PENDULUM, "--output", "force", "--allowed", "0:1"], "exactly one of"),
-    (["robustness", PENDULUM, "--point", POINT, "--output", "force", "--allowed", "0:1",
+    (["robustness", PENDULUM, "--point", POINT, "--allowed", "force=2:1"],
+     "low 2 > high 1"),
+    (["robustness", PENDULUM, "--allowed", "force=0:1"], "exactly one of"),
+    (["robustness", PENDULUM, "--point", POINT, "--allowed", "force=0:1",
       "--features", "speed"], "speed"),
     (["bounds", PENDULUM, "--box", "pole_angle=1:2"], "does not meet"),
     (["verify", PENDULUM, "/nonexistent.toml"], "cannot read property file"),

@@ -116,7 +116,7 @@ Formula = Compare | ActionIs | Const | Not | And | Or
 
 _TOKEN = re.compile(r"""
     (?P<space>\s+)
-  | (?P<number>(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)
+  | (?P<number>(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?)
   | (?P<name>[^\W\d]\w*)
   | (?P<quoted>`[^`]*`)
   | (?P<string>"[^"\\]*"|'[^'\\]*')

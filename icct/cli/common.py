@@ -6,13 +6,15 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 import sys
 from collections.abc import Callable, Sequence
 from typing import Any, NoReturn, Protocol, TextIO
 
 from ..display import name_text, number, printable, unit_text
-from ..ir import Policy, dumps
+from ..ir import IRError, Policy, dumps
 from ..ir.jsonio import write_text_atomic
+from ..specs import parse_number
 
 EXIT_USAGE = 2
 EXIT_INTERNAL = 4
@@ -49,16 +51,34 @@ def add_plain(sub: Any, name: str, handler: Handler,
     return p
 
 
+_WHOLE = re.compile(r"[+-]?[0-9]+", re.ASCII)
+
+
 def int_at_least(low: int) -> Callable[[str], int]:
-    """An argparse type: a whole number >= ``low``, with a message saying so otherwise."""
+    """An argparse type: a whole number >= ``low`` in ASCII digits (``int`` would also take
+    ``1_000``, `` 5 `` and other scripts' digits), with a message saying so otherwise."""
     def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") \
-                from None
+        if not _WHOLE.fullmatch(text) or len(text) > 30:
+            raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}")
+        value = int(text)
         if value < low:
             raise argparse.ArgumentTypeError(f"must be at least {low}, got {value}")
+        return value
+    return parse
+
+
+def number_at_least(low: float, *, strict: bool = False) -> Callable[[str], float]:
+    """An argparse type: a finite number (the files' rules, ``icct.specs.parse_number``)
+    >= ``low`` (> ``low`` when ``strict``)."""
+    def parse(text: str) -> float:
+        try:
+            value = parse_number(text, "value", finite=True)
+        except IRError:
+            raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}") \
+                from None
+        if value < low or (strict and value == low):
+            raise argparse.ArgumentTypeError(
+                f"must be {'above' if strict else 'at least'} {number(low)}, got {text}")
         return value
     return parse
 

@@ -19,6 +19,7 @@ from .common import (
     UsageError,
     add_plain,
     int_at_least,
+    number_at_least,
     print_json,
     write_policy,
 )
@@ -51,6 +52,8 @@ def _features(text: str) -> int | None:
 def _train(args: argparse.Namespace) -> int:
     from ..train import TrainConfig, train_run
 
+    if args.l1 and args.features is not None:
+        raise UsageError("--l1 needs complete leaves: add --features all")
     config = TrainConfig(env_id=args.env, algo=args.algo, leaves=args.leaves,
                          features=args.features, steps=args.steps, seed=args.seed,
                          eval_every=args.eval_every, eval_episodes=args.eval_episodes,
@@ -126,15 +129,15 @@ def register(command: AddCommand, sub: Any) -> None:
     t.add_argument("--features", type=_features, default=2,
                    help="features per leaf controller: 0 (static), e, or 'all' (complete)")
     t.add_argument("--steps", type=int_at_least(1), default=20_000, help="environment steps")
-    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--seed", type=int_at_least(0), default=0)
     t.add_argument("--eval-every", type=int_at_least(1), default=5_000, metavar="STEPS")
     t.add_argument("--eval-episodes", type=int_at_least(1), default=5, metavar="N")
-    t.add_argument("--learning-starts", type=int, default=1_000, metavar="STEPS",
+    t.add_argument("--learning-starts", type=int_at_least(0), default=1_000, metavar="STEPS",
                    help="SAC: random steps before learning")
     t.add_argument("--batch-size", type=int_at_least(1), default=256)
-    t.add_argument("--lr", type=float, default=5e-4, help="learning rate")
+    t.add_argument("--lr", type=number_at_least(0, strict=True), default=5e-4, help="learning rate")
     t.add_argument("--gumbel", action="store_true", help="Gumbel-softmax argmax (ablation)")
-    t.add_argument("--l1", type=float, default=0.0,
+    t.add_argument("--l1", type=number_at_least(0), default=0.0,
                    help="ICCT-L1-sparse penalty (needs --features all)")
     t.add_argument("--json", action="store_true", help="print the summary as JSON")
     t.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -152,7 +155,7 @@ def register(command: AddCommand, sub: Any) -> None:
     d.add_argument("--features", type=int_at_least(0), default=2)
     d.add_argument("--steps", type=int_at_least(1), default=15_000,
                    help="training steps (default: %(default)s, about 3 minutes)")
-    d.add_argument("--seed", type=int, default=0)
+    d.add_argument("--seed", type=int_at_least(0), default=0)
     d.add_argument("--properties", metavar="FILE",
                    help="property file (default: the built-in pendulum properties for the "
                    "default env, else each output within its action box)")

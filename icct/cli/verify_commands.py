@@ -14,7 +14,7 @@ from ..batch import read_inputs
 from ..display import name_text, number, printable
 from ..ir import Policy, load
 from ..ir.jsonio import write_text_atomic
-from ..specs import parse_box, parse_range, parse_values
+from ..specs import parse_allowed, parse_box, parse_values
 from .common import (
     AddCommand,
     UsageError,
@@ -85,16 +85,26 @@ def cmd_robustness(args: argparse.Namespace) -> int:
 
     if (args.point is None) == (args.csv is None):
         raise UsageError("give exactly one of --point SPEC and --csv FILE")
+    if args.csv is None and args.output is not None:
+        raise UsageError("-o is for --csv results; one --point prints to stdout")
     policy = load(args.policy)
-    allowed = parse_range(args.allowed, "--allowed")
-    features = [f.strip() for f in args.features.split(",")] if args.features else None
+    if policy.is_discrete:
+        raise UsageError(f"robustness measures a continuous output and {args.policy!r} is "
+                         "discrete; check its actions with a property "
+                         "(icct verify, e.g. action != \"name\")")
+    output, allowed = parse_allowed(policy, args.allowed)
+    features = None
+    if args.features is not None:
+        features = [f.strip() for f in args.features.split(",")]
+        if not all(features):
+            raise UsageError(f"--features {args.features!r}: expected input names A,B,...")
     domain = parse_box(policy, args.domain) if args.domain else None
     if args.point is not None:
         values = parse_values(policy, args.point, finite=True, complete=True)
         X = [[values[name] for name in policy.input_names]]
     else:
         X = read_inputs(policy, args.csv)
-    results = min_perturbation_batch(policy, X, args.output, allowed, norm=args.norm,
+    results = min_perturbation_batch(policy, X, output, allowed, norm=args.norm,
                                      features=features, domain=domain)
     if args.csv is not None:
         lines = [",".join([*policy.input_names, "radius", "leaf", "value",
@@ -106,7 +116,7 @@ def cmd_robustness(args: argparse.Namespace) -> int:
                       "" if r.value is None else repr(r.value)]
             cells += [""] * len(x) if r.witness is None else [repr(v) for v in r.witness]
             lines.append(",".join(cells))
-        write_text("\n".join(lines) + "\n", args.out)
+        write_text("\n".join(lines) + "\n", args.output)
         return 0
     r = results[0]
     if args.json:
@@ -117,8 +127,8 @@ def cmd_robustness(args: argparse.Namespace) -> int:
         return 0
     lo, hi = ("-inf" if allowed[0] is None else number(allowed[0]),
               "inf" if allowed[1] is None else number(allowed[1]))
-    j = policy.output_names.index(args.output)
-    name = name_text(args.output)
+    j = policy.output_names.index(output)
+    name = name_text(output)
     if r.radius is None:
         print(f"robust: no input of the domain within any distance takes {name} "
               f"outside [{lo}, {hi}] ({r.method})")
@@ -248,16 +258,17 @@ def register(command: AddCommand) -> None:
     p.add_argument("--point", metavar="SPEC", help="the input, every name=value")
     p.add_argument("--csv", metavar="FILE", help="many points: a CSV whose header names the "
                    "inputs (results as CSV, one row per point)")
-    p.add_argument("--output", required=True, metavar="NAME", help="the output to keep in range")
-    p.add_argument("--allowed", required=True, metavar="LO:HI",
-                   help="the allowed range (closed; empty side: unbounded)")
+    p.add_argument("--allowed", required=True, metavar="OUTPUT=LO:HI",
+                   help="the output and its allowed range, e.g. force=-1:1 (closed; an empty "
+                   "side is unbounded)")
     p.add_argument("--norm", choices=["inf", "1", "2"], default="inf",
                    help="distance (default inf: the largest change of any one input)")
     p.add_argument("--features", metavar="A,B",
                    help="only these inputs may change (default: all)")
     p.add_argument("--domain", metavar="SPEC",
                    help="narrow the declared domain the perturbed input must stay in")
-    p.add_argument("-o", "--out", metavar="FILE", help="with --csv: write the results here")
+    p.add_argument("-o", "--output", metavar="FILE",
+                   help="with --csv: write the results here (default: stdout)")
     p.add_argument("--json", action="store_true", help="machine-readable output")
 
     p = command("verify", cmd_verify,
