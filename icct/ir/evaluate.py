@@ -15,6 +15,8 @@ leaves point to themselves, so one gather-and-compare per tree level routes the 
 from __future__ import annotations
 
 import math
+import sys
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -109,7 +111,17 @@ def _leaves(policy: Policy) -> _Leaves:
 
 
 def as_inputs(policy: Policy, x: Any) -> tuple[np.ndarray, bool]:
-    """``x`` as a float64 (B, n) array, and whether it was a single input."""
+    """``x`` as a float64 (B, n) array, and whether it was a single input.
+
+    Named inputs are taken by name, whatever their order: a table whose columns are named
+    (a pandas DataFrame, or anything with string ``columns`` and ``x[name]``), a pandas
+    Series with a string index (one input), a numpy structured array or record, or a
+    mapping name -> value or array. Missing or extra names are an IRError. Anything else
+    is taken by position: shape (n,) or (batch, n).
+    """
+    named = _columns(x)
+    if named is not None:
+        return _by_name(policy, named, _is_single(x, named))
     try:
         raw = np.asarray(x)
         if raw.dtype.kind not in "biuf":
@@ -124,6 +136,91 @@ def as_inputs(policy: Policy, x: Any) -> tuple[np.ndarray, bool]:
         return arr, False
     raise IRError(f"expected {n} inputs per row (shape ({n},) or (batch, {n})), "
                   f"got shape {arr.shape}")
+
+
+def _columns(x: Any) -> dict[Any, Any] | None:
+    """The named columns of ``x`` (label -> values), or None when ``x`` is positional.
+
+    pandas is never imported: an object can only be a pandas Series if pandas is loaded.
+    """
+    if isinstance(x, Mapping):
+        return dict(x)
+    if isinstance(x, np.ndarray | np.void) and x.dtype.names is not None:
+        return {name: x[name] for name in x.dtype.names}
+    if isinstance(x, np.ndarray):
+        return None
+    pandas = sys.modules.get("pandas")
+    if pandas is not None and isinstance(x, pandas.Series):
+        labels = list(x.index)
+        if not any(isinstance(label, str) for label in labels):
+            return None
+        _check_labels(labels, "index")
+        return {label: x[label] for label in labels}
+    columns = getattr(x, "columns", None)
+    if columns is None or isinstance(x, str | bytes):
+        return None
+    try:
+        labels = list(columns)
+    except TypeError:
+        return None
+    if not any(isinstance(label, str) for label in labels):
+        return None  # e.g. a DataFrame built from an array: columns 0, 1, ...: by position
+    _check_labels(labels, "columns")
+    return {label: x[label] for label in labels}
+
+
+def _check_labels(labels: list[Any], what: str) -> None:
+    if not all(isinstance(label, str) for label in labels):
+        raise IRError(f"input {what} mix names and positions: {labels!r}")
+    if len(set(labels)) != len(labels):
+        twice = sorted({label for label in labels if labels.count(label) > 1})
+        raise IRError(f"input {what} name {', '.join(map(repr, twice))} more than once")
+
+
+def _is_single(x: Any, named: dict[Any, Any]) -> bool:
+    pandas = sys.modules.get("pandas")
+    if pandas is not None and isinstance(x, pandas.Series):
+        return True
+    if isinstance(x, np.ndarray | np.void) and x.dtype.names is not None:
+        return np.ndim(x) == 0
+    if isinstance(x, Mapping):
+        return all(np.ndim(v) == 0 for v in named.values())
+    return False  # a table: a batch, even of one row
+
+
+def _by_name(policy: Policy, named: dict[Any, Any], single: bool) -> tuple[np.ndarray, bool]:
+    names = policy.input_names
+    missing = [n for n in names if n not in named]
+    extra = [label for label in named if label not in set(names)]
+    if missing or extra:
+        parts = []
+        if missing:
+            parts.append(f"missing inputs: {', '.join(map(repr, missing))}")
+        if extra:
+            parts.append(f"unknown names: {', '.join(map(repr, extra))}")
+        raise IRError(f"inputs given by name do not match the policy ({'; '.join(parts)}); "
+                      f"its inputs are: {', '.join(names)}")
+    columns = []
+    for name in names:
+        try:
+            col = np.asarray(named[name])
+            if col.dtype.kind not in "biuf":
+                raise TypeError(f"got {col.dtype} values")
+            columns.append(col.astype(np.float64, copy=False))
+        except (TypeError, ValueError, OverflowError) as exc:
+            raise IRError(f"input {name!r} must be real numbers: {exc}") from None
+    shapes = {c.shape for c in columns}
+    if len(shapes) > 1:
+        sizes = ", ".join(f"{n!r} {c.shape}" for n, c in zip(names, columns, strict=True))
+        raise IRError(f"inputs given by name have different shapes: {sizes}")
+    shape = shapes.pop() if shapes else (() if single else (0,))
+    if single and shape != ():
+        raise IRError(f"one input given by name needs one number per name, got shape {shape}")
+    if not single and len(shape) != 1:
+        raise IRError(f"a batch given by name needs one 1-D column per name, got shape {shape}")
+    rows = 1 if single else shape[0]
+    X = np.column_stack(columns) if columns else np.empty((rows, 0))
+    return X.reshape(rows, len(names)), single
 
 
 def _route(policy: Policy, X: np.ndarray) -> np.ndarray:
