@@ -58,7 +58,7 @@ tour: setup
 	  $(BIN)/icct render $(EXAMPLE) --format svg --highlight $(POINT) -o $(TOUR)/pendulum.svg \
 	    && echo "wrote $(TOUR)/pendulum.svg"; \
 	else echo "skipping the SVG: graphviz's dot is missing"; fi
-	$(BIN)/icct render $(EXAMPLE) --format text
+	$(BIN)/icct render $(EXAMPLE) --format paragraph
 	$(BIN)/icct codegen $(EXAMPLE) --lang c --prefix pendulum -o $(TOUR)
 	cc -std=c99 -Wall -Wextra -pedantic -O2 -I$(TOUR) -o $(TOUR)/run_pendulum \
 	  examples/run_pendulum_controller.c $(TOUR)/pendulum.c -lm

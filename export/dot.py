@@ -87,11 +87,12 @@ def _leaf_label(policy: Policy, i: int, numbers: Numbers) -> list[str]:
     return lines
 
 
-def to_dot(policy: Policy, *, precision: int | None = 4,
+def to_dot(policy: Policy, *, precision: int | str | None = 4,
            highlight: Sequence[float] | None = None) -> str:
-    """DOT text for ``policy``. ``precision``: significant digits of the numbers (``None``:
-    exact); thresholds get more digits whenever fewer would misstate a decision (see
-    ``export.numbers``). ``highlight``: one input vector whose path and leaf are coloured."""
+    """DOT text for ``policy``. ``precision``: significant digits of the numbers
+    (``"exact"`` or ``None``: exact); thresholds get more digits whenever fewer would
+    misstate a decision (see ``export.numbers``). ``highlight``: one input vector whose
+    path and leaf are coloured."""
     numbers = Numbers(policy, precision)
     visited: set[int] = set()
     caption = [f"policy {name_text(policy.name)}"]
@@ -156,7 +157,7 @@ def to_dot(policy: Policy, *, precision: int | None = 4,
     return "\n".join(lines) + "\n"
 
 
-def render(policy: Policy, fmt: str = "svg", *, precision: int | None = 4,
+def render(policy: Policy, fmt: str = "svg", *, precision: int | str | None = 4,
            highlight: Sequence[float] | None = None) -> bytes:
     """The picture as SVG or PNG bytes, drawn by Graphviz's ``dot`` program.
 

@@ -13,8 +13,8 @@ accepted only if
    between ``s`` and ``t`` or equals ``s`` unless it equals ``t``.
 
 So rounding never merges two different thresholds, never reorders them or a bound, and the
-printed number itself is always routed as printed. ``precision=None`` prints every number
-exactly (``repr``). A zero prints as ``0`` (``-0.0`` compares like ``0.0``).
+printed number itself is always routed as printed. ``precision="exact"`` (or None) prints
+every number exactly (``repr``). A zero prints as ``0`` (``-0.0`` compares like ``0.0``).
 """
 
 from __future__ import annotations
@@ -30,11 +30,15 @@ from .errors import ExportError
 MAX_DIGITS = 17
 
 
-def check_precision(precision: int | None) -> int | None:
+def check_precision(precision: int | str | None) -> int | None:
+    """Significant digits, or None for exact numbers (``"exact"``, the command line's word,
+    means the same)."""
+    if precision == "exact":
+        return None
     if precision is not None and (isinstance(precision, bool) or not isinstance(precision, int)
                                   or not 1 <= precision <= MAX_DIGITS):
         raise ExportError(f"precision must be a number of significant digits from 1 to "
-                          f"{MAX_DIGITS} (or None for exact), got {precision!r}")
+                          f"{MAX_DIGITS} (or 'exact'), got {precision!r}")
     return precision
 
 
@@ -57,7 +61,7 @@ def _tidy(text: str) -> str:
 class Numbers:
     """Formats the numbers of one policy at one precision."""
 
-    def __init__(self, policy: Policy, precision: int | None) -> None:
+    def __init__(self, policy: Policy, precision: int | str | None) -> None:
         self.precision = check_precision(precision)
         marks: list[set[float]] = [set() for _ in policy.inputs]
         for node in policy.nodes:

@@ -107,7 +107,7 @@ def consequences(policy: Policy, leaf: int, numbers: Numbers, times: str = "·")
     return tuple(phrases)
 
 
-def rules(policy: Policy, precision: int | None = 4, times: str = "·") -> list[Rule]:
+def rules(policy: Policy, precision: int | str | None = 4, times: str = "·") -> list[Rule]:
     """One rule per leaf some domain input reaches, in node order."""
     numbers = Numbers(policy, precision)
     return [Rule(leaf, conditions(policy, box, numbers), consequences(policy, leaf, numbers,
@@ -176,11 +176,11 @@ def _header(policy: Policy, numbers: Numbers, found: list[Rule]) -> list[str]:
     return lines
 
 
-def to_text(policy: Policy, style: str = "paragraph", *, precision: int | None = 4) -> str:
+def to_text(policy: Policy, style: str = "paragraph", *, precision: int | str | None = 4) -> str:
     """The policy as text: ``"paragraph"`` (chapter 7.13: a header, then one paragraph
     "If <conditions>, then <outputs>." per reachable leaf), ``"rules"`` (one line per leaf)
-    or ``"markdown"``. ``precision``: significant digits (``None``: exact), thresholds per
-    the rule of ``export.numbers``."""
+    or ``"markdown"``. ``precision``: significant digits (``"exact"`` or ``None``: exact),
+    thresholds per the rule of ``export.numbers``."""
     if style not in STYLES:
         raise ExportError(f"style must be one of {', '.join(STYLES)}, got {style!r}")
     numbers = Numbers(policy, precision)
@@ -193,7 +193,7 @@ def to_text(policy: Policy, style: str = "paragraph", *, precision: int | None =
     return _markdown(policy, numbers, found, header)
 
 
-def _rules_text(policy: Policy, precision: int | None) -> str:
+def _rules_text(policy: Policy, precision: int | str | None) -> str:
     numbers = Numbers(policy, precision)
     found = rules(policy, precision, times="*")
     lines = [f"# policy {name_text(policy.name)}: inputs in their declared domain "

@@ -61,7 +61,7 @@ def _point() -> str:
     ["switching"], ["switching", "--json"],
     ["robustness", "--point", "POINT", "--allowed", "y\u202e=0:"],
     ["verify", "PROPS"], ["verify", "PROPS", "--json", "-"],
-    ["render", "--format", "text"], ["render", "--format", "rules"],
+    ["render", "--format", "paragraph"], ["render", "--format", "rules"],
     ["render", "--format", "markdown"], ["render", "--format", "dot"], ["prune"],
     # errors quoting names from the file
     ["eval", "--input", "zz\x1b[2J=1"], ["robustness", "--point", "POINT", "--allowed",

@@ -19,10 +19,10 @@ from tests.test_export_render import needs_dot
 def test_render_text_formats_equal_the_api(capsys: pytest.CaptureFixture[str],
                                            tmp_path: Path) -> None:
     policy = load(PENDULUM)
-    for fmt, style in (("text", "paragraph"), ("rules", "rules"), ("markdown", "markdown")):
+    for fmt, style in (("paragraph",) * 2, ("rules",) * 2, ("markdown",) * 2):
         code, out, err = run(capsys, "render", PENDULUM, "--format", fmt)
         assert (code, err) == (0, "") and out == to_text(policy, style)
-    code, out, _ = run(capsys, "render", PENDULUM, "--format", "text", "--precision", "exact")
+    code, out, _ = run(capsys, "render", PENDULUM, "--format", "paragraph", "--precision", "exact")
     assert out == to_text(policy, precision=None)
     target = tmp_path / "p.dot"
     code, out, _ = run(capsys, "render", PENDULUM, "--format", "dot", "--highlight", POINT,
@@ -41,9 +41,9 @@ def test_render_pictures_to_files(capsys: pytest.CaptureFixture[str], tmp_path: 
 
 @pytest.mark.parametrize("argv, message", [
     (["render", PENDULUM, "--format", "gif"], "invalid choice"),
-    (["render", PENDULUM, "--format", "text", "--precision", "0"], "--precision"),
-    (["render", PENDULUM, "--format", "text", "--precision", "many"], "--precision"),
-    (["render", PENDULUM, "--format", "text", "--highlight", POINT], "--highlight"),
+    (["render", PENDULUM, "--format", "paragraph", "--precision", "0"], "--precision"),
+    (["render", PENDULUM, "--format", "paragraph", "--precision", "many"], "--precision"),
+    (["render", PENDULUM, "--format", "paragraph", "--highlight", POINT], "--highlight"),
     (["render", PENDULUM, "--format", "dot", "--highlight", "pole_angle=1"], "missing"),
     (["render", PENDULUM, "--format", "dot", "--highlight", "nope=1"], "unknown input"),
     (["render", "/nonexistent.json", "--format", "dot"], "nonexistent"),

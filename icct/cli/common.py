@@ -27,8 +27,25 @@ class UsageError(Exception):
     """A bad command line; reported like any other bad input."""
 
 
+class HelpFormatter(argparse.HelpFormatter):
+    """Help that states every option's default, unless its text already does or there is
+    none to state (a flag that is off, an option that is unset)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help or ""
+        unset = any(action.default is v for v in (None, False, argparse.SUPPRESS))
+        if not action.option_strings or unset or "default" in text:
+            return action.help
+        return f"{text} (default: %(default)s)".lstrip()
+
+
 class Parser(argparse.ArgumentParser):
-    """An argument parser that raises UsageError instead of exiting."""
+    """An argument parser that raises UsageError instead of exiting, and whose help shows
+    the defaults."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("formatter_class", HelpFormatter)
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str) -> NoReturn:
         raise UsageError(message)

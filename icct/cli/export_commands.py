@@ -17,7 +17,7 @@ from ..specs import parse_values
 from .common import AddCommand, UsageError, write_text
 
 PICTURES = ("svg", "png")
-TEXTS = {"text": "paragraph", "rules": "rules", "markdown": "markdown"}
+TEXTS = ("paragraph", "rules", "markdown")  # export.text's styles, by their names
 FORMATS = ("dot", *PICTURES, *TEXTS)
 
 
@@ -70,7 +70,7 @@ def cmd_render(args: argparse.Namespace) -> int:
         values = parse_values(policy, args.highlight, finite=False, complete=True)
         highlight = [values[name] for name in policy.input_names]
     if args.format in TEXTS:
-        write_text(to_text(policy, TEXTS[args.format], precision=precision), args.output)
+        write_text(to_text(policy, args.format, precision=precision), args.output)
     elif args.format == "dot":
         write_text(to_dot(policy, precision=precision, highlight=highlight), args.output)
     else:
@@ -103,7 +103,7 @@ def register(command: AddCommand) -> None:
                 "Draw a policy (Graphviz dot/svg/png) or write it as text (paragraphs, rules, "
                 "Markdown).")
     p.add_argument("--format", required=True, choices=FORMATS,
-                   help="dot, svg, png (pictures), text (paragraphs), rules or markdown")
+                   help="dot, svg, png (pictures), paragraph (sentences), rules or markdown")
     p.add_argument("--highlight", metavar="SPEC",
                    help="colour the path and leaf of this input: name=value,... (every input)")
     p.add_argument("--precision", default="4", metavar="N",

@@ -129,12 +129,14 @@ def register(command: AddCommand, sub: Any) -> None:
     t.add_argument("--features", type=_features, default=2,
                    help="features per leaf controller: 0 (static), e, or 'all' (complete)")
     t.add_argument("--steps", type=int_at_least(1), default=20_000, help="environment steps")
-    t.add_argument("--seed", type=int_at_least(0), default=0)
-    t.add_argument("--eval-every", type=int_at_least(1), default=5_000, metavar="STEPS")
-    t.add_argument("--eval-episodes", type=int_at_least(1), default=5, metavar="N")
+    t.add_argument("--seed", type=int_at_least(0), default=0, help="seed of training")
+    t.add_argument("--eval-every", type=int_at_least(1), default=5_000, metavar="STEPS",
+                   help="evaluate the tree every STEPS environment steps")
+    t.add_argument("--eval-episodes", type=int_at_least(1), default=5, metavar="N",
+                   help="episodes per evaluation")
     t.add_argument("--learning-starts", type=int_at_least(0), default=1_000, metavar="STEPS",
                    help="SAC: random steps before learning")
-    t.add_argument("--batch-size", type=int_at_least(1), default=256)
+    t.add_argument("--batch-size", type=int_at_least(1), default=256, help="minibatch size")
     t.add_argument("--lr", type=number_at_least(0, strict=True), default=5e-4, help="learning rate")
     t.add_argument("--gumbel", action="store_true", help="Gumbel-softmax argmax (ablation)")
     t.add_argument("--l1", type=number_at_least(0), default=0.0,
@@ -151,11 +153,12 @@ def register(command: AddCommand, sub: Any) -> None:
               "and verify it, generate C and Python and check them against the IR.")
     d.add_argument("--env", default="icct/InvertedPendulum-v5", help="Gymnasium environment "
                    "id with a schema (default: %(default)s)")
-    d.add_argument("--leaves", type=int_at_least(1), default=4)
-    d.add_argument("--features", type=int_at_least(0), default=2)
+    d.add_argument("--leaves", type=int_at_least(1), default=4, help="leaves (a power of two)")
+    d.add_argument("--features", type=int_at_least(0), default=2,
+                   help="features per leaf controller")
     d.add_argument("--steps", type=int_at_least(1), default=15_000,
                    help="training steps (default: %(default)s, about 3 minutes)")
-    d.add_argument("--seed", type=int_at_least(0), default=0)
+    d.add_argument("--seed", type=int_at_least(0), default=0, help="seed of training")
     d.add_argument("--properties", metavar="FILE",
                    help="property file (default: the built-in pendulum properties for the "
                    "default env, else each output within its action box)")
