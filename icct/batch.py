@@ -27,7 +27,9 @@ def read_inputs(policy: Policy, path: str | os.PathLike[str]) -> np.ndarray:
             rows = [(reader.line_num, row) for row in reader if row]  # skip blank lines
     except OSError as exc:
         raise IRError(f"cannot read input file {source!r}: {exc.strerror}") from None
-    except (UnicodeDecodeError, csv.Error) as exc:
+    except UnicodeDecodeError as exc:
+        raise IRError(f"{source}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    except csv.Error as exc:
         raise IRError(f"{source}: not a readable CSV file: {exc}") from None
     if not rows:
         raise IRError(f"{source}: empty file (expected a header of input names)")

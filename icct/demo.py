@@ -28,6 +28,7 @@ from envs import schema_for
 from export import generate_c, generate_python, to_text
 from verify import PropertySet, check, load_properties, loads_properties, output_range
 
+from .display import number
 from .ir import ConstantLeaf, Policy, Split, evaluate, load, stats
 from .ir.jsonio import write_text_atomic
 from .train import TrainConfig, TrainError, train_run
@@ -220,7 +221,7 @@ def run_demo(out_dir: str | Path, config: DemoConfig | None = None,
     for res in results:
         where = ""
         if res.counterexample is not None:
-            where = " at " + ", ".join(f"{i.name}={v:.6g}" for i, v in
+            where = " at " + ", ".join(f"{i.name}={number(v)}" for i, v in
                                       zip(policy.inputs, res.counterexample, strict=True))
         print(f"{res.status:>8}  {res.name} ({res.method}, {res.seconds * 1e3:.0f} ms){where}",
               file=out)
