@@ -8,7 +8,7 @@ TORCH_PIN := torch==2.13.0
 EXAMPLE := examples/inverted_pendulum.json
 PROPS := examples/inverted_pendulum.props.toml
 
-.PHONY: setup demo tour test lint bench graphviz clean
+.PHONY: setup demo tour images test lint bench graphviz clean
 
 $(STAMP): pyproject.toml
 	@echo "$(PYTHON) -m venv $(VENV)"
@@ -69,6 +69,14 @@ tour: setup
 	@# The example property file has violated properties on purpose: exit status 1 is expected.
 	$(BIN)/icct verify $(EXAMPLE) $(PROPS) --json $(TOUR)/verify.json --junit $(TOUR)/verify.xml; \
 	  test $$? -eq 1
+
+# The README's pictures, drawn from the shipped examples.
+images: setup
+	@mkdir -p docs/images
+	$(BIN)/icct render $(EXAMPLE) --format svg --highlight $(POINT) -o docs/images/inverted_pendulum.svg
+	$(BIN)/icct render $(EXAMPLE) --format png --highlight $(POINT) -o docs/images/inverted_pendulum.png
+	$(BIN)/icct render examples/lane_change.json --format svg -o docs/images/lane_change.svg
+	$(BIN)/icct render examples/lane_change.json --format png -o docs/images/lane_change.png
 
 test: setup
 	$(BIN)/python -m pytest
