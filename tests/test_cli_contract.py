@@ -83,6 +83,7 @@ def test_box_with_infinite_ends_equals_the_property_file_domain(
     ["robustness", PENDULUM, "--point", POINT, "--allowed", "force=٠:"],
     ["switching", PENDULUM, "--top", "٣"],
     ["switching", PENDULUM, "--top", "1_0"],
+    ["render", PENDULUM, "--format", "paragraph", "--precision", "١"],
     ["robustness", PENDULUM, "--point", POINT, "--allowed", "0:"],
     ["robustness", LANE, "--point", LANE_POINT, "--allowed", "x=0:"],
     ["robustness", PENDULUM, "--point", POINT, "--allowed", "force=0:",
@@ -159,3 +160,23 @@ def _closed_pipe_run(*argv: str) -> subprocess.CompletedProcess[bytes]:
 def test_a_closed_pipe_ends_quietly(argv: list[str]) -> None:
     done = _closed_pipe_run(*argv)
     assert done.stderr == b"" and done.returncode == 141
+
+
+def test_a_long_expression_is_quoted_around_the_error_only(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    props = tmp_path / "p.toml"
+    props.write_text('[[property]]\nname = "p"\nguarantee = "' + "force + " * 1000
+                     + 'nope <= 3"\n')
+    code, out, err = run(capsys, "verify", PENDULUM, str(props))
+    _one_error(code, out, err)
+    assert "unknown name 'nope'" in err and len(err) < 600
+    assert err.rstrip().endswith("force + nope <= 3'") and "of '..." in err
+
+
+def test_switching_on_a_domain_up_to_the_largest_double_prints_no_warning(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    doc = json.loads(Path(PENDULUM).read_text())
+    doc["inputs"][0]["high"] = 1.7976931348623157e308
+    (tmp_path / "p.json").write_text(json.dumps(doc))
+    code, out, err = run(capsys, "switching", str(tmp_path / "p.json"), "--top", "1")
+    assert code == 0 and err == "" and "1.7976931348623157e308" in out

@@ -37,6 +37,7 @@ from .errors import PropertyError
 VarKind = Literal["x", "y", "p"]  # input, deployed output, action probability
 Var = tuple[VarKind, int]
 KEYWORDS = frozenset({"and", "or", "not", "true", "false", "prob", "action"})
+QUOTE_LIMIT = 120  # characters of the expression an error message quotes
 MAX_NESTING = 100  # parentheses, "not" and signs; deeper is refused, not a RecursionError
 MAX_EXPONENT = 1000  # |decimal exponent| of a number; 1e999999999 would need a huge integer
 MAX_DIGITS = 1000
@@ -165,7 +166,12 @@ class _Fail:
         self.where, self.text = where, text
 
     def __call__(self, col: int, message: str) -> None:
-        raise PropertyError(f"{self.where}: {message} at column {col} of {self.text!r}")
+        text = self.text
+        if len(text) > QUOTE_LIMIT:  # quote the neighbourhood of the column, not all of it
+            start = max(0, min(col - 1 - QUOTE_LIMIT // 2, len(text) - QUOTE_LIMIT))
+            text = (("..." if start else "") + text[start:start + QUOTE_LIMIT]
+                    + ("..." if start + QUOTE_LIMIT < len(text) else ""))
+        raise PropertyError(f"{self.where}: {message} at column {col} of {text!r}")
 
 
 @dataclass(frozen=True)

@@ -100,7 +100,8 @@ def switching(policy: Policy, box: Box | Bounds | None = None) -> tuple[Jump, ..
     reg = regions(policy, box)
     out: list[Jump] = []
     for a in range(len(reg)):
-        nxt = np.nextafter(reg.hi[a], np.inf)  # (n,)
+        with np.errstate(over="ignore"):  # past the largest double: inf, touching nothing
+            nxt = np.nextafter(reg.hi[a], np.inf)  # (n,)
         touches = reg.lo == nxt  # (L, n): b starts right after a ends, per input
         overlaps = (np.maximum(reg.lo, reg.lo[a]) <= np.minimum(reg.hi, reg.hi[a]))
         for b, i in zip(*np.nonzero(touches), strict=True):

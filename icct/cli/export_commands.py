@@ -24,10 +24,7 @@ FORMATS = ("dot", *PICTURES, *TEXTS)
 def _precision(text: str) -> int | None:
     if text == "exact":
         return None
-    try:
-        value = int(text)
-    except ValueError:
-        value = 0
+    value = int(text) if text.isascii() and text.isdigit() and len(text) <= 3 else 0
     if not 1 <= value <= MAX_DIGITS:
         raise UsageError(f"--precision: expected a number of significant digits from 1 to "
                          f"{MAX_DIGITS} or 'exact', got {text!r}")
