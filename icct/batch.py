@@ -9,6 +9,7 @@ import os
 
 import numpy as np
 
+from .files import read_bytes
 from .ir import IRError, Policy, evaluate, in_domain, leaf_index
 from .specs import parse_number
 
@@ -22,9 +23,9 @@ def read_inputs(policy: Policy, path: str | os.PathLike[str]) -> np.ndarray:
     """
     source = os.fspath(path)
     try:
-        with open(source, newline="", encoding="utf-8-sig") as fh:
-            reader = csv.reader(fh)
-            rows = [(reader.line_num, row) for row in reader if row]  # skip blank lines
+        text = read_bytes(source).decode("utf-8-sig")
+        reader = csv.reader(io.StringIO(text, newline=""))
+        rows = [(reader.line_num, row) for row in reader if row]  # skip blank lines
     except OSError as exc:
         raise IRError(f"cannot read input file {source!r}: {exc.strerror}") from None
     except UnicodeDecodeError as exc:

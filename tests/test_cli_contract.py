@@ -180,3 +180,14 @@ def test_switching_on_a_domain_up_to_the_largest_double_prints_no_warning(
     (tmp_path / "p.json").write_text(json.dumps(doc))
     code, out, err = run(capsys, "switching", str(tmp_path / "p.json"), "--top", "1")
     assert code == 0 and err == "" and "1.7976931348623157e308" in out
+
+
+@pytest.mark.skipif(not Path("/dev/zero").exists(), reason="needs /dev/zero")
+@pytest.mark.parametrize("argv", [["info", "/dev/zero"],
+                                  ["verify", PENDULUM, "/dev/zero"],
+                                  ["eval", PENDULUM, "--csv", "/dev/zero"]])
+def test_an_endless_input_file_is_refused_at_a_size_limit(
+        argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:
+    code, out, err = run(capsys, *argv)
+    _one_error(code, out, err)
+    assert "more than 256 MiB" in err

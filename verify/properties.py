@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from icct.files import read_bytes
 from icct.ir import Policy
 
 from .errors import PropertyError
@@ -58,7 +59,7 @@ class PropertySet:
 def load_properties(policy: Policy, path: str | Path) -> PropertySet:
     """Read and check a property file against ``policy``. PropertyError on any problem."""
     try:
-        text = Path(path).read_bytes().decode("utf-8")
+        text = read_bytes(path).decode("utf-8")
     except OSError as exc:
         raise PropertyError(f"cannot read property file {str(path)!r}: "
                             f"{exc.strerror or exc}") from None

@@ -17,6 +17,7 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
+from ..files import read_bytes
 from .errors import IRError
 from .model import (
     FORMAT,
@@ -297,7 +298,7 @@ def loads(text: str | bytes) -> Policy:
 def load(path: str | os.PathLike[str]) -> Policy:
     """Policy from a JSON file; IRError names the file on any problem."""
     try:
-        data = Path(path).read_bytes()
+        data = read_bytes(path)
     except OSError as exc:
         raise IRError(f"cannot read policy file {os.fspath(path)!r}: {exc.strerror}") from None
     try:
