@@ -191,3 +191,15 @@ def test_an_endless_input_file_is_refused_at_a_size_limit(
     code, out, err = run(capsys, *argv)
     _one_error(code, out, err)
     assert "more than 256 MiB" in err
+
+
+@pytest.mark.parametrize("fmt", ["svg", "png"])
+def test_a_picture_is_not_renamed_over_a_special_file(
+        fmt: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import stat
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    code, out, err = run(capsys, "render", PENDULUM, "--format", fmt, "-o", str(fifo))
+    _one_error(code, out, err)
+    assert "not a regular file" in err and stat.S_ISFIFO(fifo.stat().st_mode)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["pipe"]

@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 import argparse
-import os
 import sys
-import tempfile
 from pathlib import Path
 
 from export import generate_c, generate_python, render, to_dot, to_text
 from export.numbers import MAX_DIGITS
 
+from ..files import write_atomic
 from ..ir import digest, load
 from ..ir.jsonio import write_text_atomic
 from ..specs import parse_values
@@ -32,29 +31,15 @@ def _precision(text: str) -> int | None:
 
 
 def _write_bytes(data: bytes, out: str | None, binary: bool) -> None:
-    """Write ``data`` to ``out`` atomically (temporary file renamed over it), or stdout
-    (refused for ``binary`` data when stdout is a terminal)."""
+    """Write ``data`` to ``out`` atomically, or stdout (refused for ``binary`` data when
+    stdout is a terminal)."""
     if out is None or out == "-":
         if binary and sys.stdout.isatty():
             raise UsageError("refusing to write a PNG to a terminal: give -o FILE")
         sys.stdout.buffer.write(data)
         sys.stdout.flush()
         return
-    target = Path(out)
-    if target.is_dir():
-        raise OSError(21, "is a directory", out)
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", dir=target.parent or ".")
-    except OSError as exc:
-        raise OSError(exc.errno, exc.strerror, out) from None
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, target)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    write_atomic(out, data)
 
 
 def cmd_render(args: argparse.Namespace) -> int:

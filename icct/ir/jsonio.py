@@ -7,17 +7,13 @@
 
 from __future__ import annotations
 
-import errno
 import hashlib
 import json
 import math
 import os
-import stat
-import tempfile
-from pathlib import Path
 from typing import Any
 
-from ..files import read_bytes
+from ..files import read_bytes, write_atomic
 from .errors import IRError
 from .model import (
     FORMAT,
@@ -381,45 +377,9 @@ def dump(policy: Policy, path: str | os.PathLike[str]) -> None:
 
 
 def write_text_atomic(path: str | os.PathLike[str], text: str) -> None:
-    """Write ``text`` to ``path`` so that the file is either complete or untouched.
-
-    The text goes to a temporary file beside the target, which is then renamed over it.
-    A symlink is written through (its target is replaced); an existing file keeps its
-    permission bits, a new one gets the usual ones (0666 less the umask); anything but a
-    regular file (a directory, a device, a FIFO) is refused. OSError names the path the
-    caller gave.
-    """
-    shown = os.fspath(path)
-    if not shown:
-        raise OSError(errno.ENOENT, "empty output path", shown)
-    target = Path(os.path.realpath(shown))
-    try:
-        info = target.stat()
-        if stat.S_ISDIR(info.st_mode):
-            raise OSError(errno.EISDIR, "is a directory", shown)
-        if not stat.S_ISREG(info.st_mode):
-            raise OSError(errno.EINVAL, "not a regular file (a rename would replace it)", shown)
-        mode = stat.S_IMODE(info.st_mode)
-    except FileNotFoundError:
-        umask = os.umask(0)
-        os.umask(umask)
-        mode = 0o666 & ~umask
-    except OSError as exc:
-        raise OSError(exc.errno, exc.strerror, shown) from None
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", dir=target.parent)
-    except OSError as exc:
-        raise OSError(exc.errno, exc.strerror, shown) from None
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.chmod(tmp, mode)
-        os.replace(tmp, target)
-    except BaseException as exc:
-        Path(tmp).unlink(missing_ok=True)
-        if isinstance(exc, OSError):
-            raise OSError(exc.errno, exc.strerror, shown) from None
-        raise
+    """Write ``text`` (UTF-8) to ``path`` so that the file is either complete or untouched
+    (``icct.files.write_atomic``)."""
+    write_atomic(path, text.encode("utf-8"))
 
 
 def digest(policy: Policy) -> str:
