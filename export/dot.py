@@ -179,4 +179,5 @@ def render(policy: Policy, fmt: str = "svg", *, precision: int | str | None = 4,
                           "install graphviz) or use the dot/text formats") from None
     except graphviz.CalledProcessError as exc:
         detail = (exc.stderr or b"").decode("utf-8", "replace").strip().splitlines()
-        raise ExportError(f"dot failed: {detail[-1] if detail else exc}") from None
+        last = detail[-1].removeprefix("Error: ") if detail else str(exc)
+        raise ExportError(f"Graphviz's dot failed: {last}") from None  # not "error: Error:"

@@ -203,3 +203,18 @@ def test_a_picture_is_not_renamed_over_a_special_file(
     _one_error(code, out, err)
     assert "not a regular file" in err and stat.S_ISFIFO(fifo.stat().st_mode)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["pipe"]
+
+
+def test_a_graphviz_failure_is_one_line_without_error_twice(
+        monkeypatch: pytest.MonkeyPatch, tmp_path: Path,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    import graphviz
+
+    def fail(*_: object, **__: object) -> bytes:
+        raise graphviz.CalledProcessError(1, ["dot"], stderr=b"Warning: big\nError: trouble "
+                                          b"in init_rank\n")
+    monkeypatch.setattr(graphviz.Source, "pipe", fail)
+    code, out, err = run(capsys, "render", PENDULUM, "--format", "svg", "-o",
+                         str(tmp_path / "p.svg"))
+    _one_error(code, out, err)
+    assert err == "icct: error: Graphviz's dot failed: trouble in init_rank\n"
