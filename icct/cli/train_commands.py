@@ -110,8 +110,7 @@ def _demo(args: argparse.Namespace) -> int:
     if args.properties is not None:
         config.properties = args.properties
     with _usage_errors():
-        run_demo(args.output, config, out=sys.stdout,
-                 progress=None if args.quiet else sys.stderr)
+        run_demo(args.output, config, progress=None if args.quiet else sys.stderr)
     return 0
 
 
