@@ -26,6 +26,7 @@ from . import (
     export_commands,
     ir_commands,
     pnt_commands,
+    review_commands,
     train_commands,
     verify_commands,
 )
@@ -66,6 +67,7 @@ def build_parser() -> argparse.ArgumentParser:
     train_commands.register(command, sub)
     closed_loop_commands.register(command)
     pnt_commands.register(command, sub)
+    review_commands.register(command)
     return parser
 
 

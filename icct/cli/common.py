@@ -12,6 +12,7 @@ from collections.abc import Callable, Sequence
 from typing import Any, NoReturn, Protocol, TextIO
 
 from ..display import name_text, number, printable, unit_text
+from ..files import write_atomic
 from ..ir import IRError, Policy, dumps
 from ..ir.jsonio import write_text_atomic
 from ..specs import parse_number
@@ -120,6 +121,18 @@ def write_text(text: str, out: str | None) -> None:
         sys.stdout.write(text)
     else:
         write_text_atomic(out, text)
+
+
+def write_bytes(data: bytes, out: str | None, binary: bool = True) -> None:
+    """Write ``data`` to ``out`` atomically (``icct.files.write_atomic``), or stdout
+    (refused for ``binary`` data when stdout is a terminal)."""
+    if out is None or out == "-":
+        if binary and sys.stdout.isatty():
+            raise UsageError("refusing to write a PNG to a terminal: give -o FILE")
+        sys.stdout.buffer.write(data)
+        sys.stdout.flush()
+        return
+    write_atomic(out, data)
 
 
 def write_policy(policy: Policy, out: str | None) -> None:

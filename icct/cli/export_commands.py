@@ -3,17 +3,15 @@
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 from export import generate_c, generate_python, render, to_dot, to_text
 from export.numbers import MAX_DIGITS
 
-from ..files import write_atomic
 from ..ir import digest, load
 from ..ir.jsonio import write_text_atomic
 from ..specs import parse_values
-from .common import AddCommand, UsageError, write_text
+from .common import AddCommand, UsageError, write_bytes, write_text
 
 PICTURES = ("svg", "png")
 TEXTS = ("paragraph", "rules", "markdown")  # export.text's styles, by their names
@@ -30,18 +28,6 @@ def _precision(text: str) -> int | None:
     return value
 
 
-def _write_bytes(data: bytes, out: str | None, binary: bool) -> None:
-    """Write ``data`` to ``out`` atomically, or stdout (refused for ``binary`` data when
-    stdout is a terminal)."""
-    if out is None or out == "-":
-        if binary and sys.stdout.isatty():
-            raise UsageError("refusing to write a PNG to a terminal: give -o FILE")
-        sys.stdout.buffer.write(data)
-        sys.stdout.flush()
-        return
-    write_atomic(out, data)
-
-
 def cmd_render(args: argparse.Namespace) -> int:
     policy = load(args.policy)
     precision = _precision(args.precision)
@@ -56,7 +42,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     elif args.format == "dot":
         write_text(to_dot(policy, precision=precision, highlight=highlight), args.output)
     else:
-        _write_bytes(render(policy, args.format, precision=precision, highlight=highlight),
+        write_bytes(render(policy, args.format, precision=precision, highlight=highlight),
                      args.output, binary=args.format == "png")
     return 0
 

@@ -11,6 +11,7 @@ from ..display import free_text, name_text, number, printable, unit_text
 from ..ir import (
     Policy,
     Split,
+    digest,
     evaluate,
     in_domain,
     load,
@@ -51,6 +52,7 @@ def cmd_info(args: argparse.Namespace) -> int:
     if args.json:
         print_json({
             "name": policy.name,
+            "sha256": digest(policy),
             "depth": s.depth,
             "leaves": s.leaves,
             "reachable_leaves": len(live),
