@@ -8,7 +8,7 @@ TORCH_PIN := torch==2.13.0
 EXAMPLE := examples/inverted_pendulum.json
 PROPS := examples/inverted_pendulum.props.toml
 
-.PHONY: setup demo tour test lint bench graphviz chromium clean
+.PHONY: setup demo tour images test lint bench graphviz chromium clean
 
 $(STAMP): pyproject.toml
 	@echo "$(PYTHON) -m venv $(VENV)"
@@ -65,13 +65,13 @@ tour: setup
 	$(BIN)/icct specialize examples/lane_change.json --fix driver_style=0.5 --prune -o $(TOUR)/lane_change_person.json
 	$(BIN)/icct info $(TOUR)/lane_change_person.json --json
 	$(BIN)/icct bounds $(EXAMPLE)
-	$(BIN)/icct robustness $(EXAMPLE) --point $(POINT) --output force --allowed 0:
+	$(BIN)/icct robustness $(EXAMPLE) --point $(POINT) --allowed force=0:
 	$(BIN)/icct switching $(EXAMPLE) --top 3
 	@if command -v dot >/dev/null 2>&1; then \
 	  $(BIN)/icct render $(EXAMPLE) --format svg --highlight $(POINT) -o $(TOUR)/pendulum.svg \
 	    && echo "wrote $(TOUR)/pendulum.svg"; \
 	else echo "skipping the SVG: graphviz's dot is missing"; fi
-	$(BIN)/icct render $(EXAMPLE) --format text
+	$(BIN)/icct render $(EXAMPLE) --format paragraph
 	$(BIN)/icct codegen $(EXAMPLE) --lang c --prefix pendulum -o $(TOUR)
 	cc -std=c99 -Wall -Wextra -pedantic -O2 -I$(TOUR) -o $(TOUR)/run_pendulum \
 	  examples/run_pendulum_controller.c $(TOUR)/pendulum.c -lm
@@ -82,6 +82,14 @@ tour: setup
 	@# The example property file has violated properties on purpose: exit status 1 is expected.
 	$(BIN)/icct verify $(EXAMPLE) $(PROPS) --json $(TOUR)/verify.json --junit $(TOUR)/verify.xml; \
 	  test $$? -eq 1
+
+# The README's pictures, drawn from the shipped examples.
+images: setup
+	@mkdir -p docs/images
+	$(BIN)/icct render $(EXAMPLE) --format svg --highlight $(POINT) -o docs/images/inverted_pendulum.svg
+	$(BIN)/icct render $(EXAMPLE) --format png --highlight $(POINT) -o docs/images/inverted_pendulum.png
+	$(BIN)/icct render examples/lane_change.json --format svg -o docs/images/lane_change.svg
+	$(BIN)/icct render examples/lane_change.json --format png -o docs/images/lane_change.png
 
 test: setup
 	$(BIN)/python -m pytest

@@ -14,17 +14,14 @@ from ..specs import parse_values
 from .common import AddCommand, UsageError, write_bytes, write_text
 
 PICTURES = ("svg", "png")
-TEXTS = {"text": "paragraph", "rules": "rules", "markdown": "markdown"}
+TEXTS = ("paragraph", "rules", "markdown")  # export.text's styles, by their names
 FORMATS = ("dot", *PICTURES, *TEXTS)
 
 
 def _precision(text: str) -> int | None:
     if text == "exact":
         return None
-    try:
-        value = int(text)
-    except ValueError:
-        value = 0
+    value = int(text) if text.isascii() and text.isdigit() and len(text) <= 3 else 0
     if not 1 <= value <= MAX_DIGITS:
         raise UsageError(f"--precision: expected a number of significant digits from 1 to "
                          f"{MAX_DIGITS} or 'exact', got {text!r}")
@@ -41,7 +38,7 @@ def cmd_render(args: argparse.Namespace) -> int:
         values = parse_values(policy, args.highlight, finite=False, complete=True)
         highlight = [values[name] for name in policy.input_names]
     if args.format in TEXTS:
-        write_text(to_text(policy, TEXTS[args.format], precision=precision), args.output)
+        write_text(to_text(policy, args.format, precision=precision), args.output)
     elif args.format == "dot":
         write_text(to_dot(policy, precision=precision, highlight=highlight), args.output)
     else:
@@ -74,7 +71,7 @@ def register(command: AddCommand) -> None:
                 "Draw a policy (Graphviz dot/svg/png) or write it as text (paragraphs, rules, "
                 "Markdown).")
     p.add_argument("--format", required=True, choices=FORMATS,
-                   help="dot, svg, png (pictures), text (paragraphs), rules or markdown")
+                   help="dot, svg, png (pictures), paragraph (sentences), rules or markdown")
     p.add_argument("--highlight", metavar="SPEC",
                    help="colour the path and leaf of this input: name=value,... (every input)")
     p.add_argument("--precision", default="4", metavar="N",
