@@ -66,4 +66,43 @@ def test_leaf_analysis_of_the_car_following_example() -> None:
     bound = plant.bind(policy)
     K = result.lqr_gain
     assert np.abs(np.linalg.eigvals(bound.A - bound.B @ K)).max() < 1
-    assert piecewise_lyapunov(policy, plant).status == "not applicable"  # origin not an eq.
+
+
+def test_offsets_shift_the_certificate_to_the_equilibrium() -> None:
+    """The car-following loop rests at gap 10, not at the origin: the piecewise-quadratic
+    certificate is built around that point, and re-checked here: each V_l is positive away
+    from it and decreases along every mode's step between sampled region points."""
+    policy, plant = load("examples/car_following.json"), load_plant(
+        "examples/car_following_plant.toml")
+    cert = piecewise_lyapunov(policy, plant)
+    assert cert.status == "certified" and cert.P is not None, cert
+    assert "x_e = (10, " in cert.proves
+    x_e = np.array([10.0, 0.0])
+    ms = modes(policy, plant)
+    rng = np.random.default_rng(0)
+    for i, m in enumerate(ms):
+        X = rng.uniform(m.lo, m.hi, (400, 2))
+        for x in X:
+            z = np.append(x - x_e, 1.0)
+            v = z @ cert.P[i] @ z
+            assert v >= 0.99 * float((x - x_e) @ (x - x_e))
+            nxt = m.M @ x + m.e
+            j = next((k for k, mm in enumerate(ms) if np.all(nxt >= mm.lo) and
+                      np.all(nxt <= mm.hi)), None)
+            if j is None:
+                continue  # the step leaves the domain: nothing is claimed there
+            z2 = np.append(nxt - x_e, 1.0)
+            assert z2 @ cert.P[j] @ z2 <= v + 1e-9
+    xs = plant.bind(policy).simulate(policy, [12.0, 0.5], 400)  # unsaturated start
+    np.testing.assert_allclose(xs[-1], x_e, atol=1e-3)
+
+
+def test_a_loop_without_a_rest_point_gets_the_reason() -> None:
+    """The example cart-pole tree pushes with bias 0.05 at rest: no leaf mode holds its own
+    equilibrium, so nothing can converge; the simulated cart indeed drifts away."""
+    policy, plant = load("examples/inverted_pendulum.json"), load_plant(
+        "examples/cartpole_plant.toml")
+    cert = piecewise_lyapunov(policy, plant)
+    assert cert.status == "not certified" and "rest point" in (cert.reason or "")
+    xs = plant.bind(policy).simulate(policy, [0.0, 0.0, 0.0, 0.0], 300)
+    assert np.abs(xs[-1, 0]) > 1.0

@@ -393,7 +393,7 @@ class _Parser:
     def variable(self, name: str, tok: _Token) -> _Num:
         var = self.names.get(name)
         if var is None:
-            known = list(self.names)
+            known = [n for n, v in self.names.items() if v[0] in self.allow]
             self.fail(tok.col, f"unknown name {name!r}{_suggest(name, known)}; "
                       f"known: {', '.join(known) or 'none'}")
         assert var is not None

@@ -12,10 +12,13 @@ by the eigenvalues of the residual matrices (tolerance ``TOL``).
   in the leaf's region, against an LQR gain for the same plant.
 - ``common_lyapunov``: P ≻ 0 with M_lᵀ P M_l − P ≺ 0 for every mode: the linear parts are
   exponentially stable under arbitrary switching (offsets e_l not covered).
-- ``piecewise_lyapunov``: V_l(x) = [x;1]ᵀ P_l [x;1] on each leaf's region (needs C = I),
-  with the S-procedure on the box regions for V_l ≥ |x|² and V_j(x⁺) ≤ V_l(x) − β|x|² for
-  x in region l with x⁺ in region j: every trajectory that stays in the domain converges
-  exponentially to the origin (which must be an equilibrium).
+- ``piecewise_lyapunov``: V_l(x̃) = [x̃;1]ᵀ P_l [x̃;1] on each leaf's region (needs C = I)
+  in coordinates x̃ = x − x_e shifted to the equilibrium x_e of the stable leaf mode that
+  holds it (``equilibrium_mode``; leaf offsets make it differ from the origin), with the
+  S-procedure on the box regions for V_l ≥ |x̃|² and V_j(x̃⁺) ≤ V_l(x̃) − β|x̃|² for x in
+  region l with x⁺ in region j: every trajectory that stays in the domain converges
+  exponentially to x_e. Without such an equilibrium the answer is "not certified" with
+  that reason: the loop has no rest point.
 """
 
 from __future__ import annotations
@@ -26,7 +29,7 @@ import control
 import cvxpy as cp
 import numpy as np
 
-from icct.ir import Policy, Transform, evaluate, leaf_index
+from icct.ir import Policy, Transform, leaf_index
 
 from .plants import Plant, PlantError
 from .regions import regions
@@ -95,6 +98,24 @@ def modes(policy: Policy, plant: Plant) -> list[Mode]:
         out.append(Mode(int(R.leaf[r]), plant.A + plant.B @ gain, plant.c + plant.B @ offset,
                         gain, offset, R.lo[r], R.hi[r]))
     return out
+
+
+def equilibrium_mode(policy: Policy, plant: Plant) -> tuple[np.ndarray, np.ndarray] | None:
+    """The closed-loop matrix M and equilibrium x_e = (I − M)⁻¹ e of the first leaf mode
+    whose equilibrium lies in its own region and which is stable (spectral radius < 1), or
+    None. The rest point the loop can converge to."""
+    plant = plant.bind(policy)
+    for m in modes(policy, plant):
+        try:
+            x_e = np.linalg.solve(np.eye(plant.n) - m.M, m.e)
+        except np.linalg.LinAlgError:
+            continue
+        z = plant.observe(x_e)
+        if not (np.all(z >= m.lo) and np.all(z <= m.hi)):
+            continue
+        if np.max(np.abs(np.linalg.eigvals(m.M))) < 1:
+            return m.M, x_e
+    return None
 
 
 def _method(policy: Policy) -> str:
@@ -184,7 +205,7 @@ def piecewise_lyapunov(policy: Policy, plant: Plant, *, decay: float = 1e-4) -> 
     method += _method(policy)
     region = "the policy's declared domain (C = I: regions in state space)"
     proves = ("every closed-loop trajectory that stays in the domain converges exponentially "
-              "to the origin")
+              "to its equilibrium")
 
     def na(reason: str) -> Certificate:
         return Certificate("not applicable", method, proves, region, None, None, reason)
@@ -194,10 +215,17 @@ def piecewise_lyapunov(policy: Policy, plant: Plant, *, decay: float = 1e-4) -> 
     ms = modes(policy, plant)
     if any(not (np.isfinite(m.lo).all() and np.isfinite(m.hi).all()) for m in ms):
         return na("needs a bounded domain")
-    origin = np.zeros(plant.n)
-    if any(m.e.any() for m in ms if (m.lo <= 0).all() and (m.hi >= 0).all()) or \
-            np.any(np.asarray(evaluate(policy, origin, raw=True)) != 0):
-        return na("the origin is not an equilibrium of the closed loop")
+    found = equilibrium_mode(policy, plant)
+    if found is None:
+        return Certificate("not certified", method, proves, region, None, None,
+                           "no leaf's closed loop is stable with its equilibrium inside its "
+                           "own region: the loop has no rest point to converge to")
+    x_e = found[1]
+    proves = ("every closed-loop trajectory that stays in the domain converges exponentially "
+              f"to the equilibrium x_e = ({', '.join(format(v, '.6g') for v in x_e)})")
+    # shift to the equilibrium: x̃ = x − x_e, x̃⁺ = M x̃ + (M x_e + e − x_e), regions shifted
+    ms = [Mode(m.leaf, m.M, m.M @ x_e + m.e - x_e, m.gain, m.offset, m.lo - x_e, m.hi - x_e)
+          for m in ms]
     n1 = plant.n + 1
     E = np.zeros((n1, n1))
     E[:plant.n, :plant.n] = np.eye(plant.n)

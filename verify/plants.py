@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import tomllib
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -20,6 +21,7 @@ from typing import Any
 import control
 import numpy as np
 
+from icct.files import read_bytes
 from icct.ir import Policy, evaluate
 
 
@@ -144,7 +146,13 @@ def from_statespace(sys: control.StateSpace, state: Sequence[str], *, dt: float 
         if dt is None or not dt > 0 or not math.isfinite(dt):
             raise PlantError("a continuous-time model needs a positive dt")
         ext = control.ss(A, np.column_stack([B, cv]), C, np.zeros((C.shape[0], B.shape[1] + 1)))
-        disc = control.c2d(ext, dt, method="zoh")
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", RuntimeWarning)
+            try:
+                disc = control.c2d(ext, dt, method="zoh")
+            except (RuntimeWarning, FloatingPointError, OverflowError, ValueError) as exc:
+                raise PlantError(f"discretizing the model at dt = {dt!r} fails ({exc}): "
+                                 "rescale it or give a discrete model") from None
         Ad, Bd = np.asarray(disc.A, float), np.asarray(disc.B, float)
         A, B, cv = Ad, Bd[:, :-1], Bd[:, -1]
     elif dt is None and sys.dt not in (True, None):
@@ -198,10 +206,11 @@ def load_plant(path: str | Path) -> Plant:
     continuous). PlantError naming the file and key on anything wrong."""
     where = str(path)
     try:
-        with open(path, "rb") as f:
-            doc = tomllib.load(f)
+        doc = tomllib.loads(read_bytes(path).decode("utf-8"))
     except OSError as exc:
         raise PlantError(f"{where}: cannot read: {exc.strerror or exc}") from None
+    except UnicodeDecodeError:
+        raise PlantError(f"{where}: not a text file (not UTF-8)") from None
     except tomllib.TOMLDecodeError as exc:
         raise PlantError(f"{where}: not valid TOML: {exc}") from None
     try:
@@ -257,9 +266,15 @@ def _names(doc: dict[str, Any], key: str) -> tuple[str, ...]:
     return tuple(v)
 
 
+MAX_ENTRY = 1e100  # larger plant entries overflow any analysis (and any real plant)
+
+
 def _number(x: Any, where: str) -> float:
     if isinstance(x, bool) or not isinstance(x, int | float) or not math.isfinite(x):
         raise PlantError(f"{where} must be a finite number, got {x!r}")
+    if abs(x) > MAX_ENTRY:
+        raise PlantError(f"{where} = {x!r} is beyond 1e100 in magnitude: rescale the model "
+                         "(its analyses would overflow)")
     return float(x)
 
 

@@ -16,7 +16,7 @@ from ..ir import Policy, load
 from .common import AddCommand, UsageError, int_at_least, write_text
 
 # The closed-loop methods `icct report` passes on to verify.check_closed_loop.
-CLOSED_LOOP_METHODS = ("bmc", "intervals")
+CLOSED_LOOP_METHODS = ("auto", "polytopes", "bmc", "intervals")
 
 
 def _axes(policy: Policy, text: str | None) -> tuple[str, str] | None:
@@ -139,7 +139,7 @@ def register(command: AddCommand) -> None:
     p.add_argument("--safe", metavar="EXPR", help="closed loop: the safe set")
     p.add_argument("--horizon", type=int_at_least(0), metavar="N",
                    help="closed loop: number of steps")
-    p.add_argument("--closed-loop-method", choices=CLOSED_LOOP_METHODS, default="bmc",
+    p.add_argument("--closed-loop-method", choices=CLOSED_LOOP_METHODS, default="auto",
                    help="closed loop: as `icct closed-loop --method` (default: %(default)s)")
     p.add_argument("--env", metavar="ID", help="also roll the policy out in this Gymnasium "
                    "environment and summarise the episodes")

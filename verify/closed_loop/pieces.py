@@ -37,7 +37,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from icct.ir import Policy, Transform
+from icct.ir import Policy, Split, Transform
 
 from ..floats import deployed, rounding_bounds
 from ..lp import LP, maximize, slack_lp
@@ -107,6 +107,16 @@ def in_base(piece: Piece, f: Affine) -> tuple[np.ndarray, np.ndarray, np.ndarray
     slack = (absA @ piece.rho + pad(absA @ np.abs(piece.T)) @ piece.xi_mag
              + pad(absA @ np.abs(piece.t) + np.abs(f.a0)) + f.err)
     return c, k, slack * (1 + 4 * PAD) + TINY
+
+
+def interval(piece: Piece, f: Affine) -> tuple[np.ndarray, np.ndarray]:
+    """A rigorous but loose [min, max] of f over the piece from its base box alone (no LP)."""
+    c, k, slack = in_base(piece, f)
+    a, b = c * piece.lo, c * piece.hi
+    low = np.minimum(a, b).sum(axis=1)
+    high = np.maximum(a, b).sum(axis=1)
+    size = np.maximum(np.abs(a), np.abs(b)).sum(axis=1) + np.abs(k) + slack
+    return low + k - slack - pad(size), high + k + slack + pad(size)
 
 
 def support_lps(piece: Piece, f: Affine) -> tuple[list[LP], np.ndarray]:
@@ -181,9 +191,25 @@ class Loop:
     policy: Policy
     plant: Plant
 
+    def __post_init__(self) -> None:
+        cuts: list[list[float]] = [[] for _ in self.policy.inputs]
+        for node in self.policy.nodes:
+            if isinstance(node, Split):
+                cuts[node.feature].append(float(node.threshold))
+        for i, inp in enumerate(self.policy.inputs):
+            cuts[i] += [v for v in (inp.low, inp.high) if v is not None]
+        object.__setattr__(self, "_cuts", [np.array(sorted(c)) for c in cuts])
+
     @property
     def n(self) -> int:
         return self.plant.n
+
+    def crosses(self, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """Per observation: whether [lo, hi] (widened by rounding) meets a split threshold
+        or a domain bound of that input, where the exact range matters."""
+        fl, fh, _ = rounded(lo, hi)
+        return np.array([bool(((c >= fl[i]) & (c <= fh[i])).any())
+                         for i, c in enumerate(self._cuts)])  # type: ignore[attr-defined]
 
     def observation(self) -> Affine:
         C, d = self.plant.C, self.plant.d
@@ -199,11 +225,24 @@ class Successor:
 
 
 def obs_ranges(loop: Loop, pieces: Sequence[Piece]) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Rigorous [min, max] of the real observation C x + d over each piece."""
+    """Rigorous [min, max] of the real observation C x + d over each piece: the interval
+    bound where it meets no split threshold of that input and stays in the domain (all that
+    is needed of it then), LP supports elsewhere."""
     obs = loop.observation()
-    neg = Affine(-obs.A, -obs.a0, obs.err)
-    sups = supports([(p, f) for p in pieces for f in (obs, neg)])
-    return [(-sups[2 * i + 1], sups[2 * i]) for i in range(len(pieces))]
+    out = [interval(p, obs) for p in pieces]
+    items = []
+    for i, (lo, hi) in enumerate(out):
+        rows = np.flatnonzero(loop.crosses(lo, hi))
+        if len(rows):
+            f = Affine(obs.A[rows], obs.a0[rows], obs.err[rows])
+            items += [(i, rows, f), (i, rows, Affine(-f.A, -f.a0, f.err))]
+    sups = supports([(pieces[i], f) for i, _, f in items])
+    for k in range(0, len(items), 2):
+        i, rows, _ = items[k]
+        lo, hi = out[i]
+        lo[rows] = np.maximum(lo[rows], -sups[k + 1])
+        hi[rows] = np.minimum(hi[rows], sups[k])
+    return out
 
 
 def rounded(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -7,7 +7,8 @@ wrapping. Each step checks, by LPs with rigorous bounds, that every piece's stat
 the safe set and that its observations lie in the policy's declared domain (steps 0..N−1).
 To keep the number of pieces bounded, pieces are merged into one template polyhedron (box
 and octagon directions, supports by LP) when there are more than ``max_pieces``, and a piece
-whose polytope has grown many rows is re-based the same way.
+whose polytope has grown many rows is re-based the same way. (Merging all pieces into one
+hull proved more precise on the examples than one hull per leaf: fewer merges.)
 
 A check that fails yields a candidate: when the piece's base coordinates are still the
 initial state, the LP's point is a concrete initial state and is simulated in float64 with
@@ -39,6 +40,7 @@ from .pieces import (
     Loop,
     Piece,
     constrain,
+    interval,
     nonempty,
     obs_ranges,
     step,
@@ -49,6 +51,7 @@ from .pieces import (
 MAX_PIECES = 16
 MAX_ROWS = 64
 MAX_DEPTH = 12  # halvings of the initial box
+EXTRA_PIECES = 4  # pieces whose box normals join a hull's template
 METHOD = ("polytopes: piecewise-affine reachability by LPs per leaf piece (rigorous bounds), "
           "exact rational plant, float64 controller (observations rounded, leaf rounding "
           "bounded)")
@@ -91,36 +94,36 @@ def directions(n: int) -> np.ndarray:
 
 
 def hull(pieces: list[Piece], origin: int, H: np.ndarray) -> Piece:
-    """One template polyhedron {x : H x ≤ h} containing every piece (h by rigorous LPs;
-    H's first 2n rows are ±eᵢ), with the facet directions of the pieces' base boxes added:
-    a piece that is an affine image of a box is then contained tightly."""
+    """One template polyhedron {x : D x ≤ h} containing every piece, h by rigorous LPs. D is
+    H (its first 2n rows ±eᵢ) plus the facet normals of the largest pieces' base boxes
+    carried through their maps to the state space, so a piece that is an affine image of
+    a box is contained tightly."""
     n = H.shape[1]
-    extra = []
-    for p in sorted(pieces, key=lambda p: -float(np.prod(p.hi - p.lo)))[:4]:
-        with np.errstate(all="ignore"):
-            try:
-                inv = np.linalg.inv(p.T)
-            except np.linalg.LinAlgError:
-                continue
-        norms = np.abs(inv).max(axis=1, keepdims=True)
-        if np.isfinite(inv).all() and (norms > 0).all() and np.linalg.cond(p.T) < 1e10:
-            extra += [*(inv / norms), *(-inv / norms)]
-    D = np.vstack([H, *([np.array(extra)] if extra else [])])
+    extra: list[np.ndarray] = []
+    sized = sorted(pieces, key=lambda p: -float(np.prod(p.hi - p.lo)))
+    for p in sized[:EXTRA_PIECES]:
+        if np.linalg.cond(p.T) > 1e10:
+            continue
+        for v in np.linalg.inv(p.T):
+            top = np.abs(v).max()
+            if top > 0 and np.isfinite(top):
+                extra += [v / top, -v / top]
+    D = _distinct(np.vstack([H, *([np.array(extra)] if extra else [])]), 2 * n)
     f = Affine(D, np.zeros(len(D)), np.zeros(len(D)))
     h = np.max(np.array(supports([(p, f) for p in pieces])), axis=0)
     hi, lo = h[:n], -h[n:2 * n]
     return Piece(D[2 * n:], h[2 * n:], lo, hi, np.eye(n), np.zeros(n), np.zeros(n), origin)
 
 
-def merge(pieces: list[Piece], origin: int, H: np.ndarray, limit: int) -> list[Piece]:
-    """At most ``limit`` pieces: those in the same leaf merged into one hull each (all of
-    them into one if there are still too many)."""
-    groups: dict[int | None, list[Piece]] = {}
-    for p in pieces:
-        groups.setdefault(p.leaf, []).append(p)
-    if len(groups) > limit:
-        return [hull(pieces, origin, H)]
-    return [g[0] if len(g) == 1 else hull(g, origin, H) for g in groups.values()]
+def _distinct(D: np.ndarray, keep: int) -> np.ndarray:
+    """D without rows nearly parallel (cos > 0.9999) to an earlier one; the first ``keep``
+    rows always stay."""
+    unit = D / np.linalg.norm(D, axis=1, keepdims=True)
+    chosen: list[int] = list(range(keep))
+    for i in range(keep, len(D)):
+        if not chosen or (unit[chosen] @ unit[i]).max() < 0.9999:
+            chosen.append(i)
+    return D[chosen]
 
 
 def unsafe_rows(plant: Plant, safe: Formula) -> list[Case]:
@@ -143,7 +146,7 @@ def _case_affine(case: Case, n: int, mag: np.ndarray) -> Affine:
     return Affine(A, a0, err)
 
 
-def _domain_rows(policy: Policy) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def domain_bounds(policy: Policy) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     lo = np.array([-np.inf if i.low is None else i.low for i in policy.inputs])
     hi = np.array([np.inf if i.high is None else i.high for i in policy.inputs])
     return lo, hi, np.isfinite(lo) | np.isfinite(hi)
@@ -210,7 +213,7 @@ def _reach(loop: Loop, bad: list[Case], safe: Formula, box: tuple[np.ndarray, np
     policy, plant = loop.policy, loop.plant
     n = plant.n
     H = directions(n)
-    d_lo, d_hi, bounded = _domain_rows(policy)
+    d_lo, d_hi, bounded = domain_bounds(policy)
     pieces = [Piece.box(*box)]
     sets: list[list[Piece]] | None = [pieces] if keep_sets else None
     stats: list[StepStats] = []
@@ -230,7 +233,7 @@ def _reach(loop: Loop, bad: list[Case], safe: Formula, box: tuple[np.ndarray, np
         return _Run("open", k, reason=f"the {what} at step {k} could not be proved",
                     split=split, sets=sets, stats=stats)
 
-    violated = _check_safe(pieces, bad, n)
+    violated = unsafe_witness(pieces, bad, n)
     if violated is not None:
         return candidate(pieces[violated[0]], violated[1], 0, "safe set")
     for k in range(horizon):
@@ -249,11 +252,11 @@ def _reach(loop: Loop, bad: list[Case], safe: Formula, box: tuple[np.ndarray, np
                                  "observation's domain check")
         succ = step(loop, pieces, ranges)
         pieces = [s.piece for s in succ]
-        violated = _check_safe(pieces, bad, n)
+        violated = unsafe_witness(pieces, bad, n)
         if violated is not None:
             return candidate(pieces[violated[0]], violated[1], k + 1, "safe set")
         if len(pieces) > max_pieces:
-            pieces = merge(pieces, k + 1, H, max_pieces)
+            pieces = [hull(pieces, k + 1, H)]
         pieces = [hull([p], k + 1, H) if p.G.shape[0] > MAX_ROWS else p for p in pieces]
         if sets is not None:
             sets.append(pieces)
@@ -263,7 +266,7 @@ def _reach(loop: Loop, bad: list[Case], safe: Formula, box: tuple[np.ndarray, np
     return _Run("safe", horizon, sets=sets, stats=stats)
 
 
-def _check_safe(pieces: list[Piece], bad: list[Case], n: int
+def unsafe_witness(pieces: list[Piece], bad: list[Case], n: int
                 ) -> tuple[int, np.ndarray | None] | None:
     """None when every piece is proved inside the safe set; else a piece index and a
     candidate base point of it outside (the solver's)."""
@@ -274,6 +277,8 @@ def _check_safe(pieces: list[Piece], bad: list[Case], n: int
         mag = p.state_mag()
         for case in bad:
             f = _case_affine(case, n, mag)
+            if (interval(p, f)[0] > 0).any():
+                continue  # a row of the unsafe case holds nowhere on the piece
             tests.append((i, constrain(p, f, np.zeros(len(f.a0)))))
     alive = nonempty([t[1] for t in tests])
     for (i, piece), ok in zip(tests, alive, strict=True):
