@@ -222,7 +222,7 @@ def recheck_invariant(policy: Policy, plant: Plant, init: tuple[np.ndarray, np.n
     hi = np.array([-linprog(-np.eye(n)[k], A_ub=A, b_ub=b, bounds=bounds).fun
                    for k in range(n)])
     X = rng.uniform(lo, hi, (20000, n))
-    X = X[(X @ A.T <= b).all(axis=1)]
+    X = X[(b >= X @ A.T).all(axis=1)]
     assert len(X) > 1000
     nxt = plant.simulate_many(policy, X, 1)[:, 1]
     assert (nxt @ A.T <= b + 1e-9 * scale).all()
