@@ -34,7 +34,6 @@ from dataclasses import dataclass
 
 import highspy
 import numpy as np
-import scipy.sparse as sp
 
 U = 2.0**-53  # unit roundoff of float64
 ETA = 2.0**-1074  # smallest subnormal: the absolute error of an underflowing operation
@@ -121,16 +120,17 @@ def _solve_blocks(lps: Sequence[LP]) -> list[tuple[float, np.ndarray | None, np.
     c = np.concatenate([lp.c for lp in lps])
     if not np.isfinite(c).all() or not all(np.isfinite(lp.h).all() for lp in lps):
         return None
-    rows, cols, vals = [], [], []
+    # the block-diagonal matrix in compressed columns, block by block (column-major nonzeros)
+    index, value, counts = [], [], []
     row = col = 0
     for lp in lps:
-        r, k = np.nonzero(lp.G)
-        rows.append(r + row)
-        cols.append(k + col)
-        vals.append(lp.G[r, k])
+        Gt = lp.G.T
+        k, r = np.nonzero(Gt)
+        index.append(r + row)
+        value.append(Gt[k, r])
+        counts.append(np.bincount(k, minlength=Gt.shape[0]))
         row, col = row + lp.G.shape[0], col + lp.G.shape[1]
-    A = sp.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                      shape=(row, col))
+    start = np.concatenate([[0], np.cumsum(np.concatenate(counts))]).astype(np.int32)
     model = highspy.HighsLp()
     model.num_col_, model.num_row_ = col, row
     model.col_cost_ = -c  # minimize -cᵀz
@@ -139,9 +139,9 @@ def _solve_blocks(lps: Sequence[LP]) -> list[tuple[float, np.ndarray | None, np.
     model.row_lower_ = np.full(row, -highspy.kHighsInf)
     model.row_upper_ = np.concatenate([lp.h for lp in lps])
     model.a_matrix_.format_ = highspy.MatrixFormat.kColwise
-    model.a_matrix_.start_ = A.indptr
-    model.a_matrix_.index_ = A.indices
-    model.a_matrix_.value_ = A.data
+    model.a_matrix_.start_ = start
+    model.a_matrix_.index_ = np.concatenate(index).astype(np.int32)
+    model.a_matrix_.value_ = np.concatenate(value)
     solver = highspy.Highs()
     solver.setOptionValue("output_flag", False)
     if solver.passModel(model) == highspy.HighsStatus.kError:  # (kWarning: tiny values dropped)
@@ -160,6 +160,93 @@ def _solve_blocks(lps: Sequence[LP]) -> list[tuple[float, np.ndarray | None, np.
         x = x_all[col:col + n]
         out.append((float(lp.c @ x), x, y_all[row:row + m]))
         col, row = col + n, row + m
+    return out
+
+
+Polytope = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]  # G, h, lo, hi
+
+
+def maximize_directions(items: Sequence[tuple[Polytope, np.ndarray]]) -> list[np.ndarray]:
+    """For each (polytope {G z ≤ h, lo ≤ z ≤ hi}, directions C): rigorous upper bounds of
+    max cᵀz over the polytope for every row c of C — many directions over one polytope
+    (supports, template hulls).
+
+    With few variables, the polytope's vertices (Qhull, from an interior point; the interior
+    points of all polytopes come from one HiGHS call) give each direction's optimal vertex;
+    the multipliers of the constraints tight there (least squares, non-negative least
+    squares at degenerate vertices) feed ``upper_bounds``, which makes the answer rigorous
+    whatever their accuracy. A polytope Qhull cannot handle (flat, empty, too many
+    variables) goes to ``maximize``."""
+    out: list[np.ndarray | None] = [None] * len(items)
+    vertexable = [i for i, ((G, *_), C) in enumerate(items)
+                  if G.shape[1] <= _VERTEX_DIM and len(C) >= _VERTEX_MIN]
+    centers = _chebyshev([items[i][0] for i in vertexable])
+    for i, center in zip(vertexable, centers, strict=True):
+        (G, h, lo, hi), C = items[i]
+        ys = None if center is None else _vertex_multipliers(G, h, lo, hi, C, center)
+        if ys is not None:
+            out[i] = upper_bounds([LP(c, G, h, lo, hi) for c in C], ys)
+    rest = [i for i, got in enumerate(out) if got is None]
+    lps = [LP(c, *items[i][0]) for i in rest for c in items[i][1]]
+    sols = iter(maximize(lps))
+    for i in rest:
+        out[i] = np.array([next(sols).bound for _ in items[i][1]])
+    return [o for o in out if o is not None]
+
+
+_VERTEX_DIM = 6  # vertex enumeration for polytopes of at most this many variables...
+_VERTEX_MIN = 8  # ... asked for at least this many directions
+
+
+def _vertex_multipliers(G: np.ndarray, h: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                        C: np.ndarray, center: np.ndarray) -> list[np.ndarray] | None:
+    from scipy.optimize import nnls
+    from scipy.spatial import HalfspaceIntersection, QhullError
+
+    n = G.shape[1]
+    A = np.vstack([G, np.eye(n), -np.eye(n)])
+    b = np.concatenate([h, hi, -lo])
+    try:
+        V = HalfspaceIntersection(np.column_stack([A, -b]), center).intersections
+    except (QhullError, ValueError):
+        return None
+    if not len(V) or not np.isfinite(V).all():
+        return None
+    scale = 1.0 + np.abs(b)
+    best = np.argmax(V @ C.T, axis=0)
+    m = G.shape[0]
+    ys = np.zeros((len(C), len(b)))
+    for vi in np.unique(best):  # the directions optimal at one vertex share its tight rows
+        tight = np.flatnonzero(b - A @ V[vi] <= 1e-7 * scale)
+        rows = np.flatnonzero(best == vi)
+        if not len(tight):
+            continue
+        At = A[tight].T
+        Y, *_ = np.linalg.lstsq(At, C[rows].T, rcond=None)
+        for col in np.flatnonzero((Y < 0).any(axis=0)):  # degenerate vertex: stay in the cone
+            Y[:, col], _ = nnls(At, C[rows[col]])
+        ys[np.ix_(rows, tight)] = np.maximum(Y.T, 0.0)
+    return list(ys[:, :m])  # the box's multipliers are implicit in upper_bound's box term
+
+
+def _chebyshev(polytopes: Sequence[Polytope]) -> list[np.ndarray | None]:
+    """For each polytope a point strictly inside (the centre of the largest ball), or None
+    when it is (nearly) flat or empty; one HiGHS call for all."""
+    lps = []
+    for G, h, lo, hi in polytopes:
+        n = G.shape[1]
+        A = np.vstack([G, np.eye(n), -np.eye(n)])
+        b = np.concatenate([h, hi, -lo])
+        width = float(np.abs(b).max(initial=1.0))
+        c = np.zeros(n + 1)
+        c[n] = 1.0
+        lps.append(LP(c, np.column_stack([A, np.linalg.norm(A, axis=1)]), b,
+                      np.append(np.full(n, -BIG), 0.0), np.append(np.full(n, BIG), width)))
+    out: list[np.ndarray | None] = []
+    for lp, sol in zip(lps, maximize(lps), strict=True):
+        width = float(lp.hi[-1])
+        ok = sol.x is not None and sol.value > 1e-9 * (1.0 + width)
+        out.append(sol.x[:-1] if ok and sol.x is not None else None)
     return out
 
 

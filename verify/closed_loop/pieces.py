@@ -20,7 +20,7 @@ nearest C x + d, is taken for each piece as the piecewise-affine map it is:
   enclosed on the range of its leaf value between two parallel lines (the secant slope, and
   the extremes of the difference found at the range's ends and at the two points where the
   derivative equals the slope), assuming the C library's tanh within 1e-12 of tanh, as
-  ``bmc`` does;
+  ``bmc`` does; a wide range is first split into parts (rows on U), each with its own band;
 - the next state is then an affine function of x plus a disturbance bounded per state.
 
 Every floating-point product or sum of k ≤ 1000 terms is padded outward by PAD = 1e-12
@@ -31,6 +31,7 @@ piece contains every state the real-arithmetic plant reaches under the float64 c
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
@@ -40,7 +41,7 @@ import numpy as np
 from icct.ir import Policy, Split, Transform
 
 from ..floats import deployed, rounding_bounds
-from ..lp import LP, maximize, slack_lp
+from ..lp import LP, maximize, maximize_directions, slack_lp
 from ..plants import Plant
 from ..regions import regions
 
@@ -49,6 +50,8 @@ TINY = 1e-300  # absolute padding: underflow, far below any state that matters
 _U = 2.0**-53
 _ETA = 2.0**-1074
 _TANH_ERR = 1e-12  # assumed bound on |math.tanh - tanh| (as bmc), relative to the span
+TANH_WIDTH = 0.25  # a tanh_affine leaf value range wider than this is split...
+TANH_PARTS = 6  # ... into at most this many parts
 
 
 def pad(magnitude: np.ndarray | float) -> np.ndarray | float:
@@ -127,17 +130,28 @@ def support_lps(piece: Piece, f: Affine) -> tuple[list[LP], np.ndarray]:
 
 
 def supports(items: Sequence[tuple[Piece, Affine]]) -> list[np.ndarray]:
-    """Rigorous upper bounds of max f over each piece (one HiGHS call for all)."""
+    """Rigorous upper bounds of max f over each piece: LPs of all items in one HiGHS call,
+    or by the piece's vertices when one piece is asked many directions
+    (``lp.maximize_directions``)."""
     lps: list[LP] = []
     offsets = []
-    for piece, f in items:
+    many: list[tuple[int, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+                     np.ndarray]] = []
+    for i, (piece, f) in enumerate(items):
+        if len(f.a0) >= 8:
+            c, k, slack = in_base(piece, f)
+            many.append((i, (piece.G, piece.g, piece.lo, piece.hi), c))
+            offsets.append(k + slack)
+            continue
         got, off = support_lps(piece, f)
         lps += got
         offsets.append(off)
+    found = dict(zip([i for i, _, _ in many],
+                     maximize_directions([(poly, c) for _, poly, c in many]), strict=True))
     sols = iter(maximize(lps))
     out = []
-    for off in offsets:
-        b = np.array([next(sols).bound for _ in off])
+    for i, off in enumerate(offsets):
+        b = found[i] if i in found else np.array([next(sols).bound for _ in off])
         total = b + off
         out.append(total + pad(np.abs(b) + np.abs(off)))
     return out
@@ -369,10 +383,30 @@ def _one_output(t: Transform, part: Piece, U: Affine, j: int, noise: float,
             mid = constrain(mid, Uj, np.array([high + noise]))
         out.append((mid, row, c, noise + err))
         return out
-    slope, offset, half = tanh_band(t, a, b)
-    return [(part, slope * row, slope * c + offset,
-             abs(slope) * (noise + err) + half + pad(abs(slope) * (abs(c) + np.abs(row).sum())
-                                                     + abs(offset)))]
+    cuts = _segments(a, b)
+    Uj = Affine(U.A[j:j + 1], U.a0[j:j + 1], U.err[j:j + 1])
+    neg = Affine(-Uj.A, -Uj.a0, Uj.err)
+    out = []
+    for k, (s0, s1) in enumerate(itertools.pairwise(cuts)):
+        seg = part
+        if k > 0:  # u_float >= s0 here: U(x) >= s0 - noise
+            seg = constrain(seg, neg, np.array([-(s0 - noise)]))
+        if k < len(cuts) - 2:
+            seg = constrain(seg, Uj, np.array([s1 + noise]))
+        wide = 2 * (noise + err) + pad(abs(s0) + abs(s1))  # u_float on the segment's part
+        slope, offset, half = tanh_band(t, s0 - wide if k > 0 else a,
+                                        s1 + wide if k < len(cuts) - 2 else b)
+        out.append((seg, slope * row, slope * c + offset,
+                    abs(slope) * (noise + err) + half + pad(
+                        abs(slope) * (abs(c) + np.abs(row).sum()) + abs(offset))))
+    return out
+
+
+def _segments(a: float, b: float) -> list[float]:
+    """Cut points splitting [a, b] into at most TANH_PARTS equal parts no wider than
+    TANH_WIDTH (the narrower a part, the tighter tanh's enclosure on it)."""
+    k = min(TANH_PARTS, max(1, math.ceil((b - a) / TANH_WIDTH))) if b > a else 1
+    return [a + (b - a) * i / k for i in range(k)] + [b]
 
 
 def tanh_band(t: Transform, a: float, b: float) -> tuple[float, float, float]:

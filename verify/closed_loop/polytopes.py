@@ -49,9 +49,10 @@ from .pieces import (
 )
 
 MAX_PIECES = 16
-MAX_ROWS = 64
+MAX_ROWS = 128  # a piece with more rows (added by leaf cells since its hull) is re-based
 MAX_DEPTH = 12  # halvings of the initial box
 EXTRA_PIECES = 4  # pieces whose box normals join a hull's template
+CARRIED_ROWS = 32  # rows of the largest piece carried into it
 METHOD = ("polytopes: piecewise-affine reachability by LPs per leaf piece (rigorous bounds), "
           "exact rational plant, float64 controller (observations rounded, leaf rounding "
           "bounded)")
@@ -101,13 +102,19 @@ def hull(pieces: list[Piece], origin: int, H: np.ndarray) -> Piece:
     n = H.shape[1]
     extra: list[np.ndarray] = []
     sized = sorted(pieces, key=lambda p: -float(np.prod(p.hi - p.lo)))
-    for p in sized[:EXTRA_PIECES]:
+    for rank, p in enumerate(sized[:EXTRA_PIECES]):
         if np.linalg.cond(p.T) > 1e10:
             continue
-        for v in np.linalg.inv(p.T):
+        inv = np.linalg.inv(p.T)
+        for v in inv:
             top = np.abs(v).max()
             if top > 0 and np.isfinite(top):
                 extra += [v / top, -v / top]
+        if rank == 0:  # the largest piece's rows, carried to the state: the template flows
+            for v in p.G[:CARRIED_ROWS] @ inv:
+                top = np.abs(v).max()
+                if top > 0 and np.isfinite(top):
+                    extra.append(v / top)
     D = _distinct(np.vstack([H, *([np.array(extra)] if extra else [])]), 2 * n)
     f = Affine(D, np.zeros(len(D)), np.zeros(len(D)))
     h = np.max(np.array(supports([(p, f) for p in pieces])), axis=0)
@@ -257,7 +264,8 @@ def _reach(loop: Loop, bad: list[Case], safe: Formula, box: tuple[np.ndarray, np
             return candidate(pieces[violated[0]], violated[1], k + 1, "safe set")
         if len(pieces) > max_pieces:
             pieces = [hull(pieces, k + 1, H)]
-        pieces = [hull([p], k + 1, H) if p.G.shape[0] > MAX_ROWS else p for p in pieces]
+        pieces = [hull([p], k + 1, H) if p.G.shape[0] > MAX_ROWS and p.origin <= k else p
+                  for p in pieces]
         if sets is not None:
             sets.append(pieces)
         stats.append(StepStats(k + 1, len(pieces), time.perf_counter() - t0))
