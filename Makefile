@@ -99,7 +99,7 @@ lint: setup
 
 bench: setup
 	$(BIN)/python bench/ir_eval.py
-	$(BIN)/python bench/verify.py
+	$(BIN)/python bench/verify_speed.py
 	$(BIN)/python bench/codegen.py
 
 clean:

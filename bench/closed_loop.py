@@ -1,18 +1,23 @@
-"""Closed-loop BMC time vs horizon N on the inverted-pendulum example, and interval time.
+"""Closed-loop safety: polytopes against z3 BMC and intervals, side by side in one run.
 
-Policy examples/inverted_pendulum.json (4 linear leaves, tanh_affine force) on the
-linearized cart-pole examples/cartpole_plant.toml (dt = 0.02 s); X0: |cart_position| <=
-0.05, |pole_angle| <= 0.02, |velocities| <= 0.05; safe: |pole_angle| <= 0.2. Columns:
+Loops (examples/):
+- double integrator: car_following.json (2 leaves, clip) on car_following_plant.toml
+  (dt 0.1), X0 gap 15..25 m, relative speed -2..2 m/s, safe ``gap >= 5``;
+- cart-pole: inverted_pendulum.json (4 leaves, tanh_affine) on cartpole_plant.toml
+  (dt 0.02), X0 |cart_position| <= 0.05, |pole_angle| <= 0.02, |velocities| <= 0.05, safe
+  ``-0.2 <= pole_angle <= 0.2``.
+Columns, each with the same BUDGET seconds of wall time (``check_closed_loop``'s timeout):
+``polytopes`` (the default method), ``bmc`` (z3, interval boxes as constraints) and
+``intervals``; horizons grow until a method runs out of budget (later horizons skipped for
+it). Then: a forward invariant for the double integrator (``--horizon inf``), and how the
+polytope method's cost grows per step (pieces and seconds at every 10th step) on the
+longest horizon each loop finishes. The machine may be shared: the load average is
+recorded, and the times are one run each (the methods' answers, not their variance, are
+the point).
 
-- ``bmc``: ``verify.closed_loop.bmc`` as the CLI runs it (interval boxes added as
-  constraints, checks the boxes decide skipped; z3 for the rest), one timed run.
-- ``bmc_z3``: the same without the boxes (``prune=False``): every step's check goes to z3.
-- ``intervals``: ``verify.closed_loop.intervals`` (median of runs, benchlib).
+Run from the repository root (about 8 minutes)::
 
-A column stops growing N once a run exceeds BUDGET seconds or ends "unknown". Run from the
-repository root::
-
-    .venv/bin/python bench/closed_loop.py        # table + bench/results/closed_loop.json
+    .venv/bin/python bench/closed_loop.py      # table + bench/results/closed_loop.json
 """
 
 from __future__ import annotations
@@ -20,64 +25,87 @@ from __future__ import annotations
 import json
 import os
 import platform
-import sys
+import time
 from pathlib import Path
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))  # benchlib
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # icct, verify
-
-from benchlib import seconds_per_call
+from typing import Any
 
 from icct.ir import load
-from verify.closed_loop import bmc, intervals, parse_init, parse_safe
+from verify.closed_loop import check_closed_loop, parse_init, parse_safe
 from verify.plants import load_plant
 
-BUDGET = 20.0  # seconds per run (also the z3 timeout)
-HORIZONS = (1, 2, 3, 5, 10, 15, 20, 30, 40, 50)
-INIT = ("cart_position=-0.05:0.05,pole_angle=-0.02:0.02,cart_velocity=-0.05:0.05,"
-        "pole_angular_velocity=-0.05:0.05")
-SAFE = "-0.2 <= pole_angle <= 0.2"
+RESULTS = Path(__file__).resolve().parent / "results" / "closed_loop.json"
+BUDGET = 60.0
+LOOPS = {
+    "double integrator": ("examples/car_following.json", "examples/car_following_plant.toml",
+                          "gap=15:25,relative_speed=-2:2", "gap >= 5", (10, 30, 50, 100)),
+    "cart-pole": ("examples/inverted_pendulum.json", "examples/cartpole_plant.toml",
+                  "cart_position=-0.05:0.05,pole_angle=-0.02:0.02,cart_velocity=-0.05:0.05,"
+                  "pole_angular_velocity=-0.05:0.05", "-0.2 <= pole_angle <= 0.2",
+                  (10, 20, 50, 100)),
+}
+METHODS = ("polytopes", "bmc", "intervals")
+
+
+def run(name: str, horizon: int | None, method: str) -> dict[str, Any]:
+    policy_path, plant_path, init_spec, safe_spec, _ = LOOPS[name]
+    policy, plant = load(policy_path), load_plant(plant_path)
+    init, safe = parse_init(plant, init_spec), parse_safe(plant, safe_spec)
+    t = time.perf_counter()
+    r = check_closed_loop(policy, plant, init, safe, horizon, method=method,  # type: ignore[arg-type]
+                          timeout=BUDGET)
+    return {"status": r.status, "seconds": time.perf_counter() - t, "reason": r.reason,
+            "proved_steps": r.step if r.status == "unknown" else None,
+            "steps": [{"step": s.step, "pieces": s.pieces, "seconds": s.seconds}
+                      for s in r.stats],
+            "invariant_halfspaces": None if r.invariant is None else len(r.invariant["b"])}
 
 
 def main() -> None:
-    policy = load("examples/inverted_pendulum.json")
-    plant = load_plant("examples/cartpole_plant.toml")
-    init, safe = parse_init(plant, INIT), parse_safe(plant, SAFE)
-    rows = []
-    open_cols = {"bmc": True, "bmc_z3": True}
-    for n in HORIZONS:
-        row: dict[str, object] = {"N": n}
-        for col, prune in (("bmc", True), ("bmc_z3", False)):
-            if not open_cols[col]:
-                row[col] = None
-                continue
-            r = bmc(policy, plant, init, safe, n, timeout=BUDGET, prune=prune)
-            row[col] = {"seconds": r.seconds, "status": r.status, "reason": r.reason}
-            open_cols[col] = r.seconds <= BUDGET and r.status != "unknown"
-        iv = intervals(policy, plant, init, safe, n)
-        row["intervals"] = {"seconds": seconds_per_call(
-            lambda n=n: intervals(policy, plant, init, safe, n), 5, 0.2), "status": iv.status}
-        rows.append(row)
-        print(_line(row), flush=True)
-    out = {"setup": {"policy": "examples/inverted_pendulum.json",
-                     "plant": "examples/cartpole_plant.toml", "init": INIT, "safe": SAFE,
-                     "budget_seconds": BUDGET, "python": platform.python_version(),
-                     "machine": platform.machine(), "cpus": os.cpu_count()}, "rows": rows}
-    path = Path("bench/results/closed_loop.json")
-    path.write_text(json.dumps(out, indent=2) + "\n")
-    print(f"wrote {path}")
+    rows: list[dict[str, Any]] = []
+    for name, (*_, horizons) in LOOPS.items():
+        open_ = dict.fromkeys(METHODS, True)
+        for h in horizons:
+            row: dict[str, Any] = {"loop": name, "horizon": h}
+            for m in METHODS:
+                if not open_[m]:
+                    row[m] = None
+                    continue
+                row[m] = run(name, h, m)
+                open_[m] = row[m]["seconds"] < BUDGET and row[m]["status"] != "unknown"
+            rows.append(row)
+            print(_line(row), flush=True)
+    forever = run("double integrator", None, "auto")
+    print(f"double integrator, horizon inf: {forever['status']} in {forever['seconds']:.2f} s "
+          f"({forever['invariant_halfspaces']} half-spaces)", flush=True)
+    growth = {}
+    for name in LOOPS:
+        done = [r for r in rows if r["loop"] == name and r["polytopes"] and
+                r["polytopes"]["status"] == "safe"]
+        if done:
+            steps = done[-1]["polytopes"]["steps"]
+            growth[name] = steps
+            print(f"{name}, horizon {done[-1]['horizon']}: " + "; ".join(
+                f"step {s['step']}: {s['pieces']} pieces, {s['seconds']:.2f} s"
+                for s in steps if s["step"] % 10 == 0))
+    RESULTS.parent.mkdir(exist_ok=True)
+    RESULTS.write_text(json.dumps({
+        "setup": {"budget_seconds": BUDGET, "loops": {k: v[:4] for k, v in LOOPS.items()},
+                  "python": platform.python_version(), "machine": platform.machine(),
+                  "cpus": os.cpu_count(), "load_average": os.getloadavg()},
+        "rows": rows, "forever": forever, "growth": growth}, indent=2) + "\n")
+    print(f"wrote {RESULTS}")
 
 
-def _cell(v: object) -> str:
+def _cell(v: dict[str, Any] | None) -> str:
     if v is None:
         return "-"
-    assert isinstance(v, dict)
-    return f"{v['seconds']:.3g} s {v['status']}"
+    extra = f" ({v['proved_steps']} proved)" if v["proved_steps"] else ""
+    return f"{v['seconds']:.2f} s {v['status']}{extra}"
 
 
-def _line(row: dict[str, object]) -> str:
-    return (f"N={row['N']:>3}  bmc: {_cell(row['bmc']):<22} bmc_z3: {_cell(row['bmc_z3']):<22}"
-            f" intervals: {_cell(row['intervals'])}")
+def _line(row: dict[str, Any]) -> str:
+    return (f"{row['loop']:<18} N={row['horizon']:>3}  " +
+            "  ".join(f"{m}: {_cell(row[m]):<28}" for m in METHODS))
 
 
 if __name__ == "__main__":

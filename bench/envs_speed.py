@@ -14,8 +14,8 @@ them, and skipped otherwise. Every number is a median over several runs.
 
 Run from the repository root::
 
-    nice .venv/bin/python bench/envs.py            # writes bench/results/envs.json
-    nice .venv/bin/python bench/envs.py --quick    # fewer, shorter runs
+    nice .venv/bin/python bench/envs_speed.py            # writes bench/results/envs.json
+    nice .venv/bin/python bench/envs_speed.py --quick    # fewer, shorter runs
 """
 
 from __future__ import annotations
@@ -26,7 +26,6 @@ import json
 import os
 import platform
 import statistics
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -34,8 +33,6 @@ from typing import Any
 
 import gymnasium
 import numpy as np
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from envs.sumo import networks, register_sumo_envs
 from envs.sumo.registration import ENTRY_POINTS

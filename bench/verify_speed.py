@@ -19,8 +19,8 @@ The baselines are slow, so they run on a few points; ratios are baseline time / 
 
 Run from the repository root::
 
-    .venv/bin/python bench/verify.py            # writes bench/results/verify.json
-    .venv/bin/python bench/verify.py --quick
+    .venv/bin/python bench/verify_speed.py            # writes bench/results/verify.json
+    .venv/bin/python bench/verify_speed.py --quick
 """
 
 from __future__ import annotations
@@ -29,34 +29,29 @@ import argparse
 import json
 import os
 import platform
-import sys
 import time
 from fractions import Fraction
 from pathlib import Path
 from typing import Any
 
 HERE = Path(__file__).resolve().parent
-# This script's name shadows the ``verify`` package: find the package in the repository
-# first and this folder (for benchlib) last.
-sys.path = [str(HERE.parent)] + [p for p in sys.path if Path(p or ".").resolve() != HERE] \
-    + [str(HERE)]
 
-import cvxpy as cp  # noqa: E402
-import numpy as np  # noqa: E402
-import z3  # noqa: E402
-from benchlib import icct_tree, seconds_per_call  # noqa: E402
+import cvxpy as cp
+import numpy as np
+import z3
+from benchlib import icct_tree, seconds_per_call
 
-from icct.ir import Policy, from_sklearn, leaf_boxes, stats  # noqa: E402
-from verify import (  # noqa: E402
+from icct.ir import Policy, from_sklearn, leaf_boxes, stats
+from verify import (
     check,
     loads_properties,
     min_perturbation,
     min_perturbation_batch,
     output_range,
 )
-from verify.expressions import nnf, parse  # noqa: E402
-from verify.floats import first_above, last_below  # noqa: E402
-from verify.smt import Encoding  # noqa: E402
+from verify.expressions import nnf, parse
+from verify.floats import first_above, last_below
+from verify.smt import Encoding
 
 RESULTS = HERE / "results" / "verify.json"
 ALLOWED = (-0.5, 0.5)
