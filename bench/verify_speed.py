@@ -34,8 +34,6 @@ from fractions import Fraction
 from pathlib import Path
 from typing import Any
 
-HERE = Path(__file__).resolve().parent
-
 import cvxpy as cp
 import numpy as np
 import z3
@@ -53,6 +51,7 @@ from verify.expressions import nnf, parse
 from verify.floats import first_above, last_below
 from verify.smt import Encoding
 
+HERE = Path(__file__).resolve().parent
 RESULTS = HERE / "results" / "verify.json"
 ALLOWED = (-0.5, 0.5)
 DEPTHS = (4, 6, 8, 10)
