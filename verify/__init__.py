@@ -1,6 +1,7 @@
 """Analyses of an IR policy: exact output bounds, minimal adversarial perturbations,
-property checks (leaf boxes and z3), the jumps at leaf boundaries, and the closed loop with
-a linear plant (bounded model checking, interval reachability, Lyapunov certificates).
+property checks (leaf boxes, LPs per leaf with rigorous bounds, z3), the jumps at leaf
+boundaries, and the closed loop with a linear plant (polytope reachability, forward
+invariants, bounded model checking, interval reachability, Lyapunov certificates).
 
 Never imports torch. The closed-loop names are loaded on first use: they need
 python-control and cvxpy, which take seconds to import, and most commands never use them.
