@@ -97,7 +97,7 @@ def generated(count: int = 200, seed: int = 7) -> dict[str, object]:
         s, t = (round(float(v), 3) for v in rng.uniform(-1, 1, 2))
         c = round(float(rng.uniform(-3, 4)), 3)
         forms = [f"x{a} + x{b} <= {s}", f"x{a} - 2 * x{b} >= {s} or x{b} >= {t}",
-                 f"not (x{a} < {s}) and x{b} + y0 <= {c}"]
+                 f"not (x{a} < {s}) and x{b} - x{a} <= {t}"]
         guarantees = [f"y0 <= {c}", f"y0 - x{a} <= {c}", f"y0 >= {c} or x{b} <= {t}"]
         text = (f'[[property]]\nname = "g{k}"\nassume = "{forms[k % 3]}"\n'
                 f'guarantee = "{guarantees[(k // 3) % 3]}"\n')
