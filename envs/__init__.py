@@ -1,4 +1,4 @@
-"""Gymnasium environments with feature schemas (DESIGN.md section 9), registered on import.
+"""Gymnasium environments with feature schemas (docs/architecture.md), registered on import.
 
 Every ``icct/...`` environment exposes ``env.unwrapped.feature_schema`` (IR inputs, one per
 observation entry, in order) and ``env.unwrapped.action_schema`` (IR outputs for a Box

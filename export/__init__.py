@@ -1,5 +1,5 @@
 """Rendering (DOT/SVG/PNG, paragraph text, rules, Markdown) and code generation (C, Python)
-of IR policies (DESIGN.md sections 6-7). Imports icct.ir and graphviz, never torch."""
+of IR policies (docs/architecture.md). Imports icct.ir and graphviz, never torch."""
 
 from .c_codegen import generate_c
 from .dot import render, to_dot

@@ -1,7 +1,7 @@
 """An independent model of property expressions for testing verify's parser and checker.
 
 Tests build properties as small ASTs here (``Lin``, ``Cmp``, ``Act``, ``Bool``, ``Neg``,
-``All``, ``Some``), render them to the text of DESIGN.md section 5 and evaluate them
+``All``, ``Some``), render them to the text of README "Property files" and evaluate them
 themselves, exactly, with Fractions of the reference evaluator's float64 values. Nothing
 here imports verify: the expected truth never comes from the code under test.
 """

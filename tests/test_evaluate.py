@@ -1,4 +1,4 @@
-"""The reference evaluator against an independent scalar oracle written from DESIGN.md."""
+"""The reference evaluator against an independent scalar oracle written from docs/ir.md."""
 
 from __future__ import annotations
 

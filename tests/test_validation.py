@@ -1,4 +1,4 @@
-"""Loader validation: one table row per rule of DESIGN.md section 2, plus valid edge cases.
+"""Loader validation: one table row per rule of docs/ir.md, plus valid edge cases.
 
 Every row mutates a valid base document (or its JSON text) and asserts that ``loads`` raises
 ``IRError`` naming the expected JSON path (``None`` for text-level errors) with a message

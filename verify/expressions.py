@@ -1,6 +1,6 @@
 """The property expression language: a small whitelist parser into linear formulas.
 
-Grammar (DESIGN.md section 5)::
+Grammar (README "Property files")::
 
     formula    := disjunct ("or" disjunct)*
     disjunct   := negation ("and" negation)*

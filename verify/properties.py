@@ -1,4 +1,4 @@
-"""Property files: TOML, read with the standard library (DESIGN.md section 5).
+"""Property files: TOML, read with the standard library (README "Property files").
 
 ::
 

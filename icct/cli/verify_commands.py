@@ -1,7 +1,7 @@
 """The verification commands: bounds, robustness, verify, switching.
 
 ``verify`` exits 0 when every property is proved, 1 when any is violated, 3 when none is
-violated but some are unknown (DESIGN.md section 10).
+violated but some are unknown (docs/architecture.md, "The command line").
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """The reference evaluator: the one definition of what a policy computes.
 
-Semantics (DESIGN.md section 2): inputs are converted to float64 and compared in float64
+Semantics (docs/ir.md): inputs are converted to float64 and compared in float64
 against the stored thresholds; NaN compares false and goes to the ``false`` child. A linear
 leaf computes ``((bias + c0·x0) + c1·x1) + ...`` in float64, in the order of its terms; the
 output transform is applied last (NaN leaf values stay NaN through every transform; tanh is

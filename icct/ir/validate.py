@@ -1,4 +1,4 @@
-"""Semantic validation of a policy: the rules of DESIGN.md section 2.
+"""Semantic validation of a policy: the rules of docs/ir.md.
 
 Every violation raises ``IRError`` naming the JSON path of the offending value. The JSON
 loader checks types and shapes; these rules are checked for every ``Policy`` constructed,
