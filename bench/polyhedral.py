@@ -95,7 +95,7 @@ def generated(count: int = 200, seed: int = 7) -> dict[str, object]:
                             kind=("identity", "clip")[k % 2])
         a, b = rng.choice(6, size=2, replace=False)
         s, t = (round(float(v), 3) for v in rng.uniform(-1, 1, 2))
-        c = round(float(rng.uniform(-3, 4)), 3)
+        c = round(float(rng.uniform(-3, 14)), 3)  # |y0| reaches 13: both verdicts
         forms = [f"x{a} + x{b} <= {s}", f"x{a} - 2 * x{b} >= {s} or x{b} >= {t}",
                  f"not (x{a} < {s}) and x{b} - x{a} <= {t}"]
         guarantees = [f"y0 <= {c}", f"y0 - x{a} <= {c}", f"y0 >= {c} or x{b} <= {t}"]
