@@ -538,7 +538,7 @@ def _exactly(w: _Work, confirm: Confirm) -> tuple[float, ...] | bool | None:
     n = reg.lo.shape[1]
     x = [z3.Real(f"x{i}") for i in range(n)]
     solver = z3.Solver()
-    solver.set("timeout", 20000)  # one small conjunction: milliseconds unless the machine is starved
+    solver.set("timeout", 20000)  # one small conjunction: milliseconds, unless starved
     for i in range(n):
         solver.add(x[i] >= real(float(reg.lo[r, i])), x[i] <= real(float(reg.hi[r, i])))
     u: dict[int, z3.ArithRef] = {}
