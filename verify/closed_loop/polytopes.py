@@ -187,8 +187,14 @@ def polytopes(policy: Policy, plant: Plant, init: tuple[np.ndarray, np.ndarray],
             continue
         if run.status == "timeout" or depth >= MAX_DEPTH or deadline.passed():
             proved = min(proved, max(run.proved, inherited))
-            reason = run.reason if run.status == "timeout" else (
-                f"{run.reason}; the initial box was split {depth} times without deciding it")
+            if run.status == "timeout" and depth == 0:
+                reason = run.reason
+            elif run.status == "timeout" or deadline.passed():
+                reason = (f"timeout while refining: {parts} parts of the initial box checked, "
+                          f"split up to {depth} times")
+            else:
+                reason = (f"{run.reason}; the initial box was split {depth} times without "
+                          "deciding it")
             proved = min([proved, *(q[3] for q in queue)])
             queue.clear()
             break
