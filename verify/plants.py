@@ -21,11 +21,12 @@ from typing import Any
 import control
 import numpy as np
 
+from icct.errors import IcctError
 from icct.files import read_bytes
 from icct.ir import Policy, evaluate
 
 
-class PlantError(ValueError):
+class PlantError(IcctError, ValueError):
     """A plant file or model that cannot be used; the message names where."""
 
 

@@ -15,12 +15,9 @@ import sys
 import traceback
 from collections.abc import Sequence
 
-from export.errors import ExportError
-from verify.errors import PropertyError
-
 from .. import __version__
 from ..display import printable
-from ..ir import IRError
+from ..errors import IcctError
 from . import (
     closed_loop_commands,
     export_commands,
@@ -37,7 +34,6 @@ from .common import (
     Handler,
     Parser,
     PrintableStream,
-    UsageError,
 )
 
 __all__ = ["build_parser", "main"]
@@ -120,7 +116,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return status
     except BrokenPipeError:
         return _broken_pipe()
-    except (ExportError, IRError, PropertyError, UsageError) as exc:
+    except IcctError as exc:
         return _fail(f"error: {exc}", EXIT_USAGE, debug)
     except OSError as exc:
         where = f" {exc.filename!r}" if exc.filename else ""

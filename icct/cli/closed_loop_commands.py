@@ -45,23 +45,20 @@ class _Progress:
 
 def cmd_closed_loop(args: argparse.Namespace) -> int:
     from verify.closed_loop import check_closed_loop, parse_init, parse_safe
-    from verify.plants import PlantError, load_plant
+    from verify.plants import load_plant
 
     policy = load(args.policy)
+    plant = load_plant(args.plant).bind(policy)
+    init = parse_init(plant, args.init)
+    safe = parse_safe(plant, args.safe)
+    states = _plot_states(plant.state, args.plot_states)
+    progress = _Progress()
     try:
-        plant = load_plant(args.plant).bind(policy)
-        init = parse_init(plant, args.init)
-        safe = parse_safe(plant, args.safe)
-        states = _plot_states(plant.state, args.plot_states)
-        progress = _Progress()
-        try:
-            r = check_closed_loop(policy, plant, init, safe, args.horizon, method=args.method,
-                                  timeout=args.timeout, progress=progress,
-                                  keep_sets=args.plot is not None)
-        finally:
-            progress.done()
-    except PlantError as exc:
-        raise UsageError(str(exc)) from None
+        r = check_closed_loop(policy, plant, init, safe, args.horizon, method=args.method,
+                              timeout=args.timeout, progress=progress,
+                              keep_sets=args.plot is not None)
+    finally:
+        progress.done()
     if args.plot is not None:
         _write_plot(r, plant, safe, init, args.plot, states)
     steps = "forever" if args.horizon is None else f"{args.horizon} steps"

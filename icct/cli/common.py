@@ -12,6 +12,7 @@ from collections.abc import Callable, Sequence
 from typing import Any, NoReturn, Protocol, TextIO
 
 from ..display import name_text, number, printable, unit_text
+from ..errors import IcctError
 from ..files import write_atomic
 from ..ir import IRError, Policy, dumps
 from ..ir.jsonio import write_text_atomic
@@ -24,7 +25,7 @@ EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE, as a shell reports a tool ended by a cl
 Handler = Callable[[argparse.Namespace], int]
 
 
-class UsageError(Exception):
+class UsageError(IcctError):
     """A bad command line; reported like any other bad input."""
 
 

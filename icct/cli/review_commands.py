@@ -39,16 +39,13 @@ def _closed_loop(args: argparse.Namespace, policy: Policy) -> Any:
         raise UsageError("a closed-loop section needs all of --plant, --init, --safe and "
                          "--horizon")
     from verify.closed_loop import check_closed_loop, parse_init, parse_safe
-    from verify.plants import PlantError, load_plant
+    from verify.plants import load_plant
 
     from ..review.report import ClosedLoop
 
-    try:
-        plant = load_plant(args.plant).bind(policy)
-        init = parse_init(plant, args.init)
-        safe = parse_safe(plant, args.safe)
-    except PlantError as exc:
-        raise UsageError(str(exc)) from None
+    plant = load_plant(args.plant).bind(policy)
+    init = parse_init(plant, args.init)
+    safe = parse_safe(plant, args.safe)
     print(f"checking the closed loop ({args.horizon} steps, {args.closed_loop_method})...",
           file=sys.stderr, flush=True)
     result = check_closed_loop(policy, plant, init, safe, args.horizon,
@@ -59,12 +56,11 @@ def _closed_loop(args: argparse.Namespace, policy: Policy) -> Any:
 def record_trace(policy: Policy, env_id: str, episodes: int, seed: int) -> Any:
     """Rollouts of ``policy`` in ``env_id`` with every step kept; training errors (a bad id,
     a policy that does not fit) as usage errors."""
-    from ..train import TrainError
     from ..train.rollout import record
 
     try:
         return record(policy, env_id, episodes, seed)
-    except (TrainError, ValueError) as exc:
+    except ValueError as exc:  # gymnasium's own refusals of a bad id or space
         raise UsageError(str(exc)) from None
 
 

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+from ..errors import IcctError
 
-class IRError(ValueError):
+
+class IRError(IcctError, ValueError):
     """An invalid policy, file or argument.
 
     ``path`` is the JSON path of the offending value (``$.nodes[3].split.threshold``),

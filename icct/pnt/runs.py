@@ -20,6 +20,7 @@ from typing import Any, TextIO
 
 import torch
 
+from ..errors import IcctError
 from ..ir import Policy, dumps, load
 from ..ir.jsonio import write_text_atomic
 from .baselines import baseline_accuracies
@@ -59,7 +60,7 @@ QUICK_SIZES: dict[str, dict[str, int]] = {"lowdim": {"n_train": 30, "n_test": 20
                                           "taxi": {"n_train": 20, "n_test": 10}}
 
 
-class RunError(ValueError):
+class RunError(IcctError, ValueError):
     """A bad run directory or dataset name."""
 
 
