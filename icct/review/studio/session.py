@@ -19,6 +19,7 @@ from icct.ir import IRError, Policy, digest, dump, loads, to_document
 from icct.ir.model import thaw
 from verify import PropertyError, PropertySet, loads_properties
 
+from ...errors import IcctError
 from .. import plots
 from ..analysis import analyse, compare
 from ..edits import diff
@@ -27,7 +28,7 @@ from ..picture import tree_svg
 PLOT_CACHE = 16  # output maps kept (PNG bytes, about 40 kB each)
 
 
-class StudioError(Exception):
+class StudioError(IcctError):
     """A refused request: the HTTP status and one line saying why."""
 
     def __init__(self, status: int, message: str) -> None:
