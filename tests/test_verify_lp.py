@@ -313,3 +313,31 @@ def test_proved_results_hold_on_dense_samples_of_a_big_tree() -> None:
             assert not len(violations(policy, X, assume, g))
         else:
             assert_replays(policy, region, assume, g, r)
+
+
+def test_z3_retry_slack_follows_the_numbers_that_matter(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A tree without a declared domain: when z3's first model does not survive rounding,
+    the second search asks for slack relative to the model and the property's numbers
+    (about 1e-9 here), not to the region's largest bound (DBL_MAX · 1e-9, which no input
+    can meet: the answer was unknown for clear violations)."""
+    import verify.smt_properties as sp
+    from icct.ir import ConstantLeaf
+
+    policy = Policy(name="s", inputs=(Input("x"),), outputs=(Output("y"),),
+                    nodes=(Split(0, "<=", 0.1, 1, 2), ConstantLeaf((5.0,)),
+                           ConstantLeaf((-5.0,))))
+    ps = loads_properties(policy, '[[property]]\nname = "n"\nassume = "x <= 0.1 and '
+                                  'x >= 0"\nguarantee = "y <= 0"\n')
+    calls: list[Fraction] = []
+    real = sp.find_violation
+
+    def first_model_on_the_boundary(*args, margin=Fraction(0), **kwargs):  # type: ignore[no-untyped-def]
+        calls.append(margin)
+        if margin == 0 and args[3] is not None and len(calls) == 1:
+            return "sat", [float(Fraction(1, 10)) * (1 + 2**-52)], None  # above 1/10
+        return real(*args, margin=margin, **kwargs)
+
+    monkeypatch.setattr(sp, "find_violation", first_model_on_the_boundary)
+    (r,) = check(policy, ps, method="smt")
+    assert r.status == "violated", r
+    assert 0 < calls[1] < Fraction(1, 10**6), calls
