@@ -567,7 +567,7 @@ def test_discrete_non_box_properties_agree_with_dense_sampling() -> None:
     run()
     print(tally)
     # auto decides these by LP now, which leaves no unknown where z3 left some; the
-    # generated mix is 15-35 % violated depending on the examples drawn
+    # generated mix was 20-49 % violated over five draws (seeds 1-3, the CI profile, one more)
     assert tally["unknown"] <= 0.1 * tally["n"], tally
     assert tally["violated"] > 0.1 * tally["n"] and tally["proved"] > 0.05 * tally["n"], tally
 
