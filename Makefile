@@ -8,7 +8,7 @@ TORCH_PIN := torch==2.13.0
 EXAMPLE := examples/inverted_pendulum.json
 PROPS := examples/inverted_pendulum.props.toml
 
-.PHONY: setup demo tour images test lint bench graphviz chromium clean
+.PHONY: setup demo tour images test lint typecheck check bench graphviz chromium clean
 
 $(STAMP): pyproject.toml
 	@echo "$(PYTHON) -m venv $(VENV)"
@@ -96,6 +96,12 @@ test: setup
 
 lint: setup
 	$(BIN)/ruff check .
+
+typecheck: setup
+	$(BIN)/mypy
+
+# What CI runs: lint, types, then the whole suite.
+check: lint typecheck test
 
 bench: setup
 	$(BIN)/python bench/ir_eval.py
