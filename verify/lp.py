@@ -106,16 +106,18 @@ def maximize(lps: Sequence[LP]) -> list[Solution]:
     if not lps:
         return []
     sols = _solve_blocks(lps)
-    if sols is None:
-        sols = [_solve_blocks([lp]) or [(math.nan, None, np.zeros(len(lp.h)))]
+    if sols is None:  # one at a time; a block without multipliers gets y = 0
+        sols = [(_solve_blocks([lp]) or [(math.nan, None, np.zeros(len(lp.h)))])[0]
                 for lp in lps]
-        sols = [s[0] for s in sols]  # type: ignore[index]
     bounds = upper_bounds(lps, [y for _, _, y in sols])
     return [Solution(float(b), value, x, y)
             for b, (value, x, y) in zip(bounds, sols, strict=True)]
 
 
-def _solve_blocks(lps: Sequence[LP]) -> list[tuple[float, np.ndarray | None, np.ndarray]] | None:
+Hint = tuple[float, np.ndarray | None, np.ndarray]  # the solver's value, point, multipliers
+
+
+def _solve_blocks(lps: Sequence[LP]) -> list[Hint] | None:
     """HiGHS on the block-diagonal LP; None unless it ends optimal."""
     c = np.concatenate([lp.c for lp in lps])
     if not np.isfinite(c).all() or not all(np.isfinite(lp.h).all() for lp in lps):
@@ -153,7 +155,7 @@ def _solve_blocks(lps: Sequence[LP]) -> list[tuple[float, np.ndarray | None, np.
     x_all = np.asarray(solution.col_value, dtype=np.float64)
     # minimization: a binding <= row has dual <= 0; the multipliers of max cᵀz are -dual
     y_all = -np.asarray(solution.row_dual, dtype=np.float64) if row else np.zeros(0)
-    out = []
+    out: list[Hint] = []
     col = row = 0
     for lp in lps:
         n, m = len(lp.c), len(lp.h)

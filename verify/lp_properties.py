@@ -39,6 +39,7 @@ import math
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from fractions import Fraction
+from typing import Literal
 
 import numpy as np
 import z3
@@ -409,7 +410,7 @@ def _prepare(scope: _Scope, ci: int) -> list[_Work]:
     lo = np.concatenate([reg.lo, -scope.eps[:, list(blk.outs)]], axis=1)
     hi = np.concatenate([reg.hi, scope.eps[:, list(blk.outs)]], axis=1)
     out = []
-    for r in np.flatnonzero(blk.alive):
+    for r in map(int, np.flatnonzero(blk.alive)):
         G, h, tight = blk.G[r], blk.h[r], blk.h_tight[r]
         zero = ~(G != 0).any(axis=1)
         if any(_constant_truth(case.rows[idx], reg, r) is False or h[idx] < 0
@@ -480,7 +481,7 @@ def _robust(todo: list[_Work],
                      if sol.x is not None and sol.value > 0])
 
 
-def _vertex_decides(w: _Work, confirm: Confirm) -> tuple[float, ...] | bool | None:
+def _vertex_decides(w: _Work, confirm: Confirm) -> tuple[float, ...] | Literal[False] | None:
     """A knife-edge case decided exactly when all its rows with a leaf value are bounds on
     one output's leaf value u alone and its input-only rows hold on the whole leaf box: u is
     monotone in each input in float64, so over the box's doubles it ranges between its
@@ -529,7 +530,7 @@ def _vertex_decides(w: _Work, confirm: Confirm) -> tuple[float, ...] | bool | No
     return None
 
 
-def _exactly(w: _Work, confirm: Confirm) -> tuple[float, ...] | bool | None:
+def _exactly(w: _Work, confirm: Confirm) -> tuple[float, ...] | Literal[False] | None:
     """A knife-edge case in exact rational arithmetic (z3, one small conjunction): the
     leaf's real box, each leaf value within its rounding bound of the exact sum, strict rows
     strict. unsat: the case is empty (False). sat: the model, rounded to doubles, if it

@@ -142,7 +142,7 @@ def leaf_analysis(policy: Policy, plant: Plant, Q: np.ndarray | None = None,
         except np.linalg.LinAlgError:
             eq = None
         inside = eq is not None and bool(leaf_index(policy, plant.observe(eq)) == m.leaf)
-        diff = float(np.linalg.norm(m.gain + K) / max(np.linalg.norm(K), 1e-300))
+        diff = float(np.linalg.norm(m.gain + K)) / max(float(np.linalg.norm(K)), 1e-300)
         out.append(LeafAnalysis(m.leaf, poles, bool(np.all(np.abs(poles) < 1)), eq, inside,
                                 diff))
     return PlantAnalysis(out, np.asarray(K), np.asarray(lqr_poles), _method(policy))
@@ -236,7 +236,10 @@ def piecewise_lyapunov(policy: Policy, plant: Plant, *, decay: float = 1e-4) -> 
         bars.append(Ab)
     Qs = [_box_quadratics(m.lo, m.hi) for m in ms]
     Ps = [cp.Variable((n1, n1), symmetric=True) for _ in ms]
-    cons, lmis = [], []  # lmis: (expression builder on values) for the re-check
+    # each LMI as (i, j or None, S-procedure quadratics, their multipliers): P_i − E − Σ τ Q
+    # for V_i ≥ |x̃|², P_i − Āᵀ P_j Ā − βE − Σ τ Q for the decrease from region i into j
+    cons = []
+    lmis: list[tuple[int, int | None, list[np.ndarray], cp.Variable]] = []
 
     def s_term(quads: list[np.ndarray]) -> tuple[cp.Expression, cp.Variable]:
         tau = cp.Variable(len(quads), nonneg=True)
@@ -245,25 +248,30 @@ def piecewise_lyapunov(policy: Policy, plant: Plant, *, decay: float = 1e-4) -> 
     for i in range(len(ms)):
         term, tau = s_term(Qs[i])
         cons.append(Ps[i] - E - term >> 0)
-        lmis.append((lambda i=i, tau=tau: Ps[i].value - E - sum(
-            t * q for t, q in zip(tau.value, Qs[i], strict=True)), tau))
+        lmis.append((i, None, Qs[i], tau))
         for j in range(len(ms)):
             A = bars[i]
             quads = Qs[i] + [A.T @ q @ A for q in Qs[j]]
             term, tau = s_term(quads)
             cons.append(Ps[i] - A.T @ Ps[j] @ A - decay * E - term >> 0)
-            lmis.append((lambda i=i, j=j, A=A, tau=tau, quads=quads: Ps[i].value - A.T @ Ps[
-                j].value @ A - decay * E - sum(t * q for t, q in zip(tau.value, quads,
-                                                                      strict=True)), tau))
+            lmis.append((i, j, quads, tau))
     solver = _solve(cp.Problem(cp.Minimize(0), cons))
-    if solver is None or any(P.value is None for P in Ps):
+    values = [P.value for P in Ps]
+    if solver is None or any(v is None for v in values) or any(t.value is None
+                                                               for *_, t in lmis):
         return Certificate("not certified", method, proves, region, None, None,
                            "the LMIs are infeasible (or the solvers failed)")
-    worst = min(_min_eig(build()) for build, _ in lmis)
-    negative = min(float(tau.value.min()) for _, tau in lmis)
+    P_vals = [np.asarray(v) for v in values]
+
+    def residual(i: int, j: int | None, quads: list[np.ndarray], tau: np.ndarray) -> np.ndarray:
+        rest = P_vals[i] - (E if j is None else bars[i].T @ P_vals[j] @ bars[i] + decay * E)
+        return rest - sum((t * q for t, q in zip(tau, quads, strict=True)), np.zeros_like(E))
+
+    worst = min(_min_eig(residual(i, j, q, np.asarray(t.value))) for i, j, q, t in lmis)
+    negative = min(float(np.asarray(t.value).min()) for *_, t in lmis)
     ok = worst >= -TOL and negative >= -TOL
     return Certificate("certified" if ok else "not certified", method + f" with {solver}",
-                       proves, region, [P.value for P in Ps], worst,
+                       proves, region, P_vals, worst,
                        None if ok else "the solver's solution fails the eigenvalue re-check")
 
 

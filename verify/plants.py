@@ -132,7 +132,8 @@ def _order(names: tuple[str, ...] | None, want: tuple[str, ...], size: int, key:
 
 
 def from_statespace(sys: control.StateSpace, state: Sequence[str], *, dt: float | None = None,
-                    c: Sequence[float] | None = None, d: Sequence[float] | None = None,
+                    c: Sequence[float] | np.ndarray | None = None,
+                    d: Sequence[float] | np.ndarray | None = None,
                     controls: Sequence[str] | None = None,
                     observations: Sequence[str] | None = None) -> Plant:
     """A plant from a python-control system: continuous ones are discretized (zero-order

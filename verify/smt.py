@@ -138,7 +138,7 @@ class Encoding:
             u = z3.Real(f"u{self.tag}_{j}" if self.tag else f"u{j}")
             self.constraints += [u >= exact - eps, u <= exact + eps]
             self._terms[key] = u
-        return self._terms[key]  # type: ignore[return-value]
+        return self._terms[key]
 
     def output(self, j: int) -> z3.ArithRef:
         """The deployed output j (identity or clip; tanh_affine only via ``compare``)."""
@@ -162,7 +162,7 @@ class Encoding:
                 assert isinstance(node, CategoricalLeaf)
                 values[i] = real(node.probs[k])
             self._terms[key] = self._tree(values)
-        return self._terms[key]  # type: ignore[return-value]
+        return self._terms[key]
 
     def action(self) -> z3.ArithRef:
         if "action" not in self._terms:
@@ -173,7 +173,7 @@ class Encoding:
                 values[i] = z3.IntVal(max(range(len(node.probs)), key=lambda a: (
                     node.probs[a], -a)))
             self._terms["action"] = self._tree(values)
-        return self._terms["action"]  # type: ignore[return-value]
+        return self._terms["action"]
 
     def linear(self, lin: Linear) -> z3.ArithRef:
         expr: z3.ArithRef = real(lin.const)

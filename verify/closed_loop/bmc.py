@@ -18,6 +18,7 @@ prune z3's search, and a check the boxes already decide is skipped.
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 import time
@@ -177,7 +178,7 @@ def bmc(policy: Policy, plant: Plant, init: tuple[np.ndarray, np.ndarray], safe:
                 solver.add(v >= real(float(a)), v <= real(float(b)))
         if box is None or not box_safe(safe, *box):
             found = _violation(solver, policy, plant, safe,
-                               lambda m, xs=x: _z3(neg_safe, xs, m), horizon, deadline,
+                               functools.partial(_z3, neg_safe, list(x)), horizon, deadline,
                                f"state at step {k}")
             if found is not None:
                 return verdict(found, k)
@@ -200,7 +201,7 @@ def bmc(policy: Policy, plant: Plant, init: tuple[np.ndarray, np.ndarray], safe:
                                                                                  o_box[1])
         if not inside:
             found = _violation(solver, policy, plant, safe,
-                               lambda m, zs=z: _outside_domain(policy, zs, m), horizon,
+                               functools.partial(_outside_domain, policy, z), horizon,
                                deadline, f"observation at step {k}")
             if found is not None:
                 return verdict(found, k)
@@ -258,6 +259,6 @@ def _violation(solver: z3.Solver, policy: Policy, plant: Plant, safe: Formula,
 
 
 def _as_float(v: z3.ExprRef) -> float:
-    return float(Fraction(v.numerator_as_long(), v.denominator_as_long()))  # type: ignore
+    return float(Fraction(v.numerator_as_long(), v.denominator_as_long()))
 
 

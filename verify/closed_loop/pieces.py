@@ -35,6 +35,7 @@ import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from typing import overload
 
 import numpy as np
 
@@ -54,7 +55,12 @@ TANH_WIDTH = 0.25  # a tanh_affine leaf value range wider than this is split...
 TANH_PARTS = 6  # ... into at most this many parts
 
 
+@overload
+def pad(magnitude: float) -> float: ...
+@overload
+def pad(magnitude: np.ndarray) -> np.ndarray: ...
 def pad(magnitude: np.ndarray | float) -> np.ndarray | float:
+    """The outward allowance for a float computation whose terms have this magnitude."""
     return PAD * magnitude + TINY
 
 
@@ -299,10 +305,11 @@ def step(loop: Loop, pieces: Sequence[Piece],
                                                    "delta": delta, "eps": eps},
                           piece.G.shape[0]))
     alive = nonempty([c[0] for c in cells], [c[3] for c in cells])
-    cells = [c[:3] for c, ok in zip(cells, alive, strict=True) if ok]
     # leaf values U(x) = K (C x + d) + b, with |u_float − U(x)| ≤ |K| δ + ε
     laws = []
-    for sub, leaf, law in cells:
+    for (sub, leaf, law, _), ok in zip(cells, alive, strict=True):
+        if not ok:
+            continue
         K, b = law["K"], law["b"]
         A = K @ plant.C
         a0 = K @ plant.d + b

@@ -207,17 +207,17 @@ def polytopes(policy: Policy, plant: Plant, init: tuple[np.ndarray, np.ndarray],
         queue += [(right_lo, hi, depth + 1, proved_here), (lo, left_hi, depth + 1, proved_here)]
     seconds = time.perf_counter() - start
     assert first is not None
-    extra = {"stats": tuple(first.stats or ()), "sets": first.sets}
+    stats, sets = tuple(first.stats or ()), first.sets
     if reason is None:
         note = None if parts == 1 else f"proved on {parts} parts of the initial box"
-        return ClosedLoopResult("safe", METHOD, None, None, note, seconds, **extra)
+        return ClosedLoopResult("safe", METHOD, None, None, note, seconds, stats, sets)
     found = falsify(policy, plant, init, safe, horizon)
     if found is not None:
         return ClosedLoopResult("unsafe", METHOD + "; counterexample by simulation", *found,
-                                time.perf_counter() - start, **extra)
+                                time.perf_counter() - start, stats, sets)
     return ClosedLoopResult("unknown", METHOD, None, proved,
                             f"{reason}; steps 0..{proved - 1} proved safe for every initial "
-                            f"state" if proved > 0 else reason, seconds, **extra)
+                            f"state" if proved > 0 else reason, seconds, stats, sets)
 
 
 def _reach(loop: Loop, bad: list[Case], safe: Formula, box: tuple[np.ndarray, np.ndarray],
