@@ -8,22 +8,42 @@ float addition and multiplication are monotone, and so is every transform (see
 signs pick, and the policy's maximum is the largest of those; the same for the minimum.
 The value reported is the reference evaluator's output at that vertex: exact for what the
 controller computes, not an estimate in real arithmetic.
+
+Many boxes (``output_ranges``) are answered from the leaf arrays of the declared domain,
+built once per policy: the leaves a box meets, their boxes clipped to it, and each leaf's
+value at its sign-picked vertex, computed with the reference evaluator's own float
+operations over all met leaves at once. Only a ``tanh_affine`` output over many leaves
+takes an estimate (numpy's tanh), and then only to choose the few leaves that can hold the
+extreme, whose outputs are computed exactly. Every witness is replayed on the reference
+evaluator. Where some leaf sum can be inf − inf (huge or unbounded domains), each box is
+answered leaf region by leaf region instead (``nan_witness``).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
 
-from icct.ir import Box, IRError, Policy, evaluate, evaluate_in_leaves, leaf_index
+from icct.ir import Box, IRError, Policy, apply_transform, evaluate, evaluate_in_leaves, leaf_index
 from icct.ir.boxes import Bounds
 
 from .floats import DBL_MAX
-from .regions import Regions, regions
+from .regions import (
+    FloatBox,
+    Regions,
+    clip_rows,
+    leaf_table,
+    meets,
+    region_box,
+    regions,
+)
 
 METHOD = "leaf boxes (exact)"
+_EXACT_ROWS = 64  # up to this many leaves, tanh_affine outputs are computed exactly for all
+_TANH_TOLERANCE = 1e-9  # |numpy tanh estimate − deployed output| allowed, per output scale
 
 
 @dataclass(frozen=True)
@@ -101,6 +121,181 @@ def nan_witness(reg: Regions, j: int) -> tuple[int, np.ndarray] | None:
     return None
 
 
+def output_range(policy: Policy, box: Box | Bounds | None = None) -> tuple[OutputRange, ...]:
+    """Exact min and max of every deployed output over ``box`` ∩ the declared domain.
+
+    ``box`` is a Box or a mapping name -> (low, high) (closed, None = unbounded). Each bound
+    comes with an input attaining it and the leaf it reaches. Where the deployed output can be
+    NaN somewhere in the region (inf − inf in a leaf sum, on huge or unbounded domains),
+    both bounds are NaN with an input giving it. IRError for a discrete policy
+    (see ``reachable_actions``) or a box that does not meet the domain.
+    """
+    return output_ranges(policy, (box,))[0]
+
+
+def output_ranges(policy: Policy, boxes: Iterable[Box | Bounds | None],
+                  ) -> list[tuple[OutputRange, ...]]:
+    """``output_range`` of each box, answered together from the domain's leaf arrays (the
+    same results, bit for bit, as one ``output_range`` call per box)."""
+    if policy.is_discrete:
+        raise IRError("a discrete policy has no continuous outputs to bound; "
+                      "use reachable_actions (or `icct bounds`, which lists the actions)")
+    dom = regions(policy)
+    exact_only = not all(nan_free(policy))
+    pending: list[tuple[OutputRange, ...] | list[_Pick]] = []
+    for box in boxes:
+        if exact_only:  # some leaf sum may be inf − inf: leaf region by leaf region
+            pending.append(_region_ranges(policy, regions(policy, box)))
+            continue
+        fb = region_box(policy, box)
+        pending.append(_box_picks(policy, dom, fb))
+    return _replay(policy, pending)
+
+
+@dataclass(frozen=True)
+class _Pick:
+    """One bound found by ``_box_picks``, before its replay."""
+
+    output: int
+    upward: bool
+    witness: np.ndarray
+    leaf: int
+    open_end: bool
+
+
+def _box_picks(policy: Policy, dom: Regions, fb: FloatBox) -> list[_Pick]:
+    rows = meets(dom, fb)
+    box = clip_rows(dom, rows, fb)
+    forms = _slots(policy, dom)
+    whole = len(rows) == len(dom)
+    m = len(policy.outputs)
+    best: list[tuple[int, bool, int]] = []  # (output, upward, row)
+    for upward in (False, True):
+        u = _vertex_values(forms, None if whole else rows, box, upward)
+        best += [(j, upward, _best(out.transform, u[:, j], upward))
+                 for j, out in enumerate(policy.outputs)]
+    # the 2m witnesses at once: each pick's vertex of its clipped leaf box
+    r = np.array([b[2] for b in best], dtype=np.intp)
+    j = np.array([b[0] for b in best], dtype=np.intp)
+    sign = np.repeat([-1.0, 1.0], m)[:, None]
+    c = sign * dom.coef[rows[r], j]
+    lo, hi = box.lo[r], box.hi[r]
+    X = np.where(c > 0, hi, np.where(c < 0, lo, np.clip(0.0, lo, hi)))
+    open_end = (((c > 0) & box.open_high[r]) | ((c < 0) & box.open_low[r])).any(axis=1)
+    leaves = dom.leaf[rows[r]].tolist()
+    return [_Pick(jj, up, X[k], leaves[k], bool(open_end[k]))
+            for k, (jj, up, _) in enumerate(best)]
+
+
+@dataclass(frozen=True)
+class _Slots:
+    """Each domain row's terms in stored order (see ``LeafTable``), with their signs."""
+
+    bias: np.ndarray  # (L, m)
+    coef: np.ndarray  # (L, m, S)
+    feature: np.ndarray  # (L, m, S)
+    used: np.ndarray  # (L, m, S)
+    positive: np.ndarray  # (L, m, S) coef > 0
+    negative: np.ndarray  # (L, m, S) coef < 0
+    zero: bool  # some used term has a zero coefficient
+
+
+def _slots(policy: Policy, dom: Regions) -> _Slots:
+    cached = policy._cache.get("verify.domain_slots")
+    if cached is None:
+        table = leaf_table(policy)
+        at = table.row
+        rows = np.array([at[k] for k in dom.leaf.tolist()], dtype=np.intp)
+        coef = table.slot_coef[rows]
+        used = table.slot_used[rows]
+        cached = _Slots(table.bias[rows], coef, table.slot_feature[rows], used, coef > 0,
+                        coef < 0, bool((used & (coef == 0)).any()))
+        policy._cache["verify.domain_slots"] = cached
+    return cached
+
+
+def _vertex_values(forms: _Slots, rows: np.ndarray | None, box: FloatBox,
+                   upward: bool) -> np.ndarray:
+    """(K, m) leaf values at each leaf's sign-picked vertex of its clipped box (``rows`` of
+    the domain; None: all of them), computed with the reference evaluator's float
+    operations: ``bias``, then each term's ``coef * x[feature]`` added in stored order."""
+    def take(a: np.ndarray) -> np.ndarray:
+        return a if rows is None else a[rows]
+
+    u = take(forms.bias).copy()
+    slots = forms.coef.shape[2]
+    if slots == 0 or len(u) == 0:
+        return u
+    coef, feature, used = take(forms.coef), take(forms.feature), take(forms.used)
+    k = np.arange(len(u))[:, None, None]
+    up, down = (box.hi, box.lo) if upward else (box.lo, box.hi)
+    positive = take(forms.positive)
+    x = np.where(positive, up[k, feature], down[k, feature])
+    if forms.zero:  # a zero coefficient: the point nearest zero, as ``vertices`` picks
+        flat = ~positive & ~take(forms.negative)
+        x = np.where(flat, np.clip(0.0, box.lo, box.hi)[k, feature], x)
+    with np.errstate(invalid="ignore", over="ignore"):
+        terms = coef * x
+        for s in range(slots):
+            np.add(u, terms[:, :, s], out=u, where=used[:, :, s])
+    return u
+
+
+def _best(transform: object, u: np.ndarray, upward: bool) -> int:
+    """Row of the largest (``upward``) or smallest deployed output from leaf values ``u``,
+    the first one on ties (the lowest leaf id)."""
+    kind = transform.kind  # type: ignore[attr-defined]
+    if kind == "tanh_affine" and len(u) > _EXACT_ROWS:
+        low, high = float(transform.low), float(transform.high)  # type: ignore[attr-defined]
+        estimate = low + (0.5 * (np.tanh(u) + 1.0)) * (high - low)
+        tol = _TANH_TOLERANCE * (abs(low) + abs(high))
+        edge = estimate.max() - 2 * tol if upward else estimate.min() + 2 * tol
+        cand = np.flatnonzero(estimate >= edge if upward else estimate <= edge)
+        y = apply_transform(transform, u[cand])  # type: ignore[arg-type]
+        if np.abs(y - estimate[cand]).max() <= tol:  # numpy's tanh as close as assumed
+            return int(cand[np.argmax(y) if upward else np.argmin(y)])
+    y = u if kind == "identity" else apply_transform(transform, u)  # type: ignore[arg-type]
+    return int(np.argmax(y) if upward else np.argmin(y))
+
+
+def _replay(policy: Policy, pending: list[tuple[OutputRange, ...] | list[_Pick]],
+            ) -> list[tuple[OutputRange, ...]]:
+    """Replay every pick on the reference evaluator in one batch and build the ranges."""
+    picks = [p for item in pending if isinstance(item, list) for p in item]
+    if picks:
+        W = np.array([p.witness for p in picks])
+        values = evaluate(policy, W)[np.arange(len(picks)), [p.output for p in picks]]
+        if not np.array_equal(leaf_index(policy, W), [p.leaf for p in picks]) \
+                or np.isnan(values).any():
+            raise RuntimeError("a bound's witness failed its replay (please report)")
+    names = policy.output_names
+    out: list[tuple[OutputRange, ...]] = []
+    k = 0
+    for item in pending:
+        if not isinstance(item, list):
+            out.append(item)
+            continue
+        ext: dict[tuple[int, bool], Extreme] = {}
+        for p in item:
+            ext[p.output, p.upward] = Extreme(float(values[k]), tuple(p.witness.tolist()),
+                                              p.leaf, p.open_end)
+            k += 1
+        out.append(tuple(OutputRange(name, ext[j, False], ext[j, True])
+                         for j, name in enumerate(names)))
+    return out
+
+
+def nan_free(policy: Policy) -> tuple[bool, ...]:
+    """Per output: no leaf sum is inf − inf anywhere in the declared domain (so in no box
+    of it either: the reach of every prefix only shrinks with the box). Cached."""
+    cached = policy._cache.get("verify.nan_free")
+    if cached is None:
+        dom = regions(policy)
+        cached = tuple(nan_witness(dom, j) is None for j in range(len(policy.outputs)))
+        policy._cache["verify.nan_free"] = cached
+    return cached
+
+
 def _extreme(policy: Policy, reg: Regions, j: int, upward: bool) -> Extreme:
     X, open_end = vertices(reg, j, upward)
     y = evaluate_in_leaves(policy, X, reg.leaf)[:, j]  # each vertex lies in its leaf's box
@@ -112,19 +307,9 @@ def _extreme(policy: Policy, reg: Regions, j: int, upward: bool) -> Extreme:
     return Extreme(float(y[r]), tuple(witness.tolist()), int(reg.leaf[r]), bool(open_end[r]))
 
 
-def output_range(policy: Policy, box: Box | Bounds | None = None) -> tuple[OutputRange, ...]:
-    """Exact min and max of every deployed output over ``box`` ∩ the declared domain.
-
-    ``box`` is a Box or a mapping name -> (low, high) (closed, None = unbounded). Each bound
-    comes with an input attaining it and the leaf it reaches. Where the deployed output can be
-    NaN somewhere in the region (inf − inf in a leaf sum, on huge or unbounded domains),
-    both bounds are NaN with an input giving it. IRError for a discrete policy
-    (see ``reachable_actions``) or a box that does not meet the domain.
-    """
-    if policy.is_discrete:
-        raise IRError("a discrete policy has no continuous outputs to bound; "
-                      "use reachable_actions (or `icct bounds`, which lists the actions)")
-    reg = regions(policy, box)
+def _region_ranges(policy: Policy, reg: Regions) -> tuple[OutputRange, ...]:
+    """The bounds of every output over the leaves of ``reg``, one output at a time, with
+    the NaN witness where a leaf sum can be inf − inf."""
     ranges = []
     for j, out in enumerate(policy.outputs):
         nan = nan_witness(reg, j)

@@ -6,12 +6,20 @@ interval between its extreme doubles: every analysis works on those closed float
 and a bound found at a vertex is attained by a real float64 input. ``open_low``/
 ``open_high`` remember where such an end came from an open (strict) split, because in
 real arithmetic the bound there is a supremum, not attained.
+
+The leaves of the declared domain are found once per policy (a walk over the tree, level
+by level with numpy for bushy trees) and kept as arrays; the leaves of any box inside the
+domain are then those arrays clipped to the box, which is the same as walking the tree
+with the box (a leaf's box is the intersection of its path's constraints with the region,
+and intersection does not depend on the order it is taken in).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -27,6 +35,7 @@ from icct.ir import (
 from icct.ir.boxes import Bounds
 
 _CACHE_SIZE = 16  # regions kept per policy
+_BUSHY = 32  # the level-by-level walk is used when nodes >= _BUSHY * depth
 
 
 @dataclass(frozen=True)
@@ -46,6 +55,15 @@ class Regions:
         return len(self.leaf)
 
 
+class FloatBox(NamedTuple):
+    """A box as the float64 bounds of each input (n,) and whether each end is open."""
+
+    lo: np.ndarray
+    hi: np.ndarray
+    open_low: np.ndarray
+    open_high: np.ndarray
+
+
 def regions(policy: Policy, box: Box | Bounds | None = None) -> Regions:
     """Every leaf reached from ``box`` ∩ domain, with its float bounds and linear form.
 
@@ -54,50 +72,192 @@ def regions(policy: Policy, box: Box | Bounds | None = None) -> Regions:
     region = domain_box(policy, box)
     cache = policy._cache.setdefault("verify.regions", {})
     if region not in cache:
+        domain = domain_box(policy)
+        if region == domain:
+            found = _regions(policy, region)
+        else:
+            found = restrict(regions(policy), float_box(region))
         if len(cache) >= _CACHE_SIZE:
             cache.pop(next(iter(cache)))
-        cache[region] = _regions(policy, region)
+        cache[region] = found
     return cache[region]
 
 
+def float_box(region: Box) -> FloatBox:
+    """The float64 bounds of a box (an interval holding no double gives lo > hi)."""
+    lo, hi, olo, ohi = [], [], [], []
+    for iv in region:
+        a, b = iv.float_bounds()
+        lo.append(a)
+        hi.append(b)
+        olo.append(not iv.low_closed and math.isfinite(iv.low))
+        ohi.append(not iv.high_closed and math.isfinite(iv.high))
+    return FloatBox(np.array(lo, dtype=np.float64), np.array(hi, dtype=np.float64),
+                    np.array(olo, dtype=bool), np.array(ohi, dtype=bool))
+
+
+def region_box(policy: Policy, box: Box | Bounds | None = None) -> FloatBox:
+    """``float_box(domain_box(policy, box))``, without building Interval objects when
+    ``box`` is a mapping name -> (low, high) of plain numbers (the common case, and the
+    one a loop over many boxes pays for). Anything the fast path is unsure of (unknown
+    names, bad pairs, a box missing the domain) goes through ``domain_box``, which raises
+    the same IRError it always has."""
+    dom = _domain_bounds(policy)
+    if box is None:
+        return dom
+    if isinstance(box, Mapping):
+        lo, hi = dom.lo.copy(), dom.hi.copy()
+        index = _input_index(policy)
+        ok = True
+        for name, bounds in box.items():
+            ends = _ends(bounds)
+            i = index.get(name)
+            if i is None or ends is None:
+                ok = False
+                break
+            a, b = ends
+            if a is not None:
+                lo[i] = max(lo[i], a)  # the domain's end (and sign of zero) on ties
+            if b is not None:
+                hi[i] = min(hi[i], b)
+            if lo[i] > hi[i]:
+                ok = False
+                break
+        if ok:  # closed ends everywhere: no open flags
+            return FloatBox(lo, hi, dom.open_low, dom.open_high)
+    return float_box(domain_box(policy, box))
+
+
+def _ends(bounds: Any) -> tuple[float | None, float | None] | None:
+    """A pair of finite floats or None, low <= high; None for anything else."""
+    try:
+        a, b = bounds
+    except (TypeError, ValueError):
+        return None
+    if not (a is None or type(a) in (float, int)) or not (b is None or type(b) in (float, int)):
+        return None
+    try:
+        a = None if a is None else float(a)
+        b = None if b is None else float(b)
+    except OverflowError:
+        return None
+    if (a is not None and not math.isfinite(a)) or (b is not None and not math.isfinite(b)):
+        return None
+    if a is not None and b is not None and a > b:
+        return None
+    return a, b
+
+
+def _input_index(policy: Policy) -> dict[str, int]:
+    index = policy._cache.get("verify.input_index")
+    if index is None:
+        index = {inp.name: i for i, inp in enumerate(policy.inputs)}
+        policy._cache["verify.input_index"] = index
+    return index
+
+
+def _domain_bounds(policy: Policy) -> FloatBox:
+    dom = policy._cache.get("verify.domain_bounds")
+    if dom is None:
+        dom = float_box(domain_box(policy))
+        for a in dom:
+            a.setflags(write=False)
+        policy._cache["verify.domain_bounds"] = dom
+    return dom
+
+
+def meets(reg: Regions, box: FloatBox) -> np.ndarray:
+    """Rows of ``reg`` whose leaf box holds a double of ``box`` (ascending)."""
+    if not (box.lo <= box.hi).all():
+        return np.zeros(0, dtype=np.intp)
+    return np.flatnonzero(((reg.lo <= box.hi) & (reg.hi >= box.lo)).all(axis=1))
+
+
+def clip_rows(reg: Regions, rows: np.ndarray, box: FloatBox) -> FloatBox:
+    """The leaf boxes of ``rows`` intersected with ``box``: (K, n) bounds and open flags.
+
+    An end shared by the two is open only if it is open in both (the double there is
+    attained if either attains it), as in ``Interval.intersect`` and the tree walk."""
+    lo, hi = reg.lo[rows], reg.hi[rows]
+    olo, ohi = reg.open_low[rows], reg.open_high[rows]
+    # the box's end on ties, as walking the tree from the box keeps it (-0.0 vs 0.0)
+    new_lo = np.where(lo > box.lo, lo, box.lo)
+    new_hi = np.where(hi < box.hi, hi, box.hi)
+    new_olo = np.where(lo > box.lo, olo, np.where(box.lo > lo, box.open_low, olo & box.open_low))
+    new_ohi = np.where(hi < box.hi, ohi,
+                       np.where(box.hi < hi, box.open_high, ohi & box.open_high))
+    return FloatBox(new_lo, new_hi, new_olo, new_ohi)
+
+
+def restrict(reg: Regions, box: FloatBox) -> Regions:
+    """The regions of ``box`` (inside the region of ``reg``) from those of ``reg``."""
+    rows = meets(reg, box)
+    clipped = clip_rows(reg, rows, box)
+    arrays = (reg.leaf[rows], *clipped, reg.bias[rows], reg.coef[rows])
+    for a in arrays:
+        a.setflags(write=False)  # shared through the cache
+    return Regions(*arrays, tuple(reg.terms[r] for r in rows.tolist()))
+
+
 @dataclass(frozen=True)
-class _LeafForms:
-    """Every leaf's linear form, by leaf position (node order); region-independent."""
+class LeafTable:
+    """Every leaf's linear form, by leaf position (node order); region-independent.
+
+    ``slot_*`` hold each output's terms in their stored order (padded, ``slot_used``
+    False on padding), so that a leaf value can be computed with the reference
+    evaluator's own float operations: ``((bias + c0*x[f0]) + c1*x[f1]) + ...``."""
 
     leaf: np.ndarray  # (L,) node ids
     row: dict[int, int]  # node id -> position
     bias: np.ndarray  # (L, m)
     coef: np.ndarray  # (L, m, n)
     terms: tuple[tuple[tuple[tuple[int, float], ...], ...], ...]
+    slot_feature: np.ndarray  # (L, m, S) intp
+    slot_coef: np.ndarray  # (L, m, S)
+    slot_used: np.ndarray  # (L, m, S) bool
 
 
-def _leaf_forms(policy: Policy) -> _LeafForms:
+def leaf_table(policy: Policy) -> LeafTable:
+    """The policy's ``LeafTable``, built once and cached on the policy."""
     cached = policy._cache.get("verify.leaf_forms")
     if cached is not None:
         return cached
     n = len(policy.inputs)
     m = len(policy.actions) if policy.actions is not None else len(policy.outputs)
-    ids = [i for i, node in enumerate(policy.nodes) if not isinstance(node, Split)]
+    nodes = policy.nodes
+    ids = [i for i, node in enumerate(nodes) if type(node) is not Split]
     bias, coef = np.zeros((len(ids), m)), np.zeros((len(ids), m, n))
+    slots = max((len(o.terms) for i in ids if isinstance(nodes[i], LinearLeaf)
+                 for o in nodes[i].outputs), default=0)
+    sf = np.zeros((len(ids), m, slots), dtype=np.intp)
+    sc = np.zeros((len(ids), m, slots))
+    su = np.zeros((len(ids), m, slots), dtype=bool)
+    none = ((),) * m
     terms: list[tuple[tuple[tuple[int, float], ...], ...]] = []
-    for r, node_id in enumerate(ids):
-        node = policy.nodes[node_id]
-        if isinstance(node, ConstantLeaf):
-            bias[r] = node.values
-        elif isinstance(node, CategoricalLeaf):
-            bias[r] = node.probs
-        elif isinstance(node, LinearLeaf):
-            for j, out in enumerate(node.outputs):
-                bias[r, j] = out.bias
-                for term in out.terms:
-                    coef[r, j, term.feature] = term.coef
-        terms.append(tuple(tuple((t.feature, float(t.coef)) for t in out.terms)
-                           for out in node.outputs) if isinstance(node, LinearLeaf)
-                     else ((),) * m)
-    forms = _LeafForms(np.array(ids, dtype=np.intp), {k: r for r, k in enumerate(ids)},
-                       bias, coef, tuple(terms))
-    policy._cache["verify.leaf_forms"] = forms
-    return forms
+    values = [nodes[i].values for i in ids if type(nodes[i]) is ConstantLeaf]
+    if len(values) == len(ids) and ids:  # constant leaves only (e.g. scikit-learn trees)
+        bias[:] = values
+        terms = [none] * len(ids)
+    else:
+        for r, node_id in enumerate(ids):
+            node = nodes[node_id]
+            if isinstance(node, ConstantLeaf):
+                bias[r] = node.values
+            elif isinstance(node, CategoricalLeaf):
+                bias[r] = node.probs
+            elif isinstance(node, LinearLeaf):
+                for j, out in enumerate(node.outputs):
+                    bias[r, j] = out.bias
+                    for s, term in enumerate(out.terms):
+                        coef[r, j, term.feature] = term.coef
+                        sf[r, j, s], sc[r, j, s], su[r, j, s] = term.feature, term.coef, True
+            terms.append(tuple(tuple((t.feature, float(t.coef)) for t in out.terms)
+                               for out in node.outputs) if isinstance(node, LinearLeaf)
+                         else none)
+    table = LeafTable(np.array(ids, dtype=np.intp), {k: r for r, k in enumerate(ids)},
+                      bias, coef, tuple(terms), sf, sc, su)
+    policy._cache["verify.leaf_forms"] = table
+    return table
 
 
 def leaf_float_bounds(policy: Policy, region: Box) -> tuple[list[int], np.ndarray, np.ndarray,
@@ -108,20 +268,108 @@ def leaf_float_bounds(policy: Policy, region: Box) -> tuple[list[int], np.ndarra
     The same sets as ``icct.ir.leaf_boxes`` (the tests hold them equal), computed on the
     doubles directly: ``x <= t`` bounds the true side by t and the false side by the double
     after t; ``x < t`` the true side by the double before t and the false side by t.
+    Bushy trees are walked level by level over arrays, deep thin ones node by node (the
+    tests hold the two walks equal).
     """
-    lo: list[float] = []
-    hi: list[float] = []
-    olo: list[bool] = []
-    ohi: list[bool] = []
-    for iv in region:
-        a, b = iv.float_bounds()
-        lo.append(a)
-        hi.append(b)
-        olo.append(not iv.low_closed and math.isfinite(iv.low))
-        ohi.append(not iv.high_closed and math.isfinite(iv.high))
+    start = float_box(region)
+    if not (start.lo <= start.hi).all():
+        return _as_arrays([], len(start.lo))
+    arrays = _node_arrays(policy)
+    if len(policy.nodes) >= _BUSHY * arrays.depth:
+        return _walk_levels(arrays, start)
+    return _walk_nodes(policy, start)
+
+
+class _NodeArrays(NamedTuple):
+    feature: np.ndarray  # (N,) intp, -1 for leaves
+    cut_hi: np.ndarray  # (N,) the true side's largest double
+    cut_lo: np.ndarray  # (N,) the false side's smallest double
+    strict: np.ndarray  # (N,) bool: op "<"
+    true: np.ndarray  # (N,) intp
+    false: np.ndarray  # (N,) intp
+    depth: int
+
+
+def _node_arrays(policy: Policy) -> _NodeArrays:
+    cached = policy._cache.get("verify.node_arrays")
+    if cached is not None:
+        return cached
+    nodes = policy.nodes
+    is_split = [type(node) is Split for node in nodes]
+    feature = np.array([node.feature if s else -1 for node, s in zip(nodes, is_split,
+                                                                     strict=True)],
+                       dtype=np.intp)
+    t = np.array([node.threshold if s else 0.0 for node, s in zip(nodes, is_split,
+                                                                  strict=True)])
+    strict = np.array([s and node.op == "<" for node, s in zip(nodes, is_split, strict=True)])
+    true = np.array([node.true if s else 0 for node, s in zip(nodes, is_split, strict=True)],
+                    dtype=np.intp)
+    false = np.array([node.false if s else 0 for node, s in zip(nodes, is_split, strict=True)],
+                     dtype=np.intp)
+    depth = [0] * len(nodes)
+    for i in np.flatnonzero(feature >= 0).tolist():
+        depth[true[i]] = depth[false[i]] = depth[i] + 1
+    cut_hi = np.where(strict, np.nextafter(t, -np.inf), t)
+    cut_lo = np.where(strict, t, np.nextafter(t, np.inf))
+    arrays = _NodeArrays(feature, cut_hi, cut_lo, strict, true, false, max(depth))
+    policy._cache["verify.node_arrays"] = arrays
+    return arrays
+
+
+def _walk_levels(a: _NodeArrays, start: FloatBox) -> tuple[list[int], np.ndarray, np.ndarray,
+                                                            np.ndarray, np.ndarray]:
+    """The float walk over a whole level of the tree at a time (every array op is
+    elementwise, so each leaf gets exactly the bounds the node-by-node walk gives)."""
+    n = len(start.lo)
+    node = np.zeros(1, dtype=np.intp)
+    lo, hi = start.lo[None].copy(), start.hi[None].copy()
+    olo, ohi = start.open_low[None].copy(), start.open_high[None].copy()
+    found: list[tuple[np.ndarray, ...]] = []
+    while len(node):
+        g = a.feature[node]
+        leaf = g < 0
+        if leaf.any():
+            found.append((node[leaf], lo[leaf], hi[leaf], olo[leaf], ohi[leaf]))
+        split = np.flatnonzero(~leaf)
+        if not len(split):
+            break
+        node, g = node[split], g[split]
+        lo, hi, olo, ohi = lo[split], hi[split], olo[split], ohi[split]
+        rows = np.arange(len(node))
+        strict, cut_lo, cut_hi = a.strict[node], a.cut_lo[node], a.cut_hi[node]
+        lo_g, hi_g, olo_g, ohi_g = lo[rows, g], hi[rows, g], olo[rows, g], ohi[rows, g]
+        # false side: x >= cut_lo
+        f_ok = cut_lo <= hi_g
+        f_lo = np.where(cut_lo > lo_g, cut_lo, lo_g)  # max() keeping lo_g on ties (±0)
+        f_open = np.where(f_lo > cut_lo, olo_g,
+                          np.where(f_lo > lo_g, ~strict, olo_g & ~strict))
+        # true side: x <= cut_hi
+        t_ok = lo_g <= cut_hi
+        t_hi = np.where(cut_hi < hi_g, cut_hi, hi_g)
+        t_open = np.where(t_hi < cut_hi, ohi_g, np.where(t_hi < hi_g, strict, ohi_g & strict))
+        fr, tr = np.flatnonzero(f_ok), np.flatnonzero(t_ok)
+        new_lo = np.concatenate([lo[fr], lo[tr]])
+        new_hi = np.concatenate([hi[fr], hi[tr]])
+        new_olo = np.concatenate([olo[fr], olo[tr]])
+        new_ohi = np.concatenate([ohi[fr], ohi[tr]])
+        k_f, k_t = np.arange(len(fr)), np.arange(len(fr), len(fr) + len(tr))
+        new_lo[k_f, g[fr]], new_olo[k_f, g[fr]] = f_lo[fr], f_open[fr]
+        new_hi[k_t, g[tr]], new_ohi[k_t, g[tr]] = t_hi[tr], t_open[tr]
+        node = np.concatenate([a.false[node[fr]], a.true[node[tr]]])
+        lo, hi, olo, ohi = new_lo, new_hi, new_olo, new_ohi
+    if not found:
+        return _as_arrays([], n)
+    ids = np.concatenate([f[0] for f in found])
+    order = np.argsort(ids, kind="stable")
+    parts = [np.concatenate([f[k] for f in found])[order] for k in (1, 2, 3, 4)]
+    return ids[order].tolist(), parts[0], parts[1], parts[2], parts[3]
+
+
+def _walk_nodes(policy: Policy, start: FloatBox) -> tuple[list[int], np.ndarray, np.ndarray,
+                                                          np.ndarray, np.ndarray]:
+    lo, hi = start.lo.tolist(), start.hi.tolist()
+    olo, ohi = start.open_low.tolist(), start.open_high.tolist()
     found: list[tuple[int, list[float], list[float], list[bool], list[bool]]] = []
-    if any(a > b for a, b in zip(lo, hi, strict=True)):
-        return _as_arrays(found, len(lo))
     nodes = policy.nodes
     # entries: (node, feature, low, high, open low, open high): set the feature's bounds,
     # then visit the node; node -1 restores them after both subtrees are done.
@@ -166,10 +414,10 @@ def _as_arrays(found: list[tuple[int, list[float], list[float], list[bool], list
 
 def _regions(policy: Policy, region: Box) -> Regions:
     ids, lo, hi, open_low, open_high = leaf_float_bounds(policy, region)
-    forms = _leaf_forms(policy)
+    forms = leaf_table(policy)
     rows = np.array([forms.row[i] for i in ids], dtype=np.intp)
     arrays = (np.array(ids, dtype=np.intp), lo, hi, open_low, open_high,
               forms.bias[rows], forms.coef[rows])
     for a in arrays:
         a.setflags(write=False)  # shared through the cache
-    return Regions(*arrays, tuple(forms.terms[r] for r in rows))
+    return Regions(*arrays, tuple(forms.terms[r] for r in rows.tolist()))

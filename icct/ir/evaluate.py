@@ -10,6 +10,9 @@ probabilities, lowest index on ties.
 Batches are evaluated level by level with numpy: every split ``x < t`` is rewritten as the
 equivalent ``x <= nextafter(t, -inf)`` (identical for every float64 ``x``, NaN included), and
 leaves point to themselves, so one gather-and-compare per tree level routes the whole batch.
+A few rows (up to ``_FEW``) are routed and summed one Python float at a time instead, with
+the same float64 operations in the same order (Python floats are IEEE doubles), which
+costs less than the numpy calls would.
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ from .errors import IRError
 from .model import ConstantLeaf, LinearLeaf, Policy, Split, Transform
 
 _CHUNK = 1 << 15
+_FEW = 16  # batches up to this many rows take the scalar path
 
 
 @dataclass(frozen=True)
@@ -127,8 +131,10 @@ def as_inputs(policy: Policy, x: Any) -> tuple[np.ndarray, bool]:
 
 
 def _route(policy: Policy, X: np.ndarray) -> np.ndarray:
-    r = _routing(policy)
     rows = X.shape[0]
+    if rows <= _FEW:
+        return np.array([_route_one(policy.nodes, x) for x in X.tolist()], dtype=np.intp)
+    r = _routing(policy)
     node = np.zeros(rows, dtype=np.intp)
     if r.depth == 0 or rows == 0:
         return node
@@ -141,6 +147,17 @@ def _route(policy: Policy, X: np.ndarray) -> np.ndarray:
             break
         node = moved
     return node
+
+
+def _route_one(nodes: tuple[Any, ...], x: list[float]) -> int:
+    i = 0
+    node = nodes[0]
+    while type(node) is Split:
+        v = x[node.feature]
+        i = node.true if (v <= node.threshold if node.op == "<=" else v < node.threshold) \
+            else node.false
+        node = nodes[i]
+    return i
 
 
 def leaf_index(policy: Policy, x: Any) -> Any:
@@ -198,6 +215,20 @@ def _leaf_values(policy: Policy, X: np.ndarray, leaf_numbers: np.ndarray) -> np.
     u = table.bias.take(leaf_numbers, axis=0)
     slots = table.term_coef.shape[2]
     if slots == 0:
+        return u
+    if X.shape[0] <= _FEW:
+        rows = X.tolist()
+        for k, number in enumerate(leaf_numbers.tolist()):
+            used = table.term_used[number].tolist()
+            coef = table.term_coef[number].tolist()
+            feature = table.term_feature[number].tolist()
+            x = rows[k]
+            for j, (v, uses, cs, fs) in enumerate(zip(u[k].tolist(), used, coef, feature,
+                                                      strict=True)):
+                for s, c in enumerate(cs):
+                    if uses[s]:
+                        v = v + c * x[fs[s]]
+                u[k, j] = v
         return u
     flat = X.reshape(-1)
     base = (np.arange(X.shape[0], dtype=np.intp) * X.shape[1])[:, None]
