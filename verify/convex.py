@@ -28,8 +28,9 @@ _PUSH = (0.0, 1e-12, 1e-10, 1e-8, 1e-6, 1e-4, 1e-2)  # steps toward the extreme 
 
 
 def _solve(x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, movable: np.ndarray,
-           c: np.ndarray, rhs: float, norm: str) -> np.ndarray | None:
-    """argmin ‖x − x0‖ subject to lo <= x <= hi, c·x >= rhs, fixed inputs at x0."""
+           c: np.ndarray, rhs: float, norm: str, width: np.ndarray | None) -> np.ndarray | None:
+    """argmin ‖(x − x0) / width‖ subject to lo <= x <= hi, c·x >= rhs, fixed inputs at x0
+    (``width`` None: in input units)."""
     import cvxpy as cp
 
     n = len(x0)
@@ -38,7 +39,8 @@ def _solve(x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, movable: np.ndarray,
     if not movable.all():
         fixed = np.flatnonzero(~movable)
         constraints.append(x[fixed] == x0[fixed])
-    objective = cp.Minimize(cp.norm(x - x0, 1 if norm == "1" else 2))
+    move = x - x0 if width is None else cp.multiply(1.0 / width, x - x0)
+    objective = cp.Minimize(cp.norm(move, 1 if norm == "1" else 2))
     problem = cp.Problem(objective, constraints)
     try:
         problem.solve()
@@ -50,8 +52,13 @@ def _solve(x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, movable: np.ndarray,
     return np.where(movable, np.clip(np.asarray(x.value, dtype=np.float64), lo, hi), x0)
 
 
-def _distance(a: np.ndarray, b: np.ndarray, norm: str) -> float:
-    """‖a − b‖ without underflow (a subnormal step squared is 0): fsum / hypot."""
+def _distance(a: np.ndarray, b: np.ndarray, norm: str, width: np.ndarray | None) -> float:
+    """‖a − b‖ without underflow (a subnormal step squared is 0): fsum / hypot; weighted
+    by ``width``, exactly (see ``weighted_distance``)."""
+    if width is not None:
+        from .robustness import weighted_distance
+
+        return weighted_distance(a, b, width, norm)
     d = np.abs(a - b).tolist()
     return math.fsum(d) if norm == "1" else math.hypot(*d)
 
@@ -61,7 +68,10 @@ def min_perturbation_convex(policy: Policy, reg: Regions, q: _Query, x0: np.ndar
     from .robustness import Perturbation, _method, _outside
 
     method = _method(norm)
+    width = None if q.scale == "units" else q.width
     gap = np.where(q.movable, np.maximum(np.maximum(reg.lo - x0, x0 - reg.hi), 0.0), 0.0)
+    if width is not None:
+        gap = gap / width
     lower = gap.max(axis=1) if len(reg) else np.zeros(0)
     fixed_ok = (q.movable | ((reg.lo <= x0) & (x0 <= reg.hi))).all(axis=1)
     best: tuple[float, np.ndarray, int, float] | None = None
@@ -85,7 +95,8 @@ def min_perturbation_convex(policy: Policy, reg: Regions, q: _Query, x0: np.ndar
                 # scaled to a largest coefficient of 1: the solver's tolerances are absolute,
                 # and would take c·x >= rhs with tiny c as already met
                 scale = float(np.max(np.abs(c[q.movable])))
-                x = _solve(x0, reg.lo[r], reg.hi[r], q.movable, c / scale, rhs / scale, norm)
+                x = _solve(x0, reg.lo[r], reg.hi[r], q.movable, c / scale, rhs / scale, norm,
+                           width)
             else:  # a constant in the movable inputs
                 x = nearest
             if x is None:
@@ -98,10 +109,11 @@ def min_perturbation_convex(policy: Policy, reg: Regions, q: _Query, x0: np.ndar
             else:
                 candidate = extreme[r]
                 y = float(evaluate(policy, candidate)[q.output])
-            radius = _distance(candidate, x0, norm)
+            radius = _distance(candidate, x0, norm, width)
             if best is None or radius < best[0] or (radius == best[0] and reg.leaf[r] < best[2]):
                 best = (radius, candidate, int(reg.leaf[r]), y)
     if best is None:
-        return Perturbation(None, None, None, None, norm, method)
+        return Perturbation(None, None, None, None, norm, method, q.scale)
     radius, witness, leaf, value = best
-    return Perturbation(radius, tuple(float(v) for v in witness), leaf, value, norm, method)
+    return Perturbation(radius, tuple(float(v) for v in witness), leaf, value, norm, method,
+                        q.scale)

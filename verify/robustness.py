@@ -1,19 +1,22 @@
 """Minimal adversarial perturbations (chapter 7.5, eq. 7.9-7.11, generalized to linear leaves).
 
 Question: the smallest ‖λ‖ such that x + λ lies in the domain and the deployed output
-leaves the allowed interval [a, b]; optionally only some features may move.
+leaves the allowed interval [a, b]; optionally only some features may move. With
+``scale="domain"`` each input is measured as a fraction of its declared domain's width
+(a weighted norm, ‖λ / width‖), so that inputs in different units count alike.
 
 Per leaf (its float box [lo, hi]) and per direction (above b, below a):
 
 - L∞, closed form. At radius t the reachable part of the leaf is the box
-  [max(lo, x − t), min(hi, x + t)], non-empty from t = d (the L∞ distance from x to the
-  leaf box). The output's extreme over it is at the vertex its coefficient signs pick, and
-  as a function of t that extreme is concave, piecewise linear and non-decreasing, with a
-  breakpoint where each coordinate hits its box end. Walking the breakpoints gives the
-  exact real-arithmetic crossing t* — no solver. The deployed output at the vertex is then
-  checked with the reference evaluator and t is bisected over the doubles around t*, so the
-  witness is a float64 input the controller really maps outside [a, b], and the radius
-  reported is that witness's distance (float-exact; within rounding of t*).
+  [max(lo, x − t·w), min(hi, x + t·w)] (w = 1, or the domain widths), non-empty from t = d
+  (the weighted L∞ distance from x to the leaf box). The output's extreme over it is at the
+  vertex its coefficient signs pick, and as a function of t that extreme is concave,
+  piecewise linear and non-decreasing, with a breakpoint where each coordinate hits its box
+  end. Walking the breakpoints gives the exact real-arithmetic crossing t* — no solver. The
+  deployed output at the vertex is then checked with the reference evaluator and t is
+  bisected over the doubles around t*, so the witness is a float64 input the controller
+  really maps outside [a, b], and the radius reported is that witness's exact (weighted)
+  distance, rounded up to a double (float-exact; within rounding of t*).
 - L1 and L2: per leaf, a convex program (LP / SOCP) with cvxpy: min ‖x − x0‖ over the leaf
   box with the output's leaf function past the bound. Leaves are visited in order of
   their L∞ distance (a lower bound on both norms) and skipped once it exceeds the best
@@ -21,13 +24,19 @@ Per leaf (its float box [lo, hi]) and per direction (above b, below a):
 
 Whether a leaf can leave [a, b] at all is decided in float64 exactly: the deployed output
 at the leaf's extreme vertex (see ``verify.ranges``).
+
+Many points are answered in one pass over the leaves: the distance from every point to
+every leaf box that can leave the range (chunks of points, to bound memory), then the
+closed form only for the pairs no farther than the nearest leaf's crossing, and the
+bisection over the doubles only for the pairs that can decide each point's answer.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from fractions import Fraction
 from typing import Any, Literal
 
 import numpy as np
@@ -45,15 +54,18 @@ from icct.ir import (
 from icct.ir.boxes import Bounds
 
 from .floats import DBL_MAX, first_above, last_below
-from .ranges import nan_witness
+from .ranges import nan_free, nan_witness, vertices
 from .regions import Regions, regions
 
 Norm = Literal["inf", "1", "2"]
 NORMS: tuple[str, ...] = ("inf", "1", "2")
-_CHUNK_ELEMENTS = 1 << 21  # points × leaves × inputs per vectorized chunk
+SCALES: tuple[str, ...] = ("units", "domain")
+Scale = Literal["units", "domain"] | Mapping[str, float]
+_CHUNK_ELEMENTS = 1 << 21  # points × leaves (× inputs) per vectorized chunk
 _BRACKET = 2.0 ** -46  # relative width around t* searched over the doubles
 _GRID = 256  # most probes per bracket and round of that search
 _GRID_ROWS = 1 << 14  # probes per round over all brackets
+_TIE = 1e-9  # pairs whose crossing is within this (relative) of the best are bisected
 
 
 @dataclass(frozen=True)
@@ -67,6 +79,7 @@ class Perturbation:
     value: float | None  # the deployed output at the witness
     norm: str
     method: str
+    scale: str = "units"  # "units": input units; "domain": fractions of the domain widths
 
 
 @dataclass(frozen=True)
@@ -79,10 +92,12 @@ class _Query:
     low: float | None
     high: float | None
     movable: np.ndarray  # (n,) bool
+    width: np.ndarray  # (n,) the unit of each input's distance (ones, or domain widths)
+    scale: str
 
 
 def _query(policy: Policy, output: str | int, allowed: tuple[float | None, float | None],
-           features: Sequence[str] | None) -> _Query:
+           features: Sequence[str] | None, scale: Scale = "units") -> _Query:
     if policy.is_discrete:
         raise IRError("min_perturbation bounds a continuous output; this policy is discrete")
     if isinstance(output, str):
@@ -111,8 +126,47 @@ def _query(policy: Policy, output: str | int, allowed: tuple[float | None, float
         movable[:] = False
         for name in features:
             movable[policy.input_index(name)] = True
+    width, name = _widths(policy, scale, movable)
+    movable &= width > 0  # an input whose domain is one value cannot move
     return _Query(j, None if b is None else first_above(transform, b),
-                  None if a is None else last_below(transform, a), a, b, movable)
+                  None if a is None else last_below(transform, a), a, b, movable, width, name)
+
+
+def _widths(policy: Policy, scale: Scale, movable: np.ndarray) -> tuple[np.ndarray, str]:
+    """The unit each input's change is measured in, and the scale's name."""
+    n = len(policy.inputs)
+    if isinstance(scale, str) and scale == "units":
+        return np.ones(n), "units"
+    if isinstance(scale, str) and scale == "domain":
+        width = np.ones(n)
+        for i, inp in enumerate(policy.inputs):
+            if not movable[i]:
+                continue
+            if inp.low is None or inp.high is None:
+                side = "below" if inp.low is None else "above"
+                raise IRError(f"scale 'domain' measures each input as a fraction of its "
+                              f"declared domain, but input {inp.name!r} is unbounded {side}; "
+                              "declare its low and high, or keep it fixed")
+            width[i] = inp.high - inp.low
+            if not math.isfinite(width[i]):
+                raise IRError(f"scale 'domain': the domain width of input {inp.name!r} "
+                              f"({inp.low!r} .. {inp.high!r}) overflows float64")
+        return width, "domain"
+    if isinstance(scale, Mapping):
+        width = np.ones(n)
+        for name, value in scale.items():
+            i = policy.input_index(name)
+            try:
+                v = float(value)
+            except (TypeError, ValueError, OverflowError):
+                v = math.nan
+            if not (math.isfinite(v) and v > 0):
+                raise IRError(f"the scale of input {name!r} must be a positive finite number, "
+                              f"got {value!r}")
+            width[i] = v
+        return width, "custom"
+    raise IRError(f"unknown scale {scale!r}; use one of: {', '.join(SCALES)} (or a mapping "
+                  "input name -> unit)")
 
 
 def _points(policy: Policy, X: Any) -> np.ndarray:
@@ -148,62 +202,190 @@ def _up_sub(x: np.ndarray, t: np.ndarray) -> np.ndarray:
     return -_down_add(-x, t)
 
 
-class _Leaves:
-    """One chunk of points against every leaf, for one direction (sign of the output)."""
+_SPLIT = 134217729.0  # 2**27 + 1: Veltkamp's splitter for Dekker's exact product
 
-    def __init__(self, reg: Regions, q: _Query, X: np.ndarray, sign: float) -> None:
-        self.reg, self.q, self.X, self.sign = reg, q, X, sign
-        lo, hi = reg.lo[None], reg.hi[None]  # (1, L, n)
-        x = X[:, None, :]  # (P, 1, n)
-        c = sign * reg.coef[None, :, q.output, :]  # (1, L, n): maximize c·x
-        mov = q.movable[None, None, :]
-        fixed_ok = (mov | ((lo <= x) & (x <= hi))).all(axis=2)  # (P, L)
-        gap = np.where(mov, np.maximum(np.maximum(lo - x, x - hi), 0.0), 0.0)
-        self.d = gap.max(axis=2)  # L∞ distance to each leaf box (P, L)
-        self.reachable = fixed_ok
-        self.c, self.lo, self.hi, self.x, self.mov = c, lo, hi, x, mov
+
+def _down_mul(t: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """A double <= t·w (real product), elementwise, t, w >= 0: fl(t·w), or the double
+    below it where that rounded up (Dekker's exact product error, no FMA needed); one
+    step down, unchecked, where the product is too large for the split."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        p = t * w
+        th = _SPLIT * t
+        th = th - (th - t)
+        tl = t - th
+        wh = _SPLIT * w
+        wh = wh - (wh - w)
+        wl = w - wh
+        err = (((th * wh - p) + th * wl) + tl * wh) + tl * wl  # t·w − p, exactly
+    exact = (np.abs(p) < 1e290) & (t < 1e290) & (w < 1e290)  # no overflow in the split
+    down = np.nextafter(p, 0.0)
+    return np.where(exact, np.where(err < 0, down, p), np.where(np.isinf(p), p, down))
+
+
+@dataclass(frozen=True)
+class _Pairs:
+    """Some (point, leaf) pairs for one direction (sign of the output), as flat arrays."""
+
+    reg: Regions
+    q: _Query
+    sign: float
+    p: np.ndarray  # (K,) point of each pair
+    r: np.ndarray  # (K,) leaf row of each pair
+    x: np.ndarray  # (K, n)
+    lo: np.ndarray  # (K, n)
+    hi: np.ndarray  # (K, n)
+    c: np.ndarray  # (K, n): maximize c·x
+    d: np.ndarray  # (K,) weighted L∞ distance from x to the leaf box (movable inputs)
+
+    @staticmethod
+    def of(reg: Regions, q: _Query, X: np.ndarray, sign: float, p: np.ndarray,
+           r: np.ndarray) -> _Pairs:
+        x, lo, hi = X[p], reg.lo[r], reg.hi[r]
+        gap = np.where(q.movable, np.maximum(np.maximum(lo - x, x - hi), 0.0), 0.0) / q.width
+        return _Pairs(reg, q, sign, p, r, x, lo, hi, sign * reg.coef[r, q.output, :],
+                      gap.max(axis=1, initial=0.0))
+
+    def __len__(self) -> int:
+        return len(self.p)
 
     def extreme(self) -> np.ndarray:
-        """(P, L, n) each leaf box's vertex extreme for the output; coordinates with no
+        """(K, n) each leaf box's vertex extreme for the output; coordinates with no
         influence stay as close to x as the box allows."""
         near = np.clip(self.x, self.lo, self.hi)
         moved = np.where(self.c > 0, self.hi, np.where(self.c < 0, self.lo, near))
-        return np.where(self.mov, moved, self.x)
+        return np.where(self.q.movable, moved, self.x)
+
+    def saturate(self) -> np.ndarray:
+        """The radius at which every influential coordinate reached its box end."""
+        stop = np.where(self.c > 0, self.hi - self.x, self.x - self.lo) / self.q.width
+        return np.maximum(self.d, np.where(np.abs(self.c) > 0, stop, 0.0).max(axis=1,
+                                                                                initial=0.0))
 
     def crossing(self, threshold: float) -> np.ndarray:
         """Real-arithmetic smallest t >= d where the leaf's extreme reaches ``threshold``
         (in sign-adjusted leaf-value units); inf where it never does."""
-        c, lo, hi, x = self.c, self.lo, self.hi, self.x
+        c, lo, hi, x, w, mov = self.c, self.lo, self.hi, self.x, self.q.width, self.q.movable
         with np.errstate(over="ignore", invalid="ignore"):
-            t0 = self.d[..., None]  # the radius-d box touches the leaf: start there
-            v0 = np.where(c > 0, np.minimum(hi, x + t0), np.maximum(lo, x - t0))
-            fixed_part = np.where(self.mov, 0.0, c * x).sum(axis=2)
-            val = (self.sign * self.reg.bias[None, :, self.q.output] + fixed_part
-                   + np.where(self.mov, c * v0, 0.0).sum(axis=2))
-            w = np.where(self.mov, np.abs(c), 0.0)
-            stop = np.where(c > 0, hi - x, x - lo)  # radius at which each coordinate saturates
-            active = (w > 0) & (stop > self.d[..., None])
+            t0 = self.d[:, None]  # the radius-d box touches the leaf: start there
+            v0 = np.where(c > 0, np.minimum(hi, x + t0 * w), np.maximum(lo, x - t0 * w))
+            fixed_part = np.where(mov, 0.0, c * x).sum(axis=1)
+            val = (self.sign * self.reg.bias[self.r, self.q.output] + fixed_part
+                   + np.where(mov, c * v0, 0.0).sum(axis=1))
+            slope_w = np.where(mov, np.abs(c) * w, 0.0)
+            stop = np.where(c > 0, hi - x, x - lo) / w  # radius at which each coordinate saturates
+            active = (slope_w > 0) & (stop > self.d[:, None])
             stop = np.where(active, stop, np.inf)
-            order = np.argsort(stop, axis=2)
-            stop = np.take_along_axis(stop, order, axis=2)
-            w = np.take_along_axis(np.where(active, w, 0.0), order, axis=2)
-            slope = w.sum(axis=2)
+            order = np.argsort(stop, axis=1)
+            stop = np.take_along_axis(stop, order, axis=1)
+            slope_w = np.take_along_axis(np.where(active, slope_w, 0.0), order, axis=1)
+            slope = slope_w.sum(axis=1)
             t = self.d.copy()
             tstar = np.where(val >= threshold, self.d, np.inf)
             done = val >= threshold
-            for k in range(stop.shape[2]):
-                end = stop[..., k]
+            for k in range(stop.shape[1]):
+                if not (~done & (slope > 0)).any():
+                    break  # nothing left that can still cross (constant leaves: at once)
+                end = stop[:, k]
                 reach = val + slope * (end - t)
                 hit = ~done & (slope > 0) & (reach >= threshold)
                 tstar = np.where(hit, t + (threshold - val) / np.where(hit, slope, 1.0), tstar)
                 done |= hit
-                val, t, slope = reach, end, slope - w[..., k]
+                val, t, slope = reach, end, slope - slope_w[:, k]
         return tstar
 
 
-def _deployed_outside(policy: Policy, q: _Query, V: np.ndarray) -> np.ndarray:
-    flat = V.reshape(-1, V.shape[-1])
-    return _outside(q, evaluate(policy, flat)[:, q.output]).reshape(V.shape[:-1])
+def _deployed_outside(policy: Policy, q: _Query, V: np.ndarray, leaves: np.ndarray) -> np.ndarray:
+    """Whether the deployed output at each vertex (in the given leaf) leaves the range."""
+    return _outside(q, evaluate_in_leaves(policy, V, leaves)[:, q.output])
+
+
+def _leaf_feasible(policy: Policy, reg: Regions, q: _Query, sign: float) -> np.ndarray:
+    """(L,) whether each leaf's extreme vertex, all inputs moving, leaves the range (the
+    sign of a zero term at the vertex can differ from the per-point vertex, never whether
+    the output is outside). Cached per region and question."""
+    key = ("verify.leaf_feasible", q.output, q.above, q.below, q.low, q.high, sign)
+    cache = policy._cache.setdefault("verify.feasible", {})
+    found = cache.get((id(reg), key))
+    if found is None or found[0] is not reg:
+        V, _ = vertices(reg, q.output, sign > 0)
+        ok = _deployed_outside(policy, q, V, reg.leaf) if len(reg) else np.zeros(0, bool)
+        if len(cache) >= 64:
+            cache.pop(next(iter(cache)))
+        found = cache[(id(reg), key)] = (reg, ok)
+    return found[1]
+
+
+def _distances(reg: Regions, q: _Query, X: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """(P, len(rows)) weighted L∞ distance from each point to each leaf box over the
+    movable inputs; inf where a fixed input lies outside the leaf box. The same floats
+    as ``_Pairs.d`` (max is exact, and each term is the same float operations)."""
+    lo, hi = reg.lo[rows].T, reg.hi[rows].T  # (n, R): one contiguous row per input
+    d = np.zeros((len(X), len(rows)))
+    ok = np.ones((len(X), len(rows)), dtype=bool)
+    for k in range(X.shape[1]):
+        xk = X[:, k, None]
+        if q.movable[k]:
+            gap = np.maximum(lo[k] - xk, xk - hi[k])
+            if q.width[k] != 1.0:
+                gap /= q.width[k]
+            np.maximum(d, gap, out=d)
+        else:
+            ok &= (lo[k] <= xk) & (xk <= hi[k])
+    return np.where(ok, d, np.inf)
+
+
+def _side(policy: Policy, reg: Regions, q: _Query, X: np.ndarray, sign: float,
+          threshold: float) -> tuple[_Pairs, np.ndarray, np.ndarray] | None:
+    """The pairs that can decide each point's answer on one side, with their crossing t*
+    and saturation radius: exactly the pairs the all-pairs closed form keeps (t* within
+    ``_TIE`` of the point's best), found without the closed form for far leaves, whose
+    distance d <= t* already exceeds a crossing found nearer."""
+    every = q.movable.all()
+    rows = np.flatnonzero(_leaf_feasible(policy, reg, q, sign)) if every \
+        else np.arange(len(reg))
+    if not len(rows):
+        return None
+    d = _distances(reg, q, X, rows)
+    if not every:  # fixed inputs: whether the vertex leaves depends on the point
+        p, k = np.nonzero(np.isfinite(d))
+        for part in _chunks(len(p), X.shape[1]):
+            pairs = _Pairs.of(reg, q, X, sign, p[part], rows[k[part]])
+            bad = _deployed_outside(policy, q, pairs.extreme(), reg.leaf[pairs.r])
+            d[p[part][~bad], k[part][~bad]] = np.inf
+    near = np.argmin(d, axis=1)  # first nearest feasible leaf of each point
+    has = np.isfinite(d[np.arange(len(X)), near])
+    if not has.any():
+        return None
+    bound = np.full(len(X), -np.inf)  # no point's best t* is above this
+    bound[has] = _tstar(reg, q, X, sign, threshold, np.flatnonzero(has), rows[near[has]])[0]
+    with np.errstate(over="ignore"):  # as the candidates' test below, at its loosest
+        limit = bound * (1 + _TIE) + 1e-300
+    p, k = np.nonzero(d <= limit[:, None])
+    r = rows[k]
+    tstar, saturate = _tstar(reg, q, X, sign, threshold, p, r)
+    low = np.full(len(X), np.inf)
+    np.minimum.at(low, p, tstar)
+    with np.errstate(over="ignore"):
+        keep = np.flatnonzero(tstar <= low[p] * (1 + _TIE) + 1e-300)
+    return _Pairs.of(reg, q, X, sign, p[keep], r[keep]), tstar[keep], saturate[keep]
+
+
+def _chunks(count: int, n: int) -> list[slice]:
+    step = max(1, _CHUNK_ELEMENTS // max(1, n))
+    return [slice(s, min(count, s + step)) for s in range(0, count, step)]
+
+
+def _tstar(reg: Regions, q: _Query, X: np.ndarray, sign: float, threshold: float,
+           p: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each pair's t* (the saturation radius where real arithmetic misses a crossing the
+    floats make), and its saturation radius; in chunks that bound memory."""
+    tstar, saturate = np.empty(len(p)), np.empty(len(p))
+    for part in _chunks(len(p), X.shape[1]):
+        pairs = _Pairs.of(reg, q, X, sign, p[part], r[part])
+        t, s = pairs.crossing(sign * threshold), pairs.saturate()
+        tstar[part], saturate[part] = np.where(np.isfinite(t), t, s), s
+    return tstar, saturate
 
 
 def _linf_chunk(policy: Policy, reg: Regions, q: _Query,
@@ -216,55 +398,45 @@ def _linf_chunk(policy: Policy, reg: Regions, q: _Query,
     for sign, threshold in ((1.0, q.above), (-1.0, q.below)):
         if threshold is None:
             continue
-        side = _Leaves(reg, q, X, sign)
-        feasible = side.reachable & _deployed_outside(policy, q, side.extreme())
-        if not feasible.any():
+        found = _side(policy, reg, q, X, sign, threshold)
+        if found is None:
             continue
-        tstar = side.crossing(sign * threshold)
-        saturate = np.maximum(side.d, np.where(
-            np.abs(side.c) > 0, np.where(side.c > 0, side.hi - side.x, side.x - side.lo),
-            0.0).max(axis=2))
-        tstar = np.where(np.isfinite(tstar), tstar, saturate)  # rounding: real misses, float hits
-        tstar = np.where(feasible, tstar, np.inf)
-        low_t = tstar.min(axis=1, initial=np.inf)
-        candidates = feasible & (tstar <= low_t[:, None] * (1 + 1e-9) + 1e-300)
-        p_idx, r_idx = np.nonzero(candidates)
-        radius, witness = _bisect(policy, q, side, p_idx, r_idx, tstar[p_idx, r_idx],
-                                  saturate[p_idx, r_idx])
-        leaf = reg.leaf[r_idx]
+        pairs, tstar, saturate = found
+        radius, witness = _bisect(policy, q, pairs, tstar, saturate)
+        leaf = reg.leaf[pairs.r]
         # per point: smallest radius, then lowest leaf id, against what the other side found
         radius = np.concatenate([best_t, radius])
         leaf = np.concatenate([np.where(best_leaf < 0, np.iinfo(np.intp).max, best_leaf), leaf])
-        owner = np.concatenate([np.arange(P), p_idx])
+        owner = np.concatenate([np.arange(P), pairs.p])
         witness = np.concatenate([best_x, witness])
         order = np.lexsort((leaf, radius, owner))
         first = order[np.r_[True, owner[order][1:] != owner[order][:-1]]]
-        found = np.isfinite(radius[first])
+        found_ = np.isfinite(radius[first])
         best_t = radius[first]
         best_x = witness[first]
-        best_leaf = np.where(found, leaf[first], -1)
+        best_leaf = np.where(found_, leaf[first], -1)
     return best_t, best_x, best_leaf
 
 
-def _bisect(policy: Policy, q: _Query, side: _Leaves, p_idx: np.ndarray, r_idx: np.ndarray,
-            tstar: np.ndarray, saturate: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _bisect(policy: Policy, q: _Query, pairs: _Pairs, tstar: np.ndarray,
+            saturate: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """For each (point, leaf) pair: the smallest double t whose vertex the deployed output
     really puts outside [a, b] (searched around the real t*), its vertex and exact radius."""
-    x = side.x[p_idx, 0]  # (K, n)
-    lo, hi = side.lo[0, r_idx], side.hi[0, r_idx]
-    c = side.c[0, r_idx]
-    mov = np.broadcast_to(side.mov[0, 0], x.shape)
-    leaf = side.reg.leaf[r_idx]
+    x, lo, hi, c = pairs.x, pairs.lo, pairs.hi, pairs.c
+    mov = np.broadcast_to(q.movable, x.shape)
+    leaf = pairs.reg.leaf[pairs.r]
     transform = policy.outputs[q.output].transform
+    weighted = q.scale != "units"
 
     def vertex(t: np.ndarray, k: np.ndarray) -> np.ndarray:
         """Vertices at radius t for the pairs ``k``: each coordinate the double nearest its
-        extreme that is still within t of x."""
+        extreme that is still within t (times its unit) of x."""
         t = t[:, None]
         xk, lok, hik, ck = x[k], lo[k], hi[k], c[k]
+        step = _down_mul(t, q.width) if weighted else t
         # clipped to the box both ways: d is rounded, and x + d may fall short of lo
-        up = np.clip(_down_add(xk, t), lok, hik)
-        down = np.clip(_up_sub(xk, t), lok, hik)
+        up = np.clip(_down_add(xk, step), lok, hik)
+        down = np.clip(_up_sub(xk, step), lok, hik)
         moved = np.where(ck > 0, up, np.where(ck < 0, down, np.clip(xk, lok, hik)))
         return np.where(mov[k], moved, xk)
 
@@ -273,9 +445,9 @@ def _bisect(policy: Policy, q: _Query, side: _Leaves, p_idx: np.ndarray, r_idx: 
         u = evaluate_in_leaves(policy, vertex(t, k), leaf[k], raw=True)[:, q.output]
         return _outside(q, apply_transform(transform, u))
 
-    K = len(p_idx)
+    K = len(pairs)
     everyone = np.arange(K)
-    d = side.d[p_idx, r_idx]
+    d = pairs.d
     # A tight bracket around the real crossing t*; where rounding puts the float crossing
     # outside it, fall back to [d, inf] (inf: every coordinate saturated, known bad).
     lo_t = np.maximum(d, tstar * (1 - _BRACKET))
@@ -308,7 +480,8 @@ def _bisect(policy: Policy, q: _Query, side: _Leaves, p_idx: np.ndarray, r_idx: 
         hi_k[open_], lo_k[open_] = new_hi, new_lo
         open_ = open_[hi_k[open_] - lo_k[open_] > 1]
     witness = vertex(hi_k.view(np.float64), everyone)
-    return _linf_distance(witness, x), witness
+    radius = _weighted_linf(witness, x, q.width) if weighted else _linf_distance(witness, x)
+    return radius, witness
 
 
 def _two_diff(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -327,33 +500,73 @@ def _linf_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.where(under, np.nextafter(mag, np.inf), mag).max(axis=1, initial=0.0)
 
 
+def _round_up(value: Fraction) -> float:
+    """The smallest double >= ``value`` (finite, non-negative)."""
+    f = float(value)
+    return math.nextafter(f, math.inf) if Fraction(f) < value else f
+
+
+def _weighted_linf(a: np.ndarray, b: np.ndarray, width: np.ndarray) -> np.ndarray:
+    """max |a − b| / width per row, exactly (rational arithmetic on the coordinates whose
+    float estimate can be the largest), rounded up to a double."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        est = np.abs(a - b) / width
+    top = est.max(axis=1, initial=0.0)
+    out = np.empty(len(a))
+    for i in range(len(a)):
+        ks = np.flatnonzero(est[i] >= top[i] * (1 - 1e-12))
+        out[i] = _round_up(max((abs(Fraction(float(a[i, k])) - Fraction(float(b[i, k])))
+                                / Fraction(float(width[k])) for k in ks), default=Fraction(0)))
+    return out
+
+
+def weighted_distance(a: Any, b: Any, width: Any, norm: str) -> float:
+    """‖(a − b) / width‖ exactly in rational arithmetic, rounded to a double: up for L∞
+    (so it never understates), to nearest for L1; L2 is the square root of the exact sum
+    of squares rounded to nearest (within an ulp of the real norm)."""
+    terms = [abs(Fraction(float(u)) - Fraction(float(v))) / Fraction(float(w))
+             for u, v, w in zip(np.ravel(a), np.ravel(b), np.ravel(width), strict=True)]
+    if norm == "inf":
+        return _round_up(max(terms, default=Fraction(0)))
+    if norm == "1":
+        return float(sum(terms, Fraction(0)))
+    return math.sqrt(float(sum((t * t for t in terms), Fraction(0))))
+
+
 def min_perturbation(policy: Policy, x: Any, output: str | int,
                      allowed: tuple[float | None, float | None], *, norm: Norm = "inf",
                      features: Sequence[str] | None = None,
-                     domain: Box | Bounds | None = None) -> Perturbation:
+                     domain: Box | Bounds | None = None, scale: Scale = "units",
+                     ) -> Perturbation:
     """The smallest change of ``x`` (in ``norm``) that drives the deployed ``output`` out of
     ``allowed`` = (a, b) (None = unbounded side) while staying in the domain.
 
     ``features`` limits which inputs may move (the others stay at x); ``domain`` narrows the
-    declared domain. Radius 0 means x itself is already outside the range.
+    declared domain. ``scale``: ``"units"`` measures each input in its own unit;
+    ``"domain"`` as a fraction of its declared domain's width (IRError when an input that
+    may move has no finite domain); a mapping name -> unit sets the units by hand. Radius 0
+    means x itself is already outside the range.
     """
     return min_perturbation_batch(policy, np.asarray(x, dtype=np.float64).reshape(1, -1),
                                   output, allowed, norm=norm, features=features,
-                                  domain=domain)[0]
+                                  domain=domain, scale=scale)[0]
 
 
 def min_perturbation_batch(policy: Policy, X: Any, output: str | int,
                            allowed: tuple[float | None, float | None], *, norm: Norm = "inf",
                            features: Sequence[str] | None = None,
-                           domain: Box | Bounds | None = None) -> list[Perturbation]:
-    """``min_perturbation`` for every row of ``X`` (vectorized for L∞)."""
+                           domain: Box | Bounds | None = None, scale: Scale = "units",
+                           ) -> list[Perturbation]:
+    """``min_perturbation`` for every row of ``X`` (for L∞: one pass over the leaves for
+    all points, the same answers as one call per point)."""
     if norm not in NORMS:
         raise IRError(f"unknown norm {norm!r}; use one of: {', '.join(NORMS)}")
-    q = _query(policy, output, allowed, features)
+    q = _query(policy, output, allowed, features, scale)
     X = _points(policy, X)
     region = domain_box(policy, domain)
     reg = regions(policy, region)
-    nan = nan_witness(reg, q.output)
+    method = _method(norm)
+    nan = None if nan_free(policy)[q.output] else nan_witness(reg, q.output)
     if nan is not None:  # no radius would be right without the distance to the NaN set
         r, x = nan
         raise IRError(f"output {policy.outputs[q.output].name!r} is NaN (float overflow, "
@@ -361,14 +574,14 @@ def min_perturbation_batch(policy: Policy, X: Any, output: str | int,
                       "bound the domain to analyse robustness")
     results: list[Perturbation | None] = [None] * X.shape[0]
     if len(reg) == 0:
-        return [Perturbation(None, None, None, None, norm, _method(norm))] * X.shape[0]
+        return [Perturbation(None, None, None, None, norm, method, q.scale)] * X.shape[0]
     # Points already outside the range (inside the region): radius 0, witness the point.
     y0 = evaluate(policy, X)[:, q.output]
     zero = region.contains(X) & _outside(q, y0)
     leaf0 = leaf_index(policy, X)
     for p in np.flatnonzero(zero):
         results[p] = Perturbation(0.0, tuple(X[p].tolist()), int(leaf0[p]), float(y0[p]),
-                                  norm, _method(norm))
+                                  norm, method, q.scale)
     rest = np.flatnonzero(~zero)
     if norm != "inf":
         from .convex import min_perturbation_convex
@@ -376,7 +589,7 @@ def min_perturbation_batch(policy: Policy, X: Any, output: str | int,
         for p in rest:
             results[p] = min_perturbation_convex(policy, reg, q, X[p], norm)
         return results  # type: ignore[return-value]
-    per_chunk = max(1, _CHUNK_ELEMENTS // max(1, len(reg) * len(policy.inputs)))
+    per_chunk = max(1, _CHUNK_ELEMENTS // max(1, len(reg)))
     for start in range(0, len(rest), per_chunk):
         rows = rest[start:start + per_chunk]
         radius, witness, leaf = _linf_chunk(policy, reg, q, X[rows])
@@ -389,9 +602,9 @@ def min_perturbation_batch(policy: Policy, X: Any, output: str | int,
                 raise RuntimeError("a perturbation witness failed its replay (please report)")
         for k, p in enumerate(rows):
             results[p] = (Perturbation(float(radius[k]), tuple(witness[k].tolist()),
-                                       int(leaf[k]), float(values[k]), norm, _method(norm))
-                          if hit[k] else Perturbation(None, None, None, None, norm,
-                                                      _method(norm)))
+                                       int(leaf[k]), float(values[k]), norm, method, q.scale)
+                          if hit[k] else Perturbation(None, None, None, None, norm, method,
+                                                      q.scale))
     return results  # type: ignore[return-value]
 
 
@@ -400,4 +613,3 @@ def _method(norm: str) -> str:
         return "L∞ closed form per leaf (exact), witness replayed"
     kind = "LP" if norm == "1" else "SOCP"
     return f"cvxpy per leaf ({kind}), solver tolerance; witness replayed"
-
