@@ -12,6 +12,7 @@ import hashlib
 import json
 import math
 import os
+import re
 import stat
 import tempfile
 from pathlib import Path
@@ -243,6 +244,12 @@ def _node(r: _Reader, value: Any, path: str) -> Node:
 
 def from_document(doc: Any) -> Policy:
     """Policy from an already decoded JSON value (strictly checked)."""
+    return _from_document(doc, None)
+
+
+def _from_document(doc: Any, nodes: tuple[Node, ...] | None) -> Policy:
+    """``from_document``, with the nodes already read when ``nodes`` is given (the fast
+    path of ``loads``, whose document then holds ``"nodes": []``)."""
     r = _Reader()
     d = r.obj(doc, "$", ("format", "version", "name", "inputs", "outputs", "nodes"),
               ("description", "actions", "metadata"))
@@ -267,10 +274,114 @@ def from_document(doc: Any) -> Policy:
         outputs=tuple(_output(r, v, f"$.outputs[{j}]")
                       for j, v in enumerate(r.list(d["outputs"], "$.outputs"))),
         actions=actions,
-        nodes=tuple(_node(r, v, f"$.nodes[{i}]")
-                    for i, v in enumerate(r.list(d["nodes"], "$.nodes"))),
+        nodes=nodes if nodes is not None else
+        tuple(_node(r, v, f"$.nodes[{i}]") for i, v in enumerate(r.list(d["nodes"], "$.nodes"))),
         metadata=metadata,
     )
+
+
+# The canonical layout ``dumps`` writes, read without building a JSON tree: one node per
+# line in exactly the shapes below. Anything else (other spacing, integer thresholds,
+# numbers out of range, a key order of its own) goes through the strict path unchanged,
+# so the fast path accepts only what the strict one accepts, and gives the same policy.
+_FLOAT = r"-?(?:0|[1-9][0-9]{0,16})(?:\.[0-9]+(?:[eE][-+]?[0-9]{1,3})?|[eE][-+]?[0-9]{1,3})"
+_INDEX = r"(?:0|[1-9][0-9]{0,17})"
+_FLOATS = rf"(?:{_FLOAT}(?:, {_FLOAT})*)?"
+_NODE_LINES = re.compile(
+    rf'^    (?:\{{"split": \{{"feature": ({_INDEX}), "op": "(<=|<)", "threshold": ({_FLOAT})\}}, '
+    rf'"true": ({_INDEX}), "false": ({_INDEX})\}}'
+    rf'|\{{"leaf": \{{"kind": "constant", "values": (\[{_FLOATS}\])\}}\}}'
+    rf'|\{{"leaf": \{{"kind": "categorical", "probs": (\[{_FLOATS}\])\}}\}}'
+    rf'|(\{{"leaf": \{{"kind": "linear", "outputs": \[(?:'
+    rf'\{{"bias": {_FLOAT}, "terms": \[(?:\{{"feature": {_INDEX}, "coef": {_FLOAT}\}}'
+    rf'(?:, \{{"feature": {_INDEX}, "coef": {_FLOAT}\}})*)?\]\}}'
+    rf'(?:, \{{"bias": {_FLOAT}, "terms": \[(?:\{{"feature": {_INDEX}, "coef": {_FLOAT}\}}'
+    rf'(?:, \{{"feature": {_INDEX}, "coef": {_FLOAT}\}})*)?\]\}})*)?\]\}}\}}))'
+    r'(?:,\n|\Z)', re.MULTILINE)
+_NODES_START = '\n  "nodes": [\n'
+_NODES_END = "\n  ]"
+_STRINGS_AND_BRACKETS = re.compile(r'"(?:[^"\\]|\\.)*"|[][{}]')
+_FAST_MIN_CHARS = 1 << 16  # below this the strict path is as fast
+
+
+def _fast_loads(text: str) -> Policy | None:
+    """The policy of a canonical text, or None to take the strict path.
+
+    Nodes are built without their constructors (``object.__new__`` and the instance
+    dictionary): the regular expression has already given every field its final type, so
+    the constructor's conversions would change nothing, and Policy validates them all."""
+    start = text.find(_NODES_START)
+    if start < 0:
+        return None
+    depth = 0  # the nesting depth at the "nodes" key: 1 means it is a top-level key
+    for token in _STRINGS_AND_BRACKETS.findall(text, 0, start):
+        if token in "[{":
+            depth += 1
+        elif token in "]}":
+            depth -= 1
+    end = text.find(_NODES_END, start + len(_NODES_START))
+    if depth != 1 or end < 0:
+        return None
+    block = text[start + len(_NODES_START):end]
+    # each match is one whole line (from a line start to its separator): every line of
+    # the block must match, so the counts must agree
+    found = _NODE_LINES.findall(block)
+    if len(found) != block.count("\n") + 1:
+        return None
+    new, finite = object.__new__, math.isfinite
+    nodes: list[Node] = [new(Split if row[0] else ConstantLeaf if row[5] else
+                             CategoricalLeaf if row[6] else LinearLeaf) for row in found]
+    for node, (feature, op, t, true, false, constant, probs, linear) in zip(nodes, found,
+                                                                            strict=True):
+        if feature:
+            threshold = float(t)
+            if not finite(threshold):
+                return None  # a number beyond float64 (1e999): the strict path names it
+            node.__dict__.update(feature=int(feature), op=op, threshold=threshold,
+                                 true=int(true), false=int(false))
+        elif not linear:
+            numbers = (constant or probs)[1:-1]  # without the brackets
+            values = tuple(map(float, numbers.split(", "))) if numbers else ()
+            if not all(map(finite, values)):
+                return None
+            node.__dict__["probs" if probs else "values"] = values
+        else:
+            outs = []
+            for o in json.loads(linear)["leaf"]["outputs"]:  # the shape is known: no checks
+                terms = []
+                if not (finite(o["bias"]) and all(finite(t["coef"]) for t in o["terms"])):
+                    return None
+                for term in o["terms"]:
+                    obj = new(Term)
+                    obj.__dict__.update(feature=term["feature"], coef=term["coef"])
+                    terms.append(obj)
+                out = new(LinearOutput)
+                out.__dict__.update(bias=o["bias"], terms=tuple(terms))
+                outs.append(out)
+            node.__dict__["outputs"] = tuple(outs)
+    head = text[:start] + '\n  "nodes": []' + text[end + len(_NODES_END):]
+    try:
+        doc = _decode(head)
+    except IRError:  # reported by the strict path, at its place in the whole text
+        return None
+    if not isinstance(doc, dict) or doc.get("nodes") != []:
+        return None
+    return _from_document(doc, tuple(nodes))
+
+
+def _decode(text: str) -> Any:
+    """The JSON value of ``text``, strictly: IRError on anything JSON or float64 cannot
+    hold, with its JSON path."""
+    try:
+        doc = json.loads(text, parse_constant=_constant, object_pairs_hook=_object,
+                         parse_float=_parse_float, parse_int=_parse_int)
+    except json.JSONDecodeError as exc:
+        raise IRError(f"invalid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}") \
+            from None
+    except RecursionError:
+        raise IRError("invalid JSON: nested too deeply") from None
+    _check_tokens(doc)
+    return doc
 
 
 def loads(text: str | bytes) -> Policy:
@@ -282,16 +393,11 @@ def loads(text: str | bytes) -> Policy:
             text = text.decode("utf-8")
         except UnicodeDecodeError as exc:
             raise IRError(f"not UTF-8 text: {exc.reason} at byte {exc.start}") from None
-    try:
-        doc = json.loads(text, parse_constant=_constant, object_pairs_hook=_object,
-                         parse_float=_parse_float, parse_int=_parse_int)
-    except json.JSONDecodeError as exc:
-        raise IRError(f"invalid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}") \
-            from None
-    except RecursionError:
-        raise IRError("invalid JSON: nested too deeply") from None
-    _check_tokens(doc)
-    return from_document(doc)
+    if len(text) >= _FAST_MIN_CHARS:
+        policy = _fast_loads(text)
+        if policy is not None:
+            return policy
+    return from_document(_decode(text))
 
 
 def load(path: str | os.PathLike[str]) -> Policy:

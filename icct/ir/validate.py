@@ -161,10 +161,66 @@ def _check_leaf(node: object, path: str, n_in: int, n_out: int, n_act: int | Non
     raise IRError(f"not a node: {type(node).__name__}", path)
 
 
+def _plainly_valid(policy: Policy) -> bool:
+    """True only when ``_check_nodes`` would find nothing wrong, checked a rule at a time
+    over all nodes at once (what large trees need); False sends the nodes through the
+    node-by-node check, which names the first problem. Linear leaves always go through
+    ``_check_leaf`` itself."""
+    nodes = policy.nodes
+    count = len(nodes)
+    n_in, n_out = len(policy.inputs), len(policy.outputs)
+    n_act = None if policy.actions is None else len(policy.actions)
+    kinds = list(map(type, nodes))
+    if not set(kinds) <= {Split, ConstantLeaf, LinearLeaf, CategoricalLeaf}:
+        return False
+    splits = [node for node, kind in zip(nodes, kinds, strict=True) if kind is Split]
+    ids = [i for i, kind in enumerate(kinds) if kind is Split]
+    features = [s.feature for s in splits]
+    thresholds = [s.threshold for s in splits]
+    trues = [s.true for s in splits]
+    falses = [s.false for s in splits]
+    if splits and not (
+            set(map(type, features)) == {int} and min(features) >= 0 and max(features) < n_in
+            and {s.op for s in splits} <= set(OPS)
+            and set(map(type, thresholds)) <= {float} and all(map(math.isfinite, thresholds))
+            and set(map(type, trues)) | set(map(type, falses)) == {int}
+            and min(map(int.__sub__, trues, ids)) > 0 and min(map(int.__sub__, falses, ids)) > 0
+            and max(trues) < count and max(falses) < count):
+        return False
+    children = set(trues) | set(falses)
+    if len(children) != 2 * len(splits) or len(children) != count - 1:
+        return False  # a node with two parents, or one no split refers to
+    constants = [node.values for node, kind in zip(nodes, kinds, strict=True)
+                 if kind is ConstantLeaf]
+    probs = [node.probs for node, kind in zip(nodes, kinds, strict=True)
+             if kind is CategoricalLeaf]
+    if (constants or LinearLeaf in kinds) and n_act is not None:
+        return False
+    if probs and n_act is None:
+        return False
+    for groups, size in ((constants, n_out), (probs, n_act)):
+        if not groups:
+            continue
+        if set(map(len, groups)) != {size}:
+            return False
+        flat = [v for group in groups for v in group]
+        if not (set(map(type, flat)) <= {float} and all(map(math.isfinite, flat))):
+            return False
+    if probs and (min(v for group in probs for v in group) < 0 or any(
+            abs(math.fsum(group) - 1.0) > PROB_SUM_TOLERANCE for group in probs)):
+        return False
+    for i, kind in enumerate(kinds):
+        if kind is LinearLeaf:
+            _check_leaf(nodes[i], f"$.nodes[{i}].leaf", n_in, n_out, n_act)
+    return True
+
+
 def _check_nodes(policy: Policy) -> None:
     nodes = policy.nodes
     if not nodes:
         raise IRError("a policy needs at least one node", "$.nodes")
+    if _plainly_valid(policy):
+        return
     n_in, n_out = len(policy.inputs), len(policy.outputs)
     n_act = None if policy.actions is None else len(policy.actions)
     parent: dict[int, int] = {}
