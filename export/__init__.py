@@ -1,10 +1,23 @@
 """Rendering (DOT/SVG/PNG, paragraph text, rules, Markdown) and code generation (C, Python)
-of IR policies (DESIGN.md sections 6-7). Imports icct.ir and graphviz, never torch."""
+of IR policies (DESIGN.md sections 6-7). Imports icct.ir and graphviz, never torch.
 
-from .c_codegen import generate_c
-from .dot import render, to_dot
+Each name is loaded on first use, so a command that only needs ``ExportError`` (every
+command, for its error handling) does not import graphviz or numpy.
+"""
+
+from icct.lazy import lazy_names
+
 from .errors import ExportError
-from .python_codegen import generate_python
-from .text import to_text
+
+_LAZY = {
+    "generate_c": ".c_codegen",
+    "generate_python": ".python_codegen",
+    "render": ".dot",
+    "to_dot": ".dot",
+    "to_text": ".text",
+}
+
+
+lazy_names(__name__, _LAZY)
 
 __all__ = ["ExportError", "generate_c", "generate_python", "render", "to_dot", "to_text"]

@@ -2,22 +2,25 @@
 property checks (leaf boxes and z3), the jumps at leaf boundaries, and the closed loop with
 a linear plant (bounded model checking, interval reachability, Lyapunov certificates).
 
-Never imports torch. The closed-loop names are loaded on first use: they need
-python-control and cvxpy, which take seconds to import, and most commands never use them.
+Never imports torch. Every name is loaded on first use: the closed-loop ones need
+python-control and cvxpy, which take seconds to import, the property checks z3, and a
+command that only needs ``PropertyError`` (every command) should need none of them.
 """
 
-import importlib
-from typing import Any
+from icct.lazy import lazy_names
 
-from .check import PropertyResult, check
 from .errors import PropertyError
-from .expressions import parse
-from .properties import Property, PropertySet, load_properties, loads_properties
-from .ranges import ActionWitness, Extreme, OutputRange, output_range, reachable_actions
-from .robustness import Perturbation, min_perturbation, min_perturbation_batch
-from .switching import Jump, switching
 
 _LAZY = {
+    **dict.fromkeys(["PropertyResult", "check"], ".check"),
+    "parse": ".expressions",
+    **dict.fromkeys(["Property", "PropertySet", "load_properties", "loads_properties"],
+                    ".properties"),
+    **dict.fromkeys(["ActionWitness", "Extreme", "OutputRange", "output_range",
+                     "output_ranges", "reachable_actions"], ".ranges"),
+    **dict.fromkeys(["Perturbation", "min_perturbation", "min_perturbation_batch"],
+                    ".robustness"),
+    **dict.fromkeys(["Jump", "switching"], ".switching"),
     **dict.fromkeys(["ClosedLoopResult", "bmc", "check_closed_loop", "intervals", "reach"],
                     ".closed_loop"),
     **dict.fromkeys(["Certificate", "common_lyapunov", "leaf_analysis", "piecewise_lyapunov",
@@ -27,11 +30,7 @@ _LAZY = {
 }
 
 
-def __getattr__(name: str) -> Any:
-    if name in _LAZY:
-        return getattr(importlib.import_module(_LAZY[name], __name__), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
+lazy_names(__name__, _LAZY)
 
 __all__ = [
     "ActionWitness",
@@ -61,6 +60,7 @@ __all__ = [
     "min_perturbation",
     "min_perturbation_batch",
     "output_range",
+    "output_ranges",
     "parse",
     "piecewise_lyapunov",
     "reach",

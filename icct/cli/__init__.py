@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-import traceback
 from collections.abc import Sequence
 
 from export.errors import ExportError
@@ -88,6 +87,8 @@ def _one_line(message: str) -> str:
 
 def _fail(message: str, status: int, debug: bool) -> int:
     if debug:
+        import traceback
+
         traceback.print_exc()
     print(f"icct: {_one_line(message)}", file=sys.stderr)
     return status

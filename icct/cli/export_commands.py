@@ -1,15 +1,11 @@
-"""The commands that show and compile a policy: render, codegen."""
+"""The commands that show and compile a policy: render, codegen (each imports its part of
+``export``, and graphviz or numpy with it, when it runs)."""
 
 from __future__ import annotations
 
 import argparse
 import os
 import sys
-import tempfile
-from pathlib import Path
-
-from export import generate_c, generate_python, render, to_dot, to_text
-from export.numbers import MAX_DIGITS
 
 from ..ir import digest, load
 from ..ir.jsonio import write_text_atomic
@@ -22,6 +18,8 @@ FORMATS = ("dot", *PICTURES, *TEXTS)
 
 
 def _precision(text: str) -> int | None:
+    from export.numbers import MAX_DIGITS
+
     if text == "exact":
         return None
     try:
@@ -43,6 +41,9 @@ def _write_bytes(data: bytes, out: str | None, binary: bool) -> None:
         sys.stdout.buffer.write(data)
         sys.stdout.flush()
         return
+    import tempfile
+    from pathlib import Path
+
     target = Path(out)
     if target.is_dir():
         raise OSError(21, "is a directory", out)
@@ -61,6 +62,8 @@ def _write_bytes(data: bytes, out: str | None, binary: bool) -> None:
 
 
 def cmd_render(args: argparse.Namespace) -> int:
+    from export import render, to_dot, to_text
+
     policy = load(args.policy)
     precision = _precision(args.precision)
     highlight = None
@@ -80,6 +83,10 @@ def cmd_render(args: argparse.Namespace) -> int:
 
 
 def cmd_codegen(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from export import generate_c, generate_python
+
     policy = load(args.policy)
     if args.lang == "python" and args.dtype != "double":
         raise UsageError("--dtype is for --lang c (generated Python computes in float64)")

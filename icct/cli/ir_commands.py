@@ -1,4 +1,8 @@
-"""The commands that inspect and rewrite a policy: info, eval, prune, specialize."""
+"""The commands that inspect and rewrite a policy: info, eval, prune, specialize.
+
+The evaluator and pruning need numpy: they are imported inside the handlers that use
+them, so ``icct info`` starts without it.
+"""
 
 from __future__ import annotations
 
@@ -6,19 +10,7 @@ import argparse
 import itertools
 from typing import Any
 
-from ..batch import read_inputs, results_csv
-from ..ir import (
-    Policy,
-    Split,
-    evaluate,
-    in_domain,
-    load,
-    path,
-    prune,
-    simplify,
-    specialize,
-    stats,
-)
+from ..ir import Policy, Split, load, simplify, specialize, stats
 from ..specs import parse_box, parse_values
 from .common import (
     AddCommand,
@@ -72,6 +64,9 @@ def cmd_info(args: argparse.Namespace) -> int:
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
+    from ..batch import read_inputs, results_csv
+    from ..ir import evaluate, in_domain, path
+
     if (args.input is None) == (args.csv is None):
         raise UsageError("give exactly one of --input SPEC and --csv FILE")
     policy = load(args.policy)
@@ -136,6 +131,8 @@ def _needs_file_for_json(args: argparse.Namespace) -> None:
 
 
 def cmd_prune(args: argparse.Namespace) -> int:
+    from ..ir import prune
+
     _needs_file_for_json(args)
     policy = load(args.policy)
     domain = parse_box(policy, args.domain) if args.domain else None
@@ -151,6 +148,8 @@ def cmd_specialize(args: argparse.Namespace) -> int:
     fixed = parse_values(policy, args.fix, finite=True, complete=False)
     result = specialize(policy, fixed)
     if args.prune:
+        from ..ir import prune
+
         result = simplify(prune(result))
     return _report_rewrite(args, policy, result)
 

@@ -1,4 +1,5 @@
-"""The verification commands: bounds, robustness, verify, switching.
+"""The verification commands: bounds, robustness, verify, switching (each imports the
+analysis it runs, and numpy with it, when it runs).
 
 ``verify`` exits 0 when every property is proved, 1 when any is violated, 3 when none is
 violated but some are unknown (DESIGN.md section 10).
@@ -8,10 +9,8 @@ from __future__ import annotations
 
 import argparse
 import json
-import xml.etree.ElementTree as ET
 from typing import Any
 
-from ..batch import read_inputs
 from ..ir import Policy, load
 from ..ir.jsonio import write_text_atomic
 from ..specs import parse_box, parse_range, parse_values
@@ -80,6 +79,8 @@ def cmd_bounds(args: argparse.Namespace) -> int:
 def cmd_robustness(args: argparse.Namespace) -> int:
     from verify import min_perturbation_batch
 
+    from ..batch import read_inputs
+
     if (args.point is None) == (args.csv is None):
         raise UsageError("give exactly one of --point SPEC and --csv FILE")
     policy = load(args.policy)
@@ -127,6 +128,8 @@ def cmd_robustness(args: argparse.Namespace) -> int:
 
 
 def _junit(policy_path: str, results: tuple[Any, ...], policy: Policy) -> str:
+    import xml.etree.ElementTree as ET
+
     violated = sum(r.status == "violated" for r in results)
     unknown = sum(r.status == "unknown" for r in results)
     suite = ET.Element("testsuite", name=f"icct verify {policy.name}", tests=str(len(results)),

@@ -1,18 +1,13 @@
 """The typed tree IR: model, JSON I/O, validation, the reference evaluator, tree operations.
 
 Imports only the standard library and numpy (scikit-learn only inside ``from_sklearn``).
+The names that need numpy (boxes, the evaluator, pruning, the scikit-learn import) are
+loaded on first use, so reading a policy and its statistics (``icct info``) never
+imports numpy.
 """
 
-from .boxes import Box, Interval, declared_domain, domain_box, leaf_boxes, node_boxes, reachable
+from ..lazy import lazy_names
 from .errors import IRError
-from .evaluate import (
-    apply_transform,
-    evaluate,
-    evaluate_in_leaves,
-    in_domain,
-    leaf_index,
-    path,
-)
 from .jsonio import digest, dump, dumps, from_document, load, loads, to_document
 from .model import (
     CategoricalLeaf,
@@ -26,11 +21,21 @@ from .model import (
     Term,
     Transform,
 )
-from .prune import prune
 from .simplify import simplify
-from .sklearn import from_sklearn
 from .specialize import specialize
 from .stats import Stats, stats
+
+_LAZY = {
+    **dict.fromkeys(["Box", "Interval", "declared_domain", "domain_box", "leaf_boxes",
+                     "node_boxes", "reachable"], ".boxes"),
+    **dict.fromkeys(["apply_transform", "evaluate", "evaluate_in_leaves", "in_domain",
+                     "leaf_index", "path"], ".evaluate"),
+    "prune": ".prune",
+    "from_sklearn": ".sklearn",
+}
+
+
+lazy_names(__name__, _LAZY)
 
 __all__ = [
     "Box",

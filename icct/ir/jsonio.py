@@ -8,14 +8,11 @@
 from __future__ import annotations
 
 import errno
-import hashlib
 import json
 import math
 import os
 import re
 import stat
-import tempfile
-from pathlib import Path
 from typing import Any
 
 from .errors import IRError
@@ -403,7 +400,8 @@ def loads(text: str | bytes) -> Policy:
 def load(path: str | os.PathLike[str]) -> Policy:
     """Policy from a JSON file; IRError names the file on any problem."""
     try:
-        data = Path(path).read_bytes()
+        with open(path, "rb") as fh:
+            data = fh.read()
     except OSError as exc:
         raise IRError(f"cannot read policy file {os.fspath(path)!r}: {exc.strerror}") from None
     try:
@@ -494,6 +492,9 @@ def write_text_atomic(path: str | os.PathLike[str], text: str) -> None:
     regular file (a directory, a device, a FIFO) is refused. OSError names the path the
     caller gave.
     """
+    import tempfile  # here: loading a policy (icct info) need not import it
+    from pathlib import Path
+
     shown = os.fspath(path)
     if not shown:
         raise OSError(errno.ENOENT, "empty output path", shown)
@@ -529,4 +530,6 @@ def write_text_atomic(path: str | os.PathLike[str], text: str) -> None:
 
 def digest(policy: Policy) -> str:
     """sha256 (hex) of the canonical JSON text: the identity generated code refers to."""
+    import hashlib
+
     return hashlib.sha256(dumps(policy).encode("utf-8")).hexdigest()
