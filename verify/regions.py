@@ -36,6 +36,7 @@ from icct.ir.boxes import Bounds
 
 _CACHE_SIZE = 16  # regions kept per policy
 _BUSHY = 32  # the level-by-level walk is used when nodes >= _BUSHY * depth
+_MAX_LEVELS = 1024  # ... and the tree is at most this deep
 
 
 @dataclass(frozen=True)
@@ -274,10 +275,10 @@ def leaf_float_bounds(policy: Policy, region: Box) -> tuple[list[int], np.ndarra
     start = float_box(region)
     if not (start.lo <= start.hi).all():
         return _as_arrays([], len(start.lo))
-    arrays = _node_arrays(policy)
-    if len(policy.nodes) >= _BUSHY * arrays.depth:
-        return _walk_levels(arrays, start)
-    return _walk_nodes(policy, start)
+    # bushy trees have few levels; a thin deep one (a chain) is cheaper node by node
+    found = _walk_levels(_node_arrays(policy), start,
+                         min(_MAX_LEVELS, max(64, len(policy.nodes) // _BUSHY)))
+    return found if found is not None else _walk_nodes(policy, start)
 
 
 class _NodeArrays(NamedTuple):
@@ -287,7 +288,6 @@ class _NodeArrays(NamedTuple):
     strict: np.ndarray  # (N,) bool: op "<"
     true: np.ndarray  # (N,) intp
     false: np.ndarray  # (N,) intp
-    depth: int
 
 
 def _node_arrays(policy: Policy) -> _NodeArrays:
@@ -295,37 +295,39 @@ def _node_arrays(policy: Policy) -> _NodeArrays:
     if cached is not None:
         return cached
     nodes = policy.nodes
-    is_split = [type(node) is Split for node in nodes]
-    feature = np.array([node.feature if s else -1 for node, s in zip(nodes, is_split,
-                                                                     strict=True)],
-                       dtype=np.intp)
-    t = np.array([node.threshold if s else 0.0 for node, s in zip(nodes, is_split,
-                                                                  strict=True)])
-    strict = np.array([s and node.op == "<" for node, s in zip(nodes, is_split, strict=True)])
-    true = np.array([node.true if s else 0 for node, s in zip(nodes, is_split, strict=True)],
-                    dtype=np.intp)
-    false = np.array([node.false if s else 0 for node, s in zip(nodes, is_split, strict=True)],
-                     dtype=np.intp)
-    depth = [0] * len(nodes)
-    for i in np.flatnonzero(feature >= 0).tolist():
-        depth[true[i]] = depth[false[i]] = depth[i] + 1
+    ids = [i for i, node in enumerate(nodes) if type(node) is Split]
+    splits = [nodes[i] for i in ids]
+    feature = np.full(len(nodes), -1, dtype=np.intp)
+    true, false = np.zeros(len(nodes), dtype=np.intp), np.zeros(len(nodes), dtype=np.intp)
+    t, strict = np.zeros(len(nodes)), np.zeros(len(nodes), dtype=bool)
+    if splits:
+        feature[ids] = [s.feature for s in splits]
+        true[ids] = [s.true for s in splits]
+        false[ids] = [s.false for s in splits]
+        t[ids] = [s.threshold for s in splits]
+        strict[ids] = [s.op == "<" for s in splits]
     cut_hi = np.where(strict, np.nextafter(t, -np.inf), t)
     cut_lo = np.where(strict, t, np.nextafter(t, np.inf))
-    arrays = _NodeArrays(feature, cut_hi, cut_lo, strict, true, false, max(depth))
+    arrays = _NodeArrays(feature, cut_hi, cut_lo, strict, true, false)
     policy._cache["verify.node_arrays"] = arrays
     return arrays
 
 
-def _walk_levels(a: _NodeArrays, start: FloatBox) -> tuple[list[int], np.ndarray, np.ndarray,
-                                                            np.ndarray, np.ndarray]:
+def _walk_levels(a: _NodeArrays, start: FloatBox, max_levels: int | None = None,
+                 ) -> tuple[list[int], np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
     """The float walk over a whole level of the tree at a time (every array op is
-    elementwise, so each leaf gets exactly the bounds the node-by-node walk gives)."""
+    elementwise, so each leaf gets exactly the bounds the node-by-node walk gives); None
+    when the tree is deeper than ``max_levels`` (thin trees are walked node by node)."""
     n = len(start.lo)
     node = np.zeros(1, dtype=np.intp)
     lo, hi = start.lo[None].copy(), start.hi[None].copy()
     olo, ohi = start.open_low[None].copy(), start.open_high[None].copy()
     found: list[tuple[np.ndarray, ...]] = []
+    levels = 0
     while len(node):
+        levels += 1
+        if max_levels is not None and levels > max_levels:
+            return None
         g = a.feature[node]
         leaf = g < 0
         if leaf.any():

@@ -10,9 +10,9 @@ probabilities, lowest index on ties.
 Batches are evaluated level by level with numpy: every split ``x < t`` is rewritten as the
 equivalent ``x <= nextafter(t, -inf)`` (identical for every float64 ``x``, NaN included), and
 leaves point to themselves, so one gather-and-compare per tree level routes the whole batch.
-A few rows (up to ``_FEW``) are routed and summed one Python float at a time instead, with
-the same float64 operations in the same order (Python floats are IEEE doubles), which
-costs less than the numpy calls would.
+A few rows (up to ``_FEW``) are routed and summed one Python float at a time instead, from
+the nodes themselves, with the same float64 operations in the same order (Python floats
+are IEEE doubles): less than the numpy calls, and the tables, would cost.
 """
 
 from __future__ import annotations
@@ -216,20 +216,6 @@ def _leaf_values(policy: Policy, X: np.ndarray, leaf_numbers: np.ndarray) -> np.
     slots = table.term_coef.shape[2]
     if slots == 0:
         return u
-    if X.shape[0] <= _FEW:
-        rows = X.tolist()
-        for k, number in enumerate(leaf_numbers.tolist()):
-            used = table.term_used[number].tolist()
-            coef = table.term_coef[number].tolist()
-            feature = table.term_feature[number].tolist()
-            x = rows[k]
-            for j, (v, uses, cs, fs) in enumerate(zip(u[k].tolist(), used, coef, feature,
-                                                      strict=True)):
-                for s, c in enumerate(cs):
-                    if uses[s]:
-                        v = v + c * x[fs[s]]
-                u[k, j] = v
-        return u
     flat = X.reshape(-1)
     base = (np.arange(X.shape[0], dtype=np.intp) * X.shape[1])[:, None]
     with np.errstate(invalid="ignore", over="ignore"):
@@ -247,7 +233,41 @@ def _leaf_values(policy: Policy, X: np.ndarray, leaf_numbers: np.ndarray) -> np.
 
 
 def _evaluate_rows(policy: Policy, X: np.ndarray, raw: bool) -> np.ndarray:
+    if X.shape[0] <= _FEW:
+        return _few_outputs(policy, X, _route(policy, X).tolist(), raw)
     return _leaf_outputs(policy, X, _routing(policy).leaf_number[_route(policy, X)], raw)
+
+
+def _few_outputs(policy: Policy, X: np.ndarray, leaves: list[int], raw: bool) -> np.ndarray:
+    """``_leaf_outputs`` for a few rows, read from the leaf nodes themselves (no tables):
+    ``bias + c0*x[f0] + ...`` in stored order, one Python float (an IEEE double) at a
+    time, then the same transforms; the argmax is the first largest probability."""
+    nodes = policy.nodes
+    if policy.is_discrete:
+        probs = [nodes[i].probs for i in leaves]  # type: ignore[union-attr]
+        if raw:
+            return np.array(probs, dtype=np.float64).reshape(len(leaves), -1)
+        return np.array([max(range(len(p)), key=p.__getitem__) for p in probs],
+                        dtype=np.intp)
+    rows = X.tolist()
+    values = []
+    for x, i in zip(rows, leaves, strict=True):
+        node = nodes[i]
+        if isinstance(node, LinearLeaf):
+            out = []
+            for lin in node.outputs:
+                v = lin.bias
+                for term in lin.terms:
+                    v = v + term.coef * x[term.feature]
+                out.append(v)
+            values.append(out)
+        else:
+            values.append(node.values)  # type: ignore[union-attr]
+    u = np.array(values, dtype=np.float64).reshape(len(leaves), len(policy.outputs))
+    if not raw:
+        for j, out in enumerate(policy.outputs):
+            u[:, j] = apply_transform(out.transform, u[:, j])
+    return u
 
 
 def _leaf_outputs(policy: Policy, X: np.ndarray, leaf_numbers: np.ndarray,
@@ -288,7 +308,12 @@ def evaluate_in_leaves(policy: Policy, X: Any, leaves: Any, *, raw: bool = False
     For analyses that already know the leaf (a point of its box): skips the routing.
     """
     X2, _ = as_inputs(policy, X)
-    numbers = _routing(policy).leaf_number[np.asarray(leaves, dtype=np.intp)]
+    ids = np.asarray(leaves, dtype=np.intp)
+    if X2.shape[0] <= _FEW and ids.shape == (X2.shape[0],) \
+            and all(0 <= i < len(policy.nodes) and type(policy.nodes[i]) is not Split
+                    for i in ids.tolist()):
+        return _few_outputs(policy, X2, ids.tolist(), raw)
+    numbers = _routing(policy).leaf_number[ids]
     if X2.shape[0] != numbers.shape[0] or (numbers < 0).any():
         raise IRError("evaluate_in_leaves needs one leaf node id per row")
     return _leaf_outputs(policy, X2, numbers, raw)
