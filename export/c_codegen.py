@@ -4,8 +4,9 @@ The double variant computes bit for bit what ``icct.ir.evaluate`` computes: floa
 comparisons against the stored thresholds (hexadecimal literals), linear leaves summed as
 ``((bias + c0*x0) + c1*x1) + ...``, the transforms in the reference's operation order with
 the C library's ``tanh``, and no contraction into fused multiply-adds (a pragma for GCC and
-clang; ISO modes such as ``-std=c99`` never contract). A compile-time check refuses targets
-whose double arithmetic carries excess precision (x87).
+clang; ISO modes such as ``-std=c99`` never contract). Compile-time checks refuse targets
+whose double is not IEEE binary64 (``DBL_MANT_DIG != 53``) or whose double arithmetic
+carries excess precision (x87).
 
 The float variant takes ``float`` inputs and takes the IR's branch for every float input:
 each threshold is replaced by the float ``F`` with ``f <= F`` iff ``(double)f op t`` (see
@@ -16,19 +17,28 @@ for identity and clip, times ``max(1, high - low)`` plus ``2^-20 (|low| + |high|
 tanh_affine (as long as nothing overflows float at run time). A policy with a leaf or
 tanh_affine constant (or span) beyond the float range is refused for the float variant.
 
+Nested mode writes the tree as if/else code that nests only the smaller side of each
+split and returns from each leaf (``plan.flat_preorder``): a chain of any depth stays
+flat. Table mode writes static tables (indices in the smallest unsigned type that holds
+them) and a loop. ``auto`` nests up to ``AUTO_NODES`` nodes, which gcc compiles in a few
+seconds, and uses tables beyond. One walk serves every entry point (eval, the batch, the
+leaf id, the probabilities). The domain check reads only the inputs the tree reads (the
+others cannot change the result), branch-free in one pass.
+
 Contraction: GCC obeys the pragma even under ``-ffp-contract=fast`` (checked); clang's
 ``-ffp-contract=fast`` disregards every pragma by design, so do not use it (nor
 ``-ffast-math``) for the double variant.
 
-No allocation, no recursion, no mutable globals; only ``<math.h>``. The same policy and
-options always give the same bytes, and the files name the IR's sha256.
+No allocation, no recursion, no mutable globals; only ``<math.h>`` and the freestanding
+``<float.h>``, ``<stddef.h>`` and ``<stdint.h>``. The same policy and options always give
+the same bytes, and the files name the IR's sha256.
 """
 
 from __future__ import annotations
 
 import math
 
-from icct.ir import CategoricalLeaf, LinearLeaf, Policy, Split, Transform, digest
+from icct.ir import Policy, Split, Transform, digest
 
 from .errors import ExportError
 from .floats import (
@@ -43,10 +53,20 @@ from .floats import (
     nearest_float32,
 )
 from .names import c_comment, c_string, check_prefix, macro_names
-from .plan import argmax, choose_mode, deployed, leaf_terms, node_note, preorder
+from .plan import (
+    argmax,
+    choose_mode,
+    deployed,
+    features_read,
+    flat_preorder,
+    leaf_terms,
+    nesting,
+    node_note,
+)
 
 DTYPES = ("double", "float")
 NESTED_LIMIT = 100  # C99 promises 127 nested blocks; keep a margin
+AUTO_NODES = 20_000  # auto: nested code up to this many nodes (gcc -O2: seconds), tables beyond
 
 _NO_CONTRACT = """\
 #if defined(__clang__)
@@ -55,6 +75,14 @@ _NO_CONTRACT = """\
 #pragma GCC optimize ("fp-contract=off")
 #endif
 """
+
+
+def _uint(largest: int) -> str:
+    """The smallest standard unsigned type holding 0..largest."""
+    for bits in (8, 16, 32):
+        if largest < 2**bits:
+            return f"uint_least{bits}_t"
+    return "uint_least64_t"
 
 
 class _Real:
@@ -103,46 +131,69 @@ class _Real:
 
 
 def generate_c(policy: Policy, *, prefix: str = "policy", dtype: str = "double",
-               mode: str = "auto") -> dict[str, str]:
+               mode: str = "auto", domain_check: bool = True) -> dict[str, str]:
     """``{"<prefix>.h": ..., "<prefix>.c": ...}`` for ``policy``.
 
     Functions: ``int <prefix>_eval(const T in[], T out[])`` (discrete:
-    ``int <prefix>_eval(const T in[], int *action)`` and
-    ``const char *<prefix>_action_name(int action)``, NULL when out of range) returning 0
-    when every input is finite and inside the declared domain, 1 otherwise (the outputs
-    are computed either way); ``int <prefix>_leaf(const T in[])``, the IR node id of the
-    leaf reached. T is ``double`` or ``float`` (``dtype``). ``mode``: ``"nested"`` if/else,
-    ``"table"`` (static const tables and a loop), or ``"auto"`` (nested up to depth 32).
+    ``int <prefix>_eval(const T in[], int *action)``, ``int <prefix>_proba(const T in[],
+    T proba[])`` with the leaf's class probabilities, and ``const char
+    *<prefix>_action_name(int action)``, NULL when out of range) returning 0 when every
+    input the tree reads is finite and inside its declared domain, 1 otherwise (the outputs
+    are computed either way); ``size_t <prefix>_eval_batch(size_t rows, const T in[], T
+    out[], unsigned char status[])`` for ``rows`` inputs one after the other (``status``
+    may be NULL; returns how many rows had status 1); ``int <prefix>_leaf(const T in[])``,
+    the IR node id of the leaf reached. T is ``double`` or ``float`` (``dtype``).
+    ``mode``: ``"nested"`` if/else, ``"table"`` (static const tables and a loop), or
+    ``"auto"`` (nested up to ``AUTO_NODES`` nodes). ``domain_check=False`` leaves the check
+    out: the status is then always 0, even for NaN or out-of-domain inputs (unsafe: only
+    where the caller guarantees finite in-domain inputs).
     """
     check_prefix(prefix, "c")
     if dtype not in DTYPES:
         raise ExportError(f"dtype must be 'double' or 'float', got {dtype!r}")
-    chosen = choose_mode(policy, mode, NESTED_LIMIT, "C")
-    writer = _Writer(policy, prefix, _Real(dtype), chosen)
+    chosen = choose_mode(policy, mode, AUTO_NODES)
+    if chosen == "nested" and nesting(policy) > NESTED_LIMIT:  # needs 2**100 nodes
+        raise ExportError(f"nested C code is limited to {NESTED_LIMIT} levels of blocks: "
+                          "use mode 'table'")
+    writer = _Writer(policy, prefix, _Real(dtype), chosen, domain_check)
     return {f"{prefix}.h": writer.header(), f"{prefix}.c": writer.source()}
 
 
 class _Writer:
-    def __init__(self, policy: Policy, prefix: str, real: _Real, mode: str) -> None:
+    def __init__(self, policy: Policy, prefix: str, real: _Real, mode: str,
+                 domain_check: bool) -> None:
         self.p = policy
         self.prefix = prefix
         self.macro = prefix.upper()
         self.real = real
         self.mode = mode
+        self.domain_check = domain_check
         self.sha = digest(policy)
         self.in_type = f"const {real.name} in[]"
         self.out_param = "int *action" if policy.is_discrete else f"{real.name} out[]"
+        self.leaves = [i for i, node in enumerate(policy.nodes) if not isinstance(node, Split)]
+        self.leaf_number = {k: r for r, k in enumerate(self.leaves)}
 
     # ---------------------------------------------------------------- header
     def banner(self, filename: str) -> str:
+        check = "" if self.domain_check else ", no domain check"
         return (f"/* {filename}: policy \"{c_comment(self.p.name)}\", generated by icct "
-                f"(export.generate_c, {self.real.name}, {self.mode} mode).\n"
+                f"(export.generate_c, {self.real.name}, {self.mode} mode{check}).\n"
                 f" * IR sha256 {self.sha}. Do not edit: regenerate from the policy file. */\n")
 
+    def status_note(self) -> list[str]:
+        if not self.domain_check:
+            return ["/* Generated without the domain check (unsafe): the status is always 0,",
+                    "   even for NaN or out-of-domain inputs; the caller guarantees them. */"]
+        return ["/* The status: 0 when every input the policy reads is finite and inside its",
+                "   declared domain, 1 otherwise (the result is computed by the IR semantics",
+                "   either way; inputs the policy never reads cannot change it). */"]
+
     def header(self) -> str:
-        p, m, pre = self.p, self.macro, self.prefix
+        p, m, pre, t = self.p, self.macro, self.prefix, self.real.name
         guard = f"{m}_H_{self.sha[:12].upper()}"
         lines = [self.banner(f"{pre}.h"), f"#ifndef {guard}", f"#define {guard}", "",
+                 "#include <stddef.h>", "",
                  "#ifdef __cplusplus", 'extern "C" {', "#endif", "",
                  f'#define {m}_IR_SHA256 "{self.sha}"', f"#define {m}_N_IN {len(p.inputs)}"]
         if p.is_discrete:
@@ -172,11 +223,25 @@ class _Writer:
                 lines.append(f"#define {m}_OUT_{ident} {j} /* {c_comment(out.name)} "
                              f"[{c_comment(out.unit)}] {_transform_note(out.transform)} */")
         what = "the action index" if p.is_discrete else "the deployed outputs"
+        result = "int action[]" if p.is_discrete else f"{t} out[]"
+        width = "" if p.is_discrete else f" {m}_N_OUT"
         lines += [
-            "",
-            f"/* Writes {what}; returns 0 when every input is finite and inside its declared",
-            "   domain, 1 otherwise (the result is computed by the IR semantics either way). */",
+            "", *self.status_note(), "",
+            f"/* Writes {what}; returns the status. */",
             f"int {pre}_eval({self.in_type}, {self.out_param});",
+            "",
+            f"/* {pre}_eval for rows inputs stored one after the other ({m}_N_IN values",
+            f"   each), writing{width} result(s) per row; status[r] gets row r's status unless",
+            "   status is NULL. Returns how many rows had status 1. */",
+            f"size_t {pre}_eval_batch(size_t rows, {self.in_type}, {result}, "
+            "unsigned char status[]);",
+        ]
+        if p.is_discrete:
+            lines += ["", f"/* The class probabilities of the leaf reached ({m}_N_ACTIONS "
+                      "values; the action is", "   their argmax, lowest index on ties); "
+                      "returns the status. */",
+                      f"int {pre}_proba({self.in_type}, {t} proba[]);"]
+        lines += [
             "",
             "/* The IR node id of the leaf the input reaches. */",
             f"int {pre}_leaf({self.in_type});",
@@ -189,54 +254,76 @@ class _Writer:
 
     # ---------------------------------------------------------------- source
     def source(self) -> str:
-        parts = [self.banner(f"{self.prefix}.c"), "#include <math.h>",
-                 f'#include "{self.prefix}.h"', "", _NO_CONTRACT]
-        if not self.real.is_float:
-            parts += ["/* Bit-exact results need double arithmetic without excess precision. */",
-                      f"typedef char {self.prefix}_needs_plain_double"
+        pre = self.prefix
+        parts = [self.banner(f"{pre}.c"), "#include <float.h>", "#include <math.h>",
+                 "#include <stdint.h>", f'#include "{pre}.h"', "", _NO_CONTRACT]
+        if self.real.is_float:
+            parts += ["#if FLT_MANT_DIG != 24 || FLT_RADIX != 2",
+                      f'#error "{pre}.c needs IEEE 754 binary32 floats: FLT_MANT_DIG == 24"',
+                      "#endif", ""]
+        else:
+            parts += ["/* Bit-exact results need IEEE 754 binary64 doubles, and double "
+                      "arithmetic without", "   excess precision. */",
+                      "#if DBL_MANT_DIG != 53 || FLT_RADIX != 2",
+                      f'#error "{pre}.c needs IEEE 754 binary64 doubles: DBL_MANT_DIG == 53"',
+                      "#endif",
+                      f"typedef char {pre}_needs_plain_double"
                       "[sizeof(double_t) == sizeof(double) ? 1 : -1];", ""]
+        if len(self.p.nodes) - 1 > 32767:
+            parts += ["#include <limits.h>", f"#if INT_MAX < {len(self.p.nodes) - 1}",
+                      f'#error "{pre}_leaf returns node ids up to {len(self.p.nodes) - 1} '
+                      'in an int"', "#endif", ""]
+        parts.append(self.status_function())
         if self.mode == "table":
             parts.append(self.tables())
-            parts.append(self.table_functions())
+            parts.append(self.table_walk())
         else:
-            parts.append(self.nested_functions())
+            parts.append(self.leaf_tables())
+            parts.append(self.nested_walk())
+        parts.append(self.entry_points())
         if self.p.is_discrete:
             parts.append(self.action_names())
         return "\n".join(parts)
 
-    def status(self) -> list[str]:
-        """The domain check, short-circuit: in the usual in-domain case every branch goes
-        the same way and is predicted (measured faster than a branch-free ``&`` chain)."""
-        if not self.p.inputs:
-            return ["    const int status = 0;", "    (void)in;"]
+    def status_function(self) -> str:
+        """The domain check over the inputs the tree reads: comparisons joined with ``&``
+        (no branches; NaN fails every comparison). An unbounded input needs only to be
+        finite: ``fabs(x) <= MAX``."""
+        r = self.real
         terms = []
-        for i, inp in enumerate(self.p.inputs):
-            lo, hi = self.real.bounds(inp.low, inp.high)
-            terms.append(f"in[{i}] >= {lo} && in[{i}] <= {hi}")
-        body = " &&\n        ".join(terms)
-        return [f"    const int status = !(\n        {body});"]
+        if self.domain_check:
+            fabs = "fabsf" if r.is_float else "fabs"
+            for i in features_read(self.p):
+                inp = self.p.inputs[i]
+                lo, hi = r.bounds(inp.low, inp.high)
+                if inp.low is None and inp.high is None:
+                    terms.append(f"({fabs}(in[{i}]) <= {hi})")
+                else:
+                    terms.append(f"(in[{i}] >= {lo}) & (in[{i}] <= {hi})")
+        lines = [*self.status_note(), f"static int {self.prefix}_status({self.in_type})", "{"]
+        if not terms:
+            lines += ["    (void)in;", "    return 0;"]
+        else:
+            body = " &\n             ".join(terms)
+            lines.append(f"    return !({body});")
+        return "\n".join([*lines, "}", ""])
 
     def leaf_values(self, i: int, indent: str) -> list[str]:
-        """Assignments of the deployed outputs y0.. (or the action) at leaf ``i``."""
+        """Code computing the deployed outputs y0.. at leaf ``i`` (continuous)."""
         node = self.p.nodes[i]
-        if isinstance(node, CategoricalLeaf):
-            return [f"{indent}a = {argmax(node.probs)};"]
         lines = []
-        for j, (bias, terms) in enumerate(leaf_terms(self.p, node)):
+        for j, (bias, terms) in enumerate(leaf_terms(self.p, node)):  # type: ignore[arg-type]
+            t = self.real.name
             if not terms:
-                lines.append(f"{indent}y{j} = {self.real.lit(deployed(self.p, j, bias))};")
+                value = self.real.lit(deployed(self.p, j, bias))
+                lines.append(f"{indent}const {t} y{j} = {value};")
                 continue
             expr = " + ".join([self.real.lit(bias)] +
                               [f"{self.real.lit(c)} * in[{f}]" for f, c in terms])
-            lines.append(f"{indent}u = {expr};")
-            lines.append(f"{indent}y{j} = {self.transform(self.p.outputs[j].transform, 'u')};")
+            lines.append(f"{indent}const {t} u{j} = {expr};")
+            lines.append(f"{indent}const {t} y{j} = "
+                         f"{self.transform(self.p.outputs[j].transform, f'u{j}')};")
         return lines
-
-    def finish(self) -> list[str]:
-        if self.p.is_discrete:
-            return ["    *action = a;", "    return status;"]
-        outs = [f"    out[{j}] = y{j};" for j in range(len(self.p.outputs))]
-        return [*outs, "    return status;"]
 
     def transform(self, t: Transform, u: str) -> str:
         r = self.real
@@ -253,79 +340,162 @@ class _Writer:
                 else c_double(t.high - t.low))
         return f"{lo} + (0.5{r.suffix} * ({r.tanh}({u}) + 1.0{r.suffix})) * {span}"
 
-    def locals(self) -> list[str]:
+    def walk_signature(self) -> str:
         if self.p.is_discrete:
-            return ["    int a = 0;"]
-        zero = f"0.0{self.real.suffix}"
-        names = [f"y{j} = {zero}" for j in range(len(self.p.outputs))]
-        if _has_terms(self.p):
-            names.insert(0, f"u = {zero}")
-        return [f"    {self.real.name} {', '.join(names)};"]
+            return f"static size_t {self.prefix}_walk({self.in_type})"
+        return f"static int {self.prefix}_walk({self.in_type}, {self.real.name} out[])"
 
-    def nested_functions(self) -> str:
-        pre = self.prefix
-        eval_lines = [f"int {pre}_eval({self.in_type}, {self.out_param})", "{",
-                      *self.status(), *self.locals()]
-        eval_lines += self.nested_body(leaf_id=False)
-        eval_lines += [*self.finish(), "}", ""]
-        leaf_lines = [f"int {pre}_leaf({self.in_type})", "{"]
-        if not any(isinstance(n, Split) for n in self.p.nodes):
-            leaf_lines.append("    (void)in;")
-        leaf_lines += [*self.nested_body(leaf_id=True), "}", ""]
-        return "\n".join(eval_lines + leaf_lines)
-
-    def nested_body(self, leaf_id: bool) -> list[str]:
-        lines = []
-        for event, i, level in preorder(self.p):
+    def nested_walk(self) -> str:
+        """The tree as nested if/else code: continuous leaves write their outputs and
+        return their node id; discrete leaves return their leaf number (the tables of
+        ``leaf_tables`` hold the rest)."""
+        p = self.p
+        if p.is_discrete:
+            what = "the leaf number of the leaf reached (an index into the tables above)"
+        else:
+            what = "writes the deployed outputs of the leaf reached and returns its IR node id"
+        lines = [f"/* The tree, nesting only the smaller side of each split: {what}. */",
+                 self.walk_signature(), "{"]
+        if not any(isinstance(n, Split) for n in p.nodes):
+            lines.append("    (void)in;")
+        for event, i, level, side in flat_preorder(p):
             pad = "    " * (level + 1)
-            node = self.p.nodes[i]
-            if event == "split":
+            node = p.nodes[i]
+            if event == "if":
                 assert isinstance(node, Split)
                 op, lit = self.real.split(node, table=False)
-                lines.append(f"{pad}if (in[{node.feature}] {op} {lit}) {{ "
-                             f"/* {c_comment(node_note(self.p, i))} */")
-            elif event == "else":
-                lines.append(f"{pad}}} else {{")
+                cond = f"in[{node.feature}] {op} {lit}"
+                if not side:  # the false side: NaN goes there, as !(NaN op t) holds
+                    cond = f"!({cond})"
+                lines.append(f"{pad}if ({cond}) {{ /* {c_comment(node_note(p, i))} */")
             elif event == "end":
                 lines.append(f"{pad}}}")
-            elif leaf_id:
-                lines.append(f"{pad}return {i}; /* {c_comment(node_note(self.p, i))} */")
             else:
-                lines.append(f"{pad}/* {c_comment(node_note(self.p, i))} */")
+                lines.append(f"{pad}/* {c_comment(node_note(p, i))} */")
+                if p.is_discrete:
+                    lines.append(f"{pad}return {self.leaf_number[i]};")
+                    continue
                 lines += self.leaf_values(i, pad)
-        return lines
+                lines += [f"{pad}out[{j}] = y{j};" for j in range(len(p.outputs))]
+                lines.append(f"{pad}return {i};")
+        return "\n".join([*lines, "}", ""])
+
+    def leaf_tables(self) -> str:
+        """Per leaf number: its node id and, for a discrete policy, its action and class
+        probabilities (continuous nested code needs none of it)."""
+        if not self.p.is_discrete:
+            return ""
+        return self.discrete_tables()
+
+    def discrete_tables(self) -> str:
+        p, r = self.p, self.real
+        assert p.actions is not None
+        k = len(p.actions)
+        probs = [r.lit(v) for i in self.leaves for v in p.nodes[i].probs]  # type: ignore[union-attr]
+        actions = [str(argmax(p.nodes[i].probs)) for i in self.leaves]  # type: ignore[union-attr]
+        return "\n".join([
+            "/* Per leaf number: the IR node id, the deployed action (argmax, lowest index on",
+            f"   ties) and the class probabilities ({k} per leaf). */",
+            _array(f"static const {_uint(len(p.nodes) - 1)} k_leaf_id[{len(self.leaves)}]",
+                   [str(i) for i in self.leaves]),
+            _array(f"static const {_uint(k - 1)} k_action[{len(actions)}]", actions),
+            _array(f"static const {r.name} k_proba[{len(probs)}]", probs),
+            "",
+        ])
+
+    def entry_points(self) -> str:
+        pre, p, t, m = self.prefix, self.p, self.real.name, self.macro
+        lines = []
+        if p.is_discrete:
+            lines += [
+                f"int {pre}_eval({self.in_type}, int *action)",
+                "{",
+                f"    *action = (int)k_action[{pre}_walk(in)];",
+                f"    return {pre}_status(in);",
+                "}",
+                "",
+                f"int {pre}_proba({self.in_type}, {t} proba[])",
+                "{",
+                f"    const {t} *p = k_proba + {m}_N_ACTIONS * {pre}_walk(in);",
+                "    int k;",
+                f"    for (k = 0; k < {m}_N_ACTIONS; ++k)",
+                "        proba[k] = p[k];",
+                f"    return {pre}_status(in);",
+                "}",
+                "",
+                f"int {pre}_leaf({self.in_type})",
+                "{",
+                f"    return (int)k_leaf_id[{pre}_walk(in)];",
+                "}",
+                "",
+                f"size_t {pre}_eval_batch(size_t rows, {self.in_type}, int action[], "
+                "unsigned char status[])",
+                "{",
+                "    size_t r, bad = 0;",
+                "    for (r = 0; r < rows; ++r) {",
+                f"        const int s = {pre}_eval(in + r * {m}_N_IN, action + r);",
+            ]
+        else:
+            lines += [
+                f"int {pre}_eval({self.in_type}, {t} out[])",
+                "{",
+                f"    (void){pre}_walk(in, out);",
+                f"    return {pre}_status(in);",
+                "}",
+                "",
+                f"int {pre}_leaf({self.in_type})",
+                "{",
+                f"    {t} out[{m}_N_OUT];",
+                f"    return (int){pre}_walk(in, out);",
+                "}",
+                "",
+                f"size_t {pre}_eval_batch(size_t rows, {self.in_type}, {t} out[], "
+                "unsigned char status[])",
+                "{",
+                "    size_t r, bad = 0;",
+                "    for (r = 0; r < rows; ++r) {",
+                f"        const int s = {pre}_eval(in + r * {m}_N_IN, out + r * {m}_N_OUT);",
+            ]
+        lines += [
+            "        if (status)",
+            "            status[r] = (unsigned char)s;",
+            "        bad += (size_t)s;",
+            "    }",
+            "    return bad;",
+            "}",
+            "",
+        ]
+        return "\n".join(lines)
 
     # ---------------------------------------------------------------- table mode
     def tables(self) -> str:
         p, r = self.p, self.real
         n = len(p.nodes)
+        n_in = len(p.inputs)
+        child_t = _uint(max(n - 1, len(self.leaves) - 1))
+        feature_t = _uint(n_in)
         rows = []
-        leaf_number: dict[int, int] = {}
         for i, node in enumerate(p.nodes):
             if isinstance(node, Split):
                 _, lit = r.split(node, table=True)
-                rows.append(f"    {{{node.feature}, {lit}, {{{node.false}, {node.true}}}}}, "
+                rows.append(f"    {{{lit}, {node.feature}, {{{node.false}, {node.true}}}}}, "
                             f"/* {c_comment(node_note(p, i))} */")
             else:
-                leaf_number[i] = len(leaf_number)
-                rows.append(f"    {{-1, 0, {{{leaf_number[i]}, {leaf_number[i]}}}}}, "
-                            f"/* {c_comment(node_note(p, i))} */")
+                k = self.leaf_number[i]
+                rows.append(f"    {{0, {n_in}, {{{k}, {k}}}}}, /* {c_comment(node_note(p, i))} */")
         lines = [
-            "/* One row per IR node: feature (-1: a leaf), threshold, children {false, true}.",
-            "   A split sends x to child[in[feature] <= threshold]; for a leaf, child holds",
-            "   its leaf number. */",
-            f"struct {self.prefix}_node {{ int feature; {r.name} threshold; int child[2]; }};",
+            "/* One row per IR node: threshold, feature, children {false, true}. A split sends",
+            "   x to child[in[feature] <= threshold]; a leaf has feature N_IN and holds its",
+            "   leaf number in child. */",
+            f"struct {self.prefix}_node {{ {r.name} threshold; {feature_t} feature; "
+            f"{child_t} child[2]; }};",
             f"static const struct {self.prefix}_node k_nodes[{n}] = {{", *rows, "};", "",
-        ]
+        ] if any(isinstance(node, Split) for node in p.nodes) else []  # one leaf: no walk
         if p.is_discrete:
-            actions = [str(argmax(p.nodes[i].probs)) for i in leaf_number]  # type: ignore[union-attr]
-            lines += ["/* The deployed action (argmax, lowest index on ties) of each leaf. */",
-                      f"static const int k_action[{len(actions)}] = {{{', '.join(actions)}}};",
-                      ""]
-            return "\n".join(lines)
+            return "\n".join(lines) + "\n" + self.discrete_tables()
         m = len(p.outputs)
         bias, start, feature, coef = [], [0], [], []
-        for i in leaf_number:
+        for i in self.leaves:
             for j, (b, terms) in enumerate(leaf_terms(p, p.nodes[i])):  # type: ignore[arg-type]
                 bias.append(r.lit(b if terms else deployed(p, j, b)))
                 feature += [str(f) for f, _ in terms]
@@ -337,58 +507,61 @@ class _Writer:
             "   added in this order, then transformed; without terms k_bias holds the deployed",
             "   output itself. */",
             _array(f"static const {r.name} k_bias[{len(bias)}]", bias),
-            _array(f"static const int k_start[{len(start)}]", [str(s) for s in start]),
-            _array(f"static const int k_feature[{max(1, len(feature))}]", feature or ["0"]),
+            _array(f"static const {_uint(len(feature))} k_start[{len(start)}]",
+                   [str(s) for s in start]),
+            _array(f"static const {_uint(max(0, n_in - 1))} k_feature[{max(1, len(feature))}]",
+                   feature or ["0"]),
             _array(f"static const {r.name} k_coef[{max(1, len(coef))}]", coef or ["0"]),
+            _array(f"static const {_uint(n - 1)} k_leaf_id[{len(self.leaves)}]",
+                   [str(i) for i in self.leaves]),
             "",
         ]
         return "\n".join(lines)
 
-    def table_functions(self) -> str:
-        pre, r, p = self.prefix, self.real, self.p
-        route = [
-            f"static int {pre}_route({self.in_type})",
-            "{",
-            "    int n = 0;",
-            "    while (k_nodes[n].feature >= 0)",
-            "        n = k_nodes[n].child[in[k_nodes[n].feature] <= k_nodes[n].threshold];",
-            "    return n;",
-            "}",
-            "",
-            f"int {pre}_leaf({self.in_type})",
-            "{",
-            f"    return {pre}_route(in);",
-            "}",
-            "",
-            f"int {pre}_eval({self.in_type}, {self.out_param})",
-            "{",
-            *self.status(),
-            f"    const int leaf = k_nodes[{pre}_route(in)].child[0];",
-        ]
+    def table_walk(self) -> str:
+        pre, r, p, m = self.prefix, self.real, self.p, self.macro
+        name = "walk" if p.is_discrete else "route"
+        route = ["/* The leaf number of the leaf the input reaches. */",
+                 f"static size_t {pre}_{name}({self.in_type})", "{"]
+        if any(isinstance(node, Split) for node in p.nodes):
+            route += [
+                "    size_t n = 0;",
+                f"    while (k_nodes[n].feature < {m}_N_IN)",
+                "        n = k_nodes[n].child[in[k_nodes[n].feature] <= k_nodes[n].threshold];",
+                "    return k_nodes[n].child[0];",
+            ]
+        else:
+            route += ["    (void)in;", "    return 0;"]
+        route += ["}", ""]
         if p.is_discrete:
-            route += ["    *action = k_action[leaf];", "    return status;", "}", ""]
             return "\n".join(route)
-        m = len(p.outputs)
-        route += [
-            f"    {r.name} u[{m}];",
+        n_out = len(p.outputs)
+        body = [
+            *route,
+            "/* Writes the deployed outputs of the leaf the input reaches; returns its IR",
+            "   node id. */",
+            f"{self.walk_signature()}",
+            "{",
+            f"    const size_t leaf = {pre}_route(in);",
+            f"    {r.name} u[{n_out}];",
             "    int j;",
-            f"    for (j = 0; j < {m}; ++j) {{",
-            f"        const int s = leaf * {m} + j;",
+            f"    for (j = 0; j < {n_out}; ++j) {{",
+            f"        const size_t s = leaf * {n_out} + (size_t)j;",
             f"        {r.name} v = k_bias[s];",
-            "        int k;",
-            "        for (k = k_start[s]; k < k_start[s + 1]; ++k)",
+            "        size_t k;",
+            "        for (k = k_start[s]; k < (size_t)k_start[s + 1]; ++k)",
             "            v += k_coef[k] * in[k_feature[k]];",
             "        u[j] = v;",
             "    }",
             *[f"    out[{j}] = u[{j}];" if o.transform.kind == "identity" else
-              f"    out[{j}] = k_start[leaf * {m} + {j}] == k_start[leaf * {m} + {j + 1}] ? u[{j}] "
-              f": {self.transform(o.transform, f'u[{j}]')};"
+              f"    out[{j}] = k_start[leaf * {n_out} + {j}] == k_start[leaf * {n_out} + {j + 1}]"
+              f" ? u[{j}] : {self.transform(o.transform, f'u[{j}]')};"
               for j, o in enumerate(p.outputs)],
-            "    return status;",
+            "    return (int)k_leaf_id[leaf];",
             "}",
             "",
         ]
-        return "\n".join(route)
+        return "\n".join(body)
 
     def action_names(self) -> str:
         assert self.p.actions is not None
@@ -402,11 +575,6 @@ class _Writer:
             "}",
             "",
         ])
-
-
-def _has_terms(policy: Policy) -> bool:
-    return any(isinstance(n, LinearLeaf) and any(o.terms for o in n.outputs)
-               for n in policy.nodes)
 
 
 def _array(decl: str, values: list[str], per_line: int = 6) -> str:

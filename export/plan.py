@@ -11,21 +11,64 @@ from icct.ir import CategoricalLeaf, ConstantLeaf, LinearLeaf, Policy, Split, ap
 from .errors import ExportError
 
 MODES = ("auto", "nested", "table")
-AUTO_DEPTH = 32  # auto: nested if/else up to this depth, table-driven beyond it
 
 
-def choose_mode(policy: Policy, mode: str, nested_limit: int, lang: str) -> str:
-    """``"nested"`` or ``"table"``. Auto picks nested up to depth ``AUTO_DEPTH``; nested is
-    refused beyond ``nested_limit`` levels (what ``lang`` compilers reliably accept)."""
+def choose_mode(policy: Policy, mode: str, auto_nodes: int) -> str:
+    """``"nested"`` or ``"table"``. Nested code nests only the smaller side of each split
+    (see ``flat_preorder``), so any tree can be written nested whatever its depth; auto
+    picks nested up to ``auto_nodes`` nodes, where compilers still take the code in
+    seconds, and static tables and a loop beyond."""
     if mode not in MODES:
         raise ExportError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
-    depth = stats(policy).depth
     if mode == "auto":
-        return "nested" if depth <= AUTO_DEPTH else "table"
-    if mode == "nested" and depth > nested_limit:
-        raise ExportError(f"the tree is {depth} levels deep; nested {lang} code is limited "
-                          f"to {nested_limit} levels: use mode 'table' (or 'auto')")
+        return "nested" if len(policy.nodes) <= auto_nodes else "table"
     return mode
+
+
+def subtree_sizes(policy: Policy) -> list[int]:
+    """Number of nodes under (and including) each node."""
+    size = [1] * len(policy.nodes)
+    for i in range(len(policy.nodes) - 1, -1, -1):  # children have larger ids
+        node = policy.nodes[i]
+        if isinstance(node, Split):
+            size[i] += size[node.true] + size[node.false]
+    return size
+
+
+def flat_preorder(policy: Policy) -> Iterator[tuple[str, int, int, bool]]:
+    """Events of nested code with early returns, without recursion: ``("if", node, level,
+    side)`` opens a block for the split's ``side`` child (True: the true child, else the
+    false one), the smaller of the two; ``("end", node, level, side)`` closes it, and the
+    other child follows at the same level; ``("leaf", node, level, False)`` is a leaf,
+    whose code ends the function. A block holds at most half of what encloses it, so the
+    code nests at most log2(nodes) levels deep: a chain of any length is flat."""
+    size = subtree_sizes(policy)
+    stack: list[tuple[str, int, int, bool]] = [("node", 0, 0, False)]
+    while stack:
+        kind, i, level, side = stack.pop()
+        node = policy.nodes[i]
+        if kind == "end":
+            yield kind, i, level, side
+        elif isinstance(node, Split):
+            side = size[node.true] <= size[node.false]
+            inner, outer = (node.true, node.false) if side else (node.false, node.true)
+            yield "if", i, level, side
+            stack += [("node", outer, level, False), ("end", i, level, side),
+                      ("node", inner, level + 1, False)]
+        else:
+            yield "leaf", i, level, False
+
+
+def nesting(policy: Policy) -> int:
+    """The deepest block ``flat_preorder`` opens (0: a single leaf)."""
+    return max((level + 1 for kind, _, level, _ in flat_preorder(policy) if kind == "if"),
+               default=0)
+
+
+def features_read(policy: Policy) -> list[int]:
+    """The inputs a split or a linear term reads, in input order: only these can change
+    the result, so only these need a domain check."""
+    return [policy.input_index(name) for name in stats(policy).features_used]
 
 
 def argmax(probs: tuple[float, ...]) -> int:

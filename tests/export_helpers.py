@@ -19,7 +19,7 @@ from hypothesis import strategies as st
 from export import generate_c, generate_python
 from export.floats import float_at_least, float_at_most
 from export.plan import leaf_terms
-from icct.ir import CategoricalLeaf, Input, Policy, Split, leaf_index
+from icct.ir import CategoricalLeaf, Input, LinearLeaf, Policy, Split, leaf_index
 from tests.strategies import domain_samples, policies, threshold_probes
 
 CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2"]
@@ -52,46 +52,99 @@ class Unit:
     dtype: str
     mode: str
     prefix: str
+    domain_check: bool = True
+
+
+def expected_status(policy: Policy, X: np.ndarray, domain_check: bool = True) -> np.ndarray:
+    """The generated code's status: 1 where an input the tree reads (a split or a linear
+    term) is NaN, infinite or outside its declared domain; always 0 without the check."""
+    if not domain_check:
+        return np.zeros(len(X), dtype=bool)
+    read = np.zeros(len(policy.inputs), dtype=bool)
+    for node in policy.nodes:
+        if isinstance(node, Split):
+            read[node.feature] = True
+        elif isinstance(node, LinearLeaf):
+            for out in node.outputs:
+                for t in out.terms:
+                    read[t.feature] = True
+    X = np.asarray(X, dtype=np.float64)
+    bad = ~np.isfinite(X)
+    for i, inp in enumerate(policy.inputs):
+        if inp.low is not None:
+            bad[:, i] |= X[:, i] < inp.low
+        if inp.high is not None:
+            bad[:, i] |= X[:, i] > inp.high
+    return (bad & read).any(axis=1)
 
 
 def compile_units(units: list[Unit], workdir: Path, cflags: list[str] | None = None) -> Path:
     """Generate every unit, a driver that runs unit i on ``in{i}.bin`` into ``out{i}.bin``,
     and compile them all into one program (one gcc call)."""
     sources = []
-    driver = ["#include <stdio.h>", "#include <stdlib.h>"]
+    driver = ["#include <stdio.h>", "#include <stdlib.h>", "#include <string.h>"]
     runners = []
     for i, u in enumerate(units):
-        files = generate_c(u.policy, prefix=u.prefix, dtype=u.dtype, mode=u.mode)
+        files = generate_c(u.policy, prefix=u.prefix, dtype=u.dtype, mode=u.mode,
+                           domain_check=u.domain_check)
         for name, text in files.items():
             (workdir / name).write_text(text)
         sources.append(str(workdir / f"{u.prefix}.c"))
         driver.append(f'#include "{u.prefix}.h"')
         n_in = max(1, len(u.policy.inputs))
         t = u.dtype
+        pre = u.prefix
         if u.policy.is_discrete:
-            call = f"int y[1]; int s = {u.prefix}_eval(x, &y[0]);"
+            k = len(u.policy.actions or ())
+            call = (f"int y[1]; {t} pr[{k}]; int s = {pre}_eval(x, &y[0]); "
+                    f"int sp = {pre}_proba(x, pr);")
+            extra = f"fwrite(&sp, sizeof(int), 1, fo); fwrite(pr, sizeof({t}), {k}, fo);"
             width = "sizeof(int)"
             n_out = 1
+            rtype = "int"
         else:
             n_out = len(u.policy.outputs)
-            call = f"{t} y[{n_out}]; int s = {u.prefix}_eval(x, y);"
+            call = f"{t} y[{n_out}]; int s = {pre}_eval(x, y);"
+            extra = ""
             width = f"sizeof({t})"
+            rtype = t
         runners.append(f"""
 static void run{i}(void)
 {{
     FILE *fi = fopen("in{i}.bin", "rb");
     FILE *fo = fopen("out{i}.bin", "wb");
-    {t} x[{n_in}];
-    if (!fi || !fo) exit(3);
+    FILE *fb = fopen("batch{i}.bin", "wb");
+    {t} x[{n_in}], *all = 0;
+    {rtype} *res;
+    unsigned char *st;
+    size_t rows = 0, bad;
+    if (!fi || !fo || !fb) exit(3);
     while (fread(x, sizeof({t}), {n_in}, fi) == {n_in}) {{
         {call}
-        int leaf = {u.prefix}_leaf(x);
+        int leaf = {pre}_leaf(x);
         fwrite(&s, sizeof(int), 1, fo);
         fwrite(&leaf, sizeof(int), 1, fo);
         fwrite(y, {width}, {n_out}, fo);
+        {extra}
+        all = realloc(all, sizeof({t}) * {n_in} * (rows + 1));
+        if (!all) exit(3);
+        memcpy(all + {n_in} * rows, x, sizeof({t}) * {n_in});
+        ++rows;
     }}
+    res = malloc(sizeof({rtype}) * {n_out} * (rows + 1));
+    st = malloc(rows + 1);
+    if (!res || !st) exit(3);
+    bad = {pre}_eval_batch(rows, all, res, st);
+    fwrite(&bad, sizeof(size_t), 1, fb);
+    fwrite(st, 1, rows, fb);
+    fwrite(res, sizeof({rtype}), {n_out} * rows, fb);
+    if ({pre}_eval_batch(rows, all, res, 0) != bad) exit(4);
+    free(all);
+    free(res);
+    free(st);
     fclose(fi);
     fclose(fo);
+    fclose(fb);
 }}""")
     main = ["int main(void)", "{"] + [f"    run{i}();" for i in range(len(units))]
     main += ["    return 0;", "}"]
@@ -114,22 +167,37 @@ def run_units(exe: Path, units: list[Unit],
     subprocess.run([str(exe)], check=True, cwd=workdir, timeout=120)
     results = []
     for i, u in enumerate(units):
+        real = np.float32 if u.dtype == "float" else np.float64
+        fields = [("status", np.int32), ("leaf", np.int32)]
         if u.policy.is_discrete:
-            value = ("values", np.int32, (1,))
+            k = len(u.policy.actions or ())
+            fields += [("values", np.int32, (1,)), ("proba_status", np.int32),
+                       ("proba", real, (k,))]
         else:
-            value = ("values", np.float32 if u.dtype == "float" else np.float64,
-                     (len(u.policy.outputs),))
-        rec = np.dtype([("status", np.int32), ("leaf", np.int32), value])
-        data = np.frombuffer((workdir / f"out{i}.bin").read_bytes(), dtype=rec)
-        assert len(data) == len(inputs[i])
+            fields.append(("values", real, (len(u.policy.outputs),)))
+        data = np.frombuffer((workdir / f"out{i}.bin").read_bytes(), dtype=np.dtype(fields))
+        rows = len(inputs[i])
+        assert len(data) == rows
         values = data["values"][:, 0] if u.policy.is_discrete else data["values"]
-        results.append({"status": data["status"], "leaf": data["leaf"], "values": values})
+        got = {"status": data["status"], "leaf": data["leaf"], "values": values}
+        if u.policy.is_discrete:
+            got["proba_status"], got["proba"] = data["proba_status"], data["proba"]
+        batch = (workdir / f"batch{i}.bin").read_bytes()
+        size = np.dtype(np.uintp).itemsize
+        got["batch_bad"] = int(np.frombuffer(batch[:size], dtype=np.uintp)[0])
+        got["batch_status"] = np.frombuffer(batch[size:size + rows], dtype=np.uint8)
+        rest = np.frombuffer(batch[size + rows:], dtype=np.int32 if u.policy.is_discrete
+                             else real)
+        got["batch_values"] = rest if u.policy.is_discrete else rest.reshape(rows, -1)
+        results.append(got)
     return results
 
 
-def import_module(policy: Policy, workdir: Path, prefix: str, mode: str) -> ModuleType:
+def import_module(policy: Policy, workdir: Path, prefix: str, mode: str,
+                  domain_check: bool = True) -> ModuleType:
     """Generate ``<prefix>.py`` in ``workdir`` and import it under a unique name."""
-    ((name, text),) = generate_python(policy, prefix=prefix, mode=mode).items()
+    ((name, text),) = generate_python(policy, prefix=prefix, mode=mode,
+                                      domain_check=domain_check).items()
     path = workdir / name
     path.write_text(text)
     unique = f"_icct_generated_{prefix}_{abs(hash(str(workdir)))}"

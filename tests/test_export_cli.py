@@ -100,3 +100,18 @@ def test_codegen_c_compiles_and_runs_from_the_cli(tmp_path: Path) -> None:
                    check=True)
     out = subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout
     assert out == "0 change_left 5\n"
+
+
+def test_codegen_no_domain_check_is_the_api_option(capsys: pytest.CaptureFixture[str],
+                                                   tmp_path: Path) -> None:
+    policy = load(PENDULUM)
+    code, _, _ = run(capsys, "codegen", PENDULUM, "--lang", "c", "--no-domain-check",
+                     "-o", str(tmp_path / "c"))
+    assert code == 0
+    for name, text in generate_c(policy, domain_check=False).items():
+        assert (tmp_path / "c" / name).read_text() == text
+    code, _, _ = run(capsys, "codegen", PENDULUM, "--lang", "python", "--no-domain-check",
+                     "-o", str(tmp_path / "py"))
+    assert code == 0
+    assert (tmp_path / "py" / "policy.py").read_text() == \
+        generate_python(policy, domain_check=False)["policy.py"]

@@ -16,6 +16,7 @@ from hypothesis import strategies as st
 
 from export import ExportError, generate_c, generate_python
 from export.floats import float_at_least, float_at_most, float_below, float_le_threshold
+from export.plan import features_read, nesting
 from icct.ir import (
     ConstantLeaf,
     Input,
@@ -28,7 +29,6 @@ from icct.ir import (
     Transform,
     dumps,
     evaluate,
-    in_domain,
     leaf_index,
     load,
 )
@@ -37,6 +37,7 @@ from tests.export_helpers import (
     Unit,
     compile_units,
     double_probes,
+    expected_status,
     export_policies,
     float_probes,
     float_tolerance,
@@ -53,14 +54,26 @@ FLOAT32_MAX = float(np.finfo(np.float32).max)
 def check_c_results(u: Unit, X: np.ndarray, got: dict[str, np.ndarray]) -> None:
     p = u.policy
     X64 = X.astype(np.float64)
-    where = f"{u.dtype}/{u.mode}"
+    where = f"{u.dtype}/{u.mode}/check {u.domain_check}"
     np.testing.assert_array_equal(got["leaf"], leaf_index(p, X64), err_msg=f"branches {where}")
-    np.testing.assert_array_equal(got["status"] != 0, ~in_domain(p, X64),
+    np.testing.assert_array_equal(got["status"] != 0, expected_status(p, X64, u.domain_check),
                                   err_msg=f"status {where}")
     assert set(np.unique(got["status"])) <= {0, 1}
+    # the batch entry point gives what one call per row gives, bit for bit
+    np.testing.assert_array_equal(got["batch_status"], got["status"], err_msg=where)
+    assert got["batch_bad"] == int(got["status"].sum()), where
+    if p.is_discrete:
+        np.testing.assert_array_equal(got["batch_values"], got["values"], err_msg=where)
+    else:
+        assert same_doubles(got["batch_values"], got["values"]).all(), where
     want = evaluate(p, X64)
     if p.is_discrete:
         np.testing.assert_array_equal(got["values"], want, err_msg=f"actions {where}")
+        np.testing.assert_array_equal(got["proba_status"], got["status"], err_msg=where)
+        probs = evaluate(p, X64, raw=True)
+        if u.dtype == "float":
+            probs = probs.astype(np.float32)
+        assert same_doubles(got["proba"], probs).all(), f"probabilities {where}"
     elif u.dtype == "double":
         same = same_doubles(got["values"], want)
         bad = ~same.all(axis=1)
@@ -85,6 +98,8 @@ def test_generated_c_matches_reference(trees: list[Policy], seed: int) -> None:
     units = [Unit(p, dtype, mode, f"p{k}_{dtype}_{mode}")
              for k, p in enumerate(trees) for dtype in ("double", "float")
              for mode in ("nested", "table")]
+    units += [Unit(p, "double", mode, f"p{k}_unchecked_{mode}", domain_check=False)
+              for k, p in enumerate(trees[:2]) for mode in ("nested", "table")]
     inputs = [double_probes(u.policy, seed) if u.dtype == "double"
               else float_probes(u.policy, seed) for u in units]
     with tempfile.TemporaryDirectory() as tmp:
@@ -100,18 +115,25 @@ def test_generated_python_matches_reference(policy: Policy, seed: int) -> None:
     X = double_probes(policy, seed, count=60)
     want = evaluate(policy, X)
     leaves = leaf_index(policy, X)
-    inside = in_domain(policy, X)
     with tempfile.TemporaryDirectory() as tmp:
         for mode in ("nested", "table"):
-            mod = import_module(policy, Path(tmp), f"gen_{mode}", mode)
-            for r, x in enumerate(X):
-                status, value = mod.evaluate(x.tolist())
-                assert mod.leaf(x) == leaves[r], (mode, x)
-                assert status == (0 if inside[r] else 1), (mode, x)
-                if policy.is_discrete:
-                    assert value == want[r]
-                else:
-                    assert same_doubles(np.array(value), want[r]).all(), (mode, x, value)
+            for check in (True, False):
+                expected = expected_status(policy, X, check)
+                mod = import_module(policy, Path(tmp), f"gen_{mode}_{check}", mode,
+                                    domain_check=check)
+                for r, x in enumerate(X):
+                    status, value = mod.evaluate(x.tolist())
+                    assert mod.leaf(x) == leaves[r], (mode, x)
+                    assert status == int(expected[r]), (mode, check, x)
+                    if policy.is_discrete:
+                        assert value == want[r]
+                        assert mod.proba(x) == (status, evaluate(policy, x, raw=True).tolist())
+                    else:
+                        assert same_doubles(np.array(value), want[r]).all(), (mode, x, value)
+                statuses, results = mod.evaluate_batch(X.tolist())
+                assert statuses == [mod.evaluate(x)[0] for x in X.tolist()]
+                assert results == [mod.evaluate(x)[1] for x in X.tolist()] or \
+                    same_doubles(np.array(results, dtype=float), want).all()
 
 
 @pytest.mark.parametrize("t", [
@@ -166,25 +188,57 @@ def deep_chain(depth: int) -> Policy:
 
 
 @needs_gcc
-def test_depth_200_tree_runs_in_table_mode(tmp_path: Path) -> None:
-    policy = deep_chain(200)
-    assert "k_nodes" in generate_c(policy, prefix="deep")["deep.c"]  # auto picks table
-    assert "_NODES" in generate_python(policy, prefix="deep")["deep.py"]
-    with pytest.raises(ExportError, match="table"):
-        generate_c(policy, mode="nested")
-    with pytest.raises(ExportError, match="table"):
-        generate_python(policy, mode="nested")
-    units = [Unit(policy, "double", "auto", "deep_d"), Unit(policy, "float", "auto", "deep_f")]
-    inputs = [double_probes(policy, 1), float_probes(policy, 1)]
+def test_depth_500_chain_is_flat_nested_code(tmp_path: Path) -> None:
+    """A long thin chain is nested code (auto decides by node count, not depth) that nests
+    one level, in C and in Python; table mode still works."""
+    policy = deep_chain(500)
+    assert nesting(policy) == 1
+    src = generate_c(policy, prefix="deep")["deep.c"]
+    walk = src[src.index("deep_walk("):src.index("\n}\n", src.index("deep_walk("))]
+    assert "k_nodes" not in src and "\n    if (" in walk and "\n        if (" not in walk
+    py = generate_python(policy, prefix="deep")["deep.py"]
+    assert "_NODES" not in py and "\n            if " not in py
+    units = [Unit(policy, d, m, f"deep_{d}_{m}") for d in ("double", "float")
+             for m in ("auto", "table")]
+    inputs = [double_probes(policy, 1) if u.dtype == "double" else float_probes(policy, 1)
+              for u in units]
     results = run_units(compile_units(units, tmp_path), units, inputs)
     for u, X, got in zip(units, inputs, results, strict=True):
         check_c_results(u, X, got)
-    assert len(set(results[0]["leaf"].tolist())) > 100  # the probes reach most leaves
-    mod = import_module(policy, tmp_path, "deep_py", "auto")
+    assert len(set(results[0]["leaf"].tolist())) > 250  # the probes reach most leaves
     X = inputs[0]
     want = evaluate(policy, X)
-    for x, w in zip(X, want, strict=True):
-        assert same_doubles(np.array(mod.evaluate(x)[1]), w).all()
+    for mode in ("auto", "table"):
+        mod = import_module(policy, tmp_path, f"deep_py_{mode}", mode)
+        for x, w in zip(X, want, strict=True):
+            assert same_doubles(np.array(mod.evaluate(x)[1]), w).all()
+
+
+def test_auto_mode_decides_by_node_count(monkeypatch: pytest.MonkeyPatch) -> None:
+    import export.c_codegen
+    import export.python_codegen
+
+    policy = load(EXAMPLES / "lane_change.json")
+    assert "k_nodes" not in generate_c(policy)["policy.c"]
+    assert "_NODES" not in generate_python(policy)["policy.py"]
+    monkeypatch.setattr(export.c_codegen, "AUTO_NODES", len(policy.nodes) - 1)
+    monkeypatch.setattr(export.python_codegen, "AUTO_NODES", len(policy.nodes) - 1)
+    assert "k_nodes" in generate_c(policy)["policy.c"]
+    assert "_NODES" in generate_python(policy)["policy.py"]
+
+
+def test_generated_c_guards_and_checks_only_what_the_tree_reads() -> None:
+    policy = load(EXAMPLES / "lane_change.json")
+    read = features_read(policy)
+    src = generate_c(policy)["policy.c"]
+    assert "#if DBL_MANT_DIG != 53" in src and "sizeof(double_t) == sizeof(double)" in src
+    assert "#if FLT_MANT_DIG != 24" in generate_c(policy, dtype="float")["policy.c"]
+    status = src[src.index("_status("):src.index("}", src.index("_status("))]
+    for i in range(len(policy.inputs)):
+        assert (f"in[{i}]" in status) == (i in read), i
+    unchecked = generate_c(policy, domain_check=False)
+    assert "return 0;" in unchecked["policy.c"] and "unsafe" in unchecked["policy.h"]
+    assert "no domain check" in generate_python(policy, domain_check=False)["policy.py"]
 
 
 def test_generated_code_is_deterministic_and_names_the_digest() -> None:

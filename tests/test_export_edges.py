@@ -24,13 +24,13 @@ from icct.ir import (
     Term,
     Transform,
     evaluate,
-    in_domain,
     leaf_index,
 )
 from tests.export_helpers import (
     Unit,
     compile_units,
     double_probes,
+    expected_status,
     float_probes,
     import_module,
     needs_gcc,
@@ -43,7 +43,8 @@ DMAX = sys.float_info.max
 
 
 def check_python(policy: Policy, X: np.ndarray, tmp: Path, modes: tuple[str, ...]) -> None:
-    want, leaves, inside = evaluate(policy, X), leaf_index(policy, X), in_domain(policy, X)
+    want, leaves = evaluate(policy, X), leaf_index(policy, X)
+    inside = ~expected_status(policy, X)
     for mode in modes:
         mod = import_module(policy, tmp, f"edge_{mode}", mode)
         for r, x in enumerate(X):

@@ -90,10 +90,13 @@ def cmd_codegen(args: argparse.Namespace) -> int:
     policy = load(args.policy)
     if args.lang == "python" and args.dtype != "double":
         raise UsageError("--dtype is for --lang c (generated Python computes in float64)")
+    check = not args.no_domain_check
     if args.lang == "c":
-        files = generate_c(policy, prefix=args.prefix, dtype=args.dtype, mode=args.mode)
+        files = generate_c(policy, prefix=args.prefix, dtype=args.dtype, mode=args.mode,
+                           domain_check=check)
     else:
-        files = generate_python(policy, prefix=args.prefix, mode=args.mode)
+        files = generate_python(policy, prefix=args.prefix, mode=args.mode,
+                                domain_check=check)
     out = Path(args.output)
     if out.exists() and not out.is_dir():
         raise UsageError(f"-o {args.output!r} exists and is not a directory")
@@ -128,6 +131,11 @@ def register(command: AddCommand) -> None:
     p.add_argument("--prefix", default="policy", metavar="NAME",
                    help="file and function prefix, a C identifier (default: policy)")
     p.add_argument("--mode", default="auto", choices=("auto", "nested", "table"),
-                   help="nested if/else, table-driven loop, or auto (nested up to depth 32)")
+                   help="nested if/else, table-driven loop, or auto (default: nested code "
+                        "for trees small enough to compile in seconds, tables beyond)")
+    p.add_argument("--no-domain-check", action="store_true",
+                   help="UNSAFE: leave out the input check, so the status is always 0 even "
+                        "for NaN or out-of-domain inputs (only where the caller guarantees "
+                        "finite in-domain inputs)")
     p.add_argument("-o", "--output", required=True, metavar="DIR",
                    help="directory for the generated files (created if missing)")
