@@ -66,7 +66,7 @@ from .plan import (
 
 DTYPES = ("double", "float")
 NESTED_LIMIT = 100  # C99 promises 127 nested blocks; keep a margin
-AUTO_NODES = 5_000  # auto: nested code up to this many nodes (gcc -O2: a few seconds), tables beyond
+AUTO_NODES = 5_000  # auto: nested code up to this many nodes (gcc -O2: seconds), tables beyond
 
 _NO_CONTRACT = """\
 #if defined(__clang__)

@@ -63,7 +63,6 @@ class _Writer:
         self.mode = mode
         self.domain_check = domain_check
         self.n = len(policy.inputs)
-        self.names = "".join(f"x{i}, " for i in range(self.n))
 
     def module(self) -> str:
         p = self.p
@@ -117,18 +116,23 @@ class _Writer:
         return "\n".join(lines) + "\n"
 
     def unpack(self, indent: str = "    ") -> list[str]:
-        """Read x into x0, x1, ...: plain floats pass at the cost of a type test each;
-        anything else goes through ``_inputs`` (which converts other real numbers and
-        refuses text and wrong lengths)."""
+        """Read the inputs the tree reads into x0, x1, ...: plain floats pass at the cost of
+        one type test each, other real numbers are converted, text is refused; a wrong
+        length goes through ``_inputs``, which names it. Inputs the tree never reads are
+        not looked at (they cannot change the result)."""
         if self.n == 0:
             return [f"{indent}_inputs(x)"]
-        names = self.names
-        test = " and ".join(f"type(x{i}) is float" for i in range(self.n))
-        return [f"{indent}try:", f"{indent}    {names}= x",
-                f"{indent}except (TypeError, ValueError):",
-                f"{indent}    {names}= _inputs(x)",
-                f"{indent}if not ({test}):",
-                f"{indent}    {names}= _inputs(({names}))"]
+        read = features_read(self.p)
+        names = "".join(f"x{i}, " if i in read else "_, " for i in range(self.n))
+        lines = [f"{indent}try:", f"{indent}    {names}= x",
+                 f"{indent}except (TypeError, ValueError):",
+                 f"{indent}    {names}= _inputs(x)"]
+        if read:
+            test = " and ".join(f"type(x{i}) is float" for i in read)
+            lines += [f"{indent}if not ({test}):",
+                      f"{indent}    {''.join(f'x{i}, ' for i in read)}= "
+                      f"{''.join(f'_real(x{i}), ' for i in read)}"]
+        return lines
 
     def status(self, var: str = "x{i}") -> str:
         terms = []

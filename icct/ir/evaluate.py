@@ -263,11 +263,22 @@ def _few_outputs(policy: Policy, X: np.ndarray, leaves: list[int], raw: bool) ->
             values.append(out)
         else:
             values.append(node.values)  # type: ignore[union-attr]
-    u = np.array(values, dtype=np.float64).reshape(len(leaves), len(policy.outputs))
     if not raw:
-        for j, out in enumerate(policy.outputs):
-            u[:, j] = apply_transform(out.transform, u[:, j])
-    return u
+        transforms = [out.transform for out in policy.outputs]
+        values = [[_deployed_one(t, v) for t, v in zip(transforms, row, strict=True)]
+                  for row in values]
+    return np.array(values, dtype=np.float64).reshape(len(leaves), len(policy.outputs))
+
+
+def _deployed_one(transform: Transform, u: float) -> float:
+    """``apply_transform`` of one Python float: the same float operations in the same
+    order (the few-rows path; the tests hold the two bit-equal)."""
+    if transform.kind == "identity":
+        return u
+    low, high = float(transform.low), float(transform.high)  # type: ignore[arg-type]
+    if transform.kind == "clip":
+        return low if u < low else (high if u > high else u)
+    return low + (0.5 * (math.tanh(u) + 1.0)) * (high - low)
 
 
 def _leaf_outputs(policy: Policy, X: np.ndarray, leaf_numbers: np.ndarray,
