@@ -127,7 +127,8 @@ def _query(policy: Policy, output: str | int, allowed: tuple[float | None, float
         for name in features:
             movable[policy.input_index(name)] = True
     width, name = _widths(policy, scale, movable)
-    movable &= width > 0  # an input whose domain is one value cannot move
+    movable &= width > 0  # an input whose domain is one value cannot move ...
+    width[width == 0] = 1.0  # ... so its unit never counts
     return _Query(j, None if b is None else first_above(transform, b),
                   None if a is None else last_below(transform, a), a, b, movable, width, name)
 

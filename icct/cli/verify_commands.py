@@ -93,7 +93,7 @@ def cmd_robustness(args: argparse.Namespace) -> int:
     else:
         X = read_inputs(policy, args.csv)
     results = min_perturbation_batch(policy, X, args.output, allowed, norm=args.norm,
-                                     features=features, domain=domain)
+                                     features=features, domain=domain, scale=args.scale)
     if args.csv is not None:
         lines = [",".join([*policy.input_names, "radius", "leaf", "value",
                            *(f"witness_{n}" for n in policy.input_names)])]
@@ -111,7 +111,7 @@ def cmd_robustness(args: argparse.Namespace) -> int:
         print_json({"radius": None if r.radius is None else json_number(r.radius),
                     "witness": _point(policy, r.witness), "leaf": r.leaf,
                     "value": None if r.value is None else json_number(r.value),
-                    "norm": r.norm, "method": r.method})
+                    "norm": r.norm, "scale": r.scale, "method": r.method})
         return 0
     lo, hi = ("-inf" if allowed[0] is None else repr(allowed[0]),
               "inf" if allowed[1] is None else repr(allowed[1]))
@@ -120,8 +120,10 @@ def cmd_robustness(args: argparse.Namespace) -> int:
               f"outside [{lo}, {hi}] ({r.method})")
         return 0
     norm = "∞" if args.norm == "inf" else args.norm
+    unit = " (in fractions of each input's declared domain width)" \
+        if args.scale == "domain" else ""
     print(f"smallest L{norm} perturbation taking {args.output} outside [{lo}, {hi}]: "
-          f"{r.radius!r} ({r.method})")
+          f"{r.radius!r}{unit} ({r.method})")
     assert r.witness is not None and r.value is not None
     print(f"  at {_named(policy, r.witness)} (leaf {r.leaf}): {args.output} = {r.value!r}")
     return 0
@@ -253,6 +255,10 @@ def register(command: AddCommand) -> None:
                    help="distance (default inf: the largest change of any one input)")
     p.add_argument("--features", metavar="A,B",
                    help="only these inputs may change (default: all)")
+    p.add_argument("--scale", choices=["units", "domain"], default="units",
+                   help="measure each input's change in its own unit (default) or as a "
+                        "fraction of its declared domain width (every input that may move "
+                        "needs a finite domain)")
     p.add_argument("--domain", metavar="SPEC",
                    help="narrow the declared domain the perturbed input must stay in")
     p.add_argument("-o", "--out", metavar="FILE", help="with --csv: write the results here")
