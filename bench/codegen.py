@@ -229,10 +229,14 @@ def peers(work: Path, case: str, forest: RandomForestRegressor, X: np.ndarray, c
                           "double", "double", 1, entries, n_in, calls, runs)
     differ = int((got[:, 0] != want).sum())
     add(case, "TL2cgen C", ns, f"{differ} rows differ from predict", sec)
-    em = emlearn.convert(tree, method="inline", dtype="float", return_type="regressor")
     em_dir = work / f"{case}_emlearn"
     em_dir.mkdir(parents=True, exist_ok=True)
-    em.save(file=str(em_dir / "emtree.h"), name="emtree")
+    try:
+        em = emlearn.convert(tree, method="inline", dtype="float", return_type="regressor")
+        em.save(file=str(em_dir / "emtree.h"), name="emtree")
+    except (ArithmeticError, ValueError) as exc:  # float32 cannot hold the chain's leaves
+        add(case, "emlearn C (float)", math.nan, f"cannot export: {type(exc).__name__}: {exc}")
+        return
     ns, got, sec = time_c(em_dir, {"emtree.c": '#include "emtree.h"\n'},
                           "float emtree_predict(const float *features, int features_length);",
                           f"y[0] = emtree_predict(x + r * {n_in}, {n_in});", "float", "float",
@@ -377,7 +381,7 @@ def main(argv: list[str] | None = None) -> int:
     print()
     for case in ("sk4", "sk10", "sk20", "chain500"):
         by = {r["implementation"]: r["ns_per_call"] for r in rows if r["case"] == case}
-        fastest_peer = min(by[k] for k in PEERS)
+        fastest_peer = min(by[k] for k in PEERS if math.isfinite(by.get(k, math.nan)))
         ours_auto = next(v for k, v in by.items() if k.startswith("ours C auto ("))
         ours_best = min(v for k, v in by.items()
                         if k.startswith("ours C") and "no domain" not in k)

@@ -44,6 +44,7 @@ from .regions import (
 METHOD = "leaf boxes (exact)"
 _EXACT_ROWS = 64  # up to this many leaves, tanh_affine outputs are computed exactly for all
 _TANH_TOLERANCE = 1e-9  # |numpy tanh estimate − deployed output| allowed, per output scale
+_CHUNK_ELEMENTS = 1 << 22  # boxes × leaves × inputs compared in one array operation
 
 
 @dataclass(frozen=True)
@@ -141,15 +142,57 @@ def output_ranges(policy: Policy, boxes: Iterable[Box | Bounds | None],
         raise IRError("a discrete policy has no continuous outputs to bound; "
                       "use reachable_actions (or `icct bounds`, which lists the actions)")
     dom = regions(policy)
-    exact_only = not all(nan_free(policy))
-    pending: list[tuple[OutputRange, ...] | list[_Pick]] = []
-    for box in boxes:
-        if exact_only:  # some leaf sum may be inf − inf: leaf region by leaf region
-            pending.append(_region_ranges(policy, regions(policy, box)))
-            continue
-        fb = region_box(policy, box)
-        pending.append(_box_picks(policy, dom, fb))
-    return _replay(policy, pending)
+    if not all(nan_free(policy)):  # some leaf sum may be inf − inf: region by region
+        return [_region_ranges(policy, regions(policy, box)) for box in boxes]
+    fbs = [region_box(policy, box) for box in boxes]
+    if _slots(policy, dom).coef.shape[2] == 0:  # constant leaves: all boxes at once
+        return _replay(policy, _constant_picks(policy, dom, fbs))
+    return _replay(policy, [_box_picks(policy, dom, fb) for fb in fbs])
+
+
+def _constant_picks(policy: Policy, dom: Regions, fbs: list[FloatBox]) -> list[list[_Pick]]:
+    """``_box_picks`` for leaves without terms, every box of a chunk in one array pass:
+    each output's deployed leaf values (computed once), masked by which leaves meet each
+    box; the first extreme row is the lowest leaf id, as ``_best`` picks it."""
+    m = len(policy.outputs)
+    Y = _constant_outputs(policy, dom)
+    out: list[list[_Pick]] = []
+    L, n = dom.lo.shape
+    step = max(1, _CHUNK_ELEMENTS // max(1, L * n))
+    for start in range(0, len(fbs), step):
+        part = fbs[start:start + step]
+        blo = np.array([fb.lo for fb in part]).reshape(len(part), n)
+        bhi = np.array([fb.hi for fb in part]).reshape(len(part), n)
+        empty = ~(blo <= bhi).all(axis=1)
+        meet = ((dom.lo[None] <= bhi[:, None]) & (dom.hi[None] >= blo[:, None])).all(axis=2)
+        meet[empty] = False
+        rows = []  # (B, 2m): the min of each output, then the max
+        for upward in (False, True):
+            for j in range(m):
+                fill = -np.inf if upward else np.inf
+                masked = np.where(meet, Y[:, j], fill)
+                rows.append(np.argmax(masked, axis=1) if upward else np.argmin(masked, axis=1))
+        R = np.stack(rows, axis=1)
+        # each pick's leaf box clipped to its box (the box's end on ties, as clip_rows)
+        lo, hi = dom.lo[R], dom.hi[R]
+        lo = np.where(lo > blo[:, None], lo, blo[:, None])
+        hi = np.where(hi < bhi[:, None], hi, bhi[:, None])
+        X = np.clip(0.0, lo, hi)  # no coefficient: the point nearest zero
+        leaves = dom.leaf[R].tolist()
+        out += [[_Pick(k % m, k >= m, X[b, k], leaves[b][k], False) for k in range(2 * m)]
+                for b in range(len(part))]
+    return out
+
+
+def _constant_outputs(policy: Policy, dom: Regions) -> np.ndarray:
+    """(L, m) each domain row's deployed outputs when no leaf has terms (cached)."""
+    cached = policy._cache.get("verify.constant_outputs")
+    if cached is None:
+        cached = dom.bias.copy()
+        for j, out in enumerate(policy.outputs):
+            cached[:, j] = apply_transform(out.transform, cached[:, j])
+        policy._cache["verify.constant_outputs"] = cached
+    return cached
 
 
 @dataclass(frozen=True)
@@ -165,13 +208,17 @@ class _Pick:
 
 def _box_picks(policy: Policy, dom: Regions, fb: FloatBox) -> list[_Pick]:
     rows = meets(dom, fb)
-    box = clip_rows(dom, rows, fb)
     forms = _slots(policy, dom)
-    whole = len(rows) == len(dom)
+    linear = forms.coef.shape[2] > 0
+    # constant leaves need no clipped boxes but for the witnesses; linear ones for the values
+    box = clip_rows(dom, rows, fb) if linear else None
+    sub = None if len(rows) == len(dom) else rows
     m = len(policy.outputs)
     best: list[tuple[int, bool, int]] = []  # (output, upward, row)
+    u = None
     for upward in (False, True):
-        u = _vertex_values(forms, None if whole else rows, box, upward)
+        if linear or u is None:
+            u = _vertex_values(forms, sub, box, upward)  # type: ignore[arg-type]
         best += [(j, upward, _best(out.transform, u[:, j], upward))
                  for j, out in enumerate(policy.outputs)]
     # the 2m witnesses at once: each pick's vertex of its clipped leaf box
@@ -179,9 +226,10 @@ def _box_picks(policy: Policy, dom: Regions, fb: FloatBox) -> list[_Pick]:
     j = np.array([b[0] for b in best], dtype=np.intp)
     sign = np.repeat([-1.0, 1.0], m)[:, None]
     c = sign * dom.coef[rows[r], j]
-    lo, hi = box.lo[r], box.hi[r]
+    picked = clip_rows(dom, rows[r], fb)
+    lo, hi = picked.lo, picked.hi
     X = np.where(c > 0, hi, np.where(c < 0, lo, np.clip(0.0, lo, hi)))
-    open_end = (((c > 0) & box.open_high[r]) | ((c < 0) & box.open_low[r])).any(axis=1)
+    open_end = (((c > 0) & picked.open_high) | ((c < 0) & picked.open_low)).any(axis=1)
     leaves = dom.leaf[rows[r]].tolist()
     return [_Pick(jj, up, X[k], leaves[k], bool(open_end[k]))
             for k, (jj, up, _) in enumerate(best)]
@@ -258,10 +306,9 @@ def _best(transform: object, u: np.ndarray, upward: bool) -> int:
     return int(np.argmax(y) if upward else np.argmin(y))
 
 
-def _replay(policy: Policy, pending: list[tuple[OutputRange, ...] | list[_Pick]],
-            ) -> list[tuple[OutputRange, ...]]:
+def _replay(policy: Policy, pending: list[list[_Pick]]) -> list[tuple[OutputRange, ...]]:
     """Replay every pick on the reference evaluator in one batch and build the ranges."""
-    picks = [p for item in pending if isinstance(item, list) for p in item]
+    picks = [p for item in pending for p in item]
     if picks:
         W = np.array([p.witness for p in picks])
         values = evaluate(policy, W)[np.arange(len(picks)), [p.output for p in picks]]
@@ -272,9 +319,6 @@ def _replay(policy: Policy, pending: list[tuple[OutputRange, ...] | list[_Pick]]
     out: list[tuple[OutputRange, ...]] = []
     k = 0
     for item in pending:
-        if not isinstance(item, list):
-            out.append(item)
-            continue
         ext: dict[tuple[int, bool], Extreme] = {}
         for p in item:
             ext[p.output, p.upward] = Extreme(float(values[k]), tuple(p.witness.tolist()),

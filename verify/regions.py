@@ -107,7 +107,7 @@ def region_box(policy: Policy, box: Box | Bounds | None = None) -> FloatBox:
     if box is None:
         return dom
     if isinstance(box, Mapping):
-        lo, hi = dom.lo.copy(), dom.hi.copy()
+        lo, hi = dom.lo.tolist(), dom.hi.tolist()
         index = _input_index(policy)
         ok = True
         for name, bounds in box.items():
@@ -125,7 +125,7 @@ def region_box(policy: Policy, box: Box | Bounds | None = None) -> FloatBox:
                 ok = False
                 break
         if ok:  # closed ends everywhere: no open flags
-            return FloatBox(lo, hi, dom.open_low, dom.open_high)
+            return FloatBox(np.array(lo), np.array(hi), dom.open_low, dom.open_high)
     return float_box(domain_box(policy, box))
 
 
