@@ -80,6 +80,7 @@ bench: setup
 	$(BIN)/python bench/ir_eval.py
 	$(BIN)/python bench/verify.py
 	$(BIN)/python bench/codegen.py
+	$(BIN)/python bench/leaf_arrays.py
 
 clean:
 	rm -rf $(VENV) build .pytest_cache .ruff_cache .hypothesis
