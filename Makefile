@@ -8,12 +8,12 @@ TORCH_PIN := torch==2.13.0
 EXAMPLE := examples/inverted_pendulum.json
 PROPS := examples/inverted_pendulum.props.toml
 
-.PHONY: setup demo tour test lint bench graphviz clean
+.PHONY: setup demo tour images test lint bench graphviz chromium clean
 
 $(STAMP): pyproject.toml
 	@echo "$(PYTHON) -m venv $(VENV)"
 	@$(PYTHON) -m venv $(VENV) || { echo "'$(PYTHON) -m venv' failed: install Python's venv module (Debian/Ubuntu: apt-get install python3-venv) or set PYTHON=/path/to/python3.11"; rm -rf $(VENV); exit 1; }
-	$(BIN)/python -m pip install --quiet "$(TORCH_PIN)" -e ".[train,envs,sumo,sklearn,dev]"
+	$(BIN)/python -m pip install --quiet "$(TORCH_PIN)" -e ".[train,envs,sumo,sklearn,studio,dev]"
 	touch $(STAMP)
 
 # graphviz's `dot` renders SVG/PNG; installed with apt when we are root, else explained.
@@ -27,7 +27,20 @@ graphviz:
 	  echo "note: graphviz's dot is missing; to render SVG/PNG install it (Debian/Ubuntu: sudo apt-get install graphviz)"; \
 	fi
 
-setup: $(STAMP) graphviz
+# Debian's chromium for the studio's and the report's browser tests (Playwright drives
+# /usr/bin/chromium; it never downloads a browser of its own); installed with apt when root.
+chromium:
+	@if command -v chromium >/dev/null 2>&1; then :; \
+	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+	  echo "installing chromium with apt-get"; \
+	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq \
+	    --no-install-recommends chromium fonts-dejavu-core >/dev/null) \
+	    || echo "note: apt-get could not install chromium; the browser tests will be skipped"; \
+	else \
+	  echo "note: chromium is missing; the browser tests are skipped (Debian/Ubuntu: sudo apt-get install chromium)"; \
+	fi
+
+setup: $(STAMP) graphviz chromium
 
 DEMO := build/demo
 # About 3 minutes of SAC on 2 cores; the demo's summary says what return it reached.
@@ -52,13 +65,13 @@ tour: setup
 	$(BIN)/icct specialize examples/lane_change.json --fix driver_style=0.5 --prune -o $(TOUR)/lane_change_person.json
 	$(BIN)/icct info $(TOUR)/lane_change_person.json --json
 	$(BIN)/icct bounds $(EXAMPLE)
-	$(BIN)/icct robustness $(EXAMPLE) --point $(POINT) --output force --allowed 0:
+	$(BIN)/icct robustness $(EXAMPLE) --point $(POINT) --allowed force=0:
 	$(BIN)/icct switching $(EXAMPLE) --top 3
 	@if command -v dot >/dev/null 2>&1; then \
 	  $(BIN)/icct render $(EXAMPLE) --format svg --highlight $(POINT) -o $(TOUR)/pendulum.svg \
 	    && echo "wrote $(TOUR)/pendulum.svg"; \
 	else echo "skipping the SVG: graphviz's dot is missing"; fi
-	$(BIN)/icct render $(EXAMPLE) --format text
+	$(BIN)/icct render $(EXAMPLE) --format paragraph
 	$(BIN)/icct codegen $(EXAMPLE) --lang c --prefix pendulum -o $(TOUR)
 	cc -std=c99 -Wall -Wextra -pedantic -O2 -I$(TOUR) -o $(TOUR)/run_pendulum \
 	  examples/run_pendulum_controller.c $(TOUR)/pendulum.c -lm
@@ -69,6 +82,14 @@ tour: setup
 	@# The example property file has violated properties on purpose: exit status 1 is expected.
 	$(BIN)/icct verify $(EXAMPLE) $(PROPS) --json $(TOUR)/verify.json --junit $(TOUR)/verify.xml; \
 	  test $$? -eq 1
+
+# The README's pictures, drawn from the shipped examples.
+images: setup
+	@mkdir -p docs/images
+	$(BIN)/icct render $(EXAMPLE) --format svg --highlight $(POINT) -o docs/images/inverted_pendulum.svg
+	$(BIN)/icct render $(EXAMPLE) --format png --highlight $(POINT) -o docs/images/inverted_pendulum.png
+	$(BIN)/icct render examples/lane_change.json --format svg -o docs/images/lane_change.svg
+	$(BIN)/icct render examples/lane_change.json --format png -o docs/images/lane_change.png
 
 test: setup
 	$(BIN)/python -m pytest

@@ -18,10 +18,10 @@ strings. Rules hold for inputs in the declared domain (stated in the header).
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass
 
+from icct.display import free_text, name_text, unit_text
 from icct.ir import Box, CategoricalLeaf, Interval, Policy, declared_domain, leaf_boxes
 
 from .errors import ExportError
@@ -29,38 +29,6 @@ from .numbers import Numbers
 from .plan import argmax, deployed, leaf_terms
 
 STYLES = ("paragraph", "rules", "markdown")
-_WORDS = frozenset({"If", "if", "and", "then", "In", "every", "case"})
-
-
-def name_text(name: str) -> str:
-    """A name as written in text: bare if it is a plain identifier, else a JSON string
-    (every non-printable character escaped)."""
-    if name.isidentifier() and name not in _WORDS:
-        return name
-    return _json(name)
-
-
-def unit_text(unit: str) -> str:
-    """A unit after a number: bare if it is one plain token, else a JSON string."""
-    if unit and all(ch.isprintable() and not ch.isspace() for ch in unit) \
-            and not any(ch in unit for ch in ',;"\\') and not unit.endswith("."):
-        return unit
-    return _json(unit)
-
-
-def _json(text: str) -> str:
-    """A JSON string literal for ``text`` that ``json.loads`` reads back exactly; printable
-    characters as themselves, the others as ``\\uXXXX`` escapes (a surrogate pair beyond
-    U+FFFF, as JSON requires)."""
-    quoted = json.dumps(text, ensure_ascii=False)
-    return "".join(ch if ch.isprintable() else json.dumps(ch)[1:-1] for ch in quoted)
-
-
-def free_text(text: str) -> str:
-    """Free text (a description) on one line: runs of white space as one space, other
-    non-printable characters (terminal escapes, controls) as ``\\uXXXX`` escapes."""
-    return "".join(ch if ch.isprintable() else json.dumps(ch)[1:-1]
-                   for ch in " ".join(text.split()))
 
 
 @dataclass(frozen=True)
@@ -139,7 +107,7 @@ def consequences(policy: Policy, leaf: int, numbers: Numbers, times: str = "·")
     return tuple(phrases)
 
 
-def rules(policy: Policy, precision: int | None = 4, times: str = "·") -> list[Rule]:
+def rules(policy: Policy, precision: int | str | None = 4, times: str = "·") -> list[Rule]:
     """One rule per leaf some domain input reaches, in node order."""
     numbers = Numbers(policy, precision)
     return [Rule(leaf, conditions(policy, box, numbers), consequences(policy, leaf, numbers,
@@ -181,42 +149,58 @@ def _sentence(policy: Policy, rule: Rule) -> str:
     return f"If {conds}, then {then}."
 
 
-def _header(policy: Policy, numbers: Numbers, count: int) -> list[str]:
+def unreached(policy: Policy, found: list[Rule]) -> str:
+    """`` Leaf 8 is never reached (no rule).`` for the leaves without a rule, or ``""``."""
+    have = {r.leaf for r in found}
+    dead = [str(i) for i in policy.leaf_ids() if i not in have]
+    if not dead:
+        return ""
+    if len(dead) == 1:
+        return f" Leaf {dead[0]} is never reached (no rule)."
+    return f" Leaves {', '.join(dead)} are never reached (no rules)."
+
+
+def _header(policy: Policy, numbers: Numbers, found: list[Rule]) -> list[str]:
     lines = [f"Policy {name_text(policy.name)}"
              + (f": {free_text(policy.description)}" if policy.description else ".")]
     lines.append("Every input is taken to lie in its declared domain: "
                  + ", ".join(_domain_text(policy, numbers)) + ".")
     what = "action" if policy.is_discrete else "outputs"
+    count = len(found)
     rules = "There is 1 rule" if count == 1 else f"There are {count} rules"
     lines.append(f"{rules}, one per leaf that inputs in the domain reach; exactly one of them "
-                 f"applies to each input in the domain and gives the deployed {what}.")
+                 f"applies to each input in the domain and gives the deployed {what}."
+                 + unreached(policy, found))
     if any(o.transform.kind == "tanh_affine" for o in policy.outputs):
         lines.append("\"u, squashed by tanh into [a, b]\" means a + (tanh(u) + 1)·(b - a)/2.")
     return lines
 
 
-def to_text(policy: Policy, style: str = "paragraph", *, precision: int | None = 4) -> str:
+def to_text(policy: Policy, style: str = "paragraph", *, precision: int | str | None = 4) -> str:
     """The policy as text: ``"paragraph"`` (chapter 7.13: a header, then one paragraph
     "If <conditions>, then <outputs>." per reachable leaf), ``"rules"`` (one line per leaf)
-    or ``"markdown"``. ``precision``: significant digits (``None``: exact), thresholds per
-    the rule of ``export.numbers``."""
+    or ``"markdown"``. ``precision``: significant digits (``"exact"`` or ``None``: exact),
+    thresholds per the rule of ``export.numbers``."""
     if style not in STYLES:
         raise ExportError(f"style must be one of {', '.join(STYLES)}, got {style!r}")
     numbers = Numbers(policy, precision)
     if style == "rules":
         return _rules_text(policy, precision)
     found = rules(policy, precision)
-    header = _header(policy, numbers, len(found))
+    header = _header(policy, numbers, found)
     if style == "paragraph":
         return "\n\n".join([*header, *(_sentence(policy, r) for r in found)]) + "\n"
     return _markdown(policy, numbers, found, header)
 
 
-def _rules_text(policy: Policy, precision: int | None) -> str:
+def _rules_text(policy: Policy, precision: int | str | None) -> str:
     numbers = Numbers(policy, precision)
+    found = rules(policy, precision, times="*")
     lines = [f"# policy {name_text(policy.name)}: inputs in their declared domain "
              f"({', '.join(_domain_text(policy, numbers, le='<='))})"]
-    for k, rule in enumerate(rules(policy, precision, times="*"), start=1):
+    if unreached(policy, found):
+        lines.append(f"#{unreached(policy, found)}")
+    for k, rule in enumerate(found, start=1):
         conds = " and ".join(condition_text(policy, c, le="<=", ge=">=", with_unit=False)
                              for c in rule.conditions) or "always"
         lines.append(f"rule {k} (leaf {rule.leaf}): if {conds} then "

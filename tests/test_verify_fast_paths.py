@@ -279,3 +279,18 @@ def test_domain_scale_refuses_unbounded_inputs() -> None:
     assert Fraction(res.radius) >= exact and Fraction(res.radius) - exact < Fraction(2**-54)
     with pytest.raises(IRError, match="unknown scale"):
         min_perturbation(p, [0.2, 0.0], "y", (None, 0.5), scale="metres")  # type: ignore[arg-type]
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.data())
+def test_reachable_walks_the_doubles_as_the_interval_walk(data: st.DataObject) -> None:
+    """``icct.ir.reachable`` (a walk on float bounds) finds the nodes the Interval walk of
+    ``icct.ir.boxes`` finds."""
+    from icct.ir import reachable
+    from icct.ir.boxes import _walk
+
+    policy = data.draw(policies())
+    box = data.draw(open_boxes(policy))
+    if not meets_domain(policy, box):
+        return
+    assert reachable(policy, box) == {i for i, _ in _walk(policy, box)}

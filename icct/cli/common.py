@@ -1,19 +1,25 @@
-"""What every ``icct`` command shares: the usage error, JSON printing, number formatting."""
+"""What every ``icct`` command shares: the usage error, JSON printing, and how numbers and
+names from input files are shown (``icct.display``: exact numbers, escaped names)."""
 
 from __future__ import annotations
 
 import argparse
 import json
 import math
+import re
 import sys
-from collections.abc import Callable
-from typing import Any, NoReturn, Protocol
+from collections.abc import Callable, Sequence
+from typing import Any, NoReturn, Protocol, TextIO
 
-from ..ir import Policy, dumps
+from ..display import name_text, number, printable, unit_text
+from ..files import write_atomic
+from ..ir import IRError, Policy, dumps
 from ..ir.jsonio import write_text_atomic
+from ..specs import parse_number
 
 EXIT_USAGE = 2
 EXIT_INTERNAL = 4
+EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE, as a shell reports a tool ended by a closed pipe
 
 Handler = Callable[[argparse.Namespace], int]
 
@@ -22,8 +28,25 @@ class UsageError(Exception):
     """A bad command line; reported like any other bad input."""
 
 
+class HelpFormatter(argparse.HelpFormatter):
+    """Help that states every option's default, unless its text already does or there is
+    none to state (a flag that is off, an option that is unset)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help or ""
+        unset = any(action.default is v for v in (None, False, argparse.SUPPRESS))
+        if not action.option_strings or unset or "default" in text:
+            return action.help
+        return f"{text} (default: %(default)s)".lstrip()
+
+
 class Parser(argparse.ArgumentParser):
-    """An argument parser that raises UsageError instead of exiting."""
+    """An argument parser that raises UsageError instead of exiting, and whose help shows
+    the defaults."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("formatter_class", HelpFormatter)
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str) -> NoReturn:
         raise UsageError(message)
@@ -46,16 +69,34 @@ def add_plain(sub: Any, name: str, handler: Handler,
     return p
 
 
+_WHOLE = re.compile(r"[+-]?[0-9]+", re.ASCII)
+
+
 def int_at_least(low: int) -> Callable[[str], int]:
-    """An argparse type: a whole number >= ``low``, with a message saying so otherwise."""
+    """An argparse type: a whole number >= ``low`` in ASCII digits (``int`` would also take
+    ``1_000``, `` 5 `` and other scripts' digits), with a message saying so otherwise."""
     def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") \
-                from None
+        if not _WHOLE.fullmatch(text) or len(text) > 30:
+            raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}")
+        value = int(text)
         if value < low:
             raise argparse.ArgumentTypeError(f"must be at least {low}, got {value}")
+        return value
+    return parse
+
+
+def number_at_least(low: float, *, strict: bool = False) -> Callable[[str], float]:
+    """An argparse type: a finite number (the files' rules, ``icct.specs.parse_number``)
+    >= ``low`` (> ``low`` when ``strict``)."""
+    def parse(text: str) -> float:
+        try:
+            value = parse_number(text, "value", finite=True)
+        except IRError:
+            raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}") \
+                from None
+        if value < low or (strict and value == low):
+            raise argparse.ArgumentTypeError(
+                f"must be {'above' if strict else 'at least'} {number(low)}, got {text}")
         return value
     return parse
 
@@ -65,8 +106,13 @@ def json_number(x: float) -> float | None:
     return float(x) if math.isfinite(x) else None
 
 
+def json_text(value: Any) -> str:
+    """Indented JSON; characters that are not printable escaped (still the same strings)."""
+    return printable(json.dumps(value, indent=2, ensure_ascii=False, allow_nan=False), "\n")
+
+
 def print_json(value: Any) -> None:
-    print(json.dumps(value, indent=2, ensure_ascii=False, allow_nan=False))
+    print(json_text(value))
 
 
 def write_text(text: str, out: str | None) -> None:
@@ -75,6 +121,18 @@ def write_text(text: str, out: str | None) -> None:
         sys.stdout.write(text)
     else:
         write_text_atomic(out, text)
+
+
+def write_bytes(data: bytes, out: str | None, binary: bool = True) -> None:
+    """Write ``data`` to ``out`` atomically (``icct.files.write_atomic``), or stdout
+    (refused for ``binary`` data when stdout is a terminal)."""
+    if out is None or out == "-":
+        if binary and sys.stdout.isatty():
+            raise UsageError("refusing to write a PNG to a terminal: give -o FILE")
+        sys.stdout.buffer.write(data)
+        sys.stdout.flush()
+        return
+    write_atomic(out, data)
 
 
 def write_policy(policy: Policy, out: str | None) -> None:
@@ -86,4 +144,31 @@ def count(n: int, one: str, many: str | None = None) -> str:
 
 
 def fmt(x: float | None) -> str:
-    return "unbounded" if x is None else repr(x)
+    return "unbounded" if x is None else number(x)
+
+
+def with_unit(text: str, unit: str) -> str:
+    """``text`` followed by ``unit`` (escaped), if there is one."""
+    return f"{text} {unit_text(unit)}" if unit else text
+
+
+def named(policy: Policy, x: Sequence[float]) -> str:
+    """``name = value unit, ...`` of one input, every value exact (it reads back as the
+    same double, so pasting it into ``icct eval`` replays the result)."""
+    return ", ".join(with_unit(f"{name_text(inp.name)} = {number(v)}", inp.unit)
+                     for inp, v in zip(policy.inputs, x, strict=True))
+
+
+class PrintableStream:
+    """A text stream that shows every non-printable character but the line break as an
+    escape (``icct.display``): the last guard between file content and a terminal."""
+
+    def __init__(self, stream: TextIO) -> None:
+        self._stream = stream
+
+    def write(self, text: str) -> int:
+        self._stream.write(printable(text, "\n"))
+        return len(text)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._stream, name)

@@ -4,16 +4,14 @@
 from __future__ import annotations
 
 import argparse
-import os
-import sys
 
 from ..ir import digest, load
 from ..ir.jsonio import write_text_atomic
 from ..specs import parse_values
-from .common import AddCommand, UsageError, write_text
+from .common import AddCommand, UsageError, write_bytes, write_text
 
 PICTURES = ("svg", "png")
-TEXTS = {"text": "paragraph", "rules": "rules", "markdown": "markdown"}
+TEXTS = ("paragraph", "rules", "markdown")  # export.text's styles, by their names
 FORMATS = ("dot", *PICTURES, *TEXTS)
 
 
@@ -22,43 +20,11 @@ def _precision(text: str) -> int | None:
 
     if text == "exact":
         return None
-    try:
-        value = int(text)
-    except ValueError:
-        value = 0
+    value = int(text) if text.isascii() and text.isdigit() and len(text) <= 3 else 0
     if not 1 <= value <= MAX_DIGITS:
         raise UsageError(f"--precision: expected a number of significant digits from 1 to "
                          f"{MAX_DIGITS} or 'exact', got {text!r}")
     return value
-
-
-def _write_bytes(data: bytes, out: str | None, binary: bool) -> None:
-    """Write ``data`` to ``out`` atomically (temporary file renamed over it), or stdout
-    (refused for ``binary`` data when stdout is a terminal)."""
-    if out is None or out == "-":
-        if binary and sys.stdout.isatty():
-            raise UsageError("refusing to write a PNG to a terminal: give -o FILE")
-        sys.stdout.buffer.write(data)
-        sys.stdout.flush()
-        return
-    import tempfile
-    from pathlib import Path
-
-    target = Path(out)
-    if target.is_dir():
-        raise OSError(21, "is a directory", out)
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", dir=target.parent or ".")
-    except OSError as exc:
-        raise OSError(exc.errno, exc.strerror, out) from None
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, target)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def cmd_render(args: argparse.Namespace) -> int:
@@ -73,11 +39,11 @@ def cmd_render(args: argparse.Namespace) -> int:
         values = parse_values(policy, args.highlight, finite=False, complete=True)
         highlight = [values[name] for name in policy.input_names]
     if args.format in TEXTS:
-        write_text(to_text(policy, TEXTS[args.format], precision=precision), args.output)
+        write_text(to_text(policy, args.format, precision=precision), args.output)
     elif args.format == "dot":
         write_text(to_dot(policy, precision=precision, highlight=highlight), args.output)
     else:
-        _write_bytes(render(policy, args.format, precision=precision, highlight=highlight),
+        write_bytes(render(policy, args.format, precision=precision, highlight=highlight),
                      args.output, binary=args.format == "png")
     return 0
 
@@ -113,7 +79,7 @@ def register(command: AddCommand) -> None:
                 "Draw a policy (Graphviz dot/svg/png) or write it as text (paragraphs, rules, "
                 "Markdown).")
     p.add_argument("--format", required=True, choices=FORMATS,
-                   help="dot, svg, png (pictures), text (paragraphs), rules or markdown")
+                   help="dot, svg, png (pictures), paragraph (sentences), rules or markdown")
     p.add_argument("--highlight", metavar="SPEC",
                    help="colour the path and leaf of this input: name=value,... (every input)")
     p.add_argument("--precision", default="4", metavar="N",

@@ -19,8 +19,11 @@ from .common import (
     UsageError,
     add_plain,
     int_at_least,
+    number_at_least,
     print_json,
+    write_bytes,
     write_policy,
+    write_text,
 )
 
 
@@ -51,6 +54,8 @@ def _features(text: str) -> int | None:
 def _train(args: argparse.Namespace) -> int:
     from ..train import TrainConfig, train_run
 
+    if args.l1 and args.features is not None:
+        raise UsageError("--l1 needs complete leaves: add --features all")
     config = TrainConfig(env_id=args.env, algo=args.algo, leaves=args.leaves,
                          features=args.features, steps=args.steps, seed=args.seed,
                          eval_every=args.eval_every, eval_episodes=args.eval_episodes,
@@ -84,18 +89,38 @@ def _export(args: argparse.Namespace) -> int:
 
 
 def _rollout(args: argparse.Namespace) -> int:
-    from ..train import rollout
+    from ..train.rollout import record
 
     policy = load(args.policy)
+    if args.plot is not None and not args.plot.endswith(".png"):
+        raise UsageError(f"--plot writes a PNG: give a file name ending in .png, "
+                         f"got {args.plot!r}")
     with _usage_errors():
-        returns = rollout(policy, args.env, args.episodes, args.seed)
-    mean = sum(returns) / len(returns)
+        trace = record(policy, args.env, args.episodes, args.seed)
+    summary = trace.summary()
+    if args.record is not None:
+        write_text(trace.csv(), args.record)
+    if args.plot is not None:
+        from ..review.plots import png, trace_plot
+
+        write_bytes(png(trace_plot(trace)), args.plot)
+    returns = summary["returns"]
     if args.json:
-        print_json({"env": args.env, "returns": returns, "mean": mean})
-    else:
-        for i, r in enumerate(returns):
-            print(f"episode {i} (seed {args.seed + i}): return {r:.2f}")
-        print(f"mean return over {len(returns)} episodes: {mean:.2f}")
+        print_json({"env": args.env, "returns": returns, "mean": summary["mean_return"],
+                    "steps": summary["steps"],
+                    "steps_outside_domain": summary["steps_outside_domain"],
+                    "leaf_visits": summary["leaf_visits"]})
+        return 0
+    for i, r in enumerate(returns):
+        print(f"episode {i} (seed {args.seed + i}): return {r:.2f}")
+    print(f"mean return over {len(returns)} episodes: {summary['mean_return']:.2f}")
+    outside = summary["steps_outside_domain"]
+    print(f"{outside} of {summary['steps']} steps had an observation outside the policy's "
+          "declared domain" + (" (no verified property covers those)" if outside else ""))
+    print(f"leaves used: {summary['leaves_visited']} of {summary['leaves']}")
+    for path in (args.record, args.plot):
+        if path not in (None, "-"):
+            print(f"wrote {path}")
     return 0
 
 
@@ -126,15 +151,17 @@ def register(command: AddCommand, sub: Any) -> None:
     t.add_argument("--features", type=_features, default=2,
                    help="features per leaf controller: 0 (static), e, or 'all' (complete)")
     t.add_argument("--steps", type=int_at_least(1), default=20_000, help="environment steps")
-    t.add_argument("--seed", type=int, default=0)
-    t.add_argument("--eval-every", type=int_at_least(1), default=5_000, metavar="STEPS")
-    t.add_argument("--eval-episodes", type=int_at_least(1), default=5, metavar="N")
-    t.add_argument("--learning-starts", type=int, default=1_000, metavar="STEPS",
+    t.add_argument("--seed", type=int_at_least(0), default=0, help="seed of training")
+    t.add_argument("--eval-every", type=int_at_least(1), default=5_000, metavar="STEPS",
+                   help="evaluate the tree every STEPS environment steps")
+    t.add_argument("--eval-episodes", type=int_at_least(1), default=5, metavar="N",
+                   help="episodes per evaluation")
+    t.add_argument("--learning-starts", type=int_at_least(0), default=1_000, metavar="STEPS",
                    help="SAC: random steps before learning")
-    t.add_argument("--batch-size", type=int_at_least(1), default=256)
-    t.add_argument("--lr", type=float, default=5e-4, help="learning rate")
+    t.add_argument("--batch-size", type=int_at_least(1), default=256, help="minibatch size")
+    t.add_argument("--lr", type=number_at_least(0, strict=True), default=5e-4, help="learning rate")
     t.add_argument("--gumbel", action="store_true", help="Gumbel-softmax argmax (ablation)")
-    t.add_argument("--l1", type=float, default=0.0,
+    t.add_argument("--l1", type=number_at_least(0), default=0.0,
                    help="ICCT-L1-sparse penalty (needs --features all)")
     t.add_argument("--json", action="store_true", help="print the summary as JSON")
     t.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -148,11 +175,12 @@ def register(command: AddCommand, sub: Any) -> None:
               "and verify it, generate C and Python and check them against the IR.")
     d.add_argument("--env", default="icct/InvertedPendulum-v5", help="Gymnasium environment "
                    "id with a schema (default: %(default)s)")
-    d.add_argument("--leaves", type=int_at_least(1), default=4)
-    d.add_argument("--features", type=int_at_least(0), default=2)
+    d.add_argument("--leaves", type=int_at_least(1), default=4, help="leaves (a power of two)")
+    d.add_argument("--features", type=int_at_least(0), default=2,
+                   help="features per leaf controller")
     d.add_argument("--steps", type=int_at_least(1), default=15_000,
                    help="training steps (default: %(default)s, about 3 minutes)")
-    d.add_argument("--seed", type=int, default=0)
+    d.add_argument("--seed", type=int_at_least(0), default=0, help="seed of training")
     d.add_argument("--properties", metavar="FILE",
                    help="property file (default: the built-in pendulum properties for the "
                    "default env, else each output within its action box)")
@@ -165,4 +193,8 @@ def register(command: AddCommand, sub: Any) -> None:
     r.add_argument("--env", required=True, help="Gymnasium environment id")
     r.add_argument("--episodes", type=int_at_least(1), default=5)
     r.add_argument("--seed", type=int, default=0, help="seed of the first episode's reset")
+    r.add_argument("--record", metavar="TRACE.csv", help="write every step (inputs, outputs, "
+                   "reward, leaf, in_domain) as CSV ('-': stdout)")
+    r.add_argument("--plot", metavar="TRACE.png", help="draw the steps (inputs against their "
+                   "domain, outputs, leaf) as a PNG")
     r.add_argument("--json", action="store_true")

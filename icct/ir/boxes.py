@@ -13,8 +13,6 @@ from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
-
 from .errors import IRError
 from .model import Policy, Split
 
@@ -56,6 +54,8 @@ class Interval:
 
     def contains(self, x: Any) -> Any:
         """Membership of a number or an array of numbers (NaN is never inside)."""
+        import numpy as np  # here: reading boxes (icct info) need not import numpy
+
         x = np.asarray(x, dtype=np.float64)
         above = x >= self.low if self.low_closed else x > self.low
         below = x <= self.high if self.high_closed else x < self.high
@@ -111,6 +111,8 @@ class Box:
 
     def contains(self, X: Any) -> Any:
         """Membership of one input (bool) or each row of a batch (bool array)."""
+        import numpy as np
+
         X = np.asarray(X, dtype=np.float64)
         single = X.ndim == 1
         X2 = X.reshape(1, -1) if single else X
@@ -219,8 +221,41 @@ def _walk(policy: Policy,
 
 
 def reachable(policy: Policy, domain: Box | Bounds | None = None) -> set[int]:
-    """Ids of the nodes some domain input reaches."""
-    return {i for i, _ in _walk(policy, domain)}
+    """Ids of the nodes some domain input reaches.
+
+    The walk of ``_walk`` on each input's smallest and largest double instead of Interval
+    objects (an interval holds a double exactly when those bounds are in order), which a
+    large tree (``icct info``) notices."""
+    bounds = [iv.float_bounds() for iv in domain_box(policy, domain)]
+    if any(a > b for a, b in bounds):
+        return set()
+    lo, hi = [a for a, _ in bounds], [b for _, b in bounds]
+    nodes = policy.nodes
+    found: set[int] = set()
+    # entries: (node, feature, low, high): set the feature's bounds, then visit the node;
+    # node -1 restores them after both subtrees are done.
+    stack: list[tuple[int, int, float, float]] = [(0, -1, 0.0, 0.0)]
+    down, up = -math.inf, math.inf
+    while stack:
+        i, f, a, b = stack.pop()
+        if i < 0:
+            lo[f], hi[f] = a, b
+            continue
+        if f >= 0:
+            stack.append((-1, f, lo[f], hi[f]))
+            lo[f], hi[f] = a, b
+        found.add(i)
+        node = nodes[i]
+        if type(node) is not Split:
+            continue
+        g, t = node.feature, node.threshold
+        cut_hi = math.nextafter(t, down) if node.op == "<" else t  # true side: x <= cut_hi
+        cut_lo = t if node.op == "<" else math.nextafter(t, up)  # false side: x >= cut_lo
+        if cut_lo <= hi[g]:
+            stack.append((node.false, g, max(lo[g], cut_lo), hi[g]))
+        if lo[g] <= cut_hi:
+            stack.append((node.true, g, lo[g], min(hi[g], cut_hi)))
+    return found
 
 
 def node_boxes(policy: Policy, domain: Box | Bounds | None = None) -> dict[int, Box]:
