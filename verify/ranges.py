@@ -214,13 +214,12 @@ def _box_picks(policy: Policy, dom: Regions, fb: FloatBox) -> list[_Pick]:
     box = clip_rows(dom, rows, fb) if linear else None
     sub = None if len(rows) == len(dom) else rows
     m = len(policy.outputs)
+    u = _vertex_values(forms, sub, box)
     best: list[tuple[int, bool, int]] = []  # (output, upward, row)
-    u = None
-    for upward in (False, True):
-        if linear or u is None:
-            u = _vertex_values(forms, sub, box, upward)  # type: ignore[arg-type]
-        best += [(j, upward, _best(out.transform, u[:, j], upward))
-                 for j, out in enumerate(policy.outputs)]
+    for j, out in enumerate(policy.outputs):
+        lowest, highest = _best(out.transform, u[0, :, j], u[1, :, j])
+        best += [(j, False, lowest), (j, True, highest)]
+    best.sort(key=lambda b: b[1])  # the minima first, then the maxima
     # the 2m witnesses at once: each pick's vertex of its clipped leaf box
     r = np.array([b[2] for b in best], dtype=np.intp)
     j = np.array([b[0] for b in best], dtype=np.intp)
@@ -262,47 +261,60 @@ def _slots(policy: Policy, dom: Regions) -> _Slots:
     return cached
 
 
-def _vertex_values(forms: _Slots, rows: np.ndarray | None, box: FloatBox,
-                   upward: bool) -> np.ndarray:
-    """(K, m) leaf values at each leaf's sign-picked vertex of its clipped box (``rows`` of
-    the domain; None: all of them), computed with the reference evaluator's float
-    operations: ``bias``, then each term's ``coef * x[feature]`` added in stored order."""
+def _vertex_values(forms: _Slots, rows: np.ndarray | None, box: FloatBox | None,
+                   ) -> np.ndarray:
+    """(2, K, m) leaf values at each leaf's vertex of its clipped box that minimizes
+    ([0]) and maximizes ([1]) each output (``rows`` of the domain; None: all of them),
+    computed with the reference evaluator's float operations: ``bias``, then each term's
+    ``coef * x[feature]`` added in stored order. Without terms: the biases (``box`` None)."""
     def take(a: np.ndarray) -> np.ndarray:
         return a if rows is None else a[rows]
 
-    u = take(forms.bias).copy()
+    bias = take(forms.bias)
     slots = forms.coef.shape[2]
-    if slots == 0 or len(u) == 0:
-        return u
+    if slots == 0 or len(bias) == 0:
+        return np.broadcast_to(bias, (2, *bias.shape))
+    assert box is not None
     coef, feature, used = take(forms.coef), take(forms.feature), take(forms.used)
-    k = np.arange(len(u))[:, None, None]
-    up, down = (box.hi, box.lo) if upward else (box.lo, box.hi)
+    k = np.arange(len(bias))[:, None, None]
+    hi, lo = box.hi[k, feature], box.lo[k, feature]
     positive = take(forms.positive)
-    x = np.where(positive, up[k, feature], down[k, feature])
+    x = np.stack([np.where(positive, lo, hi), np.where(positive, hi, lo)])
     if forms.zero:  # a zero coefficient: the point nearest zero, as ``vertices`` picks
         flat = ~positive & ~take(forms.negative)
         x = np.where(flat, np.clip(0.0, box.lo, box.hi)[k, feature], x)
+    u = np.stack([bias, bias])
     with np.errstate(invalid="ignore", over="ignore"):
         terms = coef * x
         for s in range(slots):
-            np.add(u, terms[:, :, s], out=u, where=used[:, :, s])
+            np.add(u, terms[..., s], out=u, where=used[..., s])
     return u
 
 
-def _best(transform: object, u: np.ndarray, upward: bool) -> int:
-    """Row of the largest (``upward``) or smallest deployed output from leaf values ``u``,
-    the first one on ties (the lowest leaf id)."""
+def _best(transform: object, low_u: np.ndarray, high_u: np.ndarray) -> tuple[int, int]:
+    """Rows of the smallest deployed output from the leaf values ``low_u`` and of the
+    largest from ``high_u``, the first one on ties (the lowest leaf id)."""
     kind = transform.kind  # type: ignore[attr-defined]
-    if kind == "tanh_affine" and len(u) > _EXACT_ROWS:
-        low, high = float(transform.low), float(transform.high)  # type: ignore[attr-defined]
-        estimate = low + (0.5 * (np.tanh(u) + 1.0)) * (high - low)
-        tol = _TANH_TOLERANCE * (abs(low) + abs(high))
-        edge = estimate.max() - 2 * tol if upward else estimate.min() + 2 * tol
-        cand = np.flatnonzero(estimate >= edge if upward else estimate <= edge)
-        y = apply_transform(transform, u[cand])  # type: ignore[arg-type]
-        if np.abs(y - estimate[cand]).max() <= tol:  # numpy's tanh as close as assumed
-            return int(cand[np.argmax(y) if upward else np.argmin(y)])
-    y = u if kind == "identity" else apply_transform(transform, u)  # type: ignore[arg-type]
+    if kind == "tanh_affine" and len(low_u) > _EXACT_ROWS:
+        return _tanh_best(transform, low_u, False), _tanh_best(transform, high_u, True)
+    if kind == "identity":
+        return int(np.argmin(low_u)), int(np.argmax(high_u))
+    y = apply_transform(transform, np.concatenate([low_u, high_u]))  # type: ignore[arg-type]
+    return int(np.argmin(y[:len(low_u)])), int(np.argmax(y[len(low_u):]))
+
+
+def _tanh_best(transform: object, u: np.ndarray, upward: bool) -> int:
+    """``_best`` for tanh_affine over many leaves: numpy's tanh picks the few rows that
+    can hold the extreme (within ``_TANH_TOLERANCE``), the C library's decides among them."""
+    low, high = float(transform.low), float(transform.high)  # type: ignore[attr-defined]
+    estimate = low + (0.5 * (np.tanh(u) + 1.0)) * (high - low)
+    tol = _TANH_TOLERANCE * (abs(low) + abs(high))
+    edge = estimate.max() - 2 * tol if upward else estimate.min() + 2 * tol
+    cand = np.flatnonzero(estimate >= edge if upward else estimate <= edge)
+    y = apply_transform(transform, u[cand])  # type: ignore[arg-type]
+    if np.abs(y - estimate[cand]).max() <= tol:  # numpy's tanh as close as assumed
+        return int(cand[np.argmax(y) if upward else np.argmin(y)])
+    y = apply_transform(transform, u)  # type: ignore[arg-type]
     return int(np.argmax(y) if upward else np.argmin(y))
 
 

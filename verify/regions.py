@@ -70,12 +70,16 @@ def regions(policy: Policy, box: Box | Bounds | None = None) -> Regions:
 
     IRError when ``box`` does not meet the declared domain. Cached on the policy per region
     (policies are immutable), so repeated queries on one region pay for it once."""
+    if box is None:  # the declared domain: kept apart, without building its Box each time
+        found = policy._cache.get("verify.domain_regions")
+        if found is None:
+            found = policy._cache["verify.domain_regions"] = _regions(policy, domain_box(policy))
+        return found
     region = domain_box(policy, box)
     cache = policy._cache.setdefault("verify.regions", {})
     if region not in cache:
-        domain = domain_box(policy)
-        if region == domain:
-            found = _regions(policy, region)
+        if region == domain_box(policy):
+            found = regions(policy)
         else:
             found = restrict(regions(policy), float_box(region))
         if len(cache) >= _CACHE_SIZE:
