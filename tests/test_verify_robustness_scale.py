@@ -179,7 +179,7 @@ def test_domain_scale_treats_inputs_alike() -> None:
 def test_cli_scale_domain(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     path = tmp_path / "p.json"
     dump(two_inputs(), path)
-    args = ["robustness", str(path), "--point", "a=0,b=0", "--output", "y", "--allowed", ":1"]
+    args = ["robustness", str(path), "--point", "a=0,b=0", "--allowed", "y=:1"]
     assert main([*args, "--scale", "domain", "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
     assert doc["scale"] == "domain" and abs(doc["radius"] - 0.25) < 1e-12
