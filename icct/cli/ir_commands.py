@@ -59,7 +59,8 @@ def cmd_info(args: argparse.Namespace) -> int:
     print(f"  depth {s.depth}, {count(s.leaves, 'leaf', 'leaves')} ({s.constant_leaves} "
           f"constant, {s.linear_leaves} linear, {s.categorical_leaves} categorical), "
           f"{count(s.splits, 'split')}, {count(s.active_parameters, 'active parameter')}")
-    dead = [i for i in policy.leaf_ids() if i not in set(live)]
+    reached = set(live)
+    dead = [i for i in policy.leaf_ids() if i not in reached]
     if dead:
         which = (f"leaf {dead[0]} is" if len(dead) == 1
                  else f"leaves {', '.join(map(str, dead))} are")
