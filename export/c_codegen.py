@@ -67,6 +67,7 @@ from .plan import (
 DTYPES = ("double", "float")
 NESTED_LIMIT = 100  # C99 promises 127 nested blocks; keep a margin
 AUTO_NODES = 5_000  # auto: nested code up to this many nodes (gcc -O2: seconds), tables beyond
+INLINE_NODES = 512  # up to this many nodes the walk is inlined into every entry point
 
 _NO_CONTRACT = """\
 #if defined(__clang__)
@@ -273,6 +274,11 @@ class _Writer:
             parts += ["#include <limits.h>", f"#if INT_MAX < {len(self.p.nodes) - 1}",
                       f'#error "{pre}_leaf returns node ids up to {len(self.p.nodes) - 1} '
                       'in an int"', "#endif", ""]
+        if len(self.p.nodes) <= INLINE_NODES:
+            m = self.macro
+            parts += ["#if defined(__GNUC__)",
+                      f"#define {m}_INLINE static inline __attribute__((always_inline))",
+                      "#else", f"#define {m}_INLINE static inline", "#endif", ""]
         parts.append(self.status_function())
         if self.mode == "table":
             parts.append(self.tables())
@@ -341,9 +347,12 @@ class _Writer:
         return f"{lo} + (0.5{r.suffix} * ({r.tanh}({u}) + 1.0{r.suffix})) * {span}"
 
     def walk_signature(self) -> str:
+        # a small walk is inlined into each entry point (a call costs as much as a few
+        # levels of the tree); a big one is shared (one copy to compile)
+        inline = f"{self.macro}_INLINE " if len(self.p.nodes) <= INLINE_NODES else "static "
         if self.p.is_discrete:
-            return f"static size_t {self.prefix}_walk({self.in_type})"
-        return f"static int {self.prefix}_walk({self.in_type}, {self.real.name} out[])"
+            return f"{inline}size_t {self.prefix}_walk({self.in_type})"
+        return f"{inline}int {self.prefix}_walk({self.in_type}, {self.real.name} out[])"
 
     def nested_walk(self) -> str:
         """The tree as nested if/else code: continuous leaves write their outputs and
