@@ -450,7 +450,7 @@ class _Writer:
             lines += [
                 f"int {pre}_eval({self.in_type}, {t} out[])",
                 "{",
-                f"    const int status = {pre}_status(in);  /* before any store: out may alias in */",
+                f"    const int status = {pre}_status(in);  /* out may alias in */",
                 f"    (void){pre}_walk(in, out);",
                 "    return status;",
                 "}",
