@@ -41,24 +41,15 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+from benchlib import icct_tree, seconds_per_call
+from sklearn.tree import DecisionTreeRegressor
+
+from icct.ir import Policy, dump, from_sklearn, load, stats
+from verify import min_perturbation, min_perturbation_batch, output_range, output_ranges
+from verify.regions import regions
+
 HERE = Path(__file__).resolve().parent
-# bench/verify.py would shadow the verify package: the repository first, this folder (for
-# benchlib) last.
-sys.path = [str(HERE.parent)] + [p for p in sys.path if Path(p or ".").resolve() != HERE] \
-    + [str(HERE)]
-
-import numpy as np  # noqa: E402
-from benchlib import icct_tree, seconds_per_call  # noqa: E402
-from sklearn.tree import DecisionTreeRegressor  # noqa: E402
-
-from icct.ir import Policy, dump, from_sklearn, load, stats  # noqa: E402
-from verify import (  # noqa: E402
-    min_perturbation,
-    min_perturbation_batch,
-    output_range,
-    output_ranges,
-)
-from verify.regions import regions  # noqa: E402
 
 RESULTS = HERE / "results" / "leaf_arrays.json"
 ALLOWED = (-0.5, 0.5)

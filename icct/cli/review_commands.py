@@ -16,7 +16,7 @@ from ..ir import Policy, load
 from .common import AddCommand, UsageError, int_at_least, write_text
 
 # The closed-loop methods `icct report` passes on to verify.check_closed_loop.
-CLOSED_LOOP_METHODS = ("bmc", "intervals")
+CLOSED_LOOP_METHODS = ("auto", "polytopes", "bmc", "intervals")
 
 
 def _axes(policy: Policy, text: str | None) -> tuple[str, str] | None:
@@ -39,16 +39,13 @@ def _closed_loop(args: argparse.Namespace, policy: Policy) -> Any:
         raise UsageError("a closed-loop section needs all of --plant, --init, --safe and "
                          "--horizon")
     from verify.closed_loop import check_closed_loop, parse_init, parse_safe
-    from verify.plants import PlantError, load_plant
+    from verify.plants import load_plant
 
     from ..review.report import ClosedLoop
 
-    try:
-        plant = load_plant(args.plant).bind(policy)
-        init = parse_init(plant, args.init)
-        safe = parse_safe(plant, args.safe)
-    except PlantError as exc:
-        raise UsageError(str(exc)) from None
+    plant = load_plant(args.plant).bind(policy)
+    init = parse_init(plant, args.init)
+    safe = parse_safe(plant, args.safe)
     print(f"checking the closed loop ({args.horizon} steps, {args.closed_loop_method})...",
           file=sys.stderr, flush=True)
     result = check_closed_loop(policy, plant, init, safe, args.horizon,
@@ -59,12 +56,11 @@ def _closed_loop(args: argparse.Namespace, policy: Policy) -> Any:
 def record_trace(policy: Policy, env_id: str, episodes: int, seed: int) -> Any:
     """Rollouts of ``policy`` in ``env_id`` with every step kept; training errors (a bad id,
     a policy that does not fit) as usage errors."""
-    from ..train import TrainError
     from ..train.rollout import record
 
     try:
         return record(policy, env_id, episodes, seed)
-    except (TrainError, ValueError) as exc:
+    except ValueError as exc:  # gymnasium's own refusals of a bad id or space
         raise UsageError(str(exc)) from None
 
 
@@ -139,7 +135,7 @@ def register(command: AddCommand) -> None:
     p.add_argument("--safe", metavar="EXPR", help="closed loop: the safe set")
     p.add_argument("--horizon", type=int_at_least(0), metavar="N",
                    help="closed loop: number of steps")
-    p.add_argument("--closed-loop-method", choices=CLOSED_LOOP_METHODS, default="bmc",
+    p.add_argument("--closed-loop-method", choices=CLOSED_LOOP_METHODS, default="auto",
                    help="closed loop: as `icct closed-loop --method` (default: %(default)s)")
     p.add_argument("--env", metavar="ID", help="also roll the policy out in this Gymnasium "
                    "environment and summarise the episodes")

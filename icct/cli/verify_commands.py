@@ -2,7 +2,7 @@
 analysis it runs, and numpy with it, when it runs).
 
 ``verify`` exits 0 when every property is proved, 1 when any is violated, 3 when none is
-violated but some are unknown (DESIGN.md section 10).
+violated but some are unknown (docs/architecture.md, "The command line").
 """
 
 from __future__ import annotations

@@ -20,7 +20,7 @@ nearest C x + d, is taken for each piece as the piecewise-affine map it is:
   enclosed on the range of its leaf value between two parallel lines (the secant slope, and
   the extremes of the difference found at the range's ends and at the two points where the
   derivative equals the slope), assuming the C library's tanh within 1e-12 of tanh, as
-  ``bmc`` does;
+  ``bmc`` does; a wide range is first split into parts (rows on U), each with its own band;
 - the next state is then an affine function of x plus a disturbance bounded per state.
 
 Every floating-point product or sum of k ≤ 1000 terms is padded outward by PAD = 1e-12
@@ -31,16 +31,17 @@ piece contains every state the real-arithmetic plant reaches under the float64 c
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
 
-from icct.ir import Policy, Transform
+from icct.ir import Policy, Split, Transform
 
 from ..floats import deployed, rounding_bounds
-from ..lp import LP, maximize, slack_lp
+from ..lp import LP, maximize, maximize_directions, slack_lp
 from ..plants import Plant
 from ..regions import regions
 
@@ -49,6 +50,8 @@ TINY = 1e-300  # absolute padding: underflow, far below any state that matters
 _U = 2.0**-53
 _ETA = 2.0**-1074
 _TANH_ERR = 1e-12  # assumed bound on |math.tanh - tanh| (as bmc), relative to the span
+TANH_WIDTH = 0.25  # a tanh_affine leaf value range wider than this is split...
+TANH_PARTS = 6  # ... into at most this many parts
 
 
 def pad(magnitude: np.ndarray | float) -> np.ndarray | float:
@@ -109,6 +112,16 @@ def in_base(piece: Piece, f: Affine) -> tuple[np.ndarray, np.ndarray, np.ndarray
     return c, k, slack * (1 + 4 * PAD) + TINY
 
 
+def interval(piece: Piece, f: Affine) -> tuple[np.ndarray, np.ndarray]:
+    """A rigorous but loose [min, max] of f over the piece from its base box alone (no LP)."""
+    c, k, slack = in_base(piece, f)
+    a, b = c * piece.lo, c * piece.hi
+    low = np.minimum(a, b).sum(axis=1)
+    high = np.maximum(a, b).sum(axis=1)
+    size = np.maximum(np.abs(a), np.abs(b)).sum(axis=1) + np.abs(k) + slack
+    return low + k - slack - pad(size), high + k + slack + pad(size)
+
+
 def support_lps(piece: Piece, f: Affine) -> tuple[list[LP], np.ndarray]:
     """LPs whose optima plus the returned offsets bound max f over the piece, row by row."""
     c, k, slack = in_base(piece, f)
@@ -117,17 +130,28 @@ def support_lps(piece: Piece, f: Affine) -> tuple[list[LP], np.ndarray]:
 
 
 def supports(items: Sequence[tuple[Piece, Affine]]) -> list[np.ndarray]:
-    """Rigorous upper bounds of max f over each piece (one HiGHS call for all)."""
+    """Rigorous upper bounds of max f over each piece: LPs of all items in one HiGHS call,
+    or by the piece's vertices when one piece is asked many directions
+    (``lp.maximize_directions``)."""
     lps: list[LP] = []
     offsets = []
-    for piece, f in items:
+    many: list[tuple[int, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+                     np.ndarray]] = []
+    for i, (piece, f) in enumerate(items):
+        if len(f.a0) >= 8:
+            c, k, slack = in_base(piece, f)
+            many.append((i, (piece.G, piece.g, piece.lo, piece.hi), c))
+            offsets.append(k + slack)
+            continue
         got, off = support_lps(piece, f)
         lps += got
         offsets.append(off)
+    found = dict(zip([i for i, _, _ in many],
+                     maximize_directions([(poly, c) for _, poly, c in many]), strict=True))
     sols = iter(maximize(lps))
     out = []
-    for off in offsets:
-        b = np.array([next(sols).bound for _ in off])
+    for i, off in enumerate(offsets):
+        b = found[i] if i in found else np.array([next(sols).bound for _ in off])
         total = b + off
         out.append(total + pad(np.abs(b) + np.abs(off)))
     return out
@@ -181,9 +205,25 @@ class Loop:
     policy: Policy
     plant: Plant
 
+    def __post_init__(self) -> None:
+        cuts: list[list[float]] = [[] for _ in self.policy.inputs]
+        for node in self.policy.nodes:
+            if isinstance(node, Split):
+                cuts[node.feature].append(float(node.threshold))
+        for i, inp in enumerate(self.policy.inputs):
+            cuts[i] += [v for v in (inp.low, inp.high) if v is not None]
+        object.__setattr__(self, "_cuts", [np.array(sorted(c)) for c in cuts])
+
     @property
     def n(self) -> int:
         return self.plant.n
+
+    def crosses(self, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """Per observation: whether [lo, hi] (widened by rounding) meets a split threshold
+        or a domain bound of that input, where the exact range matters."""
+        fl, fh, _ = rounded(lo, hi)
+        return np.array([bool(((c >= fl[i]) & (c <= fh[i])).any())
+                         for i, c in enumerate(self._cuts)])  # type: ignore[attr-defined]
 
     def observation(self) -> Affine:
         C, d = self.plant.C, self.plant.d
@@ -199,11 +239,24 @@ class Successor:
 
 
 def obs_ranges(loop: Loop, pieces: Sequence[Piece]) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Rigorous [min, max] of the real observation C x + d over each piece."""
+    """Rigorous [min, max] of the real observation C x + d over each piece: the interval
+    bound where it meets no split threshold of that input and stays in the domain (all that
+    is needed of it then), LP supports elsewhere."""
     obs = loop.observation()
-    neg = Affine(-obs.A, -obs.a0, obs.err)
-    sups = supports([(p, f) for p in pieces for f in (obs, neg)])
-    return [(-sups[2 * i + 1], sups[2 * i]) for i in range(len(pieces))]
+    out = [interval(p, obs) for p in pieces]
+    items = []
+    for i, (lo, hi) in enumerate(out):
+        rows = np.flatnonzero(loop.crosses(lo, hi))
+        if len(rows):
+            f = Affine(obs.A[rows], obs.a0[rows], obs.err[rows])
+            items += [(i, rows, f), (i, rows, Affine(-f.A, -f.a0, f.err))]
+    sups = supports([(pieces[i], f) for i, _, f in items])
+    for k in range(0, len(items), 2):
+        i, rows, _ = items[k]
+        lo, hi = out[i]
+        lo[rows] = np.maximum(lo[rows], -sups[k + 1])
+        hi[rows] = np.minimum(hi[rows], sups[k])
+    return out
 
 
 def rounded(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -330,10 +383,30 @@ def _one_output(t: Transform, part: Piece, U: Affine, j: int, noise: float,
             mid = constrain(mid, Uj, np.array([high + noise]))
         out.append((mid, row, c, noise + err))
         return out
-    slope, offset, half = tanh_band(t, a, b)
-    return [(part, slope * row, slope * c + offset,
-             abs(slope) * (noise + err) + half + pad(abs(slope) * (abs(c) + np.abs(row).sum())
-                                                     + abs(offset)))]
+    cuts = _segments(a, b)
+    Uj = Affine(U.A[j:j + 1], U.a0[j:j + 1], U.err[j:j + 1])
+    neg = Affine(-Uj.A, -Uj.a0, Uj.err)
+    out = []
+    for k, (s0, s1) in enumerate(itertools.pairwise(cuts)):
+        seg = part
+        if k > 0:  # u_float >= s0 here: U(x) >= s0 - noise
+            seg = constrain(seg, neg, np.array([-(s0 - noise)]))
+        if k < len(cuts) - 2:
+            seg = constrain(seg, Uj, np.array([s1 + noise]))
+        wide = 2 * (noise + err) + pad(abs(s0) + abs(s1))  # u_float on the segment's part
+        slope, offset, half = tanh_band(t, s0 - wide if k > 0 else a,
+                                        s1 + wide if k < len(cuts) - 2 else b)
+        out.append((seg, slope * row, slope * c + offset,
+                    abs(slope) * (noise + err) + half + pad(
+                        abs(slope) * (abs(c) + np.abs(row).sum()) + abs(offset))))
+    return out
+
+
+def _segments(a: float, b: float) -> list[float]:
+    """Cut points splitting [a, b] into at most TANH_PARTS equal parts no wider than
+    TANH_WIDTH (the narrower a part, the tighter tanh's enclosure on it)."""
+    k = min(TANH_PARTS, max(1, math.ceil((b - a) / TANH_WIDTH))) if b > a else 1
+    return [a + (b - a) * i / k for i in range(k)] + [b]
 
 
 def tanh_band(t: Transform, a: float, b: float) -> tuple[float, float, float]:
