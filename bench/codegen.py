@@ -135,10 +135,29 @@ def compile_c(d: Path, sources: dict[str, str], extra: list[str] | None = None) 
     return time.perf_counter() - start
 
 
+class Timer:
+    """A compiled harness, timed later together with the others of its case: one run of
+    each in turn, ``runs`` rounds, so that a change in the machine's load hits every
+    implementation alike (the machine may be shared)."""
+
+    def __init__(self, argv: list[str]) -> None:
+        self.argv = argv
+        self.samples: list[float] = []
+
+    def run_once(self) -> None:
+        out = subprocess.run(self.argv, capture_output=True, text=True, check=True).stdout
+        self.samples.append(float(out.split()[0]))
+
+    @property
+    def ns(self) -> float:
+        return statistics.median(self.samples)
+
+
 def time_c(d: Path, sources: dict[str, str], include: str, call: str, in_t: str, y_t: str,
            n_out: int, data: bytes, n_in: int, calls: int, runs: int,
-           ) -> tuple[float, np.ndarray, float]:
-    """Median ns per call of ``call``, the outputs of one pass, and the compile seconds."""
+           ) -> tuple[Timer, np.ndarray, float]:
+    """A timer of ``call`` (ns per call, measured later), the outputs of one pass, and the
+    compile seconds."""
     seconds = compile_c(d, sources)
     (d / "harness.c").write_text(HARNESS.format(include=include, t=in_t, y_t=y_t, n_in=n_in,
                                                 n_out=n_out, call=call))
@@ -147,13 +166,13 @@ def time_c(d: Path, sources: dict[str, str], include: str, call: str, in_t: str,
                     "-lm"], check=True)
     (d / "in.bin").write_bytes(data)
     reps = max(1, calls // ROWS)
-    out = subprocess.run([str(d / "run"), str(d / "in.bin"), str(ROWS), str(reps), str(runs),
-                          str(d / "out.bin")], capture_output=True, text=True,
-                         check=True).stdout
-    ns = statistics.median(float(line) for line in out.split())
+    argv = [str(d / "run"), str(d / "in.bin"), str(ROWS), str(reps), "1", str(d / "out.bin")]
+    timer = Timer(argv)
+    timer.run_once()  # also writes the outputs of one pass
     np_t = {"double": np.float64, "float": np.float32, "int": np.int32}[y_t]
     values = np.frombuffer((d / "out.bin").read_bytes(), dtype=np_t).reshape(ROWS, n_out)
-    return ns, values, seconds
+    timer.samples.clear()  # the warm-up does not count
+    return timer, values, seconds
 
 
 def load_module(path: Path, name: str) -> Any:
@@ -166,7 +185,7 @@ def load_module(path: Path, name: str) -> Any:
 
 def ours_c(work: Path, policy: Policy, name: str, X: np.ndarray, calls: int, runs: int,
            dtype: str = "double", mode: str = "auto", domain_check: bool = True,
-           ) -> tuple[float, str, float]:
+           ) -> tuple[Timer, str, float]:
     files = generate_c(policy, prefix=name, dtype=dtype, mode=mode, domain_check=domain_check)
     np_t = np.float32 if dtype == "float" else np.float64
     ns, got, seconds = time_c(work / name, files, f'#include "{name}.h"',
@@ -275,12 +294,28 @@ def main(argv: list[str] | None = None) -> int:
     rng = np.random.default_rng(2024)
     rows: list[dict[str, Any]] = []
 
-    def add(case: str, impl: str, ns: float, check: str, compile_s: float | None = None
-            ) -> None:
-        rows.append({"case": case, "implementation": impl, "ns_per_call": ns, "check": check,
-                     "compile_seconds": compile_s})
-        comp = f"{compile_s:6.2f} s" if compile_s is not None else f"{'':>8}"
-        print(f"{case:<9}{impl:<40}{ns:>11.1f} {comp}   {check}", flush=True)
+    pending: list[dict[str, Any]] = []
+
+    def add(case: str, impl: str, ns: float | Timer, check: str,
+            compile_s: float | None = None) -> None:
+        pending.append({"case": case, "implementation": impl, "ns_per_call": ns,
+                        "check": check, "compile_seconds": compile_s})
+
+    def flush() -> None:
+        """Time the case's C harnesses round by round, then print and keep its rows."""
+        timers = [r["ns_per_call"] for r in pending if isinstance(r["ns_per_call"], Timer)]
+        for _ in range(runs):
+            for timer in timers:
+                timer.run_once()
+        for r in pending:
+            if isinstance(r["ns_per_call"], Timer):
+                r["ns_per_call"] = r["ns_per_call"].ns
+            comp = f"{r['compile_seconds']:6.2f} s" if r["compile_seconds"] is not None \
+                else f"{'':>8}"
+            print(f"{r['case']:<9}{r['implementation']:<40}{r['ns_per_call']:>11.1f} {comp}"
+                  f"   {r['check']}", flush=True)
+        rows.extend(pending)
+        pending.clear()
 
     print("note: this machine may be shared with other work; read the ratios within this run")
     print(f"{'case':<9}{'implementation':<40}{'ns/call':>11} {'compile':>8}   check")
@@ -317,6 +352,7 @@ def main(argv: list[str] | None = None) -> int:
         t = seconds_per_call(lambda: evaluate(icct, big), repeats, min_run) / len(big)
         add("icct16", "reference evaluate, 10k-row batch", t * 1e9, "(the reference)")
         trees["icct16"] = {"depth": stats(icct).depth, "leaves": stats(icct).leaves}
+        flush()
 
         forests = {"sk4": sklearn_tree(rng, 4), "sk10": sklearn_tree(rng, 10),
                    "sk20": sklearn_tree(rng, 20), "chain500": chain_tree()}
@@ -362,6 +398,8 @@ def main(argv: list[str] | None = None) -> int:
                 t = seconds_per_call(lambda m=m2, i=it, xs=xs: m.score(xs[next(i) % 1000]),
                                      repeats, min_run)
                 add(case, "m2cgen Python, one row per call", t * 1e9, "(peer)")
+
+            flush()
 
         big_tree = random_tree(rng, 200_000)
         start = time.perf_counter()
