@@ -7,8 +7,6 @@ from __future__ import annotations
 import errno
 import os
 import stat
-import tempfile
-from pathlib import Path
 
 MAX_BYTES = 256 << 20  # far beyond any policy or property file (a 1M-node tree is ~100 MB)
 
@@ -32,6 +30,9 @@ def write_atomic(path: str | os.PathLike[str], data: bytes) -> None:
     regular file (a directory, a device, a FIFO) is refused. OSError names the path the
     caller gave.
     """
+    import tempfile  # here: reading a file (icct info) need not import these
+    from pathlib import Path
+
     shown = os.fspath(path)
     if not shown:
         raise OSError(errno.ENOENT, "empty output path", shown)

@@ -12,7 +12,6 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-import traceback
 from collections.abc import Sequence
 
 from .. import __version__
@@ -87,6 +86,8 @@ def _attach_values(argv: list[str]) -> list[str]:
 
 def _fail(message: str, status: int, debug: bool) -> int:
     if debug:
+        import traceback
+
         traceback.print_exc()
     print(f"icct: {printable(message)}", file=sys.stderr)  # one line, whatever the message
     return status

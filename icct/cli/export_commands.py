@@ -1,12 +1,9 @@
-"""The commands that show and compile a policy: render, codegen."""
+"""The commands that show and compile a policy: render, codegen (each imports its part of
+``export``, and graphviz or numpy with it, when it runs)."""
 
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
-
-from export import generate_c, generate_python, render, to_dot, to_text
-from export.numbers import MAX_DIGITS
 
 from ..ir import digest, load
 from ..ir.jsonio import write_text_atomic
@@ -19,6 +16,8 @@ FORMATS = ("dot", *PICTURES, *TEXTS)
 
 
 def _precision(text: str) -> int | None:
+    from export.numbers import MAX_DIGITS
+
     if text == "exact":
         return None
     value = int(text) if text.isascii() and text.isdigit() and len(text) <= 3 else 0
@@ -29,6 +28,8 @@ def _precision(text: str) -> int | None:
 
 
 def cmd_render(args: argparse.Namespace) -> int:
+    from export import render, to_dot, to_text
+
     policy = load(args.policy)
     precision = _precision(args.precision)
     highlight = None
@@ -48,13 +49,20 @@ def cmd_render(args: argparse.Namespace) -> int:
 
 
 def cmd_codegen(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from export import generate_c, generate_python
+
     policy = load(args.policy)
     if args.lang == "python" and args.dtype != "double":
         raise UsageError("--dtype is for --lang c (generated Python computes in float64)")
+    check = not args.no_domain_check
     if args.lang == "c":
-        files = generate_c(policy, prefix=args.prefix, dtype=args.dtype, mode=args.mode)
+        files = generate_c(policy, prefix=args.prefix, dtype=args.dtype, mode=args.mode,
+                           domain_check=check)
     else:
-        files = generate_python(policy, prefix=args.prefix, mode=args.mode)
+        files = generate_python(policy, prefix=args.prefix, mode=args.mode,
+                                domain_check=check)
     out = Path(args.output)
     if out.exists() and not out.is_dir():
         raise UsageError(f"-o {args.output!r} exists and is not a directory")
@@ -89,6 +97,11 @@ def register(command: AddCommand) -> None:
     p.add_argument("--prefix", default="policy", metavar="NAME",
                    help="file and function prefix, a C identifier (default: policy)")
     p.add_argument("--mode", default="auto", choices=("auto", "nested", "table"),
-                   help="nested if/else, table-driven loop, or auto (nested up to depth 32)")
+                   help="nested if/else, table-driven loop, or auto (default: nested code "
+                        "for trees small enough to compile in seconds, tables beyond)")
+    p.add_argument("--no-domain-check", action="store_true",
+                   help="UNSAFE: leave out the input check, so the status is always 0 even "
+                        "for NaN or out-of-domain inputs (only where the caller guarantees "
+                        "finite in-domain inputs)")
     p.add_argument("-o", "--output", required=True, metavar="DIR",
                    help="directory for the generated files (created if missing)")

@@ -1,4 +1,8 @@
-"""The commands that inspect and rewrite a policy: info, eval, prune, specialize."""
+"""The commands that inspect and rewrite a policy: info, eval, prune, specialize.
+
+The evaluator and pruning need numpy: they are imported inside the handlers that use
+them, so ``icct info`` starts without it.
+"""
 
 from __future__ import annotations
 
@@ -6,22 +10,8 @@ import argparse
 import itertools
 from typing import Any
 
-from ..batch import read_inputs, results_csv
 from ..display import free_text, name_text, number, printable, unit_text
-from ..ir import (
-    Policy,
-    Split,
-    digest,
-    evaluate,
-    in_domain,
-    load,
-    path,
-    prune,
-    reachable,
-    simplify,
-    specialize,
-    stats,
-)
+from ..ir import Policy, Split, digest, load, reachable, simplify, specialize, stats
 from ..specs import parse_box, parse_values
 from .common import (
     AddCommand,
@@ -69,7 +59,8 @@ def cmd_info(args: argparse.Namespace) -> int:
     print(f"  depth {s.depth}, {count(s.leaves, 'leaf', 'leaves')} ({s.constant_leaves} "
           f"constant, {s.linear_leaves} linear, {s.categorical_leaves} categorical), "
           f"{count(s.splits, 'split')}, {count(s.active_parameters, 'active parameter')}")
-    dead = [i for i in policy.leaf_ids() if i not in set(live)]
+    reached = set(live)
+    dead = [i for i in policy.leaf_ids() if i not in reached]
     if dead:
         which = (f"leaf {dead[0]} is" if len(dead) == 1
                  else f"leaves {', '.join(map(str, dead))} are")
@@ -98,6 +89,9 @@ def cmd_info(args: argparse.Namespace) -> int:
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
+    from ..batch import read_inputs, results_csv
+    from ..ir import evaluate, in_domain, path
+
     if (args.input is None) == (args.csv is None):
         raise UsageError("give exactly one of --input SPEC and --csv FILE")
     policy = load(args.policy)
@@ -162,6 +156,8 @@ def _needs_file_for_json(args: argparse.Namespace) -> None:
 
 
 def cmd_prune(args: argparse.Namespace) -> int:
+    from ..ir import prune
+
     _needs_file_for_json(args)
     policy = load(args.policy)
     domain = parse_box(policy, args.domain) if args.domain else None
@@ -177,6 +173,8 @@ def cmd_specialize(args: argparse.Namespace) -> int:
     fixed = parse_values(policy, args.fix, finite=True, complete=False)
     result = specialize(policy, fixed)
     if args.prune:
+        from ..ir import prune
+
         result = simplify(prune(result))
     return _report_rewrite(args, policy, result)
 

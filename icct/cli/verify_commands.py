@@ -1,4 +1,5 @@
-"""The verification commands: bounds, robustness, verify, switching.
+"""The verification commands: bounds, robustness, verify, switching (each imports the
+analysis it runs, and numpy with it, when it runs).
 
 ``verify`` exits 0 when every property is proved, 1 when any is violated, 3 when none is
 violated but some are unknown (docs/architecture.md, "The command line").
@@ -7,10 +8,8 @@ violated but some are unknown (docs/architecture.md, "The command line").
 from __future__ import annotations
 
 import argparse
-import xml.etree.ElementTree as ET
 from typing import Any
 
-from ..batch import read_inputs
 from ..display import name_text, number, printable
 from ..ir import Policy, load
 from ..ir.jsonio import write_text_atomic
@@ -83,6 +82,8 @@ def cmd_bounds(args: argparse.Namespace) -> int:
 def cmd_robustness(args: argparse.Namespace) -> int:
     from verify import min_perturbation_batch
 
+    from ..batch import read_inputs
+
     if (args.point is None) == (args.csv is None):
         raise UsageError("give exactly one of --point SPEC and --csv FILE")
     if args.csv is None and args.output is not None:
@@ -105,7 +106,7 @@ def cmd_robustness(args: argparse.Namespace) -> int:
     else:
         X = read_inputs(policy, args.csv)
     results = min_perturbation_batch(policy, X, output, allowed, norm=args.norm,
-                                     features=features, domain=domain)
+                                     features=features, domain=domain, scale=args.scale)
     if args.csv is not None:
         lines = [",".join([*policy.input_names, "radius", "leaf", "value",
                            *(f"witness_{n}" for n in policy.input_names)])]
@@ -123,7 +124,7 @@ def cmd_robustness(args: argparse.Namespace) -> int:
         print_json({"radius": None if r.radius is None else json_number(r.radius),
                     "witness": _point(policy, r.witness), "leaf": r.leaf,
                     "value": None if r.value is None else json_number(r.value),
-                    "norm": r.norm, "method": r.method})
+                    "norm": r.norm, "scale": r.scale, "method": r.method})
         return 0
     lo, hi = ("-inf" if allowed[0] is None else number(allowed[0]),
               "inf" if allowed[1] is None else number(allowed[1]))
@@ -134,14 +135,18 @@ def cmd_robustness(args: argparse.Namespace) -> int:
               f"outside [{lo}, {hi}] ({r.method})")
         return 0
     norm = "∞" if args.norm == "inf" else args.norm
+    unit = " (in fractions of each input's declared domain width)" \
+        if args.scale == "domain" else ""
     print(f"smallest L{norm} perturbation taking {name} outside [{lo}, {hi}]: "
-          f"{number(r.radius)} ({r.method})")
+          f"{number(r.radius)}{unit} ({r.method})")
     assert r.witness is not None and r.value is not None
     print(f"  at {named(policy, r.witness)} (leaf {r.leaf}): {_output(policy, j, r.value)}")
     return 0
 
 
 def _junit(policy_path: str, results: tuple[Any, ...], policy: Policy) -> str:
+    import xml.etree.ElementTree as ET
+
     violated = sum(r.status == "violated" for r in results)
     unknown = sum(r.status == "unknown" for r in results)
     # XML 1.0 cannot hold most control characters at all: names are shown escaped
@@ -276,6 +281,10 @@ def register(command: AddCommand) -> None:
                    help="distance (default inf: the largest change of any one input)")
     p.add_argument("--features", metavar="A,B",
                    help="only these inputs may change (default: all)")
+    p.add_argument("--scale", choices=["units", "domain"], default="units",
+                   help="measure each input's change in its own unit (default) or as a "
+                        "fraction of its declared domain width (every input that may move "
+                        "needs a finite domain)")
     p.add_argument("--domain", metavar="SPEC",
                    help="narrow the declared domain the perturbed input must stay in")
     p.add_argument("-o", "--output", metavar="FILE",

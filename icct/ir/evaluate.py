@@ -10,6 +10,9 @@ probabilities, lowest index on ties.
 Batches are evaluated level by level with numpy: every split ``x < t`` is rewritten as the
 equivalent ``x <= nextafter(t, -inf)`` (identical for every float64 ``x``, NaN included), and
 leaves point to themselves, so one gather-and-compare per tree level routes the whole batch.
+A few rows (up to ``_FEW``) are routed and summed one Python float at a time instead, from
+the nodes themselves, with the same float64 operations in the same order (Python floats
+are IEEE doubles): less than the numpy calls, and the tables, would cost.
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ from .errors import IRError
 from .model import ConstantLeaf, LinearLeaf, Policy, Split, Transform
 
 _CHUNK = 1 << 15
+_FEW = 16  # batches up to this many rows take the scalar path
 
 
 @dataclass(frozen=True)
@@ -224,8 +228,10 @@ def _by_name(policy: Policy, named: dict[Any, Any], single: bool) -> tuple[np.nd
 
 
 def _route(policy: Policy, X: np.ndarray) -> np.ndarray:
-    r = _routing(policy)
     rows = X.shape[0]
+    if rows <= _FEW:
+        return np.array([_route_one(policy.nodes, x) for x in X.tolist()], dtype=np.intp)
+    r = _routing(policy)
     node = np.zeros(rows, dtype=np.intp)
     if r.depth == 0 or rows == 0:
         return node
@@ -238,6 +244,17 @@ def _route(policy: Policy, X: np.ndarray) -> np.ndarray:
             break
         node = moved
     return node
+
+
+def _route_one(nodes: tuple[Any, ...], x: list[float]) -> int:
+    i = 0
+    node = nodes[0]
+    while type(node) is Split:
+        v = x[node.feature]
+        i = node.true if (v <= node.threshold if node.op == "<=" else v < node.threshold) \
+            else node.false
+        node = nodes[i]
+    return i
 
 
 def leaf_index(policy: Policy, x: Any) -> Any:
@@ -313,7 +330,52 @@ def _leaf_values(policy: Policy, X: np.ndarray, leaf_numbers: np.ndarray) -> np.
 
 
 def _evaluate_rows(policy: Policy, X: np.ndarray, raw: bool) -> np.ndarray:
+    if X.shape[0] <= _FEW:
+        return _few_outputs(policy, X, _route(policy, X).tolist(), raw)
     return _leaf_outputs(policy, X, _routing(policy).leaf_number[_route(policy, X)], raw)
+
+
+def _few_outputs(policy: Policy, X: np.ndarray, leaves: list[int], raw: bool) -> np.ndarray:
+    """``_leaf_outputs`` for a few rows, read from the leaf nodes themselves (no tables):
+    ``bias + c0*x[f0] + ...`` in stored order, one Python float (an IEEE double) at a
+    time, then the same transforms; the argmax is the first largest probability."""
+    nodes = policy.nodes
+    if policy.is_discrete:
+        probs = [nodes[i].probs for i in leaves]  # type: ignore[union-attr]
+        if raw:
+            return np.array(probs, dtype=np.float64).reshape(len(leaves), -1)
+        return np.array([max(range(len(p)), key=p.__getitem__) for p in probs],
+                        dtype=np.intp)
+    rows = X.tolist()
+    values = []
+    for x, i in zip(rows, leaves, strict=True):
+        node = nodes[i]
+        if isinstance(node, LinearLeaf):
+            out = []
+            for lin in node.outputs:
+                v = lin.bias
+                for term in lin.terms:
+                    v = v + term.coef * x[term.feature]
+                out.append(v)
+            values.append(out)
+        else:
+            values.append(node.values)  # type: ignore[union-attr]
+    if not raw:
+        transforms = [out.transform for out in policy.outputs]
+        values = [[_deployed_one(t, v) for t, v in zip(transforms, row, strict=True)]
+                  for row in values]
+    return np.array(values, dtype=np.float64).reshape(len(leaves), len(policy.outputs))
+
+
+def _deployed_one(transform: Transform, u: float) -> float:
+    """``apply_transform`` of one Python float: the same float operations in the same
+    order (the few-rows path; the tests hold the two bit-equal)."""
+    if transform.kind == "identity":
+        return u
+    low, high = float(transform.low), float(transform.high)  # type: ignore[arg-type]
+    if transform.kind == "clip":
+        return low if u < low else (high if u > high else u)
+    return low + (0.5 * (math.tanh(u) + 1.0)) * (high - low)
 
 
 def _leaf_outputs(policy: Policy, X: np.ndarray, leaf_numbers: np.ndarray,
@@ -354,7 +416,12 @@ def evaluate_in_leaves(policy: Policy, X: Any, leaves: Any, *, raw: bool = False
     For analyses that already know the leaf (a point of its box): skips the routing.
     """
     X2, _ = as_inputs(policy, X)
-    numbers = _routing(policy).leaf_number[np.asarray(leaves, dtype=np.intp)]
+    ids = np.asarray(leaves, dtype=np.intp)
+    if X2.shape[0] <= _FEW and ids.shape == (X2.shape[0],) \
+            and all(0 <= i < len(policy.nodes) and type(policy.nodes[i]) is not Split
+                    for i in ids.tolist()):
+        return _few_outputs(policy, X2, ids.tolist(), raw)
+    numbers = _routing(policy).leaf_number[ids]
     if X2.shape[0] != numbers.shape[0] or (numbers < 0).any():
         raise IRError("evaluate_in_leaves needs one leaf node id per row")
     return _leaf_outputs(policy, X2, numbers, raw)
