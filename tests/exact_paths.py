@@ -12,6 +12,7 @@ computed before they answered from arrays built once per policy.
 
 from __future__ import annotations
 
+import sys
 from typing import Any
 
 import numpy as np
@@ -41,6 +42,8 @@ from verify.robustness import (
     _Query,
     _query,
 )
+
+EPS = sys.float_info.epsilon
 
 
 def walked_regions(policy: Policy, box: Box | Bounds | None = None) -> Regions:
@@ -99,7 +102,25 @@ class _Leaves:
         moved = np.where(self.c > 0, self.hi, np.where(self.c < 0, self.lo, near))
         return np.where(self.mov, moved, self.x)
 
-    def crossing(self, threshold: float) -> np.ndarray:
+    def rounding(self, t: np.ndarray) -> np.ndarray:
+        """(P, L) a bound on the float64 leaf sum's rounding within t of each point: the
+        left-to-right sum of k terms is off by at most (k + 2)·eps of the terms' magnitudes,
+        plus half the smallest subnormal per (maybe underflowing) product."""
+        k = max((len(out) for row in self.reg.terms for out in row), default=0)
+        acoef = np.zeros(self.c.shape[1:])  # (L, n): a feature may appear in two terms
+        for r, row in enumerate(self.reg.terms):
+            for f, coef in row[self.q.output]:
+                acoef[r, f] += abs(coef)
+        with np.errstate(over="ignore", invalid="ignore"):
+            step = t[:, None, None]
+            reach = np.maximum(np.abs(np.clip(self.x - step, self.lo, self.hi)),
+                               np.abs(np.clip(self.x + step, self.lo, self.hi)))
+            mag = np.where(self.mov, reach, np.abs(self.x))
+            total = (np.abs(self.reg.bias[None, :, self.q.output])
+                     + (acoef[None] * mag).sum(axis=2))
+            return (k + 2) * EPS * total + (k + 1) * 2.0 ** -1074
+
+    def crossing(self, threshold: float | np.ndarray) -> np.ndarray:
         """Real-arithmetic smallest t >= d where the leaf's extreme reaches ``threshold``
         (in sign-adjusted leaf-value units); inf where it never does."""
         c, lo, hi, x = self.c, self.lo, self.hi, self.x
@@ -160,6 +181,23 @@ def _linf_chunk(policy: Policy, reg: Regions, q: _Query,
         p_idx, r_idx = np.nonzero(candidates)
         radius, witness = _bisect(policy, q, side, p_idx, r_idx, tstar[p_idx, r_idx],
                                   saturate[p_idx, r_idx])
+        # t* is real arithmetic: where the float leaf sum rounds, a float radius can exceed
+        # the best t*; then every other pair nearer than that radius whose crossing with
+        # the threshold lowered by the sum's rounding is not beyond it is bisected too
+        low_r = np.full(P, np.inf)
+        np.minimum.at(low_r, p_idx, radius)
+        with np.errstate(over="ignore"):
+            near = feasible & ~candidates & (side.d <= (low_r * (1 + 4 * EPS))[:, None])
+        if near.any():
+            lowered = sign * threshold - 2 * side.rounding(low_r)
+            with np.errstate(over="ignore"):
+                near &= side.crossing(lowered) * (1 - 2.0 ** -40) <= low_r[:, None]
+            p2, r2 = np.nonzero(near)
+            radius2, witness2 = _bisect(policy, q, side, p2, r2, tstar[p2, r2],
+                                        saturate[p2, r2])
+            p_idx, r_idx = np.concatenate([p_idx, p2]), np.concatenate([r_idx, r2])
+            radius, witness = np.concatenate([radius, radius2]), np.concatenate([witness,
+                                                                                 witness2])
         leaf = reg.leaf[r_idx]
         # per point: smallest radius, then lowest leaf id, against what the other side found
         radius = np.concatenate([best_t, radius])

@@ -16,7 +16,9 @@
 
 from __future__ import annotations
 
+import functools
 import math
+import warnings
 from collections.abc import Callable
 from fractions import Fraction
 
@@ -65,6 +67,7 @@ from verify.ranges import output_range
 from verify.robustness import min_perturbation, min_perturbation_batch
 
 Allowed = tuple[float | None, float | None]
+TINY = 5e-324  # the smallest subnormal double
 
 
 def outside(y: np.ndarray, allowed: Allowed) -> np.ndarray:
@@ -141,20 +144,24 @@ def feature_names(policy: Policy, movable: np.ndarray) -> list[str] | None:
 
 
 def per_leaf_reference(policy: Policy, x0: np.ndarray, j: int, allowed: Allowed,
-                       movable: np.ndarray, norm: str, box: dict | None = None
-                       ) -> tuple[float, float]:
+                       movable: np.ndarray, norm: str, box: dict | None = None,
+                       width: np.ndarray | None = None) -> tuple[float, float]:
     """(R_lo, R_hi) bracketing the smallest ``norm`` distance from x0 to a double of
-    box ∩ domain (fixed inputs at x0) whose deployed output j leaves ``allowed``.
+    box ∩ domain (fixed inputs at x0) whose deployed output j leaves ``allowed``; for L∞
+    optionally weighted, max |x_i − x0_i| / width_i (width > 0).
 
     Per leaf and side: where the leaf value is constant over the part of the leaf the
     movable inputs reach, the reference evaluator decides and the answer is the distance to
     the leaf box; otherwise the smallest distance at which the leaf value reaches the
     threshold from ``crossing`` (LP for L∞, greedy for L1, projection for L2), once at the
     lower end of its bracket (R_lo) and once at the upper end (R_hi). The brackets also
-    absorb the rounding of the float64 leaf sum (4 eps of its terms' magnitude). For
+    absorb the rounding of the float64 leaf sum (4 eps of its terms' magnitude, and one
+    smallest subnormal per product, which may underflow). For
     identity and clip outputs the bracket is one ulp wide; for tanh_affine it widens only
     near the saturation of tanh."""
-    solve = {"inf": linf_lp, "1": l1_greedy, "2": l2_projection}[norm]
+    assert width is None or norm == "inf"
+    solve = {"inf": functools.partial(linf_lp, width=width), "1": l1_greedy,
+             "2": l2_projection}[norm]
     order = {"inf": np.inf, "1": 1, "2": 2}[norm]
     transform = policy.outputs[j].transform
     fixed = ~movable
@@ -176,12 +183,15 @@ def per_leaf_reference(policy: Policy, x0: np.ndarray, j: int, allowed: Allowed,
             if not (c != 0).any():
                 y = evaluate(policy, np.clip(x0, lo, hi))[j:j + 1]
                 if outside(y, (None, bound) if above else (bound, None))[0]:
-                    d = box_distance(x0, lo, hi, order)
+                    d = box_distance(x0, lo, hi, order, width)
                     r_lo, r_hi = min(r_lo, d), min(r_hi, d)
                 continue
             rest = sign * (bias + float(np.where(fixed, coef * x0, 0.0).sum()))
             reach = np.abs(c) * np.maximum(abs(lo), abs(hi))
-            delta = 4 * EPS * (abs(bias) + float(np.abs(coef) @ np.maximum(abs(lo), abs(hi))))
+            # each product that underflows is off by up to half the smallest subnormal,
+            # whatever its relative error
+            delta = (4 * EPS * (abs(bias) + float(np.abs(coef) @ np.maximum(abs(lo), abs(hi))))
+                     + len(c) * TINY)
             # Coefficients negligible next to the largest (1e-162 beside 1.1) make an LP
             # badly scaled: drop them and widen the bracket by all they can contribute.
             tiny = np.abs(c) < 1e-9 * np.abs(c).max()
@@ -393,10 +403,110 @@ def test_l1_l2_radius_equals_exact_per_leaf_and_bounds_linf(norm: str, data: st.
     assert_matches_reference(res.radius, per_leaf_reference(
         policy, x0, j, allowed, movable, norm), rel=1e-6)
     check_result(policy, x0, j, allowed, movable, res, seed, norm=norm)
+    check_certified(res, per_leaf_reference(policy, x0, j, allowed, movable, norm))
     linf = min_perturbation(policy, x0, j, allowed, features=features)
     assert (res.radius is None) == (linf.radius is None)
     if res.radius is not None:
         assert res.radius >= linf.radius * (1 - 1e-9)
+
+
+def check_certified(res: object, ref: tuple[float, float]) -> None:
+    """An L1/L2 answer carries its lower bound: below the reference's upper end (it is a
+    bound), within 1e-7 of the radius unless the method says it is not, and so wherever
+    the reference itself is that sure (its bracket is as wide as the leaf sum's rounding:
+    radii of a few ulps of the inputs cannot be certified by either)."""
+    radius, lower = res.radius, res.lower  # type: ignore[attr-defined]
+    if radius is None or radius == 0.0:
+        return
+    assert lower is not None and lower <= radius
+    assert lower <= ref[1] * (1 + 1e-6) + 1e-12, (lower, ref)
+    certified = "NOT certified" not in res.method  # type: ignore[attr-defined]
+    assert certified == (radius - lower <= 1e-7 * radius), res
+    if math.isfinite(ref[1]) and ref[1] - ref[0] <= 1e-9 * ref[1]:
+        assert certified, f"the solvers could not certify {res} (reference {ref})"
+
+
+def fixed_input_dwarfs_movable() -> Policy:
+    """y0 = 2.2e-36·x0 + 2.6e-275·x2 + x1 in (-2, -0.5], zero elsewhere; x1's domain is
+    the single value 0."""
+    zero = LinearLeaf((LinearOutput(0.0, ()), LinearOutput(0.0, ())))
+    linear = LinearLeaf((LinearOutput(0.0, (Term(0, 2.186857759880622e-36),
+                                            Term(2, 2.6248017634336914e-275), Term(1, 1.0))),
+                         LinearOutput(0.0, (Term(0, 1.0),))))
+    return Policy("p", [Input("x0", low=-3.0, high=0.0), Input("x1", low=0.0, high=0.0),
+                        Input("x2", low=-3.0, high=0.0)],
+                  [Output("y0"), Output("y1")],
+                  [Split(0, "<=", -0.5, 1, 4), Split(0, "<=", -2.0, 2, 3), zero, linear, zero])
+
+
+@pytest.mark.parametrize("norm", ["1", "2"])
+def test_l1_l2_fixed_inputs_are_constants_not_constraints(norm: str) -> None:
+    """Only x0 moves. As an equality constraint inside the program, x1's coefficient (1.0,
+    4.6e35 times x0's once scaled) wrecked the solver's tolerances, no point came back, and
+    the extreme vertex x0 = -0.5 was reported (0.589). The nearest leaving point is where
+    2.2e-36·x0 falls below the range's low end -1.64e-36: x0 = -0.74999…, 0.3391 away (as
+    the exact per-leaf answer and the L∞ radius, in one dimension)."""
+    p = fixed_input_dwarfs_movable()
+    x0 = np.array([-1.089114938035637, 0.0, -1.2854105078107172])
+    allowed = (-3.7918964060389086e-36, -1.6401380715123017e-36)
+    movable = np.array([True, False, False])
+    res = min_perturbation(p, x0, 0, allowed, norm=norm, features=["x0"])  # type: ignore[arg-type]
+    ref = per_leaf_reference(p, x0, 0, allowed, movable, norm)
+    assert_matches_reference(res.radius, ref, rel=1e-6)
+    assert abs(res.radius - 0.33911733800799) < 1e-9
+    check_result(p, x0, 0, allowed, movable, res, 0, norm=norm)
+    check_certified(res, ref)
+    linf = min_perturbation(p, x0, 0, allowed, features=["x0"])
+    assert abs(res.radius - linf.radius) <= 1e-7 * linf.radius
+
+
+def rounded_crossing() -> Policy:
+    """Leaf 2: y = a + 0.001·b − c, summed left to right: with a = c = 1e10 fixed, the
+    float sum moves in steps of 2**-19 (cancellation), so it exceeds 2e-6 only at
+    b = 0.00286…, though the real sum does at b = 0.002. Leaf 1 (b <= -0.0025): y = 10."""
+    leaf = LinearLeaf((LinearOutput(0.0, (Term(0, 1.0), Term(1, 1e-3), Term(2, -1.0))),))
+    return Policy("p", [Input("a"), Input("b", low=-1.0, high=1.0), Input("c")], [Output("y")],
+                  [Split(1, "<=", -2.5e-3, 1, 2), ConstantLeaf((10.0,)), leaf])
+
+
+@pytest.mark.parametrize("scale", ["units", {"a": 1.0, "b": 2.0, "c": 1.0}])
+def test_linf_a_leaf_nearer_than_a_rounded_crossing_is_found(scale: object) -> None:
+    """The candidates were the leaves whose real crossing t* is within 1e-9 of the best
+    (0.002, leaf 2), but leaf 2's float crossing is at 0.00286: leaf 1, 0.0025 away, was
+    never tried, and 0.00286 was reported as minimal."""
+    p = rounded_crossing()
+    x0 = np.array([1e10, 0.0, 1e10])
+    assert evaluate(p, [1e10, 0.002, 1e10])[0] <= 2e-6 < evaluate(p, [1e10, 0.0029, 1e10])[0]
+    unit = 1.0 if scale == "units" else 2.0
+    res = min_perturbation(p, x0, "y", (None, 2e-6), features=["b"], scale=scale)  # type: ignore[arg-type]
+    assert res.leaf == 1 and res.witness == (1e10, -2.5e-3, 1e10)
+    assert res.radius == 2.5e-3 / unit
+    movable = np.array([False, True, False])
+    batch = min_perturbation_batch(p, np.array([x0, x0]), "y", (None, 2e-6), features=["b"],
+                                   scale=scale)  # type: ignore[arg-type]
+    assert [r.radius for r in batch] == [res.radius] * 2
+    if scale == "units":
+        check_result(p, x0, 0, (None, 2e-6), movable, res, 0)
+        assert_matches_reference(res.radius, per_leaf_reference(
+            p, x0, 0, (None, 2e-6), movable, "inf"), rel=1e-7)
+
+
+def test_linf_radius_near_dbl_max_is_exact_without_overflow() -> None:
+    """t*·(1 + 2**-46) overflows for t* within 2**-46 of DBL_MAX: the bracket's top is
+    then the saturation radius, as unrounded, with no warning, and the answer is exact."""
+    p = Policy("p", [Input("a")], [Output("y")],
+               [LinearLeaf((LinearOutput(0.0, (Term(0, 1.0),)),))])
+    x0, b = -DBL_MAX / 2, DBL_MAX / 2 * (1 - 2**-50)
+    with warnings.catch_warnings():  # (x0 − DBL_MAX, the distance to the far end, does
+        # overflow to -inf, harmlessly: that end is on the other side)
+        warnings.filterwarnings("error", "overflow encountered in multiply", RuntimeWarning)
+        res = min_perturbation(p, [x0], "y", (None, b))
+    assert res.witness is not None and res.witness[0] > b
+    # the nearest leaving input is the double above b; the radius is the smallest double
+    # at least its distance (the witness may be a double further: radii are 2**971 apart)
+    d = Fraction(math.nextafter(b, math.inf)) - Fraction(x0)
+    assert Fraction(res.radius) >= d > Fraction(math.nextafter(res.radius, 0.0))
+    assert Fraction(res.radius) >= Fraction(res.witness[0]) - Fraction(x0)
 
 
 # ---------------------------------------------------------------------------------------

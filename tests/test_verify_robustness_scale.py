@@ -6,8 +6,9 @@ declared domain width, cross-checked like the plain L∞ radius.
   reported radius must match the best leaf to 1e-7.
 - The witness replays (outside the range, its leaf, inside the domain, fixed inputs
   untouched), the radius is its exact weighted distance rounded up (rational arithmetic
-  here), and no vertex of (the weighted ball of radius r·(1 − 1e-9)) ∩ (each leaf box)
-  leaves the range.
+  here), and no vertex of (the weighted ball whose radius is the double below r) ∩ (each
+  leaf box) leaves the range: r is the smallest double at least the minimal distance.
+- Cases found by search, each with what it exposed in the reference or the library.
 - The command line: ``--scale domain`` gives the same radius, and refuses an unbounded
   input with one line and exit status 2.
 """
@@ -26,6 +27,7 @@ from hypothesis import strategies as st
 
 from icct.cli import main
 from icct.ir import (
+    ConstantLeaf,
     Input,
     LinearLeaf,
     LinearOutput,
@@ -37,15 +39,11 @@ from icct.ir import (
     evaluate,
     leaf_index,
 )
-from tests.test_verify_robustness import feature_names, outside, queries
+from tests.test_verify_robustness import feature_names, outside, per_leaf_reference, queries
 from tests.verify_helpers import (
-    EPS,
     continuous_policies,
-    crossing,
     inside,
-    leaf_affine,
     leaf_float_boxes,
-    linf_lp,
     region,
     vertices,
 )
@@ -58,43 +56,13 @@ def widths(policy: Policy) -> np.ndarray:
 
 def weighted_reference(policy: Policy, x0: np.ndarray, j: int, allowed: tuple,
                        movable: np.ndarray) -> tuple[float, float]:
-    """(R_lo, R_hi) bracketing the smallest weighted L∞ distance, one LP per leaf and side
-    in the coordinates z = (x − x0) / width (bracket as in test_verify_robustness)."""
+    """(R_lo, R_hi) bracketing the smallest weighted L∞ distance: the per-leaf LPs of
+    test_verify_robustness with |x_i − x0_i| <= t·width_i, in input coordinates (in
+    coordinates relative to x0 the leaf sum at x0 far from a leaf is large, and its
+    rounding would swamp the margin the bracket is for). Inputs of zero width stay fixed."""
     w = widths(policy)
-    movable = movable & (w > 0)
-    fixed = ~movable
-    transform = policy.outputs[j].transform
-    r_lo = r_hi = math.inf
-    for leaf, fb in leaf_float_boxes(policy).items():
-        lo, hi = fb.lo.copy(), fb.hi.copy()
-        if not ((lo[fixed] <= x0[fixed]) & (x0[fixed] <= hi[fixed])).all():
-            continue
-        lo[fixed] = hi[fixed] = x0[fixed]
-        bias, coef = leaf_affine(policy, leaf, j)
-        safe_w = np.where(w > 0, w, 1.0)
-        z_lo, z_hi = (lo - x0) / safe_w, (hi - x0) / safe_w
-        z_lo[fixed] = z_hi[fixed] = 0.0
-        for bound, above in ((allowed[1], True), (allowed[0], False)):
-            if bound is None:
-                continue
-            cr = crossing(transform, bound, above)
-            if cr is None:
-                continue
-            sign = 1.0 if above else -1.0
-            c = np.where(movable, sign * coef, 0.0)
-            rest = sign * (bias + float(coef @ x0))  # the value at z = 0 (x = x0)
-            delta = 4 * EPS * (abs(bias) + float(np.abs(coef) @ np.maximum(abs(lo), abs(hi))))
-            cz = c * w  # the leaf value per unit of z
-            if not (cz != 0).any():
-                y = evaluate(policy, np.clip(x0, lo, hi))[j:j + 1]
-                if outside(y, (None, bound) if above else (bound, None))[0]:
-                    d = float(np.max(np.maximum(np.maximum(z_lo, -z_hi), 0.0), initial=0.0))
-                    r_lo, r_hi = min(r_lo, d), min(r_hi, d)
-                continue
-            zeros = np.zeros_like(x0)
-            r_lo = min(r_lo, linf_lp(zeros, z_lo, z_hi, cz, cr[0] - rest - delta))
-            r_hi = min(r_hi, linf_lp(zeros, z_lo, z_hi, cz, cr[1] - rest + delta))
-    return r_lo, r_hi
+    return per_leaf_reference(policy, x0, j, allowed, movable & (w > 0), "inf",
+                              width=np.where(w > 0, w, 1.0))
 
 
 def exact_weighted(a: np.ndarray, b: np.ndarray, w: np.ndarray, movable: np.ndarray) -> Fraction:
@@ -103,12 +71,12 @@ def exact_weighted(a: np.ndarray, b: np.ndarray, w: np.ndarray, movable: np.ndar
                default=Fraction(0))
 
 
-def weighted_ball_inward(x0: np.ndarray, r: float, w: np.ndarray,
+def weighted_ball_inward(x0: np.ndarray, r: Fraction, w: np.ndarray,
                          shrink: float) -> tuple[np.ndarray, np.ndarray]:
     """The smallest and largest doubles within weighted distance r·(1 − shrink) of x0
-    (exact rationals): coordinate i within R·w_i."""
+    (exact rationals): coordinate i within R·w_i; x0 itself where r = 0."""
     lo, hi = np.empty_like(x0), np.empty_like(x0)
-    R = Fraction(r) * (1 - Fraction(shrink))
+    R = r * (1 - Fraction(shrink))
     for i, (v, s) in enumerate(zip(x0.tolist(), w.tolist(), strict=True)):
         top, bottom = Fraction(v) + R * Fraction(s), Fraction(v) - R * Fraction(s)
         up, down = float(top), float(bottom)
@@ -125,6 +93,11 @@ def weighted_ball_inward(x0: np.ndarray, r: float, w: np.ndarray,
 def test_domain_scaled_radius_equals_lp_and_is_exact(data: st.DataObject, seed: int) -> None:
     policy = data.draw(continuous_policies(max_depth=4, max_inputs=4, bounded=True))
     x0, j, allowed, movable = data.draw(queries(policy, seed))
+    check_domain_scaled(policy, x0, j, allowed, movable)
+
+
+def check_domain_scaled(policy: Policy, x0: np.ndarray, j: int, allowed: tuple,
+                        movable: np.ndarray) -> None:
     res = min_perturbation(policy, x0, j, allowed, features=feature_names(policy, movable),
                            scale="domain")
     assert res.scale == "domain"
@@ -146,8 +119,14 @@ def test_domain_scaled_radius_equals_lp_and_is_exact(data: st.DataObject, seed: 
     assert outside(np.array([float(evaluate(policy, wit)[j])]), allowed)[0]
     d = exact_weighted(wit, x0, w, movable)
     assert Fraction(res.radius) >= d and Fraction(res.radius) - d <= Fraction(math.ulp(res.radius))
-    # nothing in the weighted ball shrunk by 1e-9 leaves the range (vertices of each leaf)
-    b_lo, b_hi = weighted_ball_inward(x0, res.radius, w, 1e-9)
+    # The radius is the smallest double >= the exact minimal distance D, so D > the double
+    # below the radius: nothing in that weighted ball leaves the range (vertices of each
+    # leaf). Not the ball of the witness's distance d: the witness is the vertex at the
+    # smallest double radius t that leaves, so d <= t, but D may be below d by up to one
+    # ulp of t, which among subnormals is most of t (x0 = 5e-324, width 3: the witness
+    # -1e-323 is 4.9e-324 away, -5e-324 leaves as well and is 3.3e-324 away; the radius
+    # 5e-324 holds for both).
+    b_lo, b_hi = weighted_ball_inward(x0, Fraction(math.nextafter(res.radius, 0.0)), w, 0.0)
     b_lo = np.where(movable, b_lo, x0)
     b_hi = np.where(movable, b_hi, x0)
     parts = []
@@ -158,6 +137,71 @@ def test_domain_scaled_radius_equals_lp_and_is_exact(data: st.DataObject, seed: 
     if parts:
         V = np.concatenate(parts)
         assert not outside(evaluate(policy, V)[:, j], allowed).any()
+
+
+def _tiny(terms: tuple[Term, ...]) -> Policy:
+    """Subnormal bias, underflowing products: a leaf at x0 <= 1e-300 beside constants."""
+    const = ConstantLeaf((-2.2e-311,))
+    return Policy("h", [Input("x0", low=0.0, high=0.5), Input("x1", low=-2.0, high=-2.0)],
+                  [Output("y0")], [Split(0, "<=", 1e-300, 1, 2),
+                                   LinearLeaf((LinearOutput(-2.2e-311, terms),)), const])
+
+
+def _nearest_beside_zero() -> Policy:
+    """x0 < -0.0 leads to a leaf far below the range; x0 = 5e-324 sits in a constant one."""
+    const = ConstantLeaf((-2.2e-311,))
+    low = LinearLeaf((LinearOutput(-2.2e-311, (Term(0, -4e-225), Term(1, 4e-225))),))
+    return Policy("h", [Input("x0", low=-1.0, high=2.0), Input("x1", low=-2.0, high=-2.0)],
+                  [Output("y0")], [Split(0, "<", -0.0, 1, 2), low, const])
+
+
+# Cases found by search (and the references' or the library's fault each one exposed):
+SCALED_CASES = {
+    # reference: its leaf sum at x0 (far from the leaf) rounded away the 3e-298 margin by
+    # which the leaf leaves, and it called the point robust (the library's witness replays)
+    "margin-below-rounding-at-x0": (
+        _tiny((Term(0, 4e-225), Term(1, -5.7e-298))), [0.3524547719997062, -2.0],
+        (None, 8.059768804334412e-298)),
+    # reference: a crossing in real arithmetic that the float64 sum never makes (4e-225·x
+    # underflows for x <= 1e-300); the library's None is right
+    "crossing-only-in-reals": (
+        _tiny((Term(0, 4e-225),)), [0.31848084366072715, -2.0], (-2.2e-311, -2.2e-311)),
+    # test: the inward ball; the radius (5e-324) holds for the nearest witness, -5e-324,
+    # 3.3e-324 away, and for -1e-323, 4.9e-324 away
+    "subnormal-witnesses": (
+        _nearest_beside_zero(), [5e-324, -2.0], (-2.4203288399140938e-225, -2.2e-311)),
+    # library: the weighted vertex stopped one double short of x + t·w (t·w rounded down,
+    # then added rounded down), so the radius was one ulp too large
+    "weighted-vertex-one-double-short": (
+        Policy("h", [Input("x0", low=-2.0, high=-2.0), Input("x1", low=-2.0, high=0.5)],
+               [Output("y0")],
+               [LinearLeaf((LinearOutput(-2.2e-311, (Term(0, 4e-225), Term(1, -1.0))),))]),
+        [-2.0, -1.9292008221363426], (0.2095243228221364, 2.429200822136343)),
+}
+
+
+@pytest.mark.parametrize("case", SCALED_CASES)
+def test_domain_scaled_cases_found_by_search(case: str) -> None:
+    policy, x0, allowed = SCALED_CASES[case]
+    check_domain_scaled(policy, np.array(x0), 0, allowed, np.ones(2, dtype=bool))
+
+
+def test_domain_scaled_radius_is_the_smallest_double_over_the_distance() -> None:
+    """The weighted-vertex case by hand: the radius is the witness's exact distance
+    (x1 moves 1.7197… of a width of 2.5) rounded up, and the farthest double within the
+    double below the radius does not leave the range."""
+    policy, x0, allowed = SCALED_CASES["weighted-vertex-one-double-short"]
+    res = min_perturbation(policy, x0, 0, allowed, scale="domain")
+    assert res.witness is not None and res.radius is not None
+    assert evaluate(policy, res.witness)[0] < allowed[0]
+    d = (Fraction(res.witness[1]) - Fraction(x0[1])) / Fraction(2.5)
+    below = Fraction(math.nextafter(res.radius, 0.0))
+    assert Fraction(res.radius) >= d > below
+    reach = Fraction(x0[1]) + below * Fraction(2.5)
+    farthest = float(reach)
+    if Fraction(farthest) > reach:
+        farthest = math.nextafter(farthest, -math.inf)
+    assert evaluate(policy, [-2.0, farthest])[0] >= allowed[0]
 
 
 def two_inputs(high_b: float | None = 100.0) -> Policy:

@@ -264,35 +264,38 @@ def _linf_problem(n: int) -> tuple:
 
     if n not in _LP_CACHE:
         x, t = cp.Variable(n), cp.Variable()
-        lo, hi, c, x0 = (cp.Parameter(n) for _ in range(4))
+        lo, hi, c, x0, w = (cp.Parameter(n) for _ in range(5))
         rhs = cp.Parameter()
-        problem = cp.Problem(cp.Minimize(t), [x >= lo, x <= hi, x - x0 <= t, x0 - x <= t,
-                                              c @ x >= rhs])
-        _LP_CACHE[n] = (problem, t, lo, hi, c, x0, rhs)
+        problem = cp.Problem(cp.Minimize(t), [x >= lo, x <= hi, x - x0 <= cp.multiply(w, t),
+                                              x0 - x <= cp.multiply(w, t), c @ x >= rhs])
+        _LP_CACHE[n] = (problem, t, lo, hi, c, x0, w, rhs)
     return _LP_CACHE[n]
 
 
 def linf_lp(x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, c: np.ndarray,
-            rhs: float) -> float:
-    """min t s.t. |x − x0|∞ <= t, lo <= x <= hi, c·x >= rhs (a cvxpy LP, HiGHS simplex);
-    inf when infeasible. Fixed inputs are given as lo = hi = x0. Bounds must be finite.
-    c = 0: feasible (at the distance to the box) iff 0 >= rhs."""
+            rhs: float, width: np.ndarray | None = None) -> float:
+    """min t s.t. |x − x0| <= t·width (elementwise; width 1 unless given, positive),
+    lo <= x <= hi, c·x >= rhs (a cvxpy LP, HiGHS simplex); inf when infeasible. Fixed
+    inputs are given as lo = hi = x0. Bounds must be finite. c = 0: feasible (at the
+    distance to the box) iff 0 >= rhs."""
     import cvxpy as cp
 
+    w = np.ones_like(x0) if width is None else np.asarray(width, dtype=np.float64)
     scale = float(np.abs(c).max())
     if scale == 0 or rhs == -math.inf:
-        return box_distance(x0, lo, hi, np.inf) if rhs <= 0 else math.inf
+        return box_distance(x0, lo, hi, np.inf, w) if rhs <= 0 else math.inf
     # Scaled so that the solver's absolute feasibility tolerance means the same for every
     # leaf (1e-162·x >= 1e-15 must not pass as "feasible within 1e-10").
     c, rhs = c / scale, rhs / scale
     if rhs > float(c @ np.where(c > 0, hi, lo)):
         return math.inf  # beyond the leaf's largest value (HiGHS reads |rhs| >= 1e20 as inf)
     if rhs <= float(c @ np.where(c > 0, lo, hi)):
-        return box_distance(x0, lo, hi, np.inf)  # met everywhere in the leaf
-    problem, t, p_lo, p_hi, p_c, p_x0, p_rhs = _linf_problem(len(x0))
-    p_lo.value, p_hi.value, p_c.value, p_x0.value = lo, hi, c, x0
+        return box_distance(x0, lo, hi, np.inf, w)  # met everywhere in the leaf
+    problem, t, p_lo, p_hi, p_c, p_x0, p_w, p_rhs = _linf_problem(len(x0))
+    p_lo.value, p_hi.value, p_c.value, p_x0.value, p_w.value = lo, hi, c, x0, w
     p_rhs.value = rhs
-    problem.solve(solver=cp.HIGHS, primal_feasibility_tolerance=1e-10,
+    # no warm start: HiGHS started from the previous leaf's basis fails now and then
+    problem.solve(solver=cp.HIGHS, warm_start=False, primal_feasibility_tolerance=1e-10,
                   dual_feasibility_tolerance=1e-10)
     if problem.status == cp.INFEASIBLE:
         return math.inf
@@ -309,9 +312,11 @@ def norm_of(v: np.ndarray, order: float) -> float:
     return math.fsum(a) if order == 1 else math.hypot(*a)
 
 
-def box_distance(x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, norm: float) -> float:
+def box_distance(x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, norm: float,
+                 width: np.ndarray | None = None) -> float:
+    """‖gap / width‖ from x0 to the box (width 1 unless given)."""
     gap = np.maximum(np.maximum(lo - x0, x0 - hi), 0.0)
-    return norm_of(gap, norm)
+    return norm_of(gap if width is None else gap / width, norm)
 
 
 def l1_greedy(x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, c: np.ndarray,

@@ -16,11 +16,14 @@ Per leaf (its float box [lo, hi]) and per direction (above b, below a):
   deployed output at the vertex is then checked with the reference evaluator and t is
   bisected over the doubles around t*, so the witness is a float64 input the controller
   really maps outside [a, b], and the radius reported is that witness's exact (weighted)
-  distance, rounded up to a double (float-exact; within rounding of t*).
+  distance, rounded up to a double: the smallest double at least the distance of the
+  nearest float64 input that leaves (float-exact; within rounding of t*). Weighted
+  vertices are exact too: the last double within t·w of x (``_floor_add_mul``).
 - L1 and L2: per leaf, a convex program (LP / SOCP) with cvxpy: min ‖x − x0‖ over the leaf
   box with the output's leaf function past the bound. Leaves are visited in order of
   their L∞ distance (a lower bound on both norms) and skipped once it exceeds the best
-  radius found. Results are accurate to the solver tolerance; witnesses are replayed.
+  radius found. Results are accurate to the solver tolerance, checked by each program's
+  dual bound (``Perturbation.lower``; see ``verify.convex``); witnesses are replayed.
 
 Whether a leaf can leave [a, b] at all is decided in float64 exactly: the deployed output
 at the leaf's extreme vertex (see ``verify.ranges``).
@@ -28,7 +31,10 @@ at the leaf's extreme vertex (see ``verify.ranges``).
 Many points are answered in one pass over the leaves: the distance from every point to
 every leaf box that can leave the range (chunks of points, to bound memory), then the
 closed form only for the pairs no farther than the nearest leaf's crossing, and the
-bisection over the doubles only for the pairs that can decide each point's answer.
+bisection over the doubles only for the pairs that can decide each point's answer: those
+whose real crossing is within ``_TIE`` of the best, then every pair nearer than the float
+radius found whose crossing, with the threshold lowered by the float64 leaf sum's largest
+rounding, is not beyond it (a rounded sum can cross far from its real t*).
 """
 
 from __future__ import annotations
@@ -53,7 +59,7 @@ from icct.ir import (
 )
 from icct.ir.boxes import Bounds
 
-from .floats import DBL_MAX, first_above, last_below
+from .floats import DBL_MAX, first_above, float_down, last_below
 from .ranges import nan_free, nan_witness, vertices
 from .regions import Regions, regions
 
@@ -66,6 +72,7 @@ _BRACKET = 2.0 ** -46  # relative width around t* searched over the doubles
 _GRID = 256  # most probes per bracket and round of that search
 _GRID_ROWS = 1 << 14  # probes per round over all brackets
 _TIE = 1e-9  # pairs whose crossing is within this (relative) of the best are bisected
+_EPS = float(np.finfo(np.float64).eps)
 
 
 @dataclass(frozen=True)
@@ -80,6 +87,10 @@ class Perturbation:
     norm: str
     method: str
     scale: str = "units"  # "units": input units; "domain": fractions of the domain widths
+    # L1 / L2: a lower bound on the smallest radius (the solvers' dual bound); equal to the
+    # radius to within 1e-7 of it unless the method says "NOT certified minimal". L∞: None
+    # (the radius is exact).
+    lower: float | None = None
 
 
 @dataclass(frozen=True)
@@ -206,11 +217,23 @@ def _up_sub(x: np.ndarray, t: np.ndarray) -> np.ndarray:
 _SPLIT = 134217729.0  # 2**27 + 1: Veltkamp's splitter for Dekker's exact product
 
 
-def _down_mul(t: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """A double <= t·w (real product), elementwise, t, w >= 0: fl(t·w), or the double
-    below it where that rounded up (Dekker's exact product error, no FMA needed); one
-    step down, unchecked, where the product is too large for the split."""
-    with np.errstate(over="ignore", invalid="ignore"):
+def _two_sum(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """s, e with s = fl(a + b) and s + e = a + b exactly (Knuth's TwoSum; finite s)."""
+    s = a + b
+    bb = s - a
+    return s, (a - (s - bb)) + (b - bb)
+
+
+def _floor_add_mul(x: np.ndarray, t: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """The largest double <= x + t·w (real arithmetic), elementwise, t, w >= 0, clipped to
+    ±DBL_MAX.
+
+    t·w = p + f exactly (Dekker), x + p = s + e1, e1 + f = g + e2, s + g = S + e3 (TwoSum),
+    so x + t·w = S + e3 + e2 exactly, and fl(e3 + e2) has the sign of e3 + e2. S is the
+    sum rounded to nearest of a value within a tiny e2 of x + t·w, so the floor is S, or
+    the double below it where e3 + e2 < 0. Where the split could overflow or its products
+    underflow (|t·w| below 2**-900), the rationals decide."""
+    with np.errstate(over="ignore", invalid="ignore", under="ignore"):
         p = t * w
         th = _SPLIT * t
         th = th - (th - t)
@@ -218,10 +241,20 @@ def _down_mul(t: np.ndarray, w: np.ndarray) -> np.ndarray:
         wh = _SPLIT * w
         wh = wh - (wh - w)
         wl = w - wh
-        err = (((th * wh - p) + th * wl) + tl * wh) + tl * wl  # t·w − p, exactly
-    exact = (np.abs(p) < 1e290) & (t < 1e290) & (w < 1e290)  # no overflow in the split
-    down = np.nextafter(p, 0.0)
-    return np.where(exact, np.where(err < 0, down, p), np.where(np.isinf(p), p, down))
+        f = (((th * wh - p) + th * wl) + tl * wh) + tl * wl  # t·w − p, exactly
+        s, e1 = _two_sum(x, p)
+        g, e2 = _two_sum(e1, f)
+        S, e3 = _two_sum(s, g)
+        out = np.where(e3 + e2 < 0, np.nextafter(S, -np.inf), S)
+    x, t, w = np.broadcast_arrays(x, t, w)
+    sure = (((p == 0) | (p >= 2.0 ** -900)) & (p < 1e290) & (t < 1e290) & (w < 1e290)
+            & (np.abs(x) < 1e290) & np.isfinite(S))
+    if not sure.all():
+        out = np.array(out, dtype=np.float64)
+        for i in zip(*np.nonzero(~sure), strict=True):
+            value = Fraction(float(x[i])) + Fraction(float(t[i])) * Fraction(float(w[i]))
+            out[i] = DBL_MAX if value >= Fraction(DBL_MAX) else max(-DBL_MAX, float_down(value))
+    return out
 
 
 @dataclass(frozen=True)
@@ -263,9 +296,32 @@ class _Pairs:
         return np.maximum(self.d, np.where(np.abs(self.c) > 0, stop, 0.0).max(axis=1,
                                                                                 initial=0.0))
 
-    def crossing(self, threshold: float) -> np.ndarray:
+    def rounding(self, t: np.ndarray) -> np.ndarray:
+        """(K,) a bound on |float64 leaf sum − real leaf sum| at any input within t (times
+        the units) of x in the leaf box, as the reference evaluator sums (bias + c0·x0 +
+        ..., left to right; k terms: at most k·eps/2 of the terms' magnitudes, here
+        (k + 2)·eps), plus half the smallest subnormal per product (which may underflow)."""
+        terms = self.reg.terms
+        k = max((len(out) for row in terms for out in row), default=0) if terms else \
+            self.c.shape[1]
+        acoef = np.abs(self.c)
+        if any(len({f for f, _ in out}) < len(out) for row in terms for out in row):
+            acoef = np.zeros_like(self.c)  # a feature in two terms: |c| can understate
+            for i, r in enumerate(self.r.tolist()):
+                for f, coef in terms[r][self.q.output]:
+                    acoef[i, f] += abs(coef)
+        with np.errstate(over="ignore", invalid="ignore"):
+            step = t[:, None] * self.q.width
+            reach = np.maximum(np.abs(np.clip(self.x - step, self.lo, self.hi)),
+                               np.abs(np.clip(self.x + step, self.lo, self.hi)))
+            mag = np.where(self.q.movable, reach, np.abs(self.x))
+            total = np.abs(self.reg.bias[self.r, self.q.output]) + (acoef * mag).sum(axis=1)
+            return (k + 2) * _EPS * total + (k + 1) * 2.0 ** -1074
+
+    def crossing(self, threshold: float | np.ndarray) -> np.ndarray:
         """Real-arithmetic smallest t >= d where the leaf's extreme reaches ``threshold``
-        (in sign-adjusted leaf-value units); inf where it never does."""
+        (in sign-adjusted leaf-value units, one per pair or one for all); inf where it
+        never does."""
         c, lo, hi, x, w, mov = self.c, self.lo, self.hi, self.x, self.q.width, self.q.movable
         with np.errstate(over="ignore", invalid="ignore"):
             t0 = self.d[:, None]  # the radius-d box touches the leaf: start there
@@ -338,10 +394,18 @@ def _distances(reg: Regions, q: _Query, X: np.ndarray, rows: np.ndarray) -> np.n
 
 def _side(policy: Policy, reg: Regions, q: _Query, X: np.ndarray, sign: float,
           threshold: float) -> tuple[_Pairs, np.ndarray, np.ndarray] | None:
-    """The pairs that can decide each point's answer on one side, with their crossing t*
-    and saturation radius: exactly the pairs the all-pairs closed form keeps (t* within
-    ``_TIE`` of the point's best), found without the closed form for far leaves, whose
-    distance d <= t* already exceeds a crossing found nearer."""
+    """Every pair that can decide each point's answer on one side, bisected: (pairs,
+    radius, witness).
+
+    First the pairs the all-pairs closed form would pick (t* within ``_TIE`` of the
+    point's best), found without the closed form for far leaves, whose distance d <= t*
+    already exceeds a crossing found nearer. Their float radii R are exact, but t* is
+    real arithmetic: where the float64 leaf sum rounds (cancellation, underflow) a leaf's
+    float crossing can lie far from its t*, so R can exceed the best t* and another leaf
+    can cross in floats before R. So then every pair with d <= R whose float crossing is
+    not surely beyond R — the real crossing of the threshold lowered by the sum's largest
+    rounding at radius R (``_Pairs.rounding``) — is bisected too; what is left cannot be
+    nearer than R."""
     every = q.movable.all()
     rows = np.flatnonzero(_leaf_feasible(policy, reg, q, sign)) if every \
         else np.arange(len(reg))
@@ -369,7 +433,33 @@ def _side(policy: Policy, reg: Regions, q: _Query, X: np.ndarray, sign: float,
     np.minimum.at(low, p, tstar)
     with np.errstate(over="ignore"):
         keep = np.flatnonzero(tstar <= low[p] * (1 + _TIE) + 1e-300)
-    return _Pairs.of(reg, q, X, sign, p[keep], r[keep]), tstar[keep], saturate[keep]
+    pairs = _Pairs.of(reg, q, X, sign, p[keep], r[keep])
+    radius, witness = _bisect(policy, q, pairs, tstar[keep], saturate[keep])
+    best = np.full(len(X), np.inf)
+    np.minimum.at(best, pairs.p, radius)
+    # d is two roundings from the exact distance, which no witness of the leaf undercuts
+    tried = np.zeros(d.shape, dtype=bool)
+    tried[p[keep], k[keep]] = True
+    with np.errstate(over="ignore"):
+        p2, k2 = np.nonzero(~tried & np.isfinite(d) & (d <= (best * (1 + 4 * _EPS))[:, None]))
+    if not len(p2):
+        return pairs, radius, witness
+    more = np.zeros(len(p2), dtype=bool)
+    for part in _chunks(len(p2), X.shape[1]):
+        cand = _Pairs.of(reg, q, X, sign, p2[part], rows[k2[part]])
+        r_cap = best[cand.p]
+        lowered = sign * threshold - 2 * cand.rounding(r_cap)  # 2x: the closed form's own
+        with np.errstate(over="ignore"):
+            more[part] = cand.crossing(lowered) * (1 - 2.0 ** -40) <= r_cap
+    if not more.any():
+        return pairs, radius, witness
+    p2, r2 = p2[more], rows[k2[more]]
+    tstar2, saturate2 = _tstar(reg, q, X, sign, threshold, p2, r2)
+    extra = _Pairs.of(reg, q, X, sign, p2, r2)
+    radius2, witness2 = _bisect(policy, q, extra, tstar2, saturate2)
+    both = _Pairs.of(reg, q, X, sign, np.concatenate([pairs.p, p2]),
+                     np.concatenate([pairs.r, r2]))
+    return both, np.concatenate([radius, radius2]), np.concatenate([witness, witness2])
 
 
 def _chunks(count: int, n: int) -> list[slice]:
@@ -402,8 +492,7 @@ def _linf_chunk(policy: Policy, reg: Regions, q: _Query,
         found = _side(policy, reg, q, X, sign, threshold)
         if found is None:
             continue
-        pairs, tstar, saturate = found
-        radius, witness = _bisect(policy, q, pairs, tstar, saturate)
+        pairs, radius, witness = found
         leaf = reg.leaf[pairs.r]
         # per point: smallest radius, then lowest leaf id, against what the other side found
         radius = np.concatenate([best_t, radius])
@@ -434,10 +523,13 @@ def _bisect(policy: Policy, q: _Query, pairs: _Pairs, tstar: np.ndarray,
         extreme that is still within t (times its unit) of x."""
         t = t[:, None]
         xk, lok, hik, ck = x[k], lo[k], hi[k], c[k]
-        step = _down_mul(t, q.width) if weighted else t
         # clipped to the box both ways: d is rounded, and x + d may fall short of lo
-        up = np.clip(_down_add(xk, step), lok, hik)
-        down = np.clip(_up_sub(xk, step), lok, hik)
+        if weighted:  # the last double within t·w, exactly (not t·w rounded, then added)
+            up = np.clip(_floor_add_mul(xk, t, q.width), lok, hik)
+            down = np.clip(-_floor_add_mul(-xk, t, q.width), lok, hik)
+        else:
+            up = np.clip(_down_add(xk, t), lok, hik)
+            down = np.clip(_up_sub(xk, t), lok, hik)
         moved = np.where(ck > 0, up, np.where(ck < 0, down, np.clip(xk, lok, hik)))
         return np.where(mov[k], moved, xk)
 
@@ -448,11 +540,17 @@ def _bisect(policy: Policy, q: _Query, pairs: _Pairs, tstar: np.ndarray,
 
     K = len(pairs)
     everyone = np.arange(K)
-    d = pairs.d
+    # weighted d is rounded twice ((lo − x) / w) and may exceed the exact distance by an
+    # ulp; two doubles below it is surely not above (the vertices are clipped to the box)
+    d = np.nextafter(np.nextafter(pairs.d, 0.0), 0.0) if weighted else pairs.d
     # A tight bracket around the real crossing t*; where rounding puts the float crossing
     # outside it, fall back to [d, inf] (inf: every coordinate saturated, known bad).
     lo_t = np.maximum(d, tstar * (1 - _BRACKET))
-    hi_t = np.maximum(lo_t, np.minimum(tstar * (1 + _BRACKET), saturate))
+    # tstar·(1 + _BRACKET) overflows to inf only for tstar within 2**-46 of DBL_MAX; the
+    # real product then exceeds every double, so min(inf, saturate) is saturate, as it
+    # would be unrounded (and inf where saturate is inf: the end known to be bad)
+    with np.errstate(over="ignore"):
+        hi_t = np.maximum(lo_t, np.minimum(tstar * (1 + _BRACKET), saturate))
     first = bad(np.concatenate([hi_t, lo_t, d]), np.tile(everyone, 3)).reshape(3, K)
     hi_t = np.where(first[0], hi_t, np.inf)
     lo_t = np.where(first[1], d, lo_t)
