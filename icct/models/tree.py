@@ -57,7 +57,7 @@ class _Tree(nn.Module):
     """Decision nodes and routing shared by ICCT and IDCT."""
 
     def __init__(self, n_inputs: int, leaves: int, mode: Mode, gumbel: bool, tau: float,
-                 dtype: torch.dtype) -> None:
+                 dtype: torch.dtype, alpha: float = 1.0) -> None:
         super().__init__()
         self.depth = check_leaves(leaves)
         if n_inputs < 1:
@@ -66,12 +66,14 @@ class _Tree(nn.Module):
             raise ValueError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
         if tau <= 0:
             raise ValueError(f"tau must be positive, got {tau}")
+        if not alpha > 0:
+            raise ValueError(f"the initial steepness alpha must be positive, got {alpha}")
         self.n_inputs, self.leaves, self.mode, self.gumbel, self.tau = (
             n_inputs, leaves, mode, gumbel, tau)
         n_nodes = leaves - 1
         self.node_weight = nn.Parameter(torch.rand(n_nodes, n_inputs, dtype=dtype))
         self.comparator = nn.Parameter(torch.randn(n_nodes, dtype=dtype))
-        self.alpha = nn.Parameter(torch.ones(n_nodes, dtype=dtype))
+        self.alpha = nn.Parameter(torch.full((n_nodes,), float(alpha), dtype=dtype))
 
     @property
     def n_nodes(self) -> int:
@@ -120,8 +122,9 @@ class ICCT(_Tree):
 
     def __init__(self, n_inputs: int, n_outputs: int, leaves: int, features: int | None = 2,
                  *, mode: Mode = "crisp", l1: float = 0.0, gumbel: bool = False,
-                 tau: float = 1.0, dtype: torch.dtype = torch.float32) -> None:
-        super().__init__(n_inputs, leaves, mode, gumbel, tau, dtype)
+                 tau: float = 1.0, alpha: float = 1.0,
+                 dtype: torch.dtype = torch.float32) -> None:
+        super().__init__(n_inputs, leaves, mode, gumbel, tau, dtype, alpha)
         if features is not None and not 0 <= features <= n_inputs:
             raise ValueError(f"features must be between 0 and the number of inputs "
                              f"({n_inputs}) or None (complete leaves), got {features}")
@@ -169,11 +172,26 @@ class ICCT(_Tree):
         """(B, leaves, outputs): every leaf's controller output."""
         if self.leaf_kind == "static":
             return self.leaf_value.expand(x.shape[0], -1, -1)
+        # Linear leaves add their terms in the export's order, ((b + w_0·x_0) + w_1·x_1)
+        # + ..., so a float64 copy computes the IR's leaf values bit for bit.
         if self.leaf_kind == "complete":
-            return torch.einsum("lom,bm->blo", self.leaf_weight, x) + self.leaf_bias
-        chosen, _ = self.selection()
+            value = self.leaf_bias.expand(x.shape[0], -1, -1)
+            for j in range(self.n_inputs):
+                value = value + self.leaf_weight[..., j] * x[:, None, None, j]
+            return value
+        # Sparse leaves: the bias is the sum of the picked biases in picking order, the
+        # terms follow in that order; the straight-through term adds an exact zero and
+        # carries the selector's gradient.
+        chosen, picked = self.selection()
+        bias = self.leaf_bias.gather(-1, picked)
+        weight = self.leaf_weight.gather(-1, picked)
+        value = x.new_zeros((x.shape[0], *bias.shape[:-1]))
+        for r in range(picked.shape[-1]):
+            value = value + bias[..., r]
+        for r in range(picked.shape[-1]):
+            value = value + weight[..., r] * x[:, picked[..., r]]
         terms = self.leaf_weight * x[:, None, None, :] + self.leaf_bias
-        return (chosen * terms).sum(dim=-1)
+        return value + ((chosen - chosen.detach()) * terms).sum(dim=-1)
 
     def forward_leaves(self, x: Tensor) -> tuple[Tensor, Tensor]:
         """(leaf weights (B, leaves), mean output (B, outputs))."""
@@ -198,9 +216,9 @@ class IDCT(_Tree):
     """Interpretable discrete control tree: a distribution over ``n_actions`` actions."""
 
     def __init__(self, n_inputs: int, n_actions: int, leaves: int, *, mode: Mode = "crisp",
-                 gumbel: bool = False, tau: float = 1.0,
+                 gumbel: bool = False, tau: float = 1.0, alpha: float = 1.0,
                  dtype: torch.dtype = torch.float32) -> None:
-        super().__init__(n_inputs, leaves, mode, gumbel, tau, dtype)
+        super().__init__(n_inputs, leaves, mode, gumbel, tau, dtype, alpha)
         if n_actions < 1:
             raise ValueError(f"an IDCT needs at least one action, got {n_actions}")
         self.n_actions = n_actions
