@@ -55,23 +55,41 @@ def _train(args: argparse.Namespace) -> int:
                          features=args.features, steps=args.steps, seed=args.seed,
                          eval_every=args.eval_every, eval_episodes=args.eval_episodes,
                          learning_starts=args.learning_starts, batch_size=args.batch_size,
-                         learning_rate=args.lr, gumbel=args.gumbel, l1=args.l1)
+                         learning_rate=args.lr, gumbel=args.gumbel, l1=args.l1,
+                         actor=args.actor, leaf_lr=args.leaf_lr, node_lr=args.node_lr,
+                         alpha_init=args.alpha_init, argmax_tau=args.argmax_tau,
+                         log_std=args.log_std, critic=tuple(args.critic),
+                         gradient_steps=args.gradient_steps, ent_coef_init=args.ent_coef_init,
+                         target_entropy=args.target_entropy)
     with _usage_errors():
         summary = train_run(config, args.output, stream=None if args.quiet else sys.stderr)
-    torch_r, ir_r = summary["final"]["torch"], summary["final"]["ir"]
+    final = summary["final"]
     if args.json:
         print_json({"run": args.output, "train_seconds": summary["train_seconds"],
                     "env_steps_per_second": summary["env_steps_per_second"],
-                    "torch_returns": torch_r, "ir_returns": ir_r})
+                    "torch_returns": final.get("torch"), "ir_returns": final.get("ir"),
+                    "torch_float32_returns": final["torch_float32"],
+                    "near_threshold_steps": final.get("near_threshold_steps")})
+        return 0
+    what = f"a {args.leaves}-leaf tree" if args.actor == "tree" else "an MLP actor"
+    print(f"trained {args.algo} with {what} on {args.env}: {args.steps} steps in "
+          f"{summary['train_seconds']:.1f} s ({summary['env_steps_per_second']:.0f} steps/s)")
+    f32 = final["torch_float32"]
+    if "ir" in final:
+        t, ir = final["torch"], final["ir"]
+        print(f"evaluation return over {len(ir)} episodes: IR policy {_avg(ir)}, torch "
+              f"tree in float64 {_avg(t)} ({final['near_threshold_steps']} observations "
+              f"within 1e-9 of a threshold), float32 training model {_avg(f32)}")
+        files = "model.zip policy.json evaluations.json"
     else:
-        print(f"trained {args.algo} with a {args.leaves}-leaf tree on {args.env}: "
-              f"{args.steps} steps in {summary['train_seconds']:.1f} s "
-              f"({summary['env_steps_per_second']:.0f} steps/s)")
-        print(f"evaluation return over {len(torch_r)} episodes: torch model "
-              f"{sum(torch_r) / len(torch_r):.1f}, IR policy {sum(ir_r) / len(ir_r):.1f}")
-        print(f"wrote {args.output}/: model.zip policy.json evaluations.json "
-              f"learning_curve.png")
+        print(f"evaluation return over {len(f32)} episodes: {_avg(f32)}")
+        files = "model.zip evaluations.json"
+    print(f"wrote {args.output}/: {files} config.json learning_curve.png")
     return 0
+
+
+def _avg(values: list[float]) -> str:
+    return f"{sum(values) / len(values):.1f}"
 
 
 def _export(args: argparse.Namespace) -> int:
@@ -115,7 +133,10 @@ def register(command: AddCommand, sub: Any) -> None:
     """Add ``train``, ``export`` and ``demo`` (no POLICY argument) to ``sub`` and
     ``rollout`` through ``command``."""
 
+    from ..recipe import ACTORS, LOG_STDS, TrainConfig
+
     plain = partial(add_plain, sub)
+    d = TrainConfig("")
 
     t = plain("train", _train, "Train a tree policy with stable-baselines3 (SAC with an ICCT "
               "actor, or PPO with an IDCT) and write a run directory.")
@@ -125,14 +146,43 @@ def register(command: AddCommand, sub: Any) -> None:
     t.add_argument("--leaves", type=int_at_least(1), default=4, help="leaves (a power of two)")
     t.add_argument("--features", type=_features, default=2,
                    help="features per leaf controller: 0 (static), e, or 'all' (complete)")
-    t.add_argument("--steps", type=int_at_least(1), default=20_000, help="environment steps")
+    t.add_argument("--steps", type=int_at_least(1), default=d.steps,
+                   help="environment steps (default: %(default)s)")
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--eval-every", type=int_at_least(1), default=5_000, metavar="STEPS")
     t.add_argument("--eval-episodes", type=int_at_least(1), default=5, metavar="N")
-    t.add_argument("--learning-starts", type=int, default=1_000, metavar="STEPS",
-                   help="SAC: random steps before learning")
-    t.add_argument("--batch-size", type=int_at_least(1), default=256)
-    t.add_argument("--lr", type=float, default=5e-4, help="learning rate")
+    t.add_argument("--actor", choices=ACTORS, default="tree",
+                   help="tree (ICCT/IDCT) or mlp (SB3's MLP: an expert to distill)")
+    t.add_argument("--learning-starts", type=int, default=d.learning_starts, metavar="STEPS",
+                   help="SAC: random steps before learning (default: %(default)s)")
+    t.add_argument("--batch-size", type=int_at_least(1), default=d.batch_size,
+                   help="default: %(default)s")
+    t.add_argument("--lr", type=float, default=d.learning_rate,
+                   help="learning rate (the critic's, and the actor's where not set below; "
+                   "default: %(default)s)")
+    sac = t.add_argument_group("SAC with an ICCT actor (defaults: the recipe of "
+                               "bench/train_recipe.py)")
+    sac.add_argument("--leaf-lr", type=float, default=d.leaf_lr, metavar="LR",
+                     help="learning rate of the leaf controllers (default: %(default)s)")
+    sac.add_argument("--node-lr", type=float, default=d.node_lr, metavar="LR",
+                     help="learning rate of the decision nodes and leaf feature selectors "
+                     "(default: %(default)s; None: --lr)")
+    sac.add_argument("--alpha-init", type=float, default=d.alpha_init, metavar="A",
+                     help="initial node steepness (default: %(default)s)")
+    sac.add_argument("--argmax-tau", type=float, default=d.argmax_tau, metavar="T",
+                     help="temperature of the straight-through argmaxes (default: "
+                     "%(default)s)")
+    sac.add_argument("--log-std", choices=LOG_STDS, default=d.log_std,
+                     help="a log-std per leaf or one shared (default: %(default)s)")
+    sac.add_argument("--critic", type=int_at_least(1), nargs="+", default=list(d.critic),
+                     metavar="UNITS", help="hidden units of the Q networks (default: "
+                     f"{' '.join(map(str, d.critic))})")
+    sac.add_argument("--gradient-steps", type=int_at_least(1), default=d.gradient_steps,
+                     metavar="N", help="updates per environment step (default: %(default)s)")
+    sac.add_argument("--ent-coef-init", type=float, default=d.ent_coef_init, metavar="C",
+                     help="initial entropy coefficient (default: %(default)s)")
+    sac.add_argument("--target-entropy", type=float, default=d.target_entropy, metavar="H",
+                     help="entropy target (default: %(default)s; None: -(action dims))")
     t.add_argument("--gumbel", action="store_true", help="Gumbel-softmax argmax (ablation)")
     t.add_argument("--l1", type=float, default=0.0,
                    help="ICCT-L1-sparse penalty (needs --features all)")

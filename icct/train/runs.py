@@ -2,69 +2,41 @@
 learning curve, and load or export a run later.
 
 A run directory holds ``config.json``, ``model.zip`` (the SB3 checkpoint), ``policy.json``
-(the IR), ``evaluations.json`` (returns during training, and the final returns of the torch
-model and of the IR policy on the same episode seeds) and ``learning_curve.png``.
+(the IR; not for an MLP actor), ``evaluations.json`` (returns during training, and the final
+returns of a float64 copy of the torch tree and of the IR policy on the same episode seeds,
+with the float32 model's beside them: ``final_returns``) and ``learning_curve.png``.
 """
 
 from __future__ import annotations
 
 import json
+import os
+import shutil
 import sys
+import tempfile
 import time
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, fields
 from pathlib import Path
 from typing import Any, TextIO
 
+import gymnasium as gym
 import torch
 from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.base_class import BaseAlgorithm
 
 from ..ir import Policy, dumps
 from ..ir.jsonio import write_text_atomic
-from ..models import check_leaves
+from ..recipe import TrainConfig
 from .callbacks import EvaluationCallback
+from .double import float64_returns
 from .environments import make_env
 from .errors import TrainError
 from .export import export_agent
 from .ppo import make_ppo
 from .rollout import rollout, run_episodes
-from .sac import make_sac
+from .sac import SAC_DEFAULTS, make_sac
 
-ALGOS = ("sac", "ppo")
 EVAL_SEED = 10_000  # evaluation episodes never reuse training seeds
-
-
-@dataclass(frozen=True)
-class TrainConfig:
-    """What a run was trained with (written to ``config.json``)."""
-
-    env_id: str
-    algo: str = "sac"
-    leaves: int = 4
-    features: int | None = 2
-    steps: int = 20_000
-    seed: int = 0
-    eval_every: int = 5_000
-    eval_episodes: int = 5
-    learning_starts: int = 1_000
-    batch_size: int = 256
-    learning_rate: float = 5e-4
-    gumbel: bool = False
-    l1: float = 0.0
-
-    def check(self) -> None:
-        """TrainError naming the first bad setting."""
-        if self.algo not in ALGOS:
-            raise TrainError(f"algo must be one of {', '.join(ALGOS)}, got {self.algo!r}")
-        try:
-            check_leaves(self.leaves)
-        except ValueError as exc:
-            raise TrainError(str(exc)) from None
-        for name in ("steps", "eval_every", "eval_episodes", "batch_size"):
-            if getattr(self, name) < 1:
-                raise TrainError(f"{name} must be at least 1, got {getattr(self, name)}")
-        if self.features is not None and self.features < 0:
-            raise TrainError(f"features must be >= 0, got {self.features}")
 
 
 def make_agent(config: TrainConfig) -> BaseAlgorithm:
@@ -79,13 +51,29 @@ def make_agent(config: TrainConfig) -> BaseAlgorithm:
     try:
         if config.algo == "ppo":
             n_steps = min(2048, config.steps)
-            return make_ppo(env, leaves=config.leaves, seed=config.seed, tree_kwargs=tree,
-                            learning_rate=config.learning_rate, n_steps=n_steps,
-                            batch_size=min(config.batch_size, n_steps))
+            ppo = {"learning_rate": config.learning_rate, "n_steps": n_steps,
+                   "batch_size": min(config.batch_size, n_steps)}
+            if config.actor == "mlp":
+                return PPO("MlpPolicy", env, seed=config.seed, device="cpu", verbose=0, **ppo)
+            return make_ppo(env, leaves=config.leaves, seed=config.seed, tree_kwargs=tree, **ppo)
+        if not isinstance(env.action_space, gym.spaces.Box):
+            raise TrainError(f"SAC needs a continuous (Box) action space, got "
+                             f"{env.action_space}")
+        sac = {"learning_starts": config.learning_starts, "batch_size": config.batch_size,
+               "learning_rate": config.learning_rate, "gradient_steps": config.gradient_steps,
+               "ent_coef": f"auto_{config.ent_coef_init}",
+               "target_entropy": "auto" if config.target_entropy is None
+               else config.target_entropy}
+        if config.actor == "mlp":
+            return SAC("MlpPolicy", env, seed=config.seed, device="cpu", verbose=0,
+                       policy_kwargs={"net_arch": {"pi": [256, 256], "qf": list(config.critic)}},
+                       **{**SAC_DEFAULTS, **sac})
+        lr = config.learning_rate
+        scales = {"nodes": (config.node_lr or lr) / lr, "leaves": (config.leaf_lr or lr) / lr}
         return make_sac(env, leaves=config.leaves, features=config.features, seed=config.seed,
-                        tree_kwargs={**tree, "l1": config.l1},
-                        learning_starts=config.learning_starts, batch_size=config.batch_size,
-                        learning_rate=config.learning_rate)
+                        tree_kwargs={**tree, "l1": config.l1, "alpha": config.alpha_init,
+                                     "tau": config.argmax_tau},
+                        log_std=config.log_std, lr_scales=scales, critic=config.critic, **sac)
     except ValueError as exc:
         raise TrainError(str(exc)) from None
 
@@ -116,23 +104,56 @@ def train_run(config: TrainConfig, run_dir: str | Path, stream: TextIO | None = 
     start = time.perf_counter()
     agent.learn(total_timesteps=config.steps, callback=callback)
     seconds = time.perf_counter() - start
-    run_dir.mkdir(parents=True, exist_ok=True)
-    write_text_atomic(run_dir / "config.json", json.dumps(asdict(config), indent=2) + "\n")
-    agent.save(run_dir / "model.zip")
-    policy = export_agent(agent, config.env_id, metadata=_run_metadata(config))
-    write_text_atomic(run_dir / "policy.json", dumps(policy))
-    final = callback.evaluations[-1]
     summary = {
         "config": asdict(config),
         "train_seconds": seconds,
         "env_steps_per_second": config.steps / seconds,
         "evaluations": callback.evaluations,
-        "final": {"torch": final["returns"],
-                  "ir": rollout(policy, config.env_id, config.eval_episodes, EVAL_SEED)},
+        "final": {"torch_float32": callback.evaluations[-1]["returns"]},
     }
-    write_text_atomic(run_dir / "evaluations.json", json.dumps(summary, indent=2) + "\n")
-    plot_learning_curve(summary, run_dir / "learning_curve.png")
+    policy = None
+    if config.actor == "tree":
+        policy = export_agent(agent, config.env_id, metadata=_run_metadata(config))
+        summary["final"] = final_returns(agent, policy, config.env_id, config.eval_episodes,
+                                         summary["final"]["torch_float32"])
+    write_run(run_dir, agent, policy, {"config.json": asdict(config),
+                                       "evaluations.json": summary})
     return summary
+
+
+def final_returns(agent: BaseAlgorithm, policy: Policy, env_id: str, episodes: int,
+                  float32: list[float] | None = None) -> dict[str, Any]:
+    """The final comparison on the evaluation seeds: the float64 copy of the torch tree
+    (``torch``), the IR policy through the reference evaluator (``ir``), how many
+    observations the float64 copy acted on were within 1e-9 of a threshold
+    (``near_threshold_steps``: only there can the two differ), and the float32 model that
+    was trained (``torch_float32``)."""
+    double, near = float64_returns(agent, policy, env_id, episodes, EVAL_SEED)
+    if float32 is None:
+        float32 = torch_returns(agent, env_id, episodes)
+    return {"torch": double, "ir": rollout(policy, env_id, episodes, EVAL_SEED),
+            "near_threshold_steps": near, "torch_dtype": "float64",
+            "torch_float32": float32}
+
+
+def write_run(run_dir: Path, agent: BaseAlgorithm, policy: Policy | None,
+              files: dict[str, Any]) -> None:
+    """``model.zip``, ``policy.json`` (when there is a tree) and the JSON ``files`` written
+    into a staging directory and then moved into ``run_dir``, and the learning curve of
+    ``files["evaluations.json"]``: an interrupted run leaves no half-written file."""
+    run_dir.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(dir=run_dir, prefix=".staging-"))
+    try:
+        agent.save(staging / "model.zip")
+        if policy is not None:
+            write_text_atomic(staging / "policy.json", dumps(policy))
+        for name, value in files.items():
+            write_text_atomic(staging / name, json.dumps(value, indent=2) + "\n")
+        plot_learning_curve(files["evaluations.json"], staging / "learning_curve.png")
+        for path in sorted(staging.iterdir()):
+            os.replace(path, run_dir / path.name)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
 
 
 def _run_metadata(config: TrainConfig) -> dict[str, Any]:
@@ -149,15 +170,21 @@ def plot_learning_curve(summary: dict[str, Any], out: Path) -> None:
     evals = summary["evaluations"]
     steps = [e["step"] for e in evals]
     fig, ax = plt.subplots(figsize=(6, 3.5), dpi=100)
-    ax.plot(steps, [e["mean"] for e in evals], marker="o", label="torch model (deterministic)")
+    ax.plot(steps, [e["mean"] for e in evals], marker="o",
+            label=summary.get("curve_label", "torch model (float32, deterministic)"))
     ax.fill_between(steps, [min(e["returns"]) for e in evals],
                     [max(e["returns"]) for e in evals], alpha=0.25)
-    ir = summary["final"]["ir"]
-    ax.scatter([steps[-1]], [sum(ir) / len(ir)], marker="x", color="black", zorder=3,
-               label="IR policy (final)")
+    final = summary["final"]
+    for key, label, marker in (("ir", "IR policy (final)", "x"),
+                               ("expert", "expert (final)", "+")):
+        if final.get(key) and steps:
+            ax.scatter([steps[-1]], [sum(final[key]) / len(final[key])], marker=marker,
+                       color="black", zorder=3, label=label)
     config = summary["config"]
-    ax.set(xlabel="environment steps", ylabel="evaluation return",
-           title=f"{config['env_id']}: {config['algo']} with a {config['leaves']}-leaf tree")
+    what = f"a {config['leaves']}-leaf tree" if config.get("actor", "tree") == "tree" \
+        else "an MLP"
+    ax.set(xlabel=summary.get("x_label", "environment steps"), ylabel="evaluation return",
+           title=f"{config['env_id']}: {config.get('algo', 'distill')} with {what}")
     ax.legend(loc="lower right")
     fig.tight_layout()
     fig.savefig(out)

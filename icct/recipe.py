@@ -1,0 +1,72 @@
+"""The training recipe: what a run is trained with (``config.json``) and the defaults of
+``icct train`` and ``icct demo``, as chosen by bench/train_recipe.py. Imports neither torch
+nor stable-baselines3 (``icct.train`` does), so the command line can show the defaults.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+ALGOS = ("sac", "ppo")
+ACTORS = ("tree", "mlp")
+LOG_STDS = ("leaf", "shared")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """What a run was trained with (written to ``config.json``)."""
+
+    env_id: str
+    algo: str = "sac"
+    leaves: int = 4
+    features: int | None = 2
+    steps: int = 20_000
+    seed: int = 0
+    eval_every: int = 5_000
+    eval_episodes: int = 5
+    learning_starts: int = 1_000
+    batch_size: int = 256
+    learning_rate: float = 5e-4
+    gumbel: bool = False
+    l1: float = 0.0
+    actor: str = "tree"
+    # SAC with an ICCT actor only (see icct.train.sac and bench/train_recipe.py):
+    leaf_lr: float | None = None  # learning rate of the leaf controllers (None: learning_rate)
+    node_lr: float | None = None  # of the nodes and leaf feature selectors (None: same)
+    alpha_init: float = 1.0  # initial node steepness alpha
+    argmax_tau: float = 1.0  # temperature of the straight-through softmaxes
+    log_std: str = "leaf"  # a log-std per leaf, or one "shared" by the whole tree
+    critic: tuple[int, ...] = (256, 256)  # hidden units of each Q network
+    gradient_steps: int = 1  # updates per environment step
+    ent_coef_init: float = 1.0  # SAC's initial entropy coefficient (then learned)
+    target_entropy: float | None = None  # None: SB3's -(action dimensions)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "critic", tuple(self.critic))
+
+    def check(self) -> None:
+        """TrainError naming the first bad setting."""
+        from .models import check_leaves  # torch: only when a run is about to start
+        from .train.errors import TrainError
+
+        if self.algo not in ALGOS:
+            raise TrainError(f"algo must be one of {', '.join(ALGOS)}, got {self.algo!r}")
+        if self.actor not in ACTORS:
+            raise TrainError(f"actor must be one of {', '.join(ACTORS)}, got {self.actor!r}")
+        try:
+            check_leaves(self.leaves)
+        except ValueError as exc:
+            raise TrainError(str(exc)) from None
+        for name in ("steps", "eval_every", "eval_episodes", "batch_size", "gradient_steps"):
+            if getattr(self, name) < 1:
+                raise TrainError(f"{name} must be at least 1, got {getattr(self, name)}")
+        if self.features is not None and self.features < 0:
+            raise TrainError(f"features must be >= 0, got {self.features}")
+        for name in ("learning_rate", "leaf_lr", "node_lr", "alpha_init", "argmax_tau",
+                     "ent_coef_init"):
+            value = getattr(self, name)
+            if value is not None and not value > 0:
+                raise TrainError(f"{name} must be positive, got {value}")
+        if not self.critic or any(units < 1 for units in self.critic):
+            raise TrainError(f"critic needs at least one layer of >= 1 units, "
+                             f"got {list(self.critic)}")
