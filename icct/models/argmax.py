@@ -25,8 +25,10 @@ def diff_argmax(q: Tensor, tau: float = 1.0, gumbel: bool = False) -> Tensor:
     a crisp node's decision away from the exact sign of its comparison.
     """
     logits = q + gumbel_noise(q) if gumbel else q
-    soft = torch.softmax(logits / tau, dim=-1)
     hard = torch.nn.functional.one_hot(logits.argmax(dim=-1), q.shape[-1]).to(q.dtype)
+    if not (torch.is_grad_enabled() and q.requires_grad):  # the same value, no gradient
+        return hard
+    soft = torch.softmax(logits / tau, dim=-1)
     return hard + (soft - soft.detach())
 
 
@@ -35,7 +37,12 @@ def top_e(q: Tensor, e: int, tau: float = 1.0, gumbel: bool = False) -> tuple[Te
     ``diff_argmax``, each round masking what was picked so that no entry is picked twice.
 
     Returns the straight-through e-hot vector and the picked indices in picking order.
+    Without a gradient to carry (and without noise) the picks are read off a stable
+    descending sort, which orders ties by index as the repeated argmax does.
     """
+    if not gumbel and not (torch.is_grad_enabled() and q.requires_grad):
+        indices = torch.sort(q, dim=-1, descending=True, stable=True).indices[..., :e]
+        return torch.zeros_like(q).scatter_(-1, indices, 1.0), indices
     picked_mask = torch.zeros_like(q, dtype=torch.bool)
     selection = torch.zeros_like(q)
     order = []

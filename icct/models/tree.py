@@ -87,6 +87,13 @@ class _Tree(nn.Module):
         value) or the probability of going left (soft)."""
         if self.mode == "soft":
             return torch.sigmoid(self.alpha * (x @ self.node_weight.T - self.comparator))
+        if not self._noisy() and not (torch.is_grad_enabled() and self.node_weight.requires_grad):
+            # The same decisions without the straight-through machinery: feature k of
+            # largest |w| (lowest index on ties), left iff not alpha·(w_k·x_k − c) < 0.
+            k = self.node_weight.abs().argmax(dim=1)
+            w = self.node_weight.gather(1, k[:, None])[:, 0]
+            comp = self.alpha * (x[:, k] * w - self.comparator)
+            return (~(comp < 0)).to(x.dtype)
         one_hot = diff_argmax(self.node_weight.abs(), self.tau, self._noisy())
         comp = self.alpha * (x @ (one_hot * self.node_weight).T - self.comparator)
         outcome = diff_argmax(torch.stack([comp, torch.zeros_like(comp)], dim=-1),
@@ -190,6 +197,8 @@ class ICCT(_Tree):
             value = value + bias[..., r]
         for r in range(picked.shape[-1]):
             value = value + weight[..., r] * x[:, picked[..., r]]
+        if not torch.is_grad_enabled():
+            return value
         terms = self.leaf_weight * x[:, None, None, :] + self.leaf_bias
         return value + ((chosen - chosen.detach()) * terms).sum(dim=-1)
 
