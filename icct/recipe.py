@@ -1,5 +1,6 @@
-"""The training recipe: what a run is trained with (``config.json``) and the defaults of
-``icct train`` and ``icct demo``, as chosen by bench/train_recipe.py. Imports neither torch
+"""The training recipe: what a run is trained (or distilled) with (``config.json``) and the
+defaults of ``icct train``, ``icct distill`` and ``icct demo``; the SAC defaults are the
+recipe chosen by bench/train_recipe.py. Imports neither torch
 nor stable-baselines3 (``icct.train`` does), so the command line can show the defaults.
 """
 
@@ -70,3 +71,44 @@ class TrainConfig:
         if not self.critic or any(units < 1 for units in self.critic):
             raise TrainError(f"critic needs at least one layer of >= 1 units, "
                              f"got {list(self.critic)}")
+
+
+@dataclass(frozen=True)
+class DistillConfig:
+    """What a distillation run used (``config.json``; its TrainConfig fields let ``icct
+    export`` and ``load_agent`` read the run like a training run)."""
+
+    env_id: str
+    expert: str
+    leaves: int = 4
+    features: int | None = 2
+    seed: int = 0
+    iterations: int = 4
+    samples: int = 5_000
+    epochs: int = 10
+    batch_size: int = 512
+    learning_rate: float = 1e-2
+    validation_episodes: int = 3
+    eval_episodes: int = 5
+    finetune: int = 0
+    algo: str = "sac"  # the SB3 wrapper: sac (ICCT) or ppo (IDCT); set from the action space
+
+    def check(self) -> None:
+        """TrainError naming the first bad setting."""
+        from .models import check_leaves
+        from .train.errors import TrainError
+
+        try:
+            check_leaves(self.leaves)
+        except ValueError as exc:
+            raise TrainError(str(exc)) from None
+        for name in ("samples", "epochs", "batch_size", "validation_episodes",
+                     "eval_episodes"):
+            if getattr(self, name) < 1:
+                raise TrainError(f"{name} must be at least 1, got {getattr(self, name)}")
+        if self.iterations < 0 or self.finetune < 0:
+            raise TrainError("iterations and finetune must be >= 0")
+        if self.features is not None and self.features < 0:
+            raise TrainError(f"features must be >= 0, got {self.features}")
+        if not self.learning_rate > 0:
+            raise TrainError(f"learning_rate must be positive, got {self.learning_rate}")

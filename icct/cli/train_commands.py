@@ -117,6 +117,44 @@ def _rollout(args: argparse.Namespace) -> int:
     return 0
 
 
+def _distill(args: argparse.Namespace) -> int:
+    from ..recipe import DistillConfig
+    from ..train.distill import distill_run
+
+    config = DistillConfig(env_id=args.env, expert=args.expert, leaves=args.leaves,
+                           features=args.features, seed=args.seed, iterations=args.iterations,
+                           samples=args.samples, epochs=args.epochs,
+                           validation_episodes=args.validation_episodes,
+                           eval_episodes=args.eval_episodes, finetune=args.finetune)
+    with _usage_errors():
+        summary = distill_run(config, args.output, stream=None if args.quiet else sys.stderr)
+    final = summary["final"]
+    if args.json:
+        print_json({"run": args.output, "distill_seconds": summary["distill_seconds"],
+                    "expert_returns": final["expert"], "ir_returns": final["ir"],
+                    "torch_returns": final["torch"], "kept": final["kept"],
+                    "near_threshold_steps": final["near_threshold_steps"],
+                    "finetune": summary.get("finetune")})
+        return 0
+    rounds = summary["evaluations"]
+    print(f"distilled {summary['expert']} into a {args.leaves}-leaf tree on {args.env}: "
+          f"{len(rounds)} DAgger rounds, {rounds[-1]['samples']} labelled states, "
+          f"{summary['distill_seconds']:.1f} s")
+    if "finetune" in summary:
+        f = summary["finetune"]
+        print(f"fine-tuned with SAC for {f['steps']} steps ({f['seconds']:.0f} s): validation "
+              f"{f['validation_before']:.1f} -> {f['validation_after']:.1f}, "
+              f"{'kept' if f['kept_finetuned'] else 'discarded (the distilled tree is kept)'}")
+    kept = "" if final["kept"] is None else f" ({final['kept']:.1%} of the expert's)"
+    print(f"evaluation return over {len(final['ir'])} episodes: expert {_avg(final['expert'])}"
+          f", IR policy {_avg(final['ir'])}{kept}, torch tree in float64 "
+          f"{_avg(final['torch'])} ({final['near_threshold_steps']} observations within "
+          f"1e-9 of a threshold)")
+    print(f"wrote {args.output}/: model.zip policy.json evaluations.json config.json "
+          f"learning_curve.png")
+    return 0
+
+
 def _demo(args: argparse.Namespace) -> int:
     from ..demo import DemoConfig, run_demo
 
@@ -133,7 +171,7 @@ def register(command: AddCommand, sub: Any) -> None:
     """Add ``train``, ``export`` and ``demo`` (no POLICY argument) to ``sub`` and
     ``rollout`` through ``command``."""
 
-    from ..recipe import ACTORS, LOG_STDS, TrainConfig
+    from ..recipe import ACTORS, LOG_STDS, DistillConfig, TrainConfig
 
     plain = partial(add_plain, sub)
     d = TrainConfig("")
@@ -189,6 +227,43 @@ def register(command: AddCommand, sub: Any) -> None:
     t.add_argument("--json", action="store_true", help="print the summary as JSON")
     t.add_argument("--quiet", action="store_true", help="no progress bar")
     t.add_argument("-o", "--output", required=True, metavar="RUN_DIR")
+
+    dd = DistillConfig("", "")
+    x = plain("distill", _distill, "Distill an expert policy into a tree by DAgger (ICCT for "
+              "continuous actions, IDCT for discrete) and write a run directory.")
+    x.add_argument("expert", metavar="EXPERT", help="a stable-baselines3 model file (SAC, "
+                   "TD3, PPO, A2C or DQN with an MLP policy; e.g. from 'icct train --actor "
+                   "mlp') or module:function, a Python function from a raw observation "
+                   "(float64 vector) to an action. A model file is read without unpickling: "
+                   "SB3's own load would unpickle the settings it stores (running any code "
+                   "the file carries); icct reads the weights as tensors and rebuilds the "
+                   "known policy classes, spaces and activations from their text, and "
+                   "refuses anything else. module:function imports that module, i.e. runs "
+                   "your code (the current directory is searched)")
+    x.add_argument("--env", required=True, help="Gymnasium environment id")
+    x.add_argument("--leaves", type=int_at_least(1), default=dd.leaves,
+                   help="leaves, a power of two (default: %(default)s)")
+    x.add_argument("--features", type=_features, default=dd.features,
+                   help="features per leaf controller (continuous): 0, e, or 'all' "
+                   "(default: %(default)s)")
+    x.add_argument("--seed", type=int, default=dd.seed)
+    x.add_argument("--iterations", type=int_at_least(0), default=dd.iterations, metavar="N",
+                   help="DAgger rounds after the expert's own (default: %(default)s)")
+    x.add_argument("--samples", type=int_at_least(1), default=dd.samples, metavar="STEPS",
+                   help="environment steps labelled per round (default: %(default)s)")
+    x.add_argument("--epochs", type=int_at_least(1), default=dd.epochs,
+                   help="gradient epochs per fit (default: %(default)s)")
+    x.add_argument("--validation-episodes", type=int_at_least(1),
+                   default=dd.validation_episodes, metavar="N",
+                   help="episodes that pick the best round (default: %(default)s)")
+    x.add_argument("--eval-episodes", type=int_at_least(1), default=dd.eval_episodes,
+                   metavar="N", help="final evaluation episodes (default: %(default)s)")
+    x.add_argument("--finetune", type=int_at_least(0), default=dd.finetune, metavar="STEPS",
+                   help="SAC steps of fine-tuning after distillation (continuous actions; "
+                   "default: %(default)s)")
+    x.add_argument("--json", action="store_true", help="print the summary as JSON")
+    x.add_argument("--quiet", action="store_true", help="no progress bar")
+    x.add_argument("-o", "--output", required=True, metavar="RUN_DIR")
 
     e = plain("export", _export, "Export the tree of a training run to the IR (JSON).")
     e.add_argument("run_dir", metavar="RUN_DIR", help="a directory written by 'icct train'")

@@ -113,7 +113,7 @@ def train_run(config: TrainConfig, run_dir: str | Path, stream: TextIO | None = 
     }
     policy = None
     if config.actor == "tree":
-        policy = export_agent(agent, config.env_id, metadata=_run_metadata(config))
+        policy = export_agent(agent, config.env_id, metadata=run_metadata(config))
         summary["final"] = final_returns(agent, policy, config.env_id, config.eval_episodes,
                                          summary["final"]["torch_float32"])
     write_run(run_dir, agent, policy, {"config.json": asdict(config),
@@ -126,14 +126,14 @@ def final_returns(agent: BaseAlgorithm, policy: Policy, env_id: str, episodes: i
     """The final comparison on the evaluation seeds: the float64 copy of the torch tree
     (``torch``), the IR policy through the reference evaluator (``ir``), how many
     observations the float64 copy acted on were within 1e-9 of a threshold
-    (``near_threshold_steps``: only there can the two differ), and the float32 model that
-    was trained (``torch_float32``)."""
+    (``near_threshold_steps``: only there can the two differ), and, when given, the returns
+    of the float32 model that was trained (``torch_float32``)."""
     double, near = float64_returns(agent, policy, env_id, episodes, EVAL_SEED)
-    if float32 is None:
-        float32 = torch_returns(agent, env_id, episodes)
-    return {"torch": double, "ir": rollout(policy, env_id, episodes, EVAL_SEED),
-            "near_threshold_steps": near, "torch_dtype": "float64",
-            "torch_float32": float32}
+    final = {"torch": double, "ir": rollout(policy, env_id, episodes, EVAL_SEED),
+             "near_threshold_steps": near, "torch_dtype": "float64"}
+    if float32 is not None:
+        final["torch_float32"] = float32
+    return final
 
 
 def write_run(run_dir: Path, agent: BaseAlgorithm, policy: Policy | None,
@@ -156,8 +156,10 @@ def write_run(run_dir: Path, agent: BaseAlgorithm, policy: Policy | None,
         shutil.rmtree(staging, ignore_errors=True)
 
 
-def _run_metadata(config: TrainConfig) -> dict[str, Any]:
-    return {"train": {k: v for k, v in asdict(config).items() if k != "env_id"}}
+def run_metadata(config: Any) -> dict[str, Any]:
+    """The policy's metadata for a run's config (TrainConfig, or DistillConfig: "distill")."""
+    key = "distill" if hasattr(config, "expert") else "train"
+    return {key: {k: v for k, v in asdict(config).items() if k != "env_id"}}
 
 
 def plot_learning_curve(summary: dict[str, Any], out: Path) -> None:
@@ -215,7 +217,14 @@ def load_agent(run_dir: str | Path) -> tuple[BaseAlgorithm, TrainConfig]:
 def export_run(run_dir: str | Path) -> Policy:
     """The IR policy of a saved run, rebuilt from its checkpoint."""
     agent, config = load_agent(run_dir)
-    return export_agent(agent, config.env_id, metadata=_run_metadata(config))
+    raw = json.loads((Path(run_dir) / "config.json").read_text())
+    if "expert" in raw:  # a distillation run
+        from ..recipe import DistillConfig
+
+        known = {f.name for f in fields(DistillConfig)}
+        return export_agent(agent, config.env_id, metadata=run_metadata(
+            DistillConfig(**{k: v for k, v in raw.items() if k in known})))
+    return export_agent(agent, config.env_id, metadata=run_metadata(config))
 
 
 def torch_returns(agent: BaseAlgorithm, env_id: str, episodes: int,
