@@ -1,6 +1,6 @@
-"""Table 6.1 of the dissertation in this toolkit's harness: held-out accuracy (mean ± std
-over seeds) of the PNT, the discretized PNT (the exported IR policy, reference evaluator)
-and each baseline on the low-dim, scheduling and taxi datasets.
+"""Table 6.1 of the dissertation in this toolkit's harness: held-out accuracy (mean ± std,
+min / median / max and the worst seed) of the PNT, the discretized PNT (the exported IR
+policy, reference evaluator) and each baseline on the low-dim, scheduling and taxi datasets.
 
 Every seed regenerates the dataset and retrains everything through ``icct.pnt.runs.train_run``
 (the same code as ``icct pnt train``). Protocol: ``icct.pnt.runs.PROTOCOL`` (ω of a held-out
@@ -13,8 +13,10 @@ those choices (``--first-seed`` to change).
 
 Run from the repository root::
 
-    .venv/bin/python bench/pnt.py           # writes bench/results/pnt.json
-    .venv/bin/python bench/pnt.py --quick   # writes bench/results/pnt-quick.json
+    .venv/bin/python bench/pnt.py --seeds 10          # writes bench/results/pnt.json
+    .venv/bin/python bench/pnt.py --quick             # writes bench/results/pnt-quick.json
+    .venv/bin/python bench/pnt.py --datasets lowdim --seeds 20 --first-seed 0 \\
+        --restarts 1 --no-baselines --out pnt-lowdim-r1.json   # a settings study
 """
 
 from __future__ import annotations
@@ -53,58 +55,80 @@ def _row(metrics: dict[str, Any]) -> dict[str, float]:
 
 def _summary(values: list[float]) -> dict[str, float]:
     pct = [100 * v for v in values]
-    return {"mean": statistics.fmean(pct), "std": statistics.stdev(pct) if len(pct) > 1 else 0.0}
+    return {"mean": statistics.fmean(pct), "std": statistics.stdev(pct) if len(pct) > 1 else 0.0,
+            "min": min(pct), "median": statistics.median(pct), "max": max(pct)}
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="small datasets and budget")
-    parser.add_argument("--seeds", type=int, default=None, help="seeds per dataset")
+    parser.add_argument("--seeds", type=int, default=None,
+                        help="seeds per dataset (default 10, --quick 2)")
     parser.add_argument("--first-seed", type=int, default=100,
                         help="first seed (default 100: none used to choose the settings)")
+    parser.add_argument("--datasets", default=",".join(DATASETS),
+                        help="comma-separated datasets (default: all three)")
+    parser.add_argument("--restarts", type=int, default=None,
+                        help="override each dataset's restarts (icct.pnt.runs.CONFIGS)")
+    parser.add_argument("--no-baselines", action="store_true", help="the PNT only")
+    parser.add_argument("--out", help="results file name under bench/results/")
     args = parser.parse_args()
     torch.set_num_threads(1)
-    seeds = args.seeds or (2 if args.quick else 3)
+    seeds = args.seeds or (2 if args.quick else 10)
+    names = args.datasets.split(",")
+    unknown = [n for n in names if n not in DATASETS]
+    if unknown:
+        parser.error(f"unknown datasets: {', '.join(unknown)}")
+    methods = METHODS[:2] if args.no_baselines else METHODS
     results: dict[str, Any] = {}
-    for name in DATASETS:
+    for name in names:
         runs, budget = [], None
         start = time.perf_counter()
         for seed in range(args.first_seed, args.first_seed + seeds):
             with tempfile.TemporaryDirectory() as tmp:
-                metrics = train_run(name, seed, tmp, quick=args.quick)
-            config, sizes = settings(name, seed, args.quick)
+                metrics = train_run(name, seed, tmp, quick=args.quick,
+                                    baselines=not args.no_baselines, restarts=args.restarts)
+            config, sizes = settings(name, seed, args.quick, restarts=args.restarts)
             budget = {"config": {k: v for k, v in config.as_dict().items() if k != "seed"},
                       "train_people": metrics["train_people"],
                       "heldout_people": metrics["heldout_people"],
                       "scored_decisions": metrics["scored_decisions"], "sizes": sizes}
-            runs.append(_row(metrics))
-            print(f"{name} seed {seed}: " + ", ".join(f"{k} {100 * v:.1f}"
-                                                     for k, v in runs[-1].items()),
-                  file=sys.stderr)
+            runs.append({"seed": seed, **_row(metrics), "restart": metrics["restart"],
+                         "train_seconds": metrics["train_seconds"]})
+            print(f"{name} seed {seed}: " + ", ".join(f"{k} {100 * runs[-1][k]:.1f}"
+                                                     for k in methods)
+                  + f" (restart {metrics['restart']}, {metrics['train_seconds']:.0f} s)",
+                  file=sys.stderr, flush=True)
+        worst = min(runs, key=lambda r: r["pnt"])
         results[name] = {"budget": budget, "seconds": time.perf_counter() - start,
-                         "per_seed": runs,
-                         "measured": {m: _summary([r[m] for r in runs]) for m in METHODS},
+                         "per_seed": runs, "worst_seed": worst["seed"],
+                         "measured": {m: _summary([r[m] for r in runs]) for m in methods},
                          "dissertation": {m: {"mean": v[0], "std": v[1]}
                                           for m, v in DISSERTATION[name].items()}}
-    print(f"{'method':<16}" + "".join(f"{n + ' (ours | diss.)':>34}" for n in DATASETS))
-    for m in METHODS:
+    print(f"{'method':<16}" + "".join(f"{n + ' ours: mean ± std [min/median/max] | diss.':>60}"
+                                      for n in names))
+    for m in methods:
         cells = []
-        for n in DATASETS:
-            ours, theirs = results[n]["measured"][m], DISSERTATION[n][m]
-            cells.append(f"{ours['mean']:6.1f} ± {ours['std']:4.1f} | "
-                         f"{theirs[0]:6.2f} ± {theirs[1]:3.1f}")
-        print(f"{m:<16}" + "".join(f"{c:>34}" for c in cells))
-    for n in DATASETS:
-        b = results[n]["budget"]
+        for n in names:
+            o, theirs = results[n]["measured"][m], DISSERTATION[n][m]
+            cells.append(f"{o['mean']:5.1f} ± {o['std']:4.1f} [{o['min']:5.1f}/{o['median']:5.1f}"
+                         f"/{o['max']:5.1f}] | {theirs[0]:6.2f} ± {theirs[1]:3.1f}")
+        print(f"{m:<16}" + "".join(f"{c:>60}" for c in cells))
+    for n in names:
+        b, r = results[n]["budget"], results[n]
         c = b["config"]
-        print(f"budget {n}: {seeds} seeds, {b['train_people']} training / "
-              f"{b['heldout_people']} held-out people, depth {c['depth']}, d {c['embedding_dim']}"
-              f", {c['epochs']} epochs ({c['pretrain_epochs']} pre-training), "
-              f"{results[n]['seconds']:.0f} s")
-    out = Path(__file__).parent / "results" / ("pnt-quick.json" if args.quick else "pnt.json")
+        worst = next(x for x in r["per_seed"] if x["seed"] == r["worst_seed"])
+        print(f"{n}: worst seed {r['worst_seed']} (PNT {100 * worst['pnt']:.1f} %, IR "
+              f"{100 * worst['pnt_discretized']:.1f} %); {seeds} seeds, {b['train_people']} "
+              f"training / {b['heldout_people']} held-out people, depth {c['depth']}, d "
+              f"{c['embedding_dim']}, {c['epochs']} epochs ({c['pretrain_epochs']} "
+              f"pre-training), {c['restarts']} restart(s), {r['seconds']:.0f} s")
+    default = "pnt-quick.json" if args.quick else "pnt.json"
+    out = Path(__file__).parent / "results" / (args.out or default)
+    out.parent.mkdir(exist_ok=True)
     out.write_text(json.dumps({
         "protocol": PROTOCOL, "seeds": list(range(args.first_seed, args.first_seed + seeds)),
-        "quick": args.quick,
+        "quick": args.quick, "restarts_override": args.restarts,
         "dissertation_baselines_mapping": "cart = Vanilla DT, mlp = Sammut et al., "
         "kmeans_mlp = Nikolaidis et al., ddt = DDT (Table 6.1)",
         "machine": {"python": platform.python_version(), "torch": torch.__version__,

@@ -56,7 +56,8 @@ REPORT_SEEDS = tuple(range(10))
 # have one: lr 5e-4, tau 0.01, gamma 0.99, [256, 256] critic, per-node alpha 1).
 BASE: dict[str, Any] = {"learning_rate": 5e-4, "batch_size": 256, "learning_starts": 1000,
                         "leaf_lr": None, "node_lr": None, "alpha_init": 1.0,
-                        "argmax_tau": 1.0, "log_std": "leaf", "critic": (256, 256),
+                        "argmax_tau": 1.0, "credit": "chosen", "log_std": "leaf",
+                        "critic": (256, 256),
                         "gradient_steps": 1, "ent_coef_init": 1.0, "target_entropy": None}
 
 # name: (what it tests, the changed settings)
@@ -77,7 +78,11 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     "starts_5000": ("5000 random steps first", {"learning_starts": 5000}),
     "ent_init_0.1": ("entropy coefficient starts at 0.1", {"ent_coef_init": 0.1}),
     "target_entropy_-3": ("a lower entropy target (-3)", {"target_entropy": -3.0}),
+    "credit_all": ("every leaf coefficient learns, by its softmax share", {"credit": "all"}),
     # combinations of the single changes that helped on the screening seeds
+    "fast_credit_all": ("fast, every leaf coefficient learns",
+                        {"leaf_lr": 5e-3, "node_lr": 5e-3, "ent_coef_init": 0.1,
+                         "credit": "all"}),
     "fast": ("actor lr x10 and entropy coefficient from 0.1",
              {"leaf_lr": 5e-3, "node_lr": 5e-3, "ent_coef_init": 0.1}),
     "fast_utd2": ("fast, two updates per step",
@@ -113,6 +118,13 @@ def run_one(config: TrainConfig) -> dict[str, Any]:
         row.update(final_ir=final["ir"], final_float64=final["torch"],
                    near_threshold_steps=final["near_threshold_steps"])
     return row
+
+
+def _same_run(row: dict[str, Any], key: dict[str, Any]) -> bool:
+    """Whether ``row`` is the run ``key`` names (settings a row predates count as BASE's)."""
+    base = {k: list(v) if isinstance(v, tuple) else v for k, v in BASE.items()}
+    return all(row.get(k) == v for k, v in key.items() if k != "settings") and \
+        {**base, **row["settings"]} == {**base, **key["settings"]}
 
 
 def _load() -> dict[str, Any]:
@@ -175,7 +187,7 @@ def main() -> int:
                    "settings": {k: list(v) if isinstance(v, tuple) else v
                                 for k, v in settings.items()},
                    "eval_every": args.eval_every, "eval_episodes": args.eval_episodes}
-            if any({k: r[k] for k in key} == key for r in result["runs"]):
+            if any(_same_run(r, key) for r in result["runs"]):
                 continue
             config = _config(settings, seed, steps, args.eval_every, args.eval_episodes,
                              actor)

@@ -4,7 +4,9 @@ Train an ICCT with SAC, export it to the IR, render it, bound its outputs, check
 property file, generate C (compiled and run when a C compiler is present) and Python, and
 compare every generated controller with the reference evaluator bit for bit on inputs that
 include every threshold and its neighbouring doubles. Ends with a summary that puts the
-torch model's evaluation return beside the IR policy's.
+IR policy's evaluation return beside a float64 copy of the torch tree's on the same episodes
+(identical unless an observation comes within 1e-9 of a threshold; the count is shown) and
+the float32 training model's.
 
 Imports torch (through ``icct.train``): only the ``demo`` command loads this module.
 """
@@ -238,11 +240,13 @@ def run_demo(out_dir: str | Path, config: DemoConfig | None = None,
     print(f"Python: {py_same}/{len(X)} inputs give bit-identical outputs", file=out)
 
     stage("summary")
-    torch_r, ir_r = run["final"]["torch"], run["final"]["ir"]
+    final = run["final"]
+    torch_r, ir_r, f32 = final["torch"], final["ir"], final["torch_float32"]
     counts = {s: sum(r.status == s for r in results) for s in ("proved", "violated", "unknown")}
     summary = {
         "env": config.env_id, "steps": config.steps, "train_seconds": run["train_seconds"],
-        "return_torch": torch_r, "return_ir": ir_r,
+        "return_torch": torch_r, "return_ir": ir_r, "return_torch_float32": f32,
+        "near_threshold_steps": final["near_threshold_steps"],
         "leaves": tree.leaves, "depth": tree.depth,
         "features_used": list(tree.features_used),
         "bounds": {r.output: [r.min.value, r.max.value] for r in bounds},
@@ -253,8 +257,11 @@ def run_demo(out_dir: str | Path, config: DemoConfig | None = None,
     rows = [
         ("environment", f"{config.env_id}, {config.steps} steps in "
                         f"{run['train_seconds']:.0f} s"),
-        ("evaluation return", f"torch {_mean(torch_r)} | IR {_mean(ir_r)} "
-                              f"({len(ir_r)} episodes, same seeds)"),
+        ("evaluation return", f"IR {_mean(ir_r)} | torch tree in float64 {_mean(torch_r)} "
+                              f"({len(ir_r)} episodes, same seeds; "
+                              f"{final['near_threshold_steps']} observations within 1e-9 of "
+                              f"a threshold)"),
+        ("float32 model", f"{_mean(f32)} (the model as trained, float32 arithmetic)"),
         ("tree", f"{tree.leaves} leaves, depth {tree.depth}, uses "
                  f"{', '.join(summary['features_used']) or 'no inputs'}"),
         ("output bounds", "; ".join(f"{k} in [{lo:.4g}, {hi:.4g}]"

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 ALGOS = ("sac", "ppo")
 ACTORS = ("tree", "mlp")
 LOG_STDS = ("leaf", "shared")
+CREDITS = ("chosen", "all")
 
 
 @dataclass(frozen=True)
@@ -36,6 +37,7 @@ class TrainConfig:
     node_lr: float | None = None  # of the nodes and leaf feature selectors (None: same)
     alpha_init: float = 1.0  # initial node steepness alpha
     argmax_tau: float = 1.0  # temperature of the straight-through softmaxes
+    credit: str = "chosen"  # which leaf coefficients learn: the "chosen" features' or "all"
     log_std: str = "leaf"  # a log-std per leaf, or one "shared" by the whole tree
     critic: tuple[int, ...] = (256, 256)  # hidden units of each Q network
     gradient_steps: int = 1  # updates per environment step
@@ -68,6 +70,11 @@ class TrainConfig:
             value = getattr(self, name)
             if value is not None and not value > 0:
                 raise TrainError(f"{name} must be positive, got {value}")
+        if self.credit not in CREDITS:
+            raise TrainError(f"credit must be one of {', '.join(CREDITS)}, got {self.credit!r}")
+        if self.log_std not in LOG_STDS:
+            raise TrainError(f"log_std must be one of {', '.join(LOG_STDS)}, got "
+                             f"{self.log_std!r}")
         if not self.critic or any(units < 1 for units in self.critic):
             raise TrainError(f"critic needs at least one layer of >= 1 units, "
                              f"got {list(self.critic)}")

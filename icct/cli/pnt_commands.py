@@ -54,7 +54,8 @@ def _train(args: argparse.Namespace) -> int:
     with _usage_errors():
         metrics = train_run(args.dataset, args.seed, args.output, quick=args.quick,
                             epochs=args.epochs, baselines=not args.no_baselines,
-                            stream=None if args.quiet else sys.stderr)
+                            stream=None if args.quiet else sys.stderr,
+                            restarts=args.restarts)
     if args.json:
         print_json(metrics)
     else:
@@ -104,6 +105,9 @@ def register(command: AddCommand, sub: Any) -> None:
                    help="which generated dataset")
     t.add_argument("--seed", type=int, default=0, help="seed of the data and of training")
     t.add_argument("--epochs", type=int_at_least(1), help="override the training epochs")
+    t.add_argument("--restarts", type=int_at_least(1), metavar="N",
+                   help="train from N initialisations and keep the best fit to the training "
+                   "demonstrators (default: the dataset's setting)")
     t.add_argument("--quick", action="store_true", help="small dataset and budget")
     t.add_argument("--no-baselines", action="store_true", help="skip the baselines")
     t.add_argument("--json", action="store_true", help="print metrics.json")

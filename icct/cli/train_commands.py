@@ -58,6 +58,7 @@ def _train(args: argparse.Namespace) -> int:
                          learning_rate=args.lr, gumbel=args.gumbel, l1=args.l1,
                          actor=args.actor, leaf_lr=args.leaf_lr, node_lr=args.node_lr,
                          alpha_init=args.alpha_init, argmax_tau=args.argmax_tau,
+                         credit=args.credit,
                          log_std=args.log_std, critic=tuple(args.critic),
                          gradient_steps=args.gradient_steps, ent_coef_init=args.ent_coef_init,
                          target_entropy=args.target_entropy)
@@ -171,7 +172,7 @@ def register(command: AddCommand, sub: Any) -> None:
     """Add ``train``, ``export`` and ``demo`` (no POLICY argument) to ``sub`` and
     ``rollout`` through ``command``."""
 
-    from ..recipe import ACTORS, LOG_STDS, DistillConfig, TrainConfig
+    from ..recipe import ACTORS, CREDITS, LOG_STDS, DistillConfig, TrainConfig
 
     plain = partial(add_plain, sub)
     d = TrainConfig("")
@@ -210,6 +211,9 @@ def register(command: AddCommand, sub: Any) -> None:
     sac.add_argument("--argmax-tau", type=float, default=d.argmax_tau, metavar="T",
                      help="temperature of the straight-through argmaxes (default: "
                      "%(default)s)")
+    sac.add_argument("--credit", choices=CREDITS, default=d.credit,
+                     help="leaf coefficients that learn: those of the chosen features, or "
+                     "all (each by its selector's softmax share; default: %(default)s)")
     sac.add_argument("--log-std", choices=LOG_STDS, default=d.log_std,
                      help="a log-std per leaf or one shared (default: %(default)s)")
     sac.add_argument("--critic", type=int_at_least(1), nargs="+", default=list(d.critic),

@@ -31,6 +31,7 @@ from .argmax import diff_argmax, top_e
 
 Mode = Literal["crisp", "soft"]
 MODES = ("crisp", "soft")
+CREDITS = ("chosen", "all")
 
 
 def leaf_weights(left: Tensor, depth: int) -> Tensor:
@@ -125,13 +126,20 @@ class ICCT(_Tree):
 
     ``features``: 0 for static leaves, e for e-feature sparse linear leaves, None for
     complete linear leaves; ``l1`` > 0 (complete leaves only) adds the L1-sparse penalty.
+    ``credit`` (sparse leaves): "chosen" trains only the coefficients of the features a leaf
+    uses (the straight-through selection of eq. 7.6: the others keep their initial values);
+    "all" also gives every other feature's coefficient the gradient of its softmax share.
+    The forward value is the same.
     """
 
     def __init__(self, n_inputs: int, n_outputs: int, leaves: int, features: int | None = 2,
                  *, mode: Mode = "crisp", l1: float = 0.0, gumbel: bool = False,
-                 tau: float = 1.0, alpha: float = 1.0,
+                 tau: float = 1.0, alpha: float = 1.0, credit: str = "chosen",
                  dtype: torch.dtype = torch.float32) -> None:
         super().__init__(n_inputs, leaves, mode, gumbel, tau, dtype, alpha)
+        if credit not in CREDITS:
+            raise ValueError(f"credit must be one of {', '.join(CREDITS)}, got {credit!r}")
+        self.credit = credit
         if features is not None and not 0 <= features <= n_inputs:
             raise ValueError(f"features must be between 0 and the number of inputs "
                              f"({n_inputs}) or None (complete leaves), got {features}")
@@ -200,7 +208,16 @@ class ICCT(_Tree):
         if not torch.is_grad_enabled():
             return value
         terms = self.leaf_weight * x[:, None, None, :] + self.leaf_bias
-        return value + ((chosen - chosen.detach()) * terms).sum(dim=-1)
+        value = value + ((chosen - chosen.detach()) * terms).sum(dim=-1)
+        if self.credit == "all":
+            # Coefficients of features a leaf does not use get the gradient their softmax
+            # share would earn them, so the selector compares trained alternatives, not
+            # their random initial values (the forward value gains an exact zero).
+            with torch.no_grad():
+                hard = chosen.detach()
+                share = (1.0 - hard) * torch.softmax(self.leaf_selector.abs() / self.tau, -1)
+            value = value + (share * (terms - terms.detach())).sum(dim=-1)
+        return value
 
     def forward_leaves(self, x: Tensor) -> tuple[Tensor, Tensor]:
         """(leaf weights (B, leaves), mean output (B, outputs))."""

@@ -28,7 +28,7 @@ from .evaluation import ADAPT_FRACTION, evaluate_heldout
 from .export import dataset_policy, person_policy
 from .model import PNT
 from .posterior import Posterior
-from .training import PNTConfig, TrainedPNT, train_pnt
+from .training import PNTConfig, TrainedPNT, train_pnt, training_fit
 
 PROTOCOL = (f"held-out demonstrators never seen in training; for each, omega starts at the "
             f"mean training embedding and is inferred by Algorithm 4 (one SGD step per "
@@ -73,12 +73,16 @@ def _dataset(name: str, seed: int, sizes: dict[str, int]) -> Dataset:
     return make_dataset(name, seed, **sizes)
 
 
-def settings(name: str, seed: int, quick: bool = False,
-             epochs: int | None = None) -> tuple[PNTConfig, dict[str, int]]:
+def settings(name: str, seed: int, quick: bool = False, epochs: int | None = None,
+             restarts: int | None = None) -> tuple[PNTConfig, dict[str, int]]:
     """The PNT configuration and dataset sizes of a run (``quick``: a small budget)."""
     if name not in CONFIGS:
         raise RunError(f"unknown dataset {name!r}; choose from {', '.join(CONFIGS)}")
+    if restarts is not None and restarts < 1:
+        raise RunError(f"restarts must be at least 1, got {restarts}")
     config = replace(CONFIGS[name], seed=seed)
+    if restarts is not None:
+        config = replace(config, restarts=restarts)
     if quick:
         config = replace(config, epochs=max(2, config.epochs // 3),
                          pretrain_epochs=config.pretrain_epochs // 3)
@@ -94,9 +98,9 @@ def _write_json(path: Path, value: Any) -> None:
 
 def train_run(name: str, seed: int, run_dir: str | Path, *, quick: bool = False,
               epochs: int | None = None, baselines: bool = True,
-              stream: TextIO | None = None) -> dict[str, Any]:
+              stream: TextIO | None = None, restarts: int | None = None) -> dict[str, Any]:
     """Train a PNT (and the baselines) on dataset ``name`` and write ``run_dir``."""
-    config, sizes = settings(name, seed, quick, epochs)
+    config, sizes = settings(name, seed, quick, epochs, restarts)
     dataset = _dataset(name, seed, sizes)
     out = Path(run_dir)
     if out.exists() and not out.is_dir():
@@ -111,7 +115,9 @@ def train_run(name: str, seed: int, run_dir: str | Path, *, quick: bool = False,
         "dataset": name, "seed": seed, "sizes": sizes, "protocol": PROTOCOL, **heldout,
         "baselines": baseline_accuracies(dataset, config, stream) if baselines else {},
         "train_people": len(dataset.train), "heldout_people": len(dataset.test),
-        "train_seconds": seconds, "config": config.as_dict()}
+        "train_seconds": seconds, "config": config.as_dict(), "restart": trained.restart,
+        "training_fit": dict(zip(("accuracy_discretized", "log_likelihood"),
+                                 training_fit(trained, dataset), strict=True))}
     out.mkdir(parents=True, exist_ok=True)
     # Every file is written into a staging directory inside it first and then moved in, so an
     # interrupted run never leaves a half-written file or a new model beside an old policy.

@@ -50,6 +50,7 @@ class PNTConfig:
     anneal_fraction: float = 0.0
     tau_start: float = 1.0
     tau_end: float = 0.05
+    restarts: int = 1
     seed: int = 0
 
     def as_dict(self) -> dict[str, Any]:
@@ -65,6 +66,7 @@ class TrainedPNT:
     posterior: Posterior | None
     embeddings: torch.Tensor
     config: PNTConfig
+    restart: int = 0  # which of config.restarts initialisations this is
 
     def mean_embedding(self) -> torch.Tensor:
         """Ω̄, the start of a new person's embedding (Algorithm 4)."""
@@ -97,12 +99,57 @@ def selector_tau(config: PNTConfig, epoch: int) -> float | None:
     return config.tau_start * (config.tau_end / config.tau_start) ** (epoch / max(soft - 1, 1))
 
 
+def restart_seed(seed: int, restart: int) -> int:
+    """The torch seed of restart ``restart`` of a run with ``seed`` (restart 0: ``seed``)."""
+    if restart == 0:
+        return seed
+    return int(np.random.SeedSequence([seed, restart]).generate_state(1)[0])
+
+
+def training_fit(trained: TrainedPNT, dataset: Dataset) -> tuple[float, float]:
+    """(accuracy of the discretized tree, mean log-likelihood of the PNT) on the training
+    demonstrators' own decisions with their learned embeddings: how a restart is scored
+    (nothing of the held-out demonstrators is used)."""
+    x, y, person = _stack_rows(dataset)
+    if len(y) == 0:
+        return 0.0, 0.0
+    rows = torch.cat([x, trained.embeddings[person]], dim=1)
+    with torch.no_grad():
+        crisp = trained.model.discretized()(rows).argmax(dim=1)
+        return (float((crisp == y).double().mean()),
+                float(log_likelihood(trained.model(rows), y)))
+
+
 def train_pnt(dataset: Dataset, config: PNTConfig, stream: TextIO | None = None,
               label: str = "pnt") -> TrainedPNT:
     """Train a PNT on ``dataset.train`` (deterministic for a given ``config.seed``); a
-    progress bar called ``label`` goes to ``stream``."""
-    torch.manual_seed(config.seed)
-    generator = torch.Generator().manual_seed(config.seed)
+    progress bar called ``label`` goes to ``stream``.
+
+    With ``config.restarts`` > 1 the whole training is repeated from that many
+    initialisations (restart r has torch seed ``restart_seed(seed, r)``) and the restart
+    with the best ``training_fit`` (discretized training accuracy, then log-likelihood) is
+    returned: a bad initialisation (the embedding not separating the demonstrators' types)
+    shows on the training data already.
+    """
+    if config.restarts < 1:
+        raise ValueError(f"restarts must be at least 1, got {config.restarts}")
+    best: tuple[tuple[float, float], TrainedPNT] | None = None
+    for restart in range(config.restarts):
+        suffix = f" {restart + 1}/{config.restarts}" if config.restarts > 1 else ""
+        trained = _train_once(dataset, config, restart_seed(config.seed, restart), stream,
+                              label + suffix)
+        trained.restart = restart
+        fit = training_fit(trained, dataset)
+        if best is None or fit > best[0]:
+            best = (fit, trained)
+    assert best is not None
+    return best[1]
+
+
+def _train_once(dataset: Dataset, config: PNTConfig, seed: int, stream: TextIO | None,
+                label: str) -> TrainedPNT:
+    torch.manual_seed(seed)
+    generator = torch.Generator().manual_seed(seed)
     x, y, person = _stack_rows(dataset)
     n_features, n_classes, d = x.shape[1], len(classes(dataset)), config.embedding_dim
     model = PNT(n_features, n_classes, d, config.depth, config.alpha)

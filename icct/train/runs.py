@@ -72,7 +72,7 @@ def make_agent(config: TrainConfig) -> BaseAlgorithm:
         scales = {"nodes": (config.node_lr or lr) / lr, "leaves": (config.leaf_lr or lr) / lr}
         return make_sac(env, leaves=config.leaves, features=config.features, seed=config.seed,
                         tree_kwargs={**tree, "l1": config.l1, "alpha": config.alpha_init,
-                                     "tau": config.argmax_tau},
+                                     "tau": config.argmax_tau, "credit": config.credit},
                         log_std=config.log_std, lr_scales=scales, critic=config.critic, **sac)
     except ValueError as exc:
         raise TrainError(str(exc)) from None

@@ -76,9 +76,13 @@ class ICCTActor(Actor):
 
 
 def _scale_lr(optimizer: torch.optim.Optimizer, up: bool) -> None:
+    """Before a step: each group's lr times its ``lr_scale``; after it: the lr SB3 set."""
     for group in optimizer.param_groups:
-        scale = group.get("lr_scale", 1.0)
-        group["lr"] = group["lr"] * scale if up else group["lr"] / scale
+        if up:
+            group["base_lr"] = group["lr"]
+            group["lr"] = group["lr"] * group.get("lr_scale", 1.0)
+        else:
+            group["lr"] = group.pop("base_lr", group["lr"])
 
 
 class ICCTSACPolicy(SACPolicy):

@@ -1,0 +1,63 @@
+"""The SAC settings of the recipe study reach the agent they describe."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import torch
+
+from icct.recipe import TrainConfig
+from icct.train import TrainError, tree_of
+from icct.train.runs import make_agent
+
+PENDULUM = "InvertedPendulum-v5"
+
+
+def test_leaf_and_node_learning_rates_scale_their_groups_only_during_a_step() -> None:
+    agent = make_agent(TrainConfig(PENDULUM, learning_rate=1e-3, leaf_lr=1e-2, node_lr=1e-4))
+    actor = agent.actor
+    before = {n: p.detach().clone() for n, p in actor.named_parameters()}
+    for p in actor.parameters():
+        p.grad = torch.ones_like(p)
+    actor.optimizer.step()  # Adam's first step moves each value by its group's lr
+    for name, p in actor.named_parameters():
+        moved = (before[name] - p.detach()).abs()
+        short = name.rsplit(".", 1)[-1]
+        want = 1e-4 if short in ("node_weight", "comparator", "alpha", "leaf_selector") \
+            else 1e-2
+        torch.testing.assert_close(moved, torch.full_like(moved, want), rtol=1e-3, atol=0)
+    assert {g["lr"] for g in actor.optimizer.param_groups} == {1e-3}  # as SB3 set it
+
+
+def test_tree_settings_reach_the_tree_and_the_critic() -> None:
+    agent = make_agent(TrainConfig(PENDULUM, alpha_init=4.0, argmax_tau=0.5, credit="all",
+                                   log_std="shared", critic=(32, 16), gradient_steps=3,
+                                   ent_coef_init=0.2, target_entropy=-2.0))
+    tree = tree_of(agent)
+    assert torch.all(tree.alpha == 4.0) and tree.tau == 0.5 and tree.credit == "all"
+    assert agent.actor.leaf_log_std.shape == (1, 1)
+    sizes = [m.out_features for m in agent.critic.qf0 if isinstance(m, torch.nn.Linear)]
+    assert sizes == [32, 16, 1]
+    assert agent.gradient_steps == 3 and agent.target_entropy == -2.0
+    assert abs(float(agent.log_ent_coef.detach().exp()) - 0.2) < 1e-6
+
+
+@pytest.mark.parametrize(("change", "message"), [
+    ({"credit": "some"}, "credit"), ({"log_std": "state"}, "log_std"),
+    ({"leaf_lr": 0.0}, "leaf_lr"), ({"critic": ()}, "critic"),
+    ({"gradient_steps": 0}, "gradient_steps"), ({"actor": "cnn"}, "actor")])
+def test_bad_settings_are_named(change: dict, message: str) -> None:
+    with pytest.raises(TrainError, match=message):
+        TrainConfig(PENDULUM, **change).check()
+
+
+def test_an_mlp_actor_run_has_no_tree(tmp_path: Path) -> None:
+    from icct.train import train_run
+
+    summary = train_run(TrainConfig(PENDULUM, actor="mlp", steps=200, learning_starts=100,
+                                    batch_size=16, eval_every=200, eval_episodes=1,
+                                    critic=(16,)), tmp_path / "mlp", stream=None)
+    assert set(summary["final"]) == {"torch_float32"}
+    assert (tmp_path / "mlp" / "model.zip").is_file()
+    assert not (tmp_path / "mlp" / "policy.json").exists()
