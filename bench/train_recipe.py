@@ -56,7 +56,8 @@ REPORT_SEEDS = tuple(range(10))
 # have one: lr 5e-4, tau 0.01, gamma 0.99, [256, 256] critic, per-node alpha 1).
 BASE: dict[str, Any] = {"learning_rate": 5e-4, "batch_size": 256, "learning_starts": 1000,
                         "leaf_lr": None, "node_lr": None, "alpha_init": 1.0,
-                        "argmax_tau": 1.0, "credit": "chosen", "log_std": "leaf",
+                        "argmax_tau": 1.0, "credit": "chosen", "split_init": "random",
+                        "log_std": "leaf",
                         "critic": (256, 256),
                         "gradient_steps": 1, "ent_coef_init": 1.0, "target_entropy": None}
 
@@ -79,6 +80,10 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     "ent_init_0.1": ("entropy coefficient starts at 0.1", {"ent_coef_init": 0.1}),
     "target_entropy_-3": ("a lower entropy target (-3)", {"target_entropy": -3.0}),
     "credit_all": ("every leaf coefficient learns, by its softmax share", {"credit": "all"}),
+    "median_splits": ("thresholds at the medians of the random steps' states",
+                      {"split_init": "median"}),
+    "median_leaf_lr_x10": ("median thresholds, leaf controllers at 5e-3",
+                           {"split_init": "median", "leaf_lr": 5e-3}),
     # combinations of the single changes that helped on the screening seeds
     "fast_credit_all": ("fast, every leaf coefficient learns",
                         {"leaf_lr": 5e-3, "node_lr": 5e-3, "ent_coef_init": 0.1,

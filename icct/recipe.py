@@ -12,6 +12,7 @@ ALGOS = ("sac", "ppo")
 ACTORS = ("tree", "mlp")
 LOG_STDS = ("leaf", "shared")
 CREDITS = ("chosen", "all")
+SPLIT_INITS = ("random", "median")
 
 
 @dataclass(frozen=True)
@@ -38,6 +39,7 @@ class TrainConfig:
     alpha_init: float = 1.0  # initial node steepness alpha
     argmax_tau: float = 1.0  # temperature of the straight-through softmaxes
     credit: str = "chosen"  # which leaf coefficients learn: the "chosen" features' or "all"
+    split_init: str = "random"  # thresholds as initialised, or "median" of the random steps
     log_std: str = "leaf"  # a log-std per leaf, or one "shared" by the whole tree
     critic: tuple[int, ...] = (256, 256)  # hidden units of each Q network
     gradient_steps: int = 1  # updates per environment step
@@ -72,6 +74,9 @@ class TrainConfig:
                 raise TrainError(f"{name} must be positive, got {value}")
         if self.credit not in CREDITS:
             raise TrainError(f"credit must be one of {', '.join(CREDITS)}, got {self.credit!r}")
+        if self.split_init not in SPLIT_INITS:
+            raise TrainError(f"split_init must be one of {', '.join(SPLIT_INITS)}, got "
+                             f"{self.split_init!r}")
         if self.log_std not in LOG_STDS:
             raise TrainError(f"log_std must be one of {', '.join(LOG_STDS)}, got "
                              f"{self.log_std!r}")

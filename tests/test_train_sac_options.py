@@ -61,3 +61,32 @@ def test_an_mlp_actor_run_has_no_tree(tmp_path: Path) -> None:
     assert set(summary["final"]) == {"torch_float32"}
     assert (tmp_path / "mlp" / "model.zip").is_file()
     assert not (tmp_path / "mlp" / "policy.json").exists()
+
+
+def test_median_splits_halve_the_states_at_every_node() -> None:
+    import numpy as np
+
+    from icct.models import ICCT
+    from icct.train.callbacks import median_splits
+
+    from .models_helpers import randomize_signs
+
+    tree = ICCT(4, 1, 8, 2, dtype=torch.float64)
+    randomize_signs(tree, seed=3)
+    X = np.random.default_rng(0).normal(size=(4096, 4)) * [0.5, 0.05, 2.0, 1.0] + 3.0
+    median_splits(tree, X)
+    counts = np.bincount(tree.leaf_index(torch.as_tensor(X)).numpy() - tree.n_nodes,
+                         minlength=8)
+    assert np.all(np.abs(counts - 512) <= 2)  # halved three times (ties at a median: +-1)
+
+
+def test_median_split_init_runs_once_after_the_random_steps(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from icct.train import callbacks, train_run
+
+    calls = []
+    monkeypatch.setattr(callbacks, "median_splits", lambda tree, X: calls.append(X.shape))
+    train_run(TrainConfig(PENDULUM, steps=150, learning_starts=100, batch_size=16,
+                          eval_every=150, eval_episodes=1, split_init="median",
+                          critic=(16,)), tmp_path / "run", stream=None)
+    assert calls == [(100, 4)]

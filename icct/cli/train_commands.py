@@ -58,7 +58,7 @@ def _train(args: argparse.Namespace) -> int:
                          learning_rate=args.lr, gumbel=args.gumbel, l1=args.l1,
                          actor=args.actor, leaf_lr=args.leaf_lr, node_lr=args.node_lr,
                          alpha_init=args.alpha_init, argmax_tau=args.argmax_tau,
-                         credit=args.credit,
+                         credit=args.credit, split_init=args.split_init,
                          log_std=args.log_std, critic=tuple(args.critic),
                          gradient_steps=args.gradient_steps, ent_coef_init=args.ent_coef_init,
                          target_entropy=args.target_entropy)
@@ -172,7 +172,14 @@ def register(command: AddCommand, sub: Any) -> None:
     """Add ``train``, ``export`` and ``demo`` (no POLICY argument) to ``sub`` and
     ``rollout`` through ``command``."""
 
-    from ..recipe import ACTORS, CREDITS, LOG_STDS, DistillConfig, TrainConfig
+    from ..recipe import (
+        ACTORS,
+        CREDITS,
+        LOG_STDS,
+        SPLIT_INITS,
+        DistillConfig,
+        TrainConfig,
+    )
 
     plain = partial(add_plain, sub)
     d = TrainConfig("")
@@ -214,6 +221,9 @@ def register(command: AddCommand, sub: Any) -> None:
     sac.add_argument("--credit", choices=CREDITS, default=d.credit,
                      help="leaf coefficients that learn: those of the chosen features, or "
                      "all (each by its selector's softmax share; default: %(default)s)")
+    sac.add_argument("--split-init", choices=SPLIT_INITS, default=d.split_init,
+                     help="thresholds as drawn, or moved to the median of the states the "
+                     "random steps visited (default: %(default)s)")
     sac.add_argument("--log-std", choices=LOG_STDS, default=d.log_std,
                      help="a log-std per leaf or one shared (default: %(default)s)")
     sac.add_argument("--critic", type=int_at_least(1), nargs="+", default=list(d.critic),

@@ -1,13 +1,18 @@
-"""Training callbacks: periodic deterministic evaluation and a text progress bar."""
+"""Training callbacks: periodic deterministic evaluation with a text progress bar, and the
+data-dependent initialisation of the tree's thresholds."""
 
 from __future__ import annotations
 
 import sys
 from typing import Any, TextIO
 
+import numpy as np
+import torch
 from stable_baselines3.common.callbacks import BaseCallback
 
+from ..models import ICCT, IDCT
 from ..progress import Progress
+from .export import tree_of
 from .rollout import run_episodes
 
 
@@ -48,3 +53,38 @@ class EvaluationCallback(BaseCallback):
     def _progress(self) -> None:
         last = f"eval {self.evaluations[-1]['mean']:.1f}" if self.evaluations else ""
         self.bar.update(int(self.num_timesteps), last)
+
+
+def median_splits(tree: ICCT | IDCT, X: np.ndarray) -> None:
+    """Every node's threshold moved to the median of its feature over the rows of ``X`` that
+    reach it (root first, each node's rows routed by the thresholds already moved), keeping
+    its feature and direction: every split then divides the states seen so far in half."""
+    with torch.no_grad():
+        rows = [np.ones(len(X), dtype=bool)]
+        for i in range(tree.n_nodes):
+            k = int(tree.node_weight[i].abs().argmax())
+            w = float(tree.node_weight[i, k])
+            mine = rows[i]
+            if mine.any() and w != 0:
+                tree.comparator[i] = w * float(np.median(X[mine, k]))
+            alpha = float(tree.alpha[i])
+            left = alpha * (w * X[:, k] - float(tree.comparator[i])) >= 0
+            rows += [mine & left, mine & ~left]
+
+
+class MedianSplits(BaseCallback):
+    """Once ``at`` steps are in the replay buffer (the end of SAC's random steps), sets the
+    tree's thresholds by ``median_splits`` on the observations so far."""
+
+    def __init__(self, at: int) -> None:
+        super().__init__()
+        self.at = max(at, 1)
+
+    def _on_step(self) -> bool:
+        # Called before the step's transition is stored, and before any update (SAC
+        # updates once more than ``at`` steps are in): the buffer holds ``at`` steps.
+        if self.num_timesteps == self.at + 1:
+            buffer = self.model.replay_buffer
+            X = buffer.observations[:buffer.pos].reshape(buffer.pos, -1).astype(np.float64)
+            median_splits(tree_of(self.model), X)
+        return True

@@ -23,11 +23,12 @@ import gymnasium as gym
 import torch
 from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import BaseCallback
 
 from ..ir import Policy, dumps
 from ..ir.jsonio import write_text_atomic
 from ..recipe import TrainConfig
-from .callbacks import EvaluationCallback
+from .callbacks import EvaluationCallback, MedianSplits
 from .double import float64_returns
 from .environments import make_env
 from .errors import TrainError
@@ -101,8 +102,11 @@ def train_run(config: TrainConfig, run_dir: str | Path, stream: TextIO | None = 
     agent = make_agent(config)
     callback = EvaluationCallback(config.env_id, min(config.eval_every, config.steps),
                                   config.eval_episodes, EVAL_SEED, config.steps, stream)
+    callbacks: list[BaseCallback] = [callback]
+    if config.split_init == "median" and config.algo == "sac" and config.actor == "tree":
+        callbacks.insert(0, MedianSplits(config.learning_starts))
     start = time.perf_counter()
-    agent.learn(total_timesteps=config.steps, callback=callback)
+    agent.learn(total_timesteps=config.steps, callback=callbacks)
     seconds = time.perf_counter() - start
     summary = {
         "config": asdict(config),
