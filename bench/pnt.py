@@ -59,6 +59,29 @@ def _summary(values: list[float]) -> dict[str, float]:
             "min": min(pct), "median": statistics.median(pct), "max": max(pct)}
 
 
+def plot(name: str, result: dict[str, Any], out: Path) -> None:
+    """The training loss per epoch of every seed (the kept restart), as PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 3.5), dpi=100)
+    for run in result["per_seed"]:
+        worst = run["seed"] == result["worst_seed"]
+        ax.plot(range(1, len(run["loss_history"]) + 1), run["loss_history"],
+                color="tab:red" if worst else "tab:blue", alpha=1.0 if worst else 0.35,
+                label=f"worst seed ({run['seed']})" if worst else None)
+    c = result["budget"]["config"]
+    ax.set(xlabel="epoch", ylabel="training loss (NLL + MI term)", yscale="log",
+           title=f"PNT on {name}: {len(result['per_seed'])} seeds, depth {c['depth']}, "
+                 f"{c['restarts']} restart(s)")
+    ax.legend(loc="upper right")
+    fig.tight_layout()
+    fig.savefig(out)
+    plt.close(fig)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="small datasets and budget")
@@ -94,7 +117,8 @@ def main() -> int:
                       "heldout_people": metrics["heldout_people"],
                       "scored_decisions": metrics["scored_decisions"], "sizes": sizes}
             runs.append({"seed": seed, **_row(metrics), "restart": metrics["restart"],
-                         "train_seconds": metrics["train_seconds"]})
+                         "train_seconds": metrics["train_seconds"],
+                         "loss_history": metrics["loss_history"]})
             print(f"{name} seed {seed}: " + ", ".join(f"{k} {100 * runs[-1][k]:.1f}"
                                                      for k in methods)
                   + f" (restart {metrics['restart']}, {metrics['train_seconds']:.0f} s)",
@@ -126,6 +150,8 @@ def main() -> int:
     default = "pnt-quick.json" if args.quick else "pnt.json"
     out = Path(__file__).parent / "results" / (args.out or default)
     out.parent.mkdir(exist_ok=True)
+    for n in names:
+        plot(n, results[n], out.with_name(f"{out.stem}_{n}.png"))
     out.write_text(json.dumps({
         "protocol": PROTOCOL, "seeds": list(range(args.first_seed, args.first_seed + seeds)),
         "quick": args.quick, "restarts_override": args.restarts,

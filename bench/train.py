@@ -1,27 +1,18 @@
-"""SAC training with the ICCT actor: throughput against the MLP actor, and a reproduction
-of the Inverted Pendulum row of Table 7.1 (ICCT, 4 leaves, 2-feature leaves).
+"""The RL learners' cost and the discrete learner's distribution over seeds.
 
-1. Throughput: env steps per second of ``learn()`` for SAC with the ICCT actor and with
-   SB3's default MLP actor ([256, 256]), same critic ([256, 256]), same settings, on
-   InvertedPendulum-v5, alternated in the same run (median of the repeats). Goal: ICCT at
-   least 0.7x the MLP.
-2. Reproduction: 3 seeds of ``icct.train.train_run`` (ICCT 4 leaves, e = 2), each with the
-   budget below; per seed the final deterministic evaluation return of the torch model and
-   of the exported IR policy (``icct.train.rollout``, the reference evaluator) on the same
-   episode seeds, and the first evaluation step whose mean return reached 1000 (the
-   episode cap). The dissertation trains 500k steps with batch 1024 and 10k random steps;
-   this budget is far smaller and stated in the results. For context, SB3's default MLP
-   actor is trained with the same SAC settings and budget on seed 0 and evaluated the same
-   way: it tells whether the budget or the tree holds the return back.
+1. ``throughput``: env steps per second of SAC ``learn()`` with the ICCT actor and with SB3's
+   MLP actor ([256, 256]) on icct/InvertedPendulum-v5, both with the recipe's SAC settings
+   (``icct.recipe.TrainConfig``), alternated in the same run (median of the repeats).
+2. ``idct_ppo``: PPO with an 8-leaf IDCT on CartPole-v1 (``icct train --algo ppo``) on
+   seeds 0-9: the final deterministic return of the IR policy and of the float64 tree on the
+   same episodes, the learning curve (one PNG), wall time and steps/s.
 
-torch runs on one thread (fastest for these sizes on shared cores; see train_run).
+The ICCT-SAC recipe itself (its study, its 10 seeds and the MLP actor beside it) is
+bench/train_recipe.py; distillation is bench/distill.py. torch runs on one thread.
 
 Run from the repository root::
 
-    .venv/bin/python bench/train.py           # writes bench/results/train.json
-    .venv/bin/python bench/train.py --quick   # writes bench/results/train-quick.json
-    .venv/bin/python bench/train.py --part mlp_reference   # one part, merged into the JSON
-    .venv/bin/python bench/train.py --budget reference --part reproduction   # batch 1024
+    .venv/bin/python bench/train.py [--part throughput|idct_ppo|all] [--quick]
 """
 
 from __future__ import annotations
@@ -41,136 +32,108 @@ from typing import Any
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import torch
-from stable_baselines3 import SAC
 
-from icct.train import (
-    EvaluationCallback,
-    TrainConfig,
-    make_env,
-    make_sac,
-    train_run,
-)
-from icct.train.runs import EVAL_SEED
+from icct.recipe import TrainConfig
+from icct.train import train_run
+from icct.train.runs import make_agent
 
-ENV = "InvertedPendulum-v5"
+ENV = "icct/InvertedPendulum-v5"
 RESULTS = Path(__file__).parent / "results"
-
-BUDGETS = {
-    "full": {"throughput_steps": 2000, "throughput_repeats": 3, "seeds": 3, "steps": 40_000,
-             "eval_every": 4_000, "eval_episodes": 5, "learning_starts": 1_000,
-             "batch_size": 256},
-    "quick": {"throughput_steps": 800, "throughput_repeats": 1, "seeds": 3, "steps": 1_500,
-              "eval_every": 500, "eval_episodes": 2, "learning_starts": 500,
-              "batch_size": 256},
-    # The reference code's batch and random steps (notes/reference-code.md), one seed.
-    "reference": {"throughput_steps": 2000, "throughput_repeats": 1, "seeds": 1,
-                  "steps": 40_000, "eval_every": 4_000, "eval_episodes": 5,
-                  "learning_starts": 10_000, "batch_size": 1024},
-}
+PPO_ENV = "CartPole-v1"
 
 
-def _steps_per_second(agent: SAC, steps: int) -> float:
+def _steps_per_second(agent: Any, steps: int) -> float:
     start = time.perf_counter()
     agent.learn(total_timesteps=steps)
     return steps / (time.perf_counter() - start)
 
 
-def throughput(budget: dict[str, Any]) -> dict[str, Any]:
+def throughput(steps: int, repeats: int) -> dict[str, Any]:
     """Median env steps/s of SAC learn() with each actor, alternated run by run."""
-    steps = budget["throughput_steps"]
-    common = {
-        "learning_rate": 5e-4, "batch_size": budget["batch_size"], "tau": 0.01,
-        "gamma": 0.99, "learning_starts": steps // 4, "device": "cpu", "verbose": 0}
     rates: dict[str, list[float]] = {"icct": [], "mlp": []}
-    for repeat in range(budget["throughput_repeats"]):
-        icct = make_sac(make_env(ENV), leaves=4, features=2, seed=repeat,
-                        learning_starts=steps // 4, batch_size=budget["batch_size"])
-        mlp = SAC("MlpPolicy", make_env(ENV), seed=repeat, **common)
-        rates["icct"].append(_steps_per_second(icct, steps))
-        rates["mlp"].append(_steps_per_second(mlp, steps))
-    icct_rate, mlp_rate = statistics.median(rates["icct"]), statistics.median(rates["mlp"])
+    for repeat in range(repeats):
+        for actor, key in (("tree", "icct"), ("mlp", "mlp")):
+            agent = make_agent(TrainConfig(ENV, actor=actor, seed=repeat,
+                                           learning_starts=steps // 4))
+            rates[key].append(_steps_per_second(agent, steps))
+    icct, mlp = statistics.median(rates["icct"]), statistics.median(rates["mlp"])
     return {"steps_per_run": steps, "learning_starts": steps // 4, "runs": rates,
-            "icct_steps_per_s": icct_rate, "mlp_steps_per_s": mlp_rate,
-            "ratio": icct_rate / mlp_rate}
+            "icct_steps_per_s": icct, "mlp_steps_per_s": mlp, "ratio": icct / mlp}
 
 
-def reproduction(budget: dict[str, Any]) -> list[dict[str, Any]]:
-    """One training run per seed; returns of torch and IR, and steps to reach 1000."""
+def idct_ppo(steps: int, seeds: list[int]) -> dict[str, Any]:
+    """PPO with an 8-leaf IDCT on CartPole, one run per seed."""
     rows = []
-    with tempfile.TemporaryDirectory() as tmp:
-        for seed in range(budget["seeds"]):
-            config = TrainConfig(ENV, "sac", leaves=4, features=2, steps=budget["steps"],
-                                 seed=seed, eval_every=budget["eval_every"],
-                                 eval_episodes=budget["eval_episodes"],
-                                 learning_starts=budget["learning_starts"],
-                                 batch_size=budget["batch_size"])
-            summary = train_run(config, Path(tmp) / f"seed{seed}", stream=None)
-            reached = next((e["step"] for e in summary["evaluations"] if e["mean"] >= 1000),
-                           None)
-            torch_r, ir_r = summary["final"]["torch"], summary["final"]["ir"]
-            rows.append({"seed": seed, "torch_mean": statistics.mean(torch_r),
-                         "ir_mean": statistics.mean(ir_r), "torch_returns": torch_r,
-                         "ir_returns": ir_r, "steps_to_1000": reached,
-                         "curve": [(e["step"], e["mean"]) for e in summary["evaluations"]],
-                         "train_seconds": summary["train_seconds"]})
-            print(f"  seed {seed}: torch {rows[-1]['torch_mean']:.1f}, IR "
-                  f"{rows[-1]['ir_mean']:.1f}, reached 1000 at {reached} steps "
-                  f"({summary['train_seconds']:.0f} s)", flush=True)
-    return rows
+    for seed in seeds:
+        config = TrainConfig(PPO_ENV, "ppo", leaves=8, steps=steps, seed=seed,
+                             eval_every=max(steps // 10, 1), eval_episodes=5,
+                             learning_rate=3e-4, batch_size=64)
+        with tempfile.TemporaryDirectory() as tmp:
+            summary = train_run(config, Path(tmp) / "run", stream=None)
+        final = summary["final"]
+        rows.append({"seed": seed, "ir": final["ir"], "torch_float64": final["torch"],
+                     "torch_float32": final["torch_float32"],
+                     "curve": [(e["step"], e["mean"]) for e in summary["evaluations"]],
+                     "train_seconds": summary["train_seconds"],
+                     "steps_per_second": summary["env_steps_per_second"]})
+        print(f"  IDCT-PPO seed {seed}: IR {statistics.mean(final['ir']):.1f} "
+              f"({summary['train_seconds']:.0f} s)", flush=True)
+    finals = [statistics.mean(r["ir"]) for r in rows]
+    return {"env": PPO_ENV, "leaves": 8, "steps": steps, "per_seed": rows,
+            "ir_return": {"min": min(finals), "median": statistics.median(finals),
+                          "max": max(finals)},
+            "torch_equals_ir": all(r["ir"] == r["torch_float64"] for r in rows),
+            "seconds_median": statistics.median(r["train_seconds"] for r in rows),
+            "steps_per_second_median": statistics.median(r["steps_per_second"] for r in rows)}
 
 
-def mlp_reference(budget: dict[str, Any], seed: int = 0) -> dict[str, Any]:
-    """SAC with SB3's MLP actor, same settings and evaluation as the ICCT runs."""
-    agent = SAC("MlpPolicy", make_env(ENV), seed=seed, learning_rate=5e-4,
-                batch_size=budget["batch_size"], tau=0.01, gamma=0.99,
-                learning_starts=budget["learning_starts"], device="cpu", verbose=0)
-    callback = EvaluationCallback(ENV, budget["eval_every"], budget["eval_episodes"],
-                                  EVAL_SEED, budget["steps"], None)
-    start = time.perf_counter()
-    agent.learn(total_timesteps=budget["steps"], callback=callback)
-    curve = [(e["step"], e["mean"]) for e in callback.evaluations]
-    reached = next((step for step, mean in curve if mean >= 1000), None)
-    row = {"seed": seed, "final_mean": curve[-1][1], "steps_to_1000": reached, "curve": curve,
-           "train_seconds": time.perf_counter() - start}
-    print(f"  MLP actor, seed {seed}: final {row['final_mean']:.1f}, reached 1000 at "
-          f"{reached} steps ({row['train_seconds']:.0f} s)", flush=True)
-    return row
+def plot_curves(rows: list[dict[str, Any]], title: str, out: Path) -> None:
+    """Evaluation return against steps, one line per seed and the median."""
+    import matplotlib
 
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
 
-PARTS = ("throughput", "reproduction", "mlp_reference")
+    fig, ax = plt.subplots(figsize=(6, 3.5), dpi=100)
+    for row in rows:
+        ax.plot(*zip(*row["curve"], strict=True), color="tab:blue", alpha=0.3)
+    steps = [s for s, _ in rows[0]["curve"]]
+    median = [statistics.median(r["curve"][i][1] for r in rows) for i in range(len(steps))]
+    ax.plot(steps, median, color="black", marker="o", label=f"median of {len(rows)} seeds")
+    ax.set(xlabel="environment steps", ylabel="evaluation return (float32 model)", title=title)
+    ax.legend(loc="lower right")
+    fig.tight_layout()
+    fig.savefig(out)
+    plt.close(fig)
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="a small budget (smoke run)")
-    parser.add_argument("--budget", choices=sorted(BUDGETS), default=None,
-                        help="a named budget (default: full; --quick is --budget quick)")
-    parser.add_argument("--part", choices=(*PARTS, "all"), default="all",
-                        help="run one part only; its result replaces that part in the JSON")
+    parser.add_argument("--part", choices=("throughput", "idct_ppo", "all"), default="all")
+    parser.add_argument("--quick", action="store_true", help="a smoke-test budget")
     args = parser.parse_args()
-    name = args.budget or ("quick" if args.quick else "full")
-    budget = BUDGETS[name]
     torch.set_num_threads(1)
-    out = RESULTS / ("train.json" if name == "full" else f"train-{name}.json")
-    result = json.loads(out.read_text()) if args.part != "all" and out.exists() else {}
-    if result.get("budget", budget) != budget:
-        parser.error(f"{out} was written with another budget; run --part all")
-    print(f"budget ({name}): {budget}")
-    if args.part in ("throughput", "all"):
-        speed = result["throughput"] = throughput(budget)
-        print(f"SAC env steps/s on {ENV}: ICCT actor {speed['icct_steps_per_s']:.1f}, "
-              f"MLP actor {speed['mlp_steps_per_s']:.1f}, ratio {speed['ratio']:.2f} "
-              f"(goal >= 0.7)", flush=True)
-    if args.part in ("reproduction", "all"):
-        print(f"Table 7.1 Inverted Pendulum row, ICCT 4 leaves e=2, {budget['seeds']} seeds "
-              f"x {budget['steps']} steps:")
-        result["reproduction"] = reproduction(budget)
-    if args.part in ("mlp_reference", "all"):
-        result["mlp_reference"] = mlp_reference(budget)
-    result.update(budget=budget, env=ENV, machine={
-        "cpus": os.cpu_count(), "python": platform.python_version(),
-        "torch": torch.__version__, "load": os.getloadavg()})
     RESULTS.mkdir(exist_ok=True)
+    out = RESULTS / ("train-quick.json" if args.quick else "train.json")
+    result = json.loads(out.read_text()) if out.exists() else {}
+    if args.part in ("throughput", "all"):
+        speed = result["throughput"] = throughput(400 if args.quick else 2000,
+                                                  1 if args.quick else 3)
+        print(f"SAC env steps/s on {ENV}: ICCT actor {speed['icct_steps_per_s']:.1f}, MLP "
+              f"actor {speed['mlp_steps_per_s']:.1f}, ratio {speed['ratio']:.2f}", flush=True)
+    if args.part in ("idct_ppo", "all"):
+        seeds = [0, 1] if args.quick else list(range(10))
+        ppo = result["idct_ppo"] = idct_ppo(1024 if args.quick else 50_000, seeds)
+        plot_curves(ppo["per_seed"], f"{PPO_ENV}: PPO with an 8-leaf IDCT",
+                    RESULTS / ("train-quick_idct_ppo.png" if args.quick
+                               else "train_idct_ppo.png"))
+        r = ppo["ir_return"]
+        print(f"IDCT-PPO on {PPO_ENV}, {len(seeds)} seeds x {ppo['steps']} steps: IR return "
+              f"min/median/max {r['min']:.1f}/{r['median']:.1f}/{r['max']:.1f}, "
+              f"{ppo['seconds_median']:.0f} s and {ppo['steps_per_second_median']:.0f} "
+              f"steps/s per run (median)")
+    result["machine"] = {"cpus": os.cpu_count(), "python": platform.python_version(),
+                         "torch": torch.__version__, "load": os.getloadavg()}
     out.write_text(json.dumps(result, indent=2) + "\n")
     print(f"wrote {out}")
     return 0

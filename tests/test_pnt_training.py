@@ -44,3 +44,18 @@ def test_soft_selector_blends_features_and_never_reaches_the_discretized_tree() 
     crisp = model.discretized()
     model.selector_tau = None
     assert torch.equal(crisp(x), model.discretized()(x))
+
+
+def test_restarts_keep_the_initialisation_that_fits_the_training_people_best() -> None:
+    from icct.pnt.datasets import make_dataset
+    from icct.pnt.training import restart_seed, train_pnt, training_fit
+
+    dataset = make_dataset("lowdim", 3, n_train=12, n_test=4)
+    config = PNTConfig(depth=2, embedding_dim=1, epochs=3, pretrain_epochs=1, seed=3)
+    fits = [training_fit(train_pnt(dataset, PNTConfig(**{**config.as_dict(),
+                                                         "seed": restart_seed(3, r)})),
+                         dataset) for r in range(3)]
+    best = train_pnt(dataset, PNTConfig(**{**config.as_dict(), "restarts": 3}))
+    assert best.restart == max(range(3), key=lambda r: (fits[r], -r))
+    assert training_fit(best, dataset) == max(fits)
+    assert restart_seed(3, 0) == 3 and len({restart_seed(3, r) for r in range(5)}) == 5

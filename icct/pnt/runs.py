@@ -116,6 +116,7 @@ def train_run(name: str, seed: int, run_dir: str | Path, *, quick: bool = False,
         "baselines": baseline_accuracies(dataset, config, stream) if baselines else {},
         "train_people": len(dataset.train), "heldout_people": len(dataset.test),
         "train_seconds": seconds, "config": config.as_dict(), "restart": trained.restart,
+        "loss_history": trained.loss_history,
         "training_fit": dict(zip(("accuracy_discretized", "log_likelihood"),
                                  training_fit(trained, dataset), strict=True))}
     out.mkdir(parents=True, exist_ok=True)

@@ -19,7 +19,7 @@ feature (held-out 76.2/71.1% on seeds 0/1, annealed 86.5/87.3%).
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from typing import Any, TextIO
 
 import numpy as np
@@ -67,6 +67,7 @@ class TrainedPNT:
     embeddings: torch.Tensor
     config: PNTConfig
     restart: int = 0  # which of config.restarts initialisations this is
+    loss_history: list[float] = field(default_factory=list)  # mean training loss per epoch
 
     def mean_embedding(self) -> torch.Tensor:
         """Ω̄, the start of a new person's embedding (Algorithm 4)."""
@@ -161,6 +162,7 @@ def _train_once(dataset: Dataset, config: PNTConfig, seed: int, stream: TextIO |
                    {"params": posterior.parameters(), "lr": config.lr_zeta}]
     optimizer = torch.optim.Adam(groups)
     bar = Progress(f"{label} {dataset.name}", config.epochs, stream, unit="epochs")
+    history: list[float] = []
     for epoch in range(config.epochs):
         model.selector_tau = selector_tau(config, epoch)
         order = torch.randperm(len(y), generator=generator)
@@ -179,7 +181,9 @@ def _train_once(dataset: Dataset, config: PNTConfig, seed: int, stream: TextIO |
             with torch.no_grad():
                 embeddings.clamp_(0.0, 1.0)
             total += float(loss.detach()) * len(rows)
-        bar.advance(f"loss {total / len(y):.4f}")
+        history.append(total / len(y))
+        bar.advance(f"loss {history[-1]:.4f}")
     model.selector_tau = None
     model.eval()
-    return TrainedPNT(model, posterior, embeddings.detach().clone(), config)
+    return TrainedPNT(model, posterior, embeddings.detach().clone(), config,
+                      loss_history=history)
