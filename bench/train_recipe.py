@@ -59,7 +59,8 @@ BASE: dict[str, Any] = {"learning_rate": 5e-4, "batch_size": 256, "learning_star
                         "argmax_tau": 1.0, "credit": "chosen", "split_init": "random",
                         "log_std": "leaf",
                         "critic": (256, 256),
-                        "gradient_steps": 1, "ent_coef_init": 1.0, "target_entropy": None}
+                        "gradient_steps": 1, "ent_coef_init": 1.0, "target_entropy": None,
+                        "keep_best": False}
 
 # name: (what it tests, the changed settings)
 VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
@@ -88,6 +89,18 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     "fast_credit_all": ("fast, every leaf coefficient learns",
                         {"leaf_lr": 5e-3, "node_lr": 5e-3, "ent_coef_init": 0.1,
                          "credit": "all"}),
+    "fast_utd2_critic64": ("fast, two updates per step, a [64, 64] critic",
+                           {"leaf_lr": 5e-3, "node_lr": 5e-3, "ent_coef_init": 0.1,
+                            "gradient_steps": 2, "critic": (64, 64)}),
+    "fast_utd4_critic64": ("fast, four updates per step, a [64, 64] critic",
+                           {"leaf_lr": 5e-3, "node_lr": 5e-3, "ent_coef_init": 0.1,
+                            "gradient_steps": 4, "critic": (64, 64)}),
+    "fast_utd2_best": ("fast, two updates per step, the best validated tree kept",
+                       {"leaf_lr": 5e-3, "node_lr": 5e-3, "ent_coef_init": 0.1,
+                        "gradient_steps": 2, "keep_best": True}),
+    "fast_utd2_c64_best": ("fast, two updates per step, [64, 64] critic, best kept",
+                           {"leaf_lr": 5e-3, "node_lr": 5e-3, "ent_coef_init": 0.1,
+                            "gradient_steps": 2, "critic": (64, 64), "keep_best": True}),
     "fast_median": ("fast, median thresholds",
                     {"leaf_lr": 5e-3, "node_lr": 5e-3, "ent_coef_init": 0.1,
                      "split_init": "median"}),

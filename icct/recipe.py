@@ -25,8 +25,10 @@ class TrainConfig:
     features: int | None = 2
     steps: int = 20_000
     seed: int = 0
-    eval_every: int = 5_000
-    eval_episodes: int = 5
+    eval_every: int = 5_000  # steps between validation evaluations (the learning curve)
+    eval_episodes: int = 5  # final evaluation episodes (seeds 10000+)
+    validation_episodes: int = 3  # episodes of each validation evaluation (seeds 20000+)
+    keep_best: bool = False  # the final tree is the best validated one, not the last
     learning_starts: int = 1_000
     batch_size: int = 256
     learning_rate: float = 5e-4
@@ -62,7 +64,8 @@ class TrainConfig:
             check_leaves(self.leaves)
         except ValueError as exc:
             raise TrainError(str(exc)) from None
-        for name in ("steps", "eval_every", "eval_episodes", "batch_size", "gradient_steps"):
+        for name in ("steps", "eval_every", "eval_episodes", "validation_episodes",
+                     "batch_size", "gradient_steps"):
             if getattr(self, name) < 1:
                 raise TrainError(f"{name} must be at least 1, got {getattr(self, name)}")
         if self.features is not None and self.features < 0:

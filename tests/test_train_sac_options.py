@@ -8,7 +8,8 @@ import pytest
 import torch
 
 from icct.recipe import TrainConfig
-from icct.train import TrainError, tree_of
+from icct.train import TrainError, load_agent, train_run, tree_of
+from icct.train.callbacks import EvaluationCallback
 from icct.train.runs import make_agent
 
 PENDULUM = "InvertedPendulum-v5"
@@ -53,8 +54,6 @@ def test_bad_settings_are_named(change: dict, message: str) -> None:
 
 
 def test_an_mlp_actor_run_has_no_tree(tmp_path: Path) -> None:
-    from icct.train import train_run
-
     summary = train_run(TrainConfig(PENDULUM, actor="mlp", steps=200, learning_starts=100,
                                     batch_size=16, eval_every=200, eval_episodes=1,
                                     critic=(16,)), tmp_path / "mlp", stream=None)
@@ -82,7 +81,7 @@ def test_median_splits_halve_the_states_at_every_node() -> None:
 
 def test_median_split_init_runs_once_after_the_random_steps(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    from icct.train import callbacks, train_run
+    from icct.train import callbacks
 
     calls = []
     monkeypatch.setattr(callbacks, "median_splits", lambda tree, X: calls.append(X.shape))
@@ -90,3 +89,25 @@ def test_median_split_init_runs_once_after_the_random_steps(
                           eval_every=150, eval_episodes=1, split_init="median",
                           critic=(16,)), tmp_path / "run", stream=None)
     assert calls == [(100, 4)]
+
+
+def test_keep_best_restores_the_best_validated_parameters(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    saved: dict[int, dict[str, torch.Tensor]] = {}
+    original = EvaluationCallback.evaluate
+
+    def evaluate(self: EvaluationCallback) -> None:
+        original(self)
+        state = self.model.policy.state_dict()
+        saved[int(self.num_timesteps)] = {k: v.detach().clone() for k, v in state.items()}
+
+    monkeypatch.setattr(EvaluationCallback, "evaluate", evaluate)
+    summary = train_run(TrainConfig(PENDULUM, steps=400, learning_starts=50, batch_size=16,
+                                    eval_every=100, keep_best=True, critic=(16,),
+                                    leaf_lr=5e-2), tmp_path / "run", stream=None)
+    means = [(e["mean"], e["step"]) for e in summary["evaluations"]]
+    best_step = max(means)[1]  # ties: the later step
+    assert summary["kept_step"] == best_step
+    agent, _ = load_agent(tmp_path / "run")
+    for k, v in agent.actor.state_dict().items():
+        assert torch.equal(v, saved[best_step]["actor." + k]), k

@@ -54,7 +54,9 @@ def _train(args: argparse.Namespace) -> int:
     config = TrainConfig(env_id=args.env, algo=args.algo, leaves=args.leaves,
                          features=args.features, steps=args.steps, seed=args.seed,
                          eval_every=args.eval_every, eval_episodes=args.eval_episodes,
-                         learning_starts=args.learning_starts, batch_size=args.batch_size,
+                         validation_episodes=args.validation_episodes,
+                         keep_best=args.keep_best, learning_starts=args.learning_starts,
+                         batch_size=args.batch_size,
                          learning_rate=args.lr, gumbel=args.gumbel, l1=args.l1,
                          actor=args.actor, leaf_lr=args.leaf_lr, node_lr=args.node_lr,
                          alpha_init=args.alpha_init, argmax_tau=args.argmax_tau,
@@ -195,8 +197,18 @@ def register(command: AddCommand, sub: Any) -> None:
     t.add_argument("--steps", type=int_at_least(1), default=d.steps,
                    help="environment steps (default: %(default)s)")
     t.add_argument("--seed", type=int, default=0)
-    t.add_argument("--eval-every", type=int_at_least(1), default=5_000, metavar="STEPS")
-    t.add_argument("--eval-episodes", type=int_at_least(1), default=5, metavar="N")
+    t.add_argument("--eval-every", type=int_at_least(1), default=d.eval_every,
+                   metavar="STEPS", help="steps between validation evaluations (episode "
+                   "seeds 20000+; the learning curve; default: %(default)s)")
+    t.add_argument("--validation-episodes", type=int_at_least(1),
+                   default=d.validation_episodes, metavar="N",
+                   help="episodes per validation evaluation (default: %(default)s)")
+    t.add_argument("--keep-best", action=argparse.BooleanOptionalAction, default=d.keep_best,
+                   help="keep the tree of the best validation evaluation instead of the last "
+                   "(default: %(default)s)")
+    t.add_argument("--eval-episodes", type=int_at_least(1), default=d.eval_episodes,
+                   metavar="N", help="final evaluation episodes (seeds 10000+, never used "
+                   "to choose anything; default: %(default)s)")
     t.add_argument("--actor", choices=ACTORS, default="tree",
                    help="tree (ICCT/IDCT) or mlp (SB3's MLP: an expert to distill)")
     t.add_argument("--learning-starts", type=int, default=d.learning_starts, metavar="STEPS",

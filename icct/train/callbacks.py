@@ -19,22 +19,38 @@ from .rollout import run_episodes
 class EvaluationCallback(BaseCallback):
     """Every ``every`` steps (and at the end) runs ``episodes`` deterministic episodes on a
     fresh ``env_id`` (seeds ``seed``, ``seed+1``, ...) and records their returns; optionally
-    draws a progress bar on ``stream``."""
+    draws a progress bar on ``stream``. With ``keep_best`` it also keeps a copy of the
+    policy's parameters at the best mean return so far (ties: the later), which
+    ``restore_best`` puts back."""
 
     def __init__(self, env_id: str, every: int, episodes: int, seed: int, total: int,
-                 stream: TextIO | None = sys.stderr) -> None:
+                 stream: TextIO | None = sys.stderr, keep_best: bool = False) -> None:
         super().__init__()
         self.env_id, self.every, self.episodes, self.seed = env_id, every, episodes, seed
         self.evaluations: list[dict[str, Any]] = []
         self.bar = Progress("training", total, stream, unit="steps")
+        self.keep_best = keep_best
+        self.best: tuple[float, int, dict[str, torch.Tensor]] | None = None
 
     def evaluate(self) -> None:
         def act(obs: Any) -> Any:
             return self.model.predict(obs, deterministic=True)[0]
 
         returns = run_episodes(self.env_id, act, self.episodes, self.seed)
-        self.evaluations.append({"step": int(self.num_timesteps), "returns": returns,
-                                 "mean": sum(returns) / len(returns)})
+        mean = sum(returns) / len(returns)
+        step = int(self.num_timesteps)
+        self.evaluations.append({"step": step, "returns": returns, "mean": mean})
+        if self.keep_best and (self.best is None or mean >= self.best[0]):
+            state = {k: v.detach().clone() for k, v in self.model.policy.state_dict().items()}
+            self.best = (mean, step, state)
+
+    def restore_best(self) -> int | None:
+        """Put the kept parameters back into the model; the step they are from (None when
+        nothing was kept)."""
+        if self.best is None:
+            return None
+        self.model.policy.load_state_dict(self.best[2])
+        return self.best[1]
 
     def _on_training_start(self) -> None:
         self.bar.restart_clock()

@@ -57,9 +57,15 @@ from .experts import Expert, load_expert
 from .export import export_agent, tree_of
 from .ppo import make_ppo
 from .rollout import rollout, run_episodes
-from .runs import EVAL_SEED, final_returns, make_agent, run_metadata, write_run
+from .runs import (
+    EVAL_SEED,
+    VALIDATION_SEED,
+    final_returns,
+    make_agent,
+    run_metadata,
+    write_run,
+)
 
-VALIDATION_SEED = 20_000  # validation episodes: neither DAgger's nor the final evaluation's
 COLLECT_SEED = 100_000  # DAgger's own episodes start here (plus 10_000 per run seed)
 MAX_SUBSETS = 2_000  # exhaustive best-subset search up to this many e-subsets per leaf
 _EDGE = 1e-6  # expert actions at the box edge are targets 1e-6 inside it (finite atanh)
@@ -430,11 +436,14 @@ def check_distill(config: DistillConfig, run_dir: Path) -> tuple[gym.Env, Task, 
 
 
 def distill_run(config: DistillConfig, run_dir: str | Path,
-                stream: TextIO | None = sys.stderr) -> dict[str, Any]:
+                stream: TextIO | None = sys.stderr, threads: int | None = 1) -> dict[str, Any]:
     """Distill ``config.expert`` into a tree and write the run directory; returns the
-    contents of evaluations.json. The expert and the settings are checked first."""
+    contents of evaluations.json. The expert and the settings are checked first.
+    ``threads``: torch's intra-op threads, as for ``train_run`` (one is fastest here)."""
     run_dir = Path(run_dir)
     env, task, expert = check_distill(config, run_dir)
+    if threads is not None:
+        torch.set_num_threads(threads)
     config = DistillConfig(**{**asdict(config), "algo": "ppo" if task.discrete else "sac"})
     start = time.perf_counter()
     rounds, data = dagger(expert, env, task, config, stream)

@@ -38,6 +38,7 @@ from .rollout import rollout, run_episodes
 from .sac import SAC_DEFAULTS, make_sac
 
 EVAL_SEED = 10_000  # evaluation episodes never reuse training seeds
+VALIDATION_SEED = 20_000  # the episodes that choose (a checkpoint, a DAgger round)
 
 
 def make_agent(config: TrainConfig) -> BaseAlgorithm:
@@ -101,19 +102,24 @@ def train_run(config: TrainConfig, run_dir: str | Path, stream: TextIO | None = 
         torch.set_num_threads(threads)
     agent = make_agent(config)
     callback = EvaluationCallback(config.env_id, min(config.eval_every, config.steps),
-                                  config.eval_episodes, EVAL_SEED, config.steps, stream)
+                                  config.validation_episodes, VALIDATION_SEED, config.steps,
+                                  stream, keep_best=config.keep_best)
     callbacks: list[BaseCallback] = [callback]
     if config.split_init == "median" and config.algo == "sac" and config.actor == "tree":
         callbacks.insert(0, MedianSplits(config.learning_starts))
     start = time.perf_counter()
     agent.learn(total_timesteps=config.steps, callback=callbacks)
     seconds = time.perf_counter() - start
+    kept = callback.restore_best() if config.keep_best else None
     summary = {
         "config": asdict(config),
         "train_seconds": seconds,
         "env_steps_per_second": config.steps / seconds,
         "evaluations": callback.evaluations,
-        "final": {"torch_float32": callback.evaluations[-1]["returns"]},
+        "curve_label": f"validation episodes (seeds {VALIDATION_SEED}+), float32 model",
+        "kept_step": kept if kept is not None else config.steps,
+        "final": {"torch_float32": torch_returns(agent, config.env_id,
+                                                 config.eval_episodes)},
     }
     policy = None
     if config.actor == "tree":
@@ -177,14 +183,16 @@ def plot_learning_curve(summary: dict[str, Any], out: Path) -> None:
     steps = [e["step"] for e in evals]
     fig, ax = plt.subplots(figsize=(6, 3.5), dpi=100)
     ax.plot(steps, [e["mean"] for e in evals], marker="o",
-            label=summary.get("curve_label", "torch model (float32, deterministic)"))
+            label=summary.get("curve_label", "float32 model (deterministic)"))
     ax.fill_between(steps, [min(e["returns"]) for e in evals],
                     [max(e["returns"]) for e in evals], alpha=0.25)
     final = summary["final"]
-    for key, label, marker in (("ir", "IR policy (final)", "x"),
-                               ("expert", "expert (final)", "+")):
+    at = summary.get("kept_step", steps[-1] if steps else 0)
+    kept = " (kept checkpoint)" if steps and at != steps[-1] else ""
+    for key, label, marker in (("ir", f"IR policy, evaluation episodes{kept}", "x"),
+                               ("expert", "expert, evaluation episodes", "+")):
         if final.get(key) and steps:
-            ax.scatter([steps[-1]], [sum(final[key]) / len(final[key])], marker=marker,
+            ax.scatter([at], [sum(final[key]) / len(final[key])], marker=marker,
                        color="black", zorder=3, label=label)
     config = summary["config"]
     what = f"a {config['leaves']}-leaf tree" if config.get("actor", "tree") == "tree" \
