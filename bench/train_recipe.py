@@ -60,7 +60,7 @@ BASE: dict[str, Any] = {"learning_rate": 5e-4, "batch_size": 256, "learning_star
                         "log_std": "leaf",
                         "critic": (256, 256),
                         "gradient_steps": 1, "ent_coef_init": 1.0, "target_entropy": None,
-                        "keep_best": False}
+                        "keep_best": False, "stop_return": None}
 
 # name: (what it tests, the changed settings)
 VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
@@ -101,6 +101,9 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     "fast_utd2_c64_best": ("fast, two updates per step, [64, 64] critic, best kept",
                            {"leaf_lr": 5e-3, "node_lr": 5e-3, "ent_coef_init": 0.1,
                             "gradient_steps": 2, "critic": (64, 64), "keep_best": True}),
+    "fast_utd4_c64_best": ("fast, four updates per step, [64, 64] critic, best kept",
+                           {"leaf_lr": 5e-3, "node_lr": 5e-3, "ent_coef_init": 0.1,
+                            "gradient_steps": 4, "critic": (64, 64), "keep_best": True}),
     "fast_median": ("fast, median thresholds",
                     {"leaf_lr": 5e-3, "node_lr": 5e-3, "ent_coef_init": 0.1,
                      "split_init": "median"}),
@@ -134,6 +137,7 @@ def run_one(config: TrainConfig) -> dict[str, Any]:
     curve = [(e["step"], e["mean"]) for e in summary["evaluations"]]
     final = summary["final"]
     row = {"seed": config.seed, "curve": curve, "train_seconds": summary["train_seconds"],
+           "steps_trained": summary["steps_trained"], "kept_step": summary["kept_step"],
            "policy": policy,
            "steps_per_second": summary["env_steps_per_second"],
            "first_step_at_target": next((s for s, m in curve if m >= TARGET), None),
@@ -193,6 +197,8 @@ def main() -> int:
                         help="comma-separated variant names (screen stage)")
     parser.add_argument("--seeds", help="comma-separated seeds (default: the stage's)")
     parser.add_argument("--steps", type=int, help="steps per run (default: the stage's)")
+    parser.add_argument("--stop-return", type=float,
+                        help="stop a run once its validation mean reaches this")
     parser.add_argument("--eval-every", type=int, default=2000)
     parser.add_argument("--eval-episodes", type=int, default=3)
     parser.add_argument("--table", action="store_true", help="rewrite the markdown table")
@@ -207,6 +213,8 @@ def main() -> int:
         seeds = [int(s) for s in args.seeds.split(",")] if args.seeds else None
         for stage, name, settings, seed, steps, actor in plan(args.stage, variants, seeds,
                                                                 args.steps):
+            if args.stop_return is not None:
+                settings = {**settings, "stop_return": args.stop_return}
             key = {"stage": stage, "variant": name, "seed": seed, "steps": steps,
                    "settings": {k: list(v) if isinstance(v, tuple) else v
                                 for k, v in settings.items()},

@@ -29,6 +29,7 @@ class TrainConfig:
     eval_episodes: int = 5  # final evaluation episodes (seeds 10000+)
     validation_episodes: int = 3  # episodes of each validation evaluation (seeds 20000+)
     keep_best: bool = False  # the final tree is the best validated one, not the last
+    stop_return: float | None = None  # stop once a validation mean return reaches this
     learning_starts: int = 1_000
     batch_size: int = 256
     learning_rate: float = 5e-4

@@ -111,3 +111,11 @@ def test_keep_best_restores_the_best_validated_parameters(
     agent, _ = load_agent(tmp_path / "run")
     for k, v in agent.actor.state_dict().items():
         assert torch.equal(v, saved[best_step]["actor." + k]), k
+
+
+def test_training_stops_at_the_first_validation_reaching_stop_return(tmp_path: Path) -> None:
+    summary = train_run(TrainConfig(PENDULUM, steps=1000, learning_starts=50, batch_size=16,
+                                    eval_every=100, critic=(16,), stop_return=1.0),
+                        tmp_path / "run", stream=None)
+    assert summary["steps_trained"] == 100 == summary["kept_step"]
+    assert [e["step"] for e in summary["evaluations"]] == [100]

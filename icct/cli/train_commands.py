@@ -55,7 +55,8 @@ def _train(args: argparse.Namespace) -> int:
                          features=args.features, steps=args.steps, seed=args.seed,
                          eval_every=args.eval_every, eval_episodes=args.eval_episodes,
                          validation_episodes=args.validation_episodes,
-                         keep_best=args.keep_best, learning_starts=args.learning_starts,
+                         keep_best=args.keep_best, stop_return=args.stop_return,
+                         learning_starts=args.learning_starts,
                          batch_size=args.batch_size,
                          learning_rate=args.lr, gumbel=args.gumbel, l1=args.l1,
                          actor=args.actor, leaf_lr=args.leaf_lr, node_lr=args.node_lr,
@@ -75,8 +76,13 @@ def _train(args: argparse.Namespace) -> int:
                     "near_threshold_steps": final.get("near_threshold_steps")})
         return 0
     what = f"a {args.leaves}-leaf tree" if args.actor == "tree" else "an MLP actor"
-    print(f"trained {args.algo} with {what} on {args.env}: {args.steps} steps in "
-          f"{summary['train_seconds']:.1f} s ({summary['env_steps_per_second']:.0f} steps/s)")
+    stopped = "" if summary["steps_trained"] == args.steps else \
+        f" (stopped early: validation return reached {args.stop_return:g})"
+    print(f"trained {args.algo} with {what} on {args.env}: {summary['steps_trained']} steps in "
+          f"{summary['train_seconds']:.1f} s ({summary['env_steps_per_second']:.0f} steps/s)"
+          f"{stopped}")
+    if summary["kept_step"] != summary["steps_trained"]:
+        print(f"kept the tree of step {summary['kept_step']} (the best validation return)")
     f32 = final["torch_float32"]
     if "ir" in final:
         t, ir = final["torch"], final["ir"]
@@ -206,6 +212,9 @@ def register(command: AddCommand, sub: Any) -> None:
     t.add_argument("--keep-best", action=argparse.BooleanOptionalAction, default=d.keep_best,
                    help="keep the tree of the best validation evaluation instead of the last "
                    "(default: %(default)s)")
+    t.add_argument("--stop-return", type=float, default=d.stop_return, metavar="R",
+                   help="stop once a validation evaluation's mean return reaches R (default: "
+                   "train all --steps)")
     t.add_argument("--eval-episodes", type=int_at_least(1), default=d.eval_episodes,
                    metavar="N", help="final evaluation episodes (seeds 10000+, never used "
                    "to choose anything; default: %(default)s)")

@@ -21,11 +21,14 @@ class EvaluationCallback(BaseCallback):
     fresh ``env_id`` (seeds ``seed``, ``seed+1``, ...) and records their returns; optionally
     draws a progress bar on ``stream``. With ``keep_best`` it also keeps a copy of the
     policy's parameters at the best mean return so far (ties: the later), which
-    ``restore_best`` puts back."""
+    ``restore_best`` puts back; with ``stop_return`` training stops at the first evaluation
+    whose mean reaches it."""
 
     def __init__(self, env_id: str, every: int, episodes: int, seed: int, total: int,
-                 stream: TextIO | None = sys.stderr, keep_best: bool = False) -> None:
+                 stream: TextIO | None = sys.stderr, keep_best: bool = False,
+                 stop_return: float | None = None) -> None:
         super().__init__()
+        self.stop_return = stop_return
         self.env_id, self.every, self.episodes, self.seed = env_id, every, episodes, seed
         self.evaluations: list[dict[str, Any]] = []
         self.bar = Progress("training", total, stream, unit="steps")
@@ -58,6 +61,10 @@ class EvaluationCallback(BaseCallback):
     def _on_step(self) -> bool:
         if self.num_timesteps % self.every == 0:
             self.evaluate()
+            if self.stop_return is not None and self.evaluations[-1]["mean"] >= \
+                    self.stop_return:
+                self._progress()
+                return False
         self._progress()
         return True
 

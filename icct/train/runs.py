@@ -103,7 +103,8 @@ def train_run(config: TrainConfig, run_dir: str | Path, stream: TextIO | None = 
     agent = make_agent(config)
     callback = EvaluationCallback(config.env_id, min(config.eval_every, config.steps),
                                   config.validation_episodes, VALIDATION_SEED, config.steps,
-                                  stream, keep_best=config.keep_best)
+                                  stream, keep_best=config.keep_best,
+                                  stop_return=config.stop_return)
     callbacks: list[BaseCallback] = [callback]
     if config.split_init == "median" and config.algo == "sac" and config.actor == "tree":
         callbacks.insert(0, MedianSplits(config.learning_starts))
@@ -114,10 +115,11 @@ def train_run(config: TrainConfig, run_dir: str | Path, stream: TextIO | None = 
     summary = {
         "config": asdict(config),
         "train_seconds": seconds,
-        "env_steps_per_second": config.steps / seconds,
+        "steps_trained": int(agent.num_timesteps),
+        "env_steps_per_second": agent.num_timesteps / seconds,
         "evaluations": callback.evaluations,
         "curve_label": f"validation episodes (seeds {VALIDATION_SEED}+), float32 model",
-        "kept_step": kept if kept is not None else config.steps,
+        "kept_step": kept if kept is not None else int(agent.num_timesteps),
         "final": {"torch_float32": torch_returns(agent, config.env_id,
                                                  config.eval_episodes)},
     }
