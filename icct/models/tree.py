@@ -97,9 +97,14 @@ class _Tree(nn.Module):
             return (~(comp < 0)).to(x.dtype)
         one_hot = diff_argmax(self.node_weight.abs(), self.tau, self._noisy())
         comp = self.alpha * (x @ (one_hot * self.node_weight).T - self.comparator)
-        outcome = diff_argmax(torch.stack([comp, torch.zeros_like(comp)], dim=-1),
-                              self.tau, self._noisy())
-        return outcome[..., 0]
+        if self._noisy():
+            outcome = diff_argmax(torch.stack([comp, torch.zeros_like(comp)], dim=-1),
+                                  self.tau, True)
+            return outcome[..., 0]
+        # diff_argmax([comp, 0])[..., 0] without building the pair: the hard value is
+        # "not comp < 0" (argmax's first index on ties and NaN), the soft one sigmoid(comp/tau).
+        soft = torch.sigmoid(comp / self.tau)
+        return (~(comp < 0)).to(comp.dtype) + (soft - soft.detach())
 
     def route(self, x: Tensor) -> Tensor:
         """(B, leaves): the weight of each leaf (one-hot when crisp)."""
