@@ -30,8 +30,10 @@ graphviz:
 setup: $(STAMP) graphviz
 
 DEMO := build/demo
-# About 3 minutes of SAC on 2 cores; the demo's summary says what return it reached.
-DEMO_STEPS ?= 15000
+# At most this many SAC steps; training stops once a validation evaluation balances the
+# pole for whole episodes (bench/results/train_recipe.md: how long that took). The demo's
+# summary says what return it reached.
+DEMO_STEPS ?= 20000
 POINT := cart_position=0.1,pole_angle=0.05,cart_velocity=0,pole_angular_velocity=0.5
 TOUR := build/tour
 

@@ -39,6 +39,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import torch
 
+from icct.demo import STOP_RETURNS
 from icct.recipe import DistillConfig, TrainConfig
 from icct.train import train_run
 from icct.train.distill import distill_run
@@ -65,12 +66,13 @@ EXPERT_STEPS = 20_000
 
 
 def sac_expert(env_id: str) -> str:
-    """An SAC MLP expert for ``env_id`` (trained once with the recipe's SAC settings)."""
+    """An SAC MLP expert for ``env_id`` (trained once with the recipe's SAC settings, the
+    best validated checkpoint kept, stopped once it balances the pendulum)."""
     run = EXPERTS / env_id.replace("/", "_")
     if not (run / "model.zip").is_file():
         print(f"training the SAC MLP expert for {env_id} ({EXPERT_STEPS} steps)", flush=True)
         train_run(TrainConfig(env_id, actor="mlp", steps=EXPERT_STEPS, seed=0,
-                              eval_every=5000), run, stream=None)
+                              stop_return=STOP_RETURNS.get(env_id)), run, stream=None)
     return str(run / "model.zip")
 
 

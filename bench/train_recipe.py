@@ -10,9 +10,11 @@ whose evaluation mean reached ``TARGET``, and the wall time. Stages:
 - ``screen``: every variant on the screening seeds 100-102 (short runs): what each change
   does. The recipe is chosen from these runs only.
 - ``confirm``: the chosen recipe (``icct.recipe.TrainConfig``'s defaults) on seeds 0-9,
-  which played no part in choosing it, with the full 20k-step budget, and SB3's MLP actor
-  with the same SAC settings beside it.
-- ``demo``: the ``make demo`` run (its steps, on seeds 0-9).
+  which played no part in choosing it, with the full 20k-step budget;
+- ``mlp``: SB3's MLP actor ([256, 256]) with the same SAC settings, seeds 0-2, beside it.
+
+``make demo`` is the recipe stopped at the pendulum's cap (``--stop-return 1000``): the
+confirm stage's wall time to the stop is the demo's training time.
 
 Results are appended to ``bench/results/train_recipe.json`` after every run (a stopped
 stage resumes where it stopped); ``--table`` rewrites ``bench/results/train_recipe.md``
@@ -179,20 +181,17 @@ def plan(stage: str, variants: list[str], seeds: list[int] | None, steps: int | 
                 for v in variants for s in (seeds or SCREEN_SEEDS)]
     recipe = _recipe_settings()
     if stage == "confirm":
-        runs = [(stage, "recipe", recipe, s, steps or 20_000, "tree")
+        return [(stage, "recipe", recipe, s, steps or 20_000, "tree")
                 for s in (seeds or REPORT_SEEDS)]
-        mlp = {**recipe, "critic": (256, 256)}
-        return runs + [(stage, "mlp_actor", mlp, s, steps or 20_000, "mlp")
-                       for s in (seeds or REPORT_SEEDS)]
-    from icct.demo import DemoConfig
-
-    return [(stage, "demo", recipe, s, steps or DemoConfig().steps, "tree")
-            for s in (seeds or REPORT_SEEDS)]
+    if stage == "mlp":
+        return [(stage, "mlp_actor", recipe, s, steps or 20_000, "mlp")
+                for s in (seeds or REPORT_SEEDS[:3])]
+    raise ValueError(f"unknown stage {stage!r}")
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--stage", choices=("screen", "confirm", "demo"))
+    parser.add_argument("--stage", choices=("screen", "confirm", "mlp"))
     parser.add_argument("--variants", default=",".join(VARIANTS),
                         help="comma-separated variant names (screen stage)")
     parser.add_argument("--seeds", help="comma-separated seeds (default: the stage's)")
@@ -259,8 +258,7 @@ def table(result: dict[str, Any]) -> str:
         first = f"{statistics.median(hit):.0f} ({len(hit)} reached)" if hit else "never"
         what = VARIANTS[name][0] if name in VARIANTS else {
             "recipe": "the recipe (icct train's defaults)",
-            "mlp_actor": "SB3's MLP actor [256, 256], same SAC settings",
-            "demo": "make demo's run"}.get(name, name)
+            "mlp_actor": "SB3's MLP actor [256, 256], same SAC settings"}.get(name, name)
         lines.append(f"| {stage} | {name} | {what} | {','.join(str(r['seed']) for r in rows)} "
                      f"| {steps} | {_stats(finals)} | {sum(f >= TARGET for f in finals)}/"
                      f"{len(rows)} | {first} | "

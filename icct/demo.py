@@ -32,9 +32,13 @@ from verify import PropertySet, check, load_properties, loads_properties, output
 
 from .ir import ConstantLeaf, Policy, Split, evaluate, load, stats
 from .ir.jsonio import write_text_atomic
+from .recipe import DEMO_STEPS
 from .train import TrainConfig, TrainError, train_run
 
 DEFAULT_ENV = "icct/InvertedPendulum-v5"
+# Training stops at the first validation evaluation reaching the episode cap (every step
+# earns 1, episodes end at 1000 steps): the pole stayed up on every validation episode.
+STOP_RETURNS = {DEFAULT_ENV: 1000.0}
 DEFAULT_PROPERTIES = Path(__file__).parent / "data" / "inverted_pendulum.props.toml"
 PREFIX = "controller"
 
@@ -64,7 +68,7 @@ class DemoConfig:
     env_id: str = DEFAULT_ENV
     leaves: int = 4
     features: int = 2
-    steps: int = 15_000
+    steps: int = DEMO_STEPS  # at most: the default env stops once it balances (STOP_RETURNS)
     seed: int = 0
     properties: Path | None = None  # None: the pendulum file for the default env, else
     # one "within the action box" property per output
@@ -193,12 +197,14 @@ def run_demo(out_dir: str | Path, config: DemoConfig | None = None,
         raise TrainError(f"{str(root)!r} exists and is not a directory")
     train = TrainConfig(config.env_id, "sac", leaves=config.leaves, features=config.features,
                         steps=config.steps, seed=config.seed,
-                        eval_every=max(1, config.steps // 5))
+                        stop_return=STOP_RETURNS.get(config.env_id))
     train.check()
     _check_properties(config)
     stage = Stage(out, 6)
     stage(f"training SAC with a {config.leaves}-leaf ICCT ({config.features}-feature leaves) "
-          f"on {config.env_id} for {config.steps} steps")
+          f"on {config.env_id} for at most {config.steps} steps"
+          + (f" (stops at a validation return of {STOP_RETURNS[config.env_id]:g})"
+             if config.env_id in STOP_RETURNS else ""))
     run = train_run(train, root / "run", stream=progress)
     policy = load(root / "run" / "policy.json")
     tree = stats(policy)
@@ -244,7 +250,8 @@ def run_demo(out_dir: str | Path, config: DemoConfig | None = None,
     torch_r, ir_r, f32 = final["torch"], final["ir"], final["torch_float32"]
     counts = {s: sum(r.status == s for r in results) for s in ("proved", "violated", "unknown")}
     summary = {
-        "env": config.env_id, "steps": config.steps, "train_seconds": run["train_seconds"],
+        "env": config.env_id, "steps": run["steps_trained"], "kept_step": run["kept_step"],
+        "train_seconds": run["train_seconds"],
         "return_torch": torch_r, "return_ir": ir_r, "return_torch_float32": f32,
         "near_threshold_steps": final["near_threshold_steps"],
         "leaves": tree.leaves, "depth": tree.depth,
@@ -255,7 +262,7 @@ def run_demo(out_dir: str | Path, config: DemoConfig | None = None,
     }
     write_text_atomic(root / "summary.json", json.dumps(summary, indent=2) + "\n")
     rows = [
-        ("environment", f"{config.env_id}, {config.steps} steps in "
+        ("environment", f"{config.env_id}, {run['steps_trained']} steps in "
                         f"{run['train_seconds']:.0f} s"),
         ("evaluation return", f"IR {_mean(ir_r)} | torch tree in float64 {_mean(torch_r)} "
                               f"({len(ir_r)} episodes, same seeds; "

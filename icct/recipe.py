@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 ALGOS = ("sac", "ppo")
+DEMO_STEPS = 20_000  # icct demo / make demo: at most this many steps (it stops once solved)
 ACTORS = ("tree", "mlp")
 LOG_STDS = ("leaf", "shared")
 CREDITS = ("chosen", "all")
@@ -25,10 +26,10 @@ class TrainConfig:
     features: int | None = 2
     steps: int = 20_000
     seed: int = 0
-    eval_every: int = 5_000  # steps between validation evaluations (the learning curve)
+    eval_every: int = 1_000  # steps between validation evaluations (the learning curve)
     eval_episodes: int = 5  # final evaluation episodes (seeds 10000+)
     validation_episodes: int = 3  # episodes of each validation evaluation (seeds 20000+)
-    keep_best: bool = False  # the final tree is the best validated one, not the last
+    keep_best: bool = True  # the final tree is the best validated one, not the last
     stop_return: float | None = None  # stop once a validation mean return reaches this
     learning_starts: int = 1_000
     batch_size: int = 256
@@ -37,16 +38,16 @@ class TrainConfig:
     l1: float = 0.0
     actor: str = "tree"
     # SAC with an ICCT actor only (see icct.train.sac and bench/train_recipe.py):
-    leaf_lr: float | None = None  # learning rate of the leaf controllers (None: learning_rate)
-    node_lr: float | None = None  # of the nodes and leaf feature selectors (None: same)
+    leaf_lr: float | None = 5e-3  # learning rate of the leaf controllers (None: learning_rate)
+    node_lr: float | None = 5e-3  # of the nodes and leaf feature selectors (None: same)
     alpha_init: float = 1.0  # initial node steepness alpha
     argmax_tau: float = 1.0  # temperature of the straight-through softmaxes
     credit: str = "chosen"  # which leaf coefficients learn: the "chosen" features' or "all"
     split_init: str = "random"  # thresholds as initialised, or "median" of the random steps
     log_std: str = "leaf"  # a log-std per leaf, or one "shared" by the whole tree
     critic: tuple[int, ...] = (256, 256)  # hidden units of each Q network
-    gradient_steps: int = 1  # updates per environment step
-    ent_coef_init: float = 1.0  # SAC's initial entropy coefficient (then learned)
+    gradient_steps: int = 2  # updates per environment step
+    ent_coef_init: float = 0.1  # SAC's initial entropy coefficient (then learned)
     target_entropy: float | None = None  # None: SB3's -(action dimensions)
 
     def __post_init__(self) -> None:

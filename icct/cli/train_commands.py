@@ -183,6 +183,7 @@ def register(command: AddCommand, sub: Any) -> None:
     from ..recipe import (
         ACTORS,
         CREDITS,
+        DEMO_STEPS,
         LOG_STDS,
         SPLIT_INITS,
         DistillConfig,
@@ -310,8 +311,10 @@ def register(command: AddCommand, sub: Any) -> None:
                    "id with a schema (default: %(default)s)")
     d.add_argument("--leaves", type=int_at_least(1), default=4)
     d.add_argument("--features", type=int_at_least(0), default=2)
-    d.add_argument("--steps", type=int_at_least(1), default=15_000,
-                   help="training steps (default: %(default)s, about 3 minutes)")
+    d.add_argument("--steps", type=int_at_least(1), default=DEMO_STEPS,
+                   help="training steps at most (default: %(default)s; on the default env "
+                   "training stops once a validation evaluation balances the pole for the "
+                   "whole episode)")
     d.add_argument("--seed", type=int, default=0)
     d.add_argument("--properties", metavar="FILE",
                    help="property file (default: the built-in pendulum properties for the "
