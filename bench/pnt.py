@@ -103,7 +103,10 @@ def main() -> int:
     if unknown:
         parser.error(f"unknown datasets: {', '.join(unknown)}")
     methods = METHODS[:2] if args.no_baselines else METHODS
-    results: dict[str, Any] = {}
+    default = "pnt-quick.json" if args.quick else "pnt.json"
+    out = Path(__file__).parent / "results" / (args.out or default)
+    # Datasets run separately (e.g. 20 low-dim seeds, then 10 of the others) share the file.
+    results: dict[str, Any] = json.loads(out.read_text())["results"] if out.exists() else {}
     for name in names:
         runs, budget = [], None
         start = time.perf_counter()
@@ -125,6 +128,7 @@ def main() -> int:
                   file=sys.stderr, flush=True)
         worst = min(runs, key=lambda r: r["pnt"])
         results[name] = {"budget": budget, "seconds": time.perf_counter() - start,
+                         "seeds": [r["seed"] for r in runs],
                          "per_seed": runs, "worst_seed": worst["seed"],
                          "measured": {m: _summary([r[m] for r in runs]) for m in methods},
                          "dissertation": {m: {"mean": v[0], "std": v[1]}
@@ -147,14 +151,11 @@ def main() -> int:
               f"training / {b['heldout_people']} held-out people, depth {c['depth']}, d "
               f"{c['embedding_dim']}, {c['epochs']} epochs ({c['pretrain_epochs']} "
               f"pre-training), {c['restarts']} restart(s), {r['seconds']:.0f} s")
-    default = "pnt-quick.json" if args.quick else "pnt.json"
-    out = Path(__file__).parent / "results" / (args.out or default)
     out.parent.mkdir(exist_ok=True)
     for n in names:
         plot(n, results[n], out.with_name(f"{out.stem}_{n}.png"))
     out.write_text(json.dumps({
-        "protocol": PROTOCOL, "seeds": list(range(args.first_seed, args.first_seed + seeds)),
-        "quick": args.quick, "restarts_override": args.restarts,
+        "protocol": PROTOCOL, "quick": args.quick, "restarts_override": args.restarts,
         "dissertation_baselines_mapping": "cart = Vanilla DT, mlp = Sammut et al., "
         "kmeans_mlp = Nikolaidis et al., ddt = DDT (Table 6.1)",
         "machine": {"python": platform.python_version(), "torch": torch.__version__,

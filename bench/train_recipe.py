@@ -234,7 +234,34 @@ def main() -> int:
     if args.table:
         (RESULTS / "train_recipe.md").write_text(table(result))
         print(f"wrote {RESULTS / 'train_recipe.md'}")
+        if any(r["stage"] in ("confirm", "mlp") for r in result["runs"]):
+            plot_confirm(result, RESULTS / "train_recipe_confirm.png")
+            print(f"wrote {RESULTS / 'train_recipe_confirm.png'}")
     return 0
+
+
+def plot_confirm(result: dict[str, Any], out: Path) -> None:
+    """Validation return against steps of every confirm run (the tree) and mlp run."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.5, 3.8), dpi=100)
+    for stage, color, label in (("confirm", "tab:blue", "ICCT, the recipe"),
+                                ("mlp", "tab:orange", "SB3 MLP actor, same SAC settings")):
+        rows = [r for r in result["runs"] if r["stage"] == stage]
+        for i, r in enumerate(rows):
+            steps, means = zip(*r["curve"], strict=True)
+            ax.plot(steps, means, color=color, alpha=0.45, marker=".",
+                    label=f"{label} ({len(rows)} seeds)" if i == 0 else None)
+    ax.axhline(TARGET, color="black", linestyle=":", label=f"target {TARGET:.0f}")
+    ax.set(xlabel="environment steps", ylabel="validation return (3 episodes)",
+           title=f"{ENV}: 4-leaf, 2-feature ICCT (runs stop at 1000)")
+    ax.legend(loc="lower right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out)
+    plt.close(fig)
 
 
 def _stats(values: list[float]) -> str:
