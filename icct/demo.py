@@ -4,7 +4,9 @@ Train an ICCT with SAC, export it to the IR, render it, bound its outputs, check
 property file, generate C (compiled and run when a C compiler is present) and Python, and
 compare every generated controller with the reference evaluator bit for bit on inputs that
 include every threshold and its neighbouring doubles. Ends with a summary that puts the
-torch model's evaluation return beside the IR policy's.
+IR policy's evaluation return beside a float64 copy of the torch tree's on the same episodes
+(identical unless an observation comes within 1e-9 of a threshold; the count is shown) and
+the float32 training model's.
 
 Imports torch (through ``icct.train``): only the ``demo`` command loads this module.
 """
@@ -31,9 +33,13 @@ from verify import PropertySet, check, load_properties, loads_properties, output
 from .display import number
 from .ir import ConstantLeaf, Policy, Split, evaluate, load, stats
 from .ir.jsonio import write_text_atomic
+from .recipe import DEMO_STEPS
 from .train import TrainConfig, TrainError, train_run
 
 DEFAULT_ENV = "icct/InvertedPendulum-v5"
+# Training stops at the first validation evaluation reaching the episode cap (every step
+# earns 1, episodes end at 1000 steps): the pole stayed up on every validation episode.
+STOP_RETURNS = {DEFAULT_ENV: 1000.0}
 DEFAULT_PROPERTIES = Path(__file__).parent / "data" / "inverted_pendulum.props.toml"
 PREFIX = "controller"
 
@@ -63,7 +69,7 @@ class DemoConfig:
     env_id: str = DEFAULT_ENV
     leaves: int = 4
     features: int = 2
-    steps: int = 15_000
+    steps: int = DEMO_STEPS  # at most: the default env stops once it balances (STOP_RETURNS)
     seed: int = 0
     properties: Path | None = None  # None: the pendulum file for the default env, else
     # one "within the action box" property per output
@@ -192,12 +198,14 @@ def run_demo(out_dir: str | Path, config: DemoConfig | None = None,
         raise TrainError(f"{str(root)!r} exists and is not a directory")
     train = TrainConfig(config.env_id, "sac", leaves=config.leaves, features=config.features,
                         steps=config.steps, seed=config.seed,
-                        eval_every=max(1, config.steps // 5))
+                        stop_return=STOP_RETURNS.get(config.env_id))
     train.check()
     _check_properties(config)
     stage = Stage(out, 6)
     stage(f"training SAC with a {config.leaves}-leaf ICCT ({config.features}-feature leaves) "
-          f"on {config.env_id} for {config.steps} steps")
+          f"on {config.env_id} for at most {config.steps} steps"
+          + (f" (stops at a validation return of {STOP_RETURNS[config.env_id]:g})"
+             if config.env_id in STOP_RETURNS else ""))
     run = train_run(train, root / "run", stream=progress)
     policy = load(root / "run" / "policy.json")
     tree = stats(policy)
@@ -239,11 +247,14 @@ def run_demo(out_dir: str | Path, config: DemoConfig | None = None,
     print(f"Python: {py_same}/{len(X)} inputs give bit-identical outputs", file=out)
 
     stage("summary")
-    torch_r, ir_r = run["final"]["torch"], run["final"]["ir"]
+    final = run["final"]
+    torch_r, ir_r, f32 = final["torch"], final["ir"], final["torch_float32"]
     counts = {s: sum(r.status == s for r in results) for s in ("proved", "violated", "unknown")}
     summary = {
-        "env": config.env_id, "steps": config.steps, "train_seconds": run["train_seconds"],
-        "return_torch": torch_r, "return_ir": ir_r,
+        "env": config.env_id, "steps": run["steps_trained"], "kept_step": run["kept_step"],
+        "train_seconds": run["train_seconds"],
+        "return_torch": torch_r, "return_ir": ir_r, "return_torch_float32": f32,
+        "near_threshold_steps": final["near_threshold_steps"],
         "leaves": tree.leaves, "depth": tree.depth,
         "features_used": list(tree.features_used),
         "bounds": {r.output: [r.min.value, r.max.value] for r in bounds},
@@ -252,10 +263,13 @@ def run_demo(out_dir: str | Path, config: DemoConfig | None = None,
     }
     write_text_atomic(root / "summary.json", json.dumps(summary, indent=2) + "\n")
     rows = [
-        ("environment", f"{config.env_id}, {config.steps} steps in "
+        ("environment", f"{config.env_id}, {run['steps_trained']} steps in "
                         f"{run['train_seconds']:.0f} s"),
-        ("evaluation return", f"torch {_mean(torch_r)} | IR {_mean(ir_r)} "
-                              f"({len(ir_r)} episodes, same seeds)"),
+        ("evaluation return", f"IR {_mean(ir_r)} | torch tree in float64 {_mean(torch_r)} "
+                              f"({len(ir_r)} episodes, same seeds; "
+                              f"{final['near_threshold_steps']} observations within 1e-9 of "
+                              f"a threshold)"),
+        ("float32 model", f"{_mean(f32)} (the model as trained, float32 arithmetic)"),
         ("tree", f"{tree.leaves} leaves, depth {tree.depth}, uses "
                  f"{', '.join(summary['features_used']) or 'no inputs'}"),
         ("output bounds", "; ".join(f"{k} in [{lo:.4g}, {hi:.4g}]"

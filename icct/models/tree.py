@@ -31,6 +31,7 @@ from .argmax import diff_argmax, top_e
 
 Mode = Literal["crisp", "soft"]
 MODES = ("crisp", "soft")
+CREDITS = ("chosen", "all")
 
 
 def leaf_weights(left: Tensor, depth: int) -> Tensor:
@@ -57,7 +58,7 @@ class _Tree(nn.Module):
     """Decision nodes and routing shared by ICCT and IDCT."""
 
     def __init__(self, n_inputs: int, leaves: int, mode: Mode, gumbel: bool, tau: float,
-                 dtype: torch.dtype) -> None:
+                 dtype: torch.dtype, alpha: float = 1.0) -> None:
         super().__init__()
         self.depth = check_leaves(leaves)
         if n_inputs < 1:
@@ -66,12 +67,14 @@ class _Tree(nn.Module):
             raise ValueError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
         if tau <= 0:
             raise ValueError(f"tau must be positive, got {tau}")
+        if not alpha > 0:
+            raise ValueError(f"the initial steepness alpha must be positive, got {alpha}")
         self.n_inputs, self.leaves, self.mode, self.gumbel, self.tau = (
             n_inputs, leaves, mode, gumbel, tau)
         n_nodes = leaves - 1
         self.node_weight = nn.Parameter(torch.rand(n_nodes, n_inputs, dtype=dtype))
         self.comparator = nn.Parameter(torch.randn(n_nodes, dtype=dtype))
-        self.alpha = nn.Parameter(torch.ones(n_nodes, dtype=dtype))
+        self.alpha = nn.Parameter(torch.full((n_nodes,), float(alpha), dtype=dtype))
 
     @property
     def n_nodes(self) -> int:
@@ -85,11 +88,23 @@ class _Tree(nn.Module):
         value) or the probability of going left (soft)."""
         if self.mode == "soft":
             return torch.sigmoid(self.alpha * (x @ self.node_weight.T - self.comparator))
+        if not self._noisy() and not (torch.is_grad_enabled() and self.node_weight.requires_grad):
+            # The same decisions without the straight-through machinery: feature k of
+            # largest |w| (lowest index on ties), left iff not alpha·(w_k·x_k − c) < 0.
+            k = self.node_weight.abs().argmax(dim=1)
+            w = self.node_weight.gather(1, k[:, None])[:, 0]
+            comp = self.alpha * (x[:, k] * w - self.comparator)
+            return (~(comp < 0)).to(x.dtype)
         one_hot = diff_argmax(self.node_weight.abs(), self.tau, self._noisy())
         comp = self.alpha * (x @ (one_hot * self.node_weight).T - self.comparator)
-        outcome = diff_argmax(torch.stack([comp, torch.zeros_like(comp)], dim=-1),
-                              self.tau, self._noisy())
-        return outcome[..., 0]
+        if self._noisy():
+            outcome = diff_argmax(torch.stack([comp, torch.zeros_like(comp)], dim=-1),
+                                  self.tau, True)
+            return outcome[..., 0]
+        # diff_argmax([comp, 0])[..., 0] without building the pair: the hard value is
+        # "not comp < 0" (argmax's first index on ties and NaN), the soft one sigmoid(comp/tau).
+        soft = torch.sigmoid(comp / self.tau)
+        return (~(comp < 0)).to(comp.dtype) + (soft - soft.detach())
 
     def route(self, x: Tensor) -> Tensor:
         """(B, leaves): the weight of each leaf (one-hot when crisp)."""
@@ -116,12 +131,20 @@ class ICCT(_Tree):
 
     ``features``: 0 for static leaves, e for e-feature sparse linear leaves, None for
     complete linear leaves; ``l1`` > 0 (complete leaves only) adds the L1-sparse penalty.
+    ``credit`` (sparse leaves): "chosen" trains only the coefficients of the features a leaf
+    uses (the straight-through selection of eq. 7.6: the others keep their initial values);
+    "all" also gives every other feature's coefficient the gradient of its softmax share.
+    The forward value is the same.
     """
 
     def __init__(self, n_inputs: int, n_outputs: int, leaves: int, features: int | None = 2,
                  *, mode: Mode = "crisp", l1: float = 0.0, gumbel: bool = False,
-                 tau: float = 1.0, dtype: torch.dtype = torch.float32) -> None:
-        super().__init__(n_inputs, leaves, mode, gumbel, tau, dtype)
+                 tau: float = 1.0, alpha: float = 1.0, credit: str = "chosen",
+                 dtype: torch.dtype = torch.float32) -> None:
+        super().__init__(n_inputs, leaves, mode, gumbel, tau, dtype, alpha)
+        if credit not in CREDITS:
+            raise ValueError(f"credit must be one of {', '.join(CREDITS)}, got {credit!r}")
+        self.credit = credit
         if features is not None and not 0 <= features <= n_inputs:
             raise ValueError(f"features must be between 0 and the number of inputs "
                              f"({n_inputs}) or None (complete leaves), got {features}")
@@ -169,11 +192,37 @@ class ICCT(_Tree):
         """(B, leaves, outputs): every leaf's controller output."""
         if self.leaf_kind == "static":
             return self.leaf_value.expand(x.shape[0], -1, -1)
+        # Linear leaves add their terms in the export's order, ((b + w_0·x_0) + w_1·x_1)
+        # + ..., so a float64 copy computes the IR's leaf values bit for bit.
         if self.leaf_kind == "complete":
-            return torch.einsum("lom,bm->blo", self.leaf_weight, x) + self.leaf_bias
-        chosen, _ = self.selection()
+            value = self.leaf_bias.expand(x.shape[0], -1, -1)
+            for j in range(self.n_inputs):
+                value = value + self.leaf_weight[..., j] * x[:, None, None, j]
+            return value
+        # Sparse leaves: the bias is the sum of the picked biases in picking order, the
+        # terms follow in that order; the straight-through term adds an exact zero and
+        # carries the selector's gradient.
+        chosen, picked = self.selection()
+        bias = self.leaf_bias.gather(-1, picked)
+        weight = self.leaf_weight.gather(-1, picked)
+        value = x.new_zeros((x.shape[0], *bias.shape[:-1]))
+        for r in range(picked.shape[-1]):
+            value = value + bias[..., r]
+        for r in range(picked.shape[-1]):
+            value = value + weight[..., r] * x[:, picked[..., r]]
+        if not torch.is_grad_enabled():
+            return value
         terms = self.leaf_weight * x[:, None, None, :] + self.leaf_bias
-        return (chosen * terms).sum(dim=-1)
+        value = value + ((chosen - chosen.detach()) * terms).sum(dim=-1)
+        if self.credit == "all":
+            # Coefficients of features a leaf does not use get the gradient their softmax
+            # share would earn them, so the selector compares trained alternatives, not
+            # their random initial values (the forward value gains an exact zero).
+            with torch.no_grad():
+                hard = chosen.detach()
+                share = (1.0 - hard) * torch.softmax(self.leaf_selector.abs() / self.tau, -1)
+            value = value + (share * (terms - terms.detach())).sum(dim=-1)
+        return value
 
     def forward_leaves(self, x: Tensor) -> tuple[Tensor, Tensor]:
         """(leaf weights (B, leaves), mean output (B, outputs))."""
@@ -198,9 +247,9 @@ class IDCT(_Tree):
     """Interpretable discrete control tree: a distribution over ``n_actions`` actions."""
 
     def __init__(self, n_inputs: int, n_actions: int, leaves: int, *, mode: Mode = "crisp",
-                 gumbel: bool = False, tau: float = 1.0,
+                 gumbel: bool = False, tau: float = 1.0, alpha: float = 1.0,
                  dtype: torch.dtype = torch.float32) -> None:
-        super().__init__(n_inputs, leaves, mode, gumbel, tau, dtype)
+        super().__init__(n_inputs, leaves, mode, gumbel, tau, dtype, alpha)
         if n_actions < 1:
             raise ValueError(f"an IDCT needs at least one action, got {n_actions}")
         self.n_actions = n_actions
