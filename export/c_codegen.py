@@ -316,9 +316,8 @@ class _Writer:
 
     def leaf_values(self, i: int, indent: str) -> list[str]:
         """Code computing the deployed outputs y0.. at leaf ``i`` (continuous)."""
-        node = self.p.nodes[i]
         lines = []
-        for j, (bias, terms) in enumerate(leaf_terms(self.p, node)):  # type: ignore[arg-type]
+        for j, (bias, terms) in enumerate(leaf_terms(self.p, i)):
             t = self.real.name
             if not terms:
                 value = self.real.lit(deployed(self.p, j, bias))
@@ -508,7 +507,7 @@ class _Writer:
         m = len(p.outputs)
         bias, start, feature, coef = [], [0], [], []
         for i in self.leaves:
-            for j, (b, terms) in enumerate(leaf_terms(p, p.nodes[i])):  # type: ignore[arg-type]
+            for j, (b, terms) in enumerate(leaf_terms(p, i)):
                 bias.append(r.lit(b if terms else deployed(p, j, b)))
                 feature += [str(f) for f, _ in terms]
                 coef += [r.lit(c) for _, c in terms]

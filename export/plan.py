@@ -6,7 +6,14 @@ from collections.abc import Iterator
 
 import numpy as np
 
-from icct.ir import CategoricalLeaf, ConstantLeaf, LinearLeaf, Policy, Split, apply_transform, stats
+from icct.ir import (
+    CategoricalLeaf,
+    Policy,
+    Split,
+    apply_transform,
+    leaf_table,
+    stats,
+)
 
 from .errors import ExportError
 
@@ -81,16 +88,13 @@ def argmax(probs: tuple[float, ...]) -> int:
     return best
 
 
-def leaf_terms(policy: Policy, node: ConstantLeaf | LinearLeaf,
-               ) -> Iterator[tuple[float, tuple[tuple[int, float], ...]]]:
-    """Per output: (bias, ((feature, coef), ...)) in the stored order; a constant leaf is a
-    bias without terms."""
-    if isinstance(node, ConstantLeaf):
-        for v in node.values:
-            yield v, ()
-    else:
-        for out in node.outputs:
-            yield out.bias, tuple((t.feature, t.coef) for t in out.terms)
+def leaf_terms(policy: Policy, i: int) -> list[tuple[float, tuple[tuple[int, float], ...]]]:
+    """Per output of leaf ``i``: (bias, ((feature, coef), ...)) in the stored order, from
+    the IR's leaf table; a constant leaf is a bias without terms."""
+    table = leaf_table(policy)
+    r = table.row[i]
+    return [(float(b), terms) for b, terms in zip(table.bias[r].tolist(), table.terms[r],
+                                                  strict=True)]
 
 
 def deployed(policy: Policy, j: int, value: float) -> float:
@@ -114,7 +118,7 @@ def node_note(policy: Policy, i: int) -> str:
         assert policy.actions is not None
         return f"leaf {i}: action {policy.actions[argmax(node.probs)]}"
     parts = []
-    for out, (bias, terms) in zip(policy.outputs, leaf_terms(policy, node), strict=True):
+    for out, (bias, terms) in zip(policy.outputs, leaf_terms(policy, i), strict=True):
         expr = " + ".join([repr(bias)] + [f"{c!r}*{policy.inputs[f].name}" for f, c in terms])
         parts.append(f"{out.name} = {expr}")
     return f"leaf {i}: " + "; ".join(parts)

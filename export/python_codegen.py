@@ -200,7 +200,7 @@ class _Writer:
                 elif isinstance(node, CategoricalLeaf):
                     lines += [f"{pad}a = {argmax(node.probs)}", *self.result(pad)]
                 else:
-                    for j, (bias, terms) in enumerate(leaf_terms(self.p, node)):  # type: ignore[arg-type]
+                    for j, (bias, terms) in enumerate(leaf_terms(self.p, i)):
                         if not terms:
                             lines.append(f"{pad}y{j} = {py_float(deployed(self.p, j, bias))}")
                             continue
@@ -226,7 +226,7 @@ class _Writer:
                 leaves.append(f"    {i}: {argmax(node.probs)},")
             else:
                 outs = []
-                for j, (bias, terms) in enumerate(leaf_terms(p, node)):
+                for j, (bias, terms) in enumerate(leaf_terms(p, i)):
                     ts = "".join(f"({f}, {py_float(c)}), " for f, c in terms)
                     b = bias if terms else deployed(p, j, bias)
                     outs.append(f"({py_float(b)}, ({ts}))")

@@ -88,7 +88,7 @@ def consequences(policy: Policy, leaf: int, numbers: Numbers, times: str = "·")
         return (f"the action is {name_text(policy.actions[k])} "
                 f"(probability {numbers.value(node.probs[k])})",)
     phrases = []
-    for j, (bias, terms) in enumerate(leaf_terms(policy, node)):  # type: ignore[arg-type]
+    for j, (bias, terms) in enumerate(leaf_terms(policy, leaf)):
         out = policy.outputs[j]
         unit = f" {unit_text(out.unit)}" if out.unit else ""
         name = name_text(out.name)

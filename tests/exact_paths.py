@@ -24,10 +24,11 @@ from icct.ir import (
     evaluate,
     evaluate_in_leaves,
     leaf_index,
+    leaf_table,
 )
 from icct.ir.boxes import Bounds
 from verify.ranges import OutputRange, _region_ranges, nan_witness
-from verify.regions import Regions, _as_arrays, _walk_nodes, float_box, leaf_table
+from verify.regions import Regions, _as_arrays, _walk_nodes, float_box
 from verify.robustness import (
     _BRACKET,
     _CHUNK_ELEMENTS,

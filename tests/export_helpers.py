@@ -18,8 +18,7 @@ from hypothesis import strategies as st
 
 from export import generate_c, generate_python
 from export.floats import float_at_least, float_at_most
-from export.plan import leaf_terms
-from icct.ir import CategoricalLeaf, Input, LinearLeaf, Policy, Split, leaf_index
+from icct.ir import CategoricalLeaf, ConstantLeaf, Input, LinearLeaf, Policy, Split, leaf_index
 from tests.strategies import domain_samples, policies, threshold_probes
 
 CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2"]
@@ -284,7 +283,9 @@ def float_tolerance(policy: Policy, X: np.ndarray) -> np.ndarray:
     for r, leaf in enumerate(leaves):
         node = policy.nodes[int(leaf)]
         assert not isinstance(node, CategoricalLeaf)
-        for j, (bias, terms) in enumerate(leaf_terms(policy, node)):
+        parts = ([(v, ()) for v in node.values] if isinstance(node, ConstantLeaf) else
+                 [(o.bias, tuple((t.feature, t.coef) for t in o.terms)) for o in node.outputs])
+        for j, (bias, terms) in enumerate(parts):
             s = abs(bias) + sum(abs(c * float(X[r, f])) for f, c in terms)
             t = policy.outputs[j].transform
             if t.kind == "identity":

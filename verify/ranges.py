@@ -27,7 +27,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from icct.ir import Box, IRError, Policy, apply_transform, evaluate, evaluate_in_leaves, leaf_index
+from icct.ir import (
+    Box,
+    IRError,
+    Policy,
+    apply_transform,
+    evaluate,
+    evaluate_in_leaves,
+    leaf_index,
+    leaf_table,
+)
 from icct.ir.boxes import Bounds
 
 from .floats import DBL_MAX
@@ -35,7 +44,6 @@ from .regions import (
     FloatBox,
     Regions,
     clip_rows,
-    leaf_table,
     meets,
     region_box,
     regions,
@@ -186,13 +194,13 @@ def _constant_picks(policy: Policy, dom: Regions, fbs: list[FloatBox]) -> list[l
 
 def _constant_outputs(policy: Policy, dom: Regions) -> np.ndarray:
     """(L, m) each domain row's deployed outputs when no leaf has terms (cached)."""
-    cached = policy._cache.get("verify.constant_outputs")
-    if cached is None:
-        cached = dom.bias.copy()
+    def build() -> np.ndarray:
+        values = dom.bias.copy()
         for j, out in enumerate(policy.outputs):
-            cached[:, j] = apply_transform(out.transform, cached[:, j])
-        policy._cache["verify.constant_outputs"] = cached
-    return cached
+            values[:, j] = apply_transform(out.transform, values[:, j])
+        return values
+
+    return policy.memo("verify.constant_outputs", build)
 
 
 @dataclass(frozen=True)
@@ -248,17 +256,16 @@ class _Slots:
 
 
 def _slots(policy: Policy, dom: Regions) -> _Slots:
-    cached = policy._cache.get("verify.domain_slots")
-    if cached is None:
+    def build() -> _Slots:
         table = leaf_table(policy)
         at = table.row
         rows = np.array([at[k] for k in dom.leaf.tolist()], dtype=np.intp)
         coef = table.slot_coef[rows]
         used = table.slot_used[rows]
-        cached = _Slots(table.bias[rows], coef, table.slot_feature[rows], used, coef > 0,
-                        coef < 0, bool((used & (coef == 0)).any()))
-        policy._cache["verify.domain_slots"] = cached
-    return cached
+        return _Slots(table.bias[rows], coef, table.slot_feature[rows], used, coef > 0,
+                      coef < 0, bool((used & (coef == 0)).any()))
+
+    return policy.memo("verify.domain_slots", build)
 
 
 def _vertex_values(forms: _Slots, rows: np.ndarray | None, box: FloatBox | None,
@@ -344,12 +351,11 @@ def _replay(policy: Policy, pending: list[list[_Pick]]) -> list[tuple[OutputRang
 def nan_free(policy: Policy) -> tuple[bool, ...]:
     """Per output: no leaf sum is inf − inf anywhere in the declared domain (so in no box
     of it either: the reach of every prefix only shrinks with the box). Cached."""
-    cached = policy._cache.get("verify.nan_free")
-    if cached is None:
+    def build() -> tuple[bool, ...]:
         dom = regions(policy)
-        cached = tuple(nan_witness(dom, j) is None for j in range(len(policy.outputs)))
-        policy._cache["verify.nan_free"] = cached
-    return cached
+        return tuple(nan_witness(dom, j) is None for j in range(len(policy.outputs)))
+
+    return policy.memo("verify.nan_free", build)
 
 
 def _extreme(policy: Policy, reg: Regions, j: int, upward: bool) -> Extreme:

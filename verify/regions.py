@@ -25,12 +25,10 @@ import numpy as np
 
 from icct.ir import (
     Box,
-    CategoricalLeaf,
-    ConstantLeaf,
-    LinearLeaf,
     Policy,
     Split,
     domain_box,
+    leaf_table,
 )
 from icct.ir.boxes import Bounds
 
@@ -71,12 +69,10 @@ def regions(policy: Policy, box: Box | Bounds | None = None) -> Regions:
     IRError when ``box`` does not meet the declared domain. Cached on the policy per region
     (policies are immutable), so repeated queries on one region pay for it once."""
     if box is None:  # the declared domain: kept apart, without building its Box each time
-        found = policy._cache.get("verify.domain_regions")
-        if found is None:
-            found = policy._cache["verify.domain_regions"] = _regions(policy, domain_box(policy))
-        return found
+        return policy.memo("verify.domain_regions",
+                           lambda: _regions(policy, domain_box(policy)))
     region = domain_box(policy, box)
-    cache = policy._cache.setdefault("verify.regions", {})
+    cache: dict[Box, Regions] = policy.memo("verify.regions", dict)
     if region not in cache:
         if region == domain_box(policy):
             found = regions(policy)
@@ -154,21 +150,18 @@ def _ends(bounds: Any) -> tuple[float | None, float | None] | None:
 
 
 def _input_index(policy: Policy) -> dict[str, int]:
-    index = policy._cache.get("verify.input_index")
-    if index is None:
-        index = {inp.name: i for i, inp in enumerate(policy.inputs)}
-        policy._cache["verify.input_index"] = index
-    return index
+    return policy.memo("verify.input_index",
+                       lambda: {inp.name: i for i, inp in enumerate(policy.inputs)})
 
 
 def _domain_bounds(policy: Policy) -> FloatBox:
-    dom = policy._cache.get("verify.domain_bounds")
-    if dom is None:
-        dom = float_box(domain_box(policy))
-        for a in dom:
-            a.setflags(write=False)
-        policy._cache["verify.domain_bounds"] = dom
-    return dom
+    return policy.memo("verify.domain_bounds", lambda: _read_only(float_box(domain_box(policy))))
+
+
+def _read_only(box: FloatBox) -> FloatBox:
+    for a in box:
+        a.setflags(write=False)  # shared through the policy's memo
+    return box
 
 
 def meets(reg: Regions, box: FloatBox) -> np.ndarray:
@@ -204,67 +197,6 @@ def restrict(reg: Regions, box: FloatBox) -> Regions:
     return Regions(*arrays, tuple(reg.terms[r] for r in rows.tolist()))
 
 
-@dataclass(frozen=True)
-class LeafTable:
-    """Every leaf's linear form, by leaf position (node order); region-independent.
-
-    ``slot_*`` hold each output's terms in their stored order (padded, ``slot_used``
-    False on padding), so that a leaf value can be computed with the reference
-    evaluator's own float operations: ``((bias + c0*x[f0]) + c1*x[f1]) + ...``."""
-
-    leaf: np.ndarray  # (L,) node ids
-    row: dict[int, int]  # node id -> position
-    bias: np.ndarray  # (L, m)
-    coef: np.ndarray  # (L, m, n)
-    terms: tuple[tuple[tuple[tuple[int, float], ...], ...], ...]
-    slot_feature: np.ndarray  # (L, m, S) intp
-    slot_coef: np.ndarray  # (L, m, S)
-    slot_used: np.ndarray  # (L, m, S) bool
-
-
-def leaf_table(policy: Policy) -> LeafTable:
-    """The policy's ``LeafTable``, built once and cached on the policy."""
-    cached = policy._cache.get("verify.leaf_forms")
-    if cached is not None:
-        return cached
-    n = len(policy.inputs)
-    m = len(policy.actions) if policy.actions is not None else len(policy.outputs)
-    nodes = policy.nodes
-    ids = [i for i, node in enumerate(nodes) if type(node) is not Split]
-    bias, coef = np.zeros((len(ids), m)), np.zeros((len(ids), m, n))
-    slots = max((len(o.terms) for i in ids if isinstance(nodes[i], LinearLeaf)
-                 for o in nodes[i].outputs), default=0)
-    sf = np.zeros((len(ids), m, slots), dtype=np.intp)
-    sc = np.zeros((len(ids), m, slots))
-    su = np.zeros((len(ids), m, slots), dtype=bool)
-    none = ((),) * m
-    terms: list[tuple[tuple[tuple[int, float], ...], ...]] = []
-    values = [nodes[i].values for i in ids if type(nodes[i]) is ConstantLeaf]
-    if len(values) == len(ids) and ids:  # constant leaves only (e.g. scikit-learn trees)
-        bias[:] = values
-        terms = [none] * len(ids)
-    else:
-        for r, node_id in enumerate(ids):
-            node = nodes[node_id]
-            if isinstance(node, ConstantLeaf):
-                bias[r] = node.values
-            elif isinstance(node, CategoricalLeaf):
-                bias[r] = node.probs
-            elif isinstance(node, LinearLeaf):
-                for j, out in enumerate(node.outputs):
-                    bias[r, j] = out.bias
-                    for s, term in enumerate(out.terms):
-                        coef[r, j, term.feature] = term.coef
-                        sf[r, j, s], sc[r, j, s], su[r, j, s] = term.feature, term.coef, True
-            terms.append(tuple(tuple((t.feature, float(t.coef)) for t in out.terms)
-                               for out in node.outputs) if isinstance(node, LinearLeaf)
-                         else none)
-    table = LeafTable(np.array(ids, dtype=np.intp), {k: r for r, k in enumerate(ids)},
-                      bias, coef, tuple(terms), sf, sc, su)
-    policy._cache["verify.leaf_forms"] = table
-    return table
-
-
 def leaf_float_bounds(policy: Policy, region: Box) -> tuple[list[int], np.ndarray, np.ndarray,
                                                              np.ndarray, np.ndarray]:
     """The leaves some double of ``region`` reaches, in node order, with each leaf's smallest
@@ -295,9 +227,10 @@ class _NodeArrays(NamedTuple):
 
 
 def _node_arrays(policy: Policy) -> _NodeArrays:
-    cached = policy._cache.get("verify.node_arrays")
-    if cached is not None:
-        return cached
+    return policy.memo("verify.node_arrays", lambda: _build_node_arrays(policy))
+
+
+def _build_node_arrays(policy: Policy) -> _NodeArrays:
     nodes = policy.nodes
     ids = [i for i, node in enumerate(nodes) if type(node) is Split]
     splits = [nodes[i] for i in ids]
@@ -312,9 +245,7 @@ def _node_arrays(policy: Policy) -> _NodeArrays:
         strict[ids] = [s.op == "<" for s in splits]
     cut_hi = np.where(strict, np.nextafter(t, -np.inf), t)
     cut_lo = np.where(strict, t, np.nextafter(t, np.inf))
-    arrays = _NodeArrays(feature, cut_hi, cut_lo, strict, true, false)
-    policy._cache["verify.node_arrays"] = arrays
-    return arrays
+    return _NodeArrays(feature, cut_hi, cut_lo, strict, true, false)
 
 
 def _walk_levels(a: _NodeArrays, start: FloatBox, max_levels: int | None = None,

@@ -27,7 +27,14 @@ from fractions import Fraction
 
 import z3
 
-from icct.ir import Box, CategoricalLeaf, ConstantLeaf, LinearLeaf, Policy, Split, Transform
+from icct.ir import (
+    Box,
+    CategoricalLeaf,
+    Policy,
+    Split,
+    Transform,
+    leaf_table,
+)
 
 from .expressions import ActionIs, And, Compare, Const, Formula, Linear, Not, Or, Var, nnf
 from .floats import DBL_MAX, leaf_value_condition, rounding_bound
@@ -107,24 +114,21 @@ class Encoding:
         """Exact leaf value of output j and its float rounding bound, as tree terms."""
         values: dict[int, z3.ExprRef] = {}
         bounds: dict[int, Fraction] = {}
+        table = leaf_table(self.policy)
         for i in self._leaves():
-            node = self.policy.nodes[i]
-            if isinstance(node, ConstantLeaf):
-                values[i], bounds[i] = real(node.values[j]), Fraction(0)
-                continue
-            assert isinstance(node, LinearLeaf)
-            out = node.outputs[j]
-            expr: z3.ArithRef = real(out.bias)
-            for term in out.terms:
-                expr = expr + real(term.coef) * self.x[term.feature]
-                reach = abs(term.coef) * self.magnitudes[term.feature]
-                if term.coef != 0 and not reach < DBL_MAX / 4:
+            r = table.row[i]
+            bias, terms = float(table.bias[r, j]), table.terms[r][j]
+            expr: z3.ArithRef = real(bias)
+            for feature, coef in terms:
+                expr = expr + real(coef) * self.x[feature]
+                reach = abs(coef) * self.magnitudes[feature]
+                if coef != 0 and not reach < DBL_MAX / 4:
                     raise Unsupported(f"output {self.policy.outputs[j].name!r}: an input with "
                                       "an unbounded (or huge) range can overflow its leaf sum; "
                                       "bound the domain")
             values[i] = expr
-            bounds[i] = rounding_bound(out.bias, [t.coef for t in out.terms],
-                                       [self.magnitudes[t.feature] for t in out.terms])
+            bounds[i] = rounding_bound(bias, [c for _, c in terms],
+                                       [self.magnitudes[f] for f, _ in terms])
         if self.uniform_rounding:
             eps = real(pow2_up(max(bounds.values(), default=Fraction(0))))
             return self._tree(values), eps

@@ -30,6 +30,7 @@ _LAZY = {
                      "node_boxes", "reachable"], ".boxes"),
     **dict.fromkeys(["apply_transform", "evaluate", "evaluate_in_leaves", "in_domain",
                      "leaf_index", "path"], ".evaluate"),
+    **dict.fromkeys(["LeafTable", "leaf_table"], ".tables"),
     "prune": ".prune",
     "from_sklearn": ".sklearn",
 }
@@ -44,6 +45,7 @@ __all__ = [
     "IRError",
     "Input",
     "Interval",
+    "LeafTable",
     "LinearLeaf",
     "LinearOutput",
     "Output",
@@ -65,6 +67,7 @@ __all__ = [
     "in_domain",
     "leaf_boxes",
     "leaf_index",
+    "leaf_table",
     "load",
     "loads",
     "node_boxes",

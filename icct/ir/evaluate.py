@@ -26,7 +26,8 @@ from typing import Any
 import numpy as np
 
 from .errors import IRError
-from .model import ConstantLeaf, LinearLeaf, Policy, Split, Transform
+from .model import LinearLeaf, Policy, Split, Transform
+from .tables import leaf_table
 
 _CHUNK = 1 << 15
 _FEW = 16  # batches up to this many rows take the scalar path
@@ -43,21 +44,11 @@ class _Routing:
     leaf_number: np.ndarray  # (N,) intp: position among leaves, -1 for splits
 
 
-@dataclass(frozen=True)
-class _Leaves:
-    """Leaf tables, indexed by leaf number."""
-
-    bias: np.ndarray  # (L, m) constant values or linear biases; (L, k) probs if discrete
-    term_feature: np.ndarray  # (L, m, S) intp
-    term_coef: np.ndarray  # (L, m, S) float64
-    term_used: np.ndarray  # (L, m, S) bool
-    action: np.ndarray  # (L,) argmax action, discrete policies only
-
-
 def _routing(policy: Policy) -> _Routing:
-    cached = policy._cache.get("routing")
-    if cached is not None:
-        return cached
+    return policy.memo("ir.routing", lambda: _build_routing(policy))
+
+
+def _build_routing(policy: Policy) -> _Routing:
     nodes = policy.nodes
     n = len(nodes)
     feature = np.zeros(n, dtype=np.intp)
@@ -77,41 +68,7 @@ def _routing(policy: Policy) -> _Routing:
         else:
             leaf_number[i] = leaves
             leaves += 1
-    routing = _Routing(feature, threshold, children, int(depth.max()), leaf_number)
-    policy._cache["routing"] = routing
-    return routing
-
-
-def _leaves(policy: Policy) -> _Leaves:
-    cached = policy._cache.get("leaves")
-    if cached is not None:
-        return cached
-    leaves = [policy.nodes[i] for i in policy.leaf_ids()]
-    n_leaves = len(leaves)
-    if policy.is_discrete:
-        probs = np.array([leaf.probs for leaf in leaves], dtype=np.float64)
-        empty = np.zeros((n_leaves, 0, 0))
-        table = _Leaves(probs, empty.astype(np.intp), empty, empty.astype(bool),
-                        np.argmax(probs, axis=1))
-    else:
-        m = len(policy.outputs)
-        slots = max((len(o.terms) for leaf in leaves if isinstance(leaf, LinearLeaf)
-                     for o in leaf.outputs), default=0)
-        bias = np.zeros((n_leaves, m))
-        tf = np.zeros((n_leaves, m, slots), dtype=np.intp)
-        tc = np.zeros((n_leaves, m, slots))
-        tu = np.zeros((n_leaves, m, slots), dtype=bool)
-        for li, leaf in enumerate(leaves):
-            if isinstance(leaf, ConstantLeaf):
-                bias[li] = leaf.values
-                continue
-            for j, out in enumerate(leaf.outputs):
-                bias[li, j] = out.bias
-                for s, term in enumerate(out.terms):
-                    tf[li, j, s], tc[li, j, s], tu[li, j, s] = term.feature, term.coef, True
-        table = _Leaves(bias, tf, tc, tu, np.zeros(0, dtype=np.intp))
-    policy._cache["leaves"] = table
-    return table
+    return _Routing(feature, threshold, children, int(depth.max()), leaf_number)
 
 
 def as_inputs(policy: Policy, x: Any) -> tuple[np.ndarray, bool]:
@@ -308,20 +265,20 @@ def apply_transform(transform: Transform, u: np.ndarray) -> np.ndarray:
 
 
 def _leaf_values(policy: Policy, X: np.ndarray, leaf_numbers: np.ndarray) -> np.ndarray:
-    table = _leaves(policy)
+    table = leaf_table(policy)
     u = table.bias.take(leaf_numbers, axis=0)
-    slots = table.term_coef.shape[2]
+    slots = table.slot_coef.shape[2]
     if slots == 0:
         return u
     flat = X.reshape(-1)
     base = (np.arange(X.shape[0], dtype=np.intp) * X.shape[1])[:, None]
     with np.errstate(invalid="ignore", over="ignore"):
         for s in range(slots):
-            used = table.term_used[:, :, s]
+            used = table.slot_used[:, :, s]
             if not used.any():
                 continue
-            feature = table.term_feature[:, :, s].take(leaf_numbers, axis=0)
-            term = table.term_coef[:, :, s].take(leaf_numbers, axis=0) * flat[base + feature]
+            feature = table.slot_feature[:, :, s].take(leaf_numbers, axis=0)
+            term = table.slot_coef[:, :, s].take(leaf_numbers, axis=0) * flat[base + feature]
             if used.all():  # e.g. every e-feature ICCT leaf: no padding to skip
                 u += term
             else:
@@ -381,7 +338,7 @@ def _deployed_one(transform: Transform, u: float) -> float:
 def _leaf_outputs(policy: Policy, X: np.ndarray, leaf_numbers: np.ndarray,
                   raw: bool) -> np.ndarray:
     if policy.is_discrete:
-        table = _leaves(policy)
+        table = leaf_table(policy)
         return table.bias[leaf_numbers] if raw else table.action[leaf_numbers]
     u = _leaf_values(policy, X, leaf_numbers)
     if raw:

@@ -10,12 +10,14 @@ object that exists is a valid tree.
 from __future__ import annotations
 
 import numbers
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import Any, Literal
+from typing import Any, Literal, TypeVar, cast
 
 from .errors import IRError
+
+T = TypeVar("T")
 
 FORMAT = "icct.tree"
 VERSION = 1
@@ -236,6 +238,19 @@ class Policy:
             if inp.name == name:
                 return i
         raise IRError(f"unknown input {name!r}; inputs are: {', '.join(self.input_names)}")
+
+    def memo(self, key: str, build: Callable[[], T]) -> T:
+        """``build()``, computed once per policy and kept under ``key``.
+
+        A policy is immutable, so anything derived from it (the leaf table, routing arrays,
+        the verifier's leaf boxes) can be kept beside it. Keys name their layer
+        (``"ir.leaf_table"``, ``"verify.…"``) so layers cannot collide.
+        """
+        try:
+            return cast(T, self._cache[key])
+        except KeyError:
+            value = self._cache[key] = build()
+            return value
 
     def leaf_ids(self) -> tuple[int, ...]:
         """Node ids of all leaves, in node order."""
