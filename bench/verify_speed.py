@@ -48,7 +48,7 @@ from verify import (
     output_range,
 )
 from verify.expressions import nnf, parse
-from verify.floats import first_above, last_below
+from verify.rounding import first_above, last_below
 from verify.smt import Encoding
 
 HERE = Path(__file__).resolve().parent

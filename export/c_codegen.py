@@ -10,7 +10,7 @@ carries excess precision (x87).
 
 The float variant takes ``float`` inputs and takes the IR's branch for every float input:
 each threshold is replaced by the float ``F`` with ``f <= F`` iff ``(double)f op t`` (see
-``export.floats``), domain bounds likewise. Its leaf arithmetic and transforms are float
+``icct.ir.floats``), domain bounds likewise. Its leaf arithmetic and transforms are float
 (``tanhf``); the outputs differ from the reference by rounding only: for a leaf
 ``u = b + sum c_k x_k`` and ``S = |b| + sum |c_k x_k|``, ``|y_float - y| <= 2^-20 (1 + S)``
 for identity and clip, times ``max(1, high - low)`` plus ``2^-20 (|low| + |high|)`` for
@@ -39,19 +39,18 @@ from __future__ import annotations
 import math
 
 from icct.ir import Policy, Split, Transform, digest
-
-from .errors import ExportError
-from .floats import (
-    DOUBLE_MAX,
+from icct.ir.floats import (
+    DBL_MAX,
     FLOAT_MAX,
-    c_double,
-    c_float,
-    double_le_threshold,
-    float_at_least,
-    float_at_most,
-    float_le_threshold,
+    float32_at_least,
+    float32_at_most,
+    float32_le_threshold,
+    le_threshold,
     nearest_float32,
 )
+
+from .errors import ExportError
+from .literals import c_double, c_float
 from .names import c_comment, c_string, check_prefix, macro_names
 from .plan import (
     argmax,
@@ -115,19 +114,19 @@ class _Real:
     def split(self, node: Split, table: bool) -> tuple[str, str]:
         """(operator, literal) deciding ``x op t`` exactly like the IR for this type."""
         if self.is_float:
-            return "<=", c_float(float_le_threshold(node.op, node.threshold))
+            return "<=", c_float(float32_le_threshold(node.op, node.threshold))
         if table:
-            return "<=", c_double(double_le_threshold(node.op, node.threshold))
+            return "<=", c_double(le_threshold(node.op, node.threshold))
         return node.op, c_double(node.threshold)
 
     def bounds(self, low: float | None, high: float | None) -> tuple[str, str]:
         """Literals L, H with ``L <= x && x <= H`` iff x is finite and in [low, high]."""
         if self.is_float:
-            lo = -FLOAT_MAX if low is None else float_at_least(low)
-            hi = FLOAT_MAX if high is None else float_at_most(high)
+            lo = -FLOAT_MAX if low is None else float32_at_least(low)
+            hi = FLOAT_MAX if high is None else float32_at_most(high)
         else:
-            lo = -DOUBLE_MAX if low is None else low
-            hi = DOUBLE_MAX if high is None else high
+            lo = -DBL_MAX if low is None else low
+            hi = DBL_MAX if high is None else high
         return self.exact(lo), self.exact(hi)
 
 

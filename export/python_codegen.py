@@ -13,9 +13,10 @@ without the domain check). Nested code nests only the smaller side of each split
 from __future__ import annotations
 
 from icct.ir import CategoricalLeaf, Policy, Split, Transform, digest
+from icct.ir.floats import DBL_MAX, le_threshold
 
 from .errors import ExportError
-from .floats import DOUBLE_MAX, double_le_threshold, py_float
+from .literals import py_float
 from .names import check_prefix, py_comment, py_string
 from .plan import (
     argmax,
@@ -139,8 +140,8 @@ class _Writer:
         if self.domain_check:
             for i in features_read(self.p):
                 inp = self.p.inputs[i]
-                lo = py_float(-DOUBLE_MAX if inp.low is None else inp.low)
-                hi = py_float(DOUBLE_MAX if inp.high is None else inp.high)
+                lo = py_float(-DBL_MAX if inp.low is None else inp.low)
+                hi = py_float(DBL_MAX if inp.high is None else inp.high)
                 terms.append(f"{lo} <= {var.format(i=i)} <= {hi}")
         if not terms:
             return "    status = 0"
@@ -218,7 +219,7 @@ class _Writer:
         for i, node in enumerate(p.nodes):
             note = py_comment(node_note(p, i))
             if isinstance(node, Split):
-                t = py_float(double_le_threshold(node.op, node.threshold))
+                t = py_float(le_threshold(node.op, node.threshold))
                 rows.append(f"    ({node.feature}, {t}, {node.false}, {node.true}),  # {note}")
                 continue
             rows.append(f"    (-1, 0.0, {i}, {i}),  # {note}")

@@ -17,8 +17,8 @@ import pytest
 from hypothesis import strategies as st
 
 from export import generate_c, generate_python
-from export.floats import float_at_least, float_at_most
 from icct.ir import CategoricalLeaf, ConstantLeaf, Input, LinearLeaf, Policy, Split, leaf_index
+from icct.ir.floats import float32_at_least, float32_at_most
 from tests.strategies import domain_samples, policies, threshold_probes
 
 CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2"]
@@ -264,8 +264,8 @@ def float_probes(policy: Policy, seed: int, count: int = 150) -> np.ndarray:
     for i in range(n):
         landmarks += [(i, s) for s in specials]
     for feature, v in landmarks:
-        vals = {v} if math.isnan(v) else set(_f32_neighbours(float_at_most(v)) +
-                                              _f32_neighbours(float_at_least(v)))
+        vals = {v} if math.isnan(v) else set(_f32_neighbours(float32_at_most(v)) +
+                                              _f32_neighbours(float32_at_least(v)))
         for val in vals:
             rows = domain_samples(policy, rng, 2).astype(np.float32)
             rows[:, feature] = np.float32(val)

@@ -15,7 +15,6 @@ from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 
 from export import ExportError, generate_c, generate_python
-from export.floats import float_at_least, float_at_most, float_below, float_le_threshold
 from export.plan import features_read, nesting
 from icct.ir import (
     ConstantLeaf,
@@ -32,6 +31,7 @@ from icct.ir import (
     leaf_index,
     load,
 )
+from icct.ir.floats import float32_at_least, float32_at_most, float32_below, float32_le_threshold
 from tests.export_helpers import (
     GCC,
     Unit,
@@ -147,7 +147,7 @@ def test_float_thresholds_decide_like_double(t: float) -> None:
     # f in a window of 64 neighbours around t's roundings, and the comparison is monotone in
     # f, so agreement at the window's ends extends to all floats beyond it.
     for op in ("<=", "<"):
-        F = float_le_threshold(op, t)
+        F = float32_le_threshold(op, t)
         assert np.float32(F) == F or math.isinf(F)
         centre = np.float32(F) if math.isfinite(F) else np.float32(math.copysign(FLOAT32_MAX, F))
         fs = [centre]
@@ -162,16 +162,16 @@ def test_float_thresholds_decide_like_double(t: float) -> None:
             d = float(f)
             want = d <= t if op == "<=" else d < t
             assert (f <= np.float32(F)) == want, (op, t, F, f)
-    assert float_at_most(t) <= t and float_at_least(t) >= t
-    assert float_below(t) < t
+    assert float32_at_most(t) <= t and float32_at_least(t) >= t
+    assert float32_below(t) < t
 
 
 def test_float_threshold_rounding_beyond_float_range() -> None:
-    assert float_at_most(1e300) == FLOAT32_MAX
-    assert float_at_most(-1e300) == -math.inf
-    assert float_at_least(1e300) == math.inf
-    assert float_at_least(-1e300) == -FLOAT32_MAX
-    assert float_below(-FLOAT32_MAX) == -math.inf
+    assert float32_at_most(1e300) == FLOAT32_MAX
+    assert float32_at_most(-1e300) == -math.inf
+    assert float32_at_least(1e300) == math.inf
+    assert float32_at_least(-1e300) == -FLOAT32_MAX
+    assert float32_below(-FLOAT32_MAX) == -math.inf
 
 
 def deep_chain(depth: int) -> Policy:

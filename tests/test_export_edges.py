@@ -181,7 +181,7 @@ def test_float_variant_clip_bounds_beyond_float_still_compile(tmp_path: Path) ->
 
 
 def test_nan_never_becomes_a_literal() -> None:
-    from export.floats import c_double, c_float, py_float
+    from export.literals import c_double, c_float, py_float
     for f in (c_double, c_float, py_float):
         with pytest.raises(ValueError):
             f(math.nan)

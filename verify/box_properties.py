@@ -14,9 +14,9 @@ from fractions import Fraction
 import numpy as np
 
 from icct.ir import Box, Interval, Policy
+from icct.ir.floats import float_down, float_up
 
 from .expressions import ActionIs, And, Compare, Const, Formula, Or, Var, holds
-from .floats import float_down, float_up
 from .ranges import output_range, reachable_actions
 from .regions import regions
 from .verdicts import Status

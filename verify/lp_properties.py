@@ -4,11 +4,11 @@ A property is violated iff some double input x of the region satisfies ``assume`
 ``guarantee``. That formula (negation normal form) is split into a disjunction of
 conjunctions, and each conjunction is decided on every reachable leaf separately: in a leaf
 the inputs are the doubles of a box, each output's float leaf value is
-u_j = b_j + Σ c_ji·x_i + w_j with |w_j| ≤ ε_j (``floats.rounding_bounds``), and the deployed
+u_j = b_j + Σ c_ji·x_i + w_j with |w_j| ≤ ε_j (``rounding.rounding_bounds``), and the deployed
 output is affine in u on each of its pieces — identity: u; clip: ``low`` where u < low,
 ``high`` where u > high, u in between (the three pieces are three cases); a tanh_affine
 output compared alone with a constant is the exactly equivalent comparison of u with a
-double (``floats.leaf_value_condition``). So every case is a polytope over (x, w) in a box,
+double (``rounding.leaf_value_condition``). So every case is a polytope over (x, w) in a box,
 and the question is whether it is empty.
 
 Each row's coefficients are computed in float64 and the row is relaxed by a rigorous bound
@@ -45,12 +45,13 @@ import numpy as np
 import z3
 
 from icct.ir import Box, Interval, Policy, evaluate_in_leaves
+from icct.ir.floats import DBL_MAX, float_down, float_up
 
 from .expressions import ActionIs, And, Compare, Const, Formula, Or, holds, nnf
-from .floats import DBL_MAX, float_down, float_up, leaf_value_condition, rounding_bounds
 from .lp import ETA, U, gamma, maximize, slack_lp
 from .properties import Property
 from .regions import Regions, regions
+from .rounding import leaf_value_condition, rounding_bounds
 from .smt import Unsupported, real
 from .verdicts import replay_violation
 

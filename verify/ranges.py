@@ -4,7 +4,7 @@ Within one leaf the deployed output is a non-decreasing function of each input w
 coefficient is positive and non-increasing in each whose coefficient is negative — also in
 float64, because the leaf sum is evaluated left to right with each input appearing once,
 float addition and multiplication are monotone, and so is every transform (see
-``verify.floats``). So the leaf's maximum over its float box is attained at the vertex the
+``verify.rounding``). So the leaf's maximum over its float box is attained at the vertex the
 signs pick, and the policy's maximum is the largest of those; the same for the minimum.
 The value reported is the reference evaluator's output at that vertex: exact for what the
 controller computes, not an estimate in real arithmetic.
@@ -38,8 +38,8 @@ from icct.ir import (
     leaf_table,
 )
 from icct.ir.boxes import Bounds
+from icct.ir.floats import DBL_MAX
 
-from .floats import DBL_MAX
 from .regions import (
     FloatBox,
     Regions,

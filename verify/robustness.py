@@ -52,10 +52,11 @@ from icct.ir import (
     leaf_index,
 )
 from icct.ir.boxes import Bounds
+from icct.ir.floats import DBL_MAX
 
-from .floats import DBL_MAX, first_above, last_below
 from .ranges import nan_free, nan_witness, vertices
 from .regions import Regions, regions
+from .rounding import first_above, last_below
 
 Norm = Literal["inf", "1", "2"]
 NORMS: tuple[str, ...] = ("inf", "1", "2")

@@ -15,7 +15,7 @@ a model is only a candidate, replayed on the reference evaluator by the caller.
 
 Transforms: identity and clip are exact (clip as If-then-else). tanh_affine is monotone,
 so a comparison of one tanh_affine output with a constant becomes the exactly equivalent
-comparison of its float leaf value with a float threshold (``verify.floats``); a
+comparison of its float leaf value with a float threshold (``verify.rounding``); a
 tanh_affine output inside a larger linear expression is not decidable this way and is
 reported as unsupported (status unknown), never approximated.
 """
@@ -35,9 +35,10 @@ from icct.ir import (
     Transform,
     leaf_table,
 )
+from icct.ir.floats import DBL_MAX
 
 from .expressions import ActionIs, And, Compare, Const, Formula, Linear, Not, Or, Var, nnf
-from .floats import DBL_MAX, leaf_value_condition, rounding_bound
+from .rounding import leaf_value_condition, rounding_bound
 
 
 class Unsupported(Exception):

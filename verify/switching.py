@@ -25,8 +25,8 @@ import numpy as np
 from icct.ir import Box, IRError, Policy, evaluate
 from icct.ir.boxes import Bounds
 
-from .floats import deployed
 from .regions import Regions, regions
+from .rounding import deployed
 
 
 @dataclass(frozen=True)

@@ -17,9 +17,9 @@ import numpy as np
 from icct.ir import Policy, Transform, in_domain
 
 from ..expressions import And, Compare, Const, Formula, Or, holds
-from ..floats import deployed
 from ..plants import Plant
 from ..regions import regions
+from ..rounding import deployed
 from .common import ClosedLoopResult, falsify
 
 _U = 2.0**-53

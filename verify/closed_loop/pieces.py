@@ -15,7 +15,7 @@ nearest C x + d, is taken for each piece as the piecewise-affine map it is:
   rounding), and an LP proves the parts that are empty;
 - in a leaf, each output's float leaf value is U(x) + ζ with U affine and |ζ| within the
   observation's rounding through the leaf's coefficients plus the leaf sum's rounding bound
-  (``floats.rounding_bounds``); identity is that; clip is split into its three pieces where
+  (``rounding.rounding_bounds``); identity is that; clip is split into its three pieces where
   the range of U crosses a bound (``low`` and ``high`` are constants there); tanh_affine is
   enclosed on the range of its leaf value between two parallel lines (the secant slope, and
   the extremes of the difference found at the range's ends and at the two points where the
@@ -41,10 +41,10 @@ import numpy as np
 
 from icct.ir import Policy, Split, Transform
 
-from ..floats import deployed, rounding_bounds
 from ..lp import LP, maximize, maximize_directions, slack_lp
 from ..plants import Plant
 from ..regions import regions
+from ..rounding import deployed, rounding_bounds
 
 PAD = 1e-12  # relative outward padding of every float computation (see the docstring)
 TINY = 1e-300  # absolute padding: underflow, far below any state that matters

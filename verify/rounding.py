@@ -1,5 +1,8 @@
-"""Float64 facts the analyses rely on: ordering doubles as integers, and the leaf-value
-thresholds at which a deployed (transformed) output crosses a bound.
+"""How far the controller's float64 arithmetic can be from exact, and where its deployed
+outputs cross a bound: the ε rounding bound of a linear leaf (the one the SMT, LP and
+closed-loop encodings all use), doubles ordered as integers, and the leaf-value thresholds
+at which a transformed output crosses a bound. Directed rounding of rationals lives in
+``icct.ir.floats``.
 
 Every transform the IR deploys is non-decreasing in the leaf value u when computed in
 float64 (identity and clip trivially; tanh_affine because each of its float operations is
@@ -20,22 +23,10 @@ from fractions import Fraction
 import numpy as np
 
 from icct.ir import Transform
+from icct.ir.floats import DBL_MAX, float_down, float_up
 
-DBL_MAX = float(np.finfo(np.float64).max)
 UNIT_ROUNDOFF = Fraction(1, 2**53)  # u of float64
 TINY = Fraction(1, 2**1074)  # smallest subnormal: the absolute error of an underflowing op
-
-
-def float_down(q: Fraction) -> float:
-    """Largest double <= q."""
-    f = float(q)
-    return f if Fraction(f) <= q else math.nextafter(f, -math.inf)
-
-
-def float_up(q: Fraction) -> float:
-    """Smallest double >= q."""
-    f = float(q)
-    return f if Fraction(f) >= q else math.nextafter(f, math.inf)
 
 
 def rounding_bound(bias: float, coefs: Sequence[float], magnitudes: Sequence[float]) -> Fraction:
