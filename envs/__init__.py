@@ -1,8 +1,8 @@
 """Gymnasium environments with feature schemas (docs/architecture.md), registered on import.
 
-Every ``icct/...`` environment exposes ``env.unwrapped.feature_schema`` (IR inputs, one per
-observation entry, in order) and ``env.unwrapped.action_schema`` (IR outputs for a Box
-action space, action names for a Discrete one). Importing this package is light: the
+Every ``icct/...`` environment exposes ``env.unwrapped.schema`` (an ``envs.schemas.Schema``:
+IR inputs, one per observation entry, in order, and IR outputs for a Box action space or
+action names for a Discrete one). Importing this package is light: the
 simulators (highway-env, MuJoCo, Box2D, libsumo) are imported when an environment is made.
 """
 
@@ -10,8 +10,7 @@ from __future__ import annotations
 
 import gymnasium
 
-from .classic import SCHEMAS
-from .schema import Schema
+from .schemas import SCHEMAS, Schema
 from .sumo.registration import register_sumo_envs
 
 __all__ = ["ENV_IDS", "Schema", "schema_for", "schema_of"]
@@ -19,8 +18,8 @@ __all__ = ["ENV_IDS", "Schema", "schema_for", "schema_of"]
 _OWN: dict[str, tuple[str, int, dict[str, object]]] = {
     "icct/LaneKeeping-v0": ("envs.lane_keeping:LaneKeeping", 200, {}),
     "icct/LaneKeeping500-v0": ("envs.lane_keeping:LaneKeeping", 500, {}),
-    "icct/InvertedPendulum-v5": ("envs.classic_envs:InvertedPendulum", 1000, {}),
-    "icct/LunarLanderContinuous-v3": ("envs.classic_envs:LunarLanderContinuous", 1000, {}),
+    "icct/InvertedPendulum-v5": ("envs.classic:InvertedPendulum", 1000, {}),
+    "icct/LunarLanderContinuous-v3": ("envs.classic:LunarLanderContinuous", 1000, {}),
 }
 
 
@@ -40,18 +39,15 @@ ENV_IDS: tuple[str, ...] = tuple(i for i in gymnasium.registry if i.startswith("
 def schema_of(env: gymnasium.Env) -> Schema | None:
     """The schema ``env`` carries (through any wrappers), or None when it has none."""
     base = env.unwrapped
-    inputs = getattr(base, "feature_schema", None)
-    if inputs is None:
-        spec = getattr(base, "spec", None)
-        return SCHEMAS.get(spec.id) if spec is not None else None
-    actions = getattr(base, "action_schema", ())
-    if isinstance(base.action_space, gymnasium.spaces.Discrete):
-        return Schema(tuple(inputs), actions=tuple(actions))
-    return Schema(tuple(inputs), tuple(actions))
+    schema = getattr(base, "schema", None)
+    if isinstance(schema, Schema):
+        return schema
+    spec = getattr(base, "spec", None)
+    return SCHEMAS.get(spec.id) if spec is not None else None
 
 
 def schema_for(env_id: str) -> Schema | None:
-    """The schema of ``env_id``: Gymnasium's own ids from the table in ``envs.classic``,
+    """The schema of ``env_id``: Gymnasium's own ids from the table in ``envs.schemas``,
     any other id by making the environment once and reading it (None if it has none).
     ValueError naming the id when Gymnasium cannot make it."""
     if env_id in SCHEMAS:

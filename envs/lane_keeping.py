@@ -32,7 +32,7 @@ from highway_env.envs.lane_keeping_env import LaneKeepingEnv
 
 from icct.ir import Input, Output
 
-from .schema import Schema
+from .schemas import Schema
 
 # Heading of the first (straight) lane, from (50, 50) to (115, 15), and the steepest
 # heading of the sine lane (slope amplitude 5·2π/100): the lane reference heading lies
@@ -69,8 +69,6 @@ class LaneKeeping(LaneKeepingEnv):
     def __init__(self, config: dict | None = None, render_mode: str | None = None) -> None:
         super().__init__(config)
         self.render_mode = render_mode
-        self.feature_schema = SCHEMA.inputs
-        self.action_schema = SCHEMA.outputs
         self.schema = SCHEMA
 
     def define_spaces(self) -> None:

@@ -55,8 +55,8 @@ def test_schema_matches_spaces_and_builds_an_ir_policy(env_id: str) -> None:
     try:
         schema = envs.schema_of(env)
         assert schema is not None
-        assert schema.inputs == env.unwrapped.feature_schema
-        assert schema.outputs == env.unwrapped.action_schema
+        # found through any wrapper: gym.make's own and one more around them
+        assert envs.schema_of(gym.wrappers.RecordEpisodeStatistics(env)) == schema
         assert len(schema.inputs) == env.observation_space.shape[0]
         assert len(schema.outputs) == env.action_space.shape[0]
         names = [i.name for i in schema.inputs] + [o.name for o in schema.outputs]

@@ -17,6 +17,7 @@ from hypothesis import strategies as st
 
 pytest.importorskip("libsumo")
 
+import envs
 from envs.sumo import make_vec_env, register_sumo_envs
 from envs.sumo.loop_env import AV_ID, Layout
 from envs.sumo.ring import AccelRingEnv, WaveAttenuationRingEnv
@@ -45,13 +46,12 @@ def test_schema_matches_spaces_and_registration(env_id: str) -> None:
     try:
         unwrapped = env.unwrapped
         assert env.spec.max_episode_steps == HORIZONS[env_id] == unwrapped.layout.horizon
-        assert unwrapped.schema.inputs == unwrapped.feature_schema
-        assert unwrapped.schema.outputs == unwrapped.action_schema
-        assert len(unwrapped.action_schema) == env.action_space.shape[0]
+        assert envs.schema_of(env) == unwrapped.schema
+        assert len(unwrapped.schema.outputs) == env.action_space.shape[0]
         assert active_session() is None  # construction alone never starts SUMO
         obs, _ = env.reset(seed=0)
-        assert obs.shape == (len(unwrapped.feature_schema),)
-        assert len({i.name for i in unwrapped.feature_schema}) == obs.size
+        assert obs.shape == (len(unwrapped.schema.inputs),)
+        assert len({i.name for i in unwrapped.schema.inputs}) == obs.size
     finally:
         env.close()
     assert active_session() is None
@@ -65,7 +65,7 @@ def test_observations_stay_in_declared_ranges(env_id: str, seed: int,
                                               actions: list[float]) -> None:
     env = gymnasium.make(env_id)
     try:
-        schema = env.unwrapped.feature_schema
+        schema = env.unwrapped.schema.inputs
         low = np.array([i.low for i in schema])
         high = np.array([i.high for i in schema])
         obs, _ = env.reset(seed=seed)

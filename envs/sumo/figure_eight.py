@@ -16,11 +16,11 @@ from __future__ import annotations
 import gymnasium
 import numpy as np
 
-from envs.schema import Schema
+from envs.schemas import Schema
 
 from . import networks
 from .loop_env import Layout
-from .ring import AllCarsEnv, _accel_output, speed_position_inputs
+from .ring import AllCarsEnv, accel_output, speed_position_inputs
 
 
 class FigureEightEnv(AllCarsEnv):
@@ -35,7 +35,7 @@ class FigureEightEnv(AllCarsEnv):
     def schema(self) -> Schema:
         return Schema(
             inputs=speed_position_inputs(self.ids, self.speed_scale, "the loop length"),
-            outputs=(_accel_output(3.0),))
+            outputs=(accel_output(3.0),))
 
     def _action_space(self) -> gymnasium.spaces.Box:
         return gymnasium.spaces.Box(-3.0, 3.0, (1,), dtype=np.float64)

@@ -24,7 +24,7 @@ from typing import Any, ClassVar
 import gymnasium
 import numpy as np
 
-from envs.schema import Schema
+from envs.schemas import Schema
 
 from . import networks
 from .idm import IDM
@@ -113,17 +113,6 @@ class LoopTrafficEnv(gymnasium.Env, abc.ABC):
     def _apply_action(self, traffic: Traffic, action: np.ndarray) -> None:
         """Flow's acceleration application for the AV (action[0] is its acceleration)."""
         self._accelerate((AV_ID,), traffic.speed[[self.av]], action[:1])
-
-    # --- schema views -----------------------------------------------------------------
-    @property
-    def feature_schema(self) -> tuple:
-        """One IR Input per observation entry, in order."""
-        return self.schema.inputs
-
-    @property
-    def action_schema(self) -> tuple:
-        """One IR Output per action entry."""
-        return self.schema.outputs
 
     # --- simulation -------------------------------------------------------------------
     def _vtypes(self) -> tuple[VehicleType, ...]:

@@ -24,7 +24,7 @@ from __future__ import annotations
 import gymnasium
 import numpy as np
 
-from envs.schema import Schema
+from envs.schemas import Schema
 from icct.ir import Input, Output
 
 from . import networks
@@ -37,7 +37,8 @@ MAX_RING_LENGTH = 270.0
 PO_SPEED_SCALE = 15.0
 
 
-def _accel_output(limit: float) -> Output:
+def accel_output(limit: float) -> Output:
+    """The AV's acceleration command, clipped to ±limit (shared by the ring and figure eight)."""
     return Output("acceleration", "m/s^2",
                   description=f"AV acceleration command, clipped to [-{limit:g}, {limit:g}]")
 
@@ -91,7 +92,7 @@ class WaveAttenuationRingEnv(LoopTrafficEnv):
                 Input("leader_distance", "1", 0.0, 1.0,
                       description="(leader position - AV position) mod ring length / 270 m"),
             ),
-            outputs=(_accel_output(1.0),),
+            outputs=(accel_output(1.0),),
         )
 
     def _action_space(self) -> gymnasium.spaces.Box:
@@ -129,7 +130,7 @@ class AccelRingEnv(AllCarsEnv):
     @property
     def schema(self) -> Schema:
         return Schema(inputs=speed_position_inputs(self.ids, self.speed_scale, "230 m"),
-                      outputs=(_accel_output(1.0),))
+                      outputs=(accel_output(1.0),))
 
     def _action_space(self) -> gymnasium.spaces.Box:
         return gymnasium.spaces.Box(-1.0, 1.0, (1,), dtype=np.float64)
@@ -152,7 +153,7 @@ class MultiLaneRingEnv(LoopTrafficEnv):
                             description=f"lane index of {car} / 2") for car in self.ids)
         return Schema(
             inputs=speed_position_inputs(self.ids, self.layout.speed_limit, "230 m") + lanes,
-            outputs=(_accel_output(3.0),
+            outputs=(accel_output(3.0),
                      Output("lane_change", "1", description=(
                          "below -0.5: one lane right, above 0.5: one lane left, else stay; "
                          "clipped to [-1, 1]"))),
