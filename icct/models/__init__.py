@@ -5,8 +5,8 @@ Imports torch: never imported by ``icct``, ``icct.ir`` or ``icct.cli`` at start-
 """
 
 from .argmax import diff_argmax, top_e
-from .export import from_policy, to_policy
 from .params import active_parameters, trainable_parameters
+from .to_ir import from_policy, to_policy
 from .tree import ICCT, IDCT, check_leaves
 
 __all__ = [

@@ -8,9 +8,9 @@ and is discretized into a decision tree exported to the IR with ω as "embedding
 from .adaptation import adapt_online, predict
 from .datasets import Dataset, Person, make_dataset
 from .evaluation import evaluate_heldout, predict_ir, split_person
-from .export import dataset_policy, person_policy, to_policy
 from .model import PNT
 from .posterior import Posterior, mutual_information_loss
+from .to_ir import dataset_policy, person_policy, to_policy
 from .training import PNTConfig, TrainedPNT, train_pnt
 
 __all__ = [

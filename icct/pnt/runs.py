@@ -26,9 +26,9 @@ from ..ir.jsonio import write_text_atomic
 from .baselines import baseline_accuracies
 from .datasets import MAKERS, Dataset, make_dataset
 from .evaluation import ADAPT_FRACTION, evaluate_heldout
-from .export import dataset_policy, person_policy
 from .model import PNT
 from .posterior import Posterior
+from .to_ir import dataset_policy, person_policy
 from .training import PNTConfig, TrainedPNT, train_pnt, training_fit
 
 PROTOCOL = (f"held-out demonstrators never seen in training; for each, omega starts at the "

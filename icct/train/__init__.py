@@ -7,7 +7,6 @@ Imports torch and stable-baselines3: only the ``train``/``export``/``rollout`` c
 from .callbacks import EvaluationCallback
 from .environments import make_env
 from .errors import TrainError
-from .export import export_agent, tree_of
 from .ppo import IDCTPolicy, make_ppo
 from .rollout import rollout, run_episodes
 from .runs import (
@@ -21,6 +20,7 @@ from .runs import (
     train_run,
 )
 from .sac import ICCTActor, ICCTSACPolicy, make_sac
+from .to_ir import export_agent, tree_of
 
 __all__ = [
     "EvaluationCallback",

@@ -12,8 +12,8 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from ..models import ICCT, IDCT
 from ..progress import Progress
-from .export import tree_of
 from .rollout import run_episodes
+from .to_ir import tree_of
 
 
 class EvaluationCallback(BaseCallback):

@@ -54,7 +54,6 @@ from ..recipe import DistillConfig, TrainConfig
 from .environments import make_env
 from .errors import TrainError
 from .experts import Expert, load_expert
-from .export import export_agent, tree_of
 from .ppo import make_ppo
 from .rollout import rollout, run_episodes
 from .runs import (
@@ -65,6 +64,7 @@ from .runs import (
     run_metadata,
     write_run,
 )
+from .to_ir import export_agent, tree_of
 
 COLLECT_SEED = 100_000  # DAgger's own episodes start here (plus 10_000 per run seed)
 MAX_SUBSETS = 2_000  # exhaustive best-subset search up to this many e-subsets per leaf

@@ -26,8 +26,8 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 
 from ..ir import Policy, Split
 from ..models import IDCT
-from .export import tree_of
 from .rollout import run_episodes
+from .to_ir import tree_of
 
 BAND = 1e-9
 

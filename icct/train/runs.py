@@ -32,10 +32,10 @@ from .callbacks import EvaluationCallback, MedianSplits
 from .double import float64_returns
 from .environments import make_env
 from .errors import TrainError
-from .export import export_agent
 from .ppo import make_ppo
 from .rollout import rollout, run_episodes
 from .sac import SAC_DEFAULTS, make_sac
+from .to_ir import export_agent
 
 EVAL_SEED = 10_000  # evaluation episodes never reuse training seeds
 VALIDATION_SEED = 20_000  # the episodes that choose (a checkpoint, a DAgger round)

@@ -2,7 +2,7 @@
 
 The discretized node i goes left iff ``α·(β_ik·x_k − φ_ik) >= 0`` with ``k = argmax ψ_i``:
 the same rule as an IDCT node whose weight row is ``β_ik·e_k``, so the threshold
-``φ_ik/β_ik``, the operator and the tie direction come from ``icct.models.export`` (ties
+``φ_ik/β_ik``, the operator and the tie direction come from ``icct.models.to_ir`` (ties
 land where the model sends them). Leaves are ``CategoricalLeaf`` one-hots of each leaf's
 argmax. Inputs are the state features and then ``omega0..`` with role "embedding" declared
 on the embedding range [0, 1]; ``icct.ir.specialize`` with a person's ω gives their tree.
@@ -17,7 +17,7 @@ import numpy as np
 
 from ..ir import CategoricalLeaf, Input, Policy, specialize
 from ..ir.model import Node
-from ..models.export import crisp_split
+from ..models.to_ir import crisp_split
 from .datasets.base import Bounds, Dataset
 from .model import PNT
 from .samples import classes, feature_bounds, feature_names
