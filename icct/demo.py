@@ -31,8 +31,8 @@ from export import generate_c, generate_python, to_text
 from verify import PropertySet, check, load_properties, loads_properties, output_range
 
 from .display import number
+from .files import write_text_atomic
 from .ir import ConstantLeaf, Policy, Split, evaluate, load, stats
-from .ir.jsonio import write_text_atomic
 from .recipe import DEMO_STEPS
 from .train import TrainConfig, TrainError, train_run
 
@@ -112,8 +112,10 @@ def probes(policy: Policy, count: int, seed: int) -> np.ndarray:
 
 
 def _same(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Bitwise-equal doubles per row (NaN equal to NaN)."""
-    return np.all((a == b) | (np.isnan(a) & np.isnan(b)), axis=1)
+    """Bitwise-equal doubles per row (0.0 and -0.0 differ; any NaN equals any NaN)."""
+    bits_a = np.ascontiguousarray(a, dtype=np.float64).view(np.int64)
+    bits_b = np.ascontiguousarray(b, dtype=np.float64).view(np.int64)
+    return np.all((bits_a == bits_b) | (np.isnan(a) & np.isnan(b)), axis=1)
 
 
 def run_c(policy: Policy, workdir: Path, X: np.ndarray) -> np.ndarray | None:

@@ -21,6 +21,11 @@ def read_bytes(path: str | os.PathLike[str]) -> bytes:
     return data
 
 
+def write_text_atomic(path: str | os.PathLike[str], text: str) -> None:
+    """Write ``text`` (UTF-8) to ``path`` so that the file is either complete or untouched."""
+    write_atomic(path, text.encode("utf-8"))
+
+
 def write_atomic(path: str | os.PathLike[str], data: bytes) -> None:
     """Write ``data`` to ``path`` so that the file is either complete or untouched.
 

@@ -97,3 +97,13 @@ def test_an_output_path_that_is_a_file_fails_before_training(
     captured = capsys.readouterr()
     assert "not a directory" in captured.err and "training" not in captured.out
     assert target.read_text() == "keep"
+
+
+def test_demo_compares_bits_not_values() -> None:
+    """The demo's "bit for bit" check: 0.0 and -0.0 differ, NaN matches NaN."""
+    from icct.demo import _same
+
+    a = np.array([[0.0, 1.0], [np.nan, 2.0], [1.0, 1.0]])
+    b = np.array([[-0.0, 1.0], [np.nan, 2.0], [1.0, np.nextafter(1.0, 2.0)]])
+    assert _same(a, b).tolist() == [False, True, False]
+    assert _same(a, a).all()

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import json
+import os
 import struct
 from pathlib import Path
 
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -109,11 +111,26 @@ def test_examples_are_canonical() -> None:
         assert dumps(load(path)) == path.read_text(encoding="utf-8"), path
 
 
-def test_dump_writes_atomically(tmp_path: Path) -> None:
-    p = Policy("p", [Input("x")], [Output("y")], [ConstantLeaf([1.0])])
+def test_dump_writes_atomically(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A write that fails before it completes leaves the old file as it was and no
+    temporary file behind; a write in place (open the target, write) would not."""
+    old = Policy("old", [Input("x")], [Output("y")], [ConstantLeaf([1.0])])
+    new = Policy("new", [Input("x")], [Output("y")], [ConstantLeaf([2.0])])
     target = tmp_path / "p.json"
-    dump(p, target)
-    assert load(target) == p and [f.name for f in tmp_path.iterdir()] == ["p.json"]
+    dump(old, target)
+    before = target.read_bytes()
+
+    def fail(*args: object) -> None:
+        raise OSError("disk full")
+
+    monkeypatch.setattr(os, "replace", fail)
+    with pytest.raises(OSError):
+        dump(new, target)
+    assert target.read_bytes() == before
+    assert [f.name for f in tmp_path.iterdir()] == ["p.json"]
+    monkeypatch.undo()
+    dump(new, target)
+    assert load(target) == new and [f.name for f in tmp_path.iterdir()] == ["p.json"]
 
 
 def test_negative_zero_written_as_an_integer_keeps_its_sign() -> None:

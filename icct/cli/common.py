@@ -13,9 +13,8 @@ from typing import Any, NoReturn, Protocol, TextIO
 
 from ..display import name_text, number, printable, unit_text
 from ..errors import IcctError
-from ..files import write_atomic
+from ..files import write_atomic, write_text_atomic
 from ..ir import IRError, Policy, dumps
-from ..ir.jsonio import write_text_atomic
 from ..specs import parse_number
 
 EXIT_USAGE = 2

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import argparse
 
+from ..files import write_text_atomic
 from ..ir import digest, load
-from ..ir.jsonio import write_text_atomic
 from ..specs import parse_values
 from .common import AddCommand, UsageError, write_bytes, write_text
 

@@ -11,8 +11,8 @@ import argparse
 from typing import Any
 
 from ..display import name_text, number, printable
+from ..files import write_text_atomic
 from ..ir import Policy, load
-from ..ir.jsonio import write_text_atomic
 from ..specs import parse_allowed, parse_box, parse_values
 from .common import (
     AddCommand,

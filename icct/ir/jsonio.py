@@ -13,7 +13,7 @@ import os
 import re
 from typing import Any
 
-from ..files import read_bytes, write_atomic
+from ..files import read_bytes, write_text_atomic
 from .errors import IRError
 from .model import (
     FORMAT,
@@ -479,12 +479,6 @@ def dumps(policy: Policy) -> str:
 def dump(policy: Policy, path: str | os.PathLike[str]) -> None:
     """Write the canonical JSON atomically: the file is either fully written or untouched."""
     write_text_atomic(path, dumps(policy))
-
-
-def write_text_atomic(path: str | os.PathLike[str], text: str) -> None:
-    """Write ``text`` (UTF-8) to ``path`` so that the file is either complete or untouched
-    (``icct.files.write_atomic``)."""
-    write_atomic(path, text.encode("utf-8"))
 
 
 def digest(policy: Policy) -> str:

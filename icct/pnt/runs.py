@@ -21,8 +21,8 @@ from typing import Any, TextIO
 import torch
 
 from ..errors import IcctError
+from ..files import write_text_atomic
 from ..ir import Policy, dumps, load
-from ..ir.jsonio import write_text_atomic
 from .baselines import baseline_accuracies
 from .datasets import MAKERS, Dataset, make_dataset
 from .evaluation import ADAPT_FRACTION, evaluate_heldout

@@ -25,8 +25,8 @@ from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 
+from ..files import write_text_atomic
 from ..ir import Policy, dumps
-from ..ir.jsonio import write_text_atomic
 from ..recipe import TrainConfig
 from .callbacks import EvaluationCallback, MedianSplits
 from .double import float64_returns
