@@ -5,6 +5,8 @@ Each name is loaded on first use, so a command that only needs ``ExportError`` (
 command, for its error handling) does not import graphviz or numpy.
 """
 
+from typing import TYPE_CHECKING
+
 from icct.lazy import lazy_names
 
 from .errors import ExportError
@@ -17,6 +19,11 @@ _LAZY = {
     "to_text": ".text",
 }
 
+if TYPE_CHECKING:  # what the lazy names are, for the type checker
+    from .c_codegen import generate_c
+    from .dot import render, to_dot
+    from .python_codegen import generate_python
+    from .text import to_text
 
 lazy_names(__name__, _LAZY)
 

@@ -8,6 +8,8 @@ python-control and cvxpy, which take seconds to import, the property checks z3, 
 command that only needs ``PropertyError`` (every command) should need none of them.
 """
 
+from typing import TYPE_CHECKING
+
 from icct.lazy import lazy_names
 
 from .errors import PropertyError
@@ -30,6 +32,23 @@ _LAZY = {
                     ".plants"),
 }
 
+if TYPE_CHECKING:  # what the lazy names are, for the type checker
+    from .check import PropertyResult, check
+    from .closed_loop import ClosedLoopResult, bmc, check_closed_loop, intervals, reach
+    from .expressions import parse
+    from .lyapunov import Certificate, common_lyapunov, leaf_analysis, piecewise_lyapunov, stability
+    from .plants import Plant, PlantError, from_statespace, identify, load_plant
+    from .properties import Property, PropertySet, load_properties, loads_properties
+    from .ranges import (
+        ActionWitness,
+        Extreme,
+        OutputRange,
+        output_range,
+        output_ranges,
+        reachable_actions,
+    )
+    from .robustness import Perturbation, min_perturbation, min_perturbation_batch
+    from .switching import Jump, switching
 
 lazy_names(__name__, _LAZY)
 

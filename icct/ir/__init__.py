@@ -6,6 +6,8 @@ loaded on first use, so reading a policy and its statistics (``icct info``) neve
 imports numpy.
 """
 
+from typing import TYPE_CHECKING
+
 from ..lazy import lazy_names
 from .errors import IRError
 from .jsonio import digest, dump, dumps, from_document, load, loads, to_document
@@ -35,6 +37,12 @@ _LAZY = {
     "from_sklearn": ".sklearn",
 }
 
+if TYPE_CHECKING:  # what the lazy names are, for the type checker
+    from .boxes import Box, Interval, declared_domain, domain_box, leaf_boxes, node_boxes, reachable
+    from .evaluate import apply_transform, evaluate, evaluate_in_leaves, in_domain, leaf_index, path
+    from .prune import prune
+    from .sklearn import from_sklearn
+    from .tables import LeafTable, leaf_table
 
 lazy_names(__name__, _LAZY)
 
