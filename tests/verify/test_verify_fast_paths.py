@@ -1,0 +1,296 @@
+"""The array fast paths of ``verify`` and ``icct.ir.evaluate`` against the exact paths they
+replaced, bit for bit, on hypothesis-generated trees and points (thresholds and their
+neighbouring doubles, open split ends, unbounded inputs, NaN-capable leaves).
+
+The exact paths are kept in ``tests.support.exact_paths``: regions by walking the tree with each
+box, output_range one leaf region at a time, and the L∞ closed form over every pair of
+point and leaf. "Bit for bit" means the same doubles (``-0.0`` is not ``0.0``), the same
+witnesses, leaves and flags.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from fractions import Fraction
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import verify.ranges
+import verify.robustness
+from icct.ir import (
+    Box,
+    Interval,
+    IRError,
+    Policy,
+    Split,
+    domain_box,
+    evaluate,
+    leaf_index,
+)
+from icct.ir.evaluate import _FEW
+from tests.support.exact_paths import exact_linf_batch, exact_output_range, walked_regions
+from tests.support.strategies import policies, probes
+from tests.support.verify_helpers import continuous_policies, sub_boxes
+from verify.ranges import output_range, output_ranges
+from verify.regions import _walk_levels, _walk_nodes, float_box, regions
+from verify.robustness import min_perturbation, min_perturbation_batch
+
+# ---------------------------------------------------------------------------------------
+# Helpers
+
+
+def bits(v: float | None) -> bytes | None:
+    """The exact double (``-0.0`` differs from ``0.0``; every NaN is one NaN)."""
+    if v is None:
+        return None
+    return b"nan" if math.isnan(v) else struct.pack("<d", v)
+
+
+def same_array(a: np.ndarray, b: np.ndarray) -> bool:
+    if a.shape != b.shape or a.dtype != b.dtype:
+        return False
+    if a.dtype == bool or a.dtype.kind in "iu":
+        return bool(np.array_equal(a, b))
+    nan = np.isnan(a)
+    return bool((nan == np.isnan(b)).all() and
+                np.array_equal(a[~nan].view(np.int64), b[~nan].view(np.int64)))
+
+
+@st.composite
+def open_boxes(draw: st.DrawFn, policy: Policy) -> Box | dict | None:
+    """None, a mapping (closed ends), or a Box whose ends are thresholds of the tree, their
+    neighbouring doubles or random numbers, each end open or closed or unbounded."""
+    kind = draw(st.sampled_from(["none", "mapping", "box", "box"]))
+    if kind == "none":
+        return None
+    if kind == "mapping":
+        return draw(sub_boxes(policy))
+    marks = sorted({float(n.threshold) for n in policy.nodes if isinstance(n, Split)}
+                   | {-1.0, 0.0, 1.0})
+    near = [v for t in marks for v in (math.nextafter(t, -math.inf), t,
+                                       math.nextafter(t, math.inf))]
+    ends = st.sampled_from(near) | st.floats(-3, 3, allow_nan=False)
+    intervals = []
+    for _ in policy.inputs:
+        lo = draw(st.none() | ends)
+        hi = draw(st.none() | ends)
+        if lo is not None and hi is not None and lo > hi:
+            lo, hi = hi, lo
+        intervals.append(Interval(-math.inf if lo is None else lo,
+                                  math.inf if hi is None else hi,
+                                  draw(st.booleans()), draw(st.booleans())))
+    return Box(tuple(intervals))
+
+
+def meets_domain(policy: Policy, box: Box | dict | None) -> bool:
+    try:
+        domain_box(policy, box)
+    except IRError:
+        return False
+    return True
+
+
+# ---------------------------------------------------------------------------------------
+# Regions
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.data())
+def test_regions_of_a_box_are_the_walk_with_that_box(data: st.DataObject) -> None:
+    """Clipping the domain's leaf arrays to a box gives what walking the tree with the box
+    gives: the same leaves, float bounds and open flags."""
+    policy = data.draw(policies())
+    box = data.draw(open_boxes(policy))
+    if not meets_domain(policy, box):
+        with pytest.raises(IRError):
+            regions(policy, box)
+        return
+    got, want = regions(policy, box), walked_regions(policy, box)
+    for name in ("leaf", "lo", "hi", "open_low", "open_high", "bias", "coef"):
+        assert same_array(getattr(got, name), getattr(want, name)), name
+    assert got.terms == want.terms
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.data())
+def test_level_walk_equals_node_walk(data: st.DataObject) -> None:
+    policy = data.draw(policies(max_depth=6))
+    box = data.draw(open_boxes(policy))
+    if not meets_domain(policy, box):
+        return
+    start = float_box(domain_box(policy, box))
+    from verify.regions import _node_arrays
+
+    levels = _walk_levels(_node_arrays(policy), start)
+    nodes = _walk_nodes(policy, start)
+    assert levels[0] == nodes[0]
+    for a, b in zip(levels[1:], nodes[1:], strict=True):
+        assert same_array(a, b)
+
+
+# ---------------------------------------------------------------------------------------
+# output_range / output_ranges
+
+
+def assert_same_ranges(got: tuple, want: tuple) -> None:
+    assert len(got) == len(want)
+    for g, w in zip(got, want, strict=True):
+        assert (g.output, g.method) == (w.output, w.method)
+        for a, b in ((g.min, w.min), (g.max, w.max)):
+            assert bits(a.value) == bits(b.value), (a, b)
+            assert [bits(v) for v in a.witness] == [bits(v) for v in b.witness], (a, b)
+            assert (a.leaf, a.open_end) == (b.leaf, b.open_end), (a, b)
+
+
+@pytest.mark.parametrize("exact_rows", [verify.ranges._EXACT_ROWS, 0])
+@settings(max_examples=150, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])  # one setting per run
+@given(data=st.data())
+def test_output_ranges_equal_the_exact_path(exact_rows: int, data: st.DataObject,
+                                            monkeypatch: pytest.MonkeyPatch) -> None:
+    """Many boxes at once, each answered as the region-by-region path answers it (also
+    with the numpy-tanh preselection forced on every tanh_affine output: exact_rows 0)."""
+    monkeypatch.setattr(verify.ranges, "_EXACT_ROWS", exact_rows)
+    policy = data.draw(continuous_policies(max_depth=data.draw(st.integers(1, 6))))
+    boxes = [b for b in data.draw(st.lists(open_boxes(policy), min_size=1, max_size=5))
+             if meets_domain(policy, b)]
+    got = output_ranges(policy, boxes)
+    assert len(got) == len(boxes)
+    for box, ranges in zip(boxes, got, strict=True):
+        assert_same_ranges(ranges, exact_output_range(policy, box))
+        assert_same_ranges(output_range(policy, box), ranges)
+
+
+def test_output_ranges_refuse_what_output_range_refuses() -> None:
+    from tests.verify.test_verify_ranges import linear, one_input
+
+    p = one_input("<=", linear(0.0, 1.0), linear(0.0, -1.0))
+    with pytest.raises(IRError, match="does not meet"):
+        output_ranges(p, [{"x": (0.0, 1.0)}, {"x": (5.0, 6.0)}])
+    with pytest.raises(IRError, match="unknown input"):
+        output_ranges(p, [{"y": (0.0, 1.0)}])
+    with pytest.raises(IRError, match="pair"):
+        output_ranges(p, [{"x": 3.0}])
+
+
+# ---------------------------------------------------------------------------------------
+# L∞ robustness
+
+
+@pytest.mark.parametrize("chunk", [verify.robustness._CHUNK_ELEMENTS, 7])
+@settings(max_examples=120, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])  # one setting per run
+@given(data=st.data(), seed=st.integers(0, 2**32 - 1))
+def test_linf_batch_equals_the_exact_path(chunk: int, data: st.DataObject, seed: int,
+                                          monkeypatch: pytest.MonkeyPatch) -> None:
+    """One pass over the leaves for all points gives what the closed form over every
+    (point, leaf) pair gave (also with tiny chunks: chunk 7)."""
+    monkeypatch.setattr(verify.robustness, "_CHUNK_ELEMENTS", chunk)
+    policy = data.draw(continuous_policies(max_depth=data.draw(st.integers(1, 5))))
+    box = data.draw(sub_boxes(policy)) if data.draw(st.booleans()) else None
+    if not meets_domain(policy, box):
+        return
+    rng = np.random.default_rng(seed)
+    X = probes(policy, seed, count=12)
+    X = X[rng.permutation(len(X))[:25]]
+    j = data.draw(st.integers(0, len(policy.outputs) - 1))
+    y = evaluate(policy, X)[:, j]
+    y = y[np.isfinite(y)]
+    mid = float(np.median(y)) if len(y) else 0.0
+    spread = data.draw(st.sampled_from([0.0, 0.1, 1.0, 5.0]))
+    allowed = (data.draw(st.sampled_from([None, mid - spread])),
+               data.draw(st.sampled_from([None, mid + spread])))
+    features = None
+    if data.draw(st.booleans()):
+        features = [n for n in policy.input_names if data.draw(st.booleans())]
+    try:
+        want = exact_linf_batch(policy, X, j, allowed, features=features, domain=box)
+    except ValueError:  # NaN reachable
+        with pytest.raises(IRError, match="NaN"):
+            min_perturbation_batch(policy, X, j, allowed, features=features, domain=box)
+        return
+    got = min_perturbation_batch(policy, X, j, allowed, features=features, domain=box)
+    for g, w in zip(got, want, strict=True):
+        assert bits(g.radius) == bits(w.radius), (g, w)
+        assert (None if g.witness is None else [bits(v) for v in g.witness]) == (
+            None if w.witness is None else [bits(v) for v in w.witness]), (g, w)
+        assert (g.leaf, bits(g.value), g.norm, g.method) == (w.leaf, bits(w.value), w.norm,
+                                                             w.method)
+
+
+# ---------------------------------------------------------------------------------------
+# The reference evaluator's few-rows path
+
+
+@settings(max_examples=150, deadline=None)
+@given(policies(), st.integers(0, 2**32 - 1))
+def test_few_rows_are_evaluated_as_in_a_large_batch(policy: Policy, seed: int) -> None:
+    """Up to ``_FEW`` rows take a scalar path: bit for bit the numpy path's results (NaN
+    inputs and infinities included)."""
+    X = probes(policy, seed, count=40)
+    X = np.concatenate([X, np.full((1, X.shape[1]), np.nan),
+                        np.full((1, X.shape[1]), np.inf), np.full((1, X.shape[1]), -np.inf)])
+    assert len(X) > _FEW
+    for raw in (False, True):
+        whole = evaluate(policy, X, raw=raw)
+        parts = np.concatenate([evaluate(policy, X[k:k + 3], raw=raw)
+                                for k in range(0, len(X), 3)])
+        assert same_array(np.asarray(parts), np.asarray(whole))
+    assert np.array_equal(np.concatenate([leaf_index(policy, X[k:k + 5])
+                                          for k in range(0, len(X), 5)]), leaf_index(policy, X))
+
+
+# ---------------------------------------------------------------------------------------
+# min_perturbation with scale="domain" (weighted norms)
+
+
+def test_unit_scales_by_hand_equal_input_units() -> None:
+    """A scale of 1 for every input is the plain norm, bit for bit, through the weighted
+    code (exact products and the rational distance)."""
+    from tests.verify.test_verify_robustness import ramp
+
+    p = ramp()
+    ones = {name: 1.0 for name in p.input_names}
+    X = np.array([[0.0, 0.0], [0.3, -0.7], [1.5, 0.01], [-2.0, 2.0]])
+    for allowed in ((None, 1.05), (-3.0, 3.0), (-0.4, 0.4)):
+        a = min_perturbation_batch(p, X, "y", allowed)
+        b = min_perturbation_batch(p, X, "y", allowed, scale=ones)
+        for u, v in zip(a, b, strict=True):
+            assert (bits(u.radius), u.witness, u.leaf, bits(u.value)) == (
+                bits(v.radius), v.witness, v.leaf, bits(v.value))
+            assert (u.scale, v.scale) == ("units", "custom")
+
+
+def test_domain_scale_refuses_unbounded_inputs() -> None:
+    from icct.ir import ConstantLeaf, Input, Output
+
+    p = Policy("p", [Input("a", low=0.0, high=1.0), Input("b", low=0.0)], [Output("y")],
+               [Split(0, "<=", 0.5, 1, 2), ConstantLeaf((0.0,)), ConstantLeaf((1.0,))])
+    with pytest.raises(IRError, match="'b' is unbounded above"):
+        min_perturbation(p, [0.2, 0.0], "y", (None, 0.5), scale="domain")
+    # only inputs that may move need a width
+    res = min_perturbation(p, [0.2, 0.0], "y", (None, 0.5), scale="domain", features=["a"])
+    exact = Fraction(math.nextafter(0.5, 1.0)) - Fraction(0.2)  # width 1: a fraction of 1
+    assert res.witness == (math.nextafter(0.5, 1.0), 0.0) and res.scale == "domain"
+    assert Fraction(res.radius) >= exact and Fraction(res.radius) - exact < Fraction(2**-54)
+    with pytest.raises(IRError, match="unknown scale"):
+        min_perturbation(p, [0.2, 0.0], "y", (None, 0.5), scale="metres")  # type: ignore[arg-type]
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.data())
+def test_reachable_walks_the_doubles_as_the_interval_walk(data: st.DataObject) -> None:
+    """``icct.ir.reachable`` (a walk on float bounds) finds the nodes the Interval walk of
+    ``icct.ir.boxes`` finds."""
+    from icct.ir import reachable
+    from icct.ir.boxes import _walk
+
+    policy = data.draw(policies())
+    box = data.draw(open_boxes(policy))
+    if not meets_domain(policy, box):
+        return
+    assert reachable(policy, box) == {i for i, _ in _walk(policy, box)}
