@@ -13,7 +13,7 @@ PROPS := examples/inverted_pendulum.props.toml
 $(STAMP): pyproject.toml
 	@echo "$(PYTHON) -m venv $(VENV)"
 	@$(PYTHON) -m venv $(VENV) || { echo "'$(PYTHON) -m venv' failed: install Python's venv module (Debian/Ubuntu: apt-get install python3-venv) or set PYTHON=/path/to/python3.11"; rm -rf $(VENV); exit 1; }
-	$(BIN)/python -m pip install --quiet "$(TORCH_PIN)" -e ".[train,envs,sumo,sklearn,studio,dev]"
+	$(BIN)/python -m pip install --quiet "$(TORCH_PIN)" -e ".[train,envs,sumo,sklearn,studio,sweep,dev]"
 	touch $(STAMP)
 
 # graphviz's `dot` renders SVG/PNG; installed with apt when we are root, else explained.

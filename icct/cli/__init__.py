@@ -23,6 +23,7 @@ from . import (
     ir_commands,
     pnt_commands,
     review_commands,
+    sweep_commands,
     train_commands,
     verify_commands,
 )
@@ -63,6 +64,7 @@ def build_parser() -> argparse.ArgumentParser:
     closed_loop_commands.register(command)
     pnt_commands.register(command, sub)
     review_commands.register(command)
+    sweep_commands.register(command, sub)
     return parser
 
 
