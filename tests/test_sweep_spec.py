@@ -170,3 +170,34 @@ def test_a_setting_that_is_not_crossed_cannot_be_a_list() -> None:
     with pytest.raises(SweepError, match="steps must be a whole number"):
         parse_doc({"env": ENV, "steps": [100, 200], "leaves": [2], "features": [1],
                    "seeds": [0]})
+
+
+class _FakeRay:
+    def __init__(self, error: Exception | None = None) -> None:
+        self.calls: list[dict[str, Any]] = []
+        self.error = error
+
+    def init(self, **kwargs: Any) -> None:
+        self.calls.append(kwargs)
+        if self.error is not None:
+            raise self.error
+
+
+def test_ray_is_started_quietly_locally_or_on_the_given_cluster() -> None:
+    from icct.sweep.runner import start_ray
+
+    local, cluster = _FakeRay(), _FakeRay()
+    start_ray(local, None, 3)
+    start_ray(cluster, "ray://head:10001", None)
+    for calls in (local.calls, cluster.calls):
+        assert calls[0]["include_dashboard"] is False and calls[0]["log_to_driver"] is False
+    assert local.calls[0]["address"] is None and local.calls[0]["num_cpus"] == 3
+    assert cluster.calls[0]["address"] == "ray://head:10001"
+    assert "num_cpus" not in cluster.calls[0]  # a cluster has its own
+
+
+def test_an_unreachable_cluster_is_one_clear_error() -> None:
+    from icct.sweep.runner import start_ray
+
+    with pytest.raises(SweepError, match="cannot start the Ray cluster at 'ray://nowhere:1'"):
+        start_ray(_FakeRay(ConnectionError("no\nroute")), "ray://nowhere:1", None)

@@ -167,13 +167,17 @@ def start_ray(ray: Any, address: str | None, cpus: int | None) -> None:
 
 def run_sweep(trials: Sequence[Trial], out: str | Path, *, address: str | None = None,
               cpus: int | None = None, resume: bool = False,
-              stream: TextIO | None = sys.stderr) -> dict[str, dict[str, Any]]:
+              stream: TextIO | None = sys.stderr,
+              reuse_workers: bool = True) -> dict[str, dict[str, Any]]:
     """Run the trials not yet finished in ``out`` as Ray Tune trials (1 CPU each) and
     write results.csv, summary.md and pareto.png; returns the records by trial name.
 
     When Ray is already initialised (a test's session, a notebook) it is used as is and
     left running; otherwise it is started (``address``: an existing cluster's, else a
     local Ray with ``cpus`` CPUs, default all) and shut down at the end.
+    ``reuse_workers``: a worker process runs trial after trial (Tune's ``reuse_actors``),
+    so torch, stable-baselines3 and the simulators are imported once per worker instead of
+    once per trial (bench/sweep_overhead.py measures both).
     """
     ray, tune = import_ray()
     out = Path(out).resolve()
@@ -187,7 +191,7 @@ def run_sweep(trials: Sequence[Trial], out: str | Path, *, address: str | None =
         if started:
             start_ray(ray, address, cpus)
         try:
-            _fit(ray, tune, out, todo, reporter, stream)
+            _fit(ray, tune, out, todo, reporter, stream, reuse_workers)
         finally:
             if started:
                 ray.shutdown()
@@ -197,7 +201,7 @@ def run_sweep(trials: Sequence[Trial], out: str | Path, *, address: str | None =
 
 
 def _fit(ray: Any, tune: Any, out: Path, todo: Sequence[Trial], reporter: Reporter,
-         stream: TextIO | None) -> None:
+         stream: TextIO | None, reuse_workers: bool) -> None:
     class Progress(tune.Callback):  # type: ignore[misc, name-defined]
         def on_trial_complete(self, iteration: int, trials: list[Any], trial: Any,
                               **info: Any) -> None:
@@ -209,7 +213,8 @@ def _fit(ray: Any, tune: Any, out: Path, todo: Sequence[Trial], reporter: Report
 
     if stream is not None:
         cpus = int(ray.cluster_resources().get("CPU", 0))
-        stream.write(f"sweep: {len(todo)} trials on Ray ({cpus} CPUs, 1 per trial); run "
+        plural = "" if cpus == 1 else "s"
+        stream.write(f"sweep: {len(todo)} trials on Ray ({cpus} CPU{plural}, 1 per trial); run "
                      f"directories under {out / 'runs'}\n")
         stream.flush()
     logging.getLogger("ray").setLevel(logging.ERROR)  # e.g. Tune's notes on missing logs
@@ -219,7 +224,8 @@ def _fit(ray: Any, tune: Any, out: Path, todo: Sequence[Trial], reporter: Report
         param_space={"trial": tune.grid_search([t.as_dict() for t in todo]),
                      "out": str(out), "cwd": os.getcwd()},
         tune_config=tune.TuneConfig(trial_name_creator=_trial_name,
-                                    trial_dirname_creator=_trial_name),
+                                    trial_dirname_creator=_trial_name,
+                                    reuse_actors=reuse_workers),
         run_config=tune.RunConfig(storage_path=str(out / "ray"), name=name, verbose=0,
                                   callbacks=[Progress()],
                                   failure_config=tune.FailureConfig(max_failures=0)))

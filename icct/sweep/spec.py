@@ -85,6 +85,7 @@ def parse_sweep(path: str | Path) -> list[Trial]:
 
 def parse_doc(doc: dict[str, Any]) -> list[Trial]:
     """The trials of a parsed sweep document (see the module's docstring)."""
+    doc = dict(doc)
     grids = doc.pop("grid", None)
     if grids is None:
         tables = [({}, "the sweep")]
