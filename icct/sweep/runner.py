@@ -202,7 +202,7 @@ def run_sweep(trials: Sequence[Trial], out: str | Path, *, address: str | None =
 
 def _fit(ray: Any, tune: Any, out: Path, todo: Sequence[Trial], reporter: Reporter,
          stream: TextIO | None, reuse_workers: bool) -> None:
-    class Progress(tune.Callback):  # type: ignore[misc, name-defined]
+    class Progress(tune.Callback):
         def on_trial_complete(self, iteration: int, trials: list[Any], trial: Any,
                               **info: Any) -> None:
             reporter.finished(trial.config["trial"]["name"])

@@ -87,6 +87,7 @@ def parse_doc(doc: dict[str, Any]) -> list[Trial]:
     """The trials of a parsed sweep document (see the module's docstring)."""
     doc = dict(doc)
     grids = doc.pop("grid", None)
+    tables: list[tuple[dict[str, Any], str]]
     if grids is None:
         tables = [({}, "the sweep")]
     elif not isinstance(grids, list) or not grids or \

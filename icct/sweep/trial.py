@@ -130,12 +130,12 @@ def mlp_actor_parameters(target: Path) -> int:
     from ..train import load_agent
 
     agent, _ = load_agent(target)
-    policy = agent.policy
+    policy: Any = agent.policy
     if hasattr(policy, "actor"):
         parts = [policy.actor.latent_pi, policy.actor.mu]
     else:
         parts = [policy.mlp_extractor.policy_net, policy.action_net]
-    return sum(p.numel() for part in parts for p in part.parameters())
+    return sum(int(p.numel()) for part in parts for p in part.parameters())
 
 
 def _mean(values: list[float]) -> float:
