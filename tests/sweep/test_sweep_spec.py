@@ -131,7 +131,7 @@ def test_the_parser_needs_neither_torch_nor_ray() -> None:
             f"parse_doc({{'env': '{ENV}', 'leaves': [2], 'features': [1], 'seeds': [0]}})\n"
             "print(sorted(m for m in ('torch', 'ray') if m in sys.modules))\n")
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                            check=True, cwd=Path(__file__).resolve().parents[1])
+                            check=True, cwd=Path(__file__).resolve().parents[2])
     assert result.stdout.strip() == "[]"
 
 

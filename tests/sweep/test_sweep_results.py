@@ -13,7 +13,7 @@ from icct.sweep.table71 import table_row
 from icct.sweep.trial import base_record
 
 ENV = "icct/InvertedPendulum-v5"
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 
 def _records(out: Path, returns: list[float]) -> tuple[list, dict]:
