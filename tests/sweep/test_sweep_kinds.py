@@ -13,7 +13,7 @@ from icct.sweep.trial import run_trial
 def test_distill_and_pnt_trials_report_their_run_directories(tmp_path: Path) -> None:
     trials = parse_doc({"seeds": [0], "grid": [
         {"kind": "distill", "env": "icct/InvertedPendulum-v5",
-         "expert": "tests.distill_experts:linear", "leaves": [1], "features": [2],
+         "expert": "tests.support.distill_experts:linear", "leaves": [1], "features": [2],
          "iterations": 1, "samples": 300, "epochs": 2, "eval_episodes": 1,
          "validation_episodes": 1},
         {"kind": "pnt", "datasets": ["lowdim"], "quick": True, "epochs": 2}]})
