@@ -47,8 +47,10 @@ PROTOCOL = (f"held-out demonstrators never seen in training; for each, omega sta
 # Taxi keeps the hard selector: 71.5/77.5% became 72.6/75.3% with 3/4 annealed; with 1/2,
 # 73.5/80.3% on seeds 0/1 but 76.7/58.5% against 74.3/67.9% on seeds 2/3.
 CONFIGS: dict[str, PNTConfig] = {
+    # Three initialisations, the one that fits the training demonstrators best kept: seed 5
+    # (the issue's fragile seed) went from 78.4% held-out with one to 99.8% with three.
     "lowdim": PNTConfig(depth=4, embedding_dim=2, epochs=60, pretrain_epochs=20,
-                        anneal_fraction=0.75),
+                        anneal_fraction=0.75, restarts=3),
     "scheduling": PNTConfig(depth=6, embedding_dim=3, epochs=12, pretrain_epochs=4,
                             batch_size=256, lr_theta=5e-2, lr_omega=1e-2,
                             anneal_fraction=0.75),
