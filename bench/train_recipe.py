@@ -157,15 +157,15 @@ def _same_run(row: dict[str, Any], key: dict[str, Any]) -> bool:
         {**base, **row["settings"]} == {**base, **key["settings"]}
 
 
-def _load() -> dict[str, Any]:
-    return json.loads(OUT.read_text()) if OUT.exists() else {"runs": []}
+def _load(out: Path) -> dict[str, Any]:
+    return json.loads(out.read_text()) if out.exists() else {"runs": []}
 
 
-def _save(result: dict[str, Any]) -> None:
+def _save(result: dict[str, Any], out: Path) -> None:
     RESULTS.mkdir(exist_ok=True)
-    tmp = OUT.with_suffix(".tmp")
+    tmp = out.with_suffix(".tmp")
     tmp.write_text(json.dumps(result, indent=2) + "\n")
-    os.replace(tmp, OUT)
+    os.replace(tmp, out)
 
 
 def _recipe_settings() -> dict[str, Any]:
@@ -201,9 +201,18 @@ def main() -> int:
     parser.add_argument("--eval-every", type=int, default=2000)
     parser.add_argument("--eval-episodes", type=int, default=3)
     parser.add_argument("--table", action="store_true", help="rewrite the markdown table")
+    parser.add_argument("--out", type=Path, default=OUT, help="results file (default: "
+                        "bench/results/train_recipe.json; a second process running other "
+                        "seeds at the same time needs its own, merged with --merge)")
+    parser.add_argument("--merge", type=Path, nargs="+", default=[], metavar="FILE",
+                        help="add the runs of these results files to --out")
     args = parser.parse_args()
     torch.set_num_threads(1)
-    result = _load()
+    result = _load(args.out)
+    for other in args.merge:
+        result["runs"] += [r for r in _load(other)["runs"] if r not in result["runs"]]
+        result.setdefault("machine", _load(other).get("machine"))
+        _save(result, args.out)
     if args.stage:
         variants = args.variants.split(",")
         unknown = [v for v in variants if v not in VARIANTS]
@@ -226,7 +235,7 @@ def main() -> int:
             result["runs"].append(row)
             result["machine"] = {"cpus": os.cpu_count(), "python": platform.python_version(),
                                  "torch": torch.__version__, "threads": 1}
-            _save(result)
+            _save(result, args.out)
             ir = row.get("final_ir", row["final_float32"])
             print(f"{stage} {name} seed {seed}: final {statistics.mean(ir):.0f}, "
                   f"{TARGET:.0f} first at {row['first_step_at_target']}, "
