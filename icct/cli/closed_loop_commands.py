@@ -15,7 +15,14 @@ from typing import Any
 from ..display import name_text, number, printable
 from ..files import write_atomic
 from ..ir import load
-from .common import AddCommand, UsageError, json_number, number_at_least, print_json
+from .common import (
+    AddCommand,
+    UsageError,
+    horizon_steps,
+    json_number,
+    number_at_least,
+    print_json,
+)
 
 EXIT_UNSAFE = 1
 EXIT_UNKNOWN = 3
@@ -126,14 +133,6 @@ def _write_plot(r: Any, plant: Any, safe: Any, init: Any, path: str,
             raise UsageError(f"cannot write {path!r}: {exc.strerror or exc}") from None
 
 
-def _horizon(text: str) -> int | None:
-    if text.strip().lower() == "inf":
-        return None
-    if not text.isascii() or not text.isdigit() or len(text) > 30:
-        raise argparse.ArgumentTypeError(f"expected a whole number of steps or inf, got {text!r}")
-    return int(text)
-
-
 def register(command: AddCommand) -> None:
     p = command("closed-loop", cmd_closed_loop,
                 "Safety of the policy driving a plant model, for N steps or forever: exit 0 "
@@ -143,7 +142,7 @@ def register(command: AddCommand) -> None:
                    help="initial states: name=lo:hi for every state")
     p.add_argument("--safe", required=True, metavar="EXPR",
                    help="safe set over the state names, e.g. '-0.2 <= pole_angle <= 0.2'")
-    p.add_argument("--horizon", required=True, type=_horizon, metavar="N|inf",
+    p.add_argument("--horizon", required=True, type=horizon_steps, metavar="N|inf",
                    help="number of steps, or inf: safe forever (a forward-invariant polytope)")
     p.add_argument("--method", choices=["auto", "polytopes", "bmc", "intervals"],
                    default="auto",

@@ -85,6 +85,15 @@ def int_at_least(low: int) -> Callable[[str], int]:
     return parse
 
 
+def horizon_steps(text: str) -> int | None:
+    """An argparse type: a whole number of closed-loop steps, or ``inf`` (None: forever)."""
+    if text.strip().lower() == "inf":
+        return None
+    if not _WHOLE.fullmatch(text) or text.startswith(("+", "-")) or len(text) > 30:
+        raise argparse.ArgumentTypeError(f"expected a whole number of steps or inf, got {text!r}")
+    return int(text)
+
+
 def number_at_least(low: float, *, strict: bool = False) -> Callable[[str], float]:
     """An argparse type: a finite number (the files' rules, ``icct.specs.parse_number``)
     >= ``low`` (> ``low`` when ``strict``)."""

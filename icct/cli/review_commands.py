@@ -13,10 +13,11 @@ from pathlib import Path
 from typing import Any
 
 from ..ir import Policy, load
-from .common import AddCommand, UsageError, int_at_least, write_text
+from .common import AddCommand, UsageError, horizon_steps, int_at_least, write_text
 
 # The closed-loop methods `icct report` passes on to verify.check_closed_loop.
 CLOSED_LOOP_METHODS = ("auto", "polytopes", "bmc", "intervals")
+NO_HORIZON = -1  # --horizon not given (None is "inf": forever)
 
 
 def _axes(policy: Policy, text: str | None) -> tuple[str, str] | None:
@@ -32,7 +33,7 @@ def _axes(policy: Policy, text: str | None) -> tuple[str, str] | None:
 
 def _closed_loop(args: argparse.Namespace, policy: Policy) -> Any:
     given = [args.plant is not None, args.init is not None, args.safe is not None,
-             args.horizon is not None]
+             args.horizon is not NO_HORIZON]
     if not any(given):
         return None
     if not all(given):
@@ -46,7 +47,8 @@ def _closed_loop(args: argparse.Namespace, policy: Policy) -> Any:
     plant = load_plant(args.plant).bind(policy)
     init = parse_init(plant, args.init)
     safe = parse_safe(plant, args.safe)
-    print(f"checking the closed loop ({args.horizon} steps, {args.closed_loop_method})...",
+    steps = "forever" if args.horizon is None else f"{args.horizon} steps"
+    print(f"checking the closed loop ({steps}, {args.closed_loop_method})...",
           file=sys.stderr, flush=True)
     result = check_closed_loop(policy, plant, init, safe, args.horizon,
                                method=args.closed_loop_method)
@@ -133,8 +135,8 @@ def register(command: AddCommand) -> None:
     p.add_argument("--plant", metavar="PLANT.toml", help="closed loop: the plant model")
     p.add_argument("--init", metavar="BOX", help="closed loop: initial states name=lo:hi,...")
     p.add_argument("--safe", metavar="EXPR", help="closed loop: the safe set")
-    p.add_argument("--horizon", type=int_at_least(0), metavar="N",
-                   help="closed loop: number of steps")
+    p.add_argument("--horizon", type=horizon_steps, default=NO_HORIZON, metavar="N|inf",
+                   help="closed loop: number of steps, or inf (a forward-invariant set)")
     p.add_argument("--closed-loop-method", choices=CLOSED_LOOP_METHODS, default="auto",
                    help="closed loop: as `icct closed-loop --method` (default: %(default)s)")
     p.add_argument("--env", metavar="ID", help="also roll the policy out in this Gymnasium "

@@ -67,6 +67,10 @@ def num(x: float | None) -> str:
     return "–" if x is None else f'<span class="num">{esc(repr(float(x)))}</span>'
 
 
+def _steps(horizon: int | None) -> str:
+    return "forever (a forward-invariant set)" if horizon is None else f"{horizon} steps"
+
+
 def _badge(status: str, vacuous: bool = False) -> str:
     label = f"{status} (vacuous)" if vacuous else status
     return f'<span class="badge {esc(status)}{" vacuous" if vacuous else ""}">{esc(label)}</span>'
@@ -93,7 +97,7 @@ class ClosedLoop:
     plant: str
     init: str
     safe: str
-    horizon: int
+    horizon: int | None  # None: forever
     state: Sequence[str]
     result: Any  # verify.ClosedLoopResult
 
@@ -145,7 +149,7 @@ def _summary(doc: dict[str, Any], closed: ClosedLoop | None, trace: Trace | None
              f'<div class="card"><b>{c["unknown"]}</b>{_badge("unknown")}</div>']
     if closed is not None:
         cards.append(f'<div class="card"><b>{_badge(closed.result.status)}</b>closed loop, '
-                     f"{closed.horizon} steps</div>")
+                     f"{_steps(closed.horizon)}</div>")
     if trace is not None:
         share = trace.summary()["share_inside_domain"]
         cards.append(f'<div class="card"><b>{share:.1%}</b>of visited states inside the '
@@ -269,7 +273,7 @@ def _closed_loop(closed: ClosedLoop | None) -> str:
     rows = (f"<tr><th>plant</th><td><code>{esc(closed.plant)}</code></td></tr>"
             f"<tr><th>initial states</th><td><code>{esc(closed.init)}</code></td></tr>"
             f"<tr><th>safe set</th><td><code>{esc(closed.safe)}</code></td></tr>"
-            f"<tr><th>horizon</th><td>{closed.horizon} steps</td></tr>"
+            f"<tr><th>horizon</th><td>{_steps(closed.horizon)}</td></tr>"
             f"<tr><th>verdict</th><td>{_badge(r.status)}</td></tr>"
             f"<tr><th>method</th><td>{esc(r.method)}</td></tr>"
             f"<tr><th>time</th><td>{r.seconds:.3g} s</td></tr>")

@@ -198,3 +198,17 @@ def test_repr_for_notebooks() -> None:
     assert digest(policy) in policy._repr_html_()
     svg: Any = load(PENDULUM)._repr_svg_()
     assert svg is not None and "<svg" in svg and "pole_angle" in svg
+
+
+def test_icct_report_closed_loop_forever(tmp_path: Path,
+                                        capsys: pytest.CaptureFixture[str]) -> None:
+    """--horizon inf asks for a forward-invariant set; the car-following loop has one."""
+    out = tmp_path / "r.html"
+    assert main(["report", "examples/car_following.json", "--plant",
+                 "examples/car_following_plant.toml", "--init",
+                 "gap=15:25,relative_speed=-2:2", "--safe", "gap >= 5 and gap <= 100",
+                 "--horizon", "inf", "-o", str(out)]) == 0
+    text = out.read_text()
+    assert "forever (a forward-invariant set)" in text and "safe" in text
+    assert "inf steps" not in text and "None steps" not in text
+    assert "forever" in capsys.readouterr().err
