@@ -108,7 +108,7 @@ def nan_witness(reg: Regions, j: int) -> tuple[int, np.ndarray] | None:
         reach = np.abs(reg.coef[:, j, :]) * np.maximum(np.abs(reg.lo), np.abs(reg.hi))
     # below this no product or partial sum of the at most n terms can overflow
     safe = DBL_MAX / (2 * reg.coef.shape[2] + 2)
-    for r in np.flatnonzero((reach >= safe).any(axis=1)):
+    for r in np.flatnonzero((reach >= safe).any(axis=1)).tolist():
         terms = reg.terms[r][j]
         lo, hi = reg.lo[r], reg.hi[r]
         top = np.clip(0.0, lo, hi)  # the prefix at its maximum, and at its minimum
@@ -172,7 +172,7 @@ def _constant_picks(policy: Policy, dom: Regions, fbs: list[FloatBox]) -> list[l
         blo = np.array([fb.lo for fb in part]).reshape(len(part), n)
         bhi = np.array([fb.hi for fb in part]).reshape(len(part), n)
         empty = ~(blo <= bhi).all(axis=1)
-        meet = ((dom.lo[None] <= bhi[:, None]) & (dom.hi[None] >= blo[:, None])).all(axis=2)
+        meet = np.all((dom.lo[None] <= bhi[:, None]) & (dom.hi[None] >= blo[:, None]), axis=2)
         meet[empty] = False
         rows = []  # (B, 2m): the min of each output, then the max
         for upward in (False, True):
@@ -230,9 +230,9 @@ def _box_picks(policy: Policy, dom: Regions, fb: FloatBox) -> list[_Pick]:
     best.sort(key=lambda b: b[1])  # the minima first, then the maxima
     # the 2m witnesses at once: each pick's vertex of its clipped leaf box
     r = np.array([b[2] for b in best], dtype=np.intp)
-    j = np.array([b[0] for b in best], dtype=np.intp)
+    outs = np.array([b[0] for b in best], dtype=np.intp)
     sign = np.repeat([-1.0, 1.0], m)[:, None]
-    c = sign * dom.coef[rows[r], j]
+    c = sign * dom.coef[rows[r], outs]
     picked = clip_rows(dom, rows[r], fb)
     lo, hi = picked.lo, picked.hi
     X = np.where(c > 0, hi, np.where(c < 0, lo, np.clip(0.0, lo, hi)))

@@ -233,7 +233,7 @@ def _node_arrays(policy: Policy) -> _NodeArrays:
 def _build_node_arrays(policy: Policy) -> _NodeArrays:
     nodes = policy.nodes
     ids = [i for i, node in enumerate(nodes) if type(node) is Split]
-    splits = [nodes[i] for i in ids]
+    splits = [node for node in nodes if type(node) is Split]
     feature = np.full(len(nodes), -1, dtype=np.intp)
     true, false = np.zeros(len(nodes), dtype=np.intp), np.zeros(len(nodes), dtype=np.intp)
     t, strict = np.zeros(len(nodes)), np.zeros(len(nodes), dtype=bool)

@@ -172,7 +172,7 @@ def domain_box(policy: Policy, domain: Box | Bounds | None = None) -> Box:
 def _bounds(name: str, bounds: Any) -> tuple[float | None, float | None]:
     try:
         low, high = bounds
-        ends = tuple(None if e is None else float(e) for e in (low, high))
+        ends = (None if low is None else float(low), None if high is None else float(high))
     except (TypeError, ValueError, OverflowError):
         raise IRError(f"domain of {name!r} must be a pair (low, high) of numbers or None, "
                       f"got {bounds!r}") from None

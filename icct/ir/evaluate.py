@@ -19,14 +19,14 @@ from __future__ import annotations
 
 import math
 import sys
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
 from .errors import IRError
-from .model import LinearLeaf, Policy, Split, Transform
+from .model import CategoricalLeaf, ConstantLeaf, LinearLeaf, Policy, Split, Transform
 from .tables import leaf_table
 
 _CHUNK = 1 << 15
@@ -298,13 +298,15 @@ def _few_outputs(policy: Policy, X: np.ndarray, leaves: list[int], raw: bool) ->
     time, then the same transforms; the argmax is the first largest probability."""
     nodes = policy.nodes
     if policy.is_discrete:
-        probs = [nodes[i].probs for i in leaves]  # type: ignore[union-attr]
+        # the leaves of a discrete policy are categorical, those of a continuous one
+        # constant or linear (check_policy)
+        probs = [cast(CategoricalLeaf, nodes[i]).probs for i in leaves]
         if raw:
             return np.array(probs, dtype=np.float64).reshape(len(leaves), -1)
         return np.array([max(range(len(p)), key=p.__getitem__) for p in probs],
                         dtype=np.intp)
     rows = X.tolist()
-    values = []
+    values: list[Sequence[float]] = []
     for x, i in zip(rows, leaves, strict=True):
         node = nodes[i]
         if isinstance(node, LinearLeaf):
@@ -316,7 +318,7 @@ def _few_outputs(policy: Policy, X: np.ndarray, leaves: list[int], raw: bool) ->
                 out.append(v)
             values.append(out)
         else:
-            values.append(node.values)  # type: ignore[union-attr]
+            values.append(cast(ConstantLeaf, node).values)
     if not raw:
         transforms = [out.transform for out in policy.outputs]
         values = [[_deployed_one(t, v) for t, v in zip(transforms, row, strict=True)]

@@ -7,11 +7,13 @@
 
 from __future__ import annotations
 
+import builtins
 import json
 import math
 import os
 import re
-from typing import Any
+from collections.abc import Callable
+from typing import Any, cast
 
 from ..files import read_bytes, write_text_atomic
 from .errors import IRError
@@ -29,6 +31,7 @@ from .model import (
     Split,
     Term,
     Transform,
+    TransformKind,
     thaw,
 )
 from .validate import MAX_INT_DIGITS
@@ -44,7 +47,7 @@ class _Bad:
         self.message = message
 
 
-class _Object(dict):  # type: ignore[type-arg]
+class _Object(dict[str, Any]):
     """A decoded JSON object that remembers a key it saw twice."""
 
     duplicate: str | None = None
@@ -117,12 +120,12 @@ class _Reader:
             raise IRError(f"expected a list, got {_kind(value)}", path)
         return value
 
-    def str(self, value: Any, path: str) -> str:
+    def str(self, value: Any, path: builtins.str) -> builtins.str:
         if not isinstance(value, str):
             raise IRError(f"expected a string, got {_kind(value)}", path)
         return value
 
-    def num(self, value: Any, path: str) -> float:
+    def num(self, value: Any, path: builtins.str) -> float:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise IRError(f"expected a number, got {_kind(value)}", path)
         try:
@@ -133,10 +136,10 @@ class _Reader:
             raise IRError(f"integer {value} is not exactly representable as a float64", path)
         return as_float
 
-    def opt_num(self, value: Any, path: str) -> float | None:
+    def opt_num(self, value: Any, path: builtins.str) -> float | None:
         return None if value is None else self.num(value, path)
 
-    def int(self, value: Any, path: str) -> int:
+    def int(self, value: Any, path: builtins.str) -> int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise IRError(f"expected an integer, got {_kind(value)}", path)
         return value
@@ -159,7 +162,8 @@ def _transform(r: _Reader, value: Any, path: str) -> Transform:
         return Transform()
     if kind in ("clip", "tanh_affine"):
         r.obj(value, path, ("kind", "low", "high"))
-        return Transform(kind, r.num(value["low"], f"{path}.low"),
+        # cast: kind is one of the two literals just tested (``in`` does not narrow a str)
+        return Transform(cast(TransformKind, kind), r.num(value["low"], f"{path}.low"),
                          r.num(value["high"], f"{path}.high"))
     raise IRError(f"unknown transform kind {kind!r} (identity, clip, tanh_affine)",
                   f"{path}.kind")
@@ -324,9 +328,11 @@ def _fast_loads(text: str) -> Policy | None:
     found = _NODE_LINES.findall(block)
     if len(found) != block.count("\n") + 1:
         return None
-    new, finite = object.__new__, math.isfinite
-    nodes: list[Node] = [new(Split if row[0] else ConstantLeaf if row[5] else
-                             CategoricalLeaf if row[6] else LinearLeaf) for row in found]
+    new = object.__new__
+    new_node: Callable[[type[Node]], Node] = new
+    finite = math.isfinite
+    nodes: list[Node] = [new_node(Split if row[0] else ConstantLeaf if row[5] else
+                                  CategoricalLeaf if row[6] else LinearLeaf) for row in found]
     for node, (feature, op, t, true, false, constant, probs, linear) in zip(nodes, found,
                                                                             strict=True):
         if feature:

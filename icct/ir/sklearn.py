@@ -20,13 +20,13 @@ import numpy as np
 
 from .boxes import Bounds
 from .errors import IRError
-from .model import CategoricalLeaf, ConstantLeaf, Input, Node, Output, Policy, Split
+from .model import CategoricalLeaf, ConstantLeaf, Input, Node, Op, Output, Policy, Split
 from .validate import PROB_SUM_TOLERANCE
 
 _F32_OVERFLOW = 2.0**128  # the first power of two past float32's largest finite value
 
 
-def _f32_threshold(threshold: float) -> tuple[str, float]:
+def _f32_threshold(threshold: float) -> tuple[Op, float]:
     """(op, t) with ``x op t`` == ``float32(x) <= threshold`` for every float64 x."""
     t = float(threshold)
     if t == np.inf:
@@ -120,7 +120,7 @@ def from_sklearn(
     for k in range(int(tree.node_count)):
         if tree.children_left[k] == -1:
             if classifier:
-                probs = values[k, 0, : len(actions)]
+                probs = values[k, 0, : len(labels)]  # as many as actions
                 total = float(probs.sum())
                 if abs(total - 1.0) > PROB_SUM_TOLERANCE:
                     probs = probs / total
@@ -129,15 +129,15 @@ def from_sklearn(
                 nodes.append(ConstantLeaf(tuple(float(v) for v in values[k, :, 0])))
             continue
         op, threshold = _f32_threshold(tree.threshold[k])
-        nodes.append(Split(int(tree.feature[k]), op, threshold,  # type: ignore[arg-type]
+        nodes.append(Split(int(tree.feature[k]), op, threshold,
                            int(tree.children_left[k]), int(tree.children_right[k])))
     kind = "DecisionTreeClassifier" if classifier else "DecisionTreeRegressor"
     return Policy(
         name=name or type(estimator).__name__,
-        inputs=inputs,
-        outputs=outputs,
-        actions=actions,
-        nodes=nodes,
+        inputs=tuple(inputs),
+        outputs=tuple(outputs),
+        actions=None if actions is None else tuple(actions),
+        nodes=tuple(nodes),
         metadata={"source": "sklearn", "estimator": kind,
                   "threshold_rule": "float32(x) <= t rewritten exactly for float64 x",
                   "nan_routing": "the IR sends NaN to the false child; scikit-learn routes "

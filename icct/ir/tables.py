@@ -59,14 +59,14 @@ def _build(policy: Policy) -> LeafTable:
     m = len(policy.actions) if policy.actions is not None else len(policy.outputs)
     ids = [i for i, node in enumerate(nodes) if type(node) is not Split]
     bias = np.zeros((len(ids), m))
-    slots = max((len(o.terms) for i in ids if isinstance(nodes[i], LinearLeaf)
-                 for o in nodes[i].outputs), default=0)
+    slots = max((len(o.terms) for node in nodes if isinstance(node, LinearLeaf)
+                 for o in node.outputs), default=0)
     sf = np.zeros((len(ids), m, slots), dtype=np.intp)
     sc = np.zeros((len(ids), m, slots))
     su = np.zeros((len(ids), m, slots), dtype=bool)
     none: tuple[Terms, ...] = ((),) * m
     terms: list[tuple[Terms, ...]] = []
-    values = [nodes[i].values for i in ids if type(nodes[i]) is ConstantLeaf]
+    values = [node.values for node in nodes if type(node) is ConstantLeaf]
     if len(values) == len(ids) and ids:  # constant leaves only (e.g. scikit-learn trees)
         bias[:] = values
         terms = [none] * len(ids)

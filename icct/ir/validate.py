@@ -173,7 +173,7 @@ def _plainly_valid(policy: Policy) -> bool:
     kinds = list(map(type, nodes))
     if not set(kinds) <= {Split, ConstantLeaf, LinearLeaf, CategoricalLeaf}:
         return False
-    splits = [node for node, kind in zip(nodes, kinds, strict=True) if kind is Split]
+    splits = [node for node in nodes if type(node) is Split]
     ids = [i for i, kind in enumerate(kinds) if kind is Split]
     features = [s.feature for s in splits]
     thresholds = [s.threshold for s in splits]
@@ -190,10 +190,8 @@ def _plainly_valid(policy: Policy) -> bool:
     children = set(trues) | set(falses)
     if len(children) != 2 * len(splits) or len(children) != count - 1:
         return False  # a node with two parents, or one no split refers to
-    constants = [node.values for node, kind in zip(nodes, kinds, strict=True)
-                 if kind is ConstantLeaf]
-    probs = [node.probs for node, kind in zip(nodes, kinds, strict=True)
-             if kind is CategoricalLeaf]
+    constants = [node.values for node in nodes if type(node) is ConstantLeaf]
+    probs = [node.probs for node in nodes if type(node) is CategoricalLeaf]
     if (constants or LinearLeaf in kinds) and n_act is not None:
         return False
     if probs and n_act is None:
