@@ -66,6 +66,8 @@ SCHEMA = Schema(FEATURES, ACTIONS)
 class LaneKeeping(LaneKeepingEnv):
     """highway-env's lane keeping with a flat, documented, fresh observation."""
 
+    lane: Any  # the lane being followed, set by highway-env's LaneKeepingEnv
+
     def __init__(self, config: dict | None = None, render_mode: str | None = None) -> None:
         super().__init__(config)
         self.render_mode = render_mode
@@ -83,7 +85,8 @@ class LaneKeeping(LaneKeepingEnv):
                                obs["reference_state"][:, 0]]).astype(np.float64)
 
     def _reset(self) -> None:
-        self.trajectory, self.interval_trajectory = [], []
+        self.trajectory: list[Any] = []  # highway-env's buffers, kept for rendering
+        self.interval_trajectory: list[Any] = []
         super()._reset()
 
     def reset(self, *, seed: int | None = None,

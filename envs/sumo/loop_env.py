@@ -54,9 +54,11 @@ class Layout:
 class LoopTrafficEnv(gymnasium.Env, abc.ABC):
     """Base class: a loop network, its cars, stepping and reset; subclasses define the MDP."""
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
+    # gymnasium.Env types metadata as an instance attribute; here it is one per class
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": []}  # type: ignore[misc]
     layout: ClassVar[Layout]
     idm: ClassVar[IDM] = IDM()
+    action_space: gymnasium.spaces.Box  # set from _action_space() in __init__
 
     def __init__(self, seed: int | None = None, all_human: bool = False, sumo_seed: int = 0,
                  backend: str = "libsumo") -> None:

@@ -185,7 +185,8 @@ def figure_eight(radius: float = 30.0, speed: float = 30.0) -> Network:
         _Edge("lower_ring", "left", "bottom", ring_length,
               _arc(-r, -r, r, math.pi / 2, 1.5 * math.pi)),
     ]
-    loops = {"figure_eight": ("bottom", "top", "upper_ring", "right", "left", "lower_ring")}
+    loops: dict[str, tuple[str, ...]] = {
+        "figure_eight": ("bottom", "top", "upper_ring", "right", "left", "lower_ring")}
     path = _build(f"figure_eight_r{r:g}", nodes, edges, loops, 1, speed, internal_links=True,
                   radii={"center": CENTER_RADIUS})
     return Network(path, loops)
