@@ -31,7 +31,7 @@ from ..ir import (
     Term,
     Transform,
 )
-from ..ir.model import Leaf, Node, thaw
+from ..ir.model import Leaf, Node, Op, thaw
 from .tree import ICCT, IDCT, check_leaves
 
 BIG = sys.float_info.max
@@ -52,6 +52,7 @@ def crisp_split(i: int, weight: np.ndarray, comparator: float, alpha: float) -> 
         go_left = alpha == 0 or -alpha * comparator >= 0
         return Split(k, "<=", BIG, left if go_left else right, right if go_left else left)
     threshold = comparator / w
+    op: Op
     if (alpha > 0) == (w > 0):  # left iff x >= t
         op, true, false = "<", right, left
     else:  # left iff x <= t
@@ -116,7 +117,7 @@ def to_policy(model: ICCT | IDCT, *, template: Policy | None = None, name: str =
     discrete = isinstance(model, IDCT)
     inputs = list(inputs) if inputs is not None else [Input(f"x{i}")
                                                       for i in range(model.n_inputs)]
-    if discrete:
+    if isinstance(model, IDCT):
         actions = list(actions) if actions is not None else [f"a{i}"
                                                              for i in range(model.n_actions)]
         outputs = []
@@ -133,7 +134,7 @@ def to_policy(model: ICCT | IDCT, *, template: Policy | None = None, name: str =
     if given != want:
         raise IRError(f"the model has {want} {'actions' if discrete else 'outputs'}, "
                       f"{given} names given")
-    leaves = _idct_leaves(model) if discrete else _icct_leaves(model)  # type: ignore[arg-type]
+    leaves = _idct_leaves(model) if isinstance(model, IDCT) else _icct_leaves(model)
     nodes: list[Node] = [*_splits(model), *leaves]
     meta = {"source": "icct", "variant": model.variant, "leaves": model.leaves}
     if model.mode == "soft":
@@ -152,7 +153,7 @@ def _heap_order(policy: Policy) -> tuple[list[int | None], list[int]]:
     level: list[int] = [0]
     splits: list[int | None] = []
     while any(isinstance(policy.nodes[i], Split) for i in level):
-        nxt = []
+        nxt: list[int] = []
         for i in level:
             s = policy.nodes[i]
             if isinstance(s, Split):
@@ -232,6 +233,7 @@ def _load_leaves(model: ICCT, leaves: list[Any]) -> None:
     if kind == "sparse":
         model.leaf_selector.zero_()
     e = model.features or 0
+    terms: tuple[Term, ...]
     for li, leaf in enumerate(leaves):
         for o in range(model.n_outputs):
             if isinstance(leaf, ConstantLeaf):

@@ -9,6 +9,7 @@ from typing import Any, TextIO
 import numpy as np
 import torch
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
 from ..models import ICCT, IDCT
 from ..progress import Progress
@@ -107,7 +108,9 @@ class MedianSplits(BaseCallback):
         # Called before the step's transition is stored, and before any update (SAC
         # updates once more than ``at`` steps are in): the buffer holds ``at`` steps.
         if self.num_timesteps == self.at + 1:
+            assert isinstance(self.model, OffPolicyAlgorithm)  # SAC, made by make_sac
             buffer = self.model.replay_buffer
+            assert buffer is not None  # SAC makes it before learning starts
             X = buffer.observations[:buffer.pos].reshape(buffer.pos, -1).astype(np.float64)
             median_splits(tree_of(self.model), X)
         return True

@@ -44,6 +44,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 from scipy.optimize import least_squares
+from stable_baselines3 import SAC
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 
@@ -64,6 +65,7 @@ from .runs import (
     run_metadata,
     write_run,
 )
+from .sac import ICCTSACPolicy
 from .to_ir import export_agent, tree_of
 
 COLLECT_SEED = 100_000  # DAgger's own episodes start here (plus 10_000 per run seed)
@@ -344,8 +346,10 @@ def _tree_agent(tree: ICCT | IDCT, task: Task, config: DistillConfig) -> BaseAlg
         agent = make_agent(TrainConfig(config.env_id, "sac", leaves=config.leaves,
                                        features=config.features, seed=config.seed,
                                        learning_starts=0))
+        policy = agent.policy
+        assert isinstance(policy, ICCTSACPolicy)  # make_agent's tree SAC
         with torch.no_grad():  # start fine-tuning from a narrow Gaussian around the tree
-            agent.actor.leaf_log_std.fill_(-2.0)
+            policy.actor.leaf_log_std.fill_(-2.0)
     with torch.no_grad():
         for name, value in tree.state_dict().items():
             tree_of(agent).state_dict()[name].copy_(value)
@@ -360,15 +364,19 @@ class _FreezeActor(BaseCallback):
         self.steps = steps
         self.scales: list[float] = []
 
+    def _actor_optimizer(self) -> torch.optim.Optimizer:
+        assert isinstance(self.model, SAC)  # fine-tuning runs SAC only
+        return self.model.actor.optimizer
+
     def _on_training_start(self) -> None:
-        groups = self.model.actor.optimizer.param_groups
+        groups = self._actor_optimizer().param_groups
         self.scales = [g["lr_scale"] for g in groups]
         for g in groups:
             g["lr_scale"] = 0.0
 
     def _on_step(self) -> bool:
         if self.num_timesteps == self.steps:
-            for g, scale in zip(self.model.actor.optimizer.param_groups, self.scales,
+            for g, scale in zip(self._actor_optimizer().param_groups, self.scales,
                                 strict=True):
                 g["lr_scale"] = scale
         return True

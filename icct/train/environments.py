@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from typing import Any
 
 import gymnasium as gym
 
@@ -11,7 +12,7 @@ import envs  # noqa: F401  (registers the icct/... environments)
 from .errors import TrainError
 
 
-def make_env(env_id: str, **kwargs: object) -> gym.Env:
+def make_env(env_id: str, **kwargs: Any) -> gym.Env:
     """``gym.make(env_id)``; TrainError naming the id when Gymnasium cannot make it."""
     os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
     try:

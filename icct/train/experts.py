@@ -177,7 +177,8 @@ def load_sb3_policy(path: str | Path) -> tuple[BasePolicy, str]:
     _, params, _ = load_from_zip_file(path, custom_objects=stand_ins, device="cpu")
     try:
         policy = cls(obs_space, act_space, lambda _: 0.0, **kwargs)
-        policy.load_state_dict(params["policy"])
+        # SB3 types the saved params as tensors; each entry is a module's state dict
+        policy.load_state_dict(params["policy"])  # type: ignore[arg-type]
     except (TypeError, ValueError, KeyError, RuntimeError) as exc:
         raise ExpertError(f"{str(path)!r}: cannot rebuild its {cls.__name__}: "
                           f"{type(exc).__name__}: {str(exc).splitlines()[0]}") from None
@@ -237,23 +238,23 @@ def _import_function(spec: str) -> Callable[[np.ndarray], Any]:
     except Exception as exc:  # the user's module may fail in any way on import
         raise ExpertError(f"cannot import {module_name!r} for expert {spec!r}: "
                           f"{type(exc).__name__}: {exc}") from None
-    fn = module
+    fn: Any = module
     for part in attr.split("."):
-        fn = getattr(fn, part, None)  # type: ignore[assignment]
+        fn = getattr(fn, part, None)
         if fn is None:
             raise ExpertError(f"module {module_name!r} has no {attr!r} (expert {spec!r})")
     if not callable(fn):
         raise ExpertError(f"expert {spec!r} is not callable")
-    return fn  # type: ignore[return-value]
+    return fn
 
 
 def _function_expert(spec: str, env: gym.Env) -> Expert:
     fn = _import_function(spec)
     space = env.action_space
-    discrete = isinstance(space, gym.spaces.Discrete)
-    if not discrete and not isinstance(space, gym.spaces.Box):
+    if not isinstance(space, gym.spaces.Discrete | gym.spaces.Box):
         raise ExpertError(f"icct distills into Box or Discrete action spaces, not {space}")
-    shape = () if discrete else space.shape
+    discrete = isinstance(space, gym.spaces.Discrete)
+    shape = () if isinstance(space, gym.spaces.Discrete) else space.shape
 
     def one(obs: np.ndarray) -> np.ndarray:
         try:
@@ -261,11 +262,11 @@ def _function_expert(spec: str, env: gym.Env) -> Expert:
         except Exception as exc:  # the user's function may fail in any way
             raise ExpertError(f"expert {spec!r} failed on an observation: "
                               f"{type(exc).__name__}: {exc}") from None
-        if discrete:
+        if isinstance(space, gym.spaces.Discrete):
             if out.shape not in ((), (1,)) or not float(out.reshape(-1)[0]).is_integer() or \
-                    not 0 <= out.reshape(-1)[0] < space.n:  # type: ignore[attr-defined]
+                    not 0 <= out.reshape(-1)[0] < space.n:
                 raise ExpertError(f"expert {spec!r} returned {out.tolist()!r}; expected an "
-                                  f"action index in 0..{space.n - 1}")  # type: ignore[attr-defined]
+                                  f"action index in 0..{space.n - 1}")
             return out.reshape(())
         if out.shape != shape and not (out.size == 1 and shape == (1,)):
             raise ExpertError(f"expert {spec!r} returned shape {out.shape}; the "

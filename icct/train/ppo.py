@@ -47,8 +47,9 @@ class IDCTPolicy(ActorCriticPolicy):
         tree = IDCT(self.mlp_extractor.latent_dim_pi, int(self.action_space.n),
                     **self.tree_kwargs)
         self.action_net = TreeLogits(tree)
-        self.optimizer = self.optimizer_class(self.parameters(), lr=lr_schedule(1),
-                                              **self.optimizer_kwargs)
+        # SB3 types optimizer_class as the base Optimizer, whose constructor takes no lr
+        self.optimizer = self.optimizer_class(  # type: ignore[call-arg]
+            self.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         return {**super()._get_constructor_parameters(), "tree_kwargs": self.tree_kwargs}

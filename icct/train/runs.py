@@ -53,8 +53,8 @@ def make_agent(config: TrainConfig) -> BaseAlgorithm:
     try:
         if config.algo == "ppo":
             n_steps = min(2048, config.steps)
-            ppo = {"learning_rate": config.learning_rate, "n_steps": n_steps,
-                   "batch_size": min(config.batch_size, n_steps)}
+            ppo: dict[str, Any] = {"learning_rate": config.learning_rate, "n_steps": n_steps,
+                                   "batch_size": min(config.batch_size, n_steps)}
             if config.actor == "mlp":
                 return PPO("MlpPolicy", env, seed=config.seed, device="cpu", verbose=0, **ppo)
             return make_ppo(env, leaves=config.leaves, seed=config.seed, tree_kwargs=tree, **ppo)
@@ -112,7 +112,7 @@ def train_run(config: TrainConfig, run_dir: str | Path, stream: TextIO | None = 
     agent.learn(total_timesteps=config.steps, callback=callbacks)
     seconds = time.perf_counter() - start
     kept = callback.restore_best() if config.keep_best else None
-    summary = {
+    summary: dict[str, Any] = {
         "config": asdict(config),
         "train_seconds": seconds,
         "steps_trained": int(agent.num_timesteps),

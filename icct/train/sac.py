@@ -90,6 +90,8 @@ class ICCTSACPolicy(SACPolicy):
     ``log_std`` to the actor and ``lr_scales`` ({"nodes": f, "leaves": g}) multiply SB3's
     learning rate for those parameter groups of the actor."""
 
+    actor: ICCTActor  # built by make_actor
+
     def __init__(self, *args: Any, tree_kwargs: dict[str, Any] | None = None,
                  log_std: str = "leaf", lr_scales: dict[str, float] | None = None,
                  **kwargs: Any) -> None:
@@ -108,7 +110,8 @@ class ICCTSACPolicy(SACPolicy):
     def _build(self, lr_schedule: Schedule) -> None:
         super()._build(lr_schedule)
         groups = self.actor.parameter_groups()
-        self.actor.optimizer = self.optimizer_class(
+        # SB3 types optimizer_class as the base Optimizer, whose constructor takes no lr
+        self.actor.optimizer = self.optimizer_class(  # type: ignore[call-arg]
             [{"params": groups[name], "lr_scale": self.lr_scales[name]} for name in groups
              if groups[name]], lr=lr_schedule(1), **self.optimizer_kwargs)
         # SB3 sets every group's lr to its schedule before each update; the hooks apply

@@ -18,10 +18,10 @@ from .errors import TrainError
 
 def tree_of(agent: BaseAlgorithm) -> ICCT | IDCT:
     """The tree inside an SB3 agent made by ``make_sac`` or ``make_ppo``."""
-    if isinstance(agent, SAC) and hasattr(agent.actor, "tree"):
-        return agent.actor.tree
-    if isinstance(agent, PPO) and hasattr(agent.policy.action_net, "tree"):
-        return agent.policy.action_net.tree
+    tree = getattr(agent.actor, "tree", None) if isinstance(agent, SAC) else \
+        getattr(agent.policy.action_net, "tree", None) if isinstance(agent, PPO) else None
+    if isinstance(tree, ICCT | IDCT):
+        return tree
     raise TrainError("this agent has no ICCT/IDCT tree (not made by icct's SAC or PPO)")
 
 
@@ -43,7 +43,8 @@ def export_agent(agent: BaseAlgorithm, env_id: str, *, name: str | None = None,
     if known is not None:
         inputs: list[Input] = list(known.inputs)
     else:
-        lows, highs = obs_space.low.reshape(-1), obs_space.high.reshape(-1)  # type: ignore[union-attr]
+        assert isinstance(obs_space, gym.spaces.Box)  # the icct trees read flat vectors
+        lows, highs = obs_space.low.reshape(-1), obs_space.high.reshape(-1)
         inputs = [Input(f"x{i}", low=_bound(lo), high=_bound(hi))
                   for i, (lo, hi) in enumerate(zip(lows, highs, strict=True))]
     meta = {"env": env_id, "algo": type(agent).__name__.lower(), **(metadata or {})}
