@@ -109,7 +109,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in argv
     stdout = sys.stdout
-    sys.stdout = PrintableStream(stdout)  # type: ignore[assignment]
+    sys.stdout = PrintableStream(stdout)
     try:
         args = build_parser().parse_args(_attach_values(argv))
         status = int(args.handler(args))

@@ -220,7 +220,7 @@ def register(command: AddCommand, sub: Any) -> None:
     )
 
     plain = partial(add_plain, sub)
-    d = TrainConfig("")
+    td = TrainConfig("")
 
     t = plain("train", _train, "Train a tree policy with stable-baselines3 (SAC with an ICCT "
               "actor, or PPO with an IDCT) and write a run directory.")
@@ -230,62 +230,62 @@ def register(command: AddCommand, sub: Any) -> None:
     t.add_argument("--leaves", type=int_at_least(1), default=4, help="leaves (a power of two)")
     t.add_argument("--features", type=_features, default=2,
                    help="features per leaf controller: 0 (static), e, or 'all' (complete)")
-    t.add_argument("--steps", type=int_at_least(1), default=d.steps,
+    t.add_argument("--steps", type=int_at_least(1), default=td.steps,
                    help="environment steps (default: %(default)s)")
     t.add_argument("--seed", type=int_at_least(0), default=0, help="seed of training")
-    t.add_argument("--eval-every", type=int_at_least(1), default=d.eval_every,
+    t.add_argument("--eval-every", type=int_at_least(1), default=td.eval_every,
                    metavar="STEPS", help="steps between validation evaluations (episode "
                    "seeds 20000+; the learning curve; default: %(default)s)")
     t.add_argument("--validation-episodes", type=int_at_least(1),
-                   default=d.validation_episodes, metavar="N",
+                   default=td.validation_episodes, metavar="N",
                    help="episodes per validation evaluation (default: %(default)s)")
-    t.add_argument("--keep-best", action=argparse.BooleanOptionalAction, default=d.keep_best,
+    t.add_argument("--keep-best", action=argparse.BooleanOptionalAction, default=td.keep_best,
                    help="keep the tree of the best validation evaluation instead of the last "
                    "(default: %(default)s)")
-    t.add_argument("--stop-return", type=REAL, default=d.stop_return, metavar="R",
+    t.add_argument("--stop-return", type=REAL, default=td.stop_return, metavar="R",
                    help="stop once a validation evaluation's mean return reaches R (default: "
                    "train all --steps)")
-    t.add_argument("--eval-episodes", type=int_at_least(1), default=d.eval_episodes,
+    t.add_argument("--eval-episodes", type=int_at_least(1), default=td.eval_episodes,
                    metavar="N", help="final evaluation episodes (seeds 10000+, never used "
                    "to choose anything; default: %(default)s)")
     t.add_argument("--actor", choices=ACTORS, default="tree",
                    help="tree (ICCT/IDCT) or mlp (SB3's MLP: an expert to distill)")
-    t.add_argument("--learning-starts", type=int_at_least(0), default=d.learning_starts,
+    t.add_argument("--learning-starts", type=int_at_least(0), default=td.learning_starts,
                    metavar="STEPS",
                    help="SAC: random steps before learning (default: %(default)s)")
-    t.add_argument("--batch-size", type=int_at_least(1), default=d.batch_size,
+    t.add_argument("--batch-size", type=int_at_least(1), default=td.batch_size,
                    help="default: %(default)s")
-    t.add_argument("--lr", type=POSITIVE, default=d.learning_rate,
+    t.add_argument("--lr", type=POSITIVE, default=td.learning_rate,
                    help="learning rate (the critic's, and the actor's where not set below; "
                    "default: %(default)s)")
     sac = t.add_argument_group("SAC with an ICCT actor (defaults: the recipe of "
                                "bench/train_recipe.py)")
-    sac.add_argument("--leaf-lr", type=POSITIVE, default=d.leaf_lr, metavar="LR",
+    sac.add_argument("--leaf-lr", type=POSITIVE, default=td.leaf_lr, metavar="LR",
                      help="learning rate of the leaf controllers (default: %(default)s)")
-    sac.add_argument("--node-lr", type=POSITIVE, default=d.node_lr, metavar="LR",
+    sac.add_argument("--node-lr", type=POSITIVE, default=td.node_lr, metavar="LR",
                      help="learning rate of the decision nodes and leaf feature selectors "
                      "(default: %(default)s; None: --lr)")
-    sac.add_argument("--alpha-init", type=POSITIVE, default=d.alpha_init, metavar="A",
+    sac.add_argument("--alpha-init", type=POSITIVE, default=td.alpha_init, metavar="A",
                      help="initial node steepness (default: %(default)s)")
-    sac.add_argument("--argmax-tau", type=POSITIVE, default=d.argmax_tau, metavar="T",
+    sac.add_argument("--argmax-tau", type=POSITIVE, default=td.argmax_tau, metavar="T",
                      help="temperature of the straight-through argmaxes (default: "
                      "%(default)s)")
-    sac.add_argument("--credit", choices=CREDITS, default=d.credit,
+    sac.add_argument("--credit", choices=CREDITS, default=td.credit,
                      help="leaf coefficients that learn: those of the chosen features, or "
                      "all (each by its selector's softmax share; default: %(default)s)")
-    sac.add_argument("--split-init", choices=SPLIT_INITS, default=d.split_init,
+    sac.add_argument("--split-init", choices=SPLIT_INITS, default=td.split_init,
                      help="thresholds as drawn, or moved to the median of the states the "
                      "random steps visited (default: %(default)s)")
-    sac.add_argument("--log-std", choices=LOG_STDS, default=d.log_std,
+    sac.add_argument("--log-std", choices=LOG_STDS, default=td.log_std,
                      help="a log-std per leaf or one shared (default: %(default)s)")
-    sac.add_argument("--critic", type=int_at_least(1), nargs="+", default=list(d.critic),
+    sac.add_argument("--critic", type=int_at_least(1), nargs="+", default=list(td.critic),
                      metavar="UNITS", help="hidden units of the Q networks (default: "
-                     f"{' '.join(map(str, d.critic))})")
-    sac.add_argument("--gradient-steps", type=int_at_least(1), default=d.gradient_steps,
+                     f"{' '.join(map(str, td.critic))})")
+    sac.add_argument("--gradient-steps", type=int_at_least(1), default=td.gradient_steps,
                      metavar="N", help="updates per environment step (default: %(default)s)")
-    sac.add_argument("--ent-coef-init", type=POSITIVE, default=d.ent_coef_init, metavar="C",
+    sac.add_argument("--ent-coef-init", type=POSITIVE, default=td.ent_coef_init, metavar="C",
                      help="initial entropy coefficient (default: %(default)s)")
-    sac.add_argument("--target-entropy", type=REAL, default=d.target_entropy, metavar="H",
+    sac.add_argument("--target-entropy", type=REAL, default=td.target_entropy, metavar="H",
                      help="entropy target (default: %(default)s; None: -(action dims))")
     t.add_argument("--gumbel", action="store_true", help="Gumbel-softmax argmax (ablation)")
     t.add_argument("--l1", type=number_at_least(0), default=0.0,

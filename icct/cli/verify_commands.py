@@ -8,7 +8,7 @@ violated but some are unknown (docs/architecture.md, "The command line").
 from __future__ import annotations
 
 import argparse
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ..display import name_text, number, printable
 from ..files import write_text_atomic
@@ -26,6 +26,9 @@ from .common import (
     with_unit,
     write_text,
 )
+
+if TYPE_CHECKING:
+    import numpy as np
 
 EXIT_VIOLATED = 1
 EXIT_UNKNOWN = 3
@@ -102,7 +105,7 @@ def cmd_robustness(args: argparse.Namespace) -> int:
     domain = parse_box(policy, args.domain) if args.domain else None
     if args.point is not None:
         values = parse_values(policy, args.point, finite=True, complete=True)
-        X = [[values[name] for name in policy.input_names]]
+        X: list[list[float]] | np.ndarray = [[values[name] for name in policy.input_names]]
     else:
         X = read_inputs(policy, args.csv)
     results = min_perturbation_batch(policy, X, output, allowed, norm=args.norm,

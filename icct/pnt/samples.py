@@ -83,5 +83,6 @@ def decide(dataset: Dataset, probs: np.ndarray) -> np.ndarray:
     n = dataset.n_actions
     a, _ = _pairs(dataset)
     scores = np.zeros((probs.shape[0], n))
-    np.add.at(scores, (slice(None), a), probs[:, :, 1])
+    # numpy's stubs reject a (slice, array) index, which ufunc.at accepts
+    np.add.at(scores, (slice(None), a), probs[:, :, 1])  # type: ignore[arg-type]
     return scores.argmax(axis=1)

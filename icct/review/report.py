@@ -184,7 +184,8 @@ def _bounds(policy: Policy, doc: dict[str, Any]) -> str:
             rows += (f"<tr><td>{esc(name)}</td><td>{label}</td><td>{num(b[label])} {unit}</td>"
                      f"<td>{_named(policy, b['arg' + label])}{esc(note)}</td>"
                      f"<td>{b[label + '_leaf']}</td></tr>")
-    method = next(iter(doc["bounds"].values()), {}).get("method", "")
+    first: dict[str, Any] = next(iter(doc["bounds"].values()), {})
+    method = first.get("method", "")
     return (f"<h2>Output bounds over the declared domain ({esc(method)})</h2>"
             "<table><tr><th>output</th><th></th><th>value</th><th>attained at</th>"
             f"<th>leaf</th></tr>{rows}</table>")

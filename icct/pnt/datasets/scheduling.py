@@ -119,7 +119,7 @@ def make_scheduling(seed: int, n_train: int = 150, n_test: int = 100) -> Dataset
     """``n_train`` training and ``n_test`` held-out schedules (one demonstrator each); the
     dissertation uses 150 and 100."""
     rng = np.random.default_rng([seed, 6_3_2])
-    people = []
+    people: list[Person] = []
     while len(people) < n_train + n_test:
         person = _schedule(rng)
         if person.decisions >= 4:
