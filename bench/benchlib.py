@@ -13,8 +13,9 @@ import numpy as np
 from icct.ir import Input, LinearLeaf, LinearOutput, Output, Policy, Split, Term, Transform
 
 
-def icct_tree(rng: np.random.Generator, n_in: int = 12, depth: int = 4,
-              bound: float | None = None) -> Policy:
+def icct_tree(
+    rng: np.random.Generator, n_in: int = 12, depth: int = 4, bound: float | None = None
+) -> Policy:
     """A complete linear-leaf tree in ICCT's heap order (node i: children 2i+1, 2i+2):
     2**depth leaves, 2 outputs with tanh_affine transforms, each leaf output linear in 2
     distinct features; inputs declared on [-bound, bound] (unbounded when None)."""
@@ -22,8 +23,7 @@ def icct_tree(rng: np.random.Generator, n_in: int = 12, depth: int = 4,
     nodes: list[Any] = []
     for i in range(n_splits):
         op = "<=" if i % 2 == 0 else "<"
-        nodes.append(Split(int(rng.integers(n_in)), op, float(rng.normal()),
-                           2 * i + 1, 2 * i + 2))
+        nodes.append(Split(int(rng.integers(n_in)), op, float(rng.normal()), 2 * i + 1, 2 * i + 2))
     for _ in range(2**depth):
         outs = []
         for _ in range(2):
@@ -33,8 +33,10 @@ def icct_tree(rng: np.random.Generator, n_in: int = 12, depth: int = 4,
         nodes.append(LinearLeaf(tuple(outs)))
     low, high = (None, None) if bound is None else (-bound, bound)
     inputs = [Input(f"s{i}", low=low, high=high) for i in range(n_in)]
-    outputs = [Output("throttle", transform=Transform("tanh_affine", -1.0, 1.0)),
-               Output("steer", transform=Transform("tanh_affine", -0.5, 0.5))]
+    outputs = [
+        Output("throttle", transform=Transform("tanh_affine", -1.0, 1.0)),
+        Output("steer", transform=Transform("tanh_affine", -0.5, 0.5)),
+    ]
     return Policy(f"icct{2**depth}", inputs, outputs, nodes, metadata={"source": "bench"})
 
 

@@ -36,12 +36,21 @@ from verify.plants import load_plant
 RESULTS = Path(__file__).resolve().parent / "results" / "closed_loop.json"
 BUDGET = 60.0
 LOOPS = {
-    "double integrator": ("examples/car_following.json", "examples/car_following_plant.toml",
-                          "gap=15:25,relative_speed=-2:2", "gap >= 5", (10, 30, 50, 100)),
-    "cart-pole": ("examples/inverted_pendulum.json", "examples/cartpole_plant.toml",
-                  "cart_position=-0.05:0.05,pole_angle=-0.02:0.02,cart_velocity=-0.05:0.05,"
-                  "pole_angular_velocity=-0.05:0.05", "-0.2 <= pole_angle <= 0.2",
-                  (10, 20, 50, 100)),
+    "double integrator": (
+        "examples/car_following.json",
+        "examples/car_following_plant.toml",
+        "gap=15:25,relative_speed=-2:2",
+        "gap >= 5",
+        (10, 30, 50, 100),
+    ),
+    "cart-pole": (
+        "examples/inverted_pendulum.json",
+        "examples/cartpole_plant.toml",
+        "cart_position=-0.05:0.05,pole_angle=-0.02:0.02,cart_velocity=-0.05:0.05,"
+        "pole_angular_velocity=-0.05:0.05",
+        "-0.2 <= pole_angle <= 0.2",
+        (10, 20, 50, 100),
+    ),
 }
 METHODS = ("polytopes", "bmc", "intervals")
 
@@ -51,13 +60,23 @@ def run(name: str, horizon: int | None, method: str) -> dict[str, Any]:
     policy, plant = load(policy_path), load_plant(plant_path)
     init, safe = parse_init(plant, init_spec), parse_safe(plant, safe_spec)
     t = time.perf_counter()
-    r = check_closed_loop(policy, plant, init, safe, horizon, method=method,  # type: ignore[arg-type]
-                          timeout=BUDGET)
-    return {"status": r.status, "seconds": time.perf_counter() - t, "reason": r.reason,
-            "proved_steps": r.step if r.status == "unknown" else None,
-            "steps": [{"step": s.step, "pieces": s.pieces, "seconds": s.seconds}
-                      for s in r.stats],
-            "invariant_halfspaces": None if r.invariant is None else len(r.invariant["b"])}
+    r = check_closed_loop(
+        policy,
+        plant,
+        init,
+        safe,
+        horizon,
+        method=method,  # type: ignore[arg-type]
+        timeout=BUDGET,
+    )
+    return {
+        "status": r.status,
+        "seconds": time.perf_counter() - t,
+        "reason": r.reason,
+        "proved_steps": r.step if r.status == "unknown" else None,
+        "steps": [{"step": s.step, "pieces": s.pieces, "seconds": s.seconds} for s in r.stats],
+        "invariant_halfspaces": None if r.invariant is None else len(r.invariant["b"]),
+    }
 
 
 def main() -> None:
@@ -75,24 +94,49 @@ def main() -> None:
             rows.append(row)
             print(_line(row), flush=True)
     forever = run("double integrator", None, "auto")
-    print(f"double integrator, horizon inf: {forever['status']} in {forever['seconds']:.2f} s "
-          f"({forever['invariant_halfspaces']} half-spaces)", flush=True)
+    print(
+        f"double integrator, horizon inf: {forever['status']} in {forever['seconds']:.2f} s "
+        f"({forever['invariant_halfspaces']} half-spaces)",
+        flush=True,
+    )
     growth = {}
     for name in LOOPS:
-        done = [r for r in rows if r["loop"] == name and r["polytopes"] and
-                r["polytopes"]["status"] == "safe"]
+        done = [
+            r
+            for r in rows
+            if r["loop"] == name and r["polytopes"] and r["polytopes"]["status"] == "safe"
+        ]
         if done:
             steps = done[-1]["polytopes"]["steps"]
             growth[name] = steps
-            print(f"{name}, horizon {done[-1]['horizon']}: " + "; ".join(
-                f"step {s['step']}: {s['pieces']} pieces, {s['seconds']:.2f} s"
-                for s in steps if s["step"] % 10 == 0))
+            print(
+                f"{name}, horizon {done[-1]['horizon']}: "
+                + "; ".join(
+                    f"step {s['step']}: {s['pieces']} pieces, {s['seconds']:.2f} s"
+                    for s in steps
+                    if s["step"] % 10 == 0
+                )
+            )
     RESULTS.parent.mkdir(exist_ok=True)
-    RESULTS.write_text(json.dumps({
-        "setup": {"budget_seconds": BUDGET, "loops": {k: v[:4] for k, v in LOOPS.items()},
-                  "python": platform.python_version(), "machine": platform.machine(),
-                  "cpus": os.cpu_count(), "load_average": os.getloadavg()},
-        "rows": rows, "forever": forever, "growth": growth}, indent=2) + "\n")
+    RESULTS.write_text(
+        json.dumps(
+            {
+                "setup": {
+                    "budget_seconds": BUDGET,
+                    "loops": {k: v[:4] for k, v in LOOPS.items()},
+                    "python": platform.python_version(),
+                    "machine": platform.machine(),
+                    "cpus": os.cpu_count(),
+                    "load_average": os.getloadavg(),
+                },
+                "rows": rows,
+                "forever": forever,
+                "growth": growth,
+            },
+            indent=2,
+        )
+        + "\n"
+    )
     print(f"wrote {RESULTS}")
 
 
@@ -104,8 +148,9 @@ def _cell(v: dict[str, Any] | None) -> str:
 
 
 def _line(row: dict[str, Any]) -> str:
-    return (f"{row['loop']:<18} N={row['horizon']:>3}  " +
-            "  ".join(f"{m}: {_cell(row[m]):<28}" for m in METHODS))
+    return f"{row['loop']:<18} N={row['horizon']:>3}  " + "  ".join(
+        f"{m}: {_cell(row[m]):<28}" for m in METHODS
+    )
 
 
 if __name__ == "__main__":

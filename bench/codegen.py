@@ -130,8 +130,18 @@ def compile_c(d: Path, sources: dict[str, str], extra: list[str] | None = None) 
     start = time.perf_counter()
     for name in sources:
         if name.endswith(".c"):
-            subprocess.run([GCC, *CFLAGS, *(extra or []), "-c", str(d / name), "-o",
-                            str(d / (name[:-2] + ".o"))], check=True)
+            subprocess.run(
+                [
+                    GCC,
+                    *CFLAGS,
+                    *(extra or []),
+                    "-c",
+                    str(d / name),
+                    "-o",
+                    str(d / (name[:-2] + ".o")),
+                ],
+                check=True,
+            )
     return time.perf_counter() - start
 
 
@@ -153,17 +163,29 @@ class Timer:
         return statistics.median(self.samples)
 
 
-def time_c(d: Path, sources: dict[str, str], include: str, call: str, in_t: str, y_t: str,
-           n_out: int, data: bytes, n_in: int, calls: int, runs: int,
-           ) -> tuple[Timer, np.ndarray, float]:
+def time_c(
+    d: Path,
+    sources: dict[str, str],
+    include: str,
+    call: str,
+    in_t: str,
+    y_t: str,
+    n_out: int,
+    data: bytes,
+    n_in: int,
+    calls: int,
+    runs: int,
+) -> tuple[Timer, np.ndarray, float]:
     """A timer of ``call`` (ns per call, measured later), the outputs of one pass, and the
     compile seconds."""
     seconds = compile_c(d, sources)
-    (d / "harness.c").write_text(HARNESS.format(include=include, t=in_t, y_t=y_t, n_in=n_in,
-                                                n_out=n_out, call=call))
+    (d / "harness.c").write_text(
+        HARNESS.format(include=include, t=in_t, y_t=y_t, n_in=n_in, n_out=n_out, call=call)
+    )
     objects = [str(d / (n[:-2] + ".o")) for n in sources if n.endswith(".c")]
-    subprocess.run([GCC, *CFLAGS, "-o", str(d / "run"), str(d / "harness.c"), *objects,
-                    "-lm"], check=True)
+    subprocess.run(
+        [GCC, *CFLAGS, "-o", str(d / "run"), str(d / "harness.c"), *objects, "-lm"], check=True
+    )
     (d / "in.bin").write_bytes(data)
     reps = max(1, calls // ROWS)
     argv = [str(d / "run"), str(d / "in.bin"), str(ROWS), str(reps), "1", str(d / "out.bin")]
@@ -183,15 +205,32 @@ def load_module(path: Path, name: str) -> Any:
     return module
 
 
-def ours_c(work: Path, policy: Policy, name: str, X: np.ndarray, calls: int, runs: int,
-           dtype: str = "double", mode: str = "auto", domain_check: bool = True,
-           ) -> tuple[Timer, str, float]:
+def ours_c(
+    work: Path,
+    policy: Policy,
+    name: str,
+    X: np.ndarray,
+    calls: int,
+    runs: int,
+    dtype: str = "double",
+    mode: str = "auto",
+    domain_check: bool = True,
+) -> tuple[Timer, str, float]:
     files = generate_c(policy, prefix=name, dtype=dtype, mode=mode, domain_check=domain_check)
     np_t = np.float32 if dtype == "float" else np.float64
-    ns, got, seconds = time_c(work / name, files, f'#include "{name}.h"',
-                              f"st += {name}_eval(x + r * {X.shape[1]}, y);", dtype, dtype,
-                              len(policy.outputs), np.ascontiguousarray(X, np_t).tobytes(),
-                              X.shape[1], calls, runs)
+    ns, got, seconds = time_c(
+        work / name,
+        files,
+        f'#include "{name}.h"',
+        f"st += {name}_eval(x + r * {X.shape[1]}, y);",
+        dtype,
+        dtype,
+        len(policy.outputs),
+        np.ascontiguousarray(X, np_t).tobytes(),
+        X.shape[1],
+        calls,
+        runs,
+    )
     want = evaluate(policy, X.astype(np.float32).astype(np.float64) if dtype == "float" else X)
     if dtype == "double":
         assert np.array_equal(got, want), f"{name}: generated C differs from the reference"
@@ -207,8 +246,9 @@ def sklearn_tree(rng: np.random.Generator, depth: int) -> RandomForestRegressor:
     n = 40_000 if depth > 10 else 20_000
     X = rng.normal(size=(n, 12))
     y = X[:, 0] - 2.0 * np.sin(X[:, 1]) + 0.5 * X[:, 2] * X[:, 3] + 0.1 * rng.normal(size=n)
-    return RandomForestRegressor(n_estimators=1, bootstrap=False, max_features=None,
-                                 max_depth=depth, random_state=0).fit(X, y)
+    return RandomForestRegressor(
+        n_estimators=1, bootstrap=False, max_features=None, max_depth=depth, random_state=0
+    ).fit(X, y)
 
 
 def chain_tree() -> RandomForestRegressor:
@@ -216,12 +256,20 @@ def chain_tree() -> RandomForestRegressor:
     peels off the largest remaining sample."""
     X = np.arange(600, dtype=np.float64).reshape(-1, 1)
     y = np.minimum(np.exp(np.arange(600, dtype=np.float64)), 1e300)
-    return RandomForestRegressor(n_estimators=1, bootstrap=False, max_features=None,
-                                 max_depth=500, random_state=0).fit(X, y)
+    return RandomForestRegressor(
+        n_estimators=1, bootstrap=False, max_features=None, max_depth=500, random_state=0
+    ).fit(X, y)
 
 
-def peers(work: Path, case: str, forest: RandomForestRegressor, X: np.ndarray, calls: int,
-          runs: int, add: Any) -> None:
+def peers(
+    work: Path,
+    case: str,
+    forest: RandomForestRegressor,
+    X: np.ndarray,
+    calls: int,
+    runs: int,
+    add: Any,
+) -> None:
     """m2cgen, TL2cgen and emlearn C for ``forest.estimators_[0]``, checked and timed."""
     import emlearn
     import m2cgen
@@ -233,19 +281,38 @@ def peers(work: Path, case: str, forest: RandomForestRegressor, X: np.ndarray, c
     n_in = X.shape[1]
     sys.setrecursionlimit(max(sys.getrecursionlimit(), 20_000))  # m2cgen on the chain
     code = m2cgen.export_to_c(tree)
-    ns, got, sec = time_c(work / f"{case}_m2cgen", {"m2cgen_tree.c": code},
-                          "double score(double * input);", f"y[0] = score(x + r * {n_in});",
-                          "double", "double", 1, np.ascontiguousarray(X).tobytes(), n_in,
-                          calls, runs)
+    ns, got, sec = time_c(
+        work / f"{case}_m2cgen",
+        {"m2cgen_tree.c": code},
+        "double score(double * input);",
+        f"y[0] = score(x + r * {n_in});",
+        "double",
+        "double",
+        1,
+        np.ascontiguousarray(X).tobytes(),
+        n_in,
+        calls,
+        runs,
+    )
     differ = int((got[:, 0] != want).sum())
     add(case, "m2cgen C", ns, f"{differ} rows differ from predict", sec)
     tl_dir = work / f"{case}_tl2cgen"
     tl2cgen.generate_c_code(treelite.sklearn.import_model(forest), str(tl_dir), params={})
     sources = {n: (tl_dir / n).read_text() for n in ("main.c", "header.h")}
     entries = np.ascontiguousarray(X).tobytes()  # union Entry {int missing; double fvalue}
-    ns, got, sec = time_c(tl_dir, sources, '#include "header.h"',
-                          f"y[0] = 0.0; predict((union Entry *)(x + r * {n_in}), 0, y);",
-                          "double", "double", 1, entries, n_in, calls, runs)
+    ns, got, sec = time_c(
+        tl_dir,
+        sources,
+        '#include "header.h"',
+        f"y[0] = 0.0; predict((union Entry *)(x + r * {n_in}), 0, y);",
+        "double",
+        "double",
+        1,
+        entries,
+        n_in,
+        calls,
+        runs,
+    )
     differ = int((got[:, 0] != want).sum())
     add(case, "TL2cgen C", ns, f"{differ} rows differ from predict", sec)
     em_dir = work / f"{case}_emlearn"
@@ -256,10 +323,19 @@ def peers(work: Path, case: str, forest: RandomForestRegressor, X: np.ndarray, c
     except (ArithmeticError, ValueError) as exc:  # float32 cannot hold the chain's leaves
         add(case, "emlearn C (float)", math.nan, f"cannot export: {type(exc).__name__}: {exc}")
         return
-    ns, got, sec = time_c(em_dir, {"emtree.c": '#include "emtree.h"\n'},
-                          "float emtree_predict(const float *features, int features_length);",
-                          f"y[0] = emtree_predict(x + r * {n_in}, {n_in});", "float", "float",
-                          1, np.ascontiguousarray(X, np.float32).tobytes(), n_in, calls, runs)
+    ns, got, sec = time_c(
+        em_dir,
+        {"emtree.c": '#include "emtree.h"\n'},
+        "float emtree_predict(const float *features, int features_length);",
+        f"y[0] = emtree_predict(x + r * {n_in}, {n_in});",
+        "float",
+        "float",
+        1,
+        np.ascontiguousarray(X, np.float32).tobytes(),
+        n_in,
+        calls,
+        runs,
+    )
     differ = int((got[:, 0].astype(np.float64) != want.astype(np.float32)).sum())
     add(case, "emlearn C (float)", ns, f"{differ} rows differ from predict (as float)", sec)
 
@@ -296,10 +372,18 @@ def main(argv: list[str] | None = None) -> int:
 
     pending: list[dict[str, Any]] = []
 
-    def add(case: str, impl: str, ns: float | Timer, check: str,
-            compile_s: float | None = None) -> None:
-        pending.append({"case": case, "implementation": impl, "ns_per_call": ns,
-                        "check": check, "compile_seconds": compile_s})
+    def add(
+        case: str, impl: str, ns: float | Timer, check: str, compile_s: float | None = None
+    ) -> None:
+        pending.append(
+            {
+                "case": case,
+                "implementation": impl,
+                "ns_per_call": ns,
+                "check": check,
+                "compile_seconds": compile_s,
+            }
+        )
 
     def flush() -> None:
         """Time the case's C harnesses round by round, then print and keep its rows."""
@@ -310,10 +394,14 @@ def main(argv: list[str] | None = None) -> int:
         for r in pending:
             if isinstance(r["ns_per_call"], Timer):
                 r["ns_per_call"] = r["ns_per_call"].ns
-            comp = f"{r['compile_seconds']:6.2f} s" if r["compile_seconds"] is not None \
-                else f"{'':>8}"
-            print(f"{r['case']:<9}{r['implementation']:<40}{r['ns_per_call']:>11.1f} {comp}"
-                  f"   {r['check']}", flush=True)
+            comp = (
+                f"{r['compile_seconds']:6.2f} s" if r["compile_seconds"] is not None else f"{'':>8}"
+            )
+            print(
+                f"{r['case']:<9}{r['implementation']:<40}{r['ns_per_call']:>11.1f} {comp}"
+                f"   {r['check']}",
+                flush=True,
+            )
         rows.extend(pending)
         pending.clear()
 
@@ -327,11 +415,11 @@ def main(argv: list[str] | None = None) -> int:
         work = Path(tmp)
         for dtype in ("double", "float"):
             for mode in ("nested", "table"):
-                ns, check, sec = ours_c(work, icct, f"icct_{dtype}_{mode}", X12, calls, runs,
-                                        dtype, mode)
+                ns, check, sec = ours_c(
+                    work, icct, f"icct_{dtype}_{mode}", X12, calls, runs, dtype, mode
+                )
                 add("icct16", f"ours C {dtype} {mode}", ns, check, sec)
-        ns, check, sec = ours_c(work, icct, "icct_nocheck", X12, calls, runs,
-                                domain_check=False)
+        ns, check, sec = ours_c(work, icct, "icct_nocheck", X12, calls, runs, domain_check=False)
         add("icct16", "ours C double auto, no domain check", ns, check, sec)
         for mode in ("nested", "table"):
             ((fname, text),) = generate_python(icct, prefix=f"gen_{mode}", mode=mode).items()
@@ -340,11 +428,13 @@ def main(argv: list[str] | None = None) -> int:
             rows_list = X12[:1000].tolist()
             assert all(mod.evaluate(x)[1] == list(evaluate(icct, x)) for x in rows_list[:200])
             it = iter(range(10**12))
-            t = seconds_per_call(lambda m=mod, xs=rows_list, i=it: m.evaluate(xs[next(i) % 1000]),
-                                 repeats, min_run)
+            t = seconds_per_call(
+                lambda m=mod, xs=rows_list, i=it: m.evaluate(xs[next(i) % 1000]), repeats, min_run
+            )
             add("icct16", f"ours Python {mode}, one row per call", t * 1e9, "bit-identical")
-            t = seconds_per_call(lambda m=mod, xs=rows_list: m.evaluate_batch(xs), repeats,
-                                 min_run) / len(rows_list)
+            t = seconds_per_call(
+                lambda m=mod, xs=rows_list: m.evaluate_batch(xs), repeats, min_run
+            ) / len(rows_list)
             add("icct16", f"ours Python {mode}, evaluate_batch", t * 1e9, "bit-identical")
         t = seconds_per_call(lambda: evaluate(icct, X12[0]), repeats, min_run)
         add("icct16", "reference evaluate, one row per call", t * 1e9, "(the reference)")
@@ -354,25 +444,32 @@ def main(argv: list[str] | None = None) -> int:
         trees["icct16"] = {"depth": stats(icct).depth, "leaves": stats(icct).leaves}
         flush()
 
-        forests = {"sk4": sklearn_tree(rng, 4), "sk10": sklearn_tree(rng, 10),
-                   "sk20": sklearn_tree(rng, 20), "chain500": chain_tree()}
+        forests = {
+            "sk4": sklearn_tree(rng, 4),
+            "sk10": sklearn_tree(rng, 10),
+            "sk20": sklearn_tree(rng, 20),
+            "chain500": chain_tree(),
+        }
         for case, forest in forests.items():
             policy = from_sklearn(forest.estimators_[0])
             s = stats(policy)
             trees[case] = {"depth": s.depth, "leaves": s.leaves, "nodes": s.nodes}
-            X = (rng.uniform(0, 600, size=(ROWS, 1)) if case == "chain500"
-                 else rng.normal(size=(ROWS, 12)))
+            X = (
+                rng.uniform(0, 600, size=(ROWS, 1))
+                if case == "chain500"
+                else rng.normal(size=(ROWS, 12))
+            )
             modes = ["auto", "nested", "table"]
             for mode in modes:
                 if mode == "nested" and s.nodes > 20_000:
                     continue  # minutes of gcc (see big200k)
-                ns, check, sec = ours_c(work, policy, f"{case}_{mode}", X, calls, runs,
-                                        mode=mode)
+                ns, check, sec = ours_c(work, policy, f"{case}_{mode}", X, calls, runs, mode=mode)
                 chosen = "nested" if s.nodes <= export.c_codegen.AUTO_NODES else "table"
                 label = f"ours C auto ({chosen})" if mode == "auto" else f"ours C {mode}"
                 add(case, label, ns, check, sec)
-            ns, check, sec = ours_c(work, policy, f"{case}_nocheck", X, calls, runs,
-                                    domain_check=False)
+            ns, check, sec = ours_c(
+                work, policy, f"{case}_nocheck", X, calls, runs, domain_check=False
+            )
             add(case, "ours C auto, no domain check", ns, check, sec)
             peers(work, case, forest, X, calls, runs, add)
             if case in ("sk4", "sk10"):
@@ -381,22 +478,23 @@ def main(argv: list[str] | None = None) -> int:
                 ((fname, text),) = generate_python(policy, prefix=f"py_{case}").items()
                 (work / fname).write_text(text)
                 mod = load_module(work / fname, f"bench_py_{case}")
-                (work / f"m2c_{case}.py").write_text(m2cgen.export_to_python(
-                    forest.estimators_[0]))
+                (work / f"m2c_{case}.py").write_text(m2cgen.export_to_python(forest.estimators_[0]))
                 m2 = load_module(work / f"m2c_{case}.py", f"bench_m2c_{case}")
                 xs = X[:1000].tolist()
-                assert all(mod.evaluate(x)[1][0] == float(evaluate(policy, x)[0])
-                           for x in xs[:200])
+                assert all(mod.evaluate(x)[1][0] == float(evaluate(policy, x)[0]) for x in xs[:200])
                 it = iter(range(10**12))
-                t = seconds_per_call(lambda m=mod, i=it, xs=xs: m.evaluate(xs[next(i) % 1000]),
-                                     repeats, min_run)
+                t = seconds_per_call(
+                    lambda m=mod, i=it, xs=xs: m.evaluate(xs[next(i) % 1000]), repeats, min_run
+                )
                 add(case, "ours Python auto, one row per call", t * 1e9, "bit-identical")
-                t = seconds_per_call(lambda m=mod, xs=xs: m.evaluate_batch(xs), repeats,
-                                     min_run) / len(xs)
+                t = seconds_per_call(
+                    lambda m=mod, xs=xs: m.evaluate_batch(xs), repeats, min_run
+                ) / len(xs)
                 add(case, "ours Python auto, evaluate_batch", t * 1e9, "bit-identical")
                 it = iter(range(10**12))
-                t = seconds_per_call(lambda m=m2, i=it, xs=xs: m.score(xs[next(i) % 1000]),
-                                     repeats, min_run)
+                t = seconds_per_call(
+                    lambda m=m2, i=it, xs=xs: m.score(xs[next(i) % 1000]), repeats, min_run
+                )
                 add(case, "m2cgen Python, one row per call", t * 1e9, "(peer)")
 
             flush()
@@ -408,12 +506,19 @@ def main(argv: list[str] | None = None) -> int:
         mode_chosen = "table" if "k_nodes" in files["big.c"] else "nested"
         compile_s = compile_c(work / "big", files)
         size = (work / "big" / "big.o").stat().st_size
-        print(f"\nbig200k: {stats(big_tree).leaves} leaves, default mode {mode_chosen}: "
-              f"generated in {gen_s:.1f} s, gcc -O2 {compile_s:.1f} s, object "
-              f"{size / 1e6:.1f} MB")
-        trees["big200k"] = {"leaves": stats(big_tree).leaves, "nodes": len(big_tree.nodes),
-                            "default_mode": mode_chosen, "generate_seconds": gen_s,
-                            "compile_seconds": compile_s, "object_bytes": size}
+        print(
+            f"\nbig200k: {stats(big_tree).leaves} leaves, default mode {mode_chosen}: "
+            f"generated in {gen_s:.1f} s, gcc -O2 {compile_s:.1f} s, object "
+            f"{size / 1e6:.1f} MB"
+        )
+        trees["big200k"] = {
+            "leaves": stats(big_tree).leaves,
+            "nodes": len(big_tree.nodes),
+            "default_mode": mode_chosen,
+            "generate_seconds": gen_s,
+            "compile_seconds": compile_s,
+            "object_bytes": size,
+        }
 
     goals: dict[str, Any] = {}
     print()
@@ -421,21 +526,30 @@ def main(argv: list[str] | None = None) -> int:
         by = {r["implementation"]: r["ns_per_call"] for r in rows if r["case"] == case}
         fastest_peer = min(by[k] for k in PEERS if math.isfinite(by.get(k, math.nan)))
         ours_auto = next(v for k, v in by.items() if k.startswith("ours C auto ("))
-        ours_best = min(v for k, v in by.items()
-                        if k.startswith("ours C") and "no domain" not in k)
+        ours_best = min(v for k, v in by.items() if k.startswith("ours C") and "no domain" not in k)
         ratio = ours_auto / fastest_peer
         goals[f"{case}_within_{TARGET_RATIO}x_of_fastest_peer"] = {
-            "ours_auto_ns": ours_auto, "ours_best_mode_ns": ours_best,
-            "fastest_peer_ns": fastest_peer, "ratio_auto": ratio,
-            "ratio_best_mode": ours_best / fastest_peer, "met": ratio <= TARGET_RATIO}
-        print(f"goal {case}: ours (auto, domain check on) {ours_auto:.1f} ns vs fastest peer "
-              f"{fastest_peer:.1f} ns: {ratio:.2f}x (best mode {ours_best / fastest_peer:.2f}x)"
-              f" -> {'met' if ratio <= TARGET_RATIO else 'NOT met'}")
+            "ours_auto_ns": ours_auto,
+            "ours_best_mode_ns": ours_best,
+            "fastest_peer_ns": fastest_peer,
+            "ratio_auto": ratio,
+            "ratio_best_mode": ours_best / fastest_peer,
+            "met": ratio <= TARGET_RATIO,
+        }
+        print(
+            f"goal {case}: ours (auto, domain check on) {ours_auto:.1f} ns vs fastest peer "
+            f"{fastest_peer:.1f} ns: {ratio:.2f}x (best mode {ours_best / fastest_peer:.2f}x)"
+            f" -> {'met' if ratio <= TARGET_RATIO else 'NOT met'}"
+        )
     met = trees["big200k"]["compile_seconds"] <= COMPILE_SECONDS
     goals["big200k_compiles_by_default_within_30s"] = {
-        "seconds": trees["big200k"]["compile_seconds"], "met": met}
-    print(f"goal big200k: default compile {trees['big200k']['compile_seconds']:.1f} s -> "
-          f"{'met' if met else 'NOT met'}")
+        "seconds": trees["big200k"]["compile_seconds"],
+        "met": met,
+    }
+    print(
+        f"goal big200k: default compile {trees['big200k']['compile_seconds']:.1f} s -> "
+        f"{'met' if met else 'NOT met'}"
+    )
     gcc = subprocess.run([GCC, "--version"], capture_output=True, text=True).stdout
     versions = {}
     for name in ("m2cgen", "tl2cgen", "emlearn", "sklearn"):
@@ -447,21 +561,37 @@ def main(argv: list[str] | None = None) -> int:
         "benchmark": "codegen",
         "quick": args.quick,
         "note": "machine possibly shared with other work: compare ratios within one run",
-        "settings": {"c_calls_per_run": calls, "c_runs": runs, "rows": ROWS, "cflags": CFLAGS,
-                     "python_repeats": repeats, "python_min_run_seconds": min_run,
-                     "timer": "C: clock_gettime median of runs; Python: perf_counter median"},
-        "environment": {"python": platform.python_version(), "numpy": np.__version__,
-                        **versions, "gcc": gcc.splitlines()[0] if gcc else None,
-                        "platform": platform.platform(), "cpus": os.cpu_count(),
-                        "load_average": os.getloadavg()},
+        "settings": {
+            "c_calls_per_run": calls,
+            "c_runs": runs,
+            "rows": ROWS,
+            "cflags": CFLAGS,
+            "python_repeats": repeats,
+            "python_min_run_seconds": min_run,
+            "timer": "C: clock_gettime median of runs; Python: perf_counter median",
+        },
+        "environment": {
+            "python": platform.python_version(),
+            "numpy": np.__version__,
+            **versions,
+            "gcc": gcc.splitlines()[0] if gcc else None,
+            "platform": platform.platform(),
+            "cpus": os.cpu_count(),
+            "load_average": os.getloadavg(),
+        },
         "trees": trees,
         "goals": goals,
         "results": rows,
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=2, default=lambda v: None
-                                   if isinstance(v, float) and not math.isfinite(v) else v)
-                        + "\n")
+    args.out.write_text(
+        json.dumps(
+            result,
+            indent=2,
+            default=lambda v: None if isinstance(v, float) and not math.isfinite(v) else v,
+        )
+        + "\n"
+    )
     print(f"wrote {args.out}")
     return 0
 

@@ -49,18 +49,42 @@ EXPERTS = Path(__file__).resolve().parents[1] / "build" / "experts"
 
 # Table 7.1: (leaves, mean return) of DT w/ DAgger, ICCT-2-feature and MLP-Max.
 BENCHMARKS: dict[str, dict[str, Any]] = {
-    "pendulum": {"env": "icct/InvertedPendulum-v5", "leaves": 4, "expert": "sac-mlp",
-                 "iterations": 4, "samples": 4000,
-                 "dissertation": {"dt_dagger": (32, 776.6), "icct_2_feature": (4, 1000.0),
-                                  "mlp_max": (None, 1000.0)}},
-    "lunar": {"env": "icct/LunarLanderContinuous-v3", "leaves": 8,
-              "expert": "bench.experts:lunar_lander", "iterations": 4, "samples": 10_000,
-              "dissertation": {"dt_dagger": (32, 184.7), "icct_2_feature": (8, 258.4),
-                               "mlp_max": (None, 298.5)}},
-    "lane": {"env": "icct/LaneKeeping-v0", "leaves": 16, "expert": "bench.experts:lane_keeping",
-             "iterations": 4, "samples": 4000,
-             "dissertation": {"dt_dagger": (16, 395.2), "icct_2_feature": (16, 458.5),
-                              "mlp_max": (None, 478.2)}},
+    "pendulum": {
+        "env": "icct/InvertedPendulum-v5",
+        "leaves": 4,
+        "expert": "sac-mlp",
+        "iterations": 4,
+        "samples": 4000,
+        "dissertation": {
+            "dt_dagger": (32, 776.6),
+            "icct_2_feature": (4, 1000.0),
+            "mlp_max": (None, 1000.0),
+        },
+    },
+    "lunar": {
+        "env": "icct/LunarLanderContinuous-v3",
+        "leaves": 8,
+        "expert": "bench.experts:lunar_lander",
+        "iterations": 4,
+        "samples": 10_000,
+        "dissertation": {
+            "dt_dagger": (32, 184.7),
+            "icct_2_feature": (8, 258.4),
+            "mlp_max": (None, 298.5),
+        },
+    },
+    "lane": {
+        "env": "icct/LaneKeeping-v0",
+        "leaves": 16,
+        "expert": "bench.experts:lane_keeping",
+        "iterations": 4,
+        "samples": 4000,
+        "dissertation": {
+            "dt_dagger": (16, 395.2),
+            "icct_2_feature": (16, 458.5),
+            "mlp_max": (None, 478.2),
+        },
+    },
 }
 EXPERT_STEPS = 20_000
 
@@ -71,8 +95,17 @@ def sac_expert(env_id: str) -> str:
     run = EXPERTS / env_id.replace("/", "_")
     if not (run / "model.zip").is_file():
         print(f"training the SAC MLP expert for {env_id} ({EXPERT_STEPS} steps)", flush=True)
-        train_run(TrainConfig(env_id, actor="mlp", steps=EXPERT_STEPS, seed=0,
-                              stop_return=STOP_RETURNS.get(env_id)), run, stream=None)
+        train_run(
+            TrainConfig(
+                env_id,
+                actor="mlp",
+                steps=EXPERT_STEPS,
+                seed=0,
+                stop_return=STOP_RETURNS.get(env_id),
+            ),
+            run,
+            stream=None,
+        )
     return str(run / "model.zip")
 
 
@@ -85,35 +118,58 @@ def run_benchmark(name: str, seeds: list[int]) -> dict[str, Any]:
     expert = sac_expert(spec["env"]) if spec["expert"] == "sac-mlp" else spec["expert"]
     rows = []
     for seed in seeds:
-        config = DistillConfig(spec["env"], expert, leaves=spec["leaves"], features=2,
-                               seed=seed, iterations=spec["iterations"],
-                               samples=spec["samples"])
+        config = DistillConfig(
+            spec["env"],
+            expert,
+            leaves=spec["leaves"],
+            features=2,
+            seed=seed,
+            iterations=spec["iterations"],
+            samples=spec["samples"],
+        )
         with tempfile.TemporaryDirectory() as tmp:
             summary = distill_run(config, Path(tmp) / "run", stream=None)
         final = summary["final"]
-        rows.append({"seed": seed, "expert": final["expert"], "ir": final["ir"],
-                     "torch_float64": final["torch"], "kept": final["kept"],
-                     "near_threshold_steps": final["near_threshold_steps"],
-                     "distill_seconds": summary["distill_seconds"],
-                     "labelled_states": summary["labelled_states"],
-                     "best_round": summary["best_round"],
-                     "rounds": [{k: e[k] for k in ("step", "samples", "mean", "loss", "fit")}
-                                for e in summary["evaluations"]]})
+        rows.append(
+            {
+                "seed": seed,
+                "expert": final["expert"],
+                "ir": final["ir"],
+                "torch_float64": final["torch"],
+                "kept": final["kept"],
+                "near_threshold_steps": final["near_threshold_steps"],
+                "distill_seconds": summary["distill_seconds"],
+                "labelled_states": summary["labelled_states"],
+                "best_round": summary["best_round"],
+                "rounds": [
+                    {k: e[k] for k in ("step", "samples", "mean", "loss", "fit")}
+                    for e in summary["evaluations"]
+                ],
+            }
+        )
         r = rows[-1]
-        print(f"{name} seed {seed}: expert {_mean(r['expert']):.1f}, IR {_mean(r['ir']):.1f} "
-              f"({r['kept']:.1%} kept), {r['distill_seconds']:.0f} s, best round "
-              f"{r['best_round']}", flush=True)
+        print(
+            f"{name} seed {seed}: expert {_mean(r['expert']):.1f}, IR {_mean(r['ir']):.1f} "
+            f"({r['kept']:.1%} kept), {r['distill_seconds']:.0f} s, best round "
+            f"{r['best_round']}",
+            flush=True,
+        )
     kept = [r["kept"] for r in rows if r["kept"] is not None]
     diss = spec["dissertation"]
-    return {"settings": {k: v for k, v in spec.items() if k != "dissertation"},
-            "expert": expert, "per_seed": rows,
-            "kept": {"min": min(kept), "median": statistics.median(kept), "max": max(kept)},
-            "ir_return": _spread([_mean(r["ir"]) for r in rows]),
-            "expert_return": _spread([_mean(r["expert"]) for r in rows]),
-            "seconds": _spread([r["distill_seconds"] for r in rows]),
-            "torch_equals_ir": all(r["torch_float64"] == r["ir"] for r in rows),
-            "dissertation": {k: {"leaves": lv, "return": ret, "fraction_of_mlp_max":
-                                 ret / diss["mlp_max"][1]} for k, (lv, ret) in diss.items()}}
+    return {
+        "settings": {k: v for k, v in spec.items() if k != "dissertation"},
+        "expert": expert,
+        "per_seed": rows,
+        "kept": {"min": min(kept), "median": statistics.median(kept), "max": max(kept)},
+        "ir_return": _spread([_mean(r["ir"]) for r in rows]),
+        "expert_return": _spread([_mean(r["expert"]) for r in rows]),
+        "seconds": _spread([r["distill_seconds"] for r in rows]),
+        "torch_equals_ir": all(r["torch_float64"] == r["ir"] for r in rows),
+        "dissertation": {
+            k: {"leaves": lv, "return": ret, "fraction_of_mlp_max": ret / diss["mlp_max"][1]}
+            for k, (lv, ret) in diss.items()
+        },
+    }
 
 
 def _spread(values: list[float]) -> dict[str, float]:
@@ -129,14 +185,25 @@ def plot(name: str, result: dict[str, Any], out: Path) -> None:
 
     fig, ax = plt.subplots(figsize=(6, 3.5), dpi=100)
     for row in result["per_seed"]:
-        ax.plot([r["step"] for r in row["rounds"]], [r["mean"] for r in row["rounds"]],
-                color="tab:blue", alpha=0.4, marker=".")
-    ax.axhline(result["expert_return"]["median"], color="black", linestyle="--",
-               label="expert (median over seeds)")
+        ax.plot(
+            [r["step"] for r in row["rounds"]],
+            [r["mean"] for r in row["rounds"]],
+            color="tab:blue",
+            alpha=0.4,
+            marker=".",
+        )
+    ax.axhline(
+        result["expert_return"]["median"],
+        color="black",
+        linestyle="--",
+        label="expert (median over seeds)",
+    )
     spec = result["settings"]
-    ax.set(xlabel="DAgger round", ylabel="validation return (IR policy)",
-           title=f"{spec['env']}: {spec['leaves']}-leaf tree, "
-                 f"{len(result['per_seed'])} seeds")
+    ax.set(
+        xlabel="DAgger round",
+        ylabel="validation return (IR policy)",
+        title=f"{spec['env']}: {spec['leaves']}-leaf tree, {len(result['per_seed'])} seeds",
+    )
     ax.legend(loc="lower right")
     fig.tight_layout()
     fig.savefig(out)
@@ -161,22 +228,38 @@ def main() -> int:
     for name in names:
         results[name] = run_benchmark(name, seeds)
         plot(name, results[name], RESULTS / f"distill_{name}.png")
-        out.write_text(json.dumps({"results": results, "machine": {
-            "cpus": os.cpu_count(), "python": platform.python_version(),
-            "torch": torch.__version__, "threads": 1}}, indent=2) + "\n")
-    print(f"{'benchmark':<10} {'leaves':>6} {'expert':>16} {'IR min/med/max':>24} "
-          f"{'kept min/med/max':>20} {'s (median)':>10}  dissertation (fraction of MLP-Max)")
+        out.write_text(
+            json.dumps(
+                {
+                    "results": results,
+                    "machine": {
+                        "cpus": os.cpu_count(),
+                        "python": platform.python_version(),
+                        "torch": torch.__version__,
+                        "threads": 1,
+                    },
+                },
+                indent=2,
+            )
+            + "\n"
+        )
+    print(
+        f"{'benchmark':<10} {'leaves':>6} {'expert':>16} {'IR min/med/max':>24} "
+        f"{'kept min/med/max':>20} {'s (median)':>10}  dissertation (fraction of MLP-Max)"
+    )
     for name in names:
         r = results[name]
         d = r["dissertation"]
         e, ir, k = r["expert_return"], r["ir_return"], r["kept"]
-        print(f"{name:<10} {r['settings']['leaves']:>6} {e['median']:>16.1f} "
-              f"{ir['min']:>7.1f}/{ir['median']:.1f}/{ir['max']:.1f} "
-              f"{k['min']:>7.1%}/{k['median']:.1%}/{k['max']:.1%} "
-              f"{r['seconds']['median']:>10.0f}  DT w/ DAgger {d['dt_dagger']['leaves']} leaves "
-              f"{d['dt_dagger']['fraction_of_mlp_max']:.1%}, ICCT-2 "
-              f"{d['icct_2_feature']['leaves']} leaves "
-              f"{d['icct_2_feature']['fraction_of_mlp_max']:.1%}")
+        print(
+            f"{name:<10} {r['settings']['leaves']:>6} {e['median']:>16.1f} "
+            f"{ir['min']:>7.1f}/{ir['median']:.1f}/{ir['max']:.1f} "
+            f"{k['min']:>7.1%}/{k['median']:.1%}/{k['max']:.1%} "
+            f"{r['seconds']['median']:>10.0f}  DT w/ DAgger {d['dt_dagger']['leaves']} leaves "
+            f"{d['dt_dagger']['fraction_of_mlp_max']:.1%}, ICCT-2 "
+            f"{d['icct_2_feature']['leaves']} leaves "
+            f"{d['icct_2_feature']['fraction_of_mlp_max']:.1%}"
+        )
     print(f"wrote {out}")
     return 0
 

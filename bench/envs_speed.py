@@ -67,8 +67,9 @@ def _reset_seconds(env: gymnasium.Env, runs: int) -> float:
 
 
 def _without_warmup(cls: type) -> type:
-    return type(f"{cls.__name__}NoWarmup", (cls,),
-                {"layout": dataclasses.replace(cls.layout, warmup=0)})
+    return type(
+        f"{cls.__name__}NoWarmup", (cls,), {"layout": dataclasses.replace(cls.layout, warmup=0)}
+    )
 
 
 def sumo_env(env_id: str, runs: int, steps: int) -> dict[str, Any]:
@@ -85,8 +86,13 @@ def sumo_env(env_id: str, runs: int, steps: int) -> dict[str, Any]:
         readd = _reset_seconds(bare, max(runs, 5))
     finally:
         bare.close()
-    return {"step_ms": 1e3 * step, "steps_per_s": 1 / step, "reset_ms": 1e3 * reset,
-            "readd_ms": 1e3 * readd, "warmup_steps": env.layout.warmup}
+    return {
+        "step_ms": 1e3 * step,
+        "steps_per_s": 1 / step,
+        "reset_ms": 1e3 * reset,
+        "readd_ms": 1e3 * readd,
+        "warmup_steps": env.layout.warmup,
+    }
 
 
 def libsumo_vs_traci(runs: int, steps: int) -> dict[str, Any]:
@@ -104,8 +110,7 @@ def libsumo_vs_traci(runs: int, steps: int) -> dict[str, Any]:
             result[f"{backend}_step_ms"] = 1e3 * step
         finally:
             env.close()
-    result["same_trajectory"] = bool(np.array_equal(trajectories["libsumo"],
-                                                    trajectories["traci"]))
+    result["same_trajectory"] = bool(np.array_equal(trajectories["libsumo"], trajectories["traci"]))
     result["ratio"] = result["traci_step_ms"] / result["libsumo_step_ms"]
     return result
 
@@ -118,10 +123,11 @@ def network_builds() -> dict[str, float]:
         os.environ["ICCT_SUMO_CACHE"] = empty
         try:
             for name, build in (
-                    ("rings_220_270", lambda: networks.rings(tuple(range(220, 271)))),
-                    ("ring_230", lambda: networks.rings((230,))),
-                    ("ring_230_two_lanes", lambda: networks.rings((230,), lanes=2, speed=12.0)),
-                    ("figure_eight", networks.figure_eight)):
+                ("rings_220_270", lambda: networks.rings(tuple(range(220, 271)))),
+                ("ring_230", lambda: networks.rings((230,))),
+                ("ring_230_two_lanes", lambda: networks.rings((230,), lanes=2, speed=12.0)),
+                ("figure_eight", networks.figure_eight),
+            ):
                 start = time.perf_counter()
                 build()
                 times[name] = time.perf_counter() - start
@@ -156,25 +162,33 @@ def main() -> None:
     register_sumo_envs()
     results: dict[str, Any] = {
         "machine": {"python": platform.python_version(), "cpus": os.cpu_count()},
-        "runs": runs, "steps": steps, "network_build_s": network_builds(),
+        "runs": runs,
+        "steps": steps,
+        "network_build_s": network_builds(),
         "sumo": {env_id: sumo_env(env_id, runs, steps) for env_id in ENTRY_POINTS},
         "ring_libsumo_vs_traci": libsumo_vs_traci(runs, max(100, steps // 10)),
         "other": {env_id: other_env(env_id, runs, steps) for env_id in OTHER_IDS},
     }
     print(f"{'env':28} {'step ms':>8} {'steps/s':>9} {'reset ms':>9} {'re-add ms':>9}")
     for env_id, row in results["sumo"].items():
-        print(f"{env_id:28} {row['step_ms']:8.3f} {row['steps_per_s']:9.0f} "
-              f"{row['reset_ms']:9.1f} {row['readd_ms']:9.2f}")
+        print(
+            f"{env_id:28} {row['step_ms']:8.3f} {row['steps_per_s']:9.0f} "
+            f"{row['reset_ms']:9.1f} {row['readd_ms']:9.2f}"
+        )
     for env_id, row in results["other"].items():
         if isinstance(row, dict):
             print(f"{env_id:28} {row['step_ms']:8.3f} {row['steps_per_s']:9.0f}")
         else:
             print(f"{env_id:28} {row}")
     vs = results["ring_libsumo_vs_traci"]
-    print(f"ring libsumo {vs['libsumo_step_ms']:.3f} ms/step, traci {vs['traci_step_ms']:.3f} "
-          f"ms/step: ratio {vs['ratio']:.1f}, same trajectory: {vs['same_trajectory']}")
-    print("network first build (s): " + ", ".join(
-        f"{name} {seconds:.2f}" for name, seconds in results["network_build_s"].items()))
+    print(
+        f"ring libsumo {vs['libsumo_step_ms']:.3f} ms/step, traci {vs['traci_step_ms']:.3f} "
+        f"ms/step: ratio {vs['ratio']:.1f}, same trajectory: {vs['same_trajectory']}"
+    )
+    print(
+        "network first build (s): "
+        + ", ".join(f"{name} {seconds:.2f}" for name, seconds in results["network_build_s"].items())
+    )
     out = Path(__file__).parent / "results" / ("envs-quick.json" if args.quick else "envs.json")
     out.write_text(json.dumps(results, indent=2) + "\n")
 

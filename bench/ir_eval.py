@@ -71,8 +71,9 @@ def scalar_eval(policy: Policy, x: np.ndarray) -> list[float]:
     return ys
 
 
-def fit_trees(rng: np.random.Generator, n_big: int) -> tuple[DecisionTreeRegressor,
-                                                             DecisionTreeRegressor]:
+def fit_trees(
+    rng: np.random.Generator, n_big: int
+) -> tuple[DecisionTreeRegressor, DecisionTreeRegressor]:
     """The constant-leaf depth-4 reference (12 features, 2 outputs) and the depth-12 tree."""
     Xs = rng.normal(size=(4000, 12))
     small = DecisionTreeRegressor(max_depth=4, random_state=0).fit(Xs, rng.normal(size=(4000, 2)))
@@ -82,8 +83,9 @@ def fit_trees(rng: np.random.Generator, n_big: int) -> tuple[DecisionTreeRegress
     return small, big
 
 
-def sanity(cases: dict[str, tuple[Policy, Any, int]], rng: np.random.Generator,
-           batch: int) -> dict[str, str]:
+def sanity(
+    cases: dict[str, tuple[Policy, Any, int]], rng: np.random.Generator, batch: int
+) -> dict[str, str]:
     """Check IR outputs against scikit-learn / the scalar evaluator on the benchmark batch."""
     report = {}
     for name, (policy, est, n_in) in cases.items():
@@ -94,21 +96,25 @@ def sanity(cases: dict[str, tuple[Policy, Any, int]], rng: np.random.Generator,
             ref = np.array([scalar_eval(policy, x) for x in X[:rows]])
             diff = float(np.max(np.abs(got[:rows] - ref)))
             ok = diff <= 1e-12
-            report[name] = (f"{'OK' if ok else 'MISMATCH'}: max |IR - scalar| = {diff:.3g} "
-                            f"on {rows} rows")
+            report[name] = (
+                f"{'OK' if ok else 'MISMATCH'}: max |IR - scalar| = {diff:.3g} on {rows} rows"
+            )
         else:
             ref = est.predict(X).reshape(batch, -1)
             differ = int((got != ref).any(axis=1).sum())
-            report[name] = ("OK: IR == sklearn predict exactly" if differ == 0 else
-                            f"MISMATCH: {differ} rows differ from sklearn predict") + \
-                f" on {batch} rows"
+            report[name] = (
+                "OK: IR == sklearn predict exactly"
+                if differ == 0
+                else f"MISMATCH: {differ} rows differ from sklearn predict"
+            ) + f" on {batch} rows"
     return report
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true",
-                        help="smaller training set, fewer and shorter runs")
+    parser.add_argument(
+        "--quick", action="store_true", help="smaller training set, fewer and shorter runs"
+    )
     parser.add_argument("--out", type=Path, default=RESULTS, help="JSON results file")
     args = parser.parse_args(argv)
 
@@ -131,17 +137,22 @@ def main(argv: list[str] | None = None) -> int:
         "depth4-const": (const_ir, small, 12, small, False),
         "depth12-tree": (big_ir, big, 10, big, False),
     }
-    checks = sanity({k: (p, chk, n) for k, (p, _, n, chk, raw) in cases.items() if not raw},
-                    rng, max(BATCHES))
+    checks = sanity(
+        {k: (p, chk, n) for k, (p, _, n, chk, raw) in cases.items() if not raw}, rng, max(BATCHES)
+    )
     for name, line in checks.items():
         print(f"sanity {name}: {line}")
 
     trees = {}
     for name, (policy, est, n_in, _, _) in cases.items():
         s = stats(policy)
-        trees[name] = {"ir_depth": s.depth, "ir_leaves": s.leaves, "inputs": n_in,
-                       "sklearn_reference_depth": int(est.get_depth()),
-                       "sklearn_reference_leaves": int(est.get_n_leaves())}
+        trees[name] = {
+            "ir_depth": s.depth,
+            "ir_leaves": s.leaves,
+            "inputs": n_in,
+            "sklearn_reference_depth": int(est.get_depth()),
+            "sklearn_reference_leaves": int(est.get_n_leaves()),
+        }
 
     rows = []
     header = f"{'case':<15}{'batch':>8}{'icct inputs/s':>16}{'sklearn inputs/s':>18}{'ratio':>8}"
@@ -151,26 +162,43 @@ def main(argv: list[str] | None = None) -> int:
     for name, (policy, est, n_in, _, raw) in cases.items():
         for batch in BATCHES:
             X = rng.normal(size=(batch, n_in))
-            t_icct = seconds_per_call(lambda p=policy, X=X, r=raw: evaluate(p, X, raw=r),
-                                      repeats, min_run)
+            t_icct = seconds_per_call(
+                lambda p=policy, X=X, r=raw: evaluate(p, X, raw=r), repeats, min_run
+            )
             t_sk = seconds_per_call(lambda e=est, X=X: e.predict(X), repeats, min_run)
-            row = {"case": name, "batch": batch,
-                   "icct_inputs_per_s": batch / t_icct, "sklearn_inputs_per_s": batch / t_sk,
-                   "icct_seconds_per_call": t_icct, "sklearn_seconds_per_call": t_sk,
-                   "ratio_sklearn_over_icct_time": t_sk / t_icct}
+            row = {
+                "case": name,
+                "batch": batch,
+                "icct_inputs_per_s": batch / t_icct,
+                "sklearn_inputs_per_s": batch / t_sk,
+                "icct_seconds_per_call": t_icct,
+                "sklearn_seconds_per_call": t_sk,
+                "ratio_sklearn_over_icct_time": t_sk / t_icct,
+            }
             rows.append(row)
-            print(f"{name:<15}{batch:>8}{row['icct_inputs_per_s']:>16,.0f}"
-                  f"{row['sklearn_inputs_per_s']:>18,.0f}{row['ratio_sklearn_over_icct_time']:>8.2f}")
+            print(
+                f"{name:<15}{batch:>8}{row['icct_inputs_per_s']:>16,.0f}"
+                f"{row['sklearn_inputs_per_s']:>18,.0f}{row['ratio_sklearn_over_icct_time']:>8.2f}"
+            )
 
     result = {
         "benchmark": "ir_eval",
         "quick": args.quick,
-        "settings": {"repeats": repeats, "min_run_seconds": min_run, "batches": list(BATCHES),
-                     "depth12_training_samples": n_big, "fit_seconds": fit_seconds,
-                     "timer": "time.perf_counter, median of runs after warm-up"},
-        "environment": {"python": platform.python_version(), "numpy": np.__version__,
-                        "sklearn": sklearn.__version__, "platform": platform.platform(),
-                        "cpus": os.cpu_count()},
+        "settings": {
+            "repeats": repeats,
+            "min_run_seconds": min_run,
+            "batches": list(BATCHES),
+            "depth12_training_samples": n_big,
+            "fit_seconds": fit_seconds,
+            "timer": "time.perf_counter, median of runs after warm-up",
+        },
+        "environment": {
+            "python": platform.python_version(),
+            "numpy": np.__version__,
+            "sklearn": sklearn.__version__,
+            "platform": platform.platform(),
+            "cpus": os.cpu_count(),
+        },
         "trees": trees,
         "sanity": checks,
         "results": rows,

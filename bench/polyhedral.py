@@ -47,21 +47,42 @@ Z3_BUDGET = 30
 
 def dense_tree(depth: int, n: int = 6, seed: int = 0, kind: str = "identity") -> Policy:
     rng = np.random.default_rng(seed)
-    nodes: list[object] = [Split(int(rng.integers(n)), "<=",
-                                 round(float(rng.uniform(-0.8, 0.8)), 3), 2 * i + 1, 2 * i + 2)
-                           for i in range(2**depth - 1)]
-    nodes += [LinearLeaf((LinearOutput(round(float(rng.uniform(-1, 1)), 3), tuple(
-        Term(f, round(float(rng.uniform(-2, 2)), 3)) for f in range(n))),))
-        for _ in range(2**depth)]
+    nodes: list[object] = [
+        Split(
+            int(rng.integers(n)),
+            "<=",
+            round(float(rng.uniform(-0.8, 0.8)), 3),
+            2 * i + 1,
+            2 * i + 2,
+        )
+        for i in range(2**depth - 1)
+    ]
+    nodes += [
+        LinearLeaf(
+            (
+                LinearOutput(
+                    round(float(rng.uniform(-1, 1)), 3),
+                    tuple(Term(f, round(float(rng.uniform(-2, 2)), 3)) for f in range(n)),
+                ),
+            )
+        )
+        for _ in range(2**depth)
+    ]
     transform = Transform("clip", -2.0, 2.5) if kind == "clip" else Transform()
-    return Policy(name=f"dense{2**depth}", inputs=tuple(Input(f"x{i}", low=-1.0, high=1.0)
-                                                        for i in range(n)),
-                  outputs=(Output("y0", transform=transform),), nodes=tuple(nodes))  # type: ignore[arg-type]
+    return Policy(
+        name=f"dense{2**depth}",
+        inputs=tuple(Input(f"x{i}", low=-1.0, high=1.0) for i in range(n)),
+        outputs=(Output("y0", transform=transform),),
+        nodes=tuple(nodes),
+    )  # type: ignore[arg-type]
 
 
 def props(policy: Policy, guarantee: str, timeout: float = Z3_BUDGET) -> object:
-    return loads_properties(policy, f'[[property]]\nname = "p"\nassume = "{ASSUME}"\n'
-                                    f'guarantee = "{guarantee}"\ntimeout = {timeout}\n')
+    return loads_properties(
+        policy,
+        f'[[property]]\nname = "p"\nassume = "{ASSUME}"\n'
+        f'guarantee = "{guarantee}"\ntimeout = {timeout}\n',
+    )
 
 
 def timed(policy: Policy, guarantee: str, method: str, runs: int) -> tuple[float, str]:
@@ -91,16 +112,24 @@ def generated(count: int = 200, seed: int = 7) -> dict[str, object]:
     seconds = []
     unknown_examples = []
     for k in range(count):
-        policy = dense_tree(int(rng.integers(4, 9)), seed=int(rng.integers(1 << 30)),
-                            kind=("identity", "clip")[k % 2])
+        policy = dense_tree(
+            int(rng.integers(4, 9)),
+            seed=int(rng.integers(1 << 30)),
+            kind=("identity", "clip")[k % 2],
+        )
         a, b = rng.choice(6, size=2, replace=False)
         s, t = (round(float(v), 3) for v in rng.uniform(-1, 1, 2))
         c = round(float(rng.uniform(-3, 14)), 3)  # |y0| reaches 13: both verdicts
-        forms = [f"x{a} + x{b} <= {s}", f"x{a} - 2 * x{b} >= {s} or x{b} >= {t}",
-                 f"not (x{a} < {s}) and x{b} - x{a} <= {t}"]
+        forms = [
+            f"x{a} + x{b} <= {s}",
+            f"x{a} - 2 * x{b} >= {s} or x{b} >= {t}",
+            f"not (x{a} < {s}) and x{b} - x{a} <= {t}",
+        ]
         guarantees = [f"y0 <= {c}", f"y0 - x{a} <= {c}", f"y0 >= {c} or x{b} <= {t}"]
-        text = (f'[[property]]\nname = "g{k}"\nassume = "{forms[k % 3]}"\n'
-                f'guarantee = "{guarantees[(k // 3) % 3]}"\n')
+        text = (
+            f'[[property]]\nname = "g{k}"\nassume = "{forms[k % 3]}"\n'
+            f'guarantee = "{guarantees[(k // 3) % 3]}"\n'
+        )
         ps = loads_properties(policy, text)
         t0 = time.perf_counter()
         (r,) = check(policy, ps, method="lp")
@@ -108,8 +137,13 @@ def generated(count: int = 200, seed: int = 7) -> dict[str, object]:
         tally[r.status] += 1
         if r.status == "unknown" and len(unknown_examples) < 5:
             unknown_examples.append({"property": text, "reason": r.reason})
-    return {"count": count, **tally, "median_seconds": statistics.median(seconds),
-            "max_seconds": max(seconds), "unknown_examples": unknown_examples}
+    return {
+        "count": count,
+        **tally,
+        "median_seconds": statistics.median(seconds),
+        "max_seconds": max(seconds),
+        "unknown_examples": unknown_examples,
+    }
 
 
 def main() -> None:
@@ -127,22 +161,41 @@ def main() -> None:
                 row |= {"z3_seconds": z3_s, "z3": z3_status, "ratio": z3_s / lp_s}
                 z3_open = z3_status != "unknown"
             rows.append(row)
-            z3_text = (f"z3 {row['z3_seconds']:7.2f} s {row['z3']:<9} ratio "
-                       f"{row['ratio']:7.1f}x" if "z3" in row else "z3 skipped (timed out "
-                       "on a smaller tree)")
-            print(f"{2**depth:5d} leaves {label:<9} lp {lp_s * 1000:8.1f} ms {lp_status:<9} "
-                  f"{z3_text}", flush=True)
+            z3_text = (
+                f"z3 {row['z3_seconds']:7.2f} s {row['z3']:<9} ratio {row['ratio']:7.1f}x"
+                if "z3" in row
+                else "z3 skipped (timed out on a smaller tree)"
+            )
+            print(
+                f"{2**depth:5d} leaves {label:<9} lp {lp_s * 1000:8.1f} ms {lp_status:<9} "
+                f"{z3_text}",
+                flush=True,
+            )
     gen = generated()
-    print(f"generated: {gen['count']} properties, {gen['proved']} proved, {gen['violated']} "
-          f"violated, {gen['unknown']} unknown; median {gen['median_seconds'] * 1000:.1f} ms, "
-          f"max {gen['max_seconds'] * 1000:.1f} ms")
+    print(
+        f"generated: {gen['count']} properties, {gen['proved']} proved, {gen['violated']} "
+        f"violated, {gen['unknown']} unknown; median {gen['median_seconds'] * 1000:.1f} ms, "
+        f"max {gen['max_seconds'] * 1000:.1f} ms"
+    )
     RESULTS.parent.mkdir(exist_ok=True)
-    RESULTS.write_text(json.dumps({
-        "setup": {"assume": ASSUME, "z3_budget_seconds": Z3_BUDGET,
-                  "python": platform.python_version(), "machine": platform.machine(),
-                  "cpus": os.cpu_count(),
-                  "load_average": os.getloadavg()},
-        "dense_trees": rows, "generated": gen}, indent=2) + "\n")
+    RESULTS.write_text(
+        json.dumps(
+            {
+                "setup": {
+                    "assume": ASSUME,
+                    "z3_budget_seconds": Z3_BUDGET,
+                    "python": platform.python_version(),
+                    "machine": platform.machine(),
+                    "cpus": os.cpu_count(),
+                    "load_average": os.getloadavg(),
+                },
+                "dense_trees": rows,
+                "generated": gen,
+            },
+            indent=2,
+        )
+        + "\n"
+    )
     print(f"wrote {RESULTS}")
 
 

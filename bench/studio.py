@@ -71,9 +71,13 @@ guarantee = "accel <= 0"
 
 def _cli(args: list[str]) -> float:
     start = time.perf_counter()
-    subprocess.run([sys.executable, "-c", "import sys; from icct.cli import main; "
-                    "sys.exit(main())", *args], cwd=ROOT, capture_output=True,
-                   env={**os.environ, "PYTHONPATH": str(ROOT)}, check=False)
+    subprocess.run(
+        [sys.executable, "-c", "import sys; from icct.cli import main; sys.exit(main())", *args],
+        cwd=ROOT,
+        capture_output=True,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+        check=False,
+    )
     return time.perf_counter() - start
 
 
@@ -83,10 +87,18 @@ def measure(path: Path) -> dict[str, object]:
     root = policy.nodes[0]
     assert isinstance(root, Split)
     with tempfile.TemporaryDirectory() as tmp:
-        session = Session(policy, props_text=props, props_source=f"{policy.name}.props.toml",
-                          save_path=Path(tmp) / "saved.json", source=str(path))
-        client = TestClient(create_app(session, TOKEN), base_url="http://127.0.0.1",
-                            headers={"Authorization": f"Bearer {TOKEN}"})
+        session = Session(
+            policy,
+            props_text=props,
+            props_source=f"{policy.name}.props.toml",
+            save_path=Path(tmp) / "saved.json",
+            source=str(path),
+        )
+        client = TestClient(
+            create_app(session, TOKEN),
+            base_url="http://127.0.0.1",
+            headers={"Authorization": f"Bearer {TOKEN}"},
+        )
         base = client.get("/api/policy").json()
         low, high = root.threshold, root.threshold + 0.5 * (abs(root.threshold) + 1)
         edits, plots = [], []
@@ -105,35 +117,54 @@ def measure(path: Path) -> dict[str, object]:
         if props is not None:
             props_file = Path(tmp) / "p.toml"
             props_file.write_text(props)
-            cli = [_cli(["verify", str(edited), str(props_file), "--json", "-"])
-                   for _ in range(3)]
+            cli = [_cli(["verify", str(edited), str(props_file), "--json", "-"]) for _ in range(3)]
         else:
             cli = [_cli(["bounds", str(edited)]) for _ in range(3)]
         statuses = [p["status"] for p in r.json()["properties"]]
     edit_ms = statistics.median(edits) * 1000
     cli_ms = statistics.median(cli) * 1000
-    return {"example": path.name, "nodes": len(policy.nodes), "properties": len(statuses),
-            "statuses": statuses, "edit_ms": edit_ms, "max_ms": max(edits) * 1000,
-            "plot_ms": statistics.median(plots) * 1000, "cli_ms": cli_ms,
-            "ratio": cli_ms / edit_ms, "runs": RUNS}
+    return {
+        "example": path.name,
+        "nodes": len(policy.nodes),
+        "properties": len(statuses),
+        "statuses": statuses,
+        "edit_ms": edit_ms,
+        "max_ms": max(edits) * 1000,
+        "plot_ms": statistics.median(plots) * 1000,
+        "cli_ms": cli_ms,
+        "ratio": cli_ms / edit_ms,
+        "runs": RUNS,
+    }
 
 
 def main() -> None:
     rows = [measure(p) for p in sorted((ROOT / "examples").glob("*.json"))]
-    head = f"{'example':<24} {'nodes':>5} {'props':>5} {'edit_ms':>8} {'max_ms':>8} " \
-           f"{'plot_ms':>8} {'cli_ms':>8} {'ratio':>6}"
+    head = (
+        f"{'example':<24} {'nodes':>5} {'props':>5} {'edit_ms':>8} {'max_ms':>8} "
+        f"{'plot_ms':>8} {'cli_ms':>8} {'ratio':>6}"
+    )
     print(head)
     for r in rows:
-        print(f"{r['example']:<24} {r['nodes']:>5} {r['properties']:>5} {r['edit_ms']:>8.1f} "
-              f"{r['max_ms']:>8.1f} {r['plot_ms']:>8.1f} {r['cli_ms']:>8.1f} "
-              f"{r['ratio']:>6.1f}")
+        print(
+            f"{r['example']:<24} {r['nodes']:>5} {r['properties']:>5} {r['edit_ms']:>8.1f} "
+            f"{r['max_ms']:>8.1f} {r['plot_ms']:>8.1f} {r['cli_ms']:>8.1f} "
+            f"{r['ratio']:>6.1f}"
+        )
     worst = max(r["max_ms"] for r in rows)  # type: ignore[type-var]
     print(f"slowest edit: {worst:.1f} ms (requirement: <= 1000 ms)")
     out = ROOT / "bench/results/studio.json"
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps({"machine": {"python": platform.python_version(),
-                                           "cpus": os.cpu_count()},
-                               "runs": RUNS, "results": rows}, indent=2) + "\n")
+    out.write_text(
+        json.dumps(
+            {
+                "machine": {"python": platform.python_version(), "cpus": os.cpu_count()},
+                "runs": RUNS,
+                "results": rows,
+            },
+            indent=2,
+        )
+        + "\n"
+    )
     print(f"wrote {out.relative_to(ROOT)}")
 
 

@@ -53,38 +53,66 @@ def throughput(steps: int, repeats: int) -> dict[str, Any]:
     rates: dict[str, list[float]] = {"icct": [], "mlp": []}
     for repeat in range(repeats):
         for actor, key in (("tree", "icct"), ("mlp", "mlp")):
-            agent = make_agent(TrainConfig(ENV, actor=actor, seed=repeat,
-                                           learning_starts=steps // 4))
+            agent = make_agent(
+                TrainConfig(ENV, actor=actor, seed=repeat, learning_starts=steps // 4)
+            )
             rates[key].append(_steps_per_second(agent, steps))
     icct, mlp = statistics.median(rates["icct"]), statistics.median(rates["mlp"])
-    return {"steps_per_run": steps, "learning_starts": steps // 4, "runs": rates,
-            "icct_steps_per_s": icct, "mlp_steps_per_s": mlp, "ratio": icct / mlp}
+    return {
+        "steps_per_run": steps,
+        "learning_starts": steps // 4,
+        "runs": rates,
+        "icct_steps_per_s": icct,
+        "mlp_steps_per_s": mlp,
+        "ratio": icct / mlp,
+    }
 
 
 def idct_ppo(steps: int, seeds: list[int]) -> dict[str, Any]:
     """PPO with an 8-leaf IDCT on CartPole, one run per seed."""
     rows = []
     for seed in seeds:
-        config = TrainConfig(PPO_ENV, "ppo", leaves=8, steps=steps, seed=seed,
-                             eval_every=max(steps // 10, 1), eval_episodes=5,
-                             learning_rate=3e-4, batch_size=64)
+        config = TrainConfig(
+            PPO_ENV,
+            "ppo",
+            leaves=8,
+            steps=steps,
+            seed=seed,
+            eval_every=max(steps // 10, 1),
+            eval_episodes=5,
+            learning_rate=3e-4,
+            batch_size=64,
+        )
         with tempfile.TemporaryDirectory() as tmp:
             summary = train_run(config, Path(tmp) / "run", stream=None)
         final = summary["final"]
-        rows.append({"seed": seed, "ir": final["ir"], "torch_float64": final["torch"],
-                     "torch_float32": final["torch_float32"],
-                     "curve": [(e["step"], e["mean"]) for e in summary["evaluations"]],
-                     "train_seconds": summary["train_seconds"],
-                     "steps_per_second": summary["env_steps_per_second"]})
-        print(f"  IDCT-PPO seed {seed}: IR {statistics.mean(final['ir']):.1f} "
-              f"({summary['train_seconds']:.0f} s)", flush=True)
+        rows.append(
+            {
+                "seed": seed,
+                "ir": final["ir"],
+                "torch_float64": final["torch"],
+                "torch_float32": final["torch_float32"],
+                "curve": [(e["step"], e["mean"]) for e in summary["evaluations"]],
+                "train_seconds": summary["train_seconds"],
+                "steps_per_second": summary["env_steps_per_second"],
+            }
+        )
+        print(
+            f"  IDCT-PPO seed {seed}: IR {statistics.mean(final['ir']):.1f} "
+            f"({summary['train_seconds']:.0f} s)",
+            flush=True,
+        )
     finals = [statistics.mean(r["ir"]) for r in rows]
-    return {"env": PPO_ENV, "leaves": 8, "steps": steps, "per_seed": rows,
-            "ir_return": {"min": min(finals), "median": statistics.median(finals),
-                          "max": max(finals)},
-            "torch_equals_ir": all(r["ir"] == r["torch_float64"] for r in rows),
-            "seconds_median": statistics.median(r["train_seconds"] for r in rows),
-            "steps_per_second_median": statistics.median(r["steps_per_second"] for r in rows)}
+    return {
+        "env": PPO_ENV,
+        "leaves": 8,
+        "steps": steps,
+        "per_seed": rows,
+        "ir_return": {"min": min(finals), "median": statistics.median(finals), "max": max(finals)},
+        "torch_equals_ir": all(r["ir"] == r["torch_float64"] for r in rows),
+        "seconds_median": statistics.median(r["train_seconds"] for r in rows),
+        "steps_per_second_median": statistics.median(r["steps_per_second"] for r in rows),
+    }
 
 
 def plot_curves(rows: list[dict[str, Any]], title: str, out: Path) -> None:
@@ -117,23 +145,35 @@ def main() -> int:
     out = RESULTS / ("train-quick.json" if args.quick else "train.json")
     result = json.loads(out.read_text()) if out.exists() else {}
     if args.part in ("throughput", "all"):
-        speed = result["throughput"] = throughput(400 if args.quick else 2000,
-                                                  1 if args.quick else 3)
-        print(f"SAC env steps/s on {ENV}: ICCT actor {speed['icct_steps_per_s']:.1f}, MLP "
-              f"actor {speed['mlp_steps_per_s']:.1f}, ratio {speed['ratio']:.2f}", flush=True)
+        speed = result["throughput"] = throughput(
+            400 if args.quick else 2000, 1 if args.quick else 3
+        )
+        print(
+            f"SAC env steps/s on {ENV}: ICCT actor {speed['icct_steps_per_s']:.1f}, MLP "
+            f"actor {speed['mlp_steps_per_s']:.1f}, ratio {speed['ratio']:.2f}",
+            flush=True,
+        )
     if args.part in ("idct_ppo", "all"):
         seeds = [0, 1] if args.quick else list(range(10))
         ppo = result["idct_ppo"] = idct_ppo(1024 if args.quick else 50_000, seeds)
-        plot_curves(ppo["per_seed"], f"{PPO_ENV}: PPO with an 8-leaf IDCT",
-                    RESULTS / ("train-quick_idct_ppo.png" if args.quick
-                               else "train_idct_ppo.png"))
+        plot_curves(
+            ppo["per_seed"],
+            f"{PPO_ENV}: PPO with an 8-leaf IDCT",
+            RESULTS / ("train-quick_idct_ppo.png" if args.quick else "train_idct_ppo.png"),
+        )
         r = ppo["ir_return"]
-        print(f"IDCT-PPO on {PPO_ENV}, {len(seeds)} seeds x {ppo['steps']} steps: IR return "
-              f"min/median/max {r['min']:.1f}/{r['median']:.1f}/{r['max']:.1f}, "
-              f"{ppo['seconds_median']:.0f} s and {ppo['steps_per_second_median']:.0f} "
-              f"steps/s per run (median)")
-    result["machine"] = {"cpus": os.cpu_count(), "python": platform.python_version(),
-                         "torch": torch.__version__, "load": os.getloadavg()}
+        print(
+            f"IDCT-PPO on {PPO_ENV}, {len(seeds)} seeds x {ppo['steps']} steps: IR return "
+            f"min/median/max {r['min']:.1f}/{r['median']:.1f}/{r['max']:.1f}, "
+            f"{ppo['seconds_median']:.0f} s and {ppo['steps_per_second_median']:.0f} "
+            f"steps/s per run (median)"
+        )
+    result["machine"] = {
+        "cpus": os.cpu_count(),
+        "python": platform.python_version(),
+        "torch": torch.__version__,
+        "load": os.getloadavg(),
+    }
     out.write_text(json.dumps(result, indent=2) + "\n")
     print(f"wrote {out}")
     return 0

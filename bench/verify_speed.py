@@ -82,8 +82,10 @@ def leaf_value_range(policy: Policy, j: int) -> tuple[float, float]:
     from icct.ir import evaluate
 
     r = output_range(policy)[j]
-    return (float(evaluate(policy, r.min.witness, raw=True)[j]),
-            float(evaluate(policy, r.max.witness, raw=True)[j]))
+    return (
+        float(evaluate(policy, r.min.witness, raw=True)[j]),
+        float(evaluate(policy, r.max.witness, raw=True)[j]),
+    )
 
 
 def cvxpy_linf(policy: Policy, x0: np.ndarray, j: int) -> tuple[float, int]:
@@ -101,8 +103,13 @@ def cvxpy_linf(policy: Policy, x0: np.ndarray, j: int) -> tuple[float, int]:
             if threshold is None:
                 continue
             x, t = cp.Variable(len(x0)), cp.Variable()
-            cons = [x - x0 <= t, x0 - x <= t, x >= lo, x <= hi,
-                    sign * (c @ x + leaf.bias) >= sign * threshold]
+            cons = [
+                x - x0 <= t,
+                x0 - x <= t,
+                x >= lo,
+                x <= hi,
+                sign * (c @ x + leaf.bias) >= sign * threshold,
+            ]
             prob = cp.Problem(cp.Minimize(t), cons)
             prob.solve()
             solved += 1
@@ -164,10 +171,14 @@ def veritas_case(rng: np.random.Generator, repeats: int, min_run: float) -> dict
     for _ in range(5):
         lo = rng.uniform(-3, 0, size=n).astype(np.float32).astype(np.float64)
         hi = (lo + rng.uniform(0.5, 3, size=n)).astype(np.float32).astype(np.float64)
-        box = {inp.name: (float(a), float(b)) for inp, a, b in zip(policy.inputs, lo, hi,
-                                                                  strict=True)}
-        vbox = {f: veritas.Interval(float(lo[f]), float(np.nextafter(hi[f], np.inf)))
-                for f in range(n) if f <= at.get_maximum_feat_id()}
+        box = {
+            inp.name: (float(a), float(b)) for inp, a, b in zip(policy.inputs, lo, hi, strict=True)
+        }
+        vbox = {
+            f: veritas.Interval(float(lo[f]), float(np.nextafter(hi[f], np.inf)))
+            for f in range(n)
+            if f <= at.get_maximum_feat_id()
+        }
 
         def run_veritas(vbox: dict[int, Any] = vbox) -> tuple[float, float]:
             out = []
@@ -183,12 +194,23 @@ def veritas_case(rng: np.random.Generator, repeats: int, min_run: float) -> dict
         t_ours = seconds_per_call(lambda b=box: output_range(policy, b), repeats, min_run)
         t_ver = seconds_per_call(run_veritas, repeats, min_run)
         agree = bool(np.allclose([ours.min.value, ours.max.value], got, rtol=0, atol=1e-12))
-        rows.append({"ours": [ours.min.value, ours.max.value], "veritas": list(got),
-                     "agree_1e-12": agree, "ours_seconds": t_ours, "veritas_seconds": t_ver})
-    return {"tree_leaves": stats(policy).leaves, "boxes": rows,
-            "all_agree": all(r["agree_1e-12"] for r in rows),
-            "median_ratio_veritas_over_ours": float(np.median(
-                [r["veritas_seconds"] / r["ours_seconds"] for r in rows]))}
+        rows.append(
+            {
+                "ours": [ours.min.value, ours.max.value],
+                "veritas": list(got),
+                "agree_1e-12": agree,
+                "ours_seconds": t_ours,
+                "veritas_seconds": t_ver,
+            }
+        )
+    return {
+        "tree_leaves": stats(policy).leaves,
+        "boxes": rows,
+        "all_agree": all(r["agree_1e-12"] for r in rows),
+        "median_ratio_veritas_over_ours": float(
+            np.median([r["veritas_seconds"] / r["ours_seconds"] for r in rows])
+        ),
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -201,10 +223,17 @@ def main(argv: list[str] | None = None) -> int:
     batch = 5_000 if args.quick else 20_000
     rng = np.random.default_rng(2024)
     trees = {2**d: icct_tree(rng, depth=d, bound=3.0) for d in DEPTHS}
-    result: dict[str, Any] = {"benchmark": "verify", "quick": args.quick,
-                              "settings": {"repeats": repeats, "min_run_seconds": min_run,
-                                           "allowed": ALLOWED, "batch": batch,
-                                           "baseline_points": n_baseline}}
+    result: dict[str, Any] = {
+        "benchmark": "verify",
+        "quick": args.quick,
+        "settings": {
+            "repeats": repeats,
+            "min_run_seconds": min_run,
+            "allowed": ALLOWED,
+            "batch": batch,
+            "baseline_points": n_baseline,
+        },
+    }
 
     print("output_range (both outputs, whole domain) vs z3 Optimize")
     print(f"{'leaves':>7}{'ours ms':>10}{'z3 ms':>10}{'ratio':>9}  agree")
@@ -216,10 +245,13 @@ def main(argv: list[str] | None = None) -> int:
         t_z3 = time.perf_counter() - start if z3_answer else None
         agree = None
         if z3_answer:
-            agree = all(np.allclose(leaf_value_range(policy, j), z3_answer[j], rtol=1e-12,
-                                    atol=1e-12) for j in range(2))
-        ranges.append({"leaves": leaves, "ours_seconds": t_ours, "z3_seconds": t_z3,
-                       "agree": agree})
+            agree = all(
+                np.allclose(leaf_value_range(policy, j), z3_answer[j], rtol=1e-12, atol=1e-12)
+                for j in range(2)
+            )
+        ranges.append(
+            {"leaves": leaves, "ours_seconds": t_ours, "z3_seconds": t_z3, "agree": agree}
+        )
         ratio = f"{t_z3 / t_ours:9.0f}" if t_z3 else f"{'-':>9}"
         z3_ms = f"{t_z3 * 1e3:10.1f}" if t_z3 else f"{'-':>10}"
         print(f"{leaves:>7}{t_ours * 1e3:10.3f}{z3_ms}{ratio}  {agree}")
@@ -231,8 +263,9 @@ def main(argv: list[str] | None = None) -> int:
     singles = []
     for x in X:
         ours = min_perturbation(policy, x, "throttle", ALLOWED)
-        t_ours = seconds_per_call(lambda x=x: min_perturbation(policy, x, "throttle", ALLOWED),
-                                  repeats, min_run)
+        t_ours = seconds_per_call(
+            lambda x=x: min_perturbation(policy, x, "throttle", ALLOWED), repeats, min_run
+        )
         start = time.perf_counter()
         lp_radius, lps = cvxpy_linf(policy, x, 0)
         t_lp = time.perf_counter() - start
@@ -240,25 +273,38 @@ def main(argv: list[str] | None = None) -> int:
         z3_radius, checks = z3_linf(policy, x, 0)
         t_z3 = time.perf_counter() - start
         r = np.inf if ours.radius is None else ours.radius
-        singles.append({"ours": r, "cvxpy": lp_radius, "z3": z3_radius,
-                        "agree_cvxpy_1e-6": bool(np.isclose(r, lp_radius, rtol=1e-6,
-                                                            atol=1e-7)),
-                        "agree_z3_1e-6": bool(np.isclose(r, z3_radius, rtol=1e-6, atol=1e-7)),
-                        "ours_seconds": t_ours, "cvxpy_seconds": t_lp, "cvxpy_lps": lps,
-                        "z3_seconds": t_z3, "z3_checks": checks})
-    med = {k: float(np.median([s[k] for s in singles]))
-           for k in ("ours_seconds", "cvxpy_seconds", "z3_seconds")}
-    result["min_perturbation_single"] = {"points": singles, "median": med,
-                                         "ratio_cvxpy_over_ours": med["cvxpy_seconds"] /
-                                         med["ours_seconds"],
-                                         "ratio_z3_over_ours": med["z3_seconds"] /
-                                         med["ours_seconds"]}
-    print(f"  ours {med['ours_seconds'] * 1e3:.2f} ms, cvxpy per leaf "
-          f"{med['cvxpy_seconds'] * 1e3:.0f} ms ({med['cvxpy_seconds'] / med['ours_seconds']:.0f}"
-          f"x), z3 binary search {med['z3_seconds'] * 1e3:.0f} ms "
-          f"({med['z3_seconds'] / med['ours_seconds']:.0f}x); agree with cvxpy: "
-          f"{all(s['agree_cvxpy_1e-6'] for s in singles)}, with z3: "
-          f"{all(s['agree_z3_1e-6'] for s in singles)}")
+        singles.append(
+            {
+                "ours": r,
+                "cvxpy": lp_radius,
+                "z3": z3_radius,
+                "agree_cvxpy_1e-6": bool(np.isclose(r, lp_radius, rtol=1e-6, atol=1e-7)),
+                "agree_z3_1e-6": bool(np.isclose(r, z3_radius, rtol=1e-6, atol=1e-7)),
+                "ours_seconds": t_ours,
+                "cvxpy_seconds": t_lp,
+                "cvxpy_lps": lps,
+                "z3_seconds": t_z3,
+                "z3_checks": checks,
+            }
+        )
+    med = {
+        k: float(np.median([s[k] for s in singles]))
+        for k in ("ours_seconds", "cvxpy_seconds", "z3_seconds")
+    }
+    result["min_perturbation_single"] = {
+        "points": singles,
+        "median": med,
+        "ratio_cvxpy_over_ours": med["cvxpy_seconds"] / med["ours_seconds"],
+        "ratio_z3_over_ours": med["z3_seconds"] / med["ours_seconds"],
+    }
+    print(
+        f"  ours {med['ours_seconds'] * 1e3:.2f} ms, cvxpy per leaf "
+        f"{med['cvxpy_seconds'] * 1e3:.0f} ms ({med['cvxpy_seconds'] / med['ours_seconds']:.0f}"
+        f"x), z3 binary search {med['z3_seconds'] * 1e3:.0f} ms "
+        f"({med['z3_seconds'] / med['ours_seconds']:.0f}x); agree with cvxpy: "
+        f"{all(s['agree_cvxpy_1e-6'] for s in singles)}, with z3: "
+        f"{all(s['agree_z3_1e-6'] for s in singles)}"
+    )
 
     print("\nmin_perturbation_batch (L∞) throughput")
     print(f"{'leaves':>7}{'points':>8}{'points/s':>12}{'us/point':>10}{'ns/(node*input)':>17}")
@@ -266,19 +312,32 @@ def main(argv: list[str] | None = None) -> int:
     for leaves, policy in trees.items():
         n = batch if leaves <= 64 else max(500, batch // (leaves // 16))
         Xb = rng.uniform(-3, 3, size=(n, 12))
-        t = seconds_per_call(lambda p=policy, X=Xb: min_perturbation_batch(
-            p, X, "throttle", ALLOWED), max(1, repeats - 2), min_run)
+        t = seconds_per_call(
+            lambda p=policy, X=Xb: min_perturbation_batch(p, X, "throttle", ALLOWED),
+            max(1, repeats - 2),
+            min_run,
+        )
         nodes = len(policy.nodes)
-        batches.append({"leaves": leaves, "nodes": nodes, "points": n, "seconds": t,
-                        "points_per_s": n / t,
-                        "ns_per_point_node_input": t / n / nodes / 12 * 1e9})
-        print(f"{leaves:>7}{n:>8}{n / t:>12,.0f}{t / n * 1e6:>10.1f}"
-              f"{t / n / nodes / 12 * 1e9:>17.2f}")
+        batches.append(
+            {
+                "leaves": leaves,
+                "nodes": nodes,
+                "points": n,
+                "seconds": t,
+                "points_per_s": n / t,
+                "ns_per_point_node_input": t / n / nodes / 12 * 1e9,
+            }
+        )
+        print(
+            f"{leaves:>7}{n:>8}{n / t:>12,.0f}{t / n * 1e6:>10.1f}{t / n / nodes / 12 * 1e9:>17.2f}"
+        )
     result["min_perturbation_batch"] = batches
 
     print("\ncheck: a box-shaped property, leaf boxes vs z3")
-    text = ('[[property]]\nname = "bounded throttle near the origin"\n'
-            'assume = "-1 <= s0 <= 1 and -1 <= s1 <= 1"\nguarantee = "throttle <= 0.999"\n')
+    text = (
+        '[[property]]\nname = "bounded throttle near the origin"\n'
+        'assume = "-1 <= s0 <= 1 and -1 <= s1 <= 1"\nguarantee = "throttle <= 0.999"\n'
+    )
     checks_rows = []
     for leaves, policy in trees.items():
         props = loads_properties(policy, text)
@@ -287,11 +346,20 @@ def main(argv: list[str] | None = None) -> int:
         smt = check(policy, props, method="smt")[0]
         t_smt = time.perf_counter() - start
         box = check(policy, props)[0]
-        checks_rows.append({"leaves": leaves, "box_seconds": t_box, "smt_seconds": t_smt,
-                            "box_status": box.status, "smt_status": smt.status,
-                            "agree": box.status == smt.status})
-        print(f"{leaves:>7} leaves: box {t_box * 1e3:8.2f} ms ({box.status}), z3 "
-              f"{t_smt * 1e3:8.1f} ms ({smt.status}), ratio {t_smt / t_box:.0f}")
+        checks_rows.append(
+            {
+                "leaves": leaves,
+                "box_seconds": t_box,
+                "smt_seconds": t_smt,
+                "box_status": box.status,
+                "smt_status": smt.status,
+                "agree": box.status == smt.status,
+            }
+        )
+        print(
+            f"{leaves:>7} leaves: box {t_box * 1e3:8.2f} ms ({box.status}), z3 "
+            f"{t_smt * 1e3:8.1f} ms ({smt.status}), ratio {t_smt / t_box:.0f}"
+        )
     result["check"] = checks_rows
 
     print("\noutput_range vs dtai-veritas on a constant-leaf sklearn tree (depth 10)")
@@ -299,12 +367,19 @@ def main(argv: list[str] | None = None) -> int:
     if "skipped" in ver:
         print(f"  skipped: {ver['skipped']}")
     else:
-        print(f"  {ver['tree_leaves']} leaves, {len(ver['boxes'])} boxes: all agree "
-              f"{ver['all_agree']}, veritas/ours time {ver['median_ratio_veritas_over_ours']:.2f}")
+        print(
+            f"  {ver['tree_leaves']} leaves, {len(ver['boxes'])} boxes: all agree "
+            f"{ver['all_agree']}, veritas/ours time {ver['median_ratio_veritas_over_ours']:.2f}"
+        )
 
-    result["environment"] = {"python": platform.python_version(), "numpy": np.__version__,
-                             "z3": z3.get_version_string(), "cvxpy": cp.__version__,
-                             "platform": platform.platform(), "cpus": os.cpu_count()}
+    result["environment"] = {
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "z3": z3.get_version_string(),
+        "cvxpy": cp.__version__,
+        "platform": platform.platform(),
+        "cpus": os.cpu_count(),
+    }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2, default=float) + "\n")
     print(f"\nwrote {args.out}")

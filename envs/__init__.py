@@ -26,8 +26,9 @@ _OWN: dict[str, tuple[str, int, dict[str, object]]] = {
 def _register() -> None:
     for env_id, (entry_point, steps, kwargs) in _OWN.items():
         if env_id not in gymnasium.registry:
-            gymnasium.register(id=env_id, entry_point=entry_point, max_episode_steps=steps,
-                               kwargs=kwargs)
+            gymnasium.register(
+                id=env_id, entry_point=entry_point, max_episode_steps=steps, kwargs=kwargs
+            )
     register_sumo_envs()
 
 

@@ -48,12 +48,16 @@ FEATURES: tuple[Input, ...] = (
     Input("yaw_rate", "rad/s", description="+ U(±0.05) noise"),
     Input("lateral_position_rate", "m/s", description="dy/dt (world frame) + U(±0.05) noise"),
     Input("heading_rate", "rad/s", description="dψ/dt (= yaw rate) + U(±0.05) noise"),
-    Input("lateral_acceleration", "m/s^2",
-          description="d(lateral speed)/dt + U(±0.05) noise"),
+    Input("lateral_acceleration", "m/s^2", description="d(lateral speed)/dt + U(±0.05) noise"),
     Input("yaw_acceleration", "rad/s^2", description="d(yaw rate)/dt + U(±0.05) noise"),
     Input("lane_center_y", "m", description="y of the lane centre beside the ego (no noise)"),
-    Input("lane_heading", "rad", _HEADING_LOW, _HEADING_HIGH,
-          description="heading of the lane at the ego's position (no noise)"),
+    Input(
+        "lane_heading",
+        "rad",
+        _HEADING_LOW,
+        _HEADING_HIGH,
+        description="heading of the lane at the ego's position (no noise)",
+    ),
     Input("reference_zero_0", "", 0.0, 0.0, description="always 0 (highway-env pads to 4)"),
     Input("reference_zero_1", "", 0.0, 0.0, description="always 0 (highway-env pads to 4)"),
 )
@@ -81,16 +85,18 @@ class LaneKeeping(LaneKeepingEnv):
 
     def _observe(self) -> np.ndarray:
         obs = self.observation_type.observe()
-        return np.concatenate([obs["state"][:, 0], obs["derivative"][:, 0],
-                               obs["reference_state"][:, 0]]).astype(np.float64)
+        return np.concatenate(
+            [obs["state"][:, 0], obs["derivative"][:, 0], obs["reference_state"][:, 0]]
+        ).astype(np.float64)
 
     def _reset(self) -> None:
         self.trajectory: list[Any] = []  # highway-env's buffers, kept for rendering
         self.interval_trajectory: list[Any] = []
         super()._reset()
 
-    def reset(self, *, seed: int | None = None,
-              options: dict | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+    def reset(
+        self, *, seed: int | None = None, options: dict | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed, options=options)
         return self._observe(), {}
 

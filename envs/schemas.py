@@ -34,34 +34,68 @@ SCHEMAS: dict[str, Schema] = {
     "InvertedPendulum-v5": Schema(
         inputs=(
             Input("cart_position", "m", -1.0, 1.0, description="slider position"),
-            Input("pole_angle", "rad", -0.2, 0.2,
-                  description="hinge angle from upright (the episode ends beyond 0.2)"),
-            Input("cart_velocity", "m/s", -10.0, 10.0,
-                  description="operating envelope (random episodes stay within ±2)"),
-            Input("pole_angular_velocity", "rad/s", -10.0, 10.0,
-                  description="operating envelope (random episodes stay within ±5)"),
+            Input(
+                "pole_angle",
+                "rad",
+                -0.2,
+                0.2,
+                description="hinge angle from upright (the episode ends beyond 0.2)",
+            ),
+            Input(
+                "cart_velocity",
+                "m/s",
+                -10.0,
+                10.0,
+                description="operating envelope (random episodes stay within ±2)",
+            ),
+            Input(
+                "pole_angular_velocity",
+                "rad/s",
+                -10.0,
+                10.0,
+                description="operating envelope (random episodes stay within ±5)",
+            ),
         ),
         outputs=(Output("force", "N", description="force on the cart"),),
     ),
     "LunarLanderContinuous-v3": Schema(
         inputs=(
-            Input("x", "", -1.0, 1.0, description="horizontal position over the pad, in half "
-                  "screen widths (the episode ends at |x| >= 1)"),
-            Input("y", "", -2.5, 2.5, description="height over the pad, in half screen "
-                  "heights (envelope: gymnasium's observation bounds)"),
+            Input(
+                "x",
+                "",
+                -1.0,
+                1.0,
+                description="horizontal position over the pad, in half "
+                "screen widths (the episode ends at |x| >= 1)",
+            ),
+            Input(
+                "y",
+                "",
+                -2.5,
+                2.5,
+                description="height over the pad, in half screen "
+                "heights (envelope: gymnasium's observation bounds)",
+            ),
             Input("vx", "", -10.0, 10.0, description="horizontal speed (envelope)"),
             Input("vy", "", -10.0, 10.0, description="vertical speed (envelope)"),
-            Input("angle", "rad", -2 * math.pi, 2 * math.pi,
-                  description="lander angle, not wrapped (envelope)"),
-            Input("angular_velocity", "", -10.0, 10.0,
-                  description="20·ω/FPS (envelope)"),
+            Input(
+                "angle",
+                "rad",
+                -2 * math.pi,
+                2 * math.pi,
+                description="lander angle, not wrapped (envelope)",
+            ),
+            Input("angular_velocity", "", -10.0, 10.0, description="20·ω/FPS (envelope)"),
             Input("left_leg_contact", "", 0.0, 1.0, description="1 when touching the ground"),
             Input("right_leg_contact", "", 0.0, 1.0, description="1 when touching the ground"),
         ),
         outputs=(
             Output("main_engine", "", description="<= 0: off; 0..1: throttle 50%..100%"),
-            Output("lateral_engine", "",
-                   description="< -0.5: left booster, > 0.5: right booster, else off"),
+            Output(
+                "lateral_engine",
+                "",
+                description="< -0.5: left booster, > 0.5: right booster, else off",
+            ),
         ),
     ),
     "CartPole-v1": Schema(

@@ -87,8 +87,9 @@ def _leaf_label(policy: Policy, i: int, numbers: Numbers) -> list[str]:
     return lines
 
 
-def to_dot(policy: Policy, *, precision: int | str | None = 4,
-           highlight: Sequence[float] | None = None) -> str:
+def to_dot(
+    policy: Policy, *, precision: int | str | None = 4, highlight: Sequence[float] | None = None
+) -> str:
     """DOT text for ``policy``. ``precision``: significant digits of the numbers
     (``"exact"`` or ``None``: exact); thresholds get more digits whenever fewer would
     misstate a decision (see ``export.numbers``). ``highlight``: one input vector whose
@@ -102,15 +103,19 @@ def to_dot(policy: Policy, *, precision: int | str | None = 4,
         except Exception as exc:  # IRError: wrong length or not numbers
             raise ExportError(f"highlight: {exc}") from None
         x = [float(v) for v in highlight]
-        shown = ", ".join(f"{name_text(inp.name)}={numbers.value(v)}"
-                          for inp, v in zip(policy.inputs, x, strict=True))
+        shown = ", ".join(
+            f"{name_text(inp.name)}={numbers.value(v)}"
+            for inp, v in zip(policy.inputs, x, strict=True)
+        )
         result = evaluate(policy, x)
         if policy.is_discrete:
             assert policy.actions is not None
             got = f"action {name_text(policy.actions[int(result)])}"
         else:
-            got = ", ".join(f"{name_text(o.name)} = {numbers.value(float(v))}"
-                            for o, v in zip(policy.outputs, result, strict=True))
+            got = ", ".join(
+                f"{name_text(o.name)} = {numbers.value(float(v))}"
+                for o, v in zip(policy.outputs, result, strict=True)
+            )
         note = "" if in_domain(policy, x) else " (outside the declared domain)"
         caption.append(f"highlighted input: {shown}{note}")
         caption.append(f"deployed: {got}")
@@ -118,14 +123,18 @@ def to_dot(policy: Policy, *, precision: int | str | None = 4,
     leaves = policy.leaf_ids()
     dead_leaves = [i for i in leaves if i not in live]
     if dead_leaves:
-        caption.append(f"{len(leaves) - len(dead_leaves)} of {len(leaves)} leaves are reached "
-                       f"from the declared domain; grey: never reached "
-                       f"(leaf {', '.join(map(str, dead_leaves))})")
+        caption.append(
+            f"{len(leaves) - len(dead_leaves)} of {len(leaves)} leaves are reached "
+            f"from the declared domain; grey: never reached "
+            f"(leaf {', '.join(map(str, dead_leaves))})"
+        )
     dead = f', color="{DEAD_COLOUR}", fontcolor="{DEAD_COLOUR}"'
-    lines = [f"digraph {_q(policy.name)} {{",
-             f"  graph [label={_label(caption)}, labelloc=t, fontname=\"Helvetica\"];",
-             '  node [shape=box, style="rounded", fontname="Helvetica", fontsize=11];',
-             '  edge [fontname="Helvetica", fontsize=10];']
+    lines = [
+        f"digraph {_q(policy.name)} {{",
+        f'  graph [label={_label(caption)}, labelloc=t, fontname="Helvetica"];',
+        '  node [shape=box, style="rounded", fontname="Helvetica", fontsize=11];',
+        '  edge [fontname="Helvetica", fontsize=10];',
+    ]
     for i, node in enumerate(policy.nodes):
         on = i in visited
         if isinstance(node, Split):
@@ -157,8 +166,13 @@ def to_dot(policy: Policy, *, precision: int | str | None = 4,
     return "\n".join(lines) + "\n"
 
 
-def render(policy: Policy, fmt: str = "svg", *, precision: int | str | None = 4,
-           highlight: Sequence[float] | None = None) -> bytes:
+def render(
+    policy: Policy,
+    fmt: str = "svg",
+    *,
+    precision: int | str | None = 4,
+    highlight: Sequence[float] | None = None,
+) -> bytes:
     """The picture as SVG or PNG bytes, drawn by Graphviz's ``dot`` program.
 
     ExportError when ``dot`` is not installed (it names the package to install) or fails.
@@ -166,17 +180,21 @@ def render(policy: Policy, fmt: str = "svg", *, precision: int | str | None = 4,
     if fmt not in FORMATS:
         raise ExportError(f"format must be one of {', '.join(FORMATS)}, got {fmt!r}")
     if len(policy.nodes) > MAX_PICTURE_NODES:
-        raise ExportError(f"the policy has {len(policy.nodes):,} nodes; pictures stop at "
-                          f"{MAX_PICTURE_NODES:,} (Graphviz would take minutes): prune it "
-                          "to a narrower domain first, or write it as text (paragraph, "
-                          "rules, markdown) or as dot source")
+        raise ExportError(
+            f"the policy has {len(policy.nodes):,} nodes; pictures stop at "
+            f"{MAX_PICTURE_NODES:,} (Graphviz would take minutes): prune it "
+            "to a narrower domain first, or write it as text (paragraph, "
+            "rules, markdown) or as dot source"
+        )
     source = to_dot(policy, precision=precision, highlight=highlight)
     try:
         return graphviz.Source(source).pipe(format=fmt, engine="dot")
     except graphviz.ExecutableNotFound:
-        raise ExportError("Graphviz's 'dot' program was not found on PATH; install Graphviz "
-                          "(Debian/Ubuntu: sudo apt-get install graphviz; macOS: brew "
-                          "install graphviz) or use the dot/text formats") from None
+        raise ExportError(
+            "Graphviz's 'dot' program was not found on PATH; install Graphviz "
+            "(Debian/Ubuntu: sudo apt-get install graphviz; macOS: brew "
+            "install graphviz) or use the dot/text formats"
+        ) from None
     except graphviz.CalledProcessError as exc:
         detail = (exc.stderr or b"").decode("utf-8", "replace").strip().splitlines()
         last = detail[-1].removeprefix("Error: ") if detail else str(exc)

@@ -15,23 +15,100 @@ from collections.abc import Iterable
 
 from .errors import ExportError
 
-C_KEYWORDS = frozenset((
-    "auto", "break", "case", "char", "const", "continue", "default", "do", "double", "else",
-    "enum", "extern", "float", "for", "goto", "if", "inline", "int", "long", "register",
-    "restrict", "return", "short", "signed", "sizeof", "static", "struct", "switch", "typedef",
-    "union", "unsigned", "void", "volatile", "while", "_Bool", "_Complex", "_Imaginary",
-    "_Alignas", "_Alignof", "_Atomic", "_Generic", "_Noreturn", "_Static_assert",
-    "_Thread_local", "alignas", "alignof", "bool", "constexpr", "false", "nullptr",
-    "static_assert", "thread_local", "true", "typeof", "typeof_unqual",
-))
+C_KEYWORDS = frozenset(
+    (
+        "auto",
+        "break",
+        "case",
+        "char",
+        "const",
+        "continue",
+        "default",
+        "do",
+        "double",
+        "else",
+        "enum",
+        "extern",
+        "float",
+        "for",
+        "goto",
+        "if",
+        "inline",
+        "int",
+        "long",
+        "register",
+        "restrict",
+        "return",
+        "short",
+        "signed",
+        "sizeof",
+        "static",
+        "struct",
+        "switch",
+        "typedef",
+        "union",
+        "unsigned",
+        "void",
+        "volatile",
+        "while",
+        "_Bool",
+        "_Complex",
+        "_Imaginary",
+        "_Alignas",
+        "_Alignof",
+        "_Atomic",
+        "_Generic",
+        "_Noreturn",
+        "_Static_assert",
+        "_Thread_local",
+        "alignas",
+        "alignof",
+        "bool",
+        "constexpr",
+        "false",
+        "nullptr",
+        "static_assert",
+        "thread_local",
+        "true",
+        "typeof",
+        "typeof_unqual",
+    )
+)
 
 # Headers a generated file with this name would shadow (``-I DIR`` searches DIR first).
-C_HEADERS = frozenset((
-    "assert", "complex", "ctype", "errno", "fenv", "float", "inttypes", "iso646", "limits",
-    "locale", "math", "setjmp", "signal", "stdalign", "stdarg", "stdatomic", "stdbool",
-    "stddef", "stdint", "stdio", "stdlib", "stdnoreturn", "string", "tgmath", "threads",
-    "time", "uchar", "wchar", "wctype",
-))
+C_HEADERS = frozenset(
+    (
+        "assert",
+        "complex",
+        "ctype",
+        "errno",
+        "fenv",
+        "float",
+        "inttypes",
+        "iso646",
+        "limits",
+        "locale",
+        "math",
+        "setjmp",
+        "signal",
+        "stdalign",
+        "stdarg",
+        "stdatomic",
+        "stdbool",
+        "stddef",
+        "stdint",
+        "stdio",
+        "stdlib",
+        "stdnoreturn",
+        "string",
+        "tgmath",
+        "threads",
+        "time",
+        "uchar",
+        "wchar",
+        "wctype",
+    )
+)
 
 _IDENTIFIER = re.compile(r"[A-Za-z][A-Za-z0-9_]*\Z")
 MAX_PREFIX = 63
@@ -45,19 +122,27 @@ def check_prefix(prefix: str, lang: str) -> str:
     header (for C) or of a Python standard module (for Python) it would shadow.
     """
     if not isinstance(prefix, str) or not _IDENTIFIER.match(prefix):
-        raise ExportError(f"prefix {prefix!r} is not a plain identifier: use ASCII letters, "
-                          "digits and '_', starting with a letter (e.g. 'pendulum_ctrl')")
+        raise ExportError(
+            f"prefix {prefix!r} is not a plain identifier: use ASCII letters, "
+            "digits and '_', starting with a letter (e.g. 'pendulum_ctrl')"
+        )
     if len(prefix) > MAX_PREFIX:
         raise ExportError(f"prefix {prefix!r} is longer than {MAX_PREFIX} characters")
     if prefix in C_KEYWORDS or keyword.iskeyword(prefix) or keyword.issoftkeyword(prefix):
-        raise ExportError(f"prefix {prefix!r} is a reserved word in C or Python; "
-                          f"choose another, e.g. '{prefix}_policy'")
+        raise ExportError(
+            f"prefix {prefix!r} is a reserved word in C or Python; "
+            f"choose another, e.g. '{prefix}_policy'"
+        )
     if lang == "c" and prefix in C_HEADERS:
-        raise ExportError(f"prefix {prefix!r} would make {prefix}.h, which shadows the C "
-                          f"standard header <{prefix}.h>; choose another")
+        raise ExportError(
+            f"prefix {prefix!r} would make {prefix}.h, which shadows the C "
+            f"standard header <{prefix}.h>; choose another"
+        )
     if lang == "python" and prefix in sys.stdlib_module_names:
-        raise ExportError(f"prefix {prefix!r} would make {prefix}.py, which shadows the "
-                          f"Python standard module {prefix!r}; choose another")
+        raise ExportError(
+            f"prefix {prefix!r} would make {prefix}.py, which shadows the "
+            f"Python standard module {prefix!r}; choose another"
+        )
     return prefix
 
 

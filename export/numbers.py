@@ -35,10 +35,15 @@ def check_precision(precision: int | str | None) -> int | None:
     means the same)."""
     if precision == "exact":
         return None
-    if precision is not None and (isinstance(precision, bool) or not isinstance(precision, int)
-                                  or not 1 <= precision <= MAX_DIGITS):
-        raise ExportError(f"precision must be a number of significant digits from 1 to "
-                          f"{MAX_DIGITS} (or 'exact'), got {precision!r}")
+    if precision is not None and (
+        isinstance(precision, bool)
+        or not isinstance(precision, int)
+        or not 1 <= precision <= MAX_DIGITS
+    ):
+        raise ExportError(
+            f"precision must be a number of significant digits from 1 to "
+            f"{MAX_DIGITS} (or 'exact'), got {precision!r}"
+        )
     return precision
 
 

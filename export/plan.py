@@ -60,16 +60,20 @@ def flat_preorder(policy: Policy) -> Iterator[tuple[str, int, int, bool]]:
             side = size[node.true] <= size[node.false]
             inner, outer = (node.true, node.false) if side else (node.false, node.true)
             yield "if", i, level, side
-            stack += [("node", outer, level, False), ("end", i, level, side),
-                      ("node", inner, level + 1, False)]
+            stack += [
+                ("node", outer, level, False),
+                ("end", i, level, side),
+                ("node", inner, level + 1, False),
+            ]
         else:
             yield "leaf", i, level, False
 
 
 def nesting(policy: Policy) -> int:
     """The deepest block ``flat_preorder`` opens (0: a single leaf)."""
-    return max((level + 1 for kind, _, level, _ in flat_preorder(policy) if kind == "if"),
-               default=0)
+    return max(
+        (level + 1 for kind, _, level, _ in flat_preorder(policy) if kind == "if"), default=0
+    )
 
 
 def features_read(policy: Policy) -> list[int]:
@@ -93,8 +97,9 @@ def leaf_terms(policy: Policy, i: int) -> list[tuple[float, tuple[tuple[int, flo
     the IR's leaf table; a constant leaf is a bias without terms."""
     table = leaf_table(policy)
     r = table.row[i]
-    return [(float(b), terms) for b, terms in zip(table.bias[r].tolist(), table.terms[r],
-                                                  strict=True)]
+    return [
+        (float(b), terms) for b, terms in zip(table.bias[r].tolist(), table.terms[r], strict=True)
+    ]
 
 
 def deployed(policy: Policy, j: int, value: float) -> float:
@@ -112,8 +117,7 @@ def node_note(policy: Policy, i: int) -> str:
     """Plain description of node ``i`` for a comment (names as in the IR, repr numbers)."""
     node = policy.nodes[i]
     if isinstance(node, Split):
-        return (f"node {i}: {policy.inputs[node.feature].name} {node.op} "
-                f"{node.threshold!r}")
+        return f"node {i}: {policy.inputs[node.feature].name} {node.op} {node.threshold!r}"
     if isinstance(node, CategoricalLeaf):
         assert policy.actions is not None
         return f"leaf {i}: action {policy.actions[argmax(node.probs)]}"
@@ -136,7 +140,11 @@ def preorder(policy: Policy) -> Iterator[tuple[str, int, int]]:
             yield kind, i, level
         elif isinstance(node, Split):
             yield "split", i, level
-            stack += [("end", i, level), ("node", node.false, level + 1),
-                      ("else", i, level), ("node", node.true, level + 1)]
+            stack += [
+                ("end", i, level),
+                ("node", node.false, level + 1),
+                ("else", i, level),
+                ("node", node.true, level + 1),
+            ]
         else:
             yield "leaf", i, level

@@ -46,15 +46,17 @@ import math
 '''
 
 
-def generate_python(policy: Policy, *, prefix: str = "policy", mode: str = "auto",
-                    domain_check: bool = True) -> dict[str, str]:
+def generate_python(
+    policy: Policy, *, prefix: str = "policy", mode: str = "auto", domain_check: bool = True
+) -> dict[str, str]:
     """``{"<prefix>.py": source}`` for ``policy``; ``mode`` and ``domain_check`` as for
     ``generate_c`` (nested up to ``AUTO_NODES`` nodes in auto mode, table-driven beyond)."""
     check_prefix(prefix, "python")
     chosen = choose_mode(policy, mode, AUTO_NODES)
     if chosen == "nested" and nesting(policy) > NESTED_LIMIT:  # needs 2**90 nodes
-        raise ExportError(f"nested Python code is limited to {NESTED_LIMIT} levels: use "
-                          "mode 'table'")
+        raise ExportError(
+            f"nested Python code is limited to {NESTED_LIMIT} levels: use mode 'table'"
+        )
     return {f"{prefix}.py": _Writer(policy, chosen, domain_check).module()}
 
 
@@ -68,52 +70,78 @@ class _Writer:
     def module(self) -> str:
         p = self.p
         result = "action_index" if p.is_discrete else "outputs"
-        proba = ("\nproba(x) -> (status, class probabilities of the leaf reached);"
-                 if p.is_discrete else "")
-        status = ("status is 0 when every input the policy reads is finite and inside its\n"
-                  "declared domain, 1 otherwise (the result is computed by the IR semantics\n"
-                  "either way; inputs it never reads cannot change it)."
-                  if self.domain_check else
-                  "Generated WITHOUT the domain check (unsafe): status is always 0, even for\n"
-                  "NaN or out-of-domain inputs.")
-        lines = [_HEAD.format(result=result, proba=proba, status=status).rstrip("\n"), "",
-                 f"# policy: {py_comment(p.name)} ({self.mode} mode"
-                 f"{'' if self.domain_check else ', no domain check'})",
-                 f'IR_SHA256 = "{digest(p)}"',
-                 f"INPUTS = ({''.join(py_string(n) + ', ' for n in p.input_names)})",
-                 f"N_IN = {self.n}"]
+        proba = (
+            "\nproba(x) -> (status, class probabilities of the leaf reached);"
+            if p.is_discrete
+            else ""
+        )
+        status = (
+            "status is 0 when every input the policy reads is finite and inside its\n"
+            "declared domain, 1 otherwise (the result is computed by the IR semantics\n"
+            "either way; inputs it never reads cannot change it)."
+            if self.domain_check
+            else "Generated WITHOUT the domain check (unsafe): status is always 0, even for\n"
+            "NaN or out-of-domain inputs."
+        )
+        lines = [
+            _HEAD.format(result=result, proba=proba, status=status).rstrip("\n"),
+            "",
+            f"# policy: {py_comment(p.name)} ({self.mode} mode"
+            f"{'' if self.domain_check else ', no domain check'})",
+            f'IR_SHA256 = "{digest(p)}"',
+            f"INPUTS = ({''.join(py_string(n) + ', ' for n in p.input_names)})",
+            f"N_IN = {self.n}",
+        ]
         if p.is_discrete:
             assert p.actions is not None
             lines += [f"ACTIONS = ({''.join(py_string(a) + ', ' for a in p.actions)})"]
         else:
-            lines += [f"OUTPUTS = ({''.join(py_string(n) + ', ' for n in p.output_names)})",
-                      f"N_OUT = {len(p.outputs)}"]
-        lines += ["", "", "def _real(v):",
-                  "    if isinstance(v, (str, bytes, bytearray)):",
-                  '        raise TypeError(f"inputs must be real numbers, got {v!r}")',
-                  "    return float(v)", "", "",
-                  "def _inputs(x):",
-                  "    values = [v if type(v) is float else _real(v) for v in x]",
-                  "    if len(values) != N_IN:",
-                  '        raise ValueError(f"expected {N_IN} inputs, got {len(values)}")',
-                  "    return values", "", ""]
+            lines += [
+                f"OUTPUTS = ({''.join(py_string(n) + ', ' for n in p.output_names)})",
+                f"N_OUT = {len(p.outputs)}",
+            ]
+        lines += [
+            "",
+            "",
+            "def _real(v):",
+            "    if isinstance(v, (str, bytes, bytearray)):",
+            '        raise TypeError(f"inputs must be real numbers, got {v!r}")',
+            "    return float(v)",
+            "",
+            "",
+            "def _inputs(x):",
+            "    values = [v if type(v) is float else _real(v) for v in x]",
+            "    if len(values) != N_IN:",
+            '        raise ValueError(f"expected {N_IN} inputs, got {len(values)}")',
+            "    return values",
+            "",
+            "",
+        ]
         if self.mode == "table":
             lines += self.table_code()
         else:
             lines += self.nested_code()
-        lines += ["", "", "def evaluate_batch(rows):",
-                  '    """(statuses, results) for many inputs, one entry per row."""',
-                  "    statuses, results = [], []",
-                  "    one, add_status, add_result = evaluate, statuses.append, results.append",
-                  "    for x in rows:",
-                  "        status, result = one(x)",
-                  "        add_status(status)",
-                  "        add_result(result)",
-                  "    return statuses, results"]
+        lines += [
+            "",
+            "",
+            "def evaluate_batch(rows):",
+            '    """(statuses, results) for many inputs, one entry per row."""',
+            "    statuses, results = [], []",
+            "    one, add_status, add_result = evaluate, statuses.append, results.append",
+            "    for x in rows:",
+            "        status, result = one(x)",
+            "        add_status(status)",
+            "        add_result(result)",
+            "    return statuses, results",
+        ]
         if p.is_discrete:
-            lines += ["", "", "def action_name(action):",
-                      '    """The name of an action index (IndexError when out of range)."""',
-                      "    return ACTIONS[action]"]
+            lines += [
+                "",
+                "",
+                "def action_name(action):",
+                '    """The name of an action index (IndexError when out of range)."""',
+                "    return ACTIONS[action]",
+            ]
         return "\n".join(lines) + "\n"
 
     def unpack(self, indent: str = "    ") -> list[str]:
@@ -125,14 +153,19 @@ class _Writer:
             return [f"{indent}_inputs(x)"]
         read = features_read(self.p)
         names = "".join(f"x{i}, " if i in read else "_, " for i in range(self.n))
-        lines = [f"{indent}try:", f"{indent}    {names}= x",
-                 f"{indent}except (TypeError, ValueError):",
-                 f"{indent}    {names}= _inputs(x)"]
+        lines = [
+            f"{indent}try:",
+            f"{indent}    {names}= x",
+            f"{indent}except (TypeError, ValueError):",
+            f"{indent}    {names}= _inputs(x)",
+        ]
         if read:
             test = " and ".join(f"type(x{i}) is float" for i in read)
-            lines += [f"{indent}if not ({test}):",
-                      f"{indent}    {''.join(f'x{i}, ' for i in read)}= "
-                      f"{''.join(f'_real(x{i}), ' for i in read)}"]
+            lines += [
+                f"{indent}if not ({test}):",
+                f"{indent}    {''.join(f'x{i}, ' for i in read)}= "
+                f"{''.join(f'_real(x{i}), ' for i in read)}",
+            ]
         return lines
 
     def status(self, var: str = "x{i}") -> str:
@@ -159,25 +192,48 @@ class _Writer:
     def result(self, indent: str) -> list[str]:
         if self.p.is_discrete:
             return [f"{indent}return status, a"]
-        return [f"{indent}return status, [" +
-                ", ".join(f"y{j}" for j in range(len(self.p.outputs))) + "]"]
+        return [
+            f"{indent}return status, ["
+            + ", ".join(f"y{j}" for j in range(len(self.p.outputs)))
+            + "]"
+        ]
 
     def proba_table(self) -> list[str]:
-        rows = [f"    {i}: ({''.join(py_float(v) + ', ' for v in node.probs)}),"
-                for i, node in enumerate(self.p.nodes) if isinstance(node, CategoricalLeaf)]
-        return ["# Leaf node id -> its class probabilities.", "_PROBA = {", *rows, "}", "", "",
-                "def proba(x):",
-                '    """(status, class probabilities of the leaf reached) for one input."""',
-                "    values = _inputs(x)", self.status("values[{i}]"),
-                "    return status, list(_PROBA[leaf(values)])"]
+        rows = [
+            f"    {i}: ({''.join(py_float(v) + ', ' for v in node.probs)}),"
+            for i, node in enumerate(self.p.nodes)
+            if isinstance(node, CategoricalLeaf)
+        ]
+        return [
+            "# Leaf node id -> its class probabilities.",
+            "_PROBA = {",
+            *rows,
+            "}",
+            "",
+            "",
+            "def proba(x):",
+            '    """(status, class probabilities of the leaf reached) for one input."""',
+            "    values = _inputs(x)",
+            self.status("values[{i}]"),
+            "    return status, list(_PROBA[leaf(values)])",
+        ]
 
     # ---------------------------------------------------------------- nested mode
     def nested_code(self) -> list[str]:
-        lines = ["def evaluate(x):", '    """(status, result) for one input."""',
-                 *self.unpack(), self.status()]
+        lines = [
+            "def evaluate(x):",
+            '    """(status, result) for one input."""',
+            *self.unpack(),
+            self.status(),
+        ]
         lines += self.nested_body(leaf_id=False)
-        lines += ["", "", "def leaf(x):", '    """IR node id of the leaf reached."""',
-                  *self.unpack()]
+        lines += [
+            "",
+            "",
+            "def leaf(x):",
+            '    """IR node id of the leaf reached."""',
+            *self.unpack(),
+        ]
         lines += self.nested_body(leaf_id=True)
         if self.p.is_discrete:
             lines += ["", "", *self.proba_table()]
@@ -205,8 +261,9 @@ class _Writer:
                         if not terms:
                             lines.append(f"{pad}y{j} = {py_float(deployed(self.p, j, bias))}")
                             continue
-                        lines += _sum_lines(pad, py_float(bias),
-                                            [f"{py_float(c)} * x{f}" for f, c in terms])
+                        lines += _sum_lines(
+                            pad, py_float(bias), [f"{py_float(c)} * x{f}" for f, c in terms]
+                        )
                         t = self.p.outputs[j].transform
                         lines.append(f"{pad}y{j} = {self.transform(t, 'u')}")
                     lines += self.result(pad)
@@ -232,40 +289,68 @@ class _Writer:
                     b = bias if terms else deployed(p, j, bias)
                     outs.append(f"({py_float(b)}, ({ts}))")
                 leaves.append(f"    {i}: ({', '.join(outs)},),")
-        what = ("the deployed action (argmax, lowest index on ties)" if p.is_discrete
-                else "per output (bias, ((feature, coef), ...)), terms added in order, then the\n"
-                   "# transform; without terms the bias is the deployed output itself")
-        lines = ["# One row per IR node: (feature, threshold, false child, true child); a split",
-                 "# goes to the true child iff x[feature] <= threshold; feature -1: a leaf.",
-                 "_NODES = (", *rows, ")",
-                 f"# Leaf node id -> {what}.",
-                 "_LEAVES = {", *leaves, "}", "", "",
-                 "def _route(values):",
-                 "    n = 0",
-                 "    node = _NODES[0]",
-                 "    while node[0] >= 0:",
-                 "        n = node[3] if values[node[0]] <= node[1] else node[2]",
-                 "        node = _NODES[n]",
-                 "    return n", "", "",
-                 "def leaf(x):", '    """IR node id of the leaf reached."""',
-                 "    return _route(_inputs(x))", "", "",
-                 "def evaluate(x):", '    """(status, result) for one input."""',
-                 "    values = _inputs(x)", self.status("values[{i}]")]
+        what = (
+            "the deployed action (argmax, lowest index on ties)"
+            if p.is_discrete
+            else "per output (bias, ((feature, coef), ...)), terms added in order, then the\n"
+            "# transform; without terms the bias is the deployed output itself"
+        )
+        lines = [
+            "# One row per IR node: (feature, threshold, false child, true child); a split",
+            "# goes to the true child iff x[feature] <= threshold; feature -1: a leaf.",
+            "_NODES = (",
+            *rows,
+            ")",
+            f"# Leaf node id -> {what}.",
+            "_LEAVES = {",
+            *leaves,
+            "}",
+            "",
+            "",
+            "def _route(values):",
+            "    n = 0",
+            "    node = _NODES[0]",
+            "    while node[0] >= 0:",
+            "        n = node[3] if values[node[0]] <= node[1] else node[2]",
+            "        node = _NODES[n]",
+            "    return n",
+            "",
+            "",
+            "def leaf(x):",
+            '    """IR node id of the leaf reached."""',
+            "    return _route(_inputs(x))",
+            "",
+            "",
+            "def evaluate(x):",
+            '    """(status, result) for one input."""',
+            "    values = _inputs(x)",
+            self.status("values[{i}]"),
+        ]
         if p.is_discrete:
-            return [*lines, "    a = _LEAVES[_route(values)]", *self.result("    "), "", "",
-                    *self.proba_table()]
-        lines += ["    u = []",
-                  "    for bias, terms in _LEAVES[_route(values)]:",
-                  "        v = bias",
-                  "        for f, c in terms:",
-                  "            v += c * values[f]",
-                  "        u.append((v, not terms))"]
+            return [
+                *lines,
+                "    a = _LEAVES[_route(values)]",
+                *self.result("    "),
+                "",
+                "",
+                *self.proba_table(),
+            ]
+        lines += [
+            "    u = []",
+            "    for bias, terms in _LEAVES[_route(values)]:",
+            "        v = bias",
+            "        for f, c in terms:",
+            "            v += c * values[f]",
+            "        u.append((v, not terms))",
+        ]
         for j, o in enumerate(p.outputs):
             if o.transform.kind == "identity":
                 lines.append(f"    y{j} = u[{j}][0]")
             else:
-                lines += [f"    v, fixed = u[{j}]",
-                          f"    y{j} = v if fixed else {self.transform(o.transform, 'v')}"]
+                lines += [
+                    f"    v, fixed = u[{j}]",
+                    f"    y{j} = v if fixed else {self.transform(o.transform, 'v')}",
+                ]
         return lines + self.result("    ")
 
 
@@ -276,5 +361,5 @@ def _sum_lines(pad: str, bias: str, products: list[str]) -> list[str]:
     lines = []
     for k in range(0, len(products), SUM_CHUNK):
         head = bias if k == 0 else "u"
-        lines.append(f"{pad}u = {' + '.join([head, *products[k:k + SUM_CHUNK]])}")
+        lines.append(f"{pad}u = {' + '.join([head, *products[k : k + SUM_CHUNK]])}")
     return lines

@@ -64,14 +64,16 @@ def conditions(policy: Policy, box: Box, numbers: Numbers) -> tuple[Condition, .
     return tuple(result)
 
 
-def _expression(policy: Policy, bias: float, terms: tuple[tuple[int, float], ...],
-                numbers: Numbers, times: str) -> str:
+def _expression(
+    policy: Policy, bias: float, terms: tuple[tuple[int, float], ...], numbers: Numbers, times: str
+) -> str:
     """``8.5·pole_angle - 1.9·pole_angular_velocity + 0.4``: terms in order, bias last."""
     parts: list[str] = []
     for f, c in terms:
         body = f"{numbers.value(abs(c))}{times}{name_text(policy.inputs[f].name)}"
-        parts.append(("-" if c < 0 else "") + body if not parts
-                     else f"{'-' if c < 0 else '+'} {body}")
+        parts.append(
+            ("-" if c < 0 else "") + body if not parts else f"{'-' if c < 0 else '+'} {body}"
+        )
     if not parts:
         parts.append(numbers.value(bias))
     elif bias != 0:
@@ -85,8 +87,10 @@ def consequences(policy: Policy, leaf: int, numbers: Numbers, times: str = "·")
     if isinstance(node, CategoricalLeaf):
         assert policy.actions is not None
         k = argmax(node.probs)
-        return (f"the action is {name_text(policy.actions[k])} "
-                f"(probability {numbers.value(node.probs[k])})",)
+        return (
+            f"the action is {name_text(policy.actions[k])} "
+            f"(probability {numbers.value(node.probs[k])})",
+        )
     phrases = []
     for j, (bias, terms) in enumerate(leaf_terms(policy, leaf)):
         out = policy.outputs[j]
@@ -102,27 +106,32 @@ def consequences(policy: Policy, leaf: int, numbers: Numbers, times: str = "·")
         else:
             assert t.low is not None and t.high is not None
             how = "clipped to" if t.kind == "clip" else "squashed by tanh into"
-            phrases.append(f"{name} = {expr}, {how} [{numbers.value(t.low)}, "
-                           f"{numbers.value(t.high)}]{unit}")
+            phrases.append(
+                f"{name} = {expr}, {how} [{numbers.value(t.low)}, {numbers.value(t.high)}]{unit}"
+            )
     return tuple(phrases)
 
 
 def rules(policy: Policy, precision: int | str | None = 4, times: str = "·") -> list[Rule]:
     """One rule per leaf some domain input reaches, in node order."""
     numbers = Numbers(policy, precision)
-    return [Rule(leaf, conditions(policy, box, numbers), consequences(policy, leaf, numbers,
-                                                                        times))
-            for leaf, box in leaf_boxes(policy).items()]
+    return [
+        Rule(leaf, conditions(policy, box, numbers), consequences(policy, leaf, numbers, times))
+        for leaf, box in leaf_boxes(policy).items()
+    ]
 
 
-def condition_text(policy: Policy, c: Condition, le: str = "≤", ge: str = "≥",
-                   with_unit: bool = True) -> str:
+def condition_text(
+    policy: Policy, c: Condition, le: str = "≤", ge: str = "≥", with_unit: bool = True
+) -> str:
     inp = policy.inputs[c.feature]
     name = name_text(inp.name)
     unit = f" {unit_text(inp.unit)}" if inp.unit and with_unit else ""
     if c.low is not None and c.high is not None:
-        return (f"{c.low} {le if c.low_closed else '<'} {name} "
-                f"{le if c.high_closed else '<'} {c.high}{unit}")
+        return (
+            f"{c.low} {le if c.low_closed else '<'} {name} "
+            f"{le if c.high_closed else '<'} {c.high}{unit}"
+        )
     if c.low is not None:
         return f"{name} {ge if c.low_closed else '>'} {c.low}{unit}"
     return f"{name} {le if c.high_closed else '<'} {c.high}{unit}"
@@ -131,9 +140,13 @@ def condition_text(policy: Policy, c: Condition, le: str = "≤", ge: str = "≥
 def _domain_text(policy: Policy, numbers: Numbers, le: str = "≤") -> list[str]:
     parts = []
     for i, (inp, iv) in enumerate(zip(policy.inputs, declared_domain(policy), strict=True)):
-        c = Condition(i, None if math.isinf(iv.low) else numbers.boundary(i, iv.low, le=False),
-                      True, None if math.isinf(iv.high) else numbers.boundary(i, iv.high,
-                                                                              le=True), True)
+        c = Condition(
+            i,
+            None if math.isinf(iv.low) else numbers.boundary(i, iv.low, le=False),
+            True,
+            None if math.isinf(iv.high) else numbers.boundary(i, iv.high, le=True),
+            True,
+        )
         if c.low is None and c.high is None:
             parts.append(f"{name_text(inp.name)} unbounded")
         else:
@@ -161,18 +174,25 @@ def unreached(policy: Policy, found: list[Rule]) -> str:
 
 
 def _header(policy: Policy, numbers: Numbers, found: list[Rule]) -> list[str]:
-    lines = [f"Policy {name_text(policy.name)}"
-             + (f": {free_text(policy.description)}" if policy.description else ".")]
-    lines.append("Every input is taken to lie in its declared domain: "
-                 + ", ".join(_domain_text(policy, numbers)) + ".")
+    lines = [
+        f"Policy {name_text(policy.name)}"
+        + (f": {free_text(policy.description)}" if policy.description else ".")
+    ]
+    lines.append(
+        "Every input is taken to lie in its declared domain: "
+        + ", ".join(_domain_text(policy, numbers))
+        + "."
+    )
     what = "action" if policy.is_discrete else "outputs"
     count = len(found)
     rules = "There is 1 rule" if count == 1 else f"There are {count} rules"
-    lines.append(f"{rules}, one per leaf that inputs in the domain reach; exactly one of them "
-                 f"applies to each input in the domain and gives the deployed {what}."
-                 + unreached(policy, found))
+    lines.append(
+        f"{rules}, one per leaf that inputs in the domain reach; exactly one of them "
+        f"applies to each input in the domain and gives the deployed {what}."
+        + unreached(policy, found)
+    )
     if any(o.transform.kind == "tanh_affine" for o in policy.outputs):
-        lines.append("\"u, squashed by tanh into [a, b]\" means a + (tanh(u) + 1)·(b - a)/2.")
+        lines.append('"u, squashed by tanh into [a, b]" means a + (tanh(u) + 1)·(b - a)/2.')
     return lines
 
 
@@ -196,15 +216,21 @@ def to_text(policy: Policy, style: str = "paragraph", *, precision: int | str | 
 def _rules_text(policy: Policy, precision: int | str | None) -> str:
     numbers = Numbers(policy, precision)
     found = rules(policy, precision, times="*")
-    lines = [f"# policy {name_text(policy.name)}: inputs in their declared domain "
-             f"({', '.join(_domain_text(policy, numbers, le='<='))})"]
+    lines = [
+        f"# policy {name_text(policy.name)}: inputs in their declared domain "
+        f"({', '.join(_domain_text(policy, numbers, le='<='))})"
+    ]
     if unreached(policy, found):
         lines.append(f"#{unreached(policy, found)}")
     for k, rule in enumerate(found, start=1):
-        conds = " and ".join(condition_text(policy, c, le="<=", ge=">=", with_unit=False)
-                             for c in rule.conditions) or "always"
-        lines.append(f"rule {k} (leaf {rule.leaf}): if {conds} then "
-                     f"{'; '.join(rule.consequences)}")
+        conds = (
+            " and ".join(
+                condition_text(policy, c, le="<=", ge=">=", with_unit=False)
+                for c in rule.conditions
+            )
+            or "always"
+        )
+        lines.append(f"rule {k} (leaf {rule.leaf}): if {conds} then {'; '.join(rule.consequences)}")
     return "\n".join(lines) + "\n"
 
 

@@ -37,8 +37,10 @@ def read_inputs(policy: Policy, path: str | os.PathLike[str]) -> np.ndarray:
     header = [h.strip() for h in rows[0][1]]
     unknown = [h for h in header if h not in policy.input_names]
     if unknown:
-        raise IRError(f"{source}: unknown input column {unknown[0]!r}; inputs are: "
-                      f"{', '.join(policy.input_names)}")
+        raise IRError(
+            f"{source}: unknown input column {unknown[0]!r}; inputs are: "
+            f"{', '.join(policy.input_names)}"
+        )
     if len(set(header)) != len(header):
         raise IRError(f"{source}: a column name appears twice in the header")
     missing = [n for n in policy.input_names if n not in header]
@@ -48,11 +50,9 @@ def read_inputs(policy: Policy, path: str | os.PathLike[str]) -> np.ndarray:
     X = np.empty((len(rows) - 1, len(order)))
     for k, (line, row) in enumerate(rows[1:]):
         if len(row) != len(header):
-            raise IRError(f"{source}: line {line} has {len(row)} cells, the header "
-                          f"{len(header)}")
+            raise IRError(f"{source}: line {line} has {len(row)} cells, the header {len(header)}")
         for i, c in enumerate(order):
-            X[k, i] = parse_number(row[c].strip(), f"{source}: line {line}, column "
-                                                   f"{header[c]!r}")
+            X[k, i] = parse_number(row[c].strip(), f"{source}: line {line}, column {header[c]!r}")
     return X
 
 
@@ -66,12 +66,17 @@ def results_csv(policy: Policy, X: np.ndarray) -> str:
     results = ["action"] if policy.is_discrete else list(policy.output_names)
     header = [*policy.input_names, *results, "leaf", "in_domain"]
     if len(set(header)) != len(header):
-        raise IRError("cannot write the results as CSV: an input or output is named like "
-                      "one of the result columns action, leaf, in_domain")
+        raise IRError(
+            "cannot write the results as CSV: an input or output is named like "
+            "one of the result columns action, leaf, in_domain"
+        )
     writer.writerow(header)
     for k in range(X.shape[0]):
-        values = [policy.actions[result[k]]] if policy.actions is not None \
+        values = (
+            [policy.actions[result[k]]]
+            if policy.actions is not None
             else [_number(v) for v in result[k]]
+        )
         flag = "true" if inside[k] else "false"
         writer.writerow([*map(_number, X[k]), *values, int(leaves[k]), flag])
     return out.getvalue()

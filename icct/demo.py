@@ -95,10 +95,12 @@ def probes(policy: Policy, count: int, seed: int) -> np.ndarray:
     rng = np.random.default_rng(seed)
     lows = np.array([-1e3 if i.low is None else i.low for i in policy.inputs], dtype=float)
     highs = np.array([1e3 if i.high is None else i.high for i in policy.inputs], dtype=float)
-    lows = np.where([i.low is None and i.high is not None for i in policy.inputs],
-                    highs - 2e3, lows)
-    highs = np.where([i.high is None and i.low is not None for i in policy.inputs],
-                     lows + 2e3, highs)
+    lows = np.where(
+        [i.low is None and i.high is not None for i in policy.inputs], highs - 2e3, lows
+    )
+    highs = np.where(
+        [i.high is None and i.low is not None for i in policy.inputs], lows + 2e3, highs
+    )
     rows = [rng.uniform(lows, highs, size=(count, len(policy.inputs)))]
     for node in policy.nodes:
         if not isinstance(node, Split):
@@ -128,10 +130,13 @@ def run_c(policy: Policy, workdir: Path, X: np.ndarray) -> np.ndarray | None:
     if compiler is None:
         return None
     n_in, n_out = len(policy.inputs), len(policy.outputs)
-    write_text_atomic(workdir / "harness.c", _HARNESS.format(prefix=PREFIX, n_in=n_in,
-                                                             n_out=n_out))
-    subprocess.run([compiler, "-std=c99", "-O2", "-o", "harness", "harness.c",
-                    f"{PREFIX}.c", "-lm"], cwd=workdir, check=True, capture_output=True)
+    write_text_atomic(workdir / "harness.c", _HARNESS.format(prefix=PREFIX, n_in=n_in, n_out=n_out))
+    subprocess.run(
+        [compiler, "-std=c99", "-O2", "-o", "harness", "harness.c", f"{PREFIX}.c", "-lm"],
+        cwd=workdir,
+        check=True,
+        capture_output=True,
+    )
     (workdir / "in.bin").write_bytes(np.ascontiguousarray(X, dtype=np.float64).tobytes())
     subprocess.run(["./harness"], cwd=workdir, check=True, timeout=60)
     record = np.dtype([("status", np.int32), ("y", np.float64, (n_out,))])
@@ -161,12 +166,18 @@ def _check_properties(config: DemoConfig) -> None:
     environment's inputs and outputs (checked against a stand-in policy with its names)."""
     schema = schema_for(config.env_id)
     if schema is None or not schema.outputs:
-        raise TrainError(f"{config.env_id!r} has no schema with continuous outputs; the "
-                         f"demo needs one (e.g. {DEFAULT_ENV})")
+        raise TrainError(
+            f"{config.env_id!r} has no schema with continuous outputs; the "
+            f"demo needs one (e.g. {DEFAULT_ENV})"
+        )
     path = _property_file(config)
     if path is not None:
-        stand_in = Policy(name="schema", inputs=schema.inputs, outputs=schema.outputs,
-                          nodes=(ConstantLeaf((0.0,) * len(schema.outputs)),))
+        stand_in = Policy(
+            name="schema",
+            inputs=schema.inputs,
+            outputs=schema.outputs,
+            nodes=(ConstantLeaf((0.0,) * len(schema.outputs)),),
+        )
         load_properties(stand_in, path)
 
 
@@ -179,8 +190,11 @@ def _properties(policy: Policy, config: DemoConfig) -> tuple[str, PropertySet]:
     for out in policy.outputs:
         t = out.transform
         if t.low is not None and t.high is not None:
-            lines += ["[[property]]", f"name = {json.dumps(out.name + ' within its action box')}",
-                      f"guarantee = {json.dumps(f'{t.low!r} <= `{out.name}` <= {t.high!r}')}"]
+            lines += [
+                "[[property]]",
+                f"name = {json.dumps(out.name + ' within its action box')}",
+                f"guarantee = {json.dumps(f'{t.low!r} <= `{out.name}` <= {t.high!r}')}",
+            ]
     return "each output within its action box", loads_properties(policy, "\n".join(lines))
 
 
@@ -189,8 +203,12 @@ def _mean(values: list[float]) -> str:
     return f"{statistics.mean(values):.1f} ± {spread:.1f}"
 
 
-def run_demo(out_dir: str | Path, config: DemoConfig | None = None,
-             out: TextIO = sys.stdout, progress: TextIO | None = sys.stderr) -> dict[str, Any]:
+def run_demo(
+    out_dir: str | Path,
+    config: DemoConfig | None = None,
+    out: TextIO = sys.stdout,
+    progress: TextIO | None = sys.stderr,
+) -> dict[str, Any]:
     """Run every stage, writing into ``out_dir``; returns the summary (also ``summary.json``).
     The settings, the output directory and the property file are checked before training,
     so a mistake in them fails at once."""
@@ -198,21 +216,34 @@ def run_demo(out_dir: str | Path, config: DemoConfig | None = None,
     root = Path(out_dir)
     if root.exists() and not root.is_dir():
         raise TrainError(f"{str(root)!r} exists and is not a directory")
-    train = TrainConfig(config.env_id, "sac", leaves=config.leaves, features=config.features,
-                        steps=config.steps, seed=config.seed,
-                        stop_return=STOP_RETURNS.get(config.env_id))
+    train = TrainConfig(
+        config.env_id,
+        "sac",
+        leaves=config.leaves,
+        features=config.features,
+        steps=config.steps,
+        seed=config.seed,
+        stop_return=STOP_RETURNS.get(config.env_id),
+    )
     train.check()
     _check_properties(config)
     stage = Stage(out, 6)
-    stage(f"training SAC with a {config.leaves}-leaf ICCT ({config.features}-feature leaves) "
-          f"on {config.env_id} for at most {config.steps} steps"
-          + (f" (stops at a validation return of {STOP_RETURNS[config.env_id]:g})"
-             if config.env_id in STOP_RETURNS else ""))
+    stage(
+        f"training SAC with a {config.leaves}-leaf ICCT ({config.features}-feature leaves) "
+        f"on {config.env_id} for at most {config.steps} steps"
+        + (
+            f" (stops at a validation return of {STOP_RETURNS[config.env_id]:g})"
+            if config.env_id in STOP_RETURNS
+            else ""
+        )
+    )
     run = train_run(train, root / "run", stream=progress)
     policy = load(root / "run" / "policy.json")
     tree = stats(policy)
-    print(f"wrote {root / 'run'}/ (model.zip, policy.json, evaluations.json, "
-          f"learning_curve.png)", file=out)
+    print(
+        f"wrote {root / 'run'}/ (model.zip, policy.json, evaluations.json, learning_curve.png)",
+        file=out,
+    )
 
     stage("the exported tree in words")
     text = to_text(policy)
@@ -222,8 +253,11 @@ def run_demo(out_dir: str | Path, config: DemoConfig | None = None,
     stage("exact output bounds over the declared domain")
     bounds = output_range(policy)
     for r in bounds:
-        print(f"{r.output}: min {r.min.value!r} (leaf {r.min.leaf}), max {r.max.value!r} "
-              f"(leaf {r.max.leaf})", file=out)
+        print(
+            f"{r.output}: min {r.min.value!r} (leaf {r.min.leaf}), max {r.max.value!r} "
+            f"(leaf {r.max.leaf})",
+            file=out,
+        )
 
     source, properties = _properties(policy, config)
     stage(f"checking {source}")
@@ -231,10 +265,14 @@ def run_demo(out_dir: str | Path, config: DemoConfig | None = None,
     for res in results:
         where = ""
         if res.counterexample is not None:
-            where = " at " + ", ".join(f"{i.name}={number(v)}" for i, v in
-                                      zip(policy.inputs, res.counterexample, strict=True))
-        print(f"{res.status:>8}  {res.name} ({res.method}, {res.seconds * 1e3:.0f} ms){where}",
-              file=out)
+            where = " at " + ", ".join(
+                f"{i.name}={number(v)}"
+                for i, v in zip(policy.inputs, res.counterexample, strict=True)
+            )
+        print(
+            f"{res.status:>8}  {res.name} ({res.method}, {res.seconds * 1e3:.0f} ms){where}",
+            file=out,
+        )
 
     stage("generated C and Python against the reference evaluator")
     X = probes(policy, config.probes, config.seed)
@@ -253,32 +291,51 @@ def run_demo(out_dir: str | Path, config: DemoConfig | None = None,
     torch_r, ir_r, f32 = final["torch"], final["ir"], final["torch_float32"]
     counts = {s: sum(r.status == s for r in results) for s in ("proved", "violated", "unknown")}
     summary = {
-        "env": config.env_id, "steps": run["steps_trained"], "kept_step": run["kept_step"],
+        "env": config.env_id,
+        "steps": run["steps_trained"],
+        "kept_step": run["kept_step"],
         "train_seconds": run["train_seconds"],
-        "return_torch": torch_r, "return_ir": ir_r, "return_torch_float32": f32,
+        "return_torch": torch_r,
+        "return_ir": ir_r,
+        "return_torch_float32": f32,
         "near_threshold_steps": final["near_threshold_steps"],
-        "leaves": tree.leaves, "depth": tree.depth,
+        "leaves": tree.leaves,
+        "depth": tree.depth,
         "features_used": list(tree.features_used),
         "bounds": {r.output: [r.min.value, r.max.value] for r in bounds},
         "properties": {r.name: r.status for r in results},
-        "probes": len(X), "c_identical": c_same, "python_identical": py_same,
+        "probes": len(X),
+        "c_identical": c_same,
+        "python_identical": py_same,
     }
     write_text_atomic(root / "summary.json", json.dumps(summary, indent=2) + "\n")
     rows = [
-        ("environment", f"{config.env_id}, {run['steps_trained']} steps in "
-                        f"{run['train_seconds']:.0f} s"),
-        ("evaluation return", f"IR {_mean(ir_r)} | torch tree in float64 {_mean(torch_r)} "
-                              f"({len(ir_r)} episodes, same seeds; "
-                              f"{final['near_threshold_steps']} observations within 1e-9 of "
-                              f"a threshold)"),
+        (
+            "environment",
+            f"{config.env_id}, {run['steps_trained']} steps in {run['train_seconds']:.0f} s",
+        ),
+        (
+            "evaluation return",
+            f"IR {_mean(ir_r)} | torch tree in float64 {_mean(torch_r)} "
+            f"({len(ir_r)} episodes, same seeds; "
+            f"{final['near_threshold_steps']} observations within 1e-9 of "
+            f"a threshold)",
+        ),
         ("float32 model", f"{_mean(f32)} (the model as trained, float32 arithmetic)"),
-        ("tree", f"{tree.leaves} leaves, depth {tree.depth}, uses "
-                 f"{', '.join(summary['features_used']) or 'no inputs'}"),
-        ("output bounds", "; ".join(f"{k} in [{lo:.4g}, {hi:.4g}]"
-                                    for k, (lo, hi) in summary["bounds"].items())),
+        (
+            "tree",
+            f"{tree.leaves} leaves, depth {tree.depth}, uses "
+            f"{', '.join(summary['features_used']) or 'no inputs'}",
+        ),
+        (
+            "output bounds",
+            "; ".join(f"{k} in [{lo:.4g}, {hi:.4g}]" for k, (lo, hi) in summary["bounds"].items()),
+        ),
         ("properties", ", ".join(f"{n} {s}" for s, n in counts.items())),
-        ("generated C", "not compiled (no cc)" if c_same is None
-         else f"{c_same}/{len(X)} bit-identical"),
+        (
+            "generated C",
+            "not compiled (no cc)" if c_same is None else f"{c_same}/{len(X)} bit-identical",
+        ),
         ("generated Python", f"{py_same}/{len(X)} bit-identical"),
         ("files", f"{root}/ (run/, policy.txt, c/, python/, summary.json)"),
     ]

@@ -57,8 +57,12 @@ def name_text(name: str) -> str:
 
 def unit_text(unit: str) -> str:
     """A unit after a number: bare if it is one plain token, else a JSON string."""
-    if unit and all(ch.isprintable() and not ch.isspace() for ch in unit) \
-            and not any(ch in unit for ch in ',;"\\') and not unit.endswith("."):
+    if (
+        unit
+        and all(ch.isprintable() and not ch.isspace() for ch in unit)
+        and not any(ch in unit for ch in ',;"\\')
+        and not unit.endswith(".")
+    ):
         return unit
     return json_string(unit)
 

@@ -16,8 +16,9 @@ def read_bytes(path: str | os.PathLike[str]) -> bytes:
     with open(path, "rb") as fh:
         data = fh.read(MAX_BYTES + 1)
     if len(data) > MAX_BYTES:
-        raise OSError(errno.EFBIG, f"more than {MAX_BYTES >> 20} MiB (not an input file?)",
-                      os.fspath(path))
+        raise OSError(
+            errno.EFBIG, f"more than {MAX_BYTES >> 20} MiB (not an input file?)", os.fspath(path)
+        )
     return data
 
 
@@ -69,5 +70,3 @@ def write_atomic(path: str | os.PathLike[str], data: bytes) -> None:
         if isinstance(exc, OSError):
             raise OSError(exc.errno, exc.strerror, shown) from None
         raise
-
-

@@ -13,8 +13,7 @@ from typing import TextIO
 class Progress:
     """``label [#####.....]  42% done/total unit  rate/s  info`` for ``total`` units."""
 
-    def __init__(self, label: str, total: int, stream: TextIO | None,
-                 unit: str = "") -> None:
+    def __init__(self, label: str, total: int, stream: TextIO | None, unit: str = "") -> None:
         self.label, self.total, self.stream, self.unit = label, max(total, 1), stream, unit
         self.done, self._shown, self._start = 0, -1, time.perf_counter()
 
@@ -38,8 +37,10 @@ class Progress:
         rate = self.done / max(time.perf_counter() - self._start, 1e-9)
         filled = 20 * self.done // self.total
         unit = f" {self.unit}" if self.unit else ""
-        line = (f"{self.label} [{'#' * filled}{'.' * (20 - filled)}] {percent:3d}% "
-                f"{self.done}/{self.total}{unit} {_rate(rate)}/s {info}").rstrip()
+        line = (
+            f"{self.label} [{'#' * filled}{'.' * (20 - filled)}] {percent:3d}% "
+            f"{self.done}/{self.total}{unit} {_rate(rate)}/s {info}"
+        ).rstrip()
         end = "\n" if not tty or self.done >= self.total else ""
         self.stream.write(("\r" if tty else "") + line + end)
         self.stream.flush()

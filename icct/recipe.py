@@ -66,28 +66,41 @@ class TrainConfig:
             check_leaves(self.leaves)
         except ValueError as exc:
             raise TrainError(str(exc)) from None
-        for name in ("steps", "eval_every", "eval_episodes", "validation_episodes",
-                     "batch_size", "gradient_steps"):
+        for name in (
+            "steps",
+            "eval_every",
+            "eval_episodes",
+            "validation_episodes",
+            "batch_size",
+            "gradient_steps",
+        ):
             if getattr(self, name) < 1:
                 raise TrainError(f"{name} must be at least 1, got {getattr(self, name)}")
         if self.features is not None and self.features < 0:
             raise TrainError(f"features must be >= 0, got {self.features}")
-        for name in ("learning_rate", "leaf_lr", "node_lr", "alpha_init", "argmax_tau",
-                     "ent_coef_init"):
+        for name in (
+            "learning_rate",
+            "leaf_lr",
+            "node_lr",
+            "alpha_init",
+            "argmax_tau",
+            "ent_coef_init",
+        ):
             value = getattr(self, name)
             if value is not None and not value > 0:
                 raise TrainError(f"{name} must be positive, got {value}")
         if self.credit not in CREDITS:
             raise TrainError(f"credit must be one of {', '.join(CREDITS)}, got {self.credit!r}")
         if self.split_init not in SPLIT_INITS:
-            raise TrainError(f"split_init must be one of {', '.join(SPLIT_INITS)}, got "
-                             f"{self.split_init!r}")
+            raise TrainError(
+                f"split_init must be one of {', '.join(SPLIT_INITS)}, got {self.split_init!r}"
+            )
         if self.log_std not in LOG_STDS:
-            raise TrainError(f"log_std must be one of {', '.join(LOG_STDS)}, got "
-                             f"{self.log_std!r}")
+            raise TrainError(f"log_std must be one of {', '.join(LOG_STDS)}, got {self.log_std!r}")
         if not self.critic or any(units < 1 for units in self.critic):
-            raise TrainError(f"critic needs at least one layer of >= 1 units, "
-                             f"got {list(self.critic)}")
+            raise TrainError(
+                f"critic needs at least one layer of >= 1 units, got {list(self.critic)}"
+            )
 
 
 @dataclass(frozen=True)
@@ -119,8 +132,7 @@ class DistillConfig:
             check_leaves(self.leaves)
         except ValueError as exc:
             raise TrainError(str(exc)) from None
-        for name in ("samples", "epochs", "batch_size", "validation_episodes",
-                     "eval_episodes"):
+        for name in ("samples", "epochs", "batch_size", "validation_episodes", "eval_episodes"):
             if getattr(self, name) < 1:
                 raise TrainError(f"{name} must be at least 1, got {getattr(self, name)}")
         if self.iterations < 0 or self.finetune < 0:

@@ -37,8 +37,14 @@ def _pairs(spec: str, what: str) -> list[tuple[str, str]]:
 # TOML's words for the infinities and NaN. Python's float() also takes "1_0", "Infinity",
 # "  5 " and other scripts' digits ("١٢" is 12); none of those is a number here.
 _DECIMAL = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?", re.ASCII)
-_WORDS = {"inf": math.inf, "+inf": math.inf, "-inf": -math.inf,
-          "nan": math.nan, "+nan": math.nan, "-nan": math.nan}
+_WORDS = {
+    "inf": math.inf,
+    "+inf": math.inf,
+    "-inf": -math.inf,
+    "nan": math.nan,
+    "+nan": math.nan,
+    "-nan": math.nan,
+}
 
 
 def parse_number(text: str, what: str, finite: bool = False) -> float:
@@ -53,8 +59,10 @@ def parse_number(text: str, what: str, finite: bool = False) -> float:
     elif text in _WORDS:
         value = _WORDS[text]
     else:
-        raise IRError(f"{what}: {text!r} is not a number (write e.g. 2, -0.5, 1e-3"
-                      f"{'' if finite else ', inf or nan'})")
+        raise IRError(
+            f"{what}: {text!r} is not a number (write e.g. 2, -0.5, 1e-3"
+            f"{'' if finite else ', inf or nan'})"
+        )
     if finite and not math.isfinite(value):
         raise IRError(f"{what} must be a finite number, got {text!r}")
     return value
@@ -93,8 +101,7 @@ def parse_range(text: str, what: str) -> tuple[float | None, float | None]:
     lo_text, sep, hi_text = text.partition(":")
     if not sep:
         raise IRError(f"{what}: {text!r} is not of the form lo:hi")
-    lo, hi = (parse_number(t.strip(), what) if t.strip() else None
-              for t in (lo_text, hi_text))
+    lo, hi = (parse_number(t.strip(), what) if t.strip() else None for t in (lo_text, hi_text))
     if any(end is not None and math.isnan(end) for end in (lo, hi)):
         raise IRError(f"{what}: {text!r}: an end is nan")
     if lo == math.inf or hi == -math.inf:
@@ -117,13 +124,15 @@ def parse_allowed(policy: Policy, spec: str) -> tuple[str, tuple[float | None, f
     """``output=lo:hi``: one output of the policy and its allowed range (``parse_range``)."""
     example = f"{(policy.output_names or ('y',))[0]}=-1:1"
     if "=" not in spec:
-        raise IRError(f"--allowed {spec!r}: write the output and its range, OUTPUT=LO:HI "
-                      f"(e.g. {example})")
+        raise IRError(
+            f"--allowed {spec!r}: write the output and its range, OUTPUT=LO:HI (e.g. {example})"
+        )
     pairs = _pairs(spec, "--allowed")
     if len(pairs) != 1:
         raise IRError(f"--allowed {spec!r}: expected one OUTPUT=LO:HI (e.g. {example})")
     name, text = pairs[0]
     if name not in policy.output_names:
-        raise IRError(f"--allowed: unknown output {name!r}; outputs: "
-                      f"{', '.join(policy.output_names)}")
+        raise IRError(
+            f"--allowed: unknown output {name!r}; outputs: {', '.join(policy.output_names)}"
+        )
     return name, parse_range(text, f"--allowed {name}")

@@ -17,19 +17,32 @@ from .errors import PropertyError
 _LAZY = {
     **dict.fromkeys(["PropertyResult", "check"], ".check"),
     "parse": ".expressions",
-    **dict.fromkeys(["Property", "PropertySet", "load_properties", "loads_properties"],
-                    ".properties"),
-    **dict.fromkeys(["ActionWitness", "Extreme", "OutputRange", "output_range",
-                     "output_ranges", "reachable_actions"], ".ranges"),
-    **dict.fromkeys(["Perturbation", "min_perturbation", "min_perturbation_batch"],
-                    ".robustness"),
+    **dict.fromkeys(
+        ["Property", "PropertySet", "load_properties", "loads_properties"], ".properties"
+    ),
+    **dict.fromkeys(
+        [
+            "ActionWitness",
+            "Extreme",
+            "OutputRange",
+            "output_range",
+            "output_ranges",
+            "reachable_actions",
+        ],
+        ".ranges",
+    ),
+    **dict.fromkeys(["Perturbation", "min_perturbation", "min_perturbation_batch"], ".robustness"),
     **dict.fromkeys(["Jump", "switching"], ".switching"),
-    **dict.fromkeys(["ClosedLoopResult", "bmc", "check_closed_loop", "intervals", "reach"],
-                    ".closed_loop"),
-    **dict.fromkeys(["Certificate", "common_lyapunov", "leaf_analysis", "piecewise_lyapunov",
-                     "stability"], ".lyapunov"),
-    **dict.fromkeys(["Plant", "PlantError", "from_statespace", "identify", "load_plant"],
-                    ".plants"),
+    **dict.fromkeys(
+        ["ClosedLoopResult", "bmc", "check_closed_loop", "intervals", "reach"], ".closed_loop"
+    ),
+    **dict.fromkeys(
+        ["Certificate", "common_lyapunov", "leaf_analysis", "piecewise_lyapunov", "stability"],
+        ".lyapunov",
+    ),
+    **dict.fromkeys(
+        ["Plant", "PlantError", "from_statespace", "identify", "load_plant"], ".plants"
+    ),
 }
 
 if TYPE_CHECKING:  # what the lazy names are, for the type checker

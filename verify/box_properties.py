@@ -66,8 +66,9 @@ def assumption_box(policy: Policy, region: Box, assume: Formula) -> Box | None:
             bound = Interval(lo, math.inf, True, False)
         else:
             f = float(v)
-            bound = Interval(f, f, True, True) if Fraction(f) == v else Interval(1.0, 0.0,
-                                                                                True, True)
+            bound = (
+                Interval(f, f, True, True) if Fraction(f) == v else Interval(1.0, 0.0, True, True)
+            )
         ivs[i] = ivs[i].intersect(bound)
     return Box(tuple(ivs))
 
@@ -92,12 +93,14 @@ def _holds_bound(value: float, op: str, bound: Fraction) -> bool:
     if not math.isfinite(value):
         return False
     v = Fraction(value)
-    return {"<=": v <= bound, "<": v < bound, ">=": v >= bound, ">": v > bound,
-            "==": v == bound}[op]
+    return {"<=": v <= bound, "<": v < bound, ">=": v >= bound, ">": v > bound, "==": v == bound}[
+        op
+    ]
 
 
-def decide_box(policy: Policy, box: Box,
-                guarantee: Formula) -> tuple[Status, tuple[float, ...] | None]:
+def decide_box(
+    policy: Policy, box: Box, guarantee: Formula
+) -> tuple[Status, tuple[float, ...] | None]:
     """Exact verdict from the leaves of ``box``; the counterexample when violated."""
     items = _conjuncts(guarantee)
     if policy.is_discrete:
@@ -116,13 +119,17 @@ def decide_box(policy: Policy, box: Box,
     return "proved", None
 
 
-def _decide_discrete(policy: Policy, box: Box,
-                         items: list[Formula]) -> tuple[Status, tuple[float, ...] | None]:
+def _decide_discrete(
+    policy: Policy, box: Box, items: list[Formula]
+) -> tuple[Status, tuple[float, ...] | None]:
     actions = reachable_actions(policy, box)
     for c in items:
         if isinstance(c, ActionIs | Or):
-            allowed = ({c.action} if c.positive else None) if isinstance(c, ActionIs) else \
-                {a.action for a in c.args if isinstance(a, ActionIs)}
+            allowed = (
+                ({c.action} if c.positive else None)
+                if isinstance(c, ActionIs)
+                else {a.action for a in c.args if isinstance(a, ActionIs)}
+            )
             for seen in actions:
                 k = policy.actions.index(seen.action)  # type: ignore[union-attr]
                 bad = (k not in allowed) if allowed is not None else k == c.action  # type: ignore[union-attr]

@@ -39,8 +39,16 @@ BOX_METHOD = box_properties.METHOD
 LP_METHOD = lp_properties.METHOD
 VACUOUS = "vacuous: no input of the domain meets the assumption"
 
-__all__ = ["BOX_METHOD", "LP_METHOD", "METHODS", "SMT_METHOD", "Method", "PropertyResult",
-           "Status", "check"]
+__all__ = [
+    "BOX_METHOD",
+    "LP_METHOD",
+    "METHODS",
+    "SMT_METHOD",
+    "Method",
+    "PropertyResult",
+    "Status",
+    "check",
+]
 
 
 def _plan(policy: Policy, region: Box, prop: Property, method: Method) -> str:
@@ -51,8 +59,10 @@ def _plan(policy: Policy, region: Box, prop: Property, method: Method) -> str:
     box = box_properties.assumption_box(policy, region, prop.assume)
     box_ok = box is not None and box_properties.box_shaped_guarantee(policy, prop.guarantee)
     if method == "box" and not box_ok:
-        raise PropertyError(f"property {prop.name!r} is not box-shaped (a box assumption and "
-                            "single-output bounds); use method 'auto', 'lp' or 'smt'")
+        raise PropertyError(
+            f"property {prop.name!r} is not box-shaped (a box assumption and "
+            "single-output bounds); use method 'auto', 'lp' or 'smt'"
+        )
     if box_ok and method in ("auto", "box"):
         return "box"
     if method == "smt":
@@ -61,8 +71,9 @@ def _plan(policy: Policy, region: Box, prop: Property, method: Method) -> str:
         lp_properties.cases(policy, And((nnf(prop.assume), nnf(prop.guarantee, True))))
     except Unsupported as exc:
         if method == "lp":
-            raise PropertyError(f"property {prop.name!r} is not linear ({exc}); use method "
-                                "'auto' or 'smt'") from None
+            raise PropertyError(
+                f"property {prop.name!r} is not linear ({exc}); use method 'auto' or 'smt'"
+            ) from None
         return "smt"
     return "lp"
 
@@ -71,16 +82,16 @@ def _decide_box(policy: Policy, region: Box, prop: Property) -> PropertyResult:
     box = box_properties.assumption_box(policy, region, prop.assume)
     assert box is not None
     if box.is_empty():
-        return PropertyResult(prop.name, "proved", BOX_METHOD, 0.0, reason=VACUOUS,
-                              vacuous=True)
+        return PropertyResult(prop.name, "proved", BOX_METHOD, 0.0, reason=VACUOUS, vacuous=True)
     status, x = box_properties.decide_box(policy, box, prop.guarantee)
     if status == "proved":
         return PropertyResult(prop.name, "proved", BOX_METHOD, 0.0)
     assert x is not None
     replayed = replay_violation(policy, region, prop, x)
     if replayed is None:
-        raise RuntimeError(f"property {prop.name!r}: a leaf-box counterexample failed its "
-                           "replay (please report)")
+        raise RuntimeError(
+            f"property {prop.name!r}: a leaf-box counterexample failed its replay (please report)"
+        )
     return replace(replayed, method=BOX_METHOD)
 
 
@@ -92,25 +103,36 @@ def _decide_lp(policy: Policy, region: Box, prop: Property, fallback: bool) -> P
             assert replayed is not None  # find_violation reports replayed witnesses only
             return replace(replayed, method=LP_METHOD)
         if found.open_leaves:
-            return PropertyResult(prop.name, "unknown", LP_METHOD, 0.0, reason=(
-                "violations exist only within float rounding of a boundary (leaves "
-                + ", ".join(map(str, found.open_leaves[:5]))
-                + (", ..." if len(found.open_leaves) > 5 else "")
-                + "), and no double input there replays as one"))
+            return PropertyResult(
+                prop.name,
+                "unknown",
+                LP_METHOD,
+                0.0,
+                reason=(
+                    "violations exist only within float rounding of a boundary (leaves "
+                    + ", ".join(map(str, found.open_leaves[:5]))
+                    + (", ..." if len(found.open_leaves) > 5 else "")
+                    + "), and no double input there replays as one"
+                ),
+            )
         vacuous = lp_properties.assumption_empty(policy, region, prop)
     except Unsupported as exc:
         if fallback:
             result = decide_smt(policy, region, prop)
             return replace(result, method=f"{result.method} (LP not applicable: {exc})")
         return PropertyResult(prop.name, "unknown", LP_METHOD, 0.0, reason=str(exc))
-    return PropertyResult(prop.name, "proved", LP_METHOD, 0.0, vacuous=vacuous,
-                          reason=VACUOUS if vacuous else None)
+    return PropertyResult(
+        prop.name, "proved", LP_METHOD, 0.0, vacuous=vacuous, reason=VACUOUS if vacuous else None
+    )
 
 
-def check(policy: Policy, properties: PropertySet | Iterable[Property], *,
-          method: Method = "auto",
-          on_result: Callable[[PropertyResult], None] | None = None
-          ) -> tuple[PropertyResult, ...]:
+def check(
+    policy: Policy,
+    properties: PropertySet | Iterable[Property],
+    *,
+    method: Method = "auto",
+    on_result: Callable[[PropertyResult], None] | None = None,
+) -> tuple[PropertyResult, ...]:
     """Decide every property on the declared domain (narrowed by the file's [domain]).
 
     ``method``: "auto" (leaf boxes where the property's shape allows, else LP where it is

@@ -1,6 +1,5 @@
 """The error verify raises for a bad property file or expression."""
 
-
 from icct.errors import IcctError
 
 

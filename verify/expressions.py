@@ -67,8 +67,9 @@ class Linear:
         coefs: dict[Var, Fraction] = dict(self.terms)
         for v, c in other.terms:
             coefs[v] = coefs.get(v, Fraction(0)) + c
-        return Linear(tuple(sorted((v, c) for v, c in coefs.items() if c != 0)),
-                      self.const + other.const)
+        return Linear(
+            tuple(sorted((v, c) for v, c in coefs.items() if c != 0)), self.const + other.const
+        )
 
     def value(self, env: Mapping[Var, Fraction]) -> Fraction:
         return self.const + sum((c * env[v] for v, c in self.terms), Fraction(0))
@@ -115,19 +116,24 @@ class Or:
 
 Formula = Compare | ActionIs | Const | Not | And | Or
 
-_TOKEN = re.compile(r"""
+_TOKEN = re.compile(
+    r"""
     (?P<space>\s+)
   | (?P<number>(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?)
   | (?P<name>[^\W\d]\w*)
   | (?P<quoted>`[^`]*`)
   | (?P<string>"[^"\\]*"|'[^'\\]*')
   | (?P<op><=|>=|==|!=|<|>|\+|-|\*|/|\(|\))
-""", re.VERBOSE)
+""",
+    re.VERBOSE,
+)
 _HINTS = {
     ".": "attribute access is not allowed",
     "[": "indexing is not allowed",
     "=": "use == for equality",
-    "&": "write 'and'", "|": "write 'or'", "!": "write 'not' (or != )",
+    "&": "write 'and'",
+    "|": "write 'or'",
+    "!": "write 'not' (or != )",
     "*": "powers are not allowed (the language is linear)",
 }
 
@@ -169,8 +175,11 @@ class _Fail:
         text = self.text
         if len(text) > QUOTE_LIMIT:  # quote the neighbourhood of the column, not all of it
             start = max(0, min(col - 1 - QUOTE_LIMIT // 2, len(text) - QUOTE_LIMIT))
-            text = (("..." if start else "") + text[start:start + QUOTE_LIMIT]
-                    + ("..." if start + QUOTE_LIMIT < len(text) else ""))
+            text = (
+                ("..." if start else "")
+                + text[start : start + QUOTE_LIMIT]
+                + ("..." if start + QUOTE_LIMIT < len(text) else "")
+            )
         raise PropertyError(f"{self.where}: {message} at column {col} of {text!r}")
 
 
@@ -350,13 +359,18 @@ class _Parser:
                 return self.prob(tok)
             if tok.text == "action":
                 if self.policy.actions is None:
-                    self.fail(tok.col, "'action' is for discrete policies; this one has "
-                              f"outputs {', '.join(self.policy.output_names)}")
+                    self.fail(
+                        tok.col,
+                        "'action' is for discrete policies; this one has "
+                        f"outputs {', '.join(self.policy.output_names)}",
+                    )
                 self.need("p", tok, "the action")
                 return _Num(action=True)
             if self.peek().text == "(" and self.peek().kind == "op":
-                self.fail(tok.col, f"calls are not allowed ({tok.text!r}); the only function "
-                          "is prob(\"action\")")
+                self.fail(
+                    tok.col,
+                    f'calls are not allowed ({tok.text!r}); the only function is prob("action")',
+                )
             if tok.text in ("and", "or", "not"):
                 self.fail(tok.col, f"{tok.text!r} needs an operand before it")
             return self.variable(tok.text, tok)
@@ -368,8 +382,11 @@ class _Parser:
         """The exact value of a decimal, refusing exponents that need a gigantic integer."""
         mantissa, _, exponent = tok.text.lower().partition("e")
         if len(mantissa) > MAX_DIGITS or (exponent and abs(int(exponent)) > MAX_EXPONENT):
-            self.fail(tok.col, f"number {tok.text[:20]!r} is out of range (at most "
-                      f"{MAX_DIGITS} digits, exponents within ±{MAX_EXPONENT})")
+            self.fail(
+                tok.col,
+                f"number {tok.text[:20]!r} is out of range (at most "
+                f"{MAX_DIGITS} digits, exponents within ±{MAX_EXPONENT})",
+            )
         return Fraction(tok.text)
 
     def prob(self, tok: _Token) -> _Num:
@@ -386,16 +403,21 @@ class _Parser:
     def action_index(self, name: str, tok: _Token) -> int:
         actions = self.policy.actions or ()
         if name not in actions:
-            self.fail(tok.col, f"unknown action {name!r}{_suggest(name, actions)}; "
-                      f"actions: {', '.join(actions)}")
+            self.fail(
+                tok.col,
+                f"unknown action {name!r}{_suggest(name, actions)}; actions: {', '.join(actions)}",
+            )
         return actions.index(name)
 
     def variable(self, name: str, tok: _Token) -> _Num:
         var = self.names.get(name)
         if var is None:
             known = [n for n, v in self.names.items() if v[0] in self.allow]
-            self.fail(tok.col, f"unknown name {name!r}{_suggest(name, known)}; "
-                      f"known: {', '.join(known) or 'none'}")
+            self.fail(
+                tok.col,
+                f"unknown name {name!r}{_suggest(name, known)}; "
+                f"known: {', '.join(known) or 'none'}",
+            )
         assert var is not None
         self.need(var[0], tok, f"{name!r}")
         return _Num(Linear.var(var))
@@ -403,27 +425,37 @@ class _Parser:
     def need(self, kind: VarKind, tok: _Token, what: str) -> None:
         if kind not in self.allow:
             where = {"x": "inputs", "y": "outputs", "p": "the action"}
-            self.fail(tok.col, f"{what} cannot appear here: an assumption may only mention "
-                      f"{where['x']}")
+            self.fail(
+                tok.col, f"{what} cannot appear here: an assumption may only mention {where['x']}"
+            )
 
     # type checks
     def arith(self, v: Value, tok: _Token) -> Linear:
         if isinstance(v, _Num) and v.lin is not None:
             return v.lin
-        what = ("'action'" if isinstance(v, _Num) and v.action else
-                "a string" if isinstance(v, _Num) else "a condition")
+        what = (
+            "'action'"
+            if isinstance(v, _Num) and v.action
+            else "a string"
+            if isinstance(v, _Num)
+            else "a condition"
+        )
         self.fail(tok.col, f"expected a number here, found {what}")
         raise AssertionError
 
     def as_formula(self, v: Value, tok: _Token) -> Formula:
         if isinstance(v, _Num):
-            what = ("'action' (compare it: action == \"name\")" if v.action else
-                    "a string" if v.string is not None else "a number")
+            what = (
+                "'action' (compare it: action == \"name\")"
+                if v.action
+                else "a string"
+                if v.string is not None
+                else "a number"
+            )
             self.fail(tok.col, f"expected a condition, found {what}")
         return v  # type: ignore[return-value]
 
-    def compare(self, left: Value, op: _Token, right: Value, ltok: _Token,
-                rtok: _Token) -> Formula:
+    def compare(self, left: Value, op: _Token, right: Value, ltok: _Token, rtok: _Token) -> Formula:
         lact = isinstance(left, _Num) and (left.action or left.string is not None)
         ract = isinstance(right, _Num) and (right.action or right.string is not None)
         if lact or ract:
@@ -431,14 +463,16 @@ class _Parser:
         a, b = self.arith(left, ltok), self.arith(right, rtok)
         diff = a.add(b.scale(Fraction(-1)))  # a - b
         if op.text == "!=":
-            self.fail(op.col, "'!=' compares an action with a name; for numbers write "
-                      "a < b or a > b")
+            self.fail(
+                op.col, "'!=' compares an action with a name; for numbers write a < b or a > b"
+            )
         if op.text in (">=", ">"):
             return Compare(diff.scale(Fraction(-1)), "<=" if op.text == ">=" else "<")
         return Compare(diff, op.text)  # type: ignore[arg-type]
 
-    def compare_action(self, left: Value, op: _Token, right: Value, ltok: _Token,
-                       rtok: _Token) -> Formula:
+    def compare_action(
+        self, left: Value, op: _Token, right: Value, ltok: _Token, rtok: _Token
+    ) -> Formula:
         sides = [(left, ltok), (right, rtok)]
         acts = [t for v, t in sides if isinstance(v, _Num) and v.action]
         strings = [(v.string, t) for v, t in sides if isinstance(v, _Num) and v.string is not None]
@@ -455,8 +489,13 @@ def _suggest(name: str, known: Iterator[str] | list[str] | tuple[str, ...]) -> s
     return f" (did you mean {close[0]!r}?)" if close else ""
 
 
-def parse(policy: Policy, text: str, *, where: str = "expression",
-          allow: set[VarKind] | frozenset[VarKind] = frozenset({"x", "y", "p"})) -> Formula:
+def parse(
+    policy: Policy,
+    text: str,
+    *,
+    where: str = "expression",
+    allow: set[VarKind] | frozenset[VarKind] = frozenset({"x", "y", "p"}),
+) -> Formula:
     """Parse ``text`` against ``policy``'s names; ``allow`` restricts which kinds of
     variable may appear (an assumption: inputs only). PropertyError on anything else."""
     if not isinstance(text, str):

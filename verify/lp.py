@@ -88,14 +88,18 @@ def upper_bounds(lps: Sequence[LP], ys: Sequence[np.ndarray]) -> np.ndarray:
         y = np.where(np.isfinite(y) & (y > 0), y, 0.0)
         with np.errstate(all="ignore"):
             r = c - np.einsum("bmn,bm->bn", G, y)
-            e_r = 4 * gamma(m + 2) * (np.abs(c) + np.einsum("bmn,bm->bn", np.abs(G), y)) \
+            e_r = (
+                4 * gamma(m + 2) * (np.abs(c) + np.einsum("bmn,bm->bn", np.abs(G), y))
                 + 4 * (m + 2) * ETA
+            )
             rl, rh = r - e_r, r + e_r
             corners = np.maximum(np.maximum(rl * lo, rl * hi), np.maximum(rh * lo, rh * hi))
             dual = y * h
             total = dual.sum(axis=1) + corners.sum(axis=1)
-            err = 4 * gamma(m + n + 2) * (np.abs(dual).sum(axis=1) + np.abs(corners).sum(axis=1)) \
+            err = (
+                4 * gamma(m + n + 2) * (np.abs(dual).sum(axis=1) + np.abs(corners).sum(axis=1))
                 + 4 * (m + n + 2) * ETA
+            )
             bound = np.nextafter(total + err, np.inf)
         out[idx] = np.where(np.isfinite(bound), bound, np.inf)
     return out
@@ -107,11 +111,9 @@ def maximize(lps: Sequence[LP]) -> list[Solution]:
         return []
     sols = _solve_blocks(lps)
     if sols is None:  # one at a time; a block without multipliers gets y = 0
-        sols = [(_solve_blocks([lp]) or [(math.nan, None, np.zeros(len(lp.h)))])[0]
-                for lp in lps]
+        sols = [(_solve_blocks([lp]) or [(math.nan, None, np.zeros(len(lp.h)))])[0] for lp in lps]
     bounds = upper_bounds(lps, [y for _, _, y in sols])
-    return [Solution(float(b), value, x, y)
-            for b, (value, x, y) in zip(bounds, sols, strict=True)]
+    return [Solution(float(b), value, x, y) for b, (value, x, y) in zip(bounds, sols, strict=True)]
 
 
 Hint = tuple[float, np.ndarray | None, np.ndarray]  # the solver's value, point, multipliers
@@ -159,8 +161,8 @@ def _solve_blocks(lps: Sequence[LP]) -> list[Hint] | None:
     col = row = 0
     for lp in lps:
         n, m = len(lp.c), len(lp.h)
-        x = x_all[col:col + n]
-        out.append((float(lp.c @ x), x, y_all[row:row + m]))
+        x = x_all[col : col + n]
+        out.append((float(lp.c @ x), x, y_all[row : row + m]))
         col, row = col + n, row + m
     return out
 
@@ -180,8 +182,11 @@ def maximize_directions(items: Sequence[tuple[Polytope, np.ndarray]]) -> list[np
     whatever their accuracy. A polytope Qhull cannot handle (flat, empty, too many
     variables) goes to ``maximize``."""
     out: list[np.ndarray | None] = [None] * len(items)
-    vertexable = [i for i, ((G, *_), C) in enumerate(items)
-                  if G.shape[1] <= _VERTEX_DIM and len(C) >= _VERTEX_MIN]
+    vertexable = [
+        i
+        for i, ((G, *_), C) in enumerate(items)
+        if G.shape[1] <= _VERTEX_DIM and len(C) >= _VERTEX_MIN
+    ]
     centers = _chebyshev([items[i][0] for i in vertexable])
     for i, center in zip(vertexable, centers, strict=True):
         (G, h, lo, hi), C = items[i]
@@ -200,8 +205,9 @@ _VERTEX_DIM = 6  # vertex enumeration for polytopes of at most this many variabl
 _VERTEX_MIN = 8  # ... asked for at least this many directions
 
 
-def _vertex_multipliers(G: np.ndarray, h: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-                        C: np.ndarray, center: np.ndarray) -> list[np.ndarray] | None:
+def _vertex_multipliers(
+    G: np.ndarray, h: np.ndarray, lo: np.ndarray, hi: np.ndarray, C: np.ndarray, center: np.ndarray
+) -> list[np.ndarray] | None:
     from scipy.optimize import nnls
     from scipy.spatial import HalfspaceIntersection, QhullError
 
@@ -242,8 +248,15 @@ def _chebyshev(polytopes: Sequence[Polytope]) -> list[np.ndarray | None]:
         width = float(np.abs(b).max(initial=1.0))
         c = np.zeros(n + 1)
         c[n] = 1.0
-        lps.append(LP(c, np.column_stack([A, np.linalg.norm(A, axis=1)]), b,
-                      np.append(np.full(n, -BIG), 0.0), np.append(np.full(n, BIG), width)))
+        lps.append(
+            LP(
+                c,
+                np.column_stack([A, np.linalg.norm(A, axis=1)]),
+                b,
+                np.append(np.full(n, -BIG), 0.0),
+                np.append(np.full(n, BIG), width),
+            )
+        )
     out: list[np.ndarray | None] = []
     for lp, sol in zip(lps, maximize(lps), strict=True):
         width = float(lp.hi[-1])
@@ -266,8 +279,10 @@ class SlackLP:
 def slack_lp(G: np.ndarray, h: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> SlackLP | None:
     """The slack LP of a polytope in a box, or None when the box is too wide for a useful
     bound (|bounds| > BIG) or a row is zero everywhere (the caller decides those exactly)."""
-    if not (np.isfinite(lo).all() and np.isfinite(hi).all()) or \
-            max(np.abs(lo).max(initial=0.0), np.abs(hi).max(initial=0.0)) > BIG:
+    if (
+        not (np.isfinite(lo).all() and np.isfinite(hi).all())
+        or max(np.abs(lo).max(initial=0.0), np.abs(hi).max(initial=0.0)) > BIG
+    ):
         return None
     top = np.abs(G).max(axis=1) if G.shape[0] else np.zeros(0)
     if (top == 0).any() or not np.isfinite(top).all():
@@ -285,5 +300,6 @@ def slack_lp(G: np.ndarray, h: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> Sl
     n = G.shape[1]
     c = np.zeros(n + 1)
     c[n] = 1.0
-    return SlackLP(LP(c, np.column_stack([Gs, scale]), hs, np.append(lo, s_lo),
-                      np.append(hi, 1.0)), n)
+    return SlackLP(
+        LP(c, np.column_stack([Gs, scale]), hs, np.append(lo, s_lo), np.append(hi, 1.0)), n
+    )

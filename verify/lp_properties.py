@@ -107,8 +107,14 @@ def cases(policy: Policy, f: Formula) -> list[Case]:
         atoms = [a for a in conj if not isinstance(a, Const)]
         compares = [a for a in atoms if isinstance(a, Compare)]
         actions = tuple(a for a in atoms if isinstance(a, ActionIs))
-        clip = sorted({v[1] for a in compares for v, _ in a.lin.terms
-                       if v[0] == "y" and policy.outputs[v[1]].transform.kind == "clip"})
+        clip = sorted(
+            {
+                v[1]
+                for a in compares
+                for v, _ in a.lin.terms
+                if v[0] == "y" and policy.outputs[v[1]].transform.kind == "clip"
+            }
+        )
         for pieces in itertools.product(("low", "mid", "high"), repeat=len(clip)):
             rows: list[Row] = []
             alive = True
@@ -150,8 +156,10 @@ def _rows(policy: Policy, a: Compare, pieces: dict[int, str]) -> list[Row] | Non
     if tanh:
         if len(a.lin.terms) != 1:
             name = policy.outputs[tanh[0]].name
-            raise Unsupported(f"tanh_affine output {name!r} inside a linear expression: state "
-                              f"its bounds alone (e.g. {name} <= 1.5)")
+            raise Unsupported(
+                f"tanh_affine output {name!r} inside a linear expression: state "
+                f"its bounds alone (e.g. {name} <= 1.5)"
+            )
         return _tanh_rows(policy, a)
     for (kind, i), k in a.lin.terms:
         if kind == "x":
@@ -165,22 +173,32 @@ def _rows(policy: Policy, a: Compare, pieces: dict[int, str]) -> list[Row] | Non
                 const += k * Fraction(t.low if piece == "low" else t.high)  # type: ignore[arg-type]
             else:
                 us[i] = us.get(i, Fraction(0)) + k
-    row = Row(tuple(sorted(xs.items())), tuple(sorted(us.items())), tuple(sorted(ps.items())),
-              const, a.op == "<")
+    row = Row(
+        tuple(sorted(xs.items())),
+        tuple(sorted(us.items())),
+        tuple(sorted(ps.items())),
+        const,
+        a.op == "<",
+    )
     if a.op != "==":
         return [row]
-    neg = Row(tuple((i, -k) for i, k in row.x), tuple((i, -k) for i, k in row.u),
-              tuple((i, -k) for i, k in row.p), -const, False)
+    neg = Row(
+        tuple((i, -k) for i, k in row.x),
+        tuple((i, -k) for i, k in row.u),
+        tuple((i, -k) for i, k in row.p),
+        -const,
+        False,
+    )
     return [row, neg]
 
 
 def _tanh_rows(policy: Policy, a: Compare) -> list[Row] | None:
-    ((_, j), k), = a.lin.terms
+    (((_, j), k),) = a.lin.terms
     v = -a.lin.const / k
     op = a.op if k > 0 else {"<=": ">=", "<": ">", "==": "=="}[a.op]
     t = policy.outputs[j].transform
     rows: list[Row] = []
-    for o in (("<=", ">=") if op == "==" else (op,)):
+    for o in ("<=", ">=") if op == "==" else (op,):
         cond = leaf_value_condition(t, o, v)
         if cond is False:
             return None
@@ -196,6 +214,7 @@ def _tanh_rows(policy: Policy, a: Compare) -> list[Row] | None:
 
 
 # ------------------------------------------------------------------ rows on one region
+
 
 @dataclass(frozen=True)
 class _Block:
@@ -304,8 +323,9 @@ class _Work:
 
     def clip(self, x: np.ndarray) -> tuple[float, ...]:
         reg = self.scope.reg
-        return tuple(float(v) for v in np.clip(x[:reg.lo.shape[1]], reg.lo[self.r],
-                                               reg.hi[self.r]))
+        return tuple(
+            float(v) for v in np.clip(x[: reg.lo.shape[1]], reg.lo[self.r], reg.hi[self.r])
+        )
 
 
 @dataclass(frozen=True)
@@ -317,16 +337,23 @@ class Outcome:
     open_leaves: tuple[int, ...] = ()
 
 
-def find_violation(policy: Policy, region: Box, prop: Property, formula: Formula | None = None,
-                   confirm: Confirm | None = None) -> Outcome:
+def find_violation(
+    policy: Policy,
+    region: Box,
+    prop: Property,
+    formula: Formula | None = None,
+    confirm: Confirm | None = None,
+) -> Outcome:
     """Search ``region`` for a double input with ``assume`` and not ``guarantee``, each
     candidate replayed against ``prop`` (or: for one satisfying ``formula``, an NNF formula
     over the same variables, each candidate checked by ``confirm``). Unsupported when the
     property is not polyhedral or the region too wide for LP bounds."""
     f = formula if formula is not None else And((nnf(prop.assume), nnf(prop.guarantee, True)))
     if confirm is None:
+
         def confirm(point: tuple[float, ...]) -> bool:
             return replay_violation(policy, region, prop, point) is not None
+
     work: list[_Work] = []
     for ci, case in enumerate(cases(policy, f)):
         scope = _scope(policy, region, case)
@@ -348,12 +375,18 @@ def find_violation(policy: Policy, region: Box, prop: Property, formula: Formula
     if any(s is None for s in slacks):
         raise Unsupported("a leaf box is too wide for a useful LP bound")
     sols = maximize([s.lp for s in slacks if s is not None])
-    found = replayed([(w, sol.x) for w, sol in zip(todo, sols, strict=True)
-                      if sol.x is not None and not sol.bound < 0])
+    found = replayed(
+        [
+            (w, sol.x)
+            for w, sol in zip(todo, sols, strict=True)
+            if sol.x is not None and not sol.bound < 0
+        ]
+    )
     if found is not None:
         return Outcome(found)
     open_work = [w for w in work if not len(w.G)] + [
-        w for w, sol in zip(todo, sols, strict=True) if not sol.bound < 0]
+        w for w, sol in zip(todo, sols, strict=True) if not sol.bound < 0
+    ]
     found = _robust(open_work, replayed)
     if found is not None:
         return Outcome(found)
@@ -397,8 +430,10 @@ def _scope(policy: Policy, region: Box, case: Case) -> _Scope | None:
     if not len(reg):
         return None
     if max(np.abs(reg.lo).max(), np.abs(reg.hi).max()) > _BIG_INPUT:
-        raise Unsupported("the region has inputs beyond 1e15 in magnitude (unbounded or huge "
-                          "domain): no useful LP bound; bound the domain")
+        raise Unsupported(
+            "the region has inputs beyond 1e15 in magnitude (unbounded or huge "
+            "domain): no useful LP bound; bound the domain"
+        )
     kept = Case(tuple(rows), case.actions)
     eps = _leaf_eps(policy, reg)
     return _Scope(policy, kept, reg, eps, _block(reg, kept, eps))
@@ -414,8 +449,10 @@ def _prepare(scope: _Scope, ci: int) -> list[_Work]:
     for r in map(int, np.flatnonzero(blk.alive)):
         G, h, tight = blk.G[r], blk.h[r], blk.h_tight[r]
         zero = ~(G != 0).any(axis=1)
-        if any(_constant_truth(case.rows[idx], reg, r) is False or h[idx] < 0
-               for idx in np.flatnonzero(zero)):
+        if any(
+            _constant_truth(case.rows[idx], reg, r) is False or h[idx] < 0
+            for idx in np.flatnonzero(zero)
+        ):
             continue  # a row without variables on this leaf is false: the case is empty
         G, h, tight = G[~zero], h[~zero], tight[~zero]
         with np.errstate(all="ignore"):
@@ -454,15 +491,18 @@ def _leaf_eps(policy: Policy, reg: Regions) -> np.ndarray:
         with np.errstate(over="ignore", invalid="ignore"):
             reach = np.abs(coef) * mag
         if (reach >= DBL_MAX / 4).any():
-            raise Unsupported(f"output {policy.outputs[j].name!r}: an input with an unbounded "
-                              "(or huge) range can overflow its leaf sum; bound the domain")
+            raise Unsupported(
+                f"output {policy.outputs[j].name!r}: an input with an unbounded "
+                "(or huge) range can overflow its leaf sum; bound the domain"
+            )
         eps[:, j] = rounding_bounds(reg.bias[:, j], coef, n_terms, mag)
     return eps
 
 
-def _robust(todo: list[_Work],
-            replayed: Callable[[list[tuple[_Work, np.ndarray]]], tuple[float, ...] | None]
-            ) -> tuple[float, ...] | None:
+def _robust(
+    todo: list[_Work],
+    replayed: Callable[[list[tuple[_Work, np.ndarray]]], tuple[float, ...] | None],
+) -> tuple[float, ...] | None:
     """Second LPs over x alone with every rounding margin taken against the violation: a
     point with positive slack there breaks the property on the float64 controller."""
     lps, keys = [], []
@@ -478,8 +518,13 @@ def _robust(todo: list[_Work],
             lps.append(s.lp)
             keys.append(w)
     sols = maximize(lps)
-    return replayed([(w, sol.x) for w, sol in zip(keys, sols, strict=True)
-                     if sol.x is not None and sol.value > 0])
+    return replayed(
+        [
+            (w, sol.x)
+            for w, sol in zip(keys, sols, strict=True)
+            if sol.x is not None and sol.value > 0
+        ]
+    )
 
 
 def _vertex_decides(w: _Work, confirm: Confirm) -> tuple[float, ...] | Literal[False] | None:
@@ -498,22 +543,28 @@ def _vertex_decides(w: _Work, confirm: Confirm) -> tuple[float, ...] | Literal[F
     for row in case.rows:  # the input-only rows must hold at every point of the box, exactly
         if row.u:
             continue
-        worst = row.const + sum((k * Fraction(float(hi[i] if k > 0 else lo[i]))
-                                 for i, k in row.x), Fraction(0))
+        worst = row.const + sum(
+            (k * Fraction(float(hi[i] if k > 0 else lo[i])) for i, k in row.x), Fraction(0)
+        )
         worst += sum((k * Fraction(float(reg.bias[r, j])) for j, k in row.p), Fraction(0))
         if not (worst < 0 if row.strict else worst <= 0):
             return None
     (j,) = outs
     c = reg.coef[r, j]
-    ends = [np.where(c > 0, hi, np.where(c < 0, lo, np.clip(0.0, lo, hi))),
-            np.where(c > 0, lo, np.where(c < 0, hi, np.clip(0.0, lo, hi)))]
-    values = evaluate_in_leaves(w.scope.policy, np.array(ends), [int(reg.leaf[r])] * 2,
-                                raw=True)[:, j]
+    ends = [
+        np.where(c > 0, hi, np.where(c < 0, lo, np.clip(0.0, lo, hi))),
+        np.where(c > 0, lo, np.where(c < 0, hi, np.clip(0.0, lo, hi))),
+    ]
+    values = evaluate_in_leaves(w.scope.policy, np.array(ends), [int(reg.leaf[r])] * 2, raw=True)[
+        :, j
+    ]
     u_max, u_min = (Fraction(float(v)) for v in values)
 
     def allowed(u: Fraction) -> bool:
-        return all((row.u[0][1] * u + row.const < 0) if row.strict
-                   else (row.u[0][1] * u + row.const <= 0) for row in u_rows)
+        return all(
+            (row.u[0][1] * u + row.const < 0) if row.strict else (row.u[0][1] * u + row.const <= 0)
+            for row in u_rows
+        )
 
     for x, u in ((ends[0], u_max), (ends[1], u_min)):
         if allowed(u):
@@ -525,8 +576,11 @@ def _vertex_decides(w: _Work, confirm: Confirm) -> tuple[float, ...] | Literal[F
     above = [row for row in u_rows if row.u[0][1] < 0]
     top = min((-row.const / row.u[0][1] for row in below), default=None)
     bottom = max((-row.const / row.u[0][1] for row in above), default=None)
-    if (top is not None and top <= u_min) or (bottom is not None and bottom >= u_max) or \
-            u_min == u_max:
+    if (
+        (top is not None and top <= u_min)
+        or (bottom is not None and bottom >= u_max)
+        or u_min == u_max
+    ):
         return False
     return None
 
@@ -545,17 +599,19 @@ def _exactly(w: _Work, confirm: Confirm) -> tuple[float, ...] | Literal[False] |
         solver.add(x[i] >= real(float(reg.lo[r, i])), x[i] <= real(float(reg.hi[r, i])))
     u: dict[int, z3.ArithRef] = {}
     for j in sorted({j for row in case.rows for j, _ in row.u}):
-        exact = real(float(reg.bias[r, j])) + z3.Sum([real(float(c)) * x[i] for i, c in
-                                                      enumerate(reg.coef[r, j]) if c != 0]
-                                                     + [real(0)])
+        exact = real(float(reg.bias[r, j])) + z3.Sum(
+            [real(float(c)) * x[i] for i, c in enumerate(reg.coef[r, j]) if c != 0] + [real(0)]
+        )
         u[j] = z3.Real(f"u{j}")
         e = real(float(eps[r, j]))
         solver.add(u[j] >= exact - e, u[j] <= exact + e)
     for row in case.rows:
-        expr = real(row.const) + z3.Sum([real(k) * x[i] for i, k in row.x]
-                                        + [real(k) * u[j] for j, k in row.u]
-                                        + [real(k) * real(float(reg.bias[r, j]))
-                                           for j, k in row.p] + [real(0)])
+        expr = real(row.const) + z3.Sum(
+            [real(k) * x[i] for i, k in row.x]
+            + [real(k) * u[j] for j, k in row.u]
+            + [real(k) * real(float(reg.bias[r, j])) for j, k in row.p]
+            + [real(0)]
+        )
         solver.add(expr < 0 if row.strict else expr <= 0)
     verdict = solver.check()
     if verdict == z3.unsat:
@@ -574,10 +630,12 @@ def _exactly(w: _Work, confirm: Confirm) -> tuple[float, ...] | Literal[False] |
 def assumption_empty(policy: Policy, region: Box, prop: Property) -> bool:
     """Whether no double input of the region satisfies the assumption (proved by LPs; False
     when an input satisfying it is found or the question stays open)."""
+
     def satisfies(point: tuple[float, ...]) -> bool:
         x = np.array(point)
         return bool(region.contains(x)) and holds(
-            prop.assume, {("x", i): Fraction(v) for i, v in enumerate(point)})
+            prop.assume, {("x", i): Fraction(v) for i, v in enumerate(point)}
+        )
 
     found = find_violation(policy, region, prop, nnf(prop.assume), satisfies)
     return found.witness is None and not found.open_leaves

@@ -95,8 +95,17 @@ def modes(policy: Policy, plant: Plant) -> list[Mode]:
         s = np.array([_slope(o.transform) for o in policy.outputs])
         gain = (s[:, :1] * R.coef[r]) @ plant.C
         offset = s[:, 0] * (R.bias[r] + R.coef[r] @ plant.d) + s[:, 1]
-        out.append(Mode(int(R.leaf[r]), plant.A + plant.B @ gain, plant.c + plant.B @ offset,
-                        gain, offset, R.lo[r], R.hi[r]))
+        out.append(
+            Mode(
+                int(R.leaf[r]),
+                plant.A + plant.B @ gain,
+                plant.c + plant.B @ offset,
+                gain,
+                offset,
+                R.lo[r],
+                R.hi[r],
+            )
+        )
     return out
 
 
@@ -120,13 +129,18 @@ def equilibrium_mode(policy: Policy, plant: Plant) -> tuple[np.ndarray, np.ndarr
 
 def _method(policy: Policy) -> str:
     kinds = {o.transform.kind for o in policy.outputs}
-    return ("exact piecewise-affine modes" if kinds <= {"identity"} else
-            "modes linearized at leaf value 0 (" + ", ".join(sorted(kinds - {"identity"})) +
-            " replaced by its slope)")
+    return (
+        "exact piecewise-affine modes"
+        if kinds <= {"identity"}
+        else "modes linearized at leaf value 0 ("
+        + ", ".join(sorted(kinds - {"identity"}))
+        + " replaced by its slope)"
+    )
 
 
-def leaf_analysis(policy: Policy, plant: Plant, Q: np.ndarray | None = None,
-                  R: np.ndarray | None = None) -> PlantAnalysis:
+def leaf_analysis(
+    policy: Policy, plant: Plant, Q: np.ndarray | None = None, R: np.ndarray | None = None
+) -> PlantAnalysis:
     """Poles and equilibrium of each leaf's closed loop, compared with discrete LQR (Q, R
     default identity)."""
     plant = plant.bind(policy)
@@ -143,8 +157,7 @@ def leaf_analysis(policy: Policy, plant: Plant, Q: np.ndarray | None = None,
             eq = None
         inside = eq is not None and bool(leaf_index(policy, plant.observe(eq)) == m.leaf)
         diff = float(np.linalg.norm(m.gain + K)) / max(float(np.linalg.norm(K)), 1e-300)
-        out.append(LeafAnalysis(m.leaf, poles, bool(np.all(np.abs(poles) < 1)), eq, inside,
-                                diff))
+        out.append(LeafAnalysis(m.leaf, poles, bool(np.all(np.abs(poles) < 1)), eq, inside, diff))
     return PlantAnalysis(out, np.asarray(K), np.asarray(lqr_poles), _method(policy))
 
 
@@ -167,22 +180,41 @@ def common_lyapunov(matrices: list[np.ndarray], *, decay: float = 1e-4) -> Certi
     """P ⪰ I with Mᵀ P M − P ⪯ −decay·I for every M, re-checked by eigenvalues."""
     n = matrices[0].shape[0]
     method = "common quadratic Lyapunov function, LMI (cvxpy)"
-    proves = ("x⁺ = M_σ x is exponentially stable under arbitrary switching among the modes"
-              " (affine offsets not covered)")
+    proves = (
+        "x⁺ = M_σ x is exponentially stable under arbitrary switching among the modes"
+        " (affine offsets not covered)"
+    )
     P = cp.Variable((n, n), symmetric=True)
     cons = [P >> np.eye(n)] + [M.T @ P @ M - P << -decay * np.eye(n) for M in matrices]
     solver = _solve(cp.Problem(cp.Minimize(0), cons))
     if solver is None or P.value is None:
-        return Certificate("not certified", method, proves, "whole state space", None, None,
-                           "the LMI is infeasible (or the solvers failed)")
+        return Certificate(
+            "not certified",
+            method,
+            proves,
+            "whole state space",
+            None,
+            None,
+            "the LMI is infeasible (or the solvers failed)",
+        )
     Pv = (P.value + P.value.T) / 2
-    worst = min([_min_eig(Pv - np.eye(n) * 0.999)]
-                + [_min_eig(Pv - M.T @ Pv @ M) for M in matrices])
-    ok = worst >= -TOL and _min_eig(Pv) > 0 and all(
-        _min_eig(Pv - M.T @ Pv @ M) > 0 for M in matrices)
-    return Certificate("certified" if ok else "not certified", f"{method} with {solver}",
-                       proves, "whole state space", [Pv], worst,
-                       None if ok else "the solver's P fails the eigenvalue re-check")
+    worst = min(
+        [_min_eig(Pv - np.eye(n) * 0.999)] + [_min_eig(Pv - M.T @ Pv @ M) for M in matrices]
+    )
+    ok = (
+        worst >= -TOL
+        and _min_eig(Pv) > 0
+        and all(_min_eig(Pv - M.T @ Pv @ M) > 0 for M in matrices)
+    )
+    return Certificate(
+        "certified" if ok else "not certified",
+        f"{method} with {solver}",
+        proves,
+        "whole state space",
+        [Pv],
+        worst,
+        None if ok else "the solver's P fails the eigenvalue re-check",
+    )
 
 
 def _box_quadratics(lo: np.ndarray, hi: np.ndarray) -> list[np.ndarray]:
@@ -204,8 +236,10 @@ def piecewise_lyapunov(policy: Policy, plant: Plant, *, decay: float = 1e-4) -> 
     method = "piecewise-quadratic Lyapunov function, S-procedure over leaf regions (cvxpy); "
     method += _method(policy)
     region = "the policy's declared domain (C = I: regions in state space)"
-    proves = ("every closed-loop trajectory that stays in the domain converges exponentially "
-              "to its equilibrium")
+    proves = (
+        "every closed-loop trajectory that stays in the domain converges exponentially "
+        "to its equilibrium"
+    )
 
     def na(reason: str) -> Certificate:
         return Certificate("not applicable", method, proves, region, None, None, reason)
@@ -217,22 +251,33 @@ def piecewise_lyapunov(policy: Policy, plant: Plant, *, decay: float = 1e-4) -> 
         return na("needs a bounded domain")
     found = equilibrium_mode(policy, plant)
     if found is None:
-        return Certificate("not certified", method, proves, region, None, None,
-                           "no leaf's closed loop is stable with its equilibrium inside its "
-                           "own region: the loop has no rest point to converge to")
+        return Certificate(
+            "not certified",
+            method,
+            proves,
+            region,
+            None,
+            None,
+            "no leaf's closed loop is stable with its equilibrium inside its "
+            "own region: the loop has no rest point to converge to",
+        )
     x_e = found[1]
-    proves = ("every closed-loop trajectory that stays in the domain converges exponentially "
-              f"to the equilibrium x_e = ({', '.join(format(v, '.6g') for v in x_e)})")
+    proves = (
+        "every closed-loop trajectory that stays in the domain converges exponentially "
+        f"to the equilibrium x_e = ({', '.join(format(v, '.6g') for v in x_e)})"
+    )
     # shift to the equilibrium: x̃ = x − x_e, x̃⁺ = M x̃ + (M x_e + e − x_e), regions shifted
-    ms = [Mode(m.leaf, m.M, m.M @ x_e + m.e - x_e, m.gain, m.offset, m.lo - x_e, m.hi - x_e)
-          for m in ms]
+    ms = [
+        Mode(m.leaf, m.M, m.M @ x_e + m.e - x_e, m.gain, m.offset, m.lo - x_e, m.hi - x_e)
+        for m in ms
+    ]
     n1 = plant.n + 1
     E = np.zeros((n1, n1))
-    E[:plant.n, :plant.n] = np.eye(plant.n)
+    E[: plant.n, : plant.n] = np.eye(plant.n)
     bars = []
     for m in ms:
         Ab = np.eye(n1)
-        Ab[:plant.n, :plant.n], Ab[:plant.n, plant.n] = m.M, m.e
+        Ab[: plant.n, : plant.n], Ab[: plant.n, plant.n] = m.M, m.e
         bars.append(Ab)
     Qs = [_box_quadratics(m.lo, m.hi) for m in ms]
     Ps = [cp.Variable((n1, n1), symmetric=True) for _ in ms]
@@ -257,10 +302,16 @@ def piecewise_lyapunov(policy: Policy, plant: Plant, *, decay: float = 1e-4) -> 
             lmis.append((i, j, quads, tau))
     solver = _solve(cp.Problem(cp.Minimize(0), cons))
     values = [P.value for P in Ps]
-    if solver is None or any(v is None for v in values) or any(t.value is None
-                                                               for *_, t in lmis):
-        return Certificate("not certified", method, proves, region, None, None,
-                           "the LMIs are infeasible (or the solvers failed)")
+    if solver is None or any(v is None for v in values) or any(t.value is None for *_, t in lmis):
+        return Certificate(
+            "not certified",
+            method,
+            proves,
+            region,
+            None,
+            None,
+            "the LMIs are infeasible (or the solvers failed)",
+        )
     P_vals = [np.asarray(v) for v in values]
 
     def residual(i: int, j: int | None, quads: list[np.ndarray], tau: np.ndarray) -> np.ndarray:
@@ -270,9 +321,15 @@ def piecewise_lyapunov(policy: Policy, plant: Plant, *, decay: float = 1e-4) -> 
     worst = min(_min_eig(residual(i, j, q, np.asarray(t.value))) for i, j, q, t in lmis)
     negative = min(float(np.asarray(t.value).min()) for *_, t in lmis)
     ok = worst >= -TOL and negative >= -TOL
-    return Certificate("certified" if ok else "not certified", method + f" with {solver}",
-                       proves, region, P_vals, worst,
-                       None if ok else "the solver's solution fails the eigenvalue re-check")
+    return Certificate(
+        "certified" if ok else "not certified",
+        method + f" with {solver}",
+        proves,
+        region,
+        P_vals,
+        worst,
+        None if ok else "the solver's solution fails the eigenvalue re-check",
+    )
 
 
 def stability(policy: Policy, plant: Plant) -> Certificate:

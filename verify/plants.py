@@ -49,12 +49,13 @@ class Plant:
         n = len(self.state)
         m = self.B.shape[1] if self.B.ndim == 2 else 0
         p = self.C.shape[0] if self.C.ndim == 2 else 0
-        for key, shape in (("A", (n, n)), ("B", (n, m)), ("c", (n,)), ("C", (p, n)),
-                           ("d", (p,))):
+        for key, shape in (("A", (n, n)), ("B", (n, m)), ("c", (n,)), ("C", (p, n)), ("d", (p,))):
             value = getattr(self, key)
             if value.shape != shape or 0 in shape:
-                raise PlantError(f"{key} has shape {value.shape}, expected {shape} "
-                                 f"for {n} states, {m} controls, {p} observations")
+                raise PlantError(
+                    f"{key} has shape {value.shape}, expected {shape} "
+                    f"for {n} states, {m} controls, {p} observations"
+                )
             if not np.isfinite(value).all():
                 raise PlantError(f"{key} has a non-finite entry")
             value.setflags(write=False)
@@ -69,15 +70,30 @@ class Plant:
         """This plant with B's columns in the policy's output order and C's rows in its
         input order (PlantError when a name or a size does not match)."""
         if policy.is_discrete:
-            raise PlantError("closed-loop analysis needs a continuous policy (a discrete "
-                             "policy's action has no control vector)")
+            raise PlantError(
+                "closed-loop analysis needs a continuous policy (a discrete "
+                "policy's action has no control vector)"
+            )
         outs, ins = policy.output_names, policy.input_names
-        cols = _order(self.controls, outs, self.B.shape[1], "controls", "B's columns",
-                      "the policy's outputs")
-        rows = _order(self.observations, ins, self.C.shape[0], "observations", "C's rows",
-                      "the policy's inputs")
-        return replace(self, B=self.B[:, cols].copy(), C=self.C[rows].copy(),
-                       d=self.d[rows].copy(), controls=outs, observations=ins)
+        cols = _order(
+            self.controls, outs, self.B.shape[1], "controls", "B's columns", "the policy's outputs"
+        )
+        rows = _order(
+            self.observations,
+            ins,
+            self.C.shape[0],
+            "observations",
+            "C's rows",
+            "the policy's inputs",
+        )
+        return replace(
+            self,
+            B=self.B[:, cols].copy(),
+            C=self.C[rows].copy(),
+            d=self.d[rows].copy(),
+            controls=outs,
+            observations=ins,
+        )
 
     def step(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """One float64 step."""
@@ -113,16 +129,18 @@ class Plant:
     def to_statespace(self) -> control.StateSpace:
         """The plant as a discrete python-control system (without the affine terms)."""
         dt = True if self.dt is None else self.dt
-        return control.ss(self.A, self.B, self.C, np.zeros((self.C.shape[0], self.B.shape[1])),
-                          dt)
+        return control.ss(self.A, self.B, self.C, np.zeros((self.C.shape[0], self.B.shape[1])), dt)
 
 
-def _order(names: tuple[str, ...] | None, want: tuple[str, ...], size: int, key: str,
-           what: str, whose: str) -> list[int]:
+def _order(
+    names: tuple[str, ...] | None, want: tuple[str, ...], size: int, key: str, what: str, whose: str
+) -> list[int]:
     if names is None:
         if size != len(want):
-            raise PlantError(f"{what}: {size}, but {whose} are {len(want)} "
-                             f"({', '.join(want)}); name them with {key} = [...]")
+            raise PlantError(
+                f"{what}: {size}, but {whose} are {len(want)} "
+                f"({', '.join(want)}); name them with {key} = [...]"
+            )
         return list(range(size))
     missing = [w for w in want if w not in names]
     extra = [nm for nm in names if nm not in want]
@@ -131,11 +149,16 @@ def _order(names: tuple[str, ...] | None, want: tuple[str, ...], size: int, key:
     return [names.index(w) for w in want]
 
 
-def from_statespace(sys: control.StateSpace, state: Sequence[str], *, dt: float | None = None,
-                    c: Sequence[float] | np.ndarray | None = None,
-                    d: Sequence[float] | np.ndarray | None = None,
-                    controls: Sequence[str] | None = None,
-                    observations: Sequence[str] | None = None) -> Plant:
+def from_statespace(
+    sys: control.StateSpace,
+    state: Sequence[str],
+    *,
+    dt: float | None = None,
+    c: Sequence[float] | np.ndarray | None = None,
+    d: Sequence[float] | np.ndarray | None = None,
+    controls: Sequence[str] | None = None,
+    observations: Sequence[str] | None = None,
+) -> Plant:
     """A plant from a python-control system: continuous ones are discretized (zero-order
     hold) at ``dt``, with the continuous affine term ``c`` discretized with them. The
     system's C is the observation map; a direct feed-through D ≠ 0 is refused."""
@@ -153,20 +176,36 @@ def from_statespace(sys: control.StateSpace, state: Sequence[str], *, dt: float 
             try:
                 disc = control.c2d(ext, dt, method="zoh")
             except (RuntimeWarning, FloatingPointError, OverflowError, ValueError) as exc:
-                raise PlantError(f"discretizing the model at dt = {dt!r} fails ({exc}): "
-                                 "rescale it or give a discrete model") from None
+                raise PlantError(
+                    f"discretizing the model at dt = {dt!r} fails ({exc}): "
+                    "rescale it or give a discrete model"
+                ) from None
         Ad, Bd = np.asarray(disc.A, float), np.asarray(disc.B, float)
         A, B, cv = Ad, Bd[:, :-1], Bd[:, -1]
     elif dt is None and sys.dt not in (True, None):
         dt = float(sys.dt)
-    return Plant(tuple(state), A, B, cv, C, np.zeros(C.shape[0]) if d is None
-                 else np.asarray(d, float), None if controls is None else tuple(controls),
-                 None if observations is None else tuple(observations), dt)
+    return Plant(
+        tuple(state),
+        A,
+        B,
+        cv,
+        C,
+        np.zeros(C.shape[0]) if d is None else np.asarray(d, float),
+        None if controls is None else tuple(controls),
+        None if observations is None else tuple(observations),
+        dt,
+    )
 
 
-def identify(states: np.ndarray, controls: np.ndarray, next_states: np.ndarray,
-             state: Sequence[str], *, dt: float | None = None,
-             control_names: Sequence[str] | None = None) -> Plant:
+def identify(
+    states: np.ndarray,
+    controls: np.ndarray,
+    next_states: np.ndarray,
+    state: Sequence[str],
+    *,
+    dt: float | None = None,
+    control_names: Sequence[str] | None = None,
+) -> Plant:
     """Least-squares x⁺ ≈ A x + B u + c from transitions (rows), observed as the full state.
 
     ``fit_error`` is the largest absolute one-step residual on the data."""
@@ -175,18 +214,30 @@ def identify(states: np.ndarray, controls: np.ndarray, next_states: np.ndarray,
         raise PlantError("states, controls and next_states need one row per transition")
     n, m = X.shape[1], U.shape[1]
     if X.shape[0] < n + m + 1:
-        raise PlantError(f"{X.shape[0]} transitions cannot determine {n + m + 1} "
-                         "parameters per state")
+        raise PlantError(
+            f"{X.shape[0]} transitions cannot determine {n + m + 1} parameters per state"
+        )
     Z = np.column_stack([X, U, np.ones(X.shape[0])])
     theta, *_ = np.linalg.lstsq(Z, Y, rcond=None)
-    A, B, c = theta[:n].T, theta[n:n + m].T, theta[-1]
+    A, B, c = theta[:n].T, theta[n : n + m].T, theta[-1]
     err = float(np.max(np.abs(Z @ theta - Y)))
-    return Plant(tuple(state), A.copy(), B.copy(), c.copy(), np.eye(n), np.zeros(n),
-                 None if control_names is None else tuple(control_names), None, dt, err)
+    return Plant(
+        tuple(state),
+        A.copy(),
+        B.copy(),
+        c.copy(),
+        np.eye(n),
+        np.zeros(n),
+        None if control_names is None else tuple(control_names),
+        None,
+        dt,
+        err,
+    )
 
 
-def rollouts(env: Any, steps: int, *, scale: float = 0.1, seed: int = 0
-             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def rollouts(
+    env: Any, steps: int, *, scale: float = 0.1, seed: int = 0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Transitions (x, u, x⁺) of a gymnasium env under small random actions around its
     reset state (the operating point); episodes that end are reset."""
     rng = np.random.default_rng(seed)
@@ -241,22 +292,37 @@ def _plant(doc: dict[str, Any]) -> Plant:
     if "d" in doc and "C" not in doc and C.shape[0] != n:
         raise PlantError("d needs C")
     controls = _names(doc, "controls") if "controls" in doc else None
-    observations = (_names(doc, "observations") if "observations" in doc
-                    else None if "C" in doc else state)
+    observations = (
+        _names(doc, "observations") if "observations" in doc else None if "C" in doc else state
+    )
     continuous = doc.get("continuous", False)
     if not isinstance(continuous, bool):
         raise PlantError("continuous must be true or false")
     dt = doc.get("dt")
-    if dt is not None and (isinstance(dt, bool) or not isinstance(dt, int | float)
-                           or not math.isfinite(dt) or not dt > 0):
+    if dt is not None and (
+        isinstance(dt, bool)
+        or not isinstance(dt, int | float)
+        or not math.isfinite(dt)
+        or not dt > 0
+    ):
         raise PlantError(f"dt must be a positive number, got {dt!r}")
     if continuous and dt is None:
         raise PlantError("continuous = true needs dt (the sampling period, in seconds)")
     zero_d = np.zeros((C.shape[0], B.shape[1]))
-    sys = control.ss(A, B, C, zero_d) if continuous else control.ss(A, B, C, zero_d,
-                                                                      True if dt is None else dt)
-    return from_statespace(sys, state, dt=None if dt is None else float(dt), c=c, d=d,
-                           controls=controls, observations=observations)
+    sys = (
+        control.ss(A, B, C, zero_d)
+        if continuous
+        else control.ss(A, B, C, zero_d, True if dt is None else dt)
+    )
+    return from_statespace(
+        sys,
+        state,
+        dt=None if dt is None else float(dt),
+        c=c,
+        d=d,
+        controls=controls,
+        observations=observations,
+    )
 
 
 def _names(doc: dict[str, Any], key: str) -> tuple[str, ...]:
@@ -275,8 +341,10 @@ def _number(x: Any, where: str) -> float:
     if isinstance(x, bool) or not isinstance(x, int | float) or not math.isfinite(x):
         raise PlantError(f"{where} must be a finite number, got {x!r}")
     if abs(x) > MAX_ENTRY:
-        raise PlantError(f"{where} = {x!r} is beyond 1e100 in magnitude: rescale the model "
-                         "(its analyses would overflow)")
+        raise PlantError(
+            f"{where} = {x!r} is beyond 1e100 in magnitude: rescale the model "
+            "(its analyses would overflow)"
+        )
     return float(x)
 
 
@@ -294,7 +362,10 @@ def _matrix(doc: dict[str, Any], key: str, rows: int | None, cols: int | None) -
     width = len(v[0]) if cols is None else cols
     if (rows is not None and len(v) != rows) or any(len(r) != width for r in v) or width == 0:
         shape = f"{rows if rows is not None else 'k'} x {width if cols is not None else 'k'}"
-        raise PlantError(f"{key} must be a {shape} matrix (got {len(v)} rows of lengths "
-                         f"{sorted({len(r) for r in v})})")
-    return np.array([[_number(x, f"{key}[{i}][{j}]") for j, x in enumerate(r)]
-                     for i, r in enumerate(v)])
+        raise PlantError(
+            f"{key} must be a {shape} matrix (got {len(v)} rows of lengths "
+            f"{sorted({len(r) for r in v})})"
+        )
+    return np.array(
+        [[_number(x, f"{key}[{i}][{j}]") for j, x in enumerate(r)] for i, r in enumerate(v)]
+    )

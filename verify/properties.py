@@ -61,11 +61,11 @@ def load_properties(policy: Policy, path: str | Path) -> PropertySet:
     try:
         text = read_bytes(path).decode("utf-8")
     except OSError as exc:
-        raise PropertyError(f"cannot read property file {str(path)!r}: "
-                            f"{exc.strerror or exc}") from None
+        raise PropertyError(
+            f"cannot read property file {str(path)!r}: {exc.strerror or exc}"
+        ) from None
     except UnicodeDecodeError as exc:
-        raise PropertyError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") \
-            from None
+        raise PropertyError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
     return loads_properties(policy, text, source=str(path))
 
 
@@ -78,8 +78,10 @@ def loads_properties(policy: Policy, text: str, *, source: str | None = None) ->
         raise PropertyError(f"{where}: not valid TOML: {exc}") from None
     unknown = set(doc) - {"domain", "property"}
     if unknown:
-        raise PropertyError(f"{where}: unknown top-level key {sorted(unknown)[0]!r} "
-                            "(expected [domain] and [[property]] tables)")
+        raise PropertyError(
+            f"{where}: unknown top-level key {sorted(unknown)[0]!r} "
+            "(expected [domain] and [[property]] tables)"
+        )
     domain = _domain(policy, doc.get("domain", {}), where)
     raw = doc.get("property", [])
     if not isinstance(raw, list) or not all(isinstance(p, dict) for p in raw):
@@ -103,13 +105,19 @@ def _domain(policy: Policy, table: Any, where: str) -> dict[str, tuple[float | N
     out: dict[str, tuple[float | None, float | None]] = {}
     for name, bounds in table.items():
         if name not in policy.input_names:
-            raise PropertyError(f"{where}: [domain] names unknown input {name!r}; inputs: "
-                                f"{', '.join(policy.input_names)}")
-        ok = (isinstance(bounds, list) and len(bounds) == 2
-              and all(isinstance(b, int | float) and not isinstance(b, bool) for b in bounds))
+            raise PropertyError(
+                f"{where}: [domain] names unknown input {name!r}; inputs: "
+                f"{', '.join(policy.input_names)}"
+            )
+        ok = (
+            isinstance(bounds, list)
+            and len(bounds) == 2
+            and all(isinstance(b, int | float) and not isinstance(b, bool) for b in bounds)
+        )
         if not ok:
-            raise PropertyError(f"{where}: [domain] {name} must be [low, high] (numbers), "
-                                f"got {bounds!r}")
+            raise PropertyError(
+                f"{where}: [domain] {name} must be [low, high] (numbers), got {bounds!r}"
+            )
         lo, hi = (float(b) for b in bounds)
         if math.isnan(lo) or math.isnan(hi) or lo == math.inf or hi == -math.inf:
             raise PropertyError(f"{where}: [domain] {name} = {bounds!r} is not an interval")
@@ -122,14 +130,16 @@ def _domain(policy: Policy, table: Any, where: str) -> dict[str, tuple[float | N
 def _property(policy: Policy, entry: dict[str, Any], where: str) -> Property:
     unknown = set(entry) - _PROPERTY_KEYS
     if unknown:
-        raise PropertyError(f"{where}: unknown key {sorted(unknown)[0]!r} (allowed: "
-                            f"{', '.join(sorted(_PROPERTY_KEYS))})")
+        raise PropertyError(
+            f"{where}: unknown key {sorted(unknown)[0]!r} (allowed: "
+            f"{', '.join(sorted(_PROPERTY_KEYS))})"
+        )
     name = entry.get("name")
     if not isinstance(name, str) or not name.strip():
-        raise PropertyError(f"{where}: needs a non-empty name = \"...\"")
+        raise PropertyError(f'{where}: needs a non-empty name = "..."')
     where = f"{where.rsplit(': ', 1)[0]}: property {name!r}"
     if "guarantee" not in entry:
-        raise PropertyError(f"{where}: needs a guarantee = \"...\"")
+        raise PropertyError(f'{where}: needs a guarantee = "..."')
     for key in ("assume", "guarantee", "description"):
         if key in entry and not isinstance(entry[key], str):
             raise PropertyError(f"{where}: {key} must be a string")
@@ -137,8 +147,18 @@ def _property(policy: Policy, entry: dict[str, Any], where: str) -> Property:
     assume = parse(policy, assume_text, where=f"{where} assume", allow={"x"})
     guarantee = parse(policy, entry["guarantee"], where=f"{where} guarantee")
     timeout = entry.get("timeout", DEFAULT_TIMEOUT)
-    if isinstance(timeout, bool) or not isinstance(timeout, int | float) \
-            or not 0 < timeout < math.inf:
+    if (
+        isinstance(timeout, bool)
+        or not isinstance(timeout, int | float)
+        or not 0 < timeout < math.inf
+    ):
         raise PropertyError(f"{where}: timeout must be a positive number of seconds")
-    return Property(name, assume, guarantee, assume_text, entry["guarantee"], float(timeout),
-                    entry.get("description"))
+    return Property(
+        name,
+        assume,
+        guarantee,
+        assume_text,
+        entry["guarantee"],
+        float(timeout),
+        entry.get("description"),
+    )

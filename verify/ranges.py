@@ -142,13 +142,17 @@ def output_range(policy: Policy, box: Box | Bounds | None = None) -> tuple[Outpu
     return output_ranges(policy, (box,))[0]
 
 
-def output_ranges(policy: Policy, boxes: Iterable[Box | Bounds | None],
-                  ) -> list[tuple[OutputRange, ...]]:
+def output_ranges(
+    policy: Policy,
+    boxes: Iterable[Box | Bounds | None],
+) -> list[tuple[OutputRange, ...]]:
     """``output_range`` of each box, answered together from the domain's leaf arrays (the
     same results, bit for bit, as one ``output_range`` call per box)."""
     if policy.is_discrete:
-        raise IRError("a discrete policy has no continuous outputs to bound; "
-                      "use reachable_actions (or `icct bounds`, which lists the actions)")
+        raise IRError(
+            "a discrete policy has no continuous outputs to bound; "
+            "use reachable_actions (or `icct bounds`, which lists the actions)"
+        )
     dom = regions(policy)
     if not all(nan_free(policy)):  # some leaf sum may be inf − inf: region by region
         return [_region_ranges(policy, regions(policy, box)) for box in boxes]
@@ -168,7 +172,7 @@ def _constant_picks(policy: Policy, dom: Regions, fbs: list[FloatBox]) -> list[l
     L, n = dom.lo.shape
     step = max(1, _CHUNK_ELEMENTS // max(1, L * n))
     for start in range(0, len(fbs), step):
-        part = fbs[start:start + step]
+        part = fbs[start : start + step]
         blo = np.array([fb.lo for fb in part]).reshape(len(part), n)
         bhi = np.array([fb.hi for fb in part]).reshape(len(part), n)
         empty = ~(blo <= bhi).all(axis=1)
@@ -187,13 +191,16 @@ def _constant_picks(policy: Policy, dom: Regions, fbs: list[FloatBox]) -> list[l
         hi = np.where(hi < bhi[:, None], hi, bhi[:, None])
         X = np.clip(0.0, lo, hi)  # no coefficient: the point nearest zero
         leaves = dom.leaf[R].tolist()
-        out += [[_Pick(k % m, k >= m, X[b, k], leaves[b][k], False) for k in range(2 * m)]
-                for b in range(len(part))]
+        out += [
+            [_Pick(k % m, k >= m, X[b, k], leaves[b][k], False) for k in range(2 * m)]
+            for b in range(len(part))
+        ]
     return out
 
 
 def _constant_outputs(policy: Policy, dom: Regions) -> np.ndarray:
     """(L, m) each domain row's deployed outputs when no leaf has terms (cached)."""
+
     def build() -> np.ndarray:
         values = dom.bias.copy()
         for j, out in enumerate(policy.outputs):
@@ -238,8 +245,7 @@ def _box_picks(policy: Policy, dom: Regions, fb: FloatBox) -> list[_Pick]:
     X = np.where(c > 0, hi, np.where(c < 0, lo, np.clip(0.0, lo, hi)))
     open_end = (((c > 0) & picked.open_high) | ((c < 0) & picked.open_low)).any(axis=1)
     leaves = dom.leaf[rows[r]].tolist()
-    return [_Pick(jj, up, X[k], leaves[k], bool(open_end[k]))
-            for k, (jj, up, _) in enumerate(best)]
+    return [_Pick(jj, up, X[k], leaves[k], bool(open_end[k])) for k, (jj, up, _) in enumerate(best)]
 
 
 @dataclass(frozen=True)
@@ -262,18 +268,29 @@ def _slots(policy: Policy, dom: Regions) -> _Slots:
         rows = np.array([at[k] for k in dom.leaf.tolist()], dtype=np.intp)
         coef = table.slot_coef[rows]
         used = table.slot_used[rows]
-        return _Slots(table.bias[rows], coef, table.slot_feature[rows], used, coef > 0,
-                      coef < 0, bool((used & (coef == 0)).any()))
+        return _Slots(
+            table.bias[rows],
+            coef,
+            table.slot_feature[rows],
+            used,
+            coef > 0,
+            coef < 0,
+            bool((used & (coef == 0)).any()),
+        )
 
     return policy.memo("verify.domain_slots", build)
 
 
-def _vertex_values(forms: _Slots, rows: np.ndarray | None, box: FloatBox | None,
-                   ) -> np.ndarray:
+def _vertex_values(
+    forms: _Slots,
+    rows: np.ndarray | None,
+    box: FloatBox | None,
+) -> np.ndarray:
     """(2, K, m) leaf values at each leaf's vertex of its clipped box that minimizes
     ([0]) and maximizes ([1]) each output (``rows`` of the domain; None: all of them),
     computed with the reference evaluator's float operations: ``bias``, then each term's
     ``coef * x[feature]`` added in stored order. Without terms: the biases (``box`` None)."""
+
     def take(a: np.ndarray) -> np.ndarray:
         return a if rows is None else a[rows]
 
@@ -307,7 +324,7 @@ def _best(transform: object, low_u: np.ndarray, high_u: np.ndarray) -> tuple[int
     if kind == "identity":
         return int(np.argmin(low_u)), int(np.argmax(high_u))
     y = apply_transform(transform, np.concatenate([low_u, high_u]))  # type: ignore[arg-type]
-    return int(np.argmin(y[:len(low_u)])), int(np.argmax(y[len(low_u):]))
+    return int(np.argmin(y[: len(low_u)])), int(np.argmax(y[len(low_u) :]))
 
 
 def _tanh_best(transform: object, u: np.ndarray, upward: bool) -> int:
@@ -331,8 +348,10 @@ def _replay(policy: Policy, pending: list[list[_Pick]]) -> list[tuple[OutputRang
     if picks:
         W = np.array([p.witness for p in picks])
         values = evaluate(policy, W)[np.arange(len(picks)), [p.output for p in picks]]
-        if not np.array_equal(leaf_index(policy, W), [p.leaf for p in picks]) \
-                or np.isnan(values).any():
+        if (
+            not np.array_equal(leaf_index(policy, W), [p.leaf for p in picks])
+            or np.isnan(values).any()
+        ):
             raise RuntimeError("a bound's witness failed its replay (please report)")
     names = policy.output_names
     out: list[tuple[OutputRange, ...]] = []
@@ -340,17 +359,20 @@ def _replay(policy: Policy, pending: list[list[_Pick]]) -> list[tuple[OutputRang
     for item in pending:
         ext: dict[tuple[int, bool], Extreme] = {}
         for p in item:
-            ext[p.output, p.upward] = Extreme(float(values[k]), tuple(p.witness.tolist()),
-                                              p.leaf, p.open_end)
+            ext[p.output, p.upward] = Extreme(
+                float(values[k]), tuple(p.witness.tolist()), p.leaf, p.open_end
+            )
             k += 1
-        out.append(tuple(OutputRange(name, ext[j, False], ext[j, True])
-                         for j, name in enumerate(names)))
+        out.append(
+            tuple(OutputRange(name, ext[j, False], ext[j, True]) for j, name in enumerate(names))
+        )
     return out
 
 
 def nan_free(policy: Policy) -> tuple[bool, ...]:
     """Per output: no leaf sum is inf − inf anywhere in the declared domain (so in no box
     of it either: the reach of every prefix only shrinks with the box). Cached."""
+
     def build() -> tuple[bool, ...]:
         dom = regions(policy)
         return tuple(nan_witness(dom, j) is None for j in range(len(policy.outputs)))
@@ -383,13 +405,13 @@ def _region_ranges(policy: Policy, reg: Regions) -> tuple[OutputRange, ...]:
             ext = Extreme(y, tuple(float(v) for v in x), int(reg.leaf[r]), False)
             ranges.append(OutputRange(out.name, ext, ext))
             continue
-        ranges.append(OutputRange(out.name, _extreme(policy, reg, j, False),
-                                  _extreme(policy, reg, j, True)))
+        ranges.append(
+            OutputRange(out.name, _extreme(policy, reg, j, False), _extreme(policy, reg, j, True))
+        )
     return tuple(ranges)
 
 
-def reachable_actions(policy: Policy,
-                      box: Box | Bounds | None = None) -> tuple[ActionWitness, ...]:
+def reachable_actions(policy: Policy, box: Box | Bounds | None = None) -> tuple[ActionWitness, ...]:
     """Every action a discrete policy deploys somewhere in ``box`` ∩ domain, in action order,
     each with an input taking it (the first leaf, by node id, that deploys it)."""
     if not policy.is_discrete:
@@ -400,6 +422,9 @@ def reachable_actions(policy: Policy,
     found: dict[int, ActionWitness] = {}
     for r, a in enumerate(actions.tolist()):
         if a not in found:
-            found[a] = ActionWitness(policy.actions[a], tuple(float(v) for v in X[r]),  # type: ignore[index]
-                                     int(reg.leaf[r]))
+            found[a] = ActionWitness(
+                policy.actions[a],  # type: ignore[index]
+                tuple(float(v) for v in X[r]),
+                int(reg.leaf[r]),
+            )
     return tuple(found[a] for a in sorted(found))

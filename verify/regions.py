@@ -69,8 +69,7 @@ def regions(policy: Policy, box: Box | Bounds | None = None) -> Regions:
     IRError when ``box`` does not meet the declared domain. Cached on the policy per region
     (policies are immutable), so repeated queries on one region pay for it once."""
     if box is None:  # the declared domain: kept apart, without building its Box each time
-        return policy.memo("verify.domain_regions",
-                           lambda: _regions(policy, domain_box(policy)))
+        return policy.memo("verify.domain_regions", lambda: _regions(policy, domain_box(policy)))
     region = domain_box(policy, box)
     cache: dict[Box, Regions] = policy.memo("verify.regions", dict)
     if region not in cache:
@@ -93,8 +92,12 @@ def float_box(region: Box) -> FloatBox:
         hi.append(b)
         olo.append(not iv.low_closed and math.isfinite(iv.low))
         ohi.append(not iv.high_closed and math.isfinite(iv.high))
-    return FloatBox(np.array(lo, dtype=np.float64), np.array(hi, dtype=np.float64),
-                    np.array(olo, dtype=bool), np.array(ohi, dtype=bool))
+    return FloatBox(
+        np.array(lo, dtype=np.float64),
+        np.array(hi, dtype=np.float64),
+        np.array(olo, dtype=bool),
+        np.array(ohi, dtype=bool),
+    )
 
 
 def region_box(policy: Policy, box: Box | Bounds | None = None) -> FloatBox:
@@ -150,8 +153,9 @@ def _ends(bounds: Any) -> tuple[float | None, float | None] | None:
 
 
 def _input_index(policy: Policy) -> dict[str, int]:
-    return policy.memo("verify.input_index",
-                       lambda: {inp.name: i for i, inp in enumerate(policy.inputs)})
+    return policy.memo(
+        "verify.input_index", lambda: {inp.name: i for i, inp in enumerate(policy.inputs)}
+    )
 
 
 def _domain_bounds(policy: Policy) -> FloatBox:
@@ -182,8 +186,7 @@ def clip_rows(reg: Regions, rows: np.ndarray, box: FloatBox) -> FloatBox:
     new_lo = np.where(lo > box.lo, lo, box.lo)
     new_hi = np.where(hi < box.hi, hi, box.hi)
     new_olo = np.where(lo > box.lo, olo, np.where(box.lo > lo, box.open_low, olo & box.open_low))
-    new_ohi = np.where(hi < box.hi, ohi,
-                       np.where(box.hi < hi, box.open_high, ohi & box.open_high))
+    new_ohi = np.where(hi < box.hi, ohi, np.where(box.hi < hi, box.open_high, ohi & box.open_high))
     return FloatBox(new_lo, new_hi, new_olo, new_ohi)
 
 
@@ -197,8 +200,9 @@ def restrict(reg: Regions, box: FloatBox) -> Regions:
     return Regions(*arrays, tuple(reg.terms[r] for r in rows.tolist()))
 
 
-def leaf_float_bounds(policy: Policy, region: Box) -> tuple[list[int], np.ndarray, np.ndarray,
-                                                             np.ndarray, np.ndarray]:
+def leaf_float_bounds(
+    policy: Policy, region: Box
+) -> tuple[list[int], np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The leaves some double of ``region`` reaches, in node order, with each leaf's smallest
     and largest double per input and whether that end comes from a strict (open) split.
 
@@ -212,8 +216,9 @@ def leaf_float_bounds(policy: Policy, region: Box) -> tuple[list[int], np.ndarra
     if not (start.lo <= start.hi).all():
         return _as_arrays([], len(start.lo))
     # bushy trees have few levels; a thin deep one (a chain) is cheaper node by node
-    found = _walk_levels(_node_arrays(policy), start,
-                         min(_MAX_LEVELS, max(64, len(policy.nodes) // _BUSHY)))
+    found = _walk_levels(
+        _node_arrays(policy), start, min(_MAX_LEVELS, max(64, len(policy.nodes) // _BUSHY))
+    )
     return found if found is not None else _walk_nodes(policy, start)
 
 
@@ -248,8 +253,11 @@ def _build_node_arrays(policy: Policy) -> _NodeArrays:
     return _NodeArrays(feature, cut_hi, cut_lo, strict, true, false)
 
 
-def _walk_levels(a: _NodeArrays, start: FloatBox, max_levels: int | None = None,
-                 ) -> tuple[list[int], np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+def _walk_levels(
+    a: _NodeArrays,
+    start: FloatBox,
+    max_levels: int | None = None,
+) -> tuple[list[int], np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
     """The float walk over a whole level of the tree at a time (every array op is
     elementwise, so each leaf gets exactly the bounds the node-by-node walk gives); None
     when the tree is deeper than ``max_levels`` (thin trees are walked node by node)."""
@@ -278,8 +286,7 @@ def _walk_levels(a: _NodeArrays, start: FloatBox, max_levels: int | None = None,
         # false side: x >= cut_lo
         f_ok = cut_lo <= hi_g
         f_lo = np.where(cut_lo > lo_g, cut_lo, lo_g)  # max() keeping lo_g on ties (±0)
-        f_open = np.where(f_lo > cut_lo, olo_g,
-                          np.where(f_lo > lo_g, ~strict, olo_g & ~strict))
+        f_open = np.where(f_lo > cut_lo, olo_g, np.where(f_lo > lo_g, ~strict, olo_g & ~strict))
         # true side: x <= cut_hi
         t_ok = lo_g <= cut_hi
         t_hi = np.where(cut_hi < hi_g, cut_hi, hi_g)
@@ -302,8 +309,9 @@ def _walk_levels(a: _NodeArrays, start: FloatBox, max_levels: int | None = None,
     return ids[order].tolist(), parts[0], parts[1], parts[2], parts[3]
 
 
-def _walk_nodes(policy: Policy, start: FloatBox) -> tuple[list[int], np.ndarray, np.ndarray,
-                                                          np.ndarray, np.ndarray]:
+def _walk_nodes(
+    policy: Policy, start: FloatBox
+) -> tuple[list[int], np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     lo, hi = start.lo.tolist(), start.hi.tolist()
     olo, ohi = start.open_low.tolist(), start.open_high.tolist()
     found: list[tuple[int, list[float], list[float], list[bool], list[bool]]] = []
@@ -329,8 +337,11 @@ def _walk_nodes(policy: Policy, start: FloatBox) -> tuple[list[int], np.ndarray,
         cut_lo = t if strict else math.nextafter(t, math.inf)  # false side: x >= cut_lo
         if cut_lo <= hi[g]:
             new_lo = max(lo[g], cut_lo)
-            o = olo[g] if new_lo > cut_lo else (not strict if new_lo > lo[g]
-                                                 else olo[g] and not strict)
+            o = (
+                olo[g]
+                if new_lo > cut_lo
+                else (not strict if new_lo > lo[g] else olo[g] and not strict)
+            )
             stack.append((node.false, g, new_lo, hi[g], o, ohi[g]))
         if lo[g] <= cut_hi:
             new_hi = min(hi[g], cut_hi)
@@ -340,12 +351,15 @@ def _walk_nodes(policy: Policy, start: FloatBox) -> tuple[list[int], np.ndarray,
     return _as_arrays(found, len(lo))
 
 
-def _as_arrays(found: list[tuple[int, list[float], list[float], list[bool], list[bool]]],
-               n: int) -> tuple[list[int], np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def _as_arrays(
+    found: list[tuple[int, list[float], list[float], list[bool], list[bool]]], n: int
+) -> tuple[list[int], np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     ids = [leaf[0] for leaf in found]
     shape = (len(found), n)
-    arrays = [np.array([leaf[k] for leaf in found], dtype=np.float64 if k < 3 else bool)
-              .reshape(shape) for k in (1, 2, 3, 4)]
+    arrays = [
+        np.array([leaf[k] for leaf in found], dtype=np.float64 if k < 3 else bool).reshape(shape)
+        for k in (1, 2, 3, 4)
+    ]
     return ids, arrays[0], arrays[1], arrays[2], arrays[3]
 
 
@@ -353,8 +367,15 @@ def _regions(policy: Policy, region: Box) -> Regions:
     ids, lo, hi, open_low, open_high = leaf_float_bounds(policy, region)
     forms = leaf_table(policy)
     rows = np.array([forms.row[i] for i in ids], dtype=np.intp)
-    arrays = (np.array(ids, dtype=np.intp), lo, hi, open_low, open_high,
-              forms.bias[rows], forms.coef[rows])
+    arrays = (
+        np.array(ids, dtype=np.intp),
+        lo,
+        hi,
+        open_low,
+        open_high,
+        forms.bias[rows],
+        forms.coef[rows],
+    )
     for a in arrays:
         a.setflags(write=False)  # shared through the cache
     return Regions(*arrays, tuple(forms.terms[r] for r in rows.tolist()))

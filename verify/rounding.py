@@ -37,14 +37,16 @@ def rounding_bound(bias: float, coefs: Sequence[float], magnitudes: Sequence[flo
     k = len(coefs)
     if not k:
         return Fraction(0)
-    size = abs(Fraction(bias)) + sum((abs(Fraction(c)) * Fraction(m)
-                                      for c, m in zip(coefs, magnitudes, strict=True)),
-                                     Fraction(0))
+    size = abs(Fraction(bias)) + sum(
+        (abs(Fraction(c)) * Fraction(m) for c, m in zip(coefs, magnitudes, strict=True)),
+        Fraction(0),
+    )
     return 2 * (k + 1) * UNIT_ROUNDOFF * size + 2 * (k + 1) * TINY
 
 
-def rounding_bounds(bias: np.ndarray, coef: np.ndarray, n_terms: np.ndarray,
-                    magnitudes: np.ndarray) -> np.ndarray:
+def rounding_bounds(
+    bias: np.ndarray, coef: np.ndarray, n_terms: np.ndarray, magnitudes: np.ndarray
+) -> np.ndarray:
     """``rounding_bound`` for many leaves at once, as float64 upper bounds: bias (L,),
     coef (L, n) with zeros where a term is absent, n_terms (L,), magnitudes (L, n). Computed
     in float with the size's own rounding covered (relative 1e-10 ≫ (n+4)·u), +inf where it

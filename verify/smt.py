@@ -71,12 +71,20 @@ class Encoding:
     of an output, the largest leaf bound rounded up to a power of two (looser, but z3's
     simplex is much faster on it once steps are chained) instead of one bound per leaf."""
 
-    def __init__(self, policy: Policy, region: Box, *, inputs: list[z3.ArithRef] | None = None,
-                 tag: str = "", uniform_rounding: bool = False) -> None:
+    def __init__(
+        self,
+        policy: Policy,
+        region: Box,
+        *,
+        inputs: list[z3.ArithRef] | None = None,
+        tag: str = "",
+        uniform_rounding: bool = False,
+    ) -> None:
         self.policy, self.region, self.tag = policy, region, tag
         self.uniform_rounding = uniform_rounding
-        self.x = inputs if inputs is not None else [z3.Real(f"x{i}")
-                                                    for i in range(len(policy.inputs))]
+        self.x = (
+            inputs if inputs is not None else [z3.Real(f"x{i}") for i in range(len(policy.inputs))]
+        )
         self._terms: dict[Var | str | tuple[str, int], z3.ExprRef] = {}
         self.constraints: list[z3.BoolRef] = []
         for i, iv in enumerate(region):
@@ -94,8 +102,7 @@ class Encoding:
                     below = math.nextafter(t, -math.inf)
                     if math.isfinite(below):
                         self.constraints.append(z3.Or(x <= real(below), x >= real(t)))
-        self.magnitudes = [max(abs(lo), abs(hi)) for lo, hi in
-                           (iv.float_bounds() for iv in region)]
+        self.magnitudes = [max(abs(lo), abs(hi)) for lo, hi in (iv.float_bounds() for iv in region)]
 
     def _tree(self, leaf_term: dict[int, z3.ExprRef]) -> z3.ExprRef:
         """If-then-else over the splits, bottom-up (children have larger ids)."""
@@ -124,12 +131,15 @@ class Encoding:
                 expr = expr + real(coef) * self.x[feature]
                 reach = abs(coef) * self.magnitudes[feature]
                 if coef != 0 and not reach < DBL_MAX / 4:
-                    raise Unsupported(f"output {self.policy.outputs[j].name!r}: an input with "
-                                      "an unbounded (or huge) range can overflow its leaf sum; "
-                                      "bound the domain")
+                    raise Unsupported(
+                        f"output {self.policy.outputs[j].name!r}: an input with "
+                        "an unbounded (or huge) range can overflow its leaf sum; "
+                        "bound the domain"
+                    )
             values[i] = expr
-            bounds[i] = rounding_bound(bias, [c for _, c in terms],
-                                       [self.magnitudes[f] for f, _ in terms])
+            bounds[i] = rounding_bound(
+                bias, [c for _, c in terms], [self.magnitudes[f] for f, _ in terms]
+            )
         if self.uniform_rounding:
             eps = real(pow2_up(max(bounds.values(), default=Fraction(0))))
             return self._tree(values), eps
@@ -154,9 +164,11 @@ class Encoding:
         if t.kind == "clip":
             lo, hi = real(t.low), real(t.high)  # type: ignore[arg-type]
             return z3.If(u < lo, lo, z3.If(u > hi, hi, u))
-        raise Unsupported(f"tanh_affine output {self.policy.outputs[j].name!r} inside a linear "
-                          "expression: state its bounds alone (e.g. "
-                          f"{self.policy.outputs[j].name} <= 1.5)")
+        raise Unsupported(
+            f"tanh_affine output {self.policy.outputs[j].name!r} inside a linear "
+            "expression: state its bounds alone (e.g. "
+            f"{self.policy.outputs[j].name} <= 1.5)"
+        )
 
     def prob(self, k: int) -> z3.ArithRef:
         key = ("p", k)
@@ -175,8 +187,9 @@ class Encoding:
             for i in self._leaves():
                 node = self.policy.nodes[i]
                 assert isinstance(node, CategoricalLeaf)
-                values[i] = z3.IntVal(max(range(len(node.probs)), key=lambda a: (
-                    node.probs[a], -a)))
+                values[i] = z3.IntVal(
+                    max(range(len(node.probs)), key=lambda a: (node.probs[a], -a))
+                )
             self._terms["action"] = self._tree(values)
         return self._terms["action"]
 
@@ -203,8 +216,11 @@ class Encoding:
         return self.compare(f, margin)
 
     def compare(self, f: Compare, margin: Fraction) -> z3.BoolRef:
-        tanh_vars = [v for v, _ in f.lin.terms if v[0] == "y"
-                     and self.policy.outputs[v[1]].transform.kind == "tanh_affine"]
+        tanh_vars = [
+            v
+            for v, _ in f.lin.terms
+            if v[0] == "y" and self.policy.outputs[v[1]].transform.kind == "tanh_affine"
+        ]
         if tanh_vars and len(f.lin.terms) == 1:
             return self.tanh_compare(f, margin)
         e = self.linear(f.lin)
@@ -216,7 +232,7 @@ class Encoding:
     def tanh_compare(self, f: Compare, margin: Fraction) -> z3.BoolRef:
         """``k·y + c op 0`` for one tanh_affine output y, as the equivalent comparison of its
         float leaf value with a float threshold."""
-        ((_, j), k), = f.lin.terms
+        (((_, j), k),) = f.lin.terms
         v = -f.lin.const / k
         op = f.op if k > 0 else {"<=": ">=", "<": ">", "==": "=="}[f.op]
         t = self.policy.outputs[j].transform
@@ -227,8 +243,9 @@ class Encoding:
         return self._tanh_atom(u, op, v, t, m)
 
     @staticmethod
-    def _tanh_atom(u: z3.ArithRef, op: str, v: Fraction, t: Transform,
-                   m: z3.ArithRef) -> z3.BoolRef:
+    def _tanh_atom(
+        u: z3.ArithRef, op: str, v: Fraction, t: Transform, m: z3.ArithRef
+    ) -> z3.BoolRef:
         cond = leaf_value_condition(t, op, v)
         if isinstance(cond, bool):
             return z3.BoolVal(cond)
@@ -237,9 +254,14 @@ class Encoding:
         return {"<": u + m < e, "<=": u + m <= e, ">": u - m > e, ">=": u - m >= e}[rel]
 
 
-def find_violation(policy: Policy, region: Box, assume: Formula, guarantee: Formula,
-                   timeout: float,
-                   margin: Fraction = Fraction(0)) -> tuple[str, list[float] | None, str | None]:
+def find_violation(
+    policy: Policy,
+    region: Box,
+    assume: Formula,
+    guarantee: Formula,
+    timeout: float,
+    margin: Fraction = Fraction(0),
+) -> tuple[str, list[float] | None, str | None]:
     """Search for an input of ``region`` with ``assume`` and not ``guarantee``.
 
     Returns ("unsat", None, None) when there is none (the property holds for the float64

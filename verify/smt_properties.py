@@ -26,31 +26,49 @@ MARGIN = Fraction(1, 10**9)  # relative slack of the second search
 
 
 def decide_smt(policy: Policy, region: Box, prop: Property) -> PropertyResult:
-    verdict, x, reason = find_violation(policy, region, prop.assume, prop.guarantee,
-                                        prop.timeout)
+    verdict, x, reason = find_violation(policy, region, prop.assume, prop.guarantee, prop.timeout)
     if verdict == "unsat":
-        inhabited, _, _ = find_violation(policy, region, prop.assume, Const(False),
-                                         prop.timeout)
+        inhabited, _, _ = find_violation(policy, region, prop.assume, Const(False), prop.timeout)
         vacuous = inhabited == "unsat"
-        return PropertyResult(prop.name, "proved", METHOD, 0.0, vacuous=vacuous, reason=(
-            "vacuous: no input of the domain meets the assumption" if vacuous else None))
+        return PropertyResult(
+            prop.name,
+            "proved",
+            METHOD,
+            0.0,
+            vacuous=vacuous,
+            reason=("vacuous: no input of the domain meets the assumption" if vacuous else None),
+        )
     if verdict == "unknown":
         return PropertyResult(prop.name, "unknown", METHOD, 0.0, reason=reason)
     assert x is not None
     replayed = replay_violation(policy, region, prop, tuple(x))
     if replayed is not None:
         return _as_smt(replayed)
-    scale = 1 + max([abs(v) for v in x] + _constants(prop.assume) + _constants(prop.guarantee)
-                    + [abs(float(n.threshold)) for n in policy.nodes if isinstance(n, Split)])
-    verdict, x, reason = find_violation(policy, region, prop.assume, prop.guarantee,
-                                        prop.timeout, margin=MARGIN * Fraction(scale))
+    scale = 1 + max(
+        [abs(v) for v in x]
+        + _constants(prop.assume)
+        + _constants(prop.guarantee)
+        + [abs(float(n.threshold)) for n in policy.nodes if isinstance(n, Split)]
+    )
+    verdict, x, reason = find_violation(
+        policy, region, prop.assume, prop.guarantee, prop.timeout, margin=MARGIN * Fraction(scale)
+    )
     if verdict == "sat" and x is not None:
         replayed = replay_violation(policy, region, prop, tuple(x))
         if replayed is not None:
             return _as_smt(replayed)
-    return PropertyResult(prop.name, "unknown", METHOD, 0.0, reason=(
-        "z3 found violations only within float rounding of the assumption or guarantee "
-        "boundary; none replayed on the float64 controller" if reason is None else reason))
+    return PropertyResult(
+        prop.name,
+        "unknown",
+        METHOD,
+        0.0,
+        reason=(
+            "z3 found violations only within float rounding of the assumption or guarantee "
+            "boundary; none replayed on the float64 controller"
+            if reason is None
+            else reason
+        ),
+    )
 
 
 def _constants(f: Formula) -> list[float]:

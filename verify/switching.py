@@ -77,18 +77,32 @@ def _pair_jumps(policy: Policy, reg: Regions, a: int, b: int, i: int) -> list[Ju
         if t.kind == "identity":
             bound, exact = best[0], True
         else:
-            ua = [float(evaluate(policy, _extreme(ca, lo, hi, s), raw=True)[j])
-                  for s in (True, False)]
+            ua = [
+                float(evaluate(policy, _extreme(ca, lo, hi, s), raw=True)[j]) for s in (True, False)
+            ]
             zb_max, zb_min = _extreme(cb, lo, hi, True), _extreme(cb, lo, hi, False)
             zb_max[i] = zb_min[i] = up
-            ub = [float(evaluate(policy, zb_max, raw=True)[j]),
-                  float(evaluate(policy, zb_min, raw=True)[j])]
-            bound = max(deployed(t, ub[0]) - deployed(t, ua[1]),
-                        deployed(t, ua[0]) - deployed(t, ub[1]))
+            ub = [
+                float(evaluate(policy, zb_max, raw=True)[j]),
+                float(evaluate(policy, zb_min, raw=True)[j]),
+            ]
+            bound = max(
+                deployed(t, ub[0]) - deployed(t, ua[1]), deployed(t, ua[0]) - deployed(t, ub[1])
+            )
             exact = bound == best[0]
-        jumps.append(Jump(out.name, int(reg.leaf[a]), int(reg.leaf[b]),
-                          policy.inputs[i].name, float(reg.hi[a, i]), best[0],
-                          max(bound, best[0]), exact, best[1]))
+        jumps.append(
+            Jump(
+                out.name,
+                int(reg.leaf[a]),
+                int(reg.leaf[b]),
+                policy.inputs[i].name,
+                float(reg.hi[a, i]),
+                best[0],
+                max(bound, best[0]),
+                exact,
+                best[1],
+            )
+        )
     return jumps
 
 
@@ -103,7 +117,7 @@ def switching(policy: Policy, box: Box | Bounds | None = None) -> tuple[Jump, ..
         with np.errstate(over="ignore"):  # past the largest double: inf, touching nothing
             nxt = np.nextafter(reg.hi[a], np.inf)  # (n,)
         touches = reg.lo == nxt  # (L, n): b starts right after a ends, per input
-        overlaps = (np.maximum(reg.lo, reg.lo[a]) <= np.minimum(reg.hi, reg.hi[a]))
+        overlaps = np.maximum(reg.lo, reg.lo[a]) <= np.minimum(reg.hi, reg.hi[a])
         for b, i in zip(*np.nonzero(touches), strict=True):
             others = np.delete(overlaps[b], i)
             if others.all():

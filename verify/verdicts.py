@@ -33,8 +33,9 @@ class PropertyResult:
     vacuous: bool = False  # proved only because no input of the domain meets the assumption
 
 
-def replay_violation(policy: Policy, region: Box, prop: Property,
-            x: tuple[float, ...]) -> PropertyResult | None:
+def replay_violation(
+    policy: Policy, region: Box, prop: Property, x: tuple[float, ...]
+) -> PropertyResult | None:
     """The counterexample's details when it really breaks ``prop`` in the region, else None:
     it must be finite, lie in the region, satisfy the assumption and break the guarantee in
     exact arithmetic on the reference evaluator's outputs (a non-finite output breaks any
@@ -53,14 +54,15 @@ def replay_violation(policy: Policy, region: Box, prop: Property,
         action = int(evaluate(policy, X))
         if holds(prop.guarantee, env, action):
             return None
-        return PropertyResult(prop.name, "violated", "", 0.0, x, leaf,
-                              action=policy.actions[action])  # type: ignore[index]
+        return PropertyResult(
+            prop.name, "violated", "", 0.0, x, leaf, action=policy.actions[action]  # type: ignore[index]
+        )
     y = evaluate(policy, X)
     nonfinite = any(v[0] == "y" and not math.isfinite(y[v[1]]) for v in used)
     if not nonfinite:
-        env.update({("y", j): Fraction(float(v)) for j, v in enumerate(y)
-                    if math.isfinite(v)})
+        env.update({("y", j): Fraction(float(v)) for j, v in enumerate(y) if math.isfinite(v)})
         if holds(prop.guarantee, env):
             return None
-    return PropertyResult(prop.name, "violated", "", 0.0, x, leaf,
-                          outputs=tuple(float(v) for v in y))
+    return PropertyResult(
+        prop.name, "violated", "", 0.0, x, leaf, outputs=tuple(float(v) for v in y)
+    )

@@ -26,8 +26,9 @@ from .ring import AllCarsEnv, accel_output, speed_position_inputs
 class FigureEightEnv(AllCarsEnv):
     """Flow's figure-eight preset."""
 
-    layout = Layout(humans=13, human_driver="python", lanes=1, speed_limit=30.0,
-                    warmup=0, horizon=1500)
+    layout = Layout(
+        humans=13, human_driver="python", lanes=1, speed_limit=30.0, warmup=0, horizon=1500
+    )
     speed_scale = 30.0
     target_velocity = 20.0
 
@@ -35,7 +36,8 @@ class FigureEightEnv(AllCarsEnv):
     def schema(self) -> Schema:
         return Schema(
             inputs=speed_position_inputs(self.ids, self.speed_scale, "the loop length"),
-            outputs=(accel_output(3.0),))
+            outputs=(accel_output(3.0),),
+        )
 
     def _action_space(self) -> gymnasium.spaces.Box:
         return gymnasium.spaces.Box(-3.0, 3.0, (1,), dtype=np.float64)
@@ -47,7 +49,8 @@ class FigureEightEnv(AllCarsEnv):
 class FigureEightAccelEnv(FigureEightEnv):
     """The ICCT preset: speed limit 12 m/s, speeds/12, v* = 5."""
 
-    layout = Layout(humans=13, human_driver="python", lanes=1, speed_limit=12.0,
-                    warmup=0, horizon=1500)
+    layout = Layout(
+        humans=13, human_driver="python", lanes=1, speed_limit=12.0, warmup=0, horizon=1500
+    )
     speed_scale = 12.0
     target_velocity = 5.0

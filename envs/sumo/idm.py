@@ -24,8 +24,9 @@ class IDM:
     s0: float = 2.0
     noise: float = 0.2
 
-    def accel(self, v: np.ndarray, v_lead: np.ndarray, h: np.ndarray,
-              rng: np.random.Generator, dt: float) -> np.ndarray:
+    def accel(
+        self, v: np.ndarray, v_lead: np.ndarray, h: np.ndarray, rng: np.random.Generator, dt: float
+    ) -> np.ndarray:
         """Accelerations of cars at speeds ``v`` with leaders at ``v_lead`` (NaN: no leader)
         and bumper-to-bumper headways ``h``; one noise draw per car, in order."""
         h = np.where(np.abs(h) < 1e-3, 1e-3, h)

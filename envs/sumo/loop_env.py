@@ -60,14 +60,21 @@ class LoopTrafficEnv(gymnasium.Env, abc.ABC):
     idm: ClassVar[IDM] = IDM()
     action_space: gymnasium.spaces.Box  # set from _action_space() in __init__
 
-    def __init__(self, seed: int | None = None, all_human: bool = False, sumo_seed: int = 0,
-                 backend: str = "libsumo") -> None:
+    def __init__(
+        self,
+        seed: int | None = None,
+        all_human: bool = False,
+        sumo_seed: int = 0,
+        backend: str = "libsumo",
+    ) -> None:
         """``seed`` seeds the generator at the first reset that is given none;
         ``all_human`` drives the AV by the Python IDM too (a baseline; actions ignored);
         ``sumo_seed`` is SUMO's --seed; ``backend`` "libsumo" or "traci" (slower, same run)."""
         if importlib.util.find_spec(backend) is None:
-            raise ImportError(f"the SUMO environments need {backend}: pip install "
-                              f"eclipse-sumo==1.28.0 {backend}==1.28.0 sumolib==1.28.0")
+            raise ImportError(
+                f"the SUMO environments need {backend}: pip install "
+                f"eclipse-sumo==1.28.0 {backend}==1.28.0 sumolib==1.28.0"
+            )
         self._first_seed = seed
         self.all_human = all_human
         self.sumo_seed = sumo_seed
@@ -75,8 +82,8 @@ class LoopTrafficEnv(gymnasium.Env, abc.ABC):
         self.ids = (*(f"human_{k:02d}" for k in range(self.layout.humans)), AV_ID)
         inputs = self.schema.inputs
         self.observation_space = gymnasium.spaces.Box(
-            np.array([i.low for i in inputs]), np.array([i.high for i in inputs]),
-            dtype=np.float64)
+            np.array([i.low for i in inputs]), np.array([i.high for i in inputs]), dtype=np.float64
+        )
         self.action_space = self._action_space()
         self.av = len(self.ids) - 1
         self.session: Session | None = None
@@ -149,11 +156,13 @@ class LoopTrafficEnv(gymnasium.Env, abc.ABC):
         driven = self._python_driven()
         if driven:
             v = traffic.speed[:driven]
-            v_lead = np.array([np.nan if k is None else traffic.speed[k]
-                               for k in traffic.leader[:driven]])
+            v_lead = np.array(
+                [np.nan if k is None else traffic.speed[k] for k in traffic.leader[:driven]]
+            )
             h = traffic.gap[:driven] + self._vtypes()[0].min_gap
-            self._accelerate(self.ids[:driven], v,
-                             self.idm.accel(v, v_lead, h, self.np_random, STEP_LENGTH))
+            self._accelerate(
+                self.ids[:driven], v, self.idm.accel(v, v_lead, h, self.np_random, STEP_LENGTH)
+            )
         if action is not None and not self.all_human:
             self._apply_action(traffic, action)
         crashed = self.session.step()
@@ -172,8 +181,9 @@ class LoopTrafficEnv(gymnasium.Env, abc.ABC):
             cars.append((car, route, "av" if car == AV_ID else "human", position, k % lanes))
         return cars
 
-    def reset(self, *, seed: int | None = None,
-              options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
         """Re-place every car at rest (no SUMO restart), then run the warmup steps."""
         if seed is None:
             seed, self._first_seed = self._first_seed, None
@@ -186,9 +196,11 @@ class LoopTrafficEnv(gymnasium.Env, abc.ABC):
         self.session.remove_all()
         loop = self._choose_loop()
         self.loop_length = self._lengths[loop]
-        self.session.insert(self._placements(loop),
-                            {"human": SPEED_MODE_RIGHT_OF_WAY, "av": SPEED_MODE_RIGHT_OF_WAY},
-                            {"human": LANE_CHANGE_NO_LC_SAFE, "av": LANE_CHANGE_AV})
+        self.session.insert(
+            self._placements(loop),
+            {"human": SPEED_MODE_RIGHT_OF_WAY, "av": SPEED_MODE_RIGHT_OF_WAY},
+            {"human": LANE_CHANGE_NO_LC_SAFE, "av": LANE_CHANGE_AV},
+        )
         self.traffic = self.session.traffic(self.ids)
         for _ in range(self.layout.warmup):
             self._advance(None)
@@ -199,8 +211,11 @@ class LoopTrafficEnv(gymnasium.Env, abc.ABC):
         """One RL step of 0.1 s; the action is clipped to the action space first (Flow)."""
         if self.traffic is None:
             raise RuntimeError("call reset() before step()")
-        action = np.clip(np.asarray(action, dtype=np.float64).reshape(self.action_space.shape),
-                         self.action_space.low, self.action_space.high)
+        action = np.clip(
+            np.asarray(action, dtype=np.float64).reshape(self.action_space.shape),
+            self.action_space.low,
+            self.action_space.high,
+        )
         if self.all_human:
             action = np.zeros_like(action)
         crashed = self._advance(action)

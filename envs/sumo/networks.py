@@ -52,8 +52,10 @@ def cache_dir() -> Path:
 
 def _arc(cx: float, cy: float, r: float, start: float, sweep: float) -> tuple:
     return tuple(
-        (cx + r * math.cos(start + sweep * k / (RESOLUTION - 1)),
-         cy + r * math.sin(start + sweep * k / (RESOLUTION - 1)))
+        (
+            cx + r * math.cos(start + sweep * k / (RESOLUTION - 1)),
+            cy + r * math.sin(start + sweep * k / (RESOLUTION - 1)),
+        )
         for k in range(RESOLUTION)
     )
 
@@ -63,13 +65,20 @@ def _ring(prefix: str, length: float, y_offset: float) -> tuple[dict, list[_Edge
     r = length / (2 * math.pi)
     names = ("bottom", "right", "top", "left")
     nodes = {
-        f"{prefix}{name}": (r * math.cos(-math.pi / 2 + k * math.pi / 2),
-                            y_offset + r * math.sin(-math.pi / 2 + k * math.pi / 2))
+        f"{prefix}{name}": (
+            r * math.cos(-math.pi / 2 + k * math.pi / 2),
+            y_offset + r * math.sin(-math.pi / 2 + k * math.pi / 2),
+        )
         for k, name in enumerate(names)
     }
     edges = [
-        _Edge(f"{prefix}{name}", f"{prefix}{name}", f"{prefix}{names[(k + 1) % 4]}", length / 4,
-              _arc(0.0, y_offset, r, -math.pi / 2 + k * math.pi / 2, math.pi / 2))
+        _Edge(
+            f"{prefix}{name}",
+            f"{prefix}{name}",
+            f"{prefix}{names[(k + 1) % 4]}",
+            length / 4,
+            _arc(0.0, y_offset, r, -math.pi / 2 + k * math.pi / 2, math.pi / 2),
+        )
         for k, name in enumerate(names)
     ]
     return nodes, edges
@@ -78,7 +87,8 @@ def _ring(prefix: str, length: float, y_offset: float) -> tuple[dict, list[_Edge
 def _nodes_xml(nodes: dict, radii: dict[str, float]) -> str:
     rows = "".join(
         f'  <node id="{name}" x="{x:.6f}" y="{y:.6f}" type="priority"'
-        + (f' radius="{radii[name]}"' if name in radii else "") + "/>\n"
+        + (f' radius="{radii[name]}"' if name in radii else "")
+        + "/>\n"
         for name, (x, y) in nodes.items()
     )
     return f"<nodes>\n{rows}</nodes>\n"
@@ -88,7 +98,7 @@ def _edges_xml(edges: list[_Edge], lanes: int, speed: float) -> str:
     rows = "".join(
         f'  <edge id="{e.id}" from="{e.start}" to="{e.end}" numLanes="{lanes}" '
         f'speed="{speed}" priority="{e.priority}" length="{e.length:.6f}" '
-        f'shape={quoteattr(" ".join(f"{x:.6f},{y:.6f}" for x, y in e.shape))}/>\n'
+        f"shape={quoteattr(' '.join(f'{x:.6f},{y:.6f}' for x, y in e.shape))}/>\n"
         for e in edges
     )
     return f"<edges>\n{rows}</edges>\n"
@@ -106,19 +116,28 @@ def _connections_xml(loops: dict[str, tuple[str, ...]]) -> str:
     """Only the connections along each loop, so no turn at a crossing creates a false foe."""
     rows = "".join(
         f'  <connection from="{edges[k]}" to="{edges[(k + 1) % len(edges)]}"/>\n'
-        for edges in loops.values() for k in range(len(edges))
+        for edges in loops.values()
+        for k in range(len(edges))
     )
     return f"<connections>\n{rows}</connections>\n"
 
 
-def _build(name: str, nodes: dict, edges: list[_Edge], loops: dict[str, tuple[str, ...]],
-           lanes: int, speed: float, internal_links: bool,
-           radii: dict[str, float] | None = None) -> Path:
+def _build(
+    name: str,
+    nodes: dict,
+    edges: list[_Edge],
+    loops: dict[str, tuple[str, ...]],
+    lanes: int,
+    speed: float,
+    internal_links: bool,
+    radii: dict[str, float] | None = None,
+) -> Path:
     """Convert nodes/edges to ``<cache>/<name>-<hash>.net.xml`` unless it is already there."""
     nodes_xml, edges_xml = _nodes_xml(nodes, radii or {}), _edges_xml(edges, lanes, speed)
     connections_xml = _connections_xml(loops)
     key = hashlib.sha256(
-        f"{nodes_xml}{edges_xml}{connections_xml}{internal_links}".encode()).hexdigest()[:16]
+        f"{nodes_xml}{edges_xml}{connections_xml}{internal_links}".encode()
+    ).hexdigest()[:16]
     out = cache_dir() / f"{name}-{key}.net.xml"
     if out.exists():
         return out
@@ -130,12 +149,26 @@ def _build(name: str, nodes: dict, edges: list[_Edge], loops: dict[str, tuple[st
     (work / "c.con.xml").write_text(connections_xml)
     built = work / "net.xml"
     subprocess.run(
-        [_netconvert(), "--node-files", str(work / "n.nod.xml"),
-         "--edge-files", str(work / "e.edg.xml"), "--connection-files", str(work / "c.con.xml"),
-         "--output-file", str(built),
-         "--no-internal-links", str(not internal_links).lower(), "--no-turnarounds", "true",
-         "--no-warnings", "true"],
-        check=True, capture_output=True, text=True,
+        [
+            _netconvert(),
+            "--node-files",
+            str(work / "n.nod.xml"),
+            "--edge-files",
+            str(work / "e.edg.xml"),
+            "--connection-files",
+            str(work / "c.con.xml"),
+            "--output-file",
+            str(built),
+            "--no-internal-links",
+            str(not internal_links).lower(),
+            "--no-turnarounds",
+            "true",
+            "--no-warnings",
+            "true",
+        ],
+        check=True,
+        capture_output=True,
+        text=True,
     )
     os.replace(built, out)  # atomic: concurrent builders of one key never see a partial file
     shutil.rmtree(work)
@@ -173,8 +206,13 @@ def figure_eight(radius: float = 30.0, speed: float = 30.0) -> Network:
     junction with right of way and collision checks.
     """
     r = radius
-    nodes = {"center": (0.0, 0.0), "bottom": (0.0, -r), "top": (0.0, r),
-             "right": (r, 0.0), "left": (-r, 0.0)}
+    nodes = {
+        "center": (0.0, 0.0),
+        "bottom": (0.0, -r),
+        "top": (0.0, r),
+        "right": (r, 0.0),
+        "left": (-r, 0.0),
+    }
     ring_length = 1.5 * math.pi * r
     edges = [
         _Edge("bottom", "bottom", "center", r, ((0.0, -r), (0.0, 0.0))),
@@ -182,11 +220,21 @@ def figure_eight(radius: float = 30.0, speed: float = 30.0) -> Network:
         _Edge("upper_ring", "top", "right", ring_length, _arc(r, r, r, math.pi, -1.5 * math.pi)),
         _Edge("right", "right", "center", r, ((r, 0.0), (0.0, 0.0))),
         _Edge("left", "center", "left", r, ((0.0, 0.0), (-r, 0.0))),
-        _Edge("lower_ring", "left", "bottom", ring_length,
-              _arc(-r, -r, r, math.pi / 2, 1.5 * math.pi)),
+        _Edge(
+            "lower_ring", "left", "bottom", ring_length, _arc(-r, -r, r, math.pi / 2, 1.5 * math.pi)
+        ),
     ]
     loops: dict[str, tuple[str, ...]] = {
-        "figure_eight": ("bottom", "top", "upper_ring", "right", "left", "lower_ring")}
-    path = _build(f"figure_eight_r{r:g}", nodes, edges, loops, 1, speed, internal_links=True,
-                  radii={"center": CENTER_RADIUS})
+        "figure_eight": ("bottom", "top", "upper_ring", "right", "left", "lower_ring")
+    }
+    path = _build(
+        f"figure_eight_r{r:g}",
+        nodes,
+        edges,
+        loops,
+        1,
+        speed,
+        internal_links=True,
+        radii={"center": CENTER_RADIUS},
+    )
     return Network(path, loops)

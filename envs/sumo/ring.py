@@ -39,18 +39,31 @@ PO_SPEED_SCALE = 15.0
 
 def accel_output(limit: float) -> Output:
     """The AV's acceleration command, clipped to ±limit (shared by the ring and figure eight)."""
-    return Output("acceleration", "m/s^2",
-                  description=f"AV acceleration command, clipped to [-{limit:g}, {limit:g}]")
+    return Output(
+        "acceleration",
+        "m/s^2",
+        description=f"AV acceleration command, clipped to [-{limit:g}, {limit:g}]",
+    )
 
 
-def speed_position_inputs(ids: tuple[str, ...], speed_scale: float,
-                          length: str) -> tuple[Input, ...]:
+def speed_position_inputs(
+    ids: tuple[str, ...], speed_scale: float, length: str
+) -> tuple[Input, ...]:
     """Every car's speed/``speed_scale``, then every car's position/``length``."""
-    speeds = tuple(Input(f"speed_{car}", "1", 0.0, 1.0,
-                         description=f"speed of {car} / {speed_scale:g} m/s") for car in ids)
-    positions = tuple(Input(f"position_{car}", "1", 0.0, 1.0,
-                            description=f"distance of {car} along the loop / {length}")
-                      for car in ids)
+    speeds = tuple(
+        Input(f"speed_{car}", "1", 0.0, 1.0, description=f"speed of {car} / {speed_scale:g} m/s")
+        for car in ids
+    )
+    positions = tuple(
+        Input(
+            f"position_{car}",
+            "1",
+            0.0,
+            1.0,
+            description=f"distance of {car} along the loop / {length}",
+        )
+        for car in ids
+    )
     return speeds + positions
 
 
@@ -62,8 +75,9 @@ class AllCarsEnv(LoopTrafficEnv):
     target_velocity: float
 
     def _observe(self, traffic: Traffic) -> np.ndarray:
-        return np.concatenate([traffic.speed / self.speed_scale,
-                               traffic.position / self.loop_length])
+        return np.concatenate(
+            [traffic.speed / self.speed_scale, traffic.position / self.loop_length]
+        )
 
     def _reward(self, traffic: Traffic, action: np.ndarray, crashed: bool) -> float:
         return desired_velocity(traffic.speed, self.target_velocity, crashed)
@@ -72,8 +86,15 @@ class AllCarsEnv(LoopTrafficEnv):
 class WaveAttenuationRingEnv(LoopTrafficEnv):
     """Flow's WaveAttenuationPOEnv: the AV sees only itself and its leader."""
 
-    layout = Layout(humans=21, human_driver="python", lanes=1, speed_limit=30.0,
-                    warmup=750, horizon=3000, bunching=50.0)
+    layout = Layout(
+        humans=21,
+        human_driver="python",
+        lanes=1,
+        speed_limit=30.0,
+        warmup=750,
+        horizon=3000,
+        bunching=50.0,
+    )
 
     def __init__(self, ring_lengths: tuple[int, ...] = RING_LENGTHS, **kwargs) -> None:
         """``ring_lengths``: the whole-metre lengths a reset draws from (Flow: 220..270)."""
@@ -84,13 +105,21 @@ class WaveAttenuationRingEnv(LoopTrafficEnv):
     def schema(self) -> Schema:
         return Schema(
             inputs=(
-                Input("av_speed", "1", 0.0, 30.0 / PO_SPEED_SCALE,
-                      description="AV speed / 15 m/s"),
-                Input("leader_relative_speed", "1", -30.0 / PO_SPEED_SCALE,
-                      30.0 / PO_SPEED_SCALE,
-                      description="(leader speed - AV speed) / 15 m/s"),
-                Input("leader_distance", "1", 0.0, 1.0,
-                      description="(leader position - AV position) mod ring length / 270 m"),
+                Input("av_speed", "1", 0.0, 30.0 / PO_SPEED_SCALE, description="AV speed / 15 m/s"),
+                Input(
+                    "leader_relative_speed",
+                    "1",
+                    -30.0 / PO_SPEED_SCALE,
+                    30.0 / PO_SPEED_SCALE,
+                    description="(leader speed - AV speed) / 15 m/s",
+                ),
+                Input(
+                    "leader_distance",
+                    "1",
+                    0.0,
+                    1.0,
+                    description="(leader position - AV position) mod ring length / 270 m",
+                ),
             ),
             outputs=(accel_output(1.0),),
         )
@@ -107,12 +136,15 @@ class WaveAttenuationRingEnv(LoopTrafficEnv):
     def _observe(self, traffic: Traffic) -> np.ndarray:
         av = self.av
         lead = traffic.leader[av] if traffic.leader[av] is not None else av
-        return np.array([
-            traffic.speed[av] / PO_SPEED_SCALE,
-            (traffic.speed[lead] - traffic.speed[av]) / PO_SPEED_SCALE,
-            (traffic.position[lead] - traffic.position[av]) % self.loop_length
-            / MAX_RING_LENGTH,
-        ])
+        return np.array(
+            [
+                traffic.speed[av] / PO_SPEED_SCALE,
+                (traffic.speed[lead] - traffic.speed[av]) / PO_SPEED_SCALE,
+                (traffic.position[lead] - traffic.position[av])
+                % self.loop_length
+                / MAX_RING_LENGTH,
+            ]
+        )
 
     def _reward(self, traffic: Traffic, action: np.ndarray, crashed: bool) -> float:
         return wave_attenuation(traffic.speed, action, crashed)
@@ -121,16 +153,19 @@ class WaveAttenuationRingEnv(LoopTrafficEnv):
 class AccelRingEnv(AllCarsEnv):
     """The ICCT preset of Flow's AccelEnv on a 230 m ring: the AV sees every car."""
 
-    layout = Layout(humans=21, human_driver="python", lanes=1, speed_limit=30.0,
-                    warmup=100, horizon=750)
+    layout = Layout(
+        humans=21, human_driver="python", lanes=1, speed_limit=30.0, warmup=100, horizon=750
+    )
     length = 230
     speed_scale = 30.0
     target_velocity = 20.0
 
     @property
     def schema(self) -> Schema:
-        return Schema(inputs=speed_position_inputs(self.ids, self.speed_scale, "230 m"),
-                      outputs=(accel_output(1.0),))
+        return Schema(
+            inputs=speed_position_inputs(self.ids, self.speed_scale, "230 m"),
+            outputs=(accel_output(1.0),),
+        )
 
     def _action_space(self) -> gymnasium.spaces.Box:
         return gymnasium.spaces.Box(-1.0, 1.0, (1,), dtype=np.float64)
@@ -142,26 +177,35 @@ class AccelRingEnv(AllCarsEnv):
 class MultiLaneRingEnv(LoopTrafficEnv):
     """The ICCT preset of Flow's LaneChangeAccelEnv on a two-lane 230 m ring."""
 
-    layout = Layout(humans=21, human_driver="sumo", lanes=2, speed_limit=12.0,
-                    warmup=750, horizon=1500)
+    layout = Layout(
+        humans=21, human_driver="sumo", lanes=2, speed_limit=12.0, warmup=750, horizon=1500
+    )
     length = 230
     target_velocity = 5.0
 
     @property
     def schema(self) -> Schema:
-        lanes = tuple(Input(f"lane_{car}", "1", 0.0, 0.5,
-                            description=f"lane index of {car} / 2") for car in self.ids)
+        lanes = tuple(
+            Input(f"lane_{car}", "1", 0.0, 0.5, description=f"lane index of {car} / 2")
+            for car in self.ids
+        )
         return Schema(
             inputs=speed_position_inputs(self.ids, self.layout.speed_limit, "230 m") + lanes,
-            outputs=(accel_output(3.0),
-                     Output("lane_change", "1", description=(
-                         "below -0.5: one lane right, above 0.5: one lane left, else stay; "
-                         "clipped to [-1, 1]"))),
+            outputs=(
+                accel_output(3.0),
+                Output(
+                    "lane_change",
+                    "1",
+                    description=(
+                        "below -0.5: one lane right, above 0.5: one lane left, else stay; "
+                        "clipped to [-1, 1]"
+                    ),
+                ),
+            ),
         )
 
     def _action_space(self) -> gymnasium.spaces.Box:
-        return gymnasium.spaces.Box(np.array([-3.0, -1.0]), np.array([3.0, 1.0]),
-                                    dtype=np.float64)
+        return gymnasium.spaces.Box(np.array([-3.0, -1.0]), np.array([3.0, 1.0]), dtype=np.float64)
 
     def _network(self) -> networks.Network:
         return networks.rings((self.length,), lanes=2, speed=self.layout.speed_limit)
@@ -176,9 +220,13 @@ class MultiLaneRingEnv(LoopTrafficEnv):
             self.session.change_lane(AV_ID, target)
 
     def _observe(self, traffic: Traffic) -> np.ndarray:
-        return np.concatenate([traffic.speed / self.layout.speed_limit,
-                               traffic.position / self.loop_length,
-                               traffic.lane / self.layout.lanes])
+        return np.concatenate(
+            [
+                traffic.speed / self.layout.speed_limit,
+                traffic.position / self.loop_length,
+                traffic.lane / self.layout.lanes,
+            ]
+        )
 
     def _reward(self, traffic: Traffic, action: np.ndarray, crashed: bool) -> float:
         return desired_velocity(traffic.speed, self.target_velocity, crashed)

@@ -22,8 +22,18 @@ STEP_LENGTH = 0.1
 # Flow's flags, plus: collisions are reported but leave the cars in place (the episode ends
 # on a crash anyway, and the final observation still sees every car).
 SUMO_FLAGS = (
-    "--step-length", str(STEP_LENGTH), "--no-step-log", "true", "--time-to-teleport", "-1",
-    "--collision.check-junctions", "true", "--collision.action", "warn", "--no-warnings", "true",
+    "--step-length",
+    str(STEP_LENGTH),
+    "--no-step-log",
+    "true",
+    "--time-to-teleport",
+    "-1",
+    "--collision.check-junctions",
+    "true",
+    "--collision.action",
+    "warn",
+    "--no-warnings",
+    "true",
 )
 PENDING_SENTINEL = -1073741824  # what libsumo returns for attributes of a vehicle not inserted
 
@@ -62,10 +72,12 @@ class VehicleType:
 
     def xml(self) -> str:
         # speedDev 0: SUMO's RNG is not reseeded by a remove-and-re-add reset.
-        return (f'  <vType id="{self.id}" carFollowModel="{self.car_follow_model}" '
-                f'accel="{self.accel}" decel="{self.decel}" tau="{self.tau}" '
-                f'minGap="{self.min_gap}" length="{self.length}" maxSpeed="{self.max_speed}" '
-                f'speedDev="0" sigma="0" delta="{self.delta}"/>\n')
+        return (
+            f'  <vType id="{self.id}" carFollowModel="{self.car_follow_model}" '
+            f'accel="{self.accel}" decel="{self.decel}" tau="{self.tau}" '
+            f'minGap="{self.min_gap}" length="{self.length}" maxSpeed="{self.max_speed}" '
+            f'speedDev="0" sigma="0" delta="{self.delta}"/>\n'
+        )
 
 
 @dataclass(frozen=True)
@@ -104,8 +116,9 @@ def _vtypes_file(directory: Path, vtypes: tuple[VehicleType, ...]) -> Path:
 class Session:
     """One running SUMO simulation of a network, with this process's guard held."""
 
-    def __init__(self, net: Path, vtypes: tuple[VehicleType, ...], seed: int = 0,
-                 backend: str = "libsumo") -> None:
+    def __init__(
+        self, net: Path, vtypes: tuple[VehicleType, ...], seed: int = 0, backend: str = "libsumo"
+    ) -> None:
         global _active
         if _active is not None:
             raise RuntimeError(
@@ -117,8 +130,9 @@ class Session:
         self.tc = self.sumo.constants
         additional = _vtypes_file(net.parent, vtypes)
         binary = str(Path(sys.executable).with_name("sumo"))
-        self.sumo.start([binary, "-n", str(net), "-a", str(additional), "--seed", str(seed),
-                         *SUMO_FLAGS])
+        self.sumo.start(
+            [binary, "-n", str(net), "-a", str(additional), "--seed", str(seed), *SUMO_FLAGS]
+        )
         _active = self
         self._offsets: dict[str, float] = {}
         self._spans: dict[str, list[tuple[str, float, float]]] = {}
@@ -152,7 +166,7 @@ class Session:
             internal = link[4]
             while internal:
                 for index in range(lanes):
-                    self._offsets[f"{internal[:internal.rfind('_')]}_{index}"] = offset
+                    self._offsets[f"{internal[: internal.rfind('_')]}_{index}"] = offset
                 offset += lane_api.getLength(internal)
                 internal = lane_api.getLinks(internal)[0][4]
         return offset
@@ -169,8 +183,12 @@ class Session:
                 return f"{loop}:{spans[(k + 1) % len(spans)][0]}", 0.0
         raise ValueError(f"position {position} is before the loop's start")
 
-    def insert(self, cars: list[tuple[str, str, str, float, int]], speed_modes: dict[str, int],
-               lane_change_modes: dict[str, int]) -> None:
+    def insert(
+        self,
+        cars: list[tuple[str, str, str, float, int]],
+        speed_modes: dict[str, int],
+        lane_change_modes: dict[str, int],
+    ) -> None:
         """Add (id, route, vtype, position on first edge, lane) cars, one step to insert them,
         then set each one's speed and lane-change modes (by vtype) and subscribe to its state.
 
@@ -179,19 +197,29 @@ class Session:
         """
         vehicle = self.sumo.vehicle
         for car_id, route, vtype, position, lane in cars:
-            vehicle.add(car_id, route, vtype, depart="now", departPos=f"{position:.6f}",
-                        departSpeed="0", departLane=str(lane))
+            vehicle.add(
+                car_id,
+                route,
+                vtype,
+                depart="now",
+                departPos=f"{position:.6f}",
+                departSpeed="0",
+                departLane=str(lane),
+            )
         self.sumo.simulationStep()
         pending = self.sumo.simulation.getPendingVehicles()
         if pending:
-            raise RuntimeError(f"SUMO left {len(pending)} cars pending (not inserted): "
-                               f"{', '.join(pending)}; give them larger gaps")
+            raise RuntimeError(
+                f"SUMO left {len(pending)} cars pending (not inserted): "
+                f"{', '.join(pending)}; give them larger gaps"
+            )
         tc = self.tc
         for car_id, _, vtype, _, _ in cars:
             vehicle.setSpeedMode(car_id, speed_modes[vtype])
             vehicle.setLaneChangeMode(car_id, lane_change_modes[vtype])
-            vehicle.subscribe(car_id, [tc.VAR_SPEED, tc.VAR_LANE_ID, tc.VAR_LANEPOSITION,
-                                       tc.VAR_LANE_INDEX])
+            vehicle.subscribe(
+                car_id, [tc.VAR_SPEED, tc.VAR_LANE_ID, tc.VAR_LANEPOSITION, tc.VAR_LANE_INDEX]
+            )
             vehicle.subscribeLeader(car_id, 10_000.0)
 
     def remove_all(self) -> None:
@@ -223,8 +251,14 @@ class Session:
                 gap.append(math.inf)
         if PENDING_SENTINEL in speed:
             raise RuntimeError("SUMO returned its pending-vehicle sentinel for a car's speed")
-        return Traffic(ids=ids, speed=np.array(speed), position=np.array(position),
-                       lane=np.array(lane), leader=tuple(leader), gap=np.array(gap))
+        return Traffic(
+            ids=ids,
+            speed=np.array(speed),
+            position=np.array(position),
+            lane=np.array(lane),
+            leader=tuple(leader),
+            gap=np.array(gap),
+        )
 
     def slow_down(self, ids: tuple[str, ...], speeds: np.ndarray) -> None:
         """Flow's acceleration application: reach each speed within 1 ms (slowDown)."""
@@ -239,5 +273,7 @@ class Session:
         """Advance one step; True if a collision or teleport happened in it (a crash)."""
         self.sumo.simulationStep()
         simulation = self.sumo.simulation
-        return (simulation.getCollidingVehiclesNumber() > 0
-                or simulation.getStartingTeleportNumber() > 0)
+        return (
+            simulation.getCollidingVehiclesNumber() > 0
+            or simulation.getStartingTeleportNumber() > 0
+        )

@@ -15,8 +15,9 @@ def _make(env_id: str, kwargs: dict[str, Any]) -> gymnasium.Env:
     return gymnasium.make(env_id, **kwargs)
 
 
-def make_vec_env(env_id: str, n: int, seed: int = 0, context: str = "spawn",
-                 **kwargs: Any) -> gymnasium.vector.AsyncVectorEnv:
+def make_vec_env(
+    env_id: str, n: int, seed: int = 0, context: str = "spawn", **kwargs: Any
+) -> gymnasium.vector.AsyncVectorEnv:
     """``n`` copies of ``env_id`` in ``n`` worker processes, seeded ``seed``, ``seed + 1``, ...
 
     SUMO never starts in the calling process: gymnasium builds one throw-away env in the

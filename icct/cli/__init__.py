@@ -40,14 +40,14 @@ __all__ = ["build_parser", "main"]
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = Parser(prog="icct", description="Verify, render and compile tree policies "
-                    "stored in the icct tree IR (JSON).")
+    parser = Parser(
+        prog="icct",
+        description="Verify, render and compile tree policies stored in the icct tree IR (JSON).",
+    )
     parser.add_argument("--version", action="version", version=f"icct {__version__}")
     common = Parser(add_help=False)
-    common.add_argument("--debug", action="store_true",
-                        help="also show the traceback of an error")
-    parser.add_argument("--debug", action="store_true",
-                        help="also show the traceback of an error")
+    common.add_argument("--debug", action="store_true", help="also show the traceback of an error")
+    parser.add_argument("--debug", action="store_true", help="also show the traceback of an error")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
     sub.required = True
 
@@ -70,8 +70,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 # Options whose value may start with "-" (``--allowed -1:1``, ``--point x=-2,...``), which
 # argparse would otherwise take for an option: attached as ``--allowed=-1:1``.
-_SIGNED_VALUES = frozenset({"--allowed", "--box", "--domain", "--fix", "--highlight",
-                            "--input", "--point"})
+_SIGNED_VALUES = frozenset(
+    {"--allowed", "--box", "--domain", "--fix", "--highlight", "--input", "--point"}
+)
 
 
 def _attach_values(argv: list[str]) -> list[str]:
@@ -127,8 +128,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         return _fail("interrupted", 130, debug)
     except Exception as exc:  # a bug, not bad input: say so, in one line
-        return _fail(f"internal error (please report; --debug shows the traceback): "
-                     f"{type(exc).__name__}: {exc}", EXIT_INTERNAL, debug)
+        return _fail(
+            f"internal error (please report; --debug shows the traceback): "
+            f"{type(exc).__name__}: {exc}",
+            EXIT_INTERNAL,
+            debug,
+        )
     finally:
         sys.stdout = stdout
 

@@ -61,23 +61,39 @@ def cmd_closed_loop(args: argparse.Namespace) -> int:
     states = _plot_states(plant.state, args.plot_states)
     progress = _Progress()
     try:
-        r = check_closed_loop(policy, plant, init, safe, args.horizon, method=args.method,
-                              timeout=args.timeout, progress=progress,
-                              keep_sets=args.plot is not None)
+        r = check_closed_loop(
+            policy,
+            plant,
+            init,
+            safe,
+            args.horizon,
+            method=args.method,
+            timeout=args.timeout,
+            progress=progress,
+            keep_sets=args.plot is not None,
+        )
     finally:
         progress.done()
     if args.plot is not None:
         _write_plot(r, plant, safe, init, args.plot, states)
     steps = "forever" if args.horizon is None else f"{args.horizon} steps"
-    traj = None if r.trajectory is None else [[json_number(v) for v in x]
-                                              for x in r.trajectory.tolist()]
+    traj = (
+        None
+        if r.trajectory is None
+        else [[json_number(v) for v in x] for x in r.trajectory.tolist()]
+    )
     if args.json:
         doc: dict[str, Any] = {
-            "status": r.status, "method": r.method, "horizon": args.horizon,
-            "trajectory": traj, "seconds": r.seconds, "step": r.step, "reason": r.reason,
+            "status": r.status,
+            "method": r.method,
+            "horizon": args.horizon,
+            "trajectory": traj,
+            "seconds": r.seconds,
+            "step": r.step,
+            "reason": r.reason,
             "state": list(plant.state),
-            "steps": [{"step": s.step, "pieces": s.pieces, "seconds": s.seconds}
-                      for s in r.stats]}
+            "steps": [{"step": s.step, "pieces": s.pieces, "seconds": s.seconds} for s in r.stats],
+        }
         if r.invariant is not None:
             doc["invariant"] = r.invariant
         print_json(doc)
@@ -88,12 +104,15 @@ def cmd_closed_loop(args: argparse.Namespace) -> int:
         label = {"unknown": "why", "safe": "note", "unsafe": "violation"}[r.status]
         print(f"  {label}: {printable(r.reason)}")
     if r.invariant is not None:
-        print(f"  invariant: {len(r.invariant['b'])} half-spaces A x <= b over "
-              f"({', '.join(name_text(s) for s in plant.state)}); --json gives A and b")
+        print(
+            f"  invariant: {len(r.invariant['b'])} half-spaces A x <= b over "
+            f"({', '.join(name_text(s) for s in plant.state)}); --json gives A and b"
+        )
     if r.stats:
         last = r.stats[-1]
-        print(f"  pieces: {max(s.pieces for s in r.stats)} at most, {last.pieces} at step "
-              f"{last.step}")
+        print(
+            f"  pieces: {max(s.pieces for s in r.stats)} at most, {last.pieces} at step {last.step}"
+        )
     if traj is not None:
         print("  trajectory (" + ", ".join(name_text(s) for s in plant.state) + "):")
         for k, x in enumerate(r.trajectory.tolist()):  # type: ignore[union-attr]
@@ -115,13 +134,13 @@ def _plot_states(state: tuple[str, ...], spec: str | None) -> tuple[int, int]:
         raise PlantError(f"--plot-states takes two different state names, got {spec!r}")
     missing = [n for n in names if n not in state]
     if missing:
-        raise PlantError(f"--plot-states: no state {missing[0]!r}; states are "
-                         f"{', '.join(state)}")
+        raise PlantError(f"--plot-states: no state {missing[0]!r}; states are {', '.join(state)}")
     return state.index(names[0]), state.index(names[1])
 
 
-def _write_plot(r: Any, plant: Any, safe: Any, init: Any, path: str,
-                states: tuple[int, int]) -> None:
+def _write_plot(
+    r: Any, plant: Any, safe: Any, init: Any, path: str, states: tuple[int, int]
+) -> None:
     from verify.closed_loop.plot import draw
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -134,28 +153,53 @@ def _write_plot(r: Any, plant: Any, safe: Any, init: Any, path: str,
 
 
 def register(command: AddCommand) -> None:
-    p = command("closed-loop", cmd_closed_loop,
-                "Safety of the policy driving a plant model, for N steps or forever: exit 0 "
-                "safe, 1 unsafe, 3 unknown.")
+    p = command(
+        "closed-loop",
+        cmd_closed_loop,
+        "Safety of the policy driving a plant model, for N steps or forever: exit 0 "
+        "safe, 1 unsafe, 3 unknown.",
+    )
     p.add_argument("plant", metavar="PLANT.toml", help="plant model (TOML: state, A, B, ...)")
-    p.add_argument("--init", required=True, metavar="BOX",
-                   help="initial states: name=lo:hi for every state")
-    p.add_argument("--safe", required=True, metavar="EXPR",
-                   help="safe set over the state names, e.g. '-0.2 <= pole_angle <= 0.2'")
-    p.add_argument("--horizon", required=True, type=horizon_steps, metavar="N|inf",
-                   help="number of steps, or inf: safe forever (a forward-invariant polytope)")
-    p.add_argument("--method", choices=["auto", "polytopes", "bmc", "intervals"],
-                   default="auto",
-                   help="polytopes: piecewise-affine reachability by LPs (exact up to "
-                   "rounding for identity/clip); bmc: z3 bounded model checking; intervals: "
-                   "box propagation (sound, incomplete, fast); auto: polytopes")
-    p.add_argument("--timeout", type=number_at_least(0.0, strict=True), default=60.0,
-                   metavar="S",
-                   help="wall-clock budget of the whole command, in seconds")
-    p.add_argument("--plot", metavar="FILE.png",
-                   help="draw the reachable sets, the safe set, the invariant and any "
-                   "counterexample, projected onto two states")
-    p.add_argument("--plot-states", metavar="A,B",
-                   help="the two states drawn by --plot (default: the first two)")
+    p.add_argument(
+        "--init", required=True, metavar="BOX", help="initial states: name=lo:hi for every state"
+    )
+    p.add_argument(
+        "--safe",
+        required=True,
+        metavar="EXPR",
+        help="safe set over the state names, e.g. '-0.2 <= pole_angle <= 0.2'",
+    )
+    p.add_argument(
+        "--horizon",
+        required=True,
+        type=horizon_steps,
+        metavar="N|inf",
+        help="number of steps, or inf: safe forever (a forward-invariant polytope)",
+    )
+    p.add_argument(
+        "--method",
+        choices=["auto", "polytopes", "bmc", "intervals"],
+        default="auto",
+        help="polytopes: piecewise-affine reachability by LPs (exact up to "
+        "rounding for identity/clip); bmc: z3 bounded model checking; intervals: "
+        "box propagation (sound, incomplete, fast); auto: polytopes",
+    )
+    p.add_argument(
+        "--timeout",
+        type=number_at_least(0.0, strict=True),
+        default=60.0,
+        metavar="S",
+        help="wall-clock budget of the whole command, in seconds",
+    )
+    p.add_argument(
+        "--plot",
+        metavar="FILE.png",
+        help="draw the reachable sets, the safe set, the invariant and any "
+        "counterexample, projected onto two states",
+    )
+    p.add_argument(
+        "--plot-states",
+        metavar="A,B",
+        help="the two states drawn by --plot (default: the first two)",
+    )
     p.add_argument("--json", action="store_true", help="machine-readable output")
-

@@ -55,12 +55,10 @@ class Parser(argparse.ArgumentParser):
 class AddCommand(Protocol):
     """Adds a sub-command that takes a POLICY argument and runs ``handler``."""
 
-    def __call__(self, name: str, handler: Handler, help_text: str) -> argparse.ArgumentParser:
-        ...
+    def __call__(self, name: str, handler: Handler, help_text: str) -> argparse.ArgumentParser: ...
 
 
-def add_plain(sub: Any, name: str, handler: Handler,
-              help_text: str) -> argparse.ArgumentParser:
+def add_plain(sub: Any, name: str, handler: Handler, help_text: str) -> argparse.ArgumentParser:
     """A sub-command of ``sub`` without the POLICY argument (it takes a run directory or
     nothing), with ``--debug`` like every command."""
     p = sub.add_parser(name, help=help_text, description=help_text)
@@ -75,6 +73,7 @@ _WHOLE = re.compile(r"[+-]?[0-9]+", re.ASCII)
 def int_at_least(low: int) -> Callable[[str], int]:
     """An argparse type: a whole number >= ``low`` in ASCII digits (``int`` would also take
     ``1_000``, `` 5 `` and other scripts' digits), with a message saying so otherwise."""
+
     def parse(text: str) -> int:
         if not _WHOLE.fullmatch(text) or len(text) > 30:
             raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}")
@@ -82,6 +81,7 @@ def int_at_least(low: int) -> Callable[[str], int]:
         if value < low:
             raise argparse.ArgumentTypeError(f"must be at least {low}, got {value}")
         return value
+
     return parse
 
 
@@ -97,16 +97,18 @@ def horizon_steps(text: str) -> int | None:
 def number_at_least(low: float, *, strict: bool = False) -> Callable[[str], float]:
     """An argparse type: a finite number (the files' rules, ``icct.specs.parse_number``)
     >= ``low`` (> ``low`` when ``strict``)."""
+
     def parse(text: str) -> float:
         try:
             value = parse_number(text, "value", finite=True)
         except IRError:
-            raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}") \
-                from None
+            raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}") from None
         if value < low or (strict and value == low):
             raise argparse.ArgumentTypeError(
-                f"must be {'above' if strict else 'at least'} {number(low)}, got {text}")
+                f"must be {'above' if strict else 'at least'} {number(low)}, got {text}"
+            )
         return value
+
     return parse
 
 
@@ -164,8 +166,10 @@ def with_unit(text: str, unit: str) -> str:
 def named(policy: Policy, x: Sequence[float]) -> str:
     """``name = value unit, ...`` of one input, every value exact (it reads back as the
     same double, so pasting it into ``icct eval`` replays the result)."""
-    return ", ".join(with_unit(f"{name_text(inp.name)} = {number(v)}", inp.unit)
-                     for inp, v in zip(policy.inputs, x, strict=True))
+    return ", ".join(
+        with_unit(f"{name_text(inp.name)} = {number(v)}", inp.unit)
+        for inp, v in zip(policy.inputs, x, strict=True)
+    )
 
 
 class PrintableStream:

@@ -22,8 +22,10 @@ def _precision(text: str) -> int | None:
         return None
     value = int(text) if text.isascii() and text.isdigit() and len(text) <= 3 else 0
     if not 1 <= value <= MAX_DIGITS:
-        raise UsageError(f"--precision: expected a number of significant digits from 1 to "
-                         f"{MAX_DIGITS} or 'exact', got {text!r}")
+        raise UsageError(
+            f"--precision: expected a number of significant digits from 1 to "
+            f"{MAX_DIGITS} or 'exact', got {text!r}"
+        )
     return value
 
 
@@ -43,8 +45,11 @@ def cmd_render(args: argparse.Namespace) -> int:
     elif args.format == "dot":
         write_text(to_dot(policy, precision=precision, highlight=highlight), args.output)
     else:
-        write_bytes(render(policy, args.format, precision=precision, highlight=highlight),
-                     args.output, binary=args.format == "png")
+        write_bytes(
+            render(policy, args.format, precision=precision, highlight=highlight),
+            args.output,
+            binary=args.format == "png",
+        )
     return 0
 
 
@@ -58,11 +63,11 @@ def cmd_codegen(args: argparse.Namespace) -> int:
         raise UsageError("--dtype is for --lang c (generated Python computes in float64)")
     check = not args.no_domain_check
     if args.lang == "c":
-        files = generate_c(policy, prefix=args.prefix, dtype=args.dtype, mode=args.mode,
-                           domain_check=check)
+        files = generate_c(
+            policy, prefix=args.prefix, dtype=args.dtype, mode=args.mode, domain_check=check
+        )
     else:
-        files = generate_python(policy, prefix=args.prefix, mode=args.mode,
-                                domain_check=check)
+        files = generate_python(policy, prefix=args.prefix, mode=args.mode, domain_check=check)
     out = Path(args.output)
     if out.exists() and not out.is_dir():
         raise UsageError(f"-o {args.output!r} exists and is not a directory")
@@ -75,33 +80,68 @@ def cmd_codegen(args: argparse.Namespace) -> int:
 
 
 def register(command: AddCommand) -> None:
-    p = command("render", cmd_render,
-                "Draw a policy (Graphviz dot/svg/png) or write it as text (paragraphs, rules, "
-                "Markdown).")
-    p.add_argument("--format", required=True, choices=FORMATS,
-                   help="dot, svg, png (pictures), paragraph (sentences), rules or markdown")
-    p.add_argument("--highlight", metavar="SPEC",
-                   help="colour the path and leaf of this input: name=value,... (every input)")
-    p.add_argument("--precision", default="4", metavar="N",
-                   help="significant digits of numbers (default 4; thresholds get more when "
-                        "fewer would misstate a decision), or 'exact'")
+    p = command(
+        "render",
+        cmd_render,
+        "Draw a policy (Graphviz dot/svg/png) or write it as text (paragraphs, rules, Markdown).",
+    )
+    p.add_argument(
+        "--format",
+        required=True,
+        choices=FORMATS,
+        help="dot, svg, png (pictures), paragraph (sentences), rules or markdown",
+    )
+    p.add_argument(
+        "--highlight",
+        metavar="SPEC",
+        help="colour the path and leaf of this input: name=value,... (every input)",
+    )
+    p.add_argument(
+        "--precision",
+        default="4",
+        metavar="N",
+        help="significant digits of numbers (default 4; thresholds get more when "
+        "fewer would misstate a decision), or 'exact'",
+    )
     p.add_argument("-o", "--output", metavar="FILE", help="write here (default: stdout)")
 
-    p = command("codegen", cmd_codegen,
-                "Generate a standalone controller: C99 (<prefix>.h, <prefix>.c) or Python "
-                "(<prefix>.py).")
+    p = command(
+        "codegen",
+        cmd_codegen,
+        "Generate a standalone controller: C99 (<prefix>.h, <prefix>.c) or Python (<prefix>.py).",
+    )
     p.add_argument("--lang", required=True, choices=("c", "python"))
-    p.add_argument("--dtype", default="double", choices=("double", "float"),
-                   help="C input/output type (default double; float takes the IR's branches "
-                        "for every float input)")
-    p.add_argument("--prefix", default="policy", metavar="NAME",
-                   help="file and function prefix, a C identifier (default: policy)")
-    p.add_argument("--mode", default="auto", choices=("auto", "nested", "table"),
-                   help="nested if/else, table-driven loop, or auto (default: nested code "
-                        "for trees small enough to compile in seconds, tables beyond)")
-    p.add_argument("--no-domain-check", action="store_true",
-                   help="UNSAFE: leave out the input check, so the status is always 0 even "
-                        "for NaN or out-of-domain inputs (only where the caller guarantees "
-                        "finite in-domain inputs)")
-    p.add_argument("-o", "--output", required=True, metavar="DIR",
-                   help="directory for the generated files (created if missing)")
+    p.add_argument(
+        "--dtype",
+        default="double",
+        choices=("double", "float"),
+        help="C input/output type (default double; float takes the IR's branches "
+        "for every float input)",
+    )
+    p.add_argument(
+        "--prefix",
+        default="policy",
+        metavar="NAME",
+        help="file and function prefix, a C identifier (default: policy)",
+    )
+    p.add_argument(
+        "--mode",
+        default="auto",
+        choices=("auto", "nested", "table"),
+        help="nested if/else, table-driven loop, or auto (default: nested code "
+        "for trees small enough to compile in seconds, tables beyond)",
+    )
+    p.add_argument(
+        "--no-domain-check",
+        action="store_true",
+        help="UNSAFE: leave out the input check, so the status is always 0 even "
+        "for NaN or out-of-domain inputs (only where the caller guarantees "
+        "finite in-domain inputs)",
+    )
+    p.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        metavar="DIR",
+        help="directory for the generated files (created if missing)",
+    )

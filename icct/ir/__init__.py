@@ -28,10 +28,22 @@ from .specialize import specialize
 from .stats import Stats, stats
 
 _LAZY = {
-    **dict.fromkeys(["Box", "Interval", "declared_domain", "domain_box", "leaf_boxes",
-                     "node_boxes", "reachable"], ".boxes"),
-    **dict.fromkeys(["apply_transform", "evaluate", "evaluate_in_leaves", "in_domain",
-                     "leaf_index", "path"], ".evaluate"),
+    **dict.fromkeys(
+        [
+            "Box",
+            "Interval",
+            "declared_domain",
+            "domain_box",
+            "leaf_boxes",
+            "node_boxes",
+            "reachable",
+        ],
+        ".boxes",
+    ),
+    **dict.fromkeys(
+        ["apply_transform", "evaluate", "evaluate_in_leaves", "in_domain", "leaf_index", "path"],
+        ".evaluate",
+    ),
     **dict.fromkeys(["LeafTable", "leaf_table"], ".tables"),
     "prune": ".prune",
     "from_sklearn": ".sklearn",

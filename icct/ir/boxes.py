@@ -148,24 +148,28 @@ def domain_box(policy: Policy, domain: Box | Bounds | None = None) -> Box:
         return box
     if isinstance(domain, Box):
         if len(domain) != len(policy.inputs):
-            raise IRError(f"domain box has {len(domain)} intervals, the policy "
-                          f"{len(policy.inputs)} inputs")
+            raise IRError(
+                f"domain box has {len(domain)} intervals, the policy {len(policy.inputs)} inputs"
+            )
         box = box.intersect(domain)
         for i, iv in enumerate(box):
             if iv.is_empty():
-                raise IRError(f"domain box does not meet the declared domain of "
-                              f"{policy.inputs[i].name!r}")
+                raise IRError(
+                    f"domain box does not meet the declared domain of {policy.inputs[i].name!r}"
+                )
         return box
     if not isinstance(domain, Mapping):
-        raise IRError(f"domain must be a Box or a mapping name -> (low, high), "
-                      f"got {type(domain).__name__}")
+        raise IRError(
+            f"domain must be a Box or a mapping name -> (low, high), got {type(domain).__name__}"
+        )
     for name, bounds in domain.items():
         i = policy.input_index(name)
         low, high = _bounds(name, bounds)
         box = box.with_interval(i, box[i].intersect(Interval.closed(low, high)))
         if box[i].is_empty():
-            raise IRError(f"domain of {name!r} does not meet the declared domain "
-                          f"{declared_domain(policy)[i]}")
+            raise IRError(
+                f"domain of {name!r} does not meet the declared domain {declared_domain(policy)[i]}"
+            )
     return box
 
 
@@ -174,19 +178,20 @@ def _bounds(name: str, bounds: Any) -> tuple[float | None, float | None]:
         low, high = bounds
         ends = (None if low is None else float(low), None if high is None else float(high))
     except (TypeError, ValueError, OverflowError):
-        raise IRError(f"domain of {name!r} must be a pair (low, high) of numbers or None, "
-                      f"got {bounds!r}") from None
+        raise IRError(
+            f"domain of {name!r} must be a pair (low, high) of numbers or None, got {bounds!r}"
+        ) from None
     for end in ends:
         if end is not None and not math.isfinite(end):
-            raise IRError(f"domain of {name!r}: ends must be finite numbers (use None "
-                          "for unbounded)")
+            raise IRError(
+                f"domain of {name!r}: ends must be finite numbers (use None for unbounded)"
+            )
     if ends[0] is not None and ends[1] is not None and ends[0] > ends[1]:
         raise IRError(f"domain of {name!r}: low {ends[0]!r} > high {ends[1]!r}")
     return ends
 
 
-def _walk(policy: Policy,
-          domain: Box | Bounds | None) -> Iterator[tuple[int, list[Interval]]]:
+def _walk(policy: Policy, domain: Box | Bounds | None) -> Iterator[tuple[int, list[Interval]]]:
     """Every node some domain input reaches, in preorder, with the intervals of the inputs
     reaching it.
 
@@ -268,6 +273,9 @@ def leaf_boxes(policy: Policy, domain: Box | Bounds | None = None) -> dict[int, 
 
     Leaves no domain input reaches are absent. Keys are leaf node ids, in node order.
     """
-    boxes = {i: Box(tuple(ivs)) for i, ivs in _walk(policy, domain)
-             if not isinstance(policy.nodes[i], Split)}
+    boxes = {
+        i: Box(tuple(ivs))
+        for i, ivs in _walk(policy, domain)
+        if not isinstance(policy.nodes[i], Split)
+    }
     return dict(sorted(boxes.items()))

@@ -95,8 +95,9 @@ def as_inputs(policy: Policy, x: Any) -> tuple[np.ndarray, bool]:
         return arr.reshape(1, n), True
     if arr.ndim == 2 and arr.shape[1] == n:
         return arr, False
-    raise IRError(f"expected {n} inputs per row (shape ({n},) or (batch, {n})), "
-                  f"got shape {arr.shape}")
+    raise IRError(
+        f"expected {n} inputs per row (shape ({n},) or (batch, {n})), got shape {arr.shape}"
+    )
 
 
 def _columns(x: Any) -> dict[Any, Any] | None:
@@ -159,8 +160,10 @@ def _by_name(policy: Policy, named: dict[Any, Any], single: bool) -> tuple[np.nd
             parts.append(f"missing inputs: {', '.join(map(repr, missing))}")
         if extra:
             parts.append(f"unknown names: {', '.join(map(repr, extra))}")
-        raise IRError(f"inputs given by name do not match the policy ({'; '.join(parts)}); "
-                      f"its inputs are: {', '.join(names)}")
+        raise IRError(
+            f"inputs given by name do not match the policy ({'; '.join(parts)}); "
+            f"its inputs are: {', '.join(names)}"
+        )
     columns = []
     for name in names:
         try:
@@ -208,8 +211,11 @@ def _route_one(nodes: tuple[Any, ...], x: list[float]) -> int:
     node = nodes[0]
     while type(node) is Split:
         v = x[node.feature]
-        i = node.true if (v <= node.threshold if node.op == "<=" else v < node.threshold) \
+        i = (
+            node.true
+            if (v <= node.threshold if node.op == "<=" else v < node.threshold)
             else node.false
+        )
         node = nodes[i]
     return i
 
@@ -231,8 +237,11 @@ def path(policy: Policy, x: Any) -> list[int]:
     node = policy.nodes[0]
     while isinstance(node, Split):
         v = row[node.feature]
-        nxt = node.true if (v <= node.threshold if node.op == "<=" else v < node.threshold) \
+        nxt = (
+            node.true
+            if (v <= node.threshold if node.op == "<=" else v < node.threshold)
             else node.false
+        )
         visited.append(nxt)
         node = policy.nodes[nxt]
     return visited
@@ -303,8 +312,7 @@ def _few_outputs(policy: Policy, X: np.ndarray, leaves: list[int], raw: bool) ->
         probs = [cast(CategoricalLeaf, nodes[i]).probs for i in leaves]
         if raw:
             return np.array(probs, dtype=np.float64).reshape(len(leaves), -1)
-        return np.array([max(range(len(p)), key=p.__getitem__) for p in probs],
-                        dtype=np.intp)
+        return np.array([max(range(len(p)), key=p.__getitem__) for p in probs], dtype=np.intp)
     rows = X.tolist()
     values: list[Sequence[float]] = []
     for x, i in zip(rows, leaves, strict=True):
@@ -321,8 +329,9 @@ def _few_outputs(policy: Policy, X: np.ndarray, leaves: list[int], raw: bool) ->
             values.append(cast(ConstantLeaf, node).values)
     if not raw:
         transforms = [out.transform for out in policy.outputs]
-        values = [[_deployed_one(t, v) for t, v in zip(transforms, row, strict=True)]
-                  for row in values]
+        values = [
+            [_deployed_one(t, v) for t, v in zip(transforms, row, strict=True)] for row in values
+        ]
     return np.array(values, dtype=np.float64).reshape(len(leaves), len(policy.outputs))
 
 
@@ -337,8 +346,7 @@ def _deployed_one(transform: Transform, u: float) -> float:
     return low + (0.5 * (math.tanh(u) + 1.0)) * (high - low)
 
 
-def _leaf_outputs(policy: Policy, X: np.ndarray, leaf_numbers: np.ndarray,
-                  raw: bool) -> np.ndarray:
+def _leaf_outputs(policy: Policy, X: np.ndarray, leaf_numbers: np.ndarray, raw: bool) -> np.ndarray:
     if policy.is_discrete:
         table = leaf_table(policy)
         return table.bias[leaf_numbers] if raw else table.action[leaf_numbers]
@@ -361,8 +369,9 @@ def evaluate(policy: Policy, x: Any, *, raw: bool = False) -> Any:
     if X.shape[0] <= _CHUNK:
         result = _evaluate_rows(policy, X, raw)
     else:
-        result = np.concatenate([_evaluate_rows(policy, X[i:i + _CHUNK], raw)
-                                 for i in range(0, X.shape[0], _CHUNK)])
+        result = np.concatenate(
+            [_evaluate_rows(policy, X[i : i + _CHUNK], raw) for i in range(0, X.shape[0], _CHUNK)]
+        )
     if not single:
         return result
     return int(result[0]) if result.ndim == 1 else result[0]
@@ -376,9 +385,13 @@ def evaluate_in_leaves(policy: Policy, X: Any, leaves: Any, *, raw: bool = False
     """
     X2, _ = as_inputs(policy, X)
     ids = np.asarray(leaves, dtype=np.intp)
-    if X2.shape[0] <= _FEW and ids.shape == (X2.shape[0],) \
-            and all(0 <= i < len(policy.nodes) and type(policy.nodes[i]) is not Split
-                    for i in ids.tolist()):
+    if (
+        X2.shape[0] <= _FEW
+        and ids.shape == (X2.shape[0],)
+        and all(
+            0 <= i < len(policy.nodes) and type(policy.nodes[i]) is not Split for i in ids.tolist()
+        )
+    ):
         return _few_outputs(policy, X2, ids.tolist(), raw)
     numbers = _routing(policy).leaf_number[ids]
     if X2.shape[0] != numbers.shape[0] or (numbers < 0).any():
@@ -396,4 +409,3 @@ def in_domain(policy: Policy, x: Any) -> Any:
         if inp.high is not None:
             ok &= X[:, i] <= inp.high
     return bool(ok[0]) if single else ok
-

@@ -54,8 +54,10 @@ class _Object(dict[str, Any]):
 
 
 def _constant(token: str) -> _Bad:
-    return _Bad(f"{token} is not valid JSON (JSON has no NaN or infinity; use null for an "
-                "unbounded domain end)")
+    return _Bad(
+        f"{token} is not valid JSON (JSON has no NaN or infinity; use null for an "
+        "unbounded domain end)"
+    )
 
 
 def _object(pairs: list[tuple[str, Any]]) -> _Object:
@@ -101,8 +103,9 @@ def _check_tokens(doc: Any) -> None:
 class _Reader:
     """Typed access to a decoded JSON document, with the JSON path in every error."""
 
-    def obj(self, value: Any, path: str, required: tuple[str, ...],
-            optional: tuple[str, ...] = ()) -> dict[str, Any]:
+    def obj(
+        self, value: Any, path: str, required: tuple[str, ...], optional: tuple[str, ...] = ()
+    ) -> dict[str, Any]:
         if not isinstance(value, dict):
             raise IRError(f"expected an object, got {_kind(value)}", path)
         for key in required:
@@ -111,8 +114,10 @@ class _Reader:
         allowed = set(required) | set(optional)
         for key in value:
             if key not in allowed:
-                raise IRError(f"unknown field {key!r} (allowed: {', '.join(sorted(allowed))})",
-                              f"{path}.{key}")
+                raise IRError(
+                    f"unknown field {key!r} (allowed: {', '.join(sorted(allowed))})",
+                    f"{path}.{key}",
+                )
         return value
 
     def list(self, value: Any, path: str) -> list[Any]:
@@ -148,8 +153,14 @@ class _Reader:
 def _kind(value: Any) -> str:
     if value is None:
         return "null"
-    for kind, name in ((bool, "a boolean"), (int, "an integer"), (float, "a number"),
-                       (str, "a string"), (list, "a list"), (dict, "an object")):
+    for kind, name in (
+        (bool, "a boolean"),
+        (int, "an integer"),
+        (float, "a number"),
+        (str, "a string"),
+        (list, "a list"),
+        (dict, "an object"),
+    ):
         if isinstance(value, kind):
             return name
     return type(value).__name__
@@ -163,10 +174,12 @@ def _transform(r: _Reader, value: Any, path: str) -> Transform:
     if kind in ("clip", "tanh_affine"):
         r.obj(value, path, ("kind", "low", "high"))
         # cast: kind is one of the two literals just tested (``in`` does not narrow a str)
-        return Transform(cast(TransformKind, kind), r.num(value["low"], f"{path}.low"),
-                         r.num(value["high"], f"{path}.high"))
-    raise IRError(f"unknown transform kind {kind!r} (identity, clip, tanh_affine)",
-                  f"{path}.kind")
+        return Transform(
+            cast(TransformKind, kind),
+            r.num(value["low"], f"{path}.low"),
+            r.num(value["high"], f"{path}.high"),
+        )
+    raise IRError(f"unknown transform kind {kind!r} (identity, clip, tanh_affine)", f"{path}.kind")
 
 
 def _input(r: _Reader, value: Any, path: str) -> Input:
@@ -177,7 +190,8 @@ def _input(r: _Reader, value: Any, path: str) -> Input:
         low=r.opt_num(d.get("low"), f"{path}.low"),
         high=r.opt_num(d.get("high"), f"{path}.high"),
         role=r.str(d.get("role", "state"), f"{path}.role"),  # type: ignore[arg-type]
-        description=None if d.get("description") is None
+        description=None
+        if d.get("description") is None
         else r.str(d["description"], f"{path}.description"),
     )
 
@@ -187,16 +201,19 @@ def _output(r: _Reader, value: Any, path: str) -> Output:
     return Output(
         name=r.str(d["name"], f"{path}.name"),
         unit=r.str(d.get("unit", ""), f"{path}.unit"),
-        transform=Transform() if d.get("transform") is None
+        transform=Transform()
+        if d.get("transform") is None
         else _transform(r, d["transform"], f"{path}.transform"),
-        description=None if d.get("description") is None
+        description=None
+        if d.get("description") is None
         else r.str(d["description"], f"{path}.description"),
     )
 
 
 def _leaf(r: _Reader, value: Any, path: str) -> Node:
-    kind = r.str(r.obj(value, path, ("kind",), ("values", "outputs", "probs"))["kind"],
-                 f"{path}.kind")
+    kind = r.str(
+        r.obj(value, path, ("kind",), ("values", "outputs", "probs"))["kind"], f"{path}.kind"
+    )
     if kind == "constant":
         d = r.obj(value, path, ("kind", "values"))
         vals = r.list(d["values"], f"{path}.values")
@@ -211,15 +228,17 @@ def _leaf(r: _Reader, value: Any, path: str) -> Node:
             for k, t in enumerate(r.list(od.get("terms", []), f"{opath}.terms")):
                 tpath = f"{opath}.terms[{k}]"
                 td = r.obj(t, tpath, ("feature", "coef"))
-                terms.append(Term(r.int(td["feature"], f"{tpath}.feature"),
-                                  r.num(td["coef"], f"{tpath}.coef")))
+                terms.append(
+                    Term(
+                        r.int(td["feature"], f"{tpath}.feature"), r.num(td["coef"], f"{tpath}.coef")
+                    )
+                )
             outs.append(LinearOutput(r.num(od["bias"], f"{opath}.bias"), tuple(terms)))
         return LinearLeaf(tuple(outs))
     if kind == "categorical":
         d = r.obj(value, path, ("kind", "probs"))
         probs = r.list(d["probs"], f"{path}.probs")
-        return CategoricalLeaf(tuple(r.num(p, f"{path}.probs[{k}]")
-                                     for k, p in enumerate(probs)))
+        return CategoricalLeaf(tuple(r.num(p, f"{path}.probs[{k}]") for k, p in enumerate(probs)))
     raise IRError(f"unknown leaf kind {kind!r} (constant, linear, categorical)", f"{path}.kind")
 
 
@@ -251,31 +270,44 @@ def _from_document(doc: Any, nodes: tuple[Node, ...] | None) -> Policy:
     """``from_document``, with the nodes already read when ``nodes`` is given (the fast
     path of ``loads``, whose document then holds ``"nodes": []``)."""
     r = _Reader()
-    d = r.obj(doc, "$", ("format", "version", "name", "inputs", "outputs", "nodes"),
-              ("description", "actions", "metadata"))
+    d = r.obj(
+        doc,
+        "$",
+        ("format", "version", "name", "inputs", "outputs", "nodes"),
+        ("description", "actions", "metadata"),
+    )
     if d["format"] != FORMAT:
         raise IRError(f"format must be {FORMAT!r}, got {d['format']!r}", "$.format")
     if type(d["version"]) is not int or d["version"] != VERSION:
-        raise IRError(f"unsupported version {d['version']!r} (this reader knows {VERSION})",
-                      "$.version")
+        raise IRError(
+            f"unsupported version {d['version']!r} (this reader knows {VERSION})", "$.version"
+        )
     actions = d.get("actions")
     if actions is not None:
-        actions = tuple(r.str(a, f"$.actions[{k}]")
-                        for k, a in enumerate(r.list(actions, "$.actions")))
+        actions = tuple(
+            r.str(a, f"$.actions[{k}]") for k, a in enumerate(r.list(actions, "$.actions"))
+        )
     metadata = d.get("metadata", {})
     if not isinstance(metadata, dict):
         raise IRError(f"expected an object, got {_kind(metadata)}", "$.metadata")
     return Policy(
         name=r.str(d["name"], "$.name"),
-        description=None if d.get("description") is None
+        description=None
+        if d.get("description") is None
         else r.str(d["description"], "$.description"),
-        inputs=tuple(_input(r, v, f"$.inputs[{i}]")
-                     for i, v in enumerate(r.list(d["inputs"], "$.inputs"))),
-        outputs=tuple(_output(r, v, f"$.outputs[{j}]")
-                      for j, v in enumerate(r.list(d["outputs"], "$.outputs"))),
+        inputs=tuple(
+            _input(r, v, f"$.inputs[{i}]") for i, v in enumerate(r.list(d["inputs"], "$.inputs"))
+        ),
+        outputs=tuple(
+            _output(r, v, f"$.outputs[{j}]")
+            for j, v in enumerate(r.list(d["outputs"], "$.outputs"))
+        ),
         actions=actions,
-        nodes=nodes if nodes is not None else
-        tuple(_node(r, v, f"$.nodes[{i}]") for i, v in enumerate(r.list(d["nodes"], "$.nodes"))),
+        nodes=nodes
+        if nodes is not None
+        else tuple(
+            _node(r, v, f"$.nodes[{i}]") for i, v in enumerate(r.list(d["nodes"], "$.nodes"))
+        ),
         metadata=metadata,
     )
 
@@ -297,7 +329,9 @@ _NODE_LINES = re.compile(
     rf'(?:, \{{"feature": {_INDEX}, "coef": {_FLOAT}\}})*)?\]\}}'
     rf'(?:, \{{"bias": {_FLOAT}, "terms": \[(?:\{{"feature": {_INDEX}, "coef": {_FLOAT}\}}'
     rf'(?:, \{{"feature": {_INDEX}, "coef": {_FLOAT}\}})*)?\]\}})*)?\]\}}\}}))'
-    r'(?:,\n|\Z)', re.MULTILINE)
+    r"(?:,\n|\Z)",
+    re.MULTILINE,
+)
 _NODES_START = '\n  "nodes": [\n'
 _NODES_END = "\n  ]"
 _STRINGS_AND_BRACKETS = re.compile(r'"(?:[^"\\]|\\.)*"|[][{}]')
@@ -322,7 +356,7 @@ def _fast_loads(text: str) -> Policy | None:
     end = text.find(_NODES_END, start + len(_NODES_START))
     if depth != 1 or end < 0:
         return None
-    block = text[start + len(_NODES_START):end]
+    block = text[start + len(_NODES_START) : end]
     # each match is one whole line (from a line start to its separator): every line of
     # the block must match, so the counts must agree
     found = _NODE_LINES.findall(block)
@@ -331,16 +365,28 @@ def _fast_loads(text: str) -> Policy | None:
     new = object.__new__
     new_node: Callable[[type[Node]], Node] = new
     finite = math.isfinite
-    nodes: list[Node] = [new_node(Split if row[0] else ConstantLeaf if row[5] else
-                                  CategoricalLeaf if row[6] else LinearLeaf) for row in found]
-    for node, (feature, op, t, true, false, constant, probs, linear) in zip(nodes, found,
-                                                                            strict=True):
+    nodes: list[Node] = [
+        new_node(
+            Split
+            if row[0]
+            else ConstantLeaf
+            if row[5]
+            else CategoricalLeaf
+            if row[6]
+            else LinearLeaf
+        )
+        for row in found
+    ]
+    for node, (feature, op, t, true, false, constant, probs, linear) in zip(
+        nodes, found, strict=True
+    ):
         if feature:
             threshold = float(t)
             if not finite(threshold):
                 return None  # a number beyond float64 (1e999): the strict path names it
-            node.__dict__.update(feature=int(feature), op=op, threshold=threshold,
-                                 true=int(true), false=int(false))
+            node.__dict__.update(
+                feature=int(feature), op=op, threshold=threshold, true=int(true), false=int(false)
+            )
         elif not linear:
             numbers = (constant or probs)[1:-1]  # without the brackets
             values = tuple(map(float, numbers.split(", "))) if numbers else ()
@@ -361,7 +407,7 @@ def _fast_loads(text: str) -> Policy | None:
                 out.__dict__.update(bias=o["bias"], terms=tuple(terms))
                 outs.append(out)
             node.__dict__["outputs"] = tuple(outs)
-    head = text[:start] + '\n  "nodes": []' + text[end + len(_NODES_END):]
+    head = text[:start] + '\n  "nodes": []' + text[end + len(_NODES_END) :]
     try:
         doc = _decode(head)
     except IRError:  # reported by the strict path, at its place in the whole text
@@ -375,11 +421,15 @@ def _decode(text: str) -> Any:
     """The JSON value of ``text``, strictly: IRError on anything JSON or float64 cannot
     hold, with its JSON path."""
     try:
-        doc = json.loads(text, parse_constant=_constant, object_pairs_hook=_object,
-                         parse_float=_parse_float, parse_int=_parse_int)
+        doc = json.loads(
+            text,
+            parse_constant=_constant,
+            object_pairs_hook=_object,
+            parse_float=_parse_float,
+            parse_int=_parse_int,
+        )
     except json.JSONDecodeError as exc:
-        raise IRError(f"invalid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}") \
-            from None
+        raise IRError(f"invalid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}") from None
     except RecursionError:
         raise IRError("invalid JSON: nested too deeply") from None
     _check_tokens(doc)
@@ -426,16 +476,26 @@ def _transform_doc(t: Transform) -> dict[str, Any]:
 
 def _node_doc(node: Node) -> dict[str, Any]:
     if isinstance(node, Split):
-        return {"split": {"feature": node.feature, "op": node.op,
-                          "threshold": float(node.threshold)},
-                "true": node.true, "false": node.false}
+        return {
+            "split": {"feature": node.feature, "op": node.op, "threshold": float(node.threshold)},
+            "true": node.true,
+            "false": node.false,
+        }
     if isinstance(node, ConstantLeaf):
         return {"leaf": {"kind": "constant", "values": [float(v) for v in node.values]}}
     if isinstance(node, LinearLeaf):
-        return {"leaf": {"kind": "linear", "outputs": [
-            {"bias": float(o.bias),
-             "terms": [{"feature": t.feature, "coef": float(t.coef)} for t in o.terms]}
-            for o in node.outputs]}}
+        return {
+            "leaf": {
+                "kind": "linear",
+                "outputs": [
+                    {
+                        "bias": float(o.bias),
+                        "terms": [{"feature": t.feature, "coef": float(t.coef)} for t in o.terms],
+                    }
+                    for o in node.outputs
+                ],
+            }
+        }
     return {"leaf": {"kind": "categorical", "probs": [float(p) for p in node.probs]}}
 
 
@@ -446,8 +506,13 @@ def to_document(policy: Policy) -> dict[str, Any]:
         doc["description"] = policy.description
     inputs = []
     for inp in policy.inputs:
-        d = {"name": inp.name, "unit": inp.unit, "low": _num(inp.low), "high": _num(inp.high),
-             "role": inp.role}
+        d = {
+            "name": inp.name,
+            "unit": inp.unit,
+            "low": _num(inp.low),
+            "high": _num(inp.high),
+            "role": inp.role,
+        }
         if inp.description is not None:
             d["description"] = inp.description
         inputs.append(d)

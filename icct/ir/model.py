@@ -66,8 +66,11 @@ class Input:
     description: str | None = None
 
     def __post_init__(self) -> None:
-        _set(self, low=None if self.low is None else _real(self.low),
-             high=None if self.high is None else _real(self.high))
+        _set(
+            self,
+            low=None if self.low is None else _real(self.low),
+            high=None if self.high is None else _real(self.high),
+        )
 
 
 @dataclass(frozen=True)
@@ -83,8 +86,11 @@ class Transform:
     high: float | None = None
 
     def __post_init__(self) -> None:
-        _set(self, low=None if self.low is None else _real(self.low),
-             high=None if self.high is None else _real(self.high))
+        _set(
+            self,
+            low=None if self.low is None else _real(self.low),
+            high=None if self.high is None else _real(self.high),
+        )
 
 
 IDENTITY = Transform()
@@ -111,8 +117,13 @@ class Split:
     false: int
 
     def __post_init__(self) -> None:
-        _set(self, feature=_integer(self.feature), threshold=_real(self.threshold),
-             true=_integer(self.true), false=_integer(self.false))
+        _set(
+            self,
+            feature=_integer(self.feature),
+            threshold=_real(self.threshold),
+            true=_integer(self.true),
+            false=_integer(self.false),
+        )
 
 
 @dataclass(frozen=True)
@@ -178,8 +189,7 @@ MAX_METADATA_DEPTH = 64
 def freeze(value: Any, depth: int = 0) -> Any:
     """Deep read-only copy of a JSON value (dicts become mapping proxies, lists tuples)."""
     if depth > MAX_METADATA_DEPTH:
-        raise IRError(f"metadata is nested deeper than {MAX_METADATA_DEPTH} levels",
-                      "$.metadata")
+        raise IRError(f"metadata is nested deeper than {MAX_METADATA_DEPTH} levels", "$.metadata")
     if isinstance(value, Mapping):
         return MappingProxyType({k: freeze(v, depth + 1) for k, v in value.items()})
     if isinstance(value, list | tuple):
@@ -212,8 +222,13 @@ class Policy:
     )
 
     def __post_init__(self) -> None:
-        _set(self, inputs=tuple(self.inputs), outputs=tuple(self.outputs),
-             nodes=tuple(self.nodes), metadata=freeze(self.metadata))
+        _set(
+            self,
+            inputs=tuple(self.inputs),
+            outputs=tuple(self.outputs),
+            nodes=tuple(self.nodes),
+            metadata=freeze(self.metadata),
+        )
         if self.actions is not None:
             _set(self, actions=tuple(self.actions))
         from .validate import check_policy
@@ -287,4 +302,3 @@ class Policy:
         }
         fields.update(changes)
         return Policy(**fields)
-

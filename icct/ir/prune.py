@@ -37,21 +37,25 @@ def prune(policy: Policy, domain: Box | Bounds | None = None) -> Policy:
     nodes = rebuild(policy.nodes, follow, keep)
     if domain is None:
         result = policy.replace(nodes=nodes)
-        return result.replace(description=derived_description(
-            policy, result, "Pruned to its declared domain"))
+        return result.replace(
+            description=derived_description(policy, result, "Pruned to its declared domain")
+        )
     inputs = []
     narrowed = []
     for inp, iv in zip(policy.inputs, box, strict=True):
         low, high = iv.float_bounds()
-        new = replace(inp, low=low if math.isfinite(iv.low) else None,
-                      high=high if math.isfinite(iv.high) else None)
+        new = replace(
+            inp,
+            low=low if math.isfinite(iv.low) else None,
+            high=high if math.isfinite(iv.high) else None,
+        )
         if (new.low, new.high) != (inp.low, inp.high):
-            narrowed.append(f"{name_text(inp.name)} in [{_end(new.low, '-inf')}, "
-                            f"{_end(new.high, 'inf')}]")
+            narrowed.append(
+                f"{name_text(inp.name)} in [{_end(new.low, '-inf')}, {_end(new.high, 'inf')}]"
+            )
         inputs.append(new)
     result = policy.replace(nodes=nodes, inputs=inputs)
-    what = (f"Pruned to {', '.join(narrowed)}" if narrowed
-            else "Pruned to its declared domain")
+    what = f"Pruned to {', '.join(narrowed)}" if narrowed else "Pruned to its declared domain"
     return result.replace(description=derived_description(policy, result, what))
 
 

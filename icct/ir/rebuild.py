@@ -12,8 +12,12 @@ Follow = Callable[[int, Split], int | None]
 MapLeaf = Callable[[int, Node], Node]
 
 
-def rebuild(nodes: Sequence[Node], follow: Follow, map_leaf: MapLeaf,
-            map_feature: Callable[[int], int] = lambda f: f) -> list[Node]:
+def rebuild(
+    nodes: Sequence[Node],
+    follow: Follow,
+    map_leaf: MapLeaf,
+    map_feature: Callable[[int], int] = lambda f: f,
+) -> list[Node]:
     """New node list of the tree reachable from the root.
 
     ``follow(i, split)`` returns the child to go to when split ``i`` is decided (the split

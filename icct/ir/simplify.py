@@ -26,8 +26,13 @@ def _leaf_key(leaf: Node) -> Key:
     if isinstance(leaf, ConstantLeaf):
         return ("c", *map(_bits, leaf.values))
     if isinstance(leaf, LinearLeaf):
-        return ("l", *((_bits(o.bias), *((t.feature, _bits(t.coef)) for t in o.terms))
-                       for o in leaf.outputs))
+        return (
+            "l",
+            *(
+                (_bits(o.bias), *((t.feature, _bits(t.coef)) for t in o.terms))
+                for o in leaf.outputs
+            ),
+        )
     return ("p", *map(_bits, leaf.probs))  # type: ignore[union-attr]
 
 

@@ -101,8 +101,9 @@ def from_sklearn(
         if output_names is not None:
             raise IRError("output_names is for regressors; a classifier has action_names")
         labels = [str(c) for c in estimator.classes_]
-        actions = labels if action_names is None else \
-            _names(action_names, len(labels), "", "action")
+        actions = (
+            labels if action_names is None else _names(action_names, len(labels), "", "action")
+        )
         outputs: list[Output] = []
     else:
         if action_names is not None:
@@ -129,8 +130,15 @@ def from_sklearn(
                 nodes.append(ConstantLeaf(tuple(float(v) for v in values[k, :, 0])))
             continue
         op, threshold = _f32_threshold(tree.threshold[k])
-        nodes.append(Split(int(tree.feature[k]), op, threshold,
-                           int(tree.children_left[k]), int(tree.children_right[k])))
+        nodes.append(
+            Split(
+                int(tree.feature[k]),
+                op,
+                threshold,
+                int(tree.children_left[k]),
+                int(tree.children_right[k]),
+            )
+        )
     kind = "DecisionTreeClassifier" if classifier else "DecisionTreeRegressor"
     return Policy(
         name=name or type(estimator).__name__,
@@ -138,8 +146,11 @@ def from_sklearn(
         outputs=tuple(outputs),
         actions=None if actions is None else tuple(actions),
         nodes=tuple(nodes),
-        metadata={"source": "sklearn", "estimator": kind,
-                  "threshold_rule": "float32(x) <= t rewritten exactly for float64 x",
-                  "nan_routing": "the IR sends NaN to the false child; scikit-learn routes "
-                                 "missing values per node"},
+        metadata={
+            "source": "sklearn",
+            "estimator": kind,
+            "threshold_rule": "float32(x) <= t rewritten exactly for float64 x",
+            "nan_routing": "the IR sends NaN to the false child; scikit-learn routes "
+            "missing values per node",
+        },
     )

@@ -28,12 +28,14 @@ def _fold(out: LinearOutput, fixed: dict[int, float], new_index: dict[int, int])
         k += 1
     later = [t for t in out.terms[k:] if t.feature in fixed]
     if later:
-        bias = float(Fraction(bias) + sum(Fraction(t.coef) * Fraction(fixed[t.feature])
-                                          for t in later))
+        bias = float(
+            Fraction(bias) + sum(Fraction(t.coef) * Fraction(fixed[t.feature]) for t in later)
+        )
     if not math.isfinite(bias):
         raise IRError("folding the fixed inputs overflows a linear leaf's bias")
-    terms = tuple(Term(new_index[t.feature], t.coef) for t in out.terms[k:]
-                  if t.feature not in fixed)
+    terms = tuple(
+        Term(new_index[t.feature], t.coef) for t in out.terms[k:] if t.feature not in fixed
+    )
     return LinearOutput(bias, terms)
 
 
@@ -58,8 +60,10 @@ def specialize(policy: Policy, fixed: Mapping[str, float]) -> Policy:
         if not math.isfinite(v):
             raise IRError(f"fixed value of {name!r} must be finite, got {v!r}")
         if (inp.low is not None and v < inp.low) or (inp.high is not None and v > inp.high):
-            raise IRError(f"fixed value {v!r} of {name!r} is outside its declared domain "
-                          f"[{inp.low}, {inp.high}]")
+            raise IRError(
+                f"fixed value {v!r} of {name!r} is outside its declared domain "
+                f"[{inp.low}, {inp.high}]"
+            )
         values[i] = v
     new_index: dict[int, int] = {}
     for i in range(len(policy.inputs)):
@@ -81,11 +85,14 @@ def specialize(policy: Policy, fixed: Mapping[str, float]) -> Policy:
     nodes = rebuild(policy.nodes, follow, fold, new_index.__getitem__)
     metadata = thaw(policy.metadata)
     earlier = metadata.get("specialized")
-    metadata["specialized"] = {**(earlier if isinstance(earlier, dict) else {}),
-                               **{policy.inputs[i].name: v for i, v in values.items()}}
+    metadata["specialized"] = {
+        **(earlier if isinstance(earlier, dict) else {}),
+        **{policy.inputs[i].name: v for i, v in values.items()},
+    }
     inputs = [inp for i, inp in enumerate(policy.inputs) if i not in values]
     result = policy.replace(nodes=nodes, inputs=inputs, metadata=metadata)
-    fixed_text = ", ".join(f"{name_text(policy.inputs[i].name)} = {number(v)}"
-                           for i, v in values.items())
+    fixed_text = ", ".join(
+        f"{name_text(policy.inputs[i].name)} = {number(v)}" for i, v in values.items()
+    )
     what = f"Specialized with {fixed_text}" if values else "Specialized"
     return result.replace(description=derived_description(policy, result, what))

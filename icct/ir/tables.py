@@ -59,8 +59,10 @@ def _build(policy: Policy) -> LeafTable:
     m = len(policy.actions) if policy.actions is not None else len(policy.outputs)
     ids = [i for i, node in enumerate(nodes) if type(node) is not Split]
     bias = np.zeros((len(ids), m))
-    slots = max((len(o.terms) for node in nodes if isinstance(node, LinearLeaf)
-                 for o in node.outputs), default=0)
+    slots = max(
+        (len(o.terms) for node in nodes if isinstance(node, LinearLeaf) for o in node.outputs),
+        default=0,
+    )
     sf = np.zeros((len(ids), m, slots), dtype=np.intp)
     sc = np.zeros((len(ids), m, slots))
     su = np.zeros((len(ids), m, slots), dtype=bool)
@@ -82,8 +84,18 @@ def _build(policy: Policy) -> LeafTable:
                     bias[r, j] = out.bias
                     for s, term in enumerate(out.terms):
                         sf[r, j, s], sc[r, j, s], su[r, j, s] = term.feature, term.coef, True
-            terms.append(tuple(tuple((t.feature, float(t.coef)) for t in out.terms)
-                               for out in node.outputs) if isinstance(node, LinearLeaf)
-                         else none)
-    return LeafTable(np.array(ids, dtype=np.intp), {k: r for r, k in enumerate(ids)}, bias,
-                     tuple(terms), sf, sc, su, len(policy.inputs))
+            terms.append(
+                tuple(tuple((t.feature, float(t.coef)) for t in out.terms) for out in node.outputs)
+                if isinstance(node, LinearLeaf)
+                else none
+            )
+    return LeafTable(
+        np.array(ids, dtype=np.intp),
+        {k: r for r, k in enumerate(ids)},
+        bias,
+        tuple(terms),
+        sf,
+        sc,
+        su,
+        len(policy.inputs),
+    )

@@ -71,8 +71,9 @@ def _unique(names: list[str], path: str, what: str) -> None:
     seen: dict[str, int] = {}
     for i, name in enumerate(names):
         if name in seen:
-            raise IRError(f"duplicate {what} name {name!r} (also at index {seen[name]})",
-                          f"{path}[{i}].name")
+            raise IRError(
+                f"duplicate {what} name {name!r} (also at index {seen[name]})", f"{path}[{i}].name"
+            )
         seen[name] = i
 
 
@@ -86,8 +87,7 @@ def _check_input(inp: Input, path: str) -> None:
     if low is not None and high is not None and low > high:
         raise IRError(f"empty domain: low {low!r} > high {high!r}", f"{path}.low")
     if inp.role not in ROLES:
-        raise IRError(f"role must be one of {', '.join(ROLES)}, got {inp.role!r}",
-                      f"{path}.role")
+        raise IRError(f"role must be one of {', '.join(ROLES)}, got {inp.role!r}", f"{path}.role")
 
 
 def _check_output(out: Output, path: str) -> None:
@@ -97,8 +97,9 @@ def _check_output(out: Output, path: str) -> None:
         _text(out.description, f"{path}.description")
     t, tpath = out.transform, f"{path}.transform"
     if t.kind not in TRANSFORM_KINDS:
-        raise IRError(f"kind must be one of {', '.join(TRANSFORM_KINDS)}, got {t.kind!r}",
-                      f"{tpath}.kind")
+        raise IRError(
+            f"kind must be one of {', '.join(TRANSFORM_KINDS)}, got {t.kind!r}", f"{tpath}.kind"
+        )
     if t.kind == "identity":
         if t.low is not None or t.high is not None:
             raise IRError("an identity transform takes no low/high", tpath)
@@ -110,8 +111,9 @@ def _check_output(out: Output, path: str) -> None:
     if t.kind == "tanh_affine" and not low < high:
         raise IRError(f"tanh_affine needs low < high, got {low!r} >= {high!r}", f"{tpath}.low")
     if t.kind == "tanh_affine" and not math.isfinite(high - low):
-        raise IRError(f"tanh_affine span high - low overflows float64 ({low!r}, {high!r})",
-                      f"{tpath}.high")
+        raise IRError(
+            f"tanh_affine span high - low overflows float64 ({low!r}, {high!r})", f"{tpath}.high"
+        )
 
 
 def _check_leaf(node: object, path: str, n_in: int, n_out: int, n_act: int | None) -> None:
@@ -119,29 +121,32 @@ def _check_leaf(node: object, path: str, n_in: int, n_out: int, n_act: int | Non
         if n_act is None:
             raise IRError("categorical leaf in a continuous policy (actions is null)", path)
         if len(node.probs) != n_act:
-            raise IRError(f"expected {n_act} probs (one per action), got {len(node.probs)}",
-                          f"{path}.probs")
+            raise IRError(
+                f"expected {n_act} probs (one per action), got {len(node.probs)}", f"{path}.probs"
+            )
         for k, p in enumerate(node.probs):
             if _finite(p, f"{path}.probs[{k}]") < 0:
                 raise IRError(f"probability must be >= 0, got {p!r}", f"{path}.probs[{k}]")
         total = math.fsum(node.probs)
         if abs(total - 1.0) > PROB_SUM_TOLERANCE:
-            raise IRError(f"probs must sum to 1 (within {PROB_SUM_TOLERANCE}), got {total!r}",
-                          f"{path}.probs")
+            raise IRError(
+                f"probs must sum to 1 (within {PROB_SUM_TOLERANCE}), got {total!r}", f"{path}.probs"
+            )
         return
     if n_act is not None:
         raise IRError("a discrete policy needs categorical leaves", f"{path}.kind")
     if isinstance(node, ConstantLeaf):
         if len(node.values) != n_out:
-            raise IRError(f"expected {n_out} values (one per output), got {len(node.values)}",
-                          f"{path}.values")
+            raise IRError(
+                f"expected {n_out} values (one per output), got {len(node.values)}",
+                f"{path}.values",
+            )
         for k, v in enumerate(node.values):
             _finite(v, f"{path}.values[{k}]")
         return
     if isinstance(node, LinearLeaf):
         if len(node.outputs) != n_out:
-            raise IRError(f"expected {n_out} outputs, got {len(node.outputs)}",
-                          f"{path}.outputs")
+            raise IRError(f"expected {n_out} outputs, got {len(node.outputs)}", f"{path}.outputs")
         for j, lo in enumerate(node.outputs):
             opath = f"{path}.outputs[{j}]"
             _finite(lo.bias, f"{opath}.bias")
@@ -150,11 +155,13 @@ def _check_leaf(node: object, path: str, n_in: int, n_out: int, n_act: int | Non
                 tpath = f"{opath}.terms[{k}]"
                 f = _index(term.feature, f"{tpath}.feature")
                 if not 0 <= f < n_in:
-                    raise IRError(f"feature {f} out of range (policy has {n_in} inputs)",
-                                  f"{tpath}.feature")
+                    raise IRError(
+                        f"feature {f} out of range (policy has {n_in} inputs)", f"{tpath}.feature"
+                    )
                 if f in seen:
-                    raise IRError(f"feature {f} appears twice in one linear output",
-                                  f"{tpath}.feature")
+                    raise IRError(
+                        f"feature {f} appears twice in one linear output", f"{tpath}.feature"
+                    )
                 seen.add(f)
                 _finite(term.coef, f"{tpath}.coef")
         return
@@ -180,12 +187,18 @@ def _plainly_valid(policy: Policy) -> bool:
     trues = [s.true for s in splits]
     falses = [s.false for s in splits]
     if splits and not (
-            set(map(type, features)) == {int} and min(features) >= 0 and max(features) < n_in
-            and {s.op for s in splits} <= set(OPS)
-            and set(map(type, thresholds)) <= {float} and all(map(math.isfinite, thresholds))
-            and set(map(type, trues)) | set(map(type, falses)) == {int}
-            and min(map(int.__sub__, trues, ids)) > 0 and min(map(int.__sub__, falses, ids)) > 0
-            and max(trues) < count and max(falses) < count):
+        set(map(type, features)) == {int}
+        and min(features) >= 0
+        and max(features) < n_in
+        and {s.op for s in splits} <= set(OPS)
+        and set(map(type, thresholds)) <= {float}
+        and all(map(math.isfinite, thresholds))
+        and set(map(type, trues)) | set(map(type, falses)) == {int}
+        and min(map(int.__sub__, trues, ids)) > 0
+        and min(map(int.__sub__, falses, ids)) > 0
+        and max(trues) < count
+        and max(falses) < count
+    ):
         return False
     children = set(trues) | set(falses)
     if len(children) != 2 * len(splits) or len(children) != count - 1:
@@ -204,8 +217,10 @@ def _plainly_valid(policy: Policy) -> bool:
         flat = [v for group in groups for v in group]
         if not (set(map(type, flat)) <= {float} and all(map(math.isfinite, flat))):
             return False
-    if probs and (min(v for group in probs for v in group) < 0 or any(
-            abs(math.fsum(group) - 1.0) > PROB_SUM_TOLERANCE for group in probs)):
+    if probs and (
+        min(v for group in probs for v in group) < 0
+        or any(abs(math.fsum(group) - 1.0) > PROB_SUM_TOLERANCE for group in probs)
+    ):
         return False
     for i, kind in enumerate(kinds):
         if kind is LinearLeaf:
@@ -229,20 +244,26 @@ def _check_nodes(policy: Policy) -> None:
             continue
         f = _index(node.feature, f"{path}.split.feature")
         if not 0 <= f < n_in:
-            raise IRError(f"feature {f} out of range (policy has {n_in} inputs)",
-                          f"{path}.split.feature")
+            raise IRError(
+                f"feature {f} out of range (policy has {n_in} inputs)", f"{path}.split.feature"
+            )
         if node.op not in OPS:
-            raise IRError(f"op must be one of {', '.join(OPS)}, got {node.op!r}",
-                          f"{path}.split.op")
+            raise IRError(
+                f"op must be one of {', '.join(OPS)}, got {node.op!r}", f"{path}.split.op"
+            )
         _finite(node.threshold, f"{path}.split.threshold")
         for side in ("true", "false"):
             child = _index(getattr(node, side), f"{path}.{side}")
             if not i < child < len(nodes):
-                raise IRError(f"child {child} must be greater than its parent {i} and "
-                              f"less than the node count {len(nodes)}", f"{path}.{side}")
+                raise IRError(
+                    f"child {child} must be greater than its parent {i} and "
+                    f"less than the node count {len(nodes)}",
+                    f"{path}.{side}",
+                )
             if child in parent:
-                raise IRError(f"node {child} is already a child of node {parent[child]}",
-                              f"{path}.{side}")
+                raise IRError(
+                    f"node {child} is already a child of node {parent[child]}", f"{path}.{side}"
+                )
             parent[child] = i
     for i in range(1, len(nodes)):
         if i not in parent:
@@ -289,12 +310,16 @@ def check_policy(policy: Policy) -> None:
     input_names = {i.name for i in policy.inputs}
     for j, out in enumerate(policy.outputs):
         if out.name in input_names:
-            raise IRError(f"output name {out.name!r} is also an input name "
-                          "(properties refer to both by name)", f"$.outputs[{j}].name")
+            raise IRError(
+                f"output name {out.name!r} is also an input name "
+                "(properties refer to both by name)",
+                f"$.outputs[{j}].name",
+            )
     if policy.actions is None:
         if not policy.outputs:
-            raise IRError("a continuous policy (actions null) needs at least one output",
-                          "$.outputs")
+            raise IRError(
+                "a continuous policy (actions null) needs at least one output", "$.outputs"
+            )
     else:
         if policy.outputs:
             raise IRError("a discrete policy (actions set) must have outputs []", "$.outputs")
@@ -305,8 +330,9 @@ def check_policy(policy: Policy) -> None:
         seen: dict[str, int] = {}
         for k, a in enumerate(policy.actions):
             if a in seen:
-                raise IRError(f"duplicate action name {a!r} (also at index {seen[a]})",
-                              f"$.actions[{k}]")
+                raise IRError(
+                    f"duplicate action name {a!r} (also at index {seen[a]})", f"$.actions[{k}]"
+                )
             seen[a] = k
     _check_nodes(policy)
     _check_json(policy.metadata, "$.metadata")

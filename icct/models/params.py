@@ -16,8 +16,9 @@ def active_parameters(model: ICCT | IDCT) -> int:
     if isinstance(model, IDCT):
         return nodes + model.n_actions * n_l
     d_a = model.n_outputs
-    per_output = {"static": 1, "complete": m + 1}.get(model.leaf_kind,
-                                                       2 * (model.features or 0) + 1)
+    per_output = {"static": 1, "complete": m + 1}.get(
+        model.leaf_kind, 2 * (model.features or 0) + 1
+    )
     return nodes + per_output * d_a * n_l
 
 

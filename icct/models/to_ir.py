@@ -63,10 +63,10 @@ def crisp_split(i: int, weight: np.ndarray, comparator: float, alpha: float) -> 
 
 
 def _splits(model: ICCT | IDCT) -> list[Split]:
-    weight, comp, alpha = (_array(p) for p in
-                           (model.node_weight, model.comparator, model.alpha))
-    return [crisp_split(i, weight[i], float(comp[i]), float(alpha[i]))
-            for i in range(model.n_nodes)]
+    weight, comp, alpha = (_array(p) for p in (model.node_weight, model.comparator, model.alpha))
+    return [
+        crisp_split(i, weight[i], float(comp[i]), float(alpha[i])) for i in range(model.n_nodes)
+    ]
 
 
 def _icct_leaves(model: ICCT) -> list[Leaf]:
@@ -74,10 +74,18 @@ def _icct_leaves(model: ICCT) -> list[Leaf]:
         return [ConstantLeaf(tuple(row)) for row in _array(model.leaf_value).tolist()]
     weight, bias = _array(model.leaf_weight), _array(model.leaf_bias)
     if model.leaf_kind == "complete":
-        return [LinearLeaf(tuple(
-            LinearOutput(float(bias[li, o]), tuple(Term(j, float(c))
-                                                   for j, c in enumerate(weight[li, o])))
-            for o in range(model.n_outputs))) for li in range(model.leaves)]
+        return [
+            LinearLeaf(
+                tuple(
+                    LinearOutput(
+                        float(bias[li, o]),
+                        tuple(Term(j, float(c)) for j, c in enumerate(weight[li, o])),
+                    )
+                    for o in range(model.n_outputs)
+                )
+            )
+            for li in range(model.leaves)
+        ]
     with torch.no_grad():
         picked = model.selection()[1].cpu().numpy()
     leaves: list[Leaf] = []
@@ -88,8 +96,9 @@ def _icct_leaves(model: ICCT) -> list[Leaf]:
             summed = 0.0
             for j in features:
                 summed += float(bias[li, o, j])
-            outs.append(LinearOutput(summed, tuple(Term(j, float(weight[li, o, j]))
-                                                   for j in features)))
+            outs.append(
+                LinearOutput(summed, tuple(Term(j, float(weight[li, o, j])) for j in features))
+            )
         leaves.append(LinearLeaf(tuple(outs)))
     return leaves
 
@@ -97,14 +106,20 @@ def _icct_leaves(model: ICCT) -> list[Leaf]:
 def _idct_leaves(model: IDCT) -> list[Leaf]:
     logits = _array(model.leaf_logits)
     shifted = np.exp(logits - logits.max(axis=1, keepdims=True))
-    return [CategoricalLeaf(tuple(row)) for row in (shifted / shifted.sum(axis=1,
-                                                                          keepdims=True))]
+    return [CategoricalLeaf(tuple(row)) for row in (shifted / shifted.sum(axis=1, keepdims=True))]
 
 
-def to_policy(model: ICCT | IDCT, *, template: Policy | None = None, name: str = "icct",
-              inputs: Sequence[Input] | None = None, outputs: Sequence[Output] | None = None,
-              actions: Sequence[str] | None = None, transform: Transform | None = None,
-              metadata: Mapping[str, Any] | None = None) -> Policy:
+def to_policy(
+    model: ICCT | IDCT,
+    *,
+    template: Policy | None = None,
+    name: str = "icct",
+    inputs: Sequence[Input] | None = None,
+    outputs: Sequence[Output] | None = None,
+    actions: Sequence[str] | None = None,
+    transform: Transform | None = None,
+    metadata: Mapping[str, Any] | None = None,
+) -> Policy:
     """The IR policy the (crisp, or post-hoc crispified) model computes.
 
     Names, domains and metadata come from ``template`` (a policy of the same shape) or from
@@ -115,15 +130,18 @@ def to_policy(model: ICCT | IDCT, *, template: Policy | None = None, name: str =
         name, inputs, metadata = template.name, template.inputs, thaw(template.metadata)
         outputs, actions = template.outputs, template.actions
     discrete = isinstance(model, IDCT)
-    inputs = list(inputs) if inputs is not None else [Input(f"x{i}")
-                                                      for i in range(model.n_inputs)]
+    inputs = list(inputs) if inputs is not None else [Input(f"x{i}") for i in range(model.n_inputs)]
     if isinstance(model, IDCT):
-        actions = list(actions) if actions is not None else [f"a{i}"
-                                                             for i in range(model.n_actions)]
+        actions = (
+            list(actions) if actions is not None else [f"a{i}" for i in range(model.n_actions)]
+        )
         outputs = []
     else:
-        outputs = list(outputs) if outputs is not None else [Output(f"y{j}")
-                                                             for j in range(model.n_outputs)]
+        outputs = (
+            list(outputs)
+            if outputs is not None
+            else [Output(f"y{j}") for j in range(model.n_outputs)]
+        )
         if transform is not None:
             outputs = [Output(o.name, o.unit, transform, o.description) for o in outputs]
         actions = None
@@ -132,8 +150,9 @@ def to_policy(model: ICCT | IDCT, *, template: Policy | None = None, name: str =
     want = model.n_actions if discrete else model.n_outputs
     given = len(actions) if discrete else len(outputs)  # type: ignore[arg-type]
     if given != want:
-        raise IRError(f"the model has {want} {'actions' if discrete else 'outputs'}, "
-                      f"{given} names given")
+        raise IRError(
+            f"the model has {want} {'actions' if discrete else 'outputs'}, {given} names given"
+        )
     leaves = _idct_leaves(model) if isinstance(model, IDCT) else _icct_leaves(model)
     nodes: list[Node] = [*_splits(model), *leaves]
     meta = {"source": "icct", "variant": model.variant, "leaves": model.leaves}
@@ -141,8 +160,14 @@ def to_policy(model: ICCT | IDCT, *, template: Policy | None = None, name: str =
         meta["crispified"] = "post-hoc (prior work, chapter 7.2.1)"
     if metadata is not None:
         meta = {**meta, **metadata}
-    return Policy(name, tuple(inputs), tuple(outputs), tuple(nodes),
-                  tuple(actions) if actions is not None else None, metadata=meta)
+    return Policy(
+        name,
+        tuple(inputs),
+        tuple(outputs),
+        tuple(nodes),
+        tuple(actions) if actions is not None else None,
+        metadata=meta,
+    )
 
 
 def _heap_order(policy: Policy) -> tuple[list[int | None], list[int]]:
@@ -184,8 +209,7 @@ def from_policy(policy: Policy, *, dtype: torch.dtype = torch.float64) -> ICCT |
     if policy.is_discrete:
         model: ICCT | IDCT = IDCT(n, len(policy.actions or ()), len(leaves), dtype=dtype)
     else:
-        model = ICCT(n, len(policy.outputs), len(leaves), _leaf_features(leaves, n),
-                     dtype=dtype)
+        model = ICCT(n, len(policy.outputs), len(leaves), _leaf_features(leaves, n), dtype=dtype)
     with torch.no_grad():
         weight = torch.zeros_like(model.node_weight)
         for pos, i in enumerate(splits):
@@ -213,19 +237,24 @@ def _leaf_features(leaves: list[Any], n: int) -> int | None:
         return 0
     if not all(isinstance(leaf, ConstantLeaf | LinearLeaf) for leaf in leaves):
         raise IRError("a continuous ICCT needs constant or linear leaves")
-    if all(isinstance(leaf, LinearLeaf) and all(
-            [t.feature for t in out.terms] == list(range(n)) for out in leaf.outputs)
-           for leaf in leaves):
+    if all(
+        isinstance(leaf, LinearLeaf)
+        and all([t.feature for t in out.terms] == list(range(n)) for out in leaf.outputs)
+        for leaf in leaves
+    ):
         return None
-    return max(len(out.terms) for leaf in leaves if isinstance(leaf, LinearLeaf)
-               for out in leaf.outputs)  # 0 (static) when no leaf has a term
+    return max(
+        len(out.terms) for leaf in leaves if isinstance(leaf, LinearLeaf) for out in leaf.outputs
+    )  # 0 (static) when no leaf has a term
 
 
 def _load_leaves(model: ICCT, leaves: list[Any]) -> None:
     kind = model.leaf_kind
     if kind == "static":
-        values = [leaf.values if isinstance(leaf, ConstantLeaf)
-                  else [out.bias for out in leaf.outputs] for leaf in leaves]
+        values = [
+            leaf.values if isinstance(leaf, ConstantLeaf) else [out.bias for out in leaf.outputs]
+            for leaf in leaves
+        ]
         model.leaf_value.copy_(torch.tensor(values, dtype=model.leaf_value.dtype))
         return
     for p in (model.leaf_weight, model.leaf_bias):
@@ -246,7 +275,7 @@ def _load_leaves(model: ICCT, leaves: list[Any]) -> None:
                     model.leaf_weight[li, o, t.feature] = t.coef
                 continue
             used = [t.feature for t in terms]
-            padding = [j for j in range(model.n_inputs) if j not in used][:e - len(used)]
+            padding = [j for j in range(model.n_inputs) if j not in used][: e - len(used)]
             order = used + padding
             for rank, j in enumerate(order):
                 model.leaf_selector[li, o, j] = float(e - rank)  # picked in this order

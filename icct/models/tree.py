@@ -40,25 +40,38 @@ def leaf_weights(left: Tensor, depth: int) -> Tensor:
     weight = left.new_ones((left.shape[0], 1))
     for level in range(depth):
         first = 2**level - 1
-        p = left[:, first:first + 2**level]
+        p = left[:, first : first + 2**level]
         weight = torch.stack([weight * p, weight * (1 - p)], dim=2).reshape(left.shape[0], -1)
     return weight
 
 
 def check_leaves(leaves: int) -> int:
     """The depth of a complete tree with ``leaves`` leaves; ValueError unless a power of two."""
-    if isinstance(leaves, bool) or not isinstance(leaves, int) or leaves < 1 \
-            or leaves & (leaves - 1):
-        raise ValueError(f"the number of leaves must be a power of two (1, 2, 4, 8, ...), "
-                         f"got {leaves!r}")
+    if (
+        isinstance(leaves, bool)
+        or not isinstance(leaves, int)
+        or leaves < 1
+        or leaves & (leaves - 1)
+    ):
+        raise ValueError(
+            f"the number of leaves must be a power of two (1, 2, 4, 8, ...), got {leaves!r}"
+        )
     return leaves.bit_length() - 1
 
 
 class _Tree(nn.Module):
     """Decision nodes and routing shared by ICCT and IDCT."""
 
-    def __init__(self, n_inputs: int, leaves: int, mode: Mode, gumbel: bool, tau: float,
-                 dtype: torch.dtype, alpha: float = 1.0) -> None:
+    def __init__(
+        self,
+        n_inputs: int,
+        leaves: int,
+        mode: Mode,
+        gumbel: bool,
+        tau: float,
+        dtype: torch.dtype,
+        alpha: float = 1.0,
+    ) -> None:
         super().__init__()
         self.depth = check_leaves(leaves)
         if n_inputs < 1:
@@ -70,7 +83,12 @@ class _Tree(nn.Module):
         if not alpha > 0:
             raise ValueError(f"the initial steepness alpha must be positive, got {alpha}")
         self.n_inputs, self.leaves, self.mode, self.gumbel, self.tau = (
-            n_inputs, leaves, mode, gumbel, tau)
+            n_inputs,
+            leaves,
+            mode,
+            gumbel,
+            tau,
+        )
         n_nodes = leaves - 1
         self.node_weight = nn.Parameter(torch.rand(n_nodes, n_inputs, dtype=dtype))
         self.comparator = nn.Parameter(torch.randn(n_nodes, dtype=dtype))
@@ -98,8 +116,9 @@ class _Tree(nn.Module):
         one_hot = diff_argmax(self.node_weight.abs(), self.tau, self._noisy())
         comp = self.alpha * (x @ (one_hot * self.node_weight).T - self.comparator)
         if self._noisy():
-            outcome = diff_argmax(torch.stack([comp, torch.zeros_like(comp)], dim=-1),
-                                  self.tau, True)
+            outcome = diff_argmax(
+                torch.stack([comp, torch.zeros_like(comp)], dim=-1), self.tau, True
+            )
             return outcome[..., 0]
         # diff_argmax([comp, 0])[..., 0] without building the pair: the hard value is
         # "not comp < 0" (argmax's first index on ties and NaN), the soft one sigmoid(comp/tau).
@@ -137,17 +156,30 @@ class ICCT(_Tree):
     The forward value is the same.
     """
 
-    def __init__(self, n_inputs: int, n_outputs: int, leaves: int, features: int | None = 2,
-                 *, mode: Mode = "crisp", l1: float = 0.0, gumbel: bool = False,
-                 tau: float = 1.0, alpha: float = 1.0, credit: str = "chosen",
-                 dtype: torch.dtype = torch.float32) -> None:
+    def __init__(
+        self,
+        n_inputs: int,
+        n_outputs: int,
+        leaves: int,
+        features: int | None = 2,
+        *,
+        mode: Mode = "crisp",
+        l1: float = 0.0,
+        gumbel: bool = False,
+        tau: float = 1.0,
+        alpha: float = 1.0,
+        credit: str = "chosen",
+        dtype: torch.dtype = torch.float32,
+    ) -> None:
         super().__init__(n_inputs, leaves, mode, gumbel, tau, dtype, alpha)
         if credit not in CREDITS:
             raise ValueError(f"credit must be one of {', '.join(CREDITS)}, got {credit!r}")
         self.credit = credit
         if features is not None and not 0 <= features <= n_inputs:
-            raise ValueError(f"features must be between 0 and the number of inputs "
-                             f"({n_inputs}) or None (complete leaves), got {features}")
+            raise ValueError(
+                f"features must be between 0 and the number of inputs "
+                f"({n_inputs}) or None (complete leaves), got {features}"
+            )
         if l1 < 0 or (l1 > 0 and features is not None):
             raise ValueError("l1 must be >= 0 and needs complete leaves (features=None)")
         if n_outputs < 1:
@@ -177,11 +209,13 @@ class ICCT(_Tree):
         """The name chapter 7.7.1 uses for this configuration."""
         if self.mode == "soft":
             return {"static": "cddt", "complete": "cddt-controllers"}.get(
-                self.leaf_kind, f"cddt-{self.features}-feature")
+                self.leaf_kind, f"cddt-{self.features}-feature"
+            )
         if self.l1 > 0:
             return "icct-l1-sparse"
         return {"static": "icct-static", "complete": "icct-complete"}.get(
-            self.leaf_kind, f"icct-{self.features}-feature")
+            self.leaf_kind, f"icct-{self.features}-feature"
+        )
 
     def selection(self) -> tuple[Tensor, Tensor]:
         """Sparse leaves: the straight-through e-hot selection (L, out, m) and the picked
@@ -246,9 +280,18 @@ class ICCT(_Tree):
 class IDCT(_Tree):
     """Interpretable discrete control tree: a distribution over ``n_actions`` actions."""
 
-    def __init__(self, n_inputs: int, n_actions: int, leaves: int, *, mode: Mode = "crisp",
-                 gumbel: bool = False, tau: float = 1.0, alpha: float = 1.0,
-                 dtype: torch.dtype = torch.float32) -> None:
+    def __init__(
+        self,
+        n_inputs: int,
+        n_actions: int,
+        leaves: int,
+        *,
+        mode: Mode = "crisp",
+        gumbel: bool = False,
+        tau: float = 1.0,
+        alpha: float = 1.0,
+        dtype: torch.dtype = torch.float32,
+    ) -> None:
         super().__init__(n_inputs, leaves, mode, gumbel, tau, dtype, alpha)
         if n_actions < 1:
             raise ValueError(f"an IDCT needs at least one action, got {n_actions}")

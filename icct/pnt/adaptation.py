@@ -20,8 +20,9 @@ from .training import log_likelihood
 
 def with_embedding(rows: np.ndarray, embedding: np.ndarray) -> np.ndarray:
     """``rows`` (..., n) with the embedding appended to every row (float64)."""
-    emb = np.broadcast_to(np.asarray(embedding, dtype=np.float64), (*rows.shape[:-1],
-                                                                     len(embedding)))
+    emb = np.broadcast_to(
+        np.asarray(embedding, dtype=np.float64), (*rows.shape[:-1], len(embedding))
+    )
     return np.concatenate([rows, emb], axis=-1)
 
 
@@ -34,8 +35,9 @@ def predict(model: PNT, dataset: Dataset, person: Person, embedding: np.ndarray)
     return decide(dataset, probs)
 
 
-def adapt_online(model: PNT, dataset: Dataset, person: Person, start: np.ndarray,
-                 lr: float) -> tuple[np.ndarray, np.ndarray]:
+def adapt_online(
+    model: PNT, dataset: Dataset, person: Person, start: np.ndarray, lr: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Algorithm 4 over ``person``'s decisions: the final embedding and, per decision,
     whether the prediction made before seeing it was right."""
     omega = torch.tensor(np.asarray(start, dtype=np.float32), requires_grad=True)
@@ -45,8 +47,9 @@ def adapt_online(model: PNT, dataset: Dataset, person: Person, start: np.ndarray
     correct = np.zeros(person.decisions, dtype=bool)
     for t in range(person.decisions):
         current = omega.detach().double().numpy()
-        correct[t] = predict(model, dataset, person.subset(slice(t, t + 1)), current)[0] \
-            == person.actions[t]
+        correct[t] = (
+            predict(model, dataset, person.subset(slice(t, t + 1)), current)[0] == person.actions[t]
+        )
         if omega.numel() == 0:
             continue
         mask = torch.from_numpy(decision == t)

@@ -47,10 +47,13 @@ class _Constant:
         return np.full(len(x), self.action)
 
 
-def _stack(dataset: Dataset, people: tuple[Person, ...] | list[Person]) -> tuple[np.ndarray,
-                                                                                  np.ndarray]:
-    return (np.concatenate([dataset.flat_states(p) for p in people]),
-            np.concatenate([p.actions for p in people]))
+def _stack(
+    dataset: Dataset, people: tuple[Person, ...] | list[Person]
+) -> tuple[np.ndarray, np.ndarray]:
+    return (
+        np.concatenate([dataset.flat_states(p) for p in people]),
+        np.concatenate([p.actions for p in people]),
+    )
 
 
 def _mlp(x: np.ndarray, y: np.ndarray, seed: int) -> _Classifier:
@@ -75,27 +78,36 @@ def _accuracy(predictions: list[np.ndarray], people: list[Person]) -> float:
     return hits / sum(q.decisions for q in people)
 
 
-def baseline_accuracies(dataset: Dataset, config: PNTConfig,
-                        stream: TextIO | None = None) -> dict[str, float]:
+def baseline_accuracies(
+    dataset: Dataset, config: PNTConfig, stream: TextIO | None = None
+) -> dict[str, float]:
     """Accuracy of every baseline on the held-out demonstrators' later decisions."""
     seed = config.seed
     x, y = _stack(dataset, dataset.train)
     halves = [split_person(p) for p in dataset.test]
     later = [b for _, b in halves]
     out: dict[str, Any] = {}
-    for name, model in (("cart", DecisionTreeClassifier(max_depth=10, random_state=seed)
-                         .fit(x, y)), ("mlp", _mlp(x, y, seed))):
+    for name, model in (
+        ("cart", DecisionTreeClassifier(max_depth=10, random_state=seed).fit(x, y)),
+        ("mlp", _mlp(x, y, seed)),
+    ):
         out[name] = _accuracy([model.predict(dataset.flat_states(p)) for p in later], later)
     k = min(CLUSTERS.get(dataset.name, DEFAULT_CLUSTERS), len(dataset.train))
     kmeans = KMeans(k, n_init=10, random_state=seed).fit(
-        np.stack([descriptor(dataset, p) for p in dataset.train]))
+        np.stack([descriptor(dataset, p) for p in dataset.train])
+    )
     members: dict[int, list[Person]] = {}
     for label, person in zip(kmeans.labels_, dataset.train, strict=True):
         members.setdefault(int(label), []).append(person)
     experts = {c: _mlp(*_stack(dataset, people), seed) for c, people in members.items()}
     clusters = kmeans.predict(np.stack([descriptor(dataset, a) for a, _ in halves]))
-    out["kmeans_mlp"] = _accuracy([experts[int(c)].predict(dataset.flat_states(p))
-                                   for c, p in zip(clusters, later, strict=True)], later)
+    out["kmeans_mlp"] = _accuracy(
+        [
+            experts[int(c)].predict(dataset.flat_states(p))
+            for c, p in zip(clusters, later, strict=True)
+        ],
+        later,
+    )
     ddt = train_pnt(dataset, replace(config, embedding_dim=0), stream, label="ddt")
     out["ddt"] = _accuracy([predict(ddt.model, dataset, p, np.zeros(0)) for p in later], later)
     return out

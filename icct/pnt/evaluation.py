@@ -31,8 +31,9 @@ def split_person(person: Person, fraction: float = ADAPT_FRACTION) -> tuple[Pers
     return person.subset(slice(0, cut)), person.subset(slice(cut, None))
 
 
-def predict_ir(policy: Policy, dataset: Dataset, person: Person,
-               embedding: np.ndarray) -> np.ndarray:
+def predict_ir(
+    policy: Policy, dataset: Dataset, person: Person, embedding: np.ndarray
+) -> np.ndarray:
     """(T,) the decisions the exported IR policy makes (reference evaluator)."""
     rows = with_embedding(decision_rows(dataset, person), embedding)
     actions = np.asarray(evaluate(policy, rows.reshape(-1, rows.shape[-1])))
@@ -47,14 +48,16 @@ def infer_embeddings(trained: TrainedPNT, dataset: Dataset) -> list[dict[str, An
     out = []
     for person in dataset.test:
         earlier, _ = split_person(person)
-        omega, correct = adapt_online(trained.model, dataset, earlier, start,
-                                      trained.config.online_lr)
+        omega, correct = adapt_online(
+            trained.model, dataset, earlier, start, trained.config.online_lr
+        )
         out.append({"embedding": omega, "online_correct": correct})
     return out
 
 
-def evaluate_heldout(trained: TrainedPNT, dataset: Dataset,
-                     policy: Policy | None = None) -> dict[str, Any]:
+def evaluate_heldout(
+    trained: TrainedPNT, dataset: Dataset, policy: Policy | None = None
+) -> dict[str, Any]:
     """Accuracies on the held-out demonstrators' later decisions (see module docstring)."""
     crisp = trained.model.discretized()
     inferred = infer_embeddings(trained, dataset)
@@ -63,18 +66,22 @@ def evaluate_heldout(trained: TrainedPNT, dataset: Dataset,
     for person, info in zip(dataset.test, inferred, strict=True):
         _, later = split_person(person)
         omega = info["embedding"]
-        hits["accuracy"] += int((predict(trained.model, dataset, later, omega)
-                                 == later.actions).sum())
-        hits["accuracy_discretized"] += int((predict(crisp, dataset, later, omega)
-                                             == later.actions).sum())
+        hits["accuracy"] += int(
+            (predict(trained.model, dataset, later, omega) == later.actions).sum()
+        )
+        hits["accuracy_discretized"] += int(
+            (predict(crisp, dataset, later, omega) == later.actions).sum()
+        )
         if policy is not None:
-            hits["accuracy_ir"] += int((predict_ir(policy, dataset, later, omega)
-                                        == later.actions).sum())
+            hits["accuracy_ir"] += int(
+                (predict_ir(policy, dataset, later, omega) == later.actions).sum()
+            )
         scored += later.decisions
         online_hits += int(info["online_correct"].sum())
         online_total += len(info["online_correct"])
-    result: dict[str, Any] = {k: v / scored for k, v in hits.items()
-                              if policy is not None or k != "accuracy_ir"}
+    result: dict[str, Any] = {
+        k: v / scored for k, v in hits.items() if policy is not None or k != "accuracy_ir"
+    }
     result["accuracy_online"] = online_hits / max(online_total, 1)
     result["scored_decisions"] = scored
     result["embeddings"] = [info["embedding"].tolist() for info in inferred]

@@ -34,8 +34,9 @@ class PNT(nn.Module):
     """PMF over ``n_classes`` for inputs of ``n_features`` state features + ``embedding_dim``
     embedding features, from a tree of depth ``depth``."""
 
-    def __init__(self, n_features: int, n_classes: int, embedding_dim: int, depth: int,
-                 alpha: float = 1.0) -> None:
+    def __init__(
+        self, n_features: int, n_classes: int, embedding_dim: int, depth: int, alpha: float = 1.0
+    ) -> None:
         super().__init__()
         if depth < 1:
             raise ValueError(f"depth must be at least 1, got {depth}")

@@ -17,19 +17,25 @@ class Posterior(nn.Module):
     """q(ω | s, â): ``n_features`` state features + ``n_classes`` action probabilities in,
     the mean embedding (``embedding_dim``, in [0, 1]) out."""
 
-    def __init__(self, n_features: int, n_classes: int, embedding_dim: int,
-                 hidden: int = 32) -> None:
+    def __init__(
+        self, n_features: int, n_classes: int, embedding_dim: int, hidden: int = 32
+    ) -> None:
         super().__init__()
-        self.net = nn.Sequential(nn.Linear(n_features + n_classes, hidden), nn.ReLU(),
-                                 nn.Linear(hidden, hidden), nn.ReLU(),
-                                 nn.Linear(hidden, embedding_dim))
+        self.net = nn.Sequential(
+            nn.Linear(n_features + n_classes, hidden),
+            nn.ReLU(),
+            nn.Linear(hidden, hidden),
+            nn.ReLU(),
+            nn.Linear(hidden, embedding_dim),
+        )
 
     def forward(self, state: Tensor, action_pmf: Tensor) -> Tensor:
         return torch.sigmoid(self.net(torch.cat([state, action_pmf], dim=1)))
 
 
-def mutual_information_loss(posterior: Posterior, state: Tensor, action_pmf: Tensor,
-                            embedding: Tensor) -> Tensor:
+def mutual_information_loss(
+    posterior: Posterior, state: Tensor, action_pmf: Tensor, embedding: Tensor
+) -> Tensor:
     """The negative of the lower bound L_G of eq. 6.2 up to constants: the mean squared
     error between q's sample (its mean, σ_p = 0) and the embedding used (Theorem 6.2.1).
 

@@ -31,12 +31,14 @@ from .posterior import Posterior
 from .to_ir import dataset_policy, person_policy
 from .training import PNTConfig, TrainedPNT, train_pnt, training_fit
 
-PROTOCOL = (f"held-out demonstrators never seen in training; for each, omega starts at the "
-            f"mean training embedding and is inferred by Algorithm 4 (one SGD step per "
-            f"observed decision, theta fixed) over the first {ADAPT_FRACTION:.0%} of their "
-            f"decisions in time order; accuracy is measured on the remaining later decisions "
-            f"with that omega fixed (discretized tree: the omega inferred with the PNT); "
-            f"accuracy_online is Algorithm 4's predict-then-update accuracy on the first part")
+PROTOCOL = (
+    f"held-out demonstrators never seen in training; for each, omega starts at the "
+    f"mean training embedding and is inferred by Algorithm 4 (one SGD step per "
+    f"observed decision, theta fixed) over the first {ADAPT_FRACTION:.0%} of their "
+    f"decisions in time order; accuracy is measured on the remaining later decisions "
+    f"with that omega fixed (discretized tree: the omega inferred with the PNT); "
+    f"accuracy_online is Algorithm 4's predict-then-update accuracy on the first part"
+)
 
 # Scheduling: depth 6 and lr ω 1e-2 as chapter 6.5 (lr ω 1e-1 drove whole ω dimensions to
 # the clamp bounds); lr θ 5e-2, not 1e-2: the loss plateaus after ~3 epochs either way and
@@ -49,17 +51,26 @@ PROTOCOL = (f"held-out demonstrators never seen in training; for each, omega sta
 CONFIGS: dict[str, PNTConfig] = {
     # Three initialisations, the one that fits the training demonstrators best kept: seed 5
     # (the issue's fragile seed) went from 78.4% held-out with one to 99.8% with three.
-    "lowdim": PNTConfig(depth=4, embedding_dim=2, epochs=60, pretrain_epochs=20,
-                        anneal_fraction=0.75, restarts=3),
-    "scheduling": PNTConfig(depth=6, embedding_dim=3, epochs=12, pretrain_epochs=4,
-                            batch_size=256, lr_theta=5e-2, lr_omega=1e-2,
-                            anneal_fraction=0.75),
-    "taxi": PNTConfig(depth=5, embedding_dim=3, epochs=30, pretrain_epochs=10,
-                      online_lr=0.05),
+    "lowdim": PNTConfig(
+        depth=4, embedding_dim=2, epochs=60, pretrain_epochs=20, anneal_fraction=0.75, restarts=3
+    ),
+    "scheduling": PNTConfig(
+        depth=6,
+        embedding_dim=3,
+        epochs=12,
+        pretrain_epochs=4,
+        batch_size=256,
+        lr_theta=5e-2,
+        lr_omega=1e-2,
+        anneal_fraction=0.75,
+    ),
+    "taxi": PNTConfig(depth=5, embedding_dim=3, epochs=30, pretrain_epochs=10, online_lr=0.05),
 }
-QUICK_SIZES: dict[str, dict[str, int]] = {"lowdim": {"n_train": 30, "n_test": 20},
-                                          "scheduling": {"n_train": 30, "n_test": 10},
-                                          "taxi": {"n_train": 20, "n_test": 10}}
+QUICK_SIZES: dict[str, dict[str, int]] = {
+    "lowdim": {"n_train": 30, "n_test": 20},
+    "scheduling": {"n_train": 30, "n_test": 10},
+    "taxi": {"n_train": 20, "n_test": 10},
+}
 
 
 class RunError(IcctError, ValueError):
@@ -76,8 +87,13 @@ def _dataset(name: str, seed: int, sizes: dict[str, int]) -> Dataset:
     return make_dataset(name, seed, **sizes)
 
 
-def settings(name: str, seed: int, quick: bool = False, epochs: int | None = None,
-             restarts: int | None = None) -> tuple[PNTConfig, dict[str, int]]:
+def settings(
+    name: str,
+    seed: int,
+    quick: bool = False,
+    epochs: int | None = None,
+    restarts: int | None = None,
+) -> tuple[PNTConfig, dict[str, int]]:
     """The PNT configuration and dataset sizes of a run (``quick``: a small budget)."""
     if name not in CONFIGS:
         raise RunError(f"unknown dataset {name!r}; choose from {', '.join(CONFIGS)}")
@@ -87,11 +103,13 @@ def settings(name: str, seed: int, quick: bool = False, epochs: int | None = Non
     if restarts is not None:
         config = replace(config, restarts=restarts)
     if quick:
-        config = replace(config, epochs=max(2, config.epochs // 3),
-                         pretrain_epochs=config.pretrain_epochs // 3)
+        config = replace(
+            config, epochs=max(2, config.epochs // 3), pretrain_epochs=config.pretrain_epochs // 3
+        )
     if epochs is not None:
-        config = replace(config, epochs=epochs,
-                         pretrain_epochs=min(config.pretrain_epochs, epochs // 2))
+        config = replace(
+            config, epochs=epochs, pretrain_epochs=min(config.pretrain_epochs, epochs // 2)
+        )
     return config, dict(QUICK_SIZES.get(name, {})) if quick else {}
 
 
@@ -99,9 +117,17 @@ def _write_json(path: Path, value: Any) -> None:
     write_text_atomic(path, json.dumps(value, indent=2, allow_nan=False) + "\n")
 
 
-def train_run(name: str, seed: int, run_dir: str | Path, *, quick: bool = False,
-              epochs: int | None = None, baselines: bool = True,
-              stream: TextIO | None = None, restarts: int | None = None) -> dict[str, Any]:
+def train_run(
+    name: str,
+    seed: int,
+    run_dir: str | Path,
+    *,
+    quick: bool = False,
+    epochs: int | None = None,
+    baselines: bool = True,
+    stream: TextIO | None = None,
+    restarts: int | None = None,
+) -> dict[str, Any]:
     """Train a PNT (and the baselines) on dataset ``name`` and write ``run_dir``."""
     config, sizes = settings(name, seed, quick, epochs, restarts)
     dataset = _dataset(name, seed, sizes)
@@ -115,30 +141,59 @@ def train_run(name: str, seed: int, run_dir: str | Path, *, quick: bool = False,
     heldout = evaluate_heldout(trained, dataset, policy)
     inferred = heldout.pop("embeddings")
     metrics: dict[str, Any] = {
-        "dataset": name, "seed": seed, "sizes": sizes, "protocol": PROTOCOL, **heldout,
+        "dataset": name,
+        "seed": seed,
+        "sizes": sizes,
+        "protocol": PROTOCOL,
+        **heldout,
         "baselines": baseline_accuracies(dataset, config, stream) if baselines else {},
-        "train_people": len(dataset.train), "heldout_people": len(dataset.test),
-        "train_seconds": seconds, "config": config.as_dict(), "restart": trained.restart,
+        "train_people": len(dataset.train),
+        "heldout_people": len(dataset.test),
+        "train_seconds": seconds,
+        "config": config.as_dict(),
+        "restart": trained.restart,
         "loss_history": trained.loss_history,
-        "training_fit": dict(zip(("accuracy_discretized", "log_likelihood"),
-                                 training_fit(trained, dataset), strict=True))}
+        "training_fit": dict(
+            zip(
+                ("accuracy_discretized", "log_likelihood"),
+                training_fit(trained, dataset),
+                strict=True,
+            )
+        ),
+    }
     out.mkdir(parents=True, exist_ok=True)
     # Every file is written into a staging directory inside it first and then moved in, so an
     # interrupted run never leaves a half-written file or a new model beside an old policy.
     staging = Path(tempfile.mkdtemp(dir=out, prefix=".staging-"))
     try:
-        torch.save({"model": trained.model.state_dict(), "embeddings": trained.embeddings,
-                    "posterior": None if trained.posterior is None
-                    else trained.posterior.state_dict(),
-                    "shape": [trained.model.n_features, trained.model.n_classes,
-                              trained.model.embedding_dim, trained.model.depth],
-                    "config": config.as_dict(), "dataset": name, "seed": seed,
-                    "sizes": sizes}, staging / "model.pt")
+        torch.save(
+            {
+                "model": trained.model.state_dict(),
+                "embeddings": trained.embeddings,
+                "posterior": None if trained.posterior is None else trained.posterior.state_dict(),
+                "shape": [
+                    trained.model.n_features,
+                    trained.model.n_classes,
+                    trained.model.embedding_dim,
+                    trained.model.depth,
+                ],
+                "config": config.as_dict(),
+                "dataset": name,
+                "seed": seed,
+                "sizes": sizes,
+            },
+            staging / "model.pt",
+        )
         write_text_atomic(staging / "policy.json", dumps(policy))
-        _write_json(staging / "embeddings.json", {
-            "train": trained.embeddings.double().tolist(), "heldout": inferred,
-            "train_strategies": [p.strategy for p in dataset.train],
-            "heldout_strategies": [p.strategy for p in dataset.test]})
+        _write_json(
+            staging / "embeddings.json",
+            {
+                "train": trained.embeddings.double().tolist(),
+                "heldout": inferred,
+                "train_strategies": [p.strategy for p in dataset.train],
+                "heldout_strategies": [p.strategy for p in dataset.test],
+            },
+        )
         _write_json(staging / "metrics.json", metrics)
         for file in RUN_FILES:
             os.replace(staging / file, out / file)
@@ -173,8 +228,9 @@ def load_run(run_dir: str | Path) -> tuple[TrainedPNT, Dataset, Policy]:
         dataset = _dataset(state["dataset"], state["seed"], state["sizes"])
         trained = TrainedPNT(model, posterior, state["embeddings"], config)
     except (KeyError, TypeError, ValueError, RuntimeError) as exc:
-        raise RunError(f"{str(out / 'model.pt')!r} is not a PNT run's model: "
-                       f"{type(exc).__name__}: {exc}") from None
+        raise RunError(
+            f"{str(out / 'model.pt')!r} is not a PNT run's model: {type(exc).__name__}: {exc}"
+        ) from None
     model.eval()
     return trained, dataset, load(files[1])
 

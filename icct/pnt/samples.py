@@ -53,13 +53,13 @@ def decision_rows(dataset: Dataset, person: Person) -> np.ndarray:
         return person.context[:, None, :]
     a, b = _pairs(dataset)
     diff = person.options[:, a, :] - person.options[:, b, :]
-    context = np.broadcast_to(person.context[:, None, :], (*diff.shape[:2],
-                                                           person.context.shape[1]))
+    context = np.broadcast_to(
+        person.context[:, None, :], (*diff.shape[:2], person.context.shape[1])
+    )
     return np.concatenate([context, diff], axis=2)
 
 
-def training_rows(dataset: Dataset, person: Person) -> tuple[np.ndarray, np.ndarray,
-                                                              np.ndarray]:
+def training_rows(dataset: Dataset, person: Person) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Rows, class labels and the decision each row belongs to: the decision itself for a
     pointwise dataset; for a pairwise one, for every other action a' the pair
     (chosen, a') labelled 1 and (a', chosen) labelled 0 (eq. 6.4-6.5)."""

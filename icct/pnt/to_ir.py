@@ -47,39 +47,73 @@ def _nodes(model: PNT) -> list[Node]:
     return nodes
 
 
-def to_policy(model: PNT, names: Sequence[str], bounds: Sequence[Bounds],
-              actions: Sequence[str], *, name: str = "pnt",
-              metadata: Mapping[str, Any] | None = None) -> Policy:
+def to_policy(
+    model: PNT,
+    names: Sequence[str],
+    bounds: Sequence[Bounds],
+    actions: Sequence[str],
+    *,
+    name: str = "pnt",
+    metadata: Mapping[str, Any] | None = None,
+) -> Policy:
     """The discretized ``model`` as a discrete IR policy over ``names`` (state features, with
     declared ``bounds``) followed by the embedding inputs."""
     if len(names) != model.n_features or len(bounds) != model.n_features:
-        raise ValueError(f"the model has {model.n_features} state features, "
-                         f"{len(names)} names and {len(bounds)} bounds given")
+        raise ValueError(
+            f"the model has {model.n_features} state features, "
+            f"{len(names)} names and {len(bounds)} bounds given"
+        )
     if len(actions) != model.n_classes:
         raise ValueError(f"the model has {model.n_classes} classes, {len(actions)} given")
     inputs = [Input(n, low=lo, high=hi) for n, (lo, hi) in zip(names, bounds, strict=True)]
-    inputs += [Input(n, low=EMBEDDING_RANGE[0], high=EMBEDDING_RANGE[1], role="embedding",
-                     description="person embedding")
-               for n in embedding_names(model.embedding_dim)]
-    meta = {"source": "pnt", "depth": model.depth, "embedding_dim": model.embedding_dim,
-            "discretized": "argmax psi per node, alpha -> inf, argmax leaf PMF "
-                           "(chapter 6.2.3)"}
-    return Policy(name, tuple(inputs), (), tuple(_nodes(model)), tuple(actions),
-                  metadata={**meta, **(metadata or {})})
+    inputs += [
+        Input(
+            n,
+            low=EMBEDDING_RANGE[0],
+            high=EMBEDDING_RANGE[1],
+            role="embedding",
+            description="person embedding",
+        )
+        for n in embedding_names(model.embedding_dim)
+    ]
+    meta = {
+        "source": "pnt",
+        "depth": model.depth,
+        "embedding_dim": model.embedding_dim,
+        "discretized": "argmax psi per node, alpha -> inf, argmax leaf PMF (chapter 6.2.3)",
+    }
+    return Policy(
+        name,
+        tuple(inputs),
+        (),
+        tuple(_nodes(model)),
+        tuple(actions),
+        metadata={**meta, **(metadata or {})},
+    )
 
 
 def dataset_policy(model: PNT, dataset: Dataset) -> Policy:
     """``to_policy`` with the dataset's feature names, domains and classes; a pairwise
     dataset's tree compares two actions (classes ``prefer_other``/``prefer_this``)."""
-    meta: dict[str, Any] = {"dataset": dataset.name,
-                            "head": "pairwise" if dataset.pairwise else "pointwise"}
+    meta: dict[str, Any] = {
+        "dataset": dataset.name,
+        "head": "pairwise" if dataset.pairwise else "pointwise",
+    }
     if dataset.pairwise:
-        meta["decision_rule"] = ("inputs are [context, x_a - x_b, omega]; prefer_this means "
-                                 "a over b; the chosen action maximizes the number of b it "
-                                 "is preferred over (eq. 6.6), lowest index on ties")
+        meta["decision_rule"] = (
+            "inputs are [context, x_a - x_b, omega]; prefer_this means "
+            "a over b; the chosen action maximizes the number of b it "
+            "is preferred over (eq. 6.6), lowest index on ties"
+        )
         meta["actions"] = list(dataset.action_names)
-    return to_policy(model, feature_names(dataset), feature_bounds(dataset), classes(dataset),
-                     name=f"pnt_{dataset.name}", metadata=meta)
+    return to_policy(
+        model,
+        feature_names(dataset),
+        feature_bounds(dataset),
+        classes(dataset),
+        name=f"pnt_{dataset.name}",
+        metadata=meta,
+    )
 
 
 def person_policy(policy: Policy, embedding: Sequence[float]) -> Policy:
@@ -87,6 +121,7 @@ def person_policy(policy: Policy, embedding: Sequence[float]) -> Policy:
     (``icct.ir.specialize``); splits on ω vanish, the rest routes identically."""
     names = [i.name for i in policy.inputs if i.role == "embedding"]
     if len(names) != len(embedding):
-        raise ValueError(f"the policy has {len(names)} embedding inputs, "
-                         f"{len(embedding)} values given")
+        raise ValueError(
+            f"the policy has {len(names)} embedding inputs, {len(embedding)} values given"
+        )
     return specialize(policy, dict(zip(names, (float(v) for v in embedding), strict=True)))

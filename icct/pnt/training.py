@@ -83,8 +83,11 @@ def _stack_rows(dataset: Dataset) -> tuple[torch.Tensor, torch.Tensor, torch.Ten
         xs.append(x)
         ys.append(y)
         ps.append(np.full(len(y), p))
-    return (torch.tensor(np.concatenate(xs), dtype=torch.float32),
-            torch.tensor(np.concatenate(ys)), torch.tensor(np.concatenate(ps)))
+    return (
+        torch.tensor(np.concatenate(xs), dtype=torch.float32),
+        torch.tensor(np.concatenate(ys)),
+        torch.tensor(np.concatenate(ps)),
+    )
 
 
 def log_likelihood(pmf: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
@@ -117,12 +120,12 @@ def training_fit(trained: TrainedPNT, dataset: Dataset) -> tuple[float, float]:
     rows = torch.cat([x, trained.embeddings[person]], dim=1)
     with torch.no_grad():
         crisp = trained.model.discretized()(rows).argmax(dim=1)
-        return (float((crisp == y).double().mean()),
-                float(log_likelihood(trained.model(rows), y)))
+        return (float((crisp == y).double().mean()), float(log_likelihood(trained.model(rows), y)))
 
 
-def train_pnt(dataset: Dataset, config: PNTConfig, stream: TextIO | None = None,
-              label: str = "pnt") -> TrainedPNT:
+def train_pnt(
+    dataset: Dataset, config: PNTConfig, stream: TextIO | None = None, label: str = "pnt"
+) -> TrainedPNT:
     """Train a PNT on ``dataset.train`` (deterministic for a given ``config.seed``); a
     progress bar called ``label`` goes to ``stream``.
 
@@ -137,8 +140,9 @@ def train_pnt(dataset: Dataset, config: PNTConfig, stream: TextIO | None = None,
     best: tuple[tuple[float, float], TrainedPNT] | None = None
     for restart in range(config.restarts):
         suffix = f" {restart + 1}/{config.restarts}" if config.restarts > 1 else ""
-        trained = _train_once(dataset, config, restart_seed(config.seed, restart), stream,
-                              label + suffix)
+        trained = _train_once(
+            dataset, config, restart_seed(config.seed, restart), stream, label + suffix
+        )
         trained.restart = restart
         fit = training_fit(trained, dataset)
         if best is None or fit > best[0]:
@@ -147,8 +151,9 @@ def train_pnt(dataset: Dataset, config: PNTConfig, stream: TextIO | None = None,
     return best[1]
 
 
-def _train_once(dataset: Dataset, config: PNTConfig, seed: int, stream: TextIO | None,
-                label: str) -> TrainedPNT:
+def _train_once(
+    dataset: Dataset, config: PNTConfig, seed: int, stream: TextIO | None, label: str
+) -> TrainedPNT:
     torch.manual_seed(seed)
     generator = torch.Generator().manual_seed(seed)
     x, y, person = _stack_rows(dataset)
@@ -158,8 +163,10 @@ def _train_once(dataset: Dataset, config: PNTConfig, seed: int, stream: TextIO |
     posterior = Posterior(n_features, n_classes, d) if d > 0 else None
     groups: list[dict[str, Any]] = [{"params": model.parameters(), "lr": config.lr_theta}]
     if posterior is not None:
-        groups += [{"params": [embeddings], "lr": config.lr_omega},
-                   {"params": posterior.parameters(), "lr": config.lr_zeta}]
+        groups += [
+            {"params": [embeddings], "lr": config.lr_omega},
+            {"params": posterior.parameters(), "lr": config.lr_zeta},
+        ]
     optimizer = torch.optim.Adam(groups)
     bar = Progress(f"{label} {dataset.name}", config.epochs, stream, unit="epochs")
     history: list[float] = []
@@ -168,13 +175,14 @@ def _train_once(dataset: Dataset, config: PNTConfig, seed: int, stream: TextIO |
         order = torch.randperm(len(y), generator=generator)
         total = 0.0
         for start in range(0, len(y), config.batch_size):
-            rows = order[start:start + config.batch_size]
+            rows = order[start : start + config.batch_size]
             omega = embeddings[person[rows]]
             pmf = model(torch.cat([x[rows], omega], dim=1))
             loss = -log_likelihood(pmf, y[rows])
             if posterior is not None and epoch >= config.pretrain_epochs:
                 loss = loss + config.mi_weight * mutual_information_loss(
-                    posterior, x[rows], pmf, omega)
+                    posterior, x[rows], pmf, omega
+                )
             optimizer.zero_grad()
             loss.backward()
             optimizer.step()
@@ -185,5 +193,4 @@ def _train_once(dataset: Dataset, config: PNTConfig, seed: int, stream: TextIO |
         bar.advance(f"loss {history[-1]:.4f}")
     model.selector_tau = None
     model.eval()
-    return TrainedPNT(model, posterior, embeddings.detach().clone(), config,
-                      loss_history=history)
+    return TrainedPNT(model, posterior, embeddings.detach().clone(), config, loss_history=history)

@@ -63,8 +63,7 @@ def property_json(policy: Policy, result: Any) -> dict[str, Any]:
     doc["counterexample"] = point(policy, result.counterexample)
     outputs = getattr(result, "outputs", None)
     if outputs is not None and not policy.is_discrete:
-        doc["outputs"] = {o.name: number(v) for o, v in zip(policy.outputs, outputs,
-                                                             strict=True)}
+        doc["outputs"] = {o.name: number(v) for o, v in zip(policy.outputs, outputs, strict=True)}
     doc["vacuous"] = is_vacuous(result)
     return doc
 
@@ -74,18 +73,27 @@ def bounds_json(policy: Policy) -> dict[str, Any]:
     attaining each and its leaf; for a discrete policy the actions it can take."""
     if policy.is_discrete:
         taken = {a.action: a for a in verify.reachable_actions(policy)}
-        return {name: {"reachable": name in taken,
-                       "witness": point(policy, taken[name].witness) if name in taken else None,
-                       "leaf": taken[name].leaf if name in taken else None}
-                for name in policy.actions or ()}
+        return {
+            name: {
+                "reachable": name in taken,
+                "witness": point(policy, taken[name].witness) if name in taken else None,
+                "leaf": taken[name].leaf if name in taken else None,
+            }
+            for name in policy.actions or ()
+        }
     doc: dict[str, Any] = {}
     for r in verify.output_range(policy):
-        doc[r.output] = {"min": number(r.min.value), "max": number(r.max.value),
-                         "argmin": point(policy, r.min.witness),
-                         "argmax": point(policy, r.max.witness),
-                         "min_leaf": r.min.leaf, "max_leaf": r.max.leaf,
-                         "min_open_end": r.min.open_end, "max_open_end": r.max.open_end,
-                         "method": r.method}
+        doc[r.output] = {
+            "min": number(r.min.value),
+            "max": number(r.max.value),
+            "argmin": point(policy, r.min.witness),
+            "argmax": point(policy, r.max.witness),
+            "min_leaf": r.min.leaf,
+            "max_leaf": r.max.leaf,
+            "min_open_end": r.min.open_end,
+            "max_open_end": r.max.open_end,
+            "method": r.method,
+        }
     return doc
 
 
@@ -93,26 +101,33 @@ def switching_json(policy: Policy) -> list[dict[str, Any]]:
     """Every jump between neighbouring leaves, largest first (none for discrete policies)."""
     if policy.is_discrete:
         return []
-    return [{**_json_value(j), "witness": point(policy, j.witness)}
-            for j in verify.switching(policy)]
+    return [
+        {**_json_value(j), "witness": point(policy, j.witness)} for j in verify.switching(policy)
+    ]
 
 
-def analyse(policy: Policy, properties: PropertySet | None, *,
-            method: str = "auto") -> dict[str, Any]:
+def analyse(
+    policy: Policy, properties: PropertySet | None, *, method: str = "auto"
+) -> dict[str, Any]:
     """The analysis document of ``policy``: its sha256, every property's result (when a
     property set is given), the exact bounds and the switching jumps, with timings."""
     start = time.perf_counter()
-    results = () if properties is None else verify.check(policy, properties,
-                                                         method=method)  # type: ignore[arg-type]
+    results = () if properties is None else verify.check(policy, properties, method=method)  # type: ignore[arg-type]
     checked = time.perf_counter()
     bounds = bounds_json(policy)
     jumps = switching_json(policy)
     done = time.perf_counter()
-    return {"sha256": digest(policy),
-            "properties": [property_json(policy, r) for r in results],
-            "bounds": bounds, "switching": jumps,
-            "seconds": {"properties": checked - start, "bounds_and_switching": done - checked,
-                        "total": done - start}}
+    return {
+        "sha256": digest(policy),
+        "properties": [property_json(policy, r) for r in results],
+        "bounds": bounds,
+        "switching": jumps,
+        "seconds": {
+            "properties": checked - start,
+            "bounds_and_switching": done - checked,
+            "total": done - start,
+        },
+    }
 
 
 def verdict_counts(doc: dict[str, Any]) -> dict[str, int]:
@@ -132,8 +147,9 @@ def compare(before: dict[str, Any], after: dict[str, Any]) -> dict[str, Any]:
     for p in after["properties"]:
         was = old.get(p["name"])
         was_status = None if was is None else was["status"]
-        if was_status != p["status"] or (was is not None and was.get("vacuous") != p.get(
-                "vacuous")):
+        if was_status != p["status"] or (
+            was is not None and was.get("vacuous") != p.get("vacuous")
+        ):
             verdicts.append({"name": p["name"], "before": was_status, "after": p["status"]})
     bounds = []
     for name, now in after["bounds"].items():

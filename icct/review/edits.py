@@ -30,8 +30,14 @@ class Change:
     after: Any = None
 
     def to_json(self) -> dict[str, Any]:
-        return {"kind": self.kind, "node": self.node, "path": self.path, "text": self.text,
-                "before": self.before, "after": self.after}
+        return {
+            "kind": self.kind,
+            "node": self.node,
+            "path": self.path,
+            "text": self.text,
+            "before": self.before,
+            "after": self.after,
+        }
 
 
 @dataclass
@@ -42,8 +48,10 @@ class Diff:
     touched: set[int] = field(default_factory=set)
 
     def to_json(self) -> dict[str, Any]:
-        return {"changes": [c.to_json() for c in self.changes],
-                "leaves_touched": sorted(self.touched)}
+        return {
+            "changes": [c.to_json() for c in self.changes],
+            "leaves_touched": sorted(self.touched),
+        }
 
 
 def _split_text(policy: Policy, node: Split) -> str:
@@ -69,8 +77,16 @@ def diff(old: Policy, new: Policy) -> Diff:
     old_nodes, new_nodes = old_doc["nodes"], new_doc["nodes"]
     for key in _HEADER:
         if old_doc.get(key) != new_doc.get(key):
-            result.changes.append(Change("header", None, "", f"the policy's {key} changed",
-                                         old_doc.get(key), new_doc.get(key)))
+            result.changes.append(
+                Change(
+                    "header",
+                    None,
+                    "",
+                    f"the policy's {key} changed",
+                    old_doc.get(key),
+                    new_doc.get(key),
+                )
+            )
     stack: list[tuple[int, int, str, bool]] = [(0, 0, "root", False)]
     while stack:
         a, b, where, moved = stack.pop()
@@ -78,29 +94,50 @@ def diff(old: Policy, new: Policy) -> Diff:
         if isinstance(na, Split) and isinstance(nb, Split):
             changed = (na.feature, na.op, na.threshold) != (nb.feature, nb.op, nb.threshold)
             if changed:
-                result.changes.append(Change(
-                    "split", b, where, f"node {b}: {_split_text(old, na)} → "
-                    f"{_split_text(new, nb)}",
-                    old_nodes[a]["split"], new_nodes[b]["split"]))
+                result.changes.append(
+                    Change(
+                        "split",
+                        b,
+                        where,
+                        f"node {b}: {_split_text(old, na)} → {_split_text(new, nb)}",
+                        old_nodes[a]["split"],
+                        new_nodes[b]["split"],
+                    )
+                )
             stack.append((na.false, nb.false, f"{where}/no", moved or changed))
             stack.append((na.true, nb.true, f"{where}/yes", moved or changed))
         elif isinstance(na, Split):
             gone = _leaves_under(old, a)
-            result.changes.append(Change(
-                "pruned", b, where, f"node {b}: the subtree with leaves "
-                f"{', '.join(map(str, gone))} (old ids) replaced by a leaf",
-                {"leaves": gone}, new_nodes[b]["leaf"]))
+            result.changes.append(
+                Change(
+                    "pruned",
+                    b,
+                    where,
+                    f"node {b}: the subtree with leaves "
+                    f"{', '.join(map(str, gone))} (old ids) replaced by a leaf",
+                    {"leaves": gone},
+                    new_nodes[b]["leaf"],
+                )
+            )
             result.touched.add(b)
         elif isinstance(nb, Split):
-            result.changes.append(Change(
-                "grown", b, where, f"node {b}: a leaf replaced by a subtree",
-                old_nodes[a]["leaf"], new_nodes[b]["split"]))
+            result.changes.append(
+                Change(
+                    "grown",
+                    b,
+                    where,
+                    f"node {b}: a leaf replaced by a subtree",
+                    old_nodes[a]["leaf"],
+                    new_nodes[b]["split"],
+                )
+            )
             result.touched.update(_leaves_under(new, b))
         else:
             before, after = old_nodes[a]["leaf"], new_nodes[b]["leaf"]
             if before != after:
-                result.changes.append(Change("leaf", b, where, f"leaf {b}: its law changed",
-                                             before, after))
+                result.changes.append(
+                    Change("leaf", b, where, f"leaf {b}: its law changed", before, after)
+                )
                 result.touched.add(b)
             elif moved:
                 result.touched.add(b)

@@ -32,14 +32,22 @@ def policy_html(policy: Policy) -> str:
     inputs = "".join(
         f"<tr><td>{esc(i.name)}</td><td>{esc(i.unit)}</td><td>"
         f"{esc('-inf' if i.low is None else repr(i.low))} .. "
-        f"{esc('inf' if i.high is None else repr(i.high))}</td></tr>" for i in policy.inputs)
-    outs = (", ".join(esc(a) for a in policy.actions or ()) if policy.is_discrete
-            else ", ".join(esc(o.name) + (f" [{esc(o.unit)}]" if o.unit else "")
-                           for o in policy.outputs))
+        f"{esc('inf' if i.high is None else repr(i.high))}</td></tr>"
+        for i in policy.inputs
+    )
+    outs = (
+        ", ".join(esc(a) for a in policy.actions or ())
+        if policy.is_discrete
+        else ", ".join(
+            esc(o.name) + (f" [{esc(o.unit)}]" if o.unit else "") for o in policy.outputs
+        )
+    )
     what = "actions" if policy.is_discrete else "outputs"
     desc = f"<div>{esc(policy.description)}</div>" if policy.description else ""
-    return (f"<div><b>{esc(policy.name)}</b>: depth {s.depth}, {s.leaves} leaves, "
-            f"{s.splits} splits{desc}<div style=\"overflow-x:auto\">{body}</div>"
-            f"<table><tr><th>input</th><th>unit</th><th>declared domain</th></tr>{inputs}"
-            f"</table><div>{what}: {outs}</div>"
-            f"<div><small>sha256 <code>{digest(policy)}</code></small></div></div>")
+    return (
+        f"<div><b>{esc(policy.name)}</b>: depth {s.depth}, {s.leaves} leaves, "
+        f'{s.splits} splits{desc}<div style="overflow-x:auto">{body}</div>'
+        f"<table><tr><th>input</th><th>unit</th><th>declared domain</th></tr>{inputs}"
+        f"</table><div>{what}: {outs}</div>"
+        f"<div><small>sha256 <code>{digest(policy)}</code></small></div></div>"
+    )

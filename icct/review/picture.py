@@ -18,11 +18,34 @@ from export import ExportError, render
 from icct.ir import Policy, Split
 
 _ELEMENTS = frozenset({"svg", "g", "title", "polygon", "polyline", "path", "ellipse", "text"})
-_ATTRIBUTES = frozenset({
-    "width", "height", "viewBox", "transform", "class", "fill", "stroke", "stroke-width",
-    "stroke-dasharray", "points", "d", "cx", "cy", "rx", "ry", "x", "y", "text-anchor",
-    "font-family", "font-size", "font-weight", "font-style", "fill-opacity",
-    "stroke-opacity"})
+_ATTRIBUTES = frozenset(
+    {
+        "width",
+        "height",
+        "viewBox",
+        "transform",
+        "class",
+        "fill",
+        "stroke",
+        "stroke-width",
+        "stroke-dasharray",
+        "points",
+        "d",
+        "cx",
+        "cy",
+        "rx",
+        "ry",
+        "x",
+        "y",
+        "text-anchor",
+        "font-family",
+        "font-size",
+        "font-weight",
+        "font-style",
+        "fill-opacity",
+        "stroke-opacity",
+    }
+)
 _XML_ENTITIES = frozenset({"amp", "lt", "gt", "quot", "apos"})
 _ENTITY = re.compile(r"&([A-Za-z][A-Za-z0-9]*);")
 _NODE_TITLE = re.compile(r"n(\d+)")
@@ -30,12 +53,14 @@ _NODE_TITLE = re.compile(r"n(\d+)")
 
 def _numeric_entities(text: str) -> str:
     """HTML named entities Graphviz passes through, as numeric ones XML knows."""
+
     def sub(m: re.Match[str]) -> str:
         name = m.group(1)
         if name in _XML_ENTITIES:
             return m.group(0)
         code = html.entities.name2codepoint.get(name)
         return f"&#{code};" if code is not None else f"&amp;{name};"
+
     return _ENTITY.sub(sub, text)
 
 
@@ -47,8 +72,9 @@ def _copy(src: ET.Element, policy: Policy) -> ET.Element | None:
     tag = _local(src.tag)
     if tag not in _ELEMENTS:
         return None
-    out = ET.Element(tag, {k: v for k, v in src.attrib.items()
-                           if "}" not in k and k in _ATTRIBUTES})
+    out = ET.Element(
+        tag, {k: v for k, v in src.attrib.items() if "}" not in k and k in _ATTRIBUTES}
+    )
     out.text = src.text
     for child in src:
         copied = _copy(child, policy)
@@ -78,8 +104,9 @@ def clean_svg(svg: bytes | str, policy: Policy) -> str:
     return ET.tostring(clean, encoding="unicode", method="xml")
 
 
-def tree_svg(policy: Policy, highlight: Sequence[float] | None = None
-             ) -> tuple[str | None, str | None]:
+def tree_svg(
+    policy: Policy, highlight: Sequence[float] | None = None
+) -> tuple[str | None, str | None]:
     """The safe inline SVG of the tree and None, or None and why there is no picture
     (Graphviz's ``dot`` is missing or failed)."""
     try:

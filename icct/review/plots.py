@@ -41,8 +41,7 @@ def png(fig: Figure) -> bytes:
     plt = _pyplot()
     buf = io.BytesIO()
     try:
-        fig.savefig(buf, format="png", dpi=110, bbox_inches="tight",
-                    metadata={"Software": None})
+        fig.savefig(buf, format="png", dpi=110, bbox_inches="tight", metadata={"Software": None})
     finally:
         plt.close(fig)
     return buf.getvalue()
@@ -53,8 +52,9 @@ def _label(policy: Policy, i: int) -> str:
     return f"{inp.name} [{inp.unit}]" if inp.unit else inp.name
 
 
-def axis_range(policy: Policy, i: int, box: Mapping[str, tuple[float | None, float | None]]
-               | None = None) -> tuple[float, float]:
+def axis_range(
+    policy: Policy, i: int, box: Mapping[str, tuple[float | None, float | None]] | None = None
+) -> tuple[float, float]:
     """The range drawn for input i: its domain (narrowed by ``box``), or around the tree's
     thresholds on it where the domain is unbounded."""
     inp = policy.inputs[i]
@@ -67,8 +67,11 @@ def axis_range(policy: Policy, i: int, box: Mapping[str, tuple[float | None, flo
     if lo is None or hi is None:
         span = (max(cuts) - min(cuts)) if cuts else 0.0
         pad = max(span * 0.25, 1.0)
-        lo = (min(cuts) - pad if cuts else (hi - 2.0 if hi is not None else -1.0)) \
-            if lo is None else lo
+        lo = (
+            (min(cuts) - pad if cuts else (hi - 2.0 if hi is not None else -1.0))
+            if lo is None
+            else lo
+        )
         hi = (max(cuts) + pad if cuts else lo + 2.0) if hi is None else hi
     if lo == hi:
         lo, hi = lo - 0.5, hi + 0.5
@@ -112,10 +115,17 @@ class Mark:
     x: Sequence[float]
 
 
-def output_map(policy: Policy, x_name: str, y_name: str, *, output: str | None = None,
-               fixed: Mapping[str, float] | None = None,
-               marks: Iterable[Mark] = (), resolution: int = 160,
-               box: Mapping[str, tuple[float | None, float | None]] | None = None) -> Figure:
+def output_map(
+    policy: Policy,
+    x_name: str,
+    y_name: str,
+    *,
+    output: str | None = None,
+    fixed: Mapping[str, float] | None = None,
+    marks: Iterable[Mark] = (),
+    resolution: int = 160,
+    box: Mapping[str, tuple[float | None, float | None]] | None = None,
+) -> Figure:
     """A heatmap of the deployed ``output`` (the action, for a discrete policy) over inputs
     ``x_name`` and ``y_name``; every other input held at ``fixed`` (default:
     ``default_fixed``). Leaf regions of the slice are outlined and labelled with their
@@ -130,8 +140,9 @@ def output_map(policy: Policy, x_name: str, y_name: str, *, output: str | None =
     j = 0
     if not policy.is_discrete:
         if output is not None and output not in policy.output_names:
-            raise IRError(f"unknown output {output!r}; outputs are: "
-                          f"{', '.join(policy.output_names)}")
+            raise IRError(
+                f"unknown output {output!r}; outputs are: {', '.join(policy.output_names)}"
+            )
         j = policy.output_names.index(output) if output is not None else 0
     elif output is not None:
         raise IRError("a discrete policy has no continuous output to map; its action is drawn")
@@ -151,9 +162,16 @@ def output_map(policy: Policy, x_name: str, y_name: str, *, output: str | None =
     if policy.is_discrete:
         names = list(policy.actions or ())
         cmap = plt.get_cmap("tab10", max(len(names), 1))
-        img = ax.imshow(values.reshape(gx.shape), origin="lower", extent=extent,
-                        aspect="auto", cmap=cmap, vmin=-0.5, vmax=len(names) - 0.5,
-                        interpolation="nearest")
+        img = ax.imshow(
+            values.reshape(gx.shape),
+            origin="lower",
+            extent=extent,
+            aspect="auto",
+            cmap=cmap,
+            vmin=-0.5,
+            vmax=len(names) - 0.5,
+            interpolation="nearest",
+        )
         bar = fig.colorbar(img, ax=ax, ticks=range(len(names)))
         bar.ax.set_yticklabels(names)
         bar.set_label("action")
@@ -161,26 +179,36 @@ def output_map(policy: Policy, x_name: str, y_name: str, *, output: str | None =
     else:
         out = policy.outputs[j]
         z = values[:, j].reshape(gx.shape)
-        img = ax.imshow(z, origin="lower", extent=extent, aspect="auto", cmap="viridis",
-                        interpolation="nearest")
+        img = ax.imshow(
+            z, origin="lower", extent=extent, aspect="auto", cmap="viridis", interpolation="nearest"
+        )
         bar = fig.colorbar(img, ax=ax)
         bar.set_label(f"{out.name} [{out.unit}]" if out.unit else out.name)
         title = f"deployed {out.name}"
     _leaf_outlines(ax, policy, ix, iy, held, extent)
     for k, m in enumerate(marks):
-        ax.plot(m.x[ix], m.x[iy], marker="X", markersize=11, color="#d62728",
-                markeredgecolor="white", linestyle="none",
-                label=f"counterexample: {m.label}" if k < 6 else None)
+        ax.plot(
+            m.x[ix],
+            m.x[iy],
+            marker="X",
+            markersize=11,
+            color="#d62728",
+            markeredgecolor="white",
+            linestyle="none",
+            label=f"counterexample: {m.label}" if k < 6 else None,
+        )
     if any(True for _ in marks):
         ax.legend(loc="upper left", fontsize=7, framealpha=0.85)
-    others = [f"{inp.name} = {held[inp.name]:.6g}" for k, inp in enumerate(policy.inputs)
-              if k not in (ix, iy)]
+    others = [
+        f"{inp.name} = {held[inp.name]:.6g}"
+        for k, inp in enumerate(policy.inputs)
+        if k not in (ix, iy)
+    ]
     ax.set_xlim(x_lo, x_hi)
     ax.set_ylim(y_lo, y_hi)
     ax.set_xlabel(_label(policy, ix))
     ax.set_ylabel(_label(policy, iy))
-    ax.set_title(title + ("" if not others else "\n" + _wrap(", ".join(others))),
-                 fontsize=9)
+    ax.set_title(title + ("" if not others else "\n" + _wrap(", ".join(others))), fontsize=9)
     return fig
 
 
@@ -195,14 +223,23 @@ def _wrap(text: str, width: int = 90) -> str:
     return "\n".join([*lines, line])
 
 
-def _leaf_outlines(ax: Any, policy: Policy, ix: int, iy: int, held: Mapping[str, float],
-                   extent: tuple[float, float, float, float]) -> None:
+def _leaf_outlines(
+    ax: Any,
+    policy: Policy,
+    ix: int,
+    iy: int,
+    held: Mapping[str, float],
+    extent: tuple[float, float, float, float],
+) -> None:
     """Each leaf region of the slice (other inputs at ``held``) as an outlined rectangle."""
     from matplotlib.patches import Rectangle
 
     x_lo, x_hi, y_lo, y_hi = extent
-    slice_domain = {inp.name: (held[inp.name], held[inp.name])
-                    for k, inp in enumerate(policy.inputs) if k not in (ix, iy)}
+    slice_domain = {
+        inp.name: (held[inp.name], held[inp.name])
+        for k, inp in enumerate(policy.inputs)
+        if k not in (ix, iy)
+    }
     slice_domain[policy.inputs[ix].name] = (x_lo, x_hi)
     slice_domain[policy.inputs[iy].name] = (y_lo, y_hi)
     try:
@@ -212,11 +249,19 @@ def _leaf_outlines(ax: Any, policy: Policy, ix: int, iy: int, held: Mapping[str,
     for leaf, b in boxes.items():
         a0, a1 = max(b[ix].low, x_lo), min(b[ix].high, x_hi)
         c0, c1 = max(b[iy].low, y_lo), min(b[iy].high, y_hi)
-        ax.add_patch(Rectangle((a0, c0), a1 - a0, c1 - c0, fill=False, edgecolor="white",
-                               linewidth=1.4))
-        ax.text((a0 + a1) / 2, (c0 + c1) / 2, f"leaf {leaf}", color="white", fontsize=8,
-                ha="center", va="center",
-                bbox={"facecolor": "black", "alpha": 0.35, "pad": 1.5, "linewidth": 0})
+        ax.add_patch(
+            Rectangle((a0, c0), a1 - a0, c1 - c0, fill=False, edgecolor="white", linewidth=1.4)
+        )
+        ax.text(
+            (a0 + a1) / 2,
+            (c0 + c1) / 2,
+            f"leaf {leaf}",
+            color="white",
+            fontsize=8,
+            ha="center",
+            va="center",
+            bbox={"facecolor": "black", "alpha": 0.35, "pad": 1.5, "linewidth": 0},
+        )
 
 
 def trace_plot(trace: Trace) -> Figure:
@@ -224,8 +269,10 @@ def trace_plot(trace: Trace) -> Figure:
     the tree uses first) against their declared domain, the outputs or the action, the
     leaf, and every step whose input lay outside the domain shaded red."""
     policy = trace.policy
-    used = sorted(range(len(policy.inputs)), key=lambda i: (
-        -sum(isinstance(n, Split) and n.feature == i for n in policy.nodes), i))
+    used = sorted(
+        range(len(policy.inputs)),
+        key=lambda i: (-sum(isinstance(n, Split) and n.feature == i for n in policy.nodes), i),
+    )
     shown = sorted(used[:MAX_TRACE_INPUTS])
     rows = len(shown) + 2
     plt = _pyplot()
@@ -237,8 +284,17 @@ def trace_plot(trace: Trace) -> Figure:
         for s in starts:
             ax.axvline(s - 0.5, color="grey", linewidth=0.8, linestyle=":")
         if outside.any():
-            ax.fill_between(t, 0, 1, where=outside, transform=ax.get_xaxis_transform(),
-                            color="#d62728", alpha=0.15, step="mid", linewidth=0)
+            ax.fill_between(
+                t,
+                0,
+                1,
+                where=outside,
+                transform=ax.get_xaxis_transform(),
+                color="#d62728",
+                alpha=0.15,
+                step="mid",
+                linewidth=0,
+            )
     for ax, i in zip(axes, shown, strict=False):
         inp = policy.inputs[i]
         ax.plot(t, trace.inputs[:, i], linewidth=1)
@@ -259,12 +315,16 @@ def trace_plot(trace: Trace) -> Figure:
             ax.legend(fontsize=7, loc="upper right")
     ax = axes[-1]
     leaves = list(policy.leaf_ids())
-    ax.step(t, [leaves.index(int(v)) for v in trace.leaf], where="mid", linewidth=1,
-            color="#444444")
+    ax.step(
+        t, [leaves.index(int(v)) for v in trace.leaf], where="mid", linewidth=1, color="#444444"
+    )
     ax.set_yticks(range(len(leaves)), [str(v) for v in leaves])
     ax.set_ylabel("leaf", fontsize=7, rotation=0, ha="right", va="center")
     ax.set_xlabel("step (episodes one after another; red: input outside the declared domain)")
     inside = trace.steps - trace.outside
-    fig.suptitle(f"{trace.env_id}: {len(trace.returns)} episodes, {trace.steps} steps, "
-                 f"{inside} inside the declared domain", fontsize=10)
+    fig.suptitle(
+        f"{trace.env_id}: {len(trace.returns)} episodes, {trace.steps} steps, "
+        f"{inside} inside the declared domain",
+        fontsize=10,
+    )
     return fig

@@ -81,13 +81,17 @@ def _named(policy: Policy, values: dict[str, float | None] | None) -> str:
         return "–"
     units = {inp.name: inp.unit for inp in policy.inputs}
     units.update({out.name: out.unit for out in policy.outputs})
-    return ", ".join(f"{esc(k)} = {num(v)}" + (f" {esc(units[k])}" if units.get(k) else "")
-                     for k, v in values.items())
+    return ", ".join(
+        f"{esc(k)} = {num(v)}" + (f" {esc(units[k])}" if units.get(k) else "")
+        for k, v in values.items()
+    )
 
 
 def _png(data: bytes, alt: str) -> str:
-    return (f'<img class="plot" alt="{esc(alt)}" '
-            f'src="data:image/png;base64,{base64.b64encode(data).decode("ascii")}">')
+    return (
+        f'<img class="plot" alt="{esc(alt)}" '
+        f'src="data:image/png;base64,{base64.b64encode(data).decode("ascii")}">'
+    )
 
 
 @dataclass(frozen=True)
@@ -108,11 +112,16 @@ def _header(policy: Policy, sha: str, source: str | None, when: dt.datetime) -> 
     src = f"<tr><th>file</th><td><code>{esc(source)}</code></td></tr>" if source else ""
     meta = ""
     if policy.metadata:
-        meta = (f"<tr><th>metadata</th><td><code>"
-                f"{esc(json.dumps(thaw(policy.metadata), ensure_ascii=False))}"
-                "</code></td></tr>")
-    kind = (f"discrete, actions: {', '.join(policy.actions or ())}" if policy.is_discrete
-            else "continuous outputs")
+        meta = (
+            f"<tr><th>metadata</th><td><code>"
+            f"{esc(json.dumps(thaw(policy.metadata), ensure_ascii=False))}"
+            "</code></td></tr>"
+        )
+    kind = (
+        f"discrete, actions: {', '.join(policy.actions or ())}"
+        if policy.is_discrete
+        else "continuous outputs"
+    )
     return f"""<h1>Review report: {esc(policy.name)}</h1>{desc}
 <table><tr><th>sha256 of the IR</th><td><code id="sha256">{esc(sha)}</code></td></tr>{src}
 <tr><th>size</th><td>depth {s.depth}, {s.leaves} leaves, {s.splits} splits,
@@ -125,42 +134,62 @@ def _interface(policy: Policy) -> str:
     rows = "".join(
         f"<tr><td>{esc(i.name)}</td><td>{esc(i.unit)}</td><td>{num(i.low)} .. {num(i.high)}"
         f"</td><td>{esc(i.role)}</td><td>{esc(i.description or '')}</td></tr>"
-        for i in policy.inputs)
+        for i in policy.inputs
+    )
     out = ""
     if not policy.is_discrete:
         out_rows = "".join(
             f"<tr><td>{esc(o.name)}</td><td>{esc(o.unit)}</td><td>{esc(o.transform.kind)}"
-            + ("" if o.transform.kind == "identity" else
-               f" [{num(o.transform.low)}, {num(o.transform.high)}]")
-            + f"</td><td>{esc(o.description or '')}</td></tr>" for o in policy.outputs)
-        out = ("<table><tr><th>output</th><th>unit</th><th>deployed transform</th>"
-               f"<th>description</th></tr>{out_rows}</table>")
-    return ("<h2>Inputs and outputs</h2><table><tr><th>input</th><th>unit</th>"
-            "<th>declared domain (closed)</th><th>role</th><th>description</th></tr>"
-            f"{rows}</table>{out}")
+            + (
+                ""
+                if o.transform.kind == "identity"
+                else f" [{num(o.transform.low)}, {num(o.transform.high)}]"
+            )
+            + f"</td><td>{esc(o.description or '')}</td></tr>"
+            for o in policy.outputs
+        )
+        out = (
+            "<table><tr><th>output</th><th>unit</th><th>deployed transform</th>"
+            f"<th>description</th></tr>{out_rows}</table>"
+        )
+    return (
+        "<h2>Inputs and outputs</h2><table><tr><th>input</th><th>unit</th>"
+        "<th>declared domain (closed)</th><th>role</th><th>description</th></tr>"
+        f"{rows}</table>{out}"
+    )
 
 
 def _summary(doc: dict[str, Any], closed: ClosedLoop | None, trace: Trace | None) -> str:
     c = verdict_counts(doc)
-    cards = [f'<div class="card"><b>{len(doc["properties"])}</b>properties</div>',
-             f'<div class="card"><b>{c["proved"]}</b>{_badge("proved")}'
-             + (f' ({c["vacuous"]} vacuous)' if c["vacuous"] else "") + "</div>",
-             f'<div class="card"><b>{c["violated"]}</b>{_badge("violated")}</div>',
-             f'<div class="card"><b>{c["unknown"]}</b>{_badge("unknown")}</div>']
+    cards = [
+        f'<div class="card"><b>{len(doc["properties"])}</b>properties</div>',
+        f'<div class="card"><b>{c["proved"]}</b>{_badge("proved")}'
+        + (f" ({c['vacuous']} vacuous)" if c["vacuous"] else "")
+        + "</div>",
+        f'<div class="card"><b>{c["violated"]}</b>{_badge("violated")}</div>',
+        f'<div class="card"><b>{c["unknown"]}</b>{_badge("unknown")}</div>',
+    ]
     if closed is not None:
-        cards.append(f'<div class="card"><b>{_badge(closed.result.status)}</b>closed loop, '
-                     f"{_steps(closed.horizon)}</div>")
+        cards.append(
+            f'<div class="card"><b>{_badge(closed.result.status)}</b>closed loop, '
+            f"{_steps(closed.horizon)}</div>"
+        )
     if trace is not None:
         share = trace.summary()["share_inside_domain"]
-        cards.append(f'<div class="card"><b>{share:.1%}</b>of visited states inside the '
-                     "declared domain</div>")
+        cards.append(
+            f'<div class="card"><b>{share:.1%}</b>of visited states inside the '
+            "declared domain</div>"
+        )
     return f'<div class="summary">{"".join(cards)}</div>'
 
 
 def _picture(policy: Policy) -> str:
     svg, why = tree_svg(policy)
-    body = (f'<div class="picture">{svg}</div>' if svg is not None else
-            f'<p class="note">No picture: {esc(why)}</p>')
+    body = (
+        f'<div class="picture">{svg}</div>'
+        if svg is not None
+        else f'<p class="note">No picture: {esc(why)}</p>'
+    )
     return f"<h2>The tree</h2>{body}"
 
 
@@ -176,37 +205,51 @@ def _bounds(policy: Policy, doc: dict[str, Any]) -> str:
             f"<tr><td>{esc(a)}</td><td>{'yes' if b['reachable'] else 'never'}</td>"
             f"<td>{_named(policy, b['witness'])}</td>"
             f"<td>{'–' if b['leaf'] is None else b['leaf']}</td></tr>"
-            for a, b in doc["bounds"].items())
-        return ("<h2>Actions over the declared domain (exact)</h2><table><tr><th>action</th>"
-                f"<th>taken</th><th>for example at</th><th>leaf</th></tr>{rows}</table>")
+            for a, b in doc["bounds"].items()
+        )
+        return (
+            "<h2>Actions over the declared domain (exact)</h2><table><tr><th>action</th>"
+            f"<th>taken</th><th>for example at</th><th>leaf</th></tr>{rows}</table>"
+        )
     rows = ""
     for name, b in doc["bounds"].items():
         unit = esc(policy.outputs[policy.output_names.index(name)].unit)
         for label in ("min", "max"):
-            note = " (next to an open end: a limit in real arithmetic)" \
-                if b[f"{label}_open_end"] else ""
-            rows += (f"<tr><td>{esc(name)}</td><td>{label}</td><td>{num(b[label])} {unit}</td>"
-                     f"<td>{_named(policy, b['arg' + label])}{esc(note)}</td>"
-                     f"<td>{b[label + '_leaf']}</td></tr>")
+            note = (
+                " (next to an open end: a limit in real arithmetic)"
+                if b[f"{label}_open_end"]
+                else ""
+            )
+            rows += (
+                f"<tr><td>{esc(name)}</td><td>{label}</td><td>{num(b[label])} {unit}</td>"
+                f"<td>{_named(policy, b['arg' + label])}{esc(note)}</td>"
+                f"<td>{b[label + '_leaf']}</td></tr>"
+            )
     first: dict[str, Any] = next(iter(doc["bounds"].values()), {})
     method = first.get("method", "")
-    return (f"<h2>Output bounds over the declared domain ({esc(method)})</h2>"
-            "<table><tr><th>output</th><th></th><th>value</th><th>attained at</th>"
-            f"<th>leaf</th></tr>{rows}</table>")
+    return (
+        f"<h2>Output bounds over the declared domain ({esc(method)})</h2>"
+        "<table><tr><th>output</th><th></th><th>value</th><th>attained at</th>"
+        f"<th>leaf</th></tr>{rows}</table>"
+    )
 
 
 def _properties(policy: Policy, doc: dict[str, Any], props: PropertySet | None) -> str:
     if props is None:
-        return ("<h2>Properties</h2><p class=\"note\">No property file was given: nothing "
-                "was verified beyond the bounds and jumps.</p>")
+        return (
+            '<h2>Properties</h2><p class="note">No property file was given: nothing '
+            "was verified beyond the bounds and jumps.</p>"
+        )
     texts = {p.name: p for p in props.properties}
     rows = ""
     for r in doc["properties"]:
         p = texts.get(r["name"])
         what = ""
         if p is not None:
-            what = (f"<div>assume <code>{esc(p.assume_text)}</code></div>"
-                    f"<div>guarantee <code>{esc(p.guarantee_text)}</code></div>")
+            what = (
+                f"<div>assume <code>{esc(p.assume_text)}</code></div>"
+                f"<div>guarantee <code>{esc(p.guarantee_text)}</code></div>"
+            )
             if p.description:
                 what += f'<div class="meta">{esc(p.description)}</div>'
         cex = "–"
@@ -219,18 +262,25 @@ def _properties(policy: Policy, doc: dict[str, Any], props: PropertySet | None) 
             if r.get("leaf") is not None:
                 cex += f" (leaf {esc(r['leaf'])})"
         reason = f'<div class="meta">{esc(r["reason"])}</div>' if r.get("reason") else ""
-        rows += (f'<tr class="property"><td>{esc(r["name"])}{what}</td>'
-                 f"<td>{_badge(r['status'], bool(r.get('vacuous')))}{reason}</td>"
-                 f"<td>{esc(r['method'])}</td><td>{r['seconds'] * 1000:.1f} ms</td>"
-                 f"<td>{cex}</td></tr>")
+        rows += (
+            f'<tr class="property"><td>{esc(r["name"])}{what}</td>'
+            f"<td>{_badge(r['status'], bool(r.get('vacuous')))}{reason}</td>"
+            f"<td>{esc(r['method'])}</td><td>{r['seconds'] * 1000:.1f} ms</td>"
+            f"<td>{cex}</td></tr>"
+        )
     domain = ""
     if props.domain:
-        domain = "<p>Checked on the declared domain narrowed to " + ", ".join(
-            f"{num(lo)} ≤ {esc(n)} ≤ {num(hi)}" for n, (lo, hi) in props.domain.items()) + ".</p>"
+        domain = (
+            "<p>Checked on the declared domain narrowed to "
+            + ", ".join(f"{num(lo)} ≤ {esc(n)} ≤ {num(hi)}" for n, (lo, hi) in props.domain.items())
+            + ".</p>"
+        )
     src = f" from <code>{esc(props.source)}</code>" if props.source else ""
-    return (f"<h2>Properties{src}</h2>{domain}<table><tr><th>property</th><th>verdict</th>"
-            "<th>method</th><th>time</th><th>counterexample (replayed on the reference "
-            f"evaluator)</th></tr>{rows}</table>")
+    return (
+        f"<h2>Properties{src}</h2>{domain}<table><tr><th>property</th><th>verdict</th>"
+        "<th>method</th><th>time</th><th>counterexample (replayed on the reference "
+        f"evaluator)</th></tr>{rows}</table>"
+    )
 
 
 def _switching(policy: Policy, doc: dict[str, Any]) -> str:
@@ -244,50 +294,72 @@ def _switching(policy: Policy, doc: dict[str, Any]) -> str:
         + ("" if j["exact"] else f" (bound {num(j['bound'])})")
         + f"</td><td>{j['low_leaf']} → {j['high_leaf']}</td><td>{esc(j['feature'])} crosses "
         f"{num(j['at'])}</td><td>{_named(policy, j['witness'])}</td></tr>"
-        for j in jumps[:MAX_JUMPS])
-    more = f"<p>{len(jumps) - MAX_JUMPS} smaller jumps not shown.</p>" \
-        if len(jumps) > MAX_JUMPS else ""
-    return ("<h2>Switching: largest output jumps between neighbouring leaves</h2>"
-            "<table><tr><th>output</th><th>jump</th><th>leaves</th><th>where</th>"
-            f"<th>at</th></tr>{rows}</table>{more}")
+        for j in jumps[:MAX_JUMPS]
+    )
+    more = (
+        f"<p>{len(jumps) - MAX_JUMPS} smaller jumps not shown.</p>"
+        if len(jumps) > MAX_JUMPS
+        else ""
+    )
+    return (
+        "<h2>Switching: largest output jumps between neighbouring leaves</h2>"
+        "<table><tr><th>output</th><th>jump</th><th>leaves</th><th>where</th>"
+        f"<th>at</th></tr>{rows}</table>{more}"
+    )
 
 
 def _maps(policy: Policy, doc: dict[str, Any], axes: tuple[str, str] | None) -> str:
     if len(policy.inputs) < 2:
         return ""
     x, y = axes or plots.default_axes(policy)
-    marks = [plots.Mark(r["name"], [r["counterexample"][n] or 0.0 for n in policy.input_names])
-             for r in doc["properties"] if r["counterexample"] is not None]
+    marks = [
+        plots.Mark(r["name"], [r["counterexample"][n] or 0.0 for n in policy.input_names])
+        for r in doc["properties"]
+        if r["counterexample"] is not None
+    ]
     outputs: list[str | None] = [None] if policy.is_discrete else list(policy.output_names)
-    imgs = "".join(_png(plots.png(plots.output_map(policy, x, y, output=o, marks=marks)),
-                        f"deployed {o or 'action'} over {x} and {y}") for o in outputs)
-    return (f"<h2>What the controller deploys over {esc(x)} and {esc(y)}</h2>"
-            "<p>Other inputs held at the middle of their domain; white rectangles are the "
-            "exact leaf regions of this slice; red crosses are counterexamples (projected: "
-            f"their other inputs may differ).</p>{imgs}")
+    imgs = "".join(
+        _png(
+            plots.png(plots.output_map(policy, x, y, output=o, marks=marks)),
+            f"deployed {o or 'action'} over {x} and {y}",
+        )
+        for o in outputs
+    )
+    return (
+        f"<h2>What the controller deploys over {esc(x)} and {esc(y)}</h2>"
+        "<p>Other inputs held at the middle of their domain; white rectangles are the "
+        "exact leaf regions of this slice; red crosses are counterexamples (projected: "
+        f"their other inputs may differ).</p>{imgs}"
+    )
 
 
 def _closed_loop(closed: ClosedLoop | None) -> str:
     if closed is None:
         return ""
     r = closed.result
-    rows = (f"<tr><th>plant</th><td><code>{esc(closed.plant)}</code></td></tr>"
-            f"<tr><th>initial states</th><td><code>{esc(closed.init)}</code></td></tr>"
-            f"<tr><th>safe set</th><td><code>{esc(closed.safe)}</code></td></tr>"
-            f"<tr><th>horizon</th><td>{_steps(closed.horizon)}</td></tr>"
-            f"<tr><th>verdict</th><td>{_badge(r.status)}</td></tr>"
-            f"<tr><th>method</th><td>{esc(r.method)}</td></tr>"
-            f"<tr><th>time</th><td>{r.seconds:.3g} s</td></tr>")
+    rows = (
+        f"<tr><th>plant</th><td><code>{esc(closed.plant)}</code></td></tr>"
+        f"<tr><th>initial states</th><td><code>{esc(closed.init)}</code></td></tr>"
+        f"<tr><th>safe set</th><td><code>{esc(closed.safe)}</code></td></tr>"
+        f"<tr><th>horizon</th><td>{_steps(closed.horizon)}</td></tr>"
+        f"<tr><th>verdict</th><td>{_badge(r.status)}</td></tr>"
+        f"<tr><th>method</th><td>{esc(r.method)}</td></tr>"
+        f"<tr><th>time</th><td>{r.seconds:.3g} s</td></tr>"
+    )
     if r.reason:
         label = "why" if r.status == "unknown" else "note"
         rows += f"<tr><th>{label}</th><td>{esc(r.reason)}</td></tr>"
     traj = ""
     if r.trajectory is not None:
         head = "".join(f"<th>{esc(s)}</th>" for s in closed.state)
-        body = "".join(f"<tr><td>{k}</td>" + "".join(f"<td>{num(v)}</td>" for v in x)
-                       + "</tr>" for k, x in enumerate(r.trajectory.tolist()))
-        traj = (f"<p>Trajectory (replayed in float64):</p><table><tr><th>step</th>{head}</tr>"
-                f"{body}</table>")
+        body = "".join(
+            f"<tr><td>{k}</td>" + "".join(f"<td>{num(v)}</td>" for v in x) + "</tr>"
+            for k, x in enumerate(r.trajectory.tolist())
+        )
+        traj = (
+            f"<p>Trajectory (replayed in float64):</p><table><tr><th>step</th>{head}</tr>"
+            f"{body}</table>"
+        )
     return f"<h2>Closed loop</h2><table>{rows}</table>{traj}"
 
 
@@ -296,38 +368,58 @@ def _rollout(trace: Trace | None) -> str:
         return ""
     s = trace.summary()
     returns = s["returns"]
-    rows = "".join(f"<tr><td>{k}</td><td>{trace.seed + k}</td><td>{num(r)}</td></tr>"
-                   for k, r in enumerate(returns))
-    cover = "".join(f"<tr><td>{esc(leaf)}</td><td>{n}</td><td>{n / max(s['steps'], 1):.1%}</td>"
-                    "</tr>" for leaf, n in s["leaf_visits"].items())
-    stat = (f"min {num(min(returns))}, median {num(statistics.median(returns))}, "
-            f"max {num(max(returns))}")
+    rows = "".join(
+        f"<tr><td>{k}</td><td>{trace.seed + k}</td><td>{num(r)}</td></tr>"
+        for k, r in enumerate(returns)
+    )
+    cover = "".join(
+        f"<tr><td>{esc(leaf)}</td><td>{n}</td><td>{n / max(s['steps'], 1):.1%}</td></tr>"
+        for leaf, n in s["leaf_visits"].items()
+    )
+    stat = (
+        f"min {num(min(returns))}, median {num(statistics.median(returns))}, "
+        f"max {num(max(returns))}"
+    )
     return f"""<h2>Rollouts in {esc(trace.env_id)}</h2>
-<p>{s['episodes']} episodes (reset seeds {trace.seed}..{trace.seed + s['episodes'] - 1}),
-{s['steps']} steps driven by the reference evaluator. Return: {stat}.
-<b>{s['share_inside_domain']:.1%}</b> of the visited states lay inside the declared domain
-({s['steps_outside_domain']} outside: there no verified property covers the controller).
-{s['leaves_visited']} of {s['leaves']} leaves were used.</p>
+<p>{s["episodes"]} episodes (reset seeds {trace.seed}..{trace.seed + s["episodes"] - 1}),
+{s["steps"]} steps driven by the reference evaluator. Return: {stat}.
+<b>{s["share_inside_domain"]:.1%}</b> of the visited states lay inside the declared domain
+({s["steps_outside_domain"]} outside: there no verified property covers the controller).
+{s["leaves_visited"]} of {s["leaves"]} leaves were used.</p>
 <table><tr><th>episode</th><th>seed</th><th>return</th></tr>{rows}</table>
 <table><tr><th>leaf</th><th>steps</th><th>share</th></tr>{cover}</table>
 {_png(plots.png(plots.trace_plot(trace)), "rollout trace")}"""
 
 
-def build_report(policy: Policy, *, properties: PropertySet | None = None,
-                 analysis: dict[str, Any] | None = None, source: str | None = None,
-                 closed_loop: ClosedLoop | None = None, trace: Trace | None = None,
-                 axes: tuple[str, str] | None = None,
-                 when: dt.datetime | None = None) -> str:
+def build_report(
+    policy: Policy,
+    *,
+    properties: PropertySet | None = None,
+    analysis: dict[str, Any] | None = None,
+    source: str | None = None,
+    closed_loop: ClosedLoop | None = None,
+    trace: Trace | None = None,
+    axes: tuple[str, str] | None = None,
+    when: dt.datetime | None = None,
+) -> str:
     """The report as one HTML document. ``analysis`` is ``analyse(policy, properties)``
     when the caller has it already."""
     doc = analysis if analysis is not None else analyse(policy, properties)
     when = when or dt.datetime.now(dt.UTC)
     sha = doc["sha256"]
-    parts = [_header(policy, sha, source, when), _summary(doc, closed_loop, trace),
-             _picture(policy), _rules(policy), _interface(policy), _properties(policy, doc,
-                                                                                properties),
-             _bounds(policy, doc), _switching(policy, doc), _maps(policy, doc, axes),
-             _closed_loop(closed_loop), _rollout(trace)]
+    parts = [
+        _header(policy, sha, source, when),
+        _summary(doc, closed_loop, trace),
+        _picture(policy),
+        _rules(policy),
+        _interface(policy),
+        _properties(policy, doc, properties),
+        _bounds(policy, doc),
+        _switching(policy, doc),
+        _maps(policy, doc, axes),
+        _closed_loop(closed_loop),
+        _rollout(trace),
+    ]
     return f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8">
 <meta http-equiv="Content-Security-Policy" content="{CSP}">

@@ -23,12 +23,26 @@ from .spec import Trial
 from .table71 import table_row
 from .trial import base_record
 
-COLUMNS = ("env", "algo", "leaves", "features", "seed", "steps", "return_ir", "return_torch",
-           "active_parameters", "seconds", "run_dir", "status", "error")
+COLUMNS = (
+    "env",
+    "algo",
+    "leaves",
+    "features",
+    "seed",
+    "steps",
+    "return_ir",
+    "return_torch",
+    "active_parameters",
+    "seconds",
+    "run_dir",
+    "status",
+    "error",
+)
 
 
-def rows(out: str | Path, trials: Sequence[Trial],
-         records: dict[str, dict[str, Any]]) -> list[dict[str, Any]]:
+def rows(
+    out: str | Path, trials: Sequence[Trial], records: dict[str, dict[str, Any]]
+) -> list[dict[str, Any]]:
     """One row per trial, in the sweep's order; a trial without a record is "not run"."""
     table = []
     for trial in trials:
@@ -86,35 +100,51 @@ def quartiles(values: list[float]) -> tuple[float, float, float]:
 
 
 def summary_markdown(trials: Sequence[Trial], table: list[dict[str, Any]]) -> str:
-    lines = ["# Sweep summary", "",
-             "Per configuration over its seeds: the return (IR policy, mean over the final "
-             "evaluation episodes; MLP actors: the torch model; PNT: held-out accuracy) as "
-             "median [IQR: first-third quartile] (min-max), the median active parameters "
-             "and the median seconds per trial. Active parameters count the exported tree "
-             "(2 per split, 1 per constant output, 1 + 2 per linear term); Table 7.1 counts "
-             "3 per decision node (it adds the steepness), so its numbers are (leaves - 1) "
-             "higher for the same tree. Table 7.1 (dissertation, chapter 7.7): mean ± "
-             "standard error over 5 seeds, with its own leaves and budget.", "",
-             "| environment | configuration | trials ok | return: median [IQR] (min-max) "
-             "| active parameters | seconds | Table 7.1 |",
-             "|---|---|---|---|---|---|---|"]
+    lines = [
+        "# Sweep summary",
+        "",
+        "Per configuration over its seeds: the return (IR policy, mean over the final "
+        "evaluation episodes; MLP actors: the torch model; PNT: held-out accuracy) as "
+        "median [IQR: first-third quartile] (min-max), the median active parameters "
+        "and the median seconds per trial. Active parameters count the exported tree "
+        "(2 per split, 1 per constant output, 1 + 2 per linear term); Table 7.1 counts "
+        "3 per decision node (it adds the steepness), so its numbers are (leaves - 1) "
+        "higher for the same tree. Table 7.1 (dissertation, chapter 7.7): mean ± "
+        "standard error over 5 seeds, with its own leaves and budget.",
+        "",
+        "| environment | configuration | trials ok | return: median [IQR] (min-max) "
+        "| active parameters | seconds | Table 7.1 |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for g in groups(trials, table):
         ok = g.ok
         ret = _spread([metric(r) for r in ok])  # type: ignore[misc]
-        params = _median([float(r["active_parameters"]) for r in ok
-                          if r["active_parameters"] != ""], "{:.0f}")
+        params = _median(
+            [float(r["active_parameters"]) for r in ok if r["active_parameters"] != ""], "{:.0f}"
+        )
         secs = _median([float(r["seconds"]) for r in ok], "{:.0f}")
         paper = table_row(g.trial.kind, g.trial.settings)
-        cite = "" if paper is None else (
-            f"{paper.method}: {paper.mean:.1f} ± {paper.stderr:.1f} ("
-            + (f"{paper.leaves} leaves, " if paper.leaves else "") + f"{paper.params} params)")
-        lines.append(f"| {_cell(g.env)} | {_cell(g.label)} | {len(ok)}/{len(g.rows)} | {ret} "
-                     f"| {params} | {secs} | {cite} |")
+        cite = (
+            ""
+            if paper is None
+            else (
+                f"{paper.method}: {paper.mean:.1f} ± {paper.stderr:.1f} ("
+                + (f"{paper.leaves} leaves, " if paper.leaves else "")
+                + f"{paper.params} params)"
+            )
+        )
+        lines.append(
+            f"| {_cell(g.env)} | {_cell(g.label)} | {len(ok)}/{len(g.rows)} | {ret} "
+            f"| {params} | {secs} | {cite} |"
+        )
     failed = [r for r in table if r["status"] != "ok"]
     if failed:
         lines += ["", "## Trials without a result", ""]
-        lines += [f"- {_cell(r['label'])} on {_cell(r['env'])}: {r['status']}"
-                  + (f": {_cell(r['error'])}" if r["error"] else "") for r in failed]
+        lines += [
+            f"- {_cell(r['label'])} on {_cell(r['env'])}: {r['status']}"
+            + (f": {_cell(r['error'])}" if r["error"] else "")
+            for r in failed
+        ]
     return "\n".join(lines) + "\n"
 
 
@@ -157,29 +187,56 @@ def pareto_png(trials: Sequence[Trial], table: list[dict[str, Any]]) -> bytes:
             ys = [float(metric(r)) for r in g.ok]  # type: ignore[arg-type]
             ax.scatter(xs, ys, s=14, alpha=0.45, color=color)
             (x1, x2, x3), (y1, y2, y3) = quartiles(xs), quartiles(ys)
-            ax.errorbar([x2], [y2], xerr=[[x2 - x1], [x3 - x2]], yerr=[[y2 - y1], [y3 - y2]],
-                        fmt="o", ms=7, color=color, capsize=3,
-                        label=f"{printable(g.label)} (n={len(ys)})")
+            ax.errorbar(
+                [x2],
+                [y2],
+                xerr=[[x2 - x1], [x3 - x2]],
+                yerr=[[y2 - y1], [y3 - y2]],
+                fmt="o",
+                ms=7,
+                color=color,
+                capsize=3,
+                label=f"{printable(g.label)} (n={len(ys)})",
+            )
             medians.append((x2, y2))
             paper = table_row(g.trial.kind, g.trial.settings)
             if paper is not None:
-                ax.scatter([paper.params], [paper.mean], marker="D", facecolors="none",
-                           edgecolors=color, s=45)
+                ax.scatter(
+                    [paper.params],
+                    [paper.mean],
+                    marker="D",
+                    facecolors="none",
+                    edgecolors=color,
+                    s=45,
+                )
         front = _front(medians)
         if len(front) > 1:
-            ax.plot(*zip(*front, strict=True), color="gray", lw=1, ls="--", zorder=0,
-                    label="Pareto front (medians)")
+            ax.plot(
+                *zip(*front, strict=True),
+                color="gray",
+                lw=1,
+                ls="--",
+                zorder=0,
+                label="Pareto front (medians)",
+            )
         xs_all = [x for x, _ in medians]
         if xs_all and max(xs_all) > 10 * max(min(xs_all), 1):
             ax.set_xscale("log")
-        ax.set(title=printable(env), xlabel="active parameters",
-               ylabel="accuracy" if env.startswith("pnt/") else "return (final evaluation)")
+        ax.set(
+            title=printable(env),
+            xlabel="active parameters",
+            ylabel="accuracy" if env.startswith("pnt/") else "return (final evaluation)",
+        )
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="lower right")
     if not by_env:
         axes[0][0].text(0.5, 0.5, "no finished trial", ha="center", va="center")
-    fig.text(0.01, 0.01, "hollow diamonds: Table 7.1 (dissertation; its leaves, budget and "
-             "parameter count)", fontsize=7)
+    fig.text(
+        0.01,
+        0.01,
+        "hollow diamonds: Table 7.1 (dissertation; its leaves, budget and parameter count)",
+        fontsize=7,
+    )
     fig.tight_layout(rect=(0, 0.03, 1, 1))
     buf = io.BytesIO()
     fig.savefig(buf, format="png")
@@ -198,8 +255,9 @@ def _front(points: list[tuple[float, float]]) -> list[tuple[float, float]]:
     return front
 
 
-def write_outputs(out: str | Path, trials: Sequence[Trial],
-                  records: dict[str, dict[str, Any]], plots: bool = True) -> None:
+def write_outputs(
+    out: str | Path, trials: Sequence[Trial], records: dict[str, dict[str, Any]], plots: bool = True
+) -> None:
     """results.csv, and (``plots``) summary.md and pareto.png, each written atomically."""
     out = Path(out)
     table = rows(out, trials, records)

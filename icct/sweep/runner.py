@@ -39,9 +39,13 @@ from .trial import TRIALS, read_record, record_path, run_dir, write_record
 INSTALL_HINT = "pip install 'icct[sweep]'"
 # Ray's own output stays off the user's terminal: no new-style Tune tables, no logger files
 # per trial (results.csv is ours), no deprecation chatter about accelerators.
-RAY_ENV = {"RAY_AIR_NEW_OUTPUT": "0", "TUNE_DISABLE_AUTO_CALLBACK_LOGGERS": "1",
-           "RAY_ACCEL_ENV_VAR_OVERRIDE_ON_ZERO": "0", "RAY_DEDUP_LOGS": "0",
-           "TUNE_WARN_EXCESSIVE_EXPERIMENT_CHECKPOINT_SYNC_THRESHOLD_S": "100000"}
+RAY_ENV = {
+    "RAY_AIR_NEW_OUTPUT": "0",
+    "TUNE_DISABLE_AUTO_CALLBACK_LOGGERS": "1",
+    "RAY_ACCEL_ENV_VAR_OVERRIDE_ON_ZERO": "0",
+    "RAY_DEDUP_LOGS": "0",
+    "TUNE_WARN_EXCESSIVE_EXPERIMENT_CHECKPOINT_SYNC_THRESHOLD_S": "100000",
+}
 
 
 def import_ray() -> tuple[Any, Any]:
@@ -52,8 +56,10 @@ def import_ray() -> tuple[Any, Any]:
         import ray
         from ray import tune
     except ImportError as exc:
-        raise SweepError(f"icct sweep runs its trials on Ray Tune, which is not installed "
-                         f"({exc.name or exc}): {INSTALL_HINT}") from None
+        raise SweepError(
+            f"icct sweep runs its trials on Ray Tune, which is not installed "
+            f"({exc.name or exc}): {INSTALL_HINT}"
+        ) from None
     return ray, tune
 
 
@@ -64,15 +70,16 @@ def prepare(out: Path, trials: Sequence[Trial], resume: bool) -> list[Trial]:
     if out.exists() and not out.is_dir():
         raise SweepError(f"{str(out)!r} exists and is not a directory")
     if resume and not state.is_file():
-        raise SweepError(f"{str(out)!r} holds no sweep to resume (no sweep.json); run "
-                         f"without --resume to start one")
+        raise SweepError(
+            f"{str(out)!r} holds no sweep to resume (no sweep.json); run "
+            f"without --resume to start one"
+        )
     if not resume and out.exists() and any(out.iterdir()):
         what = "a sweep: add --resume to continue it" if state.is_file() else "files"
         raise SweepError(f"{str(out)!r} already holds {what}, or choose another -o")
     out.mkdir(parents=True, exist_ok=True)
     (out / TRIALS).mkdir(exist_ok=True)
-    write_text_atomic(state, json.dumps({"trials": [t.as_dict() for t in trials]},
-                                        indent=2) + "\n")
+    write_text_atomic(state, json.dumps({"trials": [t.as_dict() for t in trials]}, indent=2) + "\n")
     todo = []
     for trial in trials:
         record = read_record(out, trial)
@@ -88,8 +95,9 @@ class Reporter:
     """One line per finished trial on ``stream`` with the overall bar, count and an
     estimate of the time left; results.csv rewritten after each."""
 
-    def __init__(self, out: Path, trials: Sequence[Trial], todo: Sequence[Trial],
-                 stream: TextIO | None) -> None:
+    def __init__(
+        self, out: Path, trials: Sequence[Trial], todo: Sequence[Trial], stream: TextIO | None
+    ) -> None:
         self.out, self.trials, self.stream = out, list(trials), stream
         self.by_name = {t.name: t for t in todo}
         self.total, self.done = len(trials), len(trials) - len(todo)
@@ -110,8 +118,11 @@ class Reporter:
         if record is None:  # the worker died before writing its record
             from .trial import base_record
 
-            record = {**base_record(trial, self.out), "status": "error",
-                      "error": " ".join((error or "the trial's Ray worker failed").split())}
+            record = {
+                **base_record(trial, self.out),
+                "status": "error",
+                "error": " ".join((error or "the trial's Ray worker failed").split()),
+            }
             write_record(self.out, trial, record)
         self.done += 1
         self._line(trial, record)
@@ -123,15 +134,20 @@ class Reporter:
         filled = 20 * self.done // max(self.total, 1)
         ran = self.done - self.first
         left = self.total - self.done
-        eta = "" if not left or not ran else \
-            f", ~{_duration((time.perf_counter() - self.start) / ran * left)} left"
+        eta = (
+            ""
+            if not left or not ran
+            else f", ~{_duration((time.perf_counter() - self.start) / ran * left)} left"
+        )
         head = f"sweep [{'#' * filled}{'.' * (20 - filled)}] {self.done}/{self.total}{eta}"
         what = f"{record['env']} {trial.label}"
         if record["status"] == "ok":
             ret = metric(record)
             which = "IR" if isinstance(record["return_ir"], float) else "torch"
-            text = (f"ok {what}: return {ret:.1f} ({which}), {record['active_parameters']} "
-                    f"active parameters, {record['seconds']:.0f} s")
+            text = (
+                f"ok {what}: return {ret:.1f} ({which}), {record['active_parameters']} "
+                f"active parameters, {record['seconds']:.0f} s"
+            )
         else:
             text = f"FAILED {what}: {record['error']}"
         self.stream.write(printable(f"{head} | {text}") + "\n")
@@ -154,8 +170,12 @@ def _duration(seconds: float) -> str:
 def start_ray(ray: Any, address: str | None, cpus: int | None) -> None:
     """``ray.init`` without the dashboard and without the workers' output on our terminal
     (each trial writes its own run directory; failures come back as records)."""
-    kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False,
-                              "logging_level": logging.ERROR, "configure_logging": True}
+    kwargs: dict[str, Any] = {
+        "include_dashboard": False,
+        "log_to_driver": False,
+        "logging_level": logging.ERROR,
+        "configure_logging": True,
+    }
     if address is None:
         kwargs["num_cpus"] = cpus
     try:
@@ -165,10 +185,16 @@ def start_ray(ray: Any, address: str | None, cpus: int | None) -> None:
         raise SweepError(f"cannot start {where}: {' '.join(str(exc).split())}") from None
 
 
-def run_sweep(trials: Sequence[Trial], out: str | Path, *, address: str | None = None,
-              cpus: int | None = None, resume: bool = False,
-              stream: TextIO | None = sys.stderr,
-              reuse_workers: bool = True) -> dict[str, dict[str, Any]]:
+def run_sweep(
+    trials: Sequence[Trial],
+    out: str | Path,
+    *,
+    address: str | None = None,
+    cpus: int | None = None,
+    resume: bool = False,
+    stream: TextIO | None = sys.stderr,
+    reuse_workers: bool = True,
+) -> dict[str, dict[str, Any]]:
     """Run the trials not yet finished in ``out`` as Ray Tune trials (1 CPU each) and
     write results.csv, summary.md and pareto.png; returns the records by trial name.
 
@@ -184,8 +210,10 @@ def run_sweep(trials: Sequence[Trial], out: str | Path, *, address: str | None =
     todo = prepare(out, trials, resume)
     reporter = Reporter(out, trials, todo, stream)
     if stream is not None and resume:
-        stream.write(f"resuming {out}: {len(trials) - len(todo)} of {len(trials)} trials "
-                     f"finished before, {len(todo)} to run\n")
+        stream.write(
+            f"resuming {out}: {len(trials) - len(todo)} of {len(trials)} trials "
+            f"finished before, {len(todo)} to run\n"
+        )
     if todo:
         started = not ray.is_initialized()
         if started:
@@ -200,40 +228,62 @@ def run_sweep(trials: Sequence[Trial], out: str | Path, *, address: str | None =
     return found
 
 
-def _fit(ray: Any, tune: Any, out: Path, todo: Sequence[Trial], reporter: Reporter,
-         stream: TextIO | None, reuse_workers: bool) -> None:
+def _fit(
+    ray: Any,
+    tune: Any,
+    out: Path,
+    todo: Sequence[Trial],
+    reporter: Reporter,
+    stream: TextIO | None,
+    reuse_workers: bool,
+) -> None:
     class Progress(tune.Callback):
-        def on_trial_complete(self, iteration: int, trials: list[Any], trial: Any,
-                              **info: Any) -> None:
+        def on_trial_complete(
+            self, iteration: int, trials: list[Any], trial: Any, **info: Any
+        ) -> None:
             reporter.finished(trial.config["trial"]["name"])
 
-        def on_trial_error(self, iteration: int, trials: list[Any], trial: Any,
-                           **info: Any) -> None:
+        def on_trial_error(
+            self, iteration: int, trials: list[Any], trial: Any, **info: Any
+        ) -> None:
             reporter.finished(trial.config["trial"]["name"], _error_text(trial))
 
     if stream is not None:
         cpus = int(ray.cluster_resources().get("CPU", 0))
         plural = "" if cpus == 1 else "s"
-        stream.write(f"sweep: {len(todo)} trials on Ray ({cpus} CPU{plural}, 1 per trial); run "
-                     f"directories under {out / 'runs'}\n")
+        stream.write(
+            f"sweep: {len(todo)} trials on Ray ({cpus} CPU{plural}, 1 per trial); run "
+            f"directories under {out / 'runs'}\n"
+        )
         stream.flush()
     logging.getLogger("ray").setLevel(logging.ERROR)  # e.g. Tune's notes on missing logs
     name = f"tune-{time.strftime('%Y%m%d-%H%M%S')}"
     tuner = tune.Tuner(
         tune.with_resources(_entry(), {"cpu": 1}),
-        param_space={"trial": tune.grid_search([t.as_dict() for t in todo]),
-                     "out": str(out), "cwd": os.getcwd()},
-        tune_config=tune.TuneConfig(trial_name_creator=_trial_name,
-                                    trial_dirname_creator=_trial_name,
-                                    reuse_actors=reuse_workers),
-        run_config=tune.RunConfig(storage_path=str(out / "ray"), name=name, verbose=0,
-                                  callbacks=[Progress()],
-                                  failure_config=tune.FailureConfig(max_failures=0)))
+        param_space={
+            "trial": tune.grid_search([t.as_dict() for t in todo]),
+            "out": str(out),
+            "cwd": os.getcwd(),
+        },
+        tune_config=tune.TuneConfig(
+            trial_name_creator=_trial_name,
+            trial_dirname_creator=_trial_name,
+            reuse_actors=reuse_workers,
+        ),
+        run_config=tune.RunConfig(
+            storage_path=str(out / "ray"),
+            name=name,
+            verbose=0,
+            callbacks=[Progress()],
+            failure_config=tune.FailureConfig(max_failures=0),
+        ),
+    )
     grid = tuner.fit()
     for result in grid:  # trials whose error no callback saw (the callback is best effort)
         if result.error is not None and result.config:
-            reporter.finished(result.config["trial"]["name"],
-                              f"{type(result.error).__name__}: {result.error}")
+            reporter.finished(
+                result.config["trial"]["name"], f"{type(result.error).__name__}: {result.error}"
+            )
     for trial in todo:  # Tune stopped early (interrupted): what never ran stays unrecorded
         if read_record(out, trial) is None and trial.name not in reporter.seen and stream:
             stream.write(printable(f"not run: {trial.label}\n"))

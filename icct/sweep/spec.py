@@ -37,11 +37,12 @@ from ..recipe import ALGOS, DistillConfig, TrainConfig
 
 KINDS = ("train", "distill", "pnt")
 PNT_DATASETS = ("lowdim", "scheduling", "taxi")  # icct.pnt.runs.dataset_names() (torch)
-PNT_SETTINGS: dict[str, type] = {"quick": bool, "epochs": int, "restarts": int,
-                                 "baselines": bool}
-_CROSSED = {"train": ("leaves", "features", "seeds"),
-            "distill": ("leaves", "features", "seeds"),
-            "pnt": ("datasets", "seeds")}
+PNT_SETTINGS: dict[str, type] = {"quick": bool, "epochs": int, "restarts": int, "baselines": bool}
+_CROSSED = {
+    "train": ("leaves", "features", "seeds"),
+    "distill": ("leaves", "features", "seeds"),
+    "pnt": ("datasets", "seeds"),
+}
 _SAFE = re.compile(r"[^A-Za-z0-9._-]+")
 
 
@@ -62,13 +63,17 @@ class Trial:
     label: str
 
     def as_dict(self) -> dict[str, Any]:
-        return {"kind": self.kind, "settings": self.settings, "name": self.name,
-                "group": self.group, "label": self.label}
+        return {
+            "kind": self.kind,
+            "settings": self.settings,
+            "name": self.name,
+            "group": self.group,
+            "label": self.label,
+        }
 
     @staticmethod
     def from_dict(data: dict[str, Any]) -> Trial:
-        return Trial(data["kind"], data["settings"], data["name"], data["group"],
-                     data["label"])
+        return Trial(data["kind"], data["settings"], data["name"], data["group"], data["label"])
 
 
 def parse_sweep(path: str | Path) -> list[Trial]:
@@ -90,8 +95,7 @@ def parse_doc(doc: dict[str, Any]) -> list[Trial]:
     tables: list[tuple[dict[str, Any], str]]
     if grids is None:
         tables = [({}, "the sweep")]
-    elif not isinstance(grids, list) or not grids or \
-            not all(isinstance(g, dict) for g in grids):
+    elif not isinstance(grids, list) or not grids or not all(isinstance(g, dict) for g in grids):
         raise SweepError("grid must be one or more [[grid]] tables")
     else:
         tables = [(g, f"grid {i + 1}") for i, g in enumerate(grids)]
@@ -100,8 +104,7 @@ def parse_doc(doc: dict[str, Any]) -> list[Trial]:
     for grid, where in tables:
         for trial in _grid({**doc, **grid}, where):
             if trial.name in seen:
-                raise SweepError(f"{where} repeats a trial of {seen[trial.name]} "
-                                 f"({trial.label})")
+                raise SweepError(f"{where} repeats a trial of {seen[trial.name]} ({trial.label})")
             seen[trial.name] = where
             trials.append(trial)
     return trials
@@ -115,8 +118,9 @@ def _grid(table: dict[str, Any], where: str) -> list[Trial]:
     if kind == "train" and table.get("actor") == "mlp":
         crossed = _without(table, crossed, ("leaves", "features"), "actor = 'mlp'", where)
     elif kind == "train" and table.get("algo") == "ppo":
-        crossed = _without(table, crossed, ("features",), "algo = 'ppo' (IDCT leaves are "
-                           "categorical)", where)
+        crossed = _without(
+            table, crossed, ("features",), "algo = 'ppo' (IDCT leaves are categorical)", where
+        )
     lists = {key: _list(table.pop(key, None), key, where) for key in crossed}
     if kind == "pnt":
         settings = _settings(table, PNT_SETTINGS, where, kind)
@@ -125,11 +129,13 @@ def _grid(table: dict[str, Any], where: str) -> list[Trial]:
         settings = _settings(table, _config_types(cls), where, kind)
         _check_env(settings, where)
         if kind == "train" and settings.get("algo", "sac") not in ALGOS:
-            raise SweepError(f"{where}: algo must be one of {', '.join(ALGOS)}, got "
-                             f"{_show(settings['algo'])}")
+            raise SweepError(
+                f"{where}: algo must be one of {', '.join(ALGOS)}, got {_show(settings['algo'])}"
+            )
         if kind == "distill" and "expert" not in settings:
-            raise SweepError(f"{where}: kind = 'distill' needs expert (a model file or "
-                             f"module:function)")
+            raise SweepError(
+                f"{where}: kind = 'distill' needs expert (a model file or module:function)"
+            )
     trials = []
     for values in itertools.product(*(lists[k] for k in crossed)):
         chosen = dict(zip(crossed, values, strict=True))
@@ -137,8 +143,9 @@ def _grid(table: dict[str, Any], where: str) -> list[Trial]:
     return trials
 
 
-def _without(table: dict[str, Any], crossed: tuple[str, ...], unused: tuple[str, ...],
-             what: str, where: str) -> tuple[str, ...]:
+def _without(
+    table: dict[str, Any], crossed: tuple[str, ...], unused: tuple[str, ...], what: str, where: str
+) -> tuple[str, ...]:
     """``crossed`` less the ``unused`` lists, which ``table`` must not give."""
     given = [k for k in unused if k in table]
     if given:
@@ -160,15 +167,19 @@ def _list(value: Any, key: str, where: str) -> list[Any]:
     if not value:
         raise SweepError(f"{where}: {key} is an empty list")
     for v in value:
-        ok = {"leaves": _whole(v) and v >= 1 and not v & (v - 1),
-              "features": v == "all" or (_whole(v) and v >= 0),
-              "seeds": _whole(v) and v >= 0,
-              "datasets": v in PNT_DATASETS}[key]
+        ok = {
+            "leaves": _whole(v) and v >= 1 and not v & (v - 1),
+            "features": v == "all" or (_whole(v) and v >= 0),
+            "seeds": _whole(v) and v >= 0,
+            "datasets": v in PNT_DATASETS,
+        }[key]
         if not ok:
-            want = {"leaves": "powers of two (1, 2, 4, 8, ...)",
-                    "features": "whole numbers >= 0 or 'all'",
-                    "seeds": "whole numbers >= 0",
-                    "datasets": ", ".join(PNT_DATASETS)}[key]
+            want = {
+                "leaves": "powers of two (1, 2, 4, 8, ...)",
+                "features": "whole numbers >= 0 or 'all'",
+                "seeds": "whole numbers >= 0",
+                "datasets": ", ".join(PNT_DATASETS),
+            }[key]
             raise SweepError(f"{where}: {key} must hold {want}, got {_show(v)}")
     if len(set(map(str, value))) < len(value):
         raise SweepError(f"{where}: {key} repeats a value: {_show(value)}")
@@ -187,16 +198,19 @@ def _config_types(cls: type) -> dict[str, Any]:
     return {f.name: hints[f.name] for f in fields(cls) if f.name not in skip}
 
 
-def _settings(table: dict[str, Any], types: dict[str, Any], where: str,
-              kind: str) -> dict[str, Any]:
+def _settings(
+    table: dict[str, Any], types: dict[str, Any], where: str, kind: str
+) -> dict[str, Any]:
     names = {"env_id": "env"}  # TOML key -> config field
     keys = {names.get(k, k): k for k in types}
     out: dict[str, Any] = {}
     for key, value in table.items():
         if key not in keys:
             allowed = sorted([*keys, *_CROSSED[kind]])
-            raise SweepError(f"{where}: unknown key {_show(key)} for kind = {kind!r} (known: "
-                             f"{', '.join(allowed)})")
+            raise SweepError(
+                f"{where}: unknown key {_show(key)} for kind = {kind!r} (known: "
+                f"{', '.join(allowed)})"
+            )
         name = keys[key]
         out[name] = _typed(value, types[name], key, where)
     if kind != "pnt" and "env_id" not in out:
@@ -213,11 +227,19 @@ def _typed(value: Any, hint: Any, key: str, where: str) -> Any:
             return list(value)
         raise SweepError(f"{where}: {key} must be a list of whole numbers, got {_show(value)}")
     number = _whole(value) or isinstance(value, float)
-    ok = {bool: isinstance(value, bool), str: isinstance(value, str), int: _whole(value),
-          float: number and math.isfinite(value)}.get(hint, False)
+    ok = {
+        bool: isinstance(value, bool),
+        str: isinstance(value, str),
+        int: _whole(value),
+        float: number and math.isfinite(value),
+    }.get(hint, False)
     if not ok:
-        want = {bool: "true or false", str: "a string", int: "a whole number",
-                float: "a finite number"}[hint]
+        want = {
+            bool: "true or false",
+            str: "a string",
+            int: "a whole number",
+            float: "a finite number",
+        }[hint]
         raise SweepError(f"{where}: {key} must be {want}, got {_show(value)}")
     return float(value) if hint is float else value
 
@@ -236,8 +258,9 @@ def _check_env(settings: dict[str, Any], where: str) -> None:
 
 def _trial(kind: str, settings: dict[str, Any]) -> Trial:
     key = json.dumps({"kind": kind, **settings}, sort_keys=True)
-    seedless = json.dumps({"kind": kind, **{k: v for k, v in settings.items()
-                                           if k != "seed"}}, sort_keys=True)
+    seedless = json.dumps(
+        {"kind": kind, **{k: v for k, v in settings.items() if k != "seed"}}, sort_keys=True
+    )
     digest = hashlib.sha256(key.encode()).hexdigest()[:8]
     group = hashlib.sha256(seedless.encode()).hexdigest()[:8]
     label = describe(kind, settings)

@@ -21,30 +21,38 @@ class Row(NamedTuple):
     params: int
 
 
-_IP = {"static": Row("ICCT-static", 984.0, 10.4, 32, 125),
-       1: Row("ICCT-1-feature", 1000.0, 0.0, 8, 45),
-       2: Row("ICCT-2-feature", 1000.0, 0.0, 4, 29),
-       3: Row("ICCT-3-feature", 1000.0, 0.0, 2, 17),
-       "l1": Row("ICCT-L1-sparse", 1000.0, 0.0, 4, 29),
-       "complete": Row("ICCT-complete", 1000.0, 0.0, 2, 13),
-       "mlp": Row("MLP-Max", 1000.0, 0.0, None, 67329)}
-_LL = {"static": Row("ICCT-static", 192.4, 10.7, 32, 157),
-       1: Row("ICCT-1-feature", 190.1, 13.7, 8, 69),
-       2: Row("ICCT-2-feature", 258.4, 7.0, 8, 101),
-       3: Row("ICCT-3-feature", 275.8, 1.5, 8, 133),
-       "l1": Row("ICCT-L1-sparse", 265.2, 4.3, 8, 165),
-       "complete": Row("ICCT-complete", 300.5, 1.2, 8, 165),
-       "mlp": Row("MLP-Max", 298.5, 0.7, None, 68610)}
-_LK = {"static": Row("ICCT-static", 374.2, 55.8, 16, 61),
-       1: Row("ICCT-1-feature", 437.6, 7.0, 16, 93),
-       2: Row("ICCT-2-feature", 458.5, 6.3, 16, 125),
-       3: Row("ICCT-3-feature", 448.8, 3.0, 16, 157),
-       "l1": Row("ICCT-L1-sparse", 465.5, 4.3, 16, 253),
-       "complete": Row("ICCT-complete", 476.6, 3.1, 16, 253),
-       "mlp": Row("MLP-Max", 478.2, 6.7, None, 69377)}
+_IP = {
+    "static": Row("ICCT-static", 984.0, 10.4, 32, 125),
+    1: Row("ICCT-1-feature", 1000.0, 0.0, 8, 45),
+    2: Row("ICCT-2-feature", 1000.0, 0.0, 4, 29),
+    3: Row("ICCT-3-feature", 1000.0, 0.0, 2, 17),
+    "l1": Row("ICCT-L1-sparse", 1000.0, 0.0, 4, 29),
+    "complete": Row("ICCT-complete", 1000.0, 0.0, 2, 13),
+    "mlp": Row("MLP-Max", 1000.0, 0.0, None, 67329),
+}
+_LL = {
+    "static": Row("ICCT-static", 192.4, 10.7, 32, 157),
+    1: Row("ICCT-1-feature", 190.1, 13.7, 8, 69),
+    2: Row("ICCT-2-feature", 258.4, 7.0, 8, 101),
+    3: Row("ICCT-3-feature", 275.8, 1.5, 8, 133),
+    "l1": Row("ICCT-L1-sparse", 265.2, 4.3, 8, 165),
+    "complete": Row("ICCT-complete", 300.5, 1.2, 8, 165),
+    "mlp": Row("MLP-Max", 298.5, 0.7, None, 68610),
+}
+_LK = {
+    "static": Row("ICCT-static", 374.2, 55.8, 16, 61),
+    1: Row("ICCT-1-feature", 437.6, 7.0, 16, 93),
+    2: Row("ICCT-2-feature", 458.5, 6.3, 16, 125),
+    3: Row("ICCT-3-feature", 448.8, 3.0, 16, 157),
+    "l1": Row("ICCT-L1-sparse", 465.5, 4.3, 16, 253),
+    "complete": Row("ICCT-complete", 476.6, 3.1, 16, 253),
+    "mlp": Row("MLP-Max", 478.2, 6.7, None, 69377),
+}
 TABLE_7_1: dict[str, dict[Any, Row]] = {
-    "icct/InvertedPendulum-v5": _IP, "InvertedPendulum-v5": _IP,
-    "icct/LunarLanderContinuous-v3": _LL, "icct/LaneKeeping500-v0": _LK,
+    "icct/InvertedPendulum-v5": _IP,
+    "InvertedPendulum-v5": _IP,
+    "icct/LunarLanderContinuous-v3": _LL,
+    "icct/LaneKeeping500-v0": _LK,
 }
 
 

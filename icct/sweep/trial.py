@@ -57,12 +57,25 @@ def base_record(trial: Trial, out: str | Path) -> dict[str, Any]:
         algo = "distill" if trial.kind == "distill" else s.get("algo", "sac")
     tree = not (trial.kind == "train" and s.get("actor") == "mlp") and trial.kind != "pnt"
     features = s.get("features", 2) if tree and algo != "ppo" else ""
-    return {"name": trial.name, "group": trial.group, "label": trial.label,
-            "kind": trial.kind, "env": env, "algo": algo,
-            "leaves": s.get("leaves", 4) if tree else "",
-            "features": "all" if features is None else features, "seed": s["seed"],
-            "steps": "", "return_ir": "", "return_torch": "", "active_parameters": "",
-            "seconds": "", "run_dir": str(run_dir(out, trial)), "status": "", "error": ""}
+    return {
+        "name": trial.name,
+        "group": trial.group,
+        "label": trial.label,
+        "kind": trial.kind,
+        "env": env,
+        "algo": algo,
+        "leaves": s.get("leaves", 4) if tree else "",
+        "features": "all" if features is None else features,
+        "seed": s["seed"],
+        "steps": "",
+        "return_ir": "",
+        "return_torch": "",
+        "active_parameters": "",
+        "seconds": "",
+        "run_dir": str(run_dir(out, trial)),
+        "status": "",
+        "error": "",
+    }
 
 
 def run_trial(trial: Trial, out: str | Path) -> dict[str, Any]:
@@ -101,11 +114,17 @@ def _run(trial: Trial, target: Path) -> dict[str, Any]:
         steps = summary["steps_trained"]
     final = summary["final"]
     if "ir" in final:
-        return {"steps": steps, "return_ir": _mean(final["ir"]),
-                "return_torch": _mean(final["torch"]),
-                "active_parameters": stats(load(target / "policy.json")).active_parameters}
-    return {"steps": steps, "return_torch": _mean(final["torch_float32"]),
-            "active_parameters": mlp_actor_parameters(target)}
+        return {
+            "steps": steps,
+            "return_ir": _mean(final["ir"]),
+            "return_torch": _mean(final["torch"]),
+            "active_parameters": stats(load(target / "policy.json")).active_parameters,
+        }
+    return {
+        "steps": steps,
+        "return_torch": _mean(final["torch_float32"]),
+        "active_parameters": mlp_actor_parameters(target),
+    }
 
 
 def _pnt(trial: Trial, target: Path) -> dict[str, Any]:
@@ -114,12 +133,22 @@ def _pnt(trial: Trial, target: Path) -> dict[str, Any]:
     from ..pnt.runs import train_run
 
     s = trial.settings
-    metrics = train_run(s["dataset"], s["seed"], target, quick=s.get("quick", False),
-                        epochs=s.get("epochs"), baselines=s.get("baselines", False),
-                        restarts=s.get("restarts"))
-    return {"leaves": 2 ** metrics["config"]["depth"], "steps": metrics["config"]["epochs"],
-            "return_ir": metrics["accuracy_ir"], "return_torch": metrics["accuracy"],
-            "active_parameters": stats(load(target / "policy.json")).active_parameters}
+    metrics = train_run(
+        s["dataset"],
+        s["seed"],
+        target,
+        quick=s.get("quick", False),
+        epochs=s.get("epochs"),
+        baselines=s.get("baselines", False),
+        restarts=s.get("restarts"),
+    )
+    return {
+        "leaves": 2 ** metrics["config"]["depth"],
+        "steps": metrics["config"]["epochs"],
+        "return_ir": metrics["accuracy_ir"],
+        "return_torch": metrics["accuracy"],
+        "active_parameters": stats(load(target / "policy.json")).active_parameters,
+    }
 
 
 def mlp_actor_parameters(target: Path) -> int:
@@ -148,6 +177,11 @@ def tune_entry(config: dict[str, Any]) -> dict[str, Any]:
     resolve as they do for ``icct distill``); reports the numeric columns to Tune."""
     os.chdir(config["cwd"])
     record = run_trial(Trial.from_dict(config["trial"]), config["out"])
-    return {"status_ok": record["status"] == "ok",
-            **{k: record[k] for k in ("return_ir", "return_torch", "seconds")
-               if isinstance(record[k], float)}}
+    return {
+        "status_ok": record["status"] == "ok",
+        **{
+            k: record[k]
+            for k in ("return_ir", "return_torch", "seconds")
+            if isinstance(record[k], float)
+        },
+    }

@@ -25,9 +25,17 @@ class EvaluationCallback(BaseCallback):
     ``restore_best`` puts back; with ``stop_return`` training stops at the first evaluation
     whose mean reaches it."""
 
-    def __init__(self, env_id: str, every: int, episodes: int, seed: int, total: int,
-                 stream: TextIO | None = sys.stderr, keep_best: bool = False,
-                 stop_return: float | None = None) -> None:
+    def __init__(
+        self,
+        env_id: str,
+        every: int,
+        episodes: int,
+        seed: int,
+        total: int,
+        stream: TextIO | None = sys.stderr,
+        keep_best: bool = False,
+        stop_return: float | None = None,
+    ) -> None:
         super().__init__()
         self.stop_return = stop_return
         self.env_id, self.every, self.episodes, self.seed = env_id, every, episodes, seed
@@ -62,8 +70,7 @@ class EvaluationCallback(BaseCallback):
     def _on_step(self) -> bool:
         if self.num_timesteps % self.every == 0:
             self.evaluate()
-            if self.stop_return is not None and self.evaluations[-1]["mean"] >= \
-                    self.stop_return:
+            if self.stop_return is not None and self.evaluations[-1]["mean"] >= self.stop_return:
                 self._progress()
                 return False
         self._progress()
@@ -111,6 +118,6 @@ class MedianSplits(BaseCallback):
             assert isinstance(self.model, OffPolicyAlgorithm)  # SAC, made by make_sac
             buffer = self.model.replay_buffer
             assert buffer is not None  # SAC makes it before learning starts
-            X = buffer.observations[:buffer.pos].reshape(buffer.pos, -1).astype(np.float64)
+            X = buffer.observations[: buffer.pos].reshape(buffer.pos, -1).astype(np.float64)
             median_splits(tree_of(self.model), X)
         return True

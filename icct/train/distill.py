@@ -111,8 +111,9 @@ class Task:
         low, high = (torch.as_tensor(v, dtype=u.dtype) for v in (self.low, self.high))
         return low + 0.5 * (torch.tanh(u) + 1.0) * (high - low)
 
-    def loss(self, tree: ICCT | IDCT, x: torch.Tensor, a: torch.Tensor,
-             w: torch.Tensor) -> torch.Tensor:
+    def loss(
+        self, tree: ICCT | IDCT, x: torch.Tensor, a: torch.Tensor, w: torch.Tensor
+    ) -> torch.Tensor:
         """Weighted mean squared error of the deployed output in units of the action range,
         or weighted cross-entropy of the expert's action."""
         if self.discrete:
@@ -127,8 +128,7 @@ class Task:
 def _new_tree(task: Task, config: DistillConfig) -> ICCT | IDCT:
     if task.discrete:
         return IDCT(task.n_inputs, task.n_actions, config.leaves, dtype=torch.float64)
-    return ICCT(task.n_inputs, task.n_outputs, config.leaves, config.features,
-                dtype=torch.float64)
+    return ICCT(task.n_inputs, task.n_outputs, config.leaves, config.features, dtype=torch.float64)
 
 
 def cart_routing(tree: ICCT | IDCT, task: Task, data: Dataset, seed: int) -> None:
@@ -139,8 +139,7 @@ def cart_routing(tree: ICCT | IDCT, task: Task, data: Dataset, seed: int) -> Non
     from sklearn.tree import DecisionTreeClassifier, DecisionTreeRegressor
 
     cls = DecisionTreeClassifier if task.discrete else DecisionTreeRegressor
-    cart = cls(max_depth=tree.depth, random_state=seed).fit(data.X, data.A,
-                                                             sample_weight=data.W)
+    cart = cls(max_depth=tree.depth, random_state=seed).fit(data.X, data.A, sample_weight=data.W)
     t = cart.tree_
     weight = torch.zeros_like(tree.node_weight)
     comparator = torch.zeros_like(tree.comparator)
@@ -172,8 +171,15 @@ def _leaf_of(tree: ICCT | IDCT, X: np.ndarray) -> np.ndarray:
     return tree.leaf_index(torch.as_tensor(X, dtype=torch.float64)).numpy() - tree.n_nodes
 
 
-def _fit_linear(X: np.ndarray, a: np.ndarray, u: np.ndarray, w: np.ndarray, low: float,
-                high: float, features: int | None) -> tuple[list[int], np.ndarray]:
+def _fit_linear(
+    X: np.ndarray,
+    a: np.ndarray,
+    u: np.ndarray,
+    w: np.ndarray,
+    low: float,
+    high: float,
+    features: int | None,
+) -> tuple[list[int], np.ndarray]:
     """(features, [bias, coefs]) of one leaf output: best subset by weighted least squares
     on the pre-tanh target, then Gauss-Newton on the deployed squared error."""
     m = X.shape[1]
@@ -186,8 +192,10 @@ def _fit_linear(X: np.ndarray, a: np.ndarray, u: np.ndarray, w: np.ndarray, low:
     else:  # greedy forward selection
         chosen: list[int] = []
         for _ in range(features):
-            best = min((j for j in range(m) if j not in chosen),
-                       key=lambda j: _lstsq(X[:, [*chosen, j]], u, sw)[1])
+            best = min(
+                (j for j in range(m) if j not in chosen),
+                key=lambda j: _lstsq(X[:, [*chosen, j]], u, sw)[1],
+            )
             chosen.append(best)
         subsets = [tuple(chosen)]
     fits = [(_lstsq(X[:, list(s)], u, sw), s) for s in subsets]
@@ -200,8 +208,9 @@ def _fit_linear(X: np.ndarray, a: np.ndarray, u: np.ndarray, w: np.ndarray, low:
 
     if len(X) > len(theta):
         polished = least_squares(residual, theta, method="lm", max_nfev=200 * len(theta))
-        if np.all(np.isfinite(polished.x)) and \
-                np.sum(polished.fun ** 2) <= np.sum(residual(theta) ** 2):
+        if np.all(np.isfinite(polished.x)) and np.sum(polished.fun**2) <= np.sum(
+            residual(theta) ** 2
+        ):
             theta = polished.x
     return list(subset), theta
 
@@ -222,15 +231,20 @@ def refit_leaves(tree: ICCT | IDCT, task: Task, data: Dataset) -> None:
             if isinstance(tree, IDCT):
                 if not rows.any():
                     continue
-                counts = np.bincount(data.A[rows].astype(np.int64), weights=data.W[rows],
-                                     minlength=task.n_actions) + 1e-3
+                counts = (
+                    np.bincount(
+                        data.A[rows].astype(np.int64),
+                        weights=data.W[rows],
+                        minlength=task.n_actions,
+                    )
+                    + 1e-3
+                )
                 tree.leaf_logits[li] = torch.as_tensor(np.log(counts / counts.sum()))
                 continue
             _refit_icct_leaf(tree, task, data, rows, li)
 
 
-def _refit_icct_leaf(tree: ICCT, task: Task, data: Dataset, rows: np.ndarray,
-                     li: int) -> None:
+def _refit_icct_leaf(tree: ICCT, task: Task, data: Dataset, rows: np.ndarray, li: int) -> None:
     e = tree.features
     if rows.sum() <= (e if e is not None else tree.n_inputs) + 1:
         return
@@ -263,21 +277,25 @@ def _dataset_loss(tree: ICCT | IDCT, task: Task, data: Dataset) -> float:
 
 
 def _tensors(data: Dataset) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    return (torch.as_tensor(data.X, dtype=torch.float64),
-            torch.as_tensor(data.A, dtype=torch.float64).reshape(len(data.X), -1)
-            if data.A.ndim > 1 else torch.as_tensor(data.A, dtype=torch.float64),
-            torch.as_tensor(data.W, dtype=torch.float64))
+    return (
+        torch.as_tensor(data.X, dtype=torch.float64),
+        torch.as_tensor(data.A, dtype=torch.float64).reshape(len(data.X), -1)
+        if data.A.ndim > 1
+        else torch.as_tensor(data.A, dtype=torch.float64),
+        torch.as_tensor(data.W, dtype=torch.float64),
+    )
 
 
-def _gradient_epochs(tree: ICCT | IDCT, task: Task, data: Dataset, config: DistillConfig,
-                     generator: torch.Generator) -> None:
+def _gradient_epochs(
+    tree: ICCT | IDCT, task: Task, data: Dataset, config: DistillConfig, generator: torch.Generator
+) -> None:
     x, a, w = _tensors(data)
     optimizer = torch.optim.Adam(tree.parameters(), lr=config.learning_rate)
     tree.train()
     for _ in range(config.epochs):
         order = torch.randperm(len(x), generator=generator)
         for start in range(0, len(x), config.batch_size):
-            rows = order[start:start + config.batch_size]
+            rows = order[start : start + config.batch_size]
             loss = task.loss(tree, x[rows], a[rows], w[rows])
             optimizer.zero_grad()
             loss.backward()
@@ -285,8 +303,9 @@ def _gradient_epochs(tree: ICCT | IDCT, task: Task, data: Dataset, config: Disti
     tree.eval()
 
 
-def fit_tree(task: Task, data: Dataset, config: DistillConfig,
-             seed: int) -> tuple[ICCT | IDCT, str]:
+def fit_tree(
+    task: Task, data: Dataset, config: DistillConfig, seed: int
+) -> tuple[ICCT | IDCT, str]:
     """A tree fit to ``data`` (module docstring, steps 1-3), float64, and which steps made
     the kept fit."""
     torch.manual_seed(seed)
@@ -308,6 +327,7 @@ def _act_of(expert: Expert) -> Any:
     def act(obs: np.ndarray) -> Any:
         out = expert.act(np.asarray(obs, dtype=np.float64).reshape(1, -1))[0]
         return int(out) if expert.discrete else out
+
     return act
 
 
@@ -329,8 +349,11 @@ def collect(env: gym.Env, act: Any, samples: int, first_seed: int) -> tuple[np.n
 
 def _labels(expert: Expert, task: Task, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     A = np.asarray(expert.act(X))
-    A = A.astype(np.float64).reshape(len(X)) if task.discrete else \
-        A.astype(np.float64).reshape(len(X), task.n_outputs)
+    A = (
+        A.astype(np.float64).reshape(len(X))
+        if task.discrete
+        else A.astype(np.float64).reshape(len(X), task.n_outputs)
+    )
     if expert.q_values is None:
         return A, np.ones(len(X))
     q = np.asarray(expert.q_values(X), dtype=np.float64)
@@ -343,9 +366,16 @@ def _tree_agent(tree: ICCT | IDCT, task: Task, config: DistillConfig) -> BaseAlg
     if task.discrete:
         agent: BaseAlgorithm = make_ppo(env, leaves=config.leaves, seed=config.seed)
     else:
-        agent = make_agent(TrainConfig(config.env_id, "sac", leaves=config.leaves,
-                                       features=config.features, seed=config.seed,
-                                       learning_starts=0))
+        agent = make_agent(
+            TrainConfig(
+                config.env_id,
+                "sac",
+                leaves=config.leaves,
+                features=config.features,
+                seed=config.seed,
+                learning_starts=0,
+            )
+        )
         policy = agent.policy
         assert isinstance(policy, ICCTSACPolicy)  # make_agent's tree SAC
         with torch.no_grad():  # start fine-tuning from a narrow Gaussian around the tree
@@ -376,8 +406,7 @@ class _FreezeActor(BaseCallback):
 
     def _on_step(self) -> bool:
         if self.num_timesteps == self.steps:
-            for g, scale in zip(self._actor_optimizer().param_groups, self.scales,
-                                strict=True):
+            for g, scale in zip(self._actor_optimizer().param_groups, self.scales, strict=True):
                 g["lr_scale"] = scale
         return True
 
@@ -392,8 +421,9 @@ class Round:
     record: dict[str, Any]
 
 
-def dagger(expert: Expert, env: gym.Env, task: Task, config: DistillConfig,
-           stream: TextIO | None = None) -> tuple[list[Round], Dataset]:
+def dagger(
+    expert: Expert, env: gym.Env, task: Task, config: DistillConfig, stream: TextIO | None = None
+) -> tuple[list[Round], Dataset]:
     """Every DAgger round (module docstring) and the aggregated dataset."""
     torch.manual_seed(config.seed)
     bar = Progress("distilling", config.iterations + 1, stream, unit="rounds")
@@ -407,9 +437,21 @@ def dagger(expert: Expert, env: gym.Env, task: Task, config: DistillConfig,
         policy = export_agent(agent, config.env_id)
         returns = rollout(policy, config.env_id, config.validation_episodes, VALIDATION_SEED)
         mean = sum(returns) / len(returns)
-        rounds.append(Round(tree, agent, policy, {
-            "step": it, "samples": len(data.X), "returns": returns, "mean": mean,
-            "loss": _dataset_loss(tree, task, data), "fit": how}))
+        rounds.append(
+            Round(
+                tree,
+                agent,
+                policy,
+                {
+                    "step": it,
+                    "samples": len(data.X),
+                    "returns": returns,
+                    "mean": mean,
+                    "loss": _dataset_loss(tree, task, data),
+                    "fit": how,
+                },
+            )
+        )
         bar.advance(f"validation {mean:.1f}")
         if it < config.iterations:
             X, begun = collect(env, _ir_act(policy, task), config.samples, seeds + episodes)
@@ -425,26 +467,34 @@ def check_distill(config: DistillConfig, run_dir: Path) -> tuple[gym.Env, Task, 
     if run_dir.exists() and not run_dir.is_dir():
         raise TrainError(f"run directory {str(run_dir)!r} exists and is not a directory")
     if (run_dir / "model.zip").exists():
-        raise TrainError(f"{str(run_dir)!r} already holds a run; choose another -o or "
-                         f"remove it")
+        raise TrainError(f"{str(run_dir)!r} already holds a run; choose another -o or remove it")
     env = make_env(config.env_id)
-    if not isinstance(env.observation_space, gym.spaces.Box) or \
-            len(env.observation_space.shape or ()) != 1:
-        raise TrainError(f"icct distills on flat Box observations, {config.env_id} has "
-                         f"{env.observation_space}")
+    if (
+        not isinstance(env.observation_space, gym.spaces.Box)
+        or len(env.observation_space.shape or ()) != 1
+    ):
+        raise TrainError(
+            f"icct distills on flat Box observations, {config.env_id} has {env.observation_space}"
+        )
     if not isinstance(env.action_space, gym.spaces.Box | gym.spaces.Discrete):
         raise TrainError(f"icct distills into Box or Discrete actions, not {env.action_space}")
     task = Task(env)
     if task.discrete and config.finetune:
         raise TrainError("--finetune runs SAC, which needs continuous (Box) actions")
     if config.features is not None and not task.discrete and config.features > task.n_inputs:
-        raise TrainError(f"features ({config.features}) exceeds the {task.n_inputs} "
-                         f"observation features of {config.env_id}")
+        raise TrainError(
+            f"features ({config.features}) exceeds the {task.n_inputs} "
+            f"observation features of {config.env_id}"
+        )
     return env, task, load_expert(config.expert, env)
 
 
-def distill_run(config: DistillConfig, run_dir: str | Path,
-                stream: TextIO | None = sys.stderr, threads: int | None = 1) -> dict[str, Any]:
+def distill_run(
+    config: DistillConfig,
+    run_dir: str | Path,
+    stream: TextIO | None = sys.stderr,
+    threads: int | None = 1,
+) -> dict[str, Any]:
     """Distill ``config.expert`` into a tree and write the run directory; returns the
     contents of evaluations.json. The expert and the settings are checked first.
     ``threads``: torch's intra-op threads, as for ``train_run`` (one is fastest here)."""
@@ -458,23 +508,25 @@ def distill_run(config: DistillConfig, run_dir: str | Path,
     seconds = time.perf_counter() - start
     best = max(reversed(rounds), key=lambda r: r.record["mean"])  # ties: the latest
     summary: dict[str, Any] = {
-        "config": asdict(config), "expert": expert.describe, "distill_seconds": seconds,
+        "config": asdict(config),
+        "expert": expert.describe,
+        "distill_seconds": seconds,
         "labelled_states": len(data.X),
-        "evaluations": [r.record for r in rounds], "best_round": best.record["step"],
+        "evaluations": [r.record for r in rounds],
+        "best_round": best.record["step"],
         "x_label": "DAgger round",
         "curve_label": f"IR policy ({config.validation_episodes} validation episodes)",
-        "viper_weights": expert.q_values is not None}
+        "viper_weights": expert.q_values is not None,
+    }
     agent = best.agent
     if config.finetune:
         agent, summary["finetune"] = _finetune(agent, config, best.record["mean"], stream)
     policy = export_agent(agent, config.env_id, metadata=run_metadata(config))
     final = final_returns(agent, policy, config.env_id, config.eval_episodes)
-    final["expert"] = run_episodes(config.env_id, _act_of(expert), config.eval_episodes,
-                                   EVAL_SEED)
+    final["expert"] = run_episodes(config.env_id, _act_of(expert), config.eval_episodes, EVAL_SEED)
     final["kept"] = _kept(final["ir"], final["expert"])
     summary["final"] = final
-    write_run(run_dir, agent, policy, {"config.json": asdict(config),
-                                       "evaluations.json": summary})
+    write_run(run_dir, agent, policy, {"config.json": asdict(config), "evaluations.json": summary})
     return summary
 
 
@@ -482,6 +534,7 @@ def _ir_act(policy: Policy, task: Task) -> Any:
     def act(obs: np.ndarray) -> Any:
         out = evaluate(policy, np.asarray(obs, dtype=np.float64).reshape(-1))
         return out if task.discrete else np.asarray(out, dtype=np.float32)
+
     return act
 
 
@@ -492,8 +545,9 @@ def _kept(ir: list[float], expert: list[float]) -> float | None:
     return (sum(ir) / len(ir)) / e if e > 0 else None
 
 
-def _finetune(agent: BaseAlgorithm, config: DistillConfig, before: float,
-              stream: TextIO | None) -> tuple[BaseAlgorithm, dict[str, Any]]:
+def _finetune(
+    agent: BaseAlgorithm, config: DistillConfig, before: float, stream: TextIO | None
+) -> tuple[BaseAlgorithm, dict[str, Any]]:
     """SAC fine-tuning (module docstring); the distilled agent back when it did not help."""
     saved = {k: v.clone() for k, v in agent.policy.state_dict().items()}
     start = time.perf_counter()
@@ -506,12 +560,15 @@ def _finetune(agent: BaseAlgorithm, config: DistillConfig, before: float,
 
     agent.learn(config.finetune, callback=[_FreezeActor(config.finetune // 2), _Bar()])
     after_policy = export_agent(agent, config.env_id)
-    returns = rollout(after_policy, config.env_id, config.validation_episodes,
-                      VALIDATION_SEED)
+    returns = rollout(after_policy, config.env_id, config.validation_episodes, VALIDATION_SEED)
     after = sum(returns) / len(returns)
     kept = after >= before
     if not kept:
         agent.policy.load_state_dict(saved)
-    return agent, {"steps": config.finetune, "seconds": time.perf_counter() - start,
-                   "validation_before": before, "validation_after": after,
-                   "kept_finetuned": kept}
+    return agent, {
+        "steps": config.finetune,
+        "seconds": time.perf_counter() - start,
+        "validation_before": before,
+        "validation_after": after,
+        "kept_finetuned": kept,
+    }

@@ -68,8 +68,9 @@ class Float64Tree:
         u = self.leaf_values(X)
         if self.discrete:
             return u.argmax(axis=1)
-        squashed = np.fromiter(map(math.tanh, u.reshape(-1).tolist()), dtype=np.float64,
-                               count=u.size).reshape(u.shape)
+        squashed = np.fromiter(
+            map(math.tanh, u.reshape(-1).tolist()), dtype=np.float64, count=u.size
+        ).reshape(u.shape)
         return self.low + 0.5 * (squashed + 1.0) * (self.high - self.low)
 
     def act(self, obs: Any) -> Any:
@@ -78,8 +79,9 @@ class Float64Tree:
         return int(out) if self.discrete else np.asarray(out, dtype=np.float32)
 
 
-def float64_returns(agent: BaseAlgorithm, policy: Policy, env_id: str, episodes: int,
-                    seed: int) -> tuple[list[float], int]:
+def float64_returns(
+    agent: BaseAlgorithm, policy: Policy, env_id: str, episodes: int, seed: int
+) -> tuple[list[float], int]:
     """Episode returns of the float64 copy on the given episode seeds, and how many of the
     observations it acted on were near a threshold of ``policy`` (where the IR may route
     differently)."""

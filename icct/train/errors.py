@@ -1,6 +1,5 @@
 """The error training, export and rollout raise on bad input (reported as a usage error)."""
 
-
 from ..errors import IcctError
 
 

@@ -49,8 +49,21 @@ POLICIES: dict[tuple[str, str], type[BasePolicy]] = {
     ("icct.train.sac", "ICCTSACPolicy"): ICCTSACPolicy,
     ("icct.train.ppo", "IDCTPolicy"): IDCTPolicy,
 }
-ACTIVATIONS = ("ReLU", "Tanh", "ELU", "LeakyReLU", "GELU", "SiLU", "Sigmoid", "Softplus",
-               "Identity", "Mish", "SELU", "CELU", "Hardtanh")
+ACTIVATIONS = (
+    "ReLU",
+    "Tanh",
+    "ELU",
+    "LeakyReLU",
+    "GELU",
+    "SiLU",
+    "Sigmoid",
+    "Softplus",
+    "Identity",
+    "Mish",
+    "SELU",
+    "CELU",
+    "Hardtanh",
+)
 _CLASS_TEXT = re.compile(r"<class '([\w.]+)'>$")
 _INIT_TEXT = re.compile(r"<function (\w+)\.__init__ at ")
 # Settings a policy takes that only matter for training it (never done here).
@@ -97,8 +110,10 @@ def _space(entry: Any, which: str) -> gym.spaces.Space:
             return gym.spaces.Discrete(int(entry["n"]), start=int(entry.get("start", 0)))
     except (KeyError, TypeError, ValueError) as exc:
         raise ExpertError(f"cannot read the expert's {which} space: {exc}") from None
-    raise ExpertError(f"the expert's {which} space is {kind or 'missing'}; icct distills "
-                      f"from Box or Discrete spaces")
+    raise ExpertError(
+        f"the expert's {which} space is {kind or 'missing'}; icct distills "
+        f"from Box or Discrete spaces"
+    )
 
 
 def _policy_class(entry: Any) -> type[BasePolicy]:
@@ -107,8 +122,10 @@ def _policy_class(entry: Any) -> type[BasePolicy]:
     key = (str(module), init.group(1) if init else "?")
     if key not in POLICIES:
         known = ", ".join(sorted({name for _, name in POLICIES}))
-        raise ExpertError(f"the expert's policy class is {key[0]}.{key[1]}; icct reads "
-                          f"{known} (SB3's MlpPolicy of SAC, TD3, PPO, A2C and DQN)")
+        raise ExpertError(
+            f"the expert's policy class is {key[0]}.{key[1]}; icct reads "
+            f"{known} (SB3's MlpPolicy of SAC, TD3, PPO, A2C and DQN)"
+        )
     return POLICIES[key]
 
 
@@ -121,14 +138,19 @@ def _setting(name: str, value: Any) -> Any:
         module, _, cls = match.group(1).rpartition(".")
         if module.startswith("torch.nn.modules") and cls in ACTIVATIONS:
             return getattr(nn, cls)
-    if match and name == "features_extractor_class" and \
-            match.group(1) == "stable_baselines3.common.torch_layers.FlattenExtractor":
+    if (
+        match
+        and name == "features_extractor_class"
+        and match.group(1) == "stable_baselines3.common.torch_layers.FlattenExtractor"
+    ):
         from stable_baselines3.common.torch_layers import FlattenExtractor
 
         return FlattenExtractor
     if name in ("activation_fn", "features_extractor_class"):
-        raise ExpertError(f"the expert's {name} is {value}; icct reads torch activations "
-                          f"({', '.join(ACTIVATIONS)}) and SB3's FlattenExtractor")
+        raise ExpertError(
+            f"the expert's {name} is {value}; icct reads torch activations "
+            f"({', '.join(ACTIVATIONS)}) and SB3's FlattenExtractor"
+        )
     return value
 
 
@@ -141,8 +163,10 @@ def _policy_kwargs(entry: Any) -> dict[str, Any]:
     kwargs = {k: _setting(k, v) for k, v in entry.items() if not k.startswith(":")}
     if pickled and any(isinstance(v, str) and v.startswith("<") for v in kwargs.values()):
         bad = next(k for k, v in kwargs.items() if isinstance(v, str) and v.startswith("<"))
-        raise ExpertError(f"the expert's policy setting {bad} is {kwargs[bad]}, which cannot "
-                          f"be read without unpickling it")
+        raise ExpertError(
+            f"the expert's policy setting {bad} is {kwargs[bad]}, which cannot "
+            f"be read without unpickling it"
+        )
     return {k: v for k, v in kwargs.items() if k not in _TRAINING_ONLY}
 
 
@@ -156,12 +180,16 @@ def load_sb3_policy(path: str | Path) -> tuple[BasePolicy, str]:
         with zipfile.ZipFile(path) as archive:
             names = set(archive.namelist())
             if not {"data", "policy.pth"} <= names:
-                raise ExpertError(f"{str(path)!r} is a zip file but not a stable-baselines3 "
-                                  f"model (no data and policy.pth in it)")
+                raise ExpertError(
+                    f"{str(path)!r} is a zip file but not a stable-baselines3 "
+                    f"model (no data and policy.pth in it)"
+                )
             data = json.loads(archive.read("data").decode())
     except (zipfile.BadZipFile, OSError) as exc:
-        raise ExpertError(f"{str(path)!r} is not a stable-baselines3 model file (a zip "
-                          f"written by model.save): {exc}") from None
+        raise ExpertError(
+            f"{str(path)!r} is not a stable-baselines3 model file (a zip "
+            f"written by model.save): {exc}"
+        ) from None
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise ExpertError(f"{str(path)!r} has an unreadable data entry: {exc}") from None
     if not isinstance(data, dict):
@@ -180,8 +208,10 @@ def load_sb3_policy(path: str | Path) -> tuple[BasePolicy, str]:
         # SB3 types the saved params as tensors; each entry is a module's state dict
         policy.load_state_dict(params["policy"])  # type: ignore[arg-type]
     except (TypeError, ValueError, KeyError, RuntimeError) as exc:
-        raise ExpertError(f"{str(path)!r}: cannot rebuild its {cls.__name__}: "
-                          f"{type(exc).__name__}: {str(exc).splitlines()[0]}") from None
+        raise ExpertError(
+            f"{str(path)!r}: cannot rebuild its {cls.__name__}: "
+            f"{type(exc).__name__}: {str(exc).splitlines()[0]}"
+        ) from None
     policy.set_training_mode(False)
     module = str(data["policy_class"].get("__module__"))
     algo = module.split(".")[1] if module.startswith("stable_baselines3.") else "icct"
@@ -194,18 +224,20 @@ def _check_sb3_spaces(policy: BasePolicy, env: gym.Env, path: str) -> None:
     obs, act = policy.observation_space, policy.action_space
     env_obs, env_act = env.observation_space, env.action_space
     if not isinstance(env_obs, gym.spaces.Box) or obs.shape != env_obs.shape:
-        raise ExpertError(f"expert {path!r} takes observations of shape {obs.shape}, the "
-                          f"environment gives {env_obs}")
+        raise ExpertError(
+            f"expert {path!r} takes observations of shape {obs.shape}, the "
+            f"environment gives {env_obs}"
+        )
     if isinstance(act, gym.spaces.Discrete) != isinstance(env_act, gym.spaces.Discrete):
         raise ExpertError(f"expert {path!r} acts in {act}, the environment in {env_act}")
     if isinstance(act, gym.spaces.Discrete):
         if act.n != env_act.n:  # type: ignore[attr-defined]
-            raise ExpertError(f"expert {path!r} has {act.n} actions, the environment "
-                              f"{env_act.n}")  # type: ignore[attr-defined]
+            raise ExpertError(f"expert {path!r} has {act.n} actions, the environment {env_act.n}")  # type: ignore[attr-defined]
         return
     assert isinstance(act, gym.spaces.Box) and isinstance(env_act, gym.spaces.Box)
-    if act.shape != env_act.shape or not (np.array_equal(act.low, env_act.low)
-                                          and np.array_equal(act.high, env_act.high)):
+    if act.shape != env_act.shape or not (
+        np.array_equal(act.low, env_act.low) and np.array_equal(act.high, env_act.high)
+    ):
         raise ExpertError(f"expert {path!r} acts in {act}, the environment in {env_act}")
 
 
@@ -220,6 +252,7 @@ def _sb3_expert(path: str, env: gym.Env) -> Expert:
 
     q_values = None
     if isinstance(policy, DQNPolicy):
+
         def q_values(X: np.ndarray) -> np.ndarray:
             with torch.no_grad():
                 return policy.q_net(torch.as_tensor(np.asarray(X, dtype=np.float32))).numpy()
@@ -236,8 +269,9 @@ def _import_function(spec: str) -> Callable[[np.ndarray], Any]:
     try:
         module = importlib.import_module(module_name)
     except Exception as exc:  # the user's module may fail in any way on import
-        raise ExpertError(f"cannot import {module_name!r} for expert {spec!r}: "
-                          f"{type(exc).__name__}: {exc}") from None
+        raise ExpertError(
+            f"cannot import {module_name!r} for expert {spec!r}: {type(exc).__name__}: {exc}"
+        ) from None
     fn: Any = module
     for part in attr.split("."):
         fn = getattr(fn, part, None)
@@ -260,25 +294,32 @@ def _function_expert(spec: str, env: gym.Env) -> Expert:
         try:
             out = np.asarray(fn(obs), dtype=np.float64)
         except Exception as exc:  # the user's function may fail in any way
-            raise ExpertError(f"expert {spec!r} failed on an observation: "
-                              f"{type(exc).__name__}: {exc}") from None
+            raise ExpertError(
+                f"expert {spec!r} failed on an observation: {type(exc).__name__}: {exc}"
+            ) from None
         if isinstance(space, gym.spaces.Discrete):
-            if out.shape not in ((), (1,)) or not float(out.reshape(-1)[0]).is_integer() or \
-                    not 0 <= out.reshape(-1)[0] < space.n:
-                raise ExpertError(f"expert {spec!r} returned {out.tolist()!r}; expected an "
-                                  f"action index in 0..{space.n - 1}")
+            if (
+                out.shape not in ((), (1,))
+                or not float(out.reshape(-1)[0]).is_integer()
+                or not 0 <= out.reshape(-1)[0] < space.n
+            ):
+                raise ExpertError(
+                    f"expert {spec!r} returned {out.tolist()!r}; expected an "
+                    f"action index in 0..{space.n - 1}"
+                )
             return out.reshape(())
         if out.shape != shape and not (out.size == 1 and shape == (1,)):
-            raise ExpertError(f"expert {spec!r} returned shape {out.shape}; the "
-                              f"environment's actions have shape {shape}")
+            raise ExpertError(
+                f"expert {spec!r} returned shape {out.shape}; the "
+                f"environment's actions have shape {shape}"
+            )
         if not np.all(np.isfinite(out)):
             raise ExpertError(f"expert {spec!r} returned a non-finite action {out.tolist()}")
         return out.reshape(shape)
 
     def act(X: np.ndarray) -> np.ndarray:
         rows = np.asarray(X, dtype=np.float64)
-        return np.stack([one(row) for row in rows]) if len(rows) else \
-            np.zeros((0, *shape))
+        return np.stack([one(row) for row in rows]) if len(rows) else np.zeros((0, *shape))
 
     obs, _ = env.reset(seed=0)
     act(np.asarray(obs, dtype=np.float64).reshape(1, -1))  # fail now, not mid-run

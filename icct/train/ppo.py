@@ -34,8 +34,9 @@ class TreeLogits(nn.Module):
 class IDCTPolicy(ActorCriticPolicy):
     """ActorCriticPolicy whose actor is an IDCT; ``tree_kwargs`` go to ``IDCT``."""
 
-    def __init__(self, *args: Any, tree_kwargs: dict[str, Any] | None = None,
-                 **kwargs: Any) -> None:
+    def __init__(
+        self, *args: Any, tree_kwargs: dict[str, Any] | None = None, **kwargs: Any
+    ) -> None:
         self.tree_kwargs = dict(tree_kwargs or {"leaves": 8})
         kwargs.setdefault("net_arch", {"pi": [], "vf": [64, 64]})
         super().__init__(*args, **kwargs)
@@ -44,24 +45,38 @@ class IDCTPolicy(ActorCriticPolicy):
         if not isinstance(self.action_space, gym.spaces.Discrete):
             raise TrainError(f"an IDCT needs a Discrete action space, got {self.action_space}")
         super()._build(lr_schedule)
-        tree = IDCT(self.mlp_extractor.latent_dim_pi, int(self.action_space.n),
-                    **self.tree_kwargs)
+        tree = IDCT(self.mlp_extractor.latent_dim_pi, int(self.action_space.n), **self.tree_kwargs)
         self.action_net = TreeLogits(tree)
         # SB3 types optimizer_class as the base Optimizer, whose constructor takes no lr
         self.optimizer = self.optimizer_class(  # type: ignore[call-arg]
-            self.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)
+            self.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs
+        )
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         return {**super()._get_constructor_parameters(), "tree_kwargs": self.tree_kwargs}
 
 
-def make_ppo(env: gym.Env, *, leaves: int, seed: int | None = None,
-             tree_kwargs: dict[str, Any] | None = None, **ppo_kwargs: Any) -> PPO:
+def make_ppo(
+    env: gym.Env,
+    *,
+    leaves: int,
+    seed: int | None = None,
+    tree_kwargs: dict[str, Any] | None = None,
+    **ppo_kwargs: Any,
+) -> PPO:
     """An SB3 PPO agent with an IDCT of ``leaves`` leaves."""
     if not isinstance(env.action_space, gym.spaces.Discrete):
-        raise TrainError(f"PPO with an IDCT needs a Discrete action space, "
-                         f"got {env.action_space}")
-    policy_kwargs = {"tree_kwargs": {"leaves": leaves, **(tree_kwargs or {})},
-                     **ppo_kwargs.pop("policy_kwargs", {})}
-    return PPO(IDCTPolicy, env, seed=seed, policy_kwargs=policy_kwargs, verbose=0,
-               device="cpu", **ppo_kwargs)
+        raise TrainError(f"PPO with an IDCT needs a Discrete action space, got {env.action_space}")
+    policy_kwargs = {
+        "tree_kwargs": {"leaves": leaves, **(tree_kwargs or {})},
+        **ppo_kwargs.pop("policy_kwargs", {}),
+    }
+    return PPO(
+        IDCTPolicy,
+        env,
+        seed=seed,
+        policy_kwargs=policy_kwargs,
+        verbose=0,
+        device="cpu",
+        **ppo_kwargs,
+    )

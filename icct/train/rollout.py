@@ -26,16 +26,22 @@ def check_fits(policy: Policy, env: gym.Env) -> None:
     """TrainError unless the policy's inputs/outputs match the environment's spaces."""
     n_obs = int(np.prod(env.observation_space.shape or (0,)))
     if len(policy.inputs) != n_obs:
-        raise TrainError(f"the policy has {len(policy.inputs)} inputs but the environment's "
-                         f"observations have {n_obs} numbers")
+        raise TrainError(
+            f"the policy has {len(policy.inputs)} inputs but the environment's "
+            f"observations have {n_obs} numbers"
+        )
     space = env.action_space
     if policy.is_discrete:
         if not isinstance(space, gym.spaces.Discrete) or int(space.n) != len(policy.actions or ()):
-            raise TrainError(f"the policy has {len(policy.actions or ())} discrete actions, "
-                             f"the environment's action space is {space}")
+            raise TrainError(
+                f"the policy has {len(policy.actions or ())} discrete actions, "
+                f"the environment's action space is {space}"
+            )
     elif not isinstance(space, gym.spaces.Box) or space.shape != (len(policy.outputs),):
-        raise TrainError(f"the policy has {len(policy.outputs)} continuous outputs, the "
-                         f"environment's action space is {space}")
+        raise TrainError(
+            f"the policy has {len(policy.outputs)} continuous outputs, the "
+            f"environment's action space is {space}"
+        )
 
 
 def check_names(policy: Policy, env: gym.Env, env_id: str) -> None:
@@ -49,15 +55,18 @@ def check_names(policy: Policy, env: gym.Env, env_id: str) -> None:
         return
     expected = tuple(inp.name for inp in schema.inputs)
     if policy.input_names != expected:
-        raise TrainError(f"the policy's inputs ({', '.join(policy.input_names)}) are not the "
-                         f"observation of {env_id} ({', '.join(expected)}), in that order")
+        raise TrainError(
+            f"the policy's inputs ({', '.join(policy.input_names)}) are not the "
+            f"observation of {env_id} ({', '.join(expected)}), in that order"
+        )
 
 
 Act = Callable[[np.ndarray], Any]
 
 
-def run_episodes(env_id: str, act: Act, episodes: int, seed: int = 0,
-                 check: Policy | None = None) -> list[float]:
+def run_episodes(
+    env_id: str, act: Act, episodes: int, seed: int = 0, check: Policy | None = None
+) -> list[float]:
     """The return of each of ``episodes`` episodes (reset seeds seed, seed+1, ...) when
     ``act`` maps each raw observation to the action; ``check`` is a policy whose shape
     (and, where the environment has a schema, input names) must fit the environment."""
@@ -66,9 +75,15 @@ def run_episodes(env_id: str, act: Act, episodes: int, seed: int = 0,
     return returns
 
 
-def _drive(env_id: str, act: Act, episodes: int, seed: int, check: Policy | None,
-           on_step: Callable[[int, int, np.ndarray, float], None],
-           returns: list[float]) -> None:
+def _drive(
+    env_id: str,
+    act: Act,
+    episodes: int,
+    seed: int,
+    check: Policy | None,
+    on_step: Callable[[int, int, np.ndarray, float], None],
+    returns: list[float],
+) -> None:
     if episodes < 1:
         raise TrainError(f"episodes must be at least 1, got {episodes}")
     env = make_env(env_id)
@@ -95,6 +110,7 @@ def _actor(policy: Policy) -> Act:
     def act(obs: np.ndarray) -> Any:
         action = evaluate(policy, np.asarray(obs, dtype=np.float64).reshape(-1))
         return action if policy.is_discrete else np.asarray(action, dtype=np.float32)
+
     return act
 
 
@@ -139,14 +155,19 @@ class Trace:
         """Returns, domain share and leaf coverage, as JSON values."""
         visits = self.leaf_visits()
         mean = sum(self.returns) / len(self.returns)
-        return {"env": self.env_id, "seed": self.seed, "episodes": len(self.returns),
-                "returns": list(self.returns), "mean_return": mean, "steps": self.steps,
-                "steps_outside_domain": self.outside,
-                "share_inside_domain": (self.steps - self.outside) / self.steps
-                if self.steps else 1.0,
-                "leaf_visits": {str(k): v for k, v in visits.items()},
-                "leaves_visited": sum(v > 0 for v in visits.values()),
-                "leaves": len(visits)}
+        return {
+            "env": self.env_id,
+            "seed": self.seed,
+            "episodes": len(self.returns),
+            "returns": list(self.returns),
+            "mean_return": mean,
+            "steps": self.steps,
+            "steps_outside_domain": self.outside,
+            "share_inside_domain": (self.steps - self.outside) / self.steps if self.steps else 1.0,
+            "leaf_visits": {str(k): v for k, v in visits.items()},
+            "leaves_visited": sum(v > 0 for v in visits.values()),
+            "leaves": len(visits),
+        }
 
     def csv(self) -> str:
         """One row per step: episode, step, the inputs, the outputs (or the action), the
@@ -161,18 +182,24 @@ class Trace:
                 out_cells = [_csv_cell(p.actions[int(self.outputs[t])])]  # type: ignore[index]
             else:
                 out_cells = [_number(v) for v in self.outputs[t]]
-            cells = [str(int(self.episode[t])), str(int(self.step[t])),
-                     *(_number(v) for v in self.inputs[t]), *out_cells,
-                     _number(self.reward[t]), str(int(self.leaf[t])),
-                     "true" if self.in_domain[t] else "false"]
+            cells = [
+                str(int(self.episode[t])),
+                str(int(self.step[t])),
+                *(_number(v) for v in self.inputs[t]),
+                *out_cells,
+                _number(self.reward[t]),
+                str(int(self.leaf[t])),
+                "true" if self.in_domain[t] else "false",
+            ]
             lines.append(",".join(cells))
         return "\n".join(lines) + "\n"
 
 
 def _number(v: float) -> str:
     v = float(v)
-    return repr(v) if math.isfinite(v) else ("nan" if math.isnan(v) else
-                                               ("inf" if v > 0 else "-inf"))
+    return (
+        repr(v) if math.isfinite(v) else ("nan" if math.isnan(v) else ("inf" if v > 0 else "-inf"))
+    )
 
 
 def _csv_cell(text: str) -> str:
@@ -191,8 +218,15 @@ def record(policy: Policy, env_id: str, episodes: int, seed: int = 0) -> Trace:
     act = _actor(policy)
     rows: list[tuple[int, int, np.ndarray, float]] = []
     trace = Trace(policy, env_id, seed)
-    _drive(env_id, act, episodes, seed, policy,
-           lambda e, s, x, r: rows.append((e, s, x, r)), trace.returns)
+    _drive(
+        env_id,
+        act,
+        episodes,
+        seed,
+        policy,
+        lambda e, s, x, r: rows.append((e, s, x, r)),
+        trace.returns,
+    )
     n = len(policy.inputs)
     X = np.array([r[2] for r in rows], dtype=np.float64).reshape(-1, n)
     trace.episode = np.array([r[0] for r in rows], dtype=np.intp)

@@ -47,35 +47,61 @@ def make_agent(config: TrainConfig) -> BaseAlgorithm:
     env = make_env(config.env_id)
     n_inputs = int(env.observation_space.shape[0]) if env.observation_space.shape else 0
     if config.features is not None and config.features > n_inputs:
-        raise TrainError(f"features ({config.features}) exceeds the {n_inputs} observation "
-                         f"features of {config.env_id}")
+        raise TrainError(
+            f"features ({config.features}) exceeds the {n_inputs} observation "
+            f"features of {config.env_id}"
+        )
     tree = {"gumbel": config.gumbel}
     try:
         if config.algo == "ppo":
             n_steps = min(2048, config.steps)
-            ppo: dict[str, Any] = {"learning_rate": config.learning_rate, "n_steps": n_steps,
-                                   "batch_size": min(config.batch_size, n_steps)}
+            ppo: dict[str, Any] = {
+                "learning_rate": config.learning_rate,
+                "n_steps": n_steps,
+                "batch_size": min(config.batch_size, n_steps),
+            }
             if config.actor == "mlp":
                 return PPO("MlpPolicy", env, seed=config.seed, device="cpu", verbose=0, **ppo)
             return make_ppo(env, leaves=config.leaves, seed=config.seed, tree_kwargs=tree, **ppo)
         if not isinstance(env.action_space, gym.spaces.Box):
-            raise TrainError(f"SAC needs a continuous (Box) action space, got "
-                             f"{env.action_space}")
-        sac = {"learning_starts": config.learning_starts, "batch_size": config.batch_size,
-               "learning_rate": config.learning_rate, "gradient_steps": config.gradient_steps,
-               "ent_coef": f"auto_{config.ent_coef_init}",
-               "target_entropy": "auto" if config.target_entropy is None
-               else config.target_entropy}
+            raise TrainError(f"SAC needs a continuous (Box) action space, got {env.action_space}")
+        sac = {
+            "learning_starts": config.learning_starts,
+            "batch_size": config.batch_size,
+            "learning_rate": config.learning_rate,
+            "gradient_steps": config.gradient_steps,
+            "ent_coef": f"auto_{config.ent_coef_init}",
+            "target_entropy": "auto" if config.target_entropy is None else config.target_entropy,
+        }
         if config.actor == "mlp":
-            return SAC("MlpPolicy", env, seed=config.seed, device="cpu", verbose=0,
-                       policy_kwargs={"net_arch": {"pi": [256, 256], "qf": list(config.critic)}},
-                       **{**SAC_DEFAULTS, **sac})
+            return SAC(
+                "MlpPolicy",
+                env,
+                seed=config.seed,
+                device="cpu",
+                verbose=0,
+                policy_kwargs={"net_arch": {"pi": [256, 256], "qf": list(config.critic)}},
+                **{**SAC_DEFAULTS, **sac},
+            )
         lr = config.learning_rate
         scales = {"nodes": (config.node_lr or lr) / lr, "leaves": (config.leaf_lr or lr) / lr}
-        return make_sac(env, leaves=config.leaves, features=config.features, seed=config.seed,
-                        tree_kwargs={**tree, "l1": config.l1, "alpha": config.alpha_init,
-                                     "tau": config.argmax_tau, "credit": config.credit},
-                        log_std=config.log_std, lr_scales=scales, critic=config.critic, **sac)
+        return make_sac(
+            env,
+            leaves=config.leaves,
+            features=config.features,
+            seed=config.seed,
+            tree_kwargs={
+                **tree,
+                "l1": config.l1,
+                "alpha": config.alpha_init,
+                "tau": config.argmax_tau,
+                "credit": config.credit,
+            },
+            log_std=config.log_std,
+            lr_scales=scales,
+            critic=config.critic,
+            **sac,
+        )
     except ValueError as exc:
         raise TrainError(str(exc)) from None
 
@@ -84,12 +110,15 @@ def _check_new_run_dir(run_dir: Path) -> None:
     if run_dir.exists() and not run_dir.is_dir():
         raise TrainError(f"run directory {str(run_dir)!r} exists and is not a directory")
     if (run_dir / "model.zip").exists():
-        raise TrainError(f"{str(run_dir)!r} already holds a run; choose another -o or "
-                         f"remove it")
+        raise TrainError(f"{str(run_dir)!r} already holds a run; choose another -o or remove it")
 
 
-def train_run(config: TrainConfig, run_dir: str | Path, stream: TextIO | None = sys.stderr,
-              threads: int | None = 1) -> dict[str, Any]:
+def train_run(
+    config: TrainConfig,
+    run_dir: str | Path,
+    stream: TextIO | None = sys.stderr,
+    threads: int | None = 1,
+) -> dict[str, Any]:
     """Train, then write the run directory; returns the contents of evaluations.json.
 
     ``threads``: torch's intra-op threads for the run (None: leave as is). One is fastest
@@ -101,10 +130,16 @@ def train_run(config: TrainConfig, run_dir: str | Path, stream: TextIO | None = 
     if threads is not None:
         torch.set_num_threads(threads)
     agent = make_agent(config)
-    callback = EvaluationCallback(config.env_id, min(config.eval_every, config.steps),
-                                  config.validation_episodes, VALIDATION_SEED, config.steps,
-                                  stream, keep_best=config.keep_best,
-                                  stop_return=config.stop_return)
+    callback = EvaluationCallback(
+        config.env_id,
+        min(config.eval_every, config.steps),
+        config.validation_episodes,
+        VALIDATION_SEED,
+        config.steps,
+        stream,
+        keep_best=config.keep_best,
+        stop_return=config.stop_return,
+    )
     callbacks: list[BaseCallback] = [callback]
     if config.split_init == "median" and config.algo == "sac" and config.actor == "tree":
         callbacks.insert(0, MedianSplits(config.learning_starts))
@@ -120,36 +155,45 @@ def train_run(config: TrainConfig, run_dir: str | Path, stream: TextIO | None = 
         "evaluations": callback.evaluations,
         "curve_label": f"validation episodes (seeds {VALIDATION_SEED}+), float32 model",
         "kept_step": kept if kept is not None else int(agent.num_timesteps),
-        "final": {"torch_float32": torch_returns(agent, config.env_id,
-                                                 config.eval_episodes)},
+        "final": {"torch_float32": torch_returns(agent, config.env_id, config.eval_episodes)},
     }
     policy = None
     if config.actor == "tree":
         policy = export_agent(agent, config.env_id, metadata=run_metadata(config))
-        summary["final"] = final_returns(agent, policy, config.env_id, config.eval_episodes,
-                                         summary["final"]["torch_float32"])
-    write_run(run_dir, agent, policy, {"config.json": asdict(config),
-                                       "evaluations.json": summary})
+        summary["final"] = final_returns(
+            agent, policy, config.env_id, config.eval_episodes, summary["final"]["torch_float32"]
+        )
+    write_run(run_dir, agent, policy, {"config.json": asdict(config), "evaluations.json": summary})
     return summary
 
 
-def final_returns(agent: BaseAlgorithm, policy: Policy, env_id: str, episodes: int,
-                  float32: list[float] | None = None) -> dict[str, Any]:
+def final_returns(
+    agent: BaseAlgorithm,
+    policy: Policy,
+    env_id: str,
+    episodes: int,
+    float32: list[float] | None = None,
+) -> dict[str, Any]:
     """The final comparison on the evaluation seeds: the float64 copy of the torch tree
     (``torch``), the IR policy through the reference evaluator (``ir``), how many
     observations the float64 copy acted on were within 1e-9 of a threshold
     (``near_threshold_steps``: only there can the two differ), and, when given, the returns
     of the float32 model that was trained (``torch_float32``)."""
     double, near = float64_returns(agent, policy, env_id, episodes, EVAL_SEED)
-    final = {"torch": double, "ir": rollout(policy, env_id, episodes, EVAL_SEED),
-             "near_threshold_steps": near, "torch_dtype": "float64"}
+    final = {
+        "torch": double,
+        "ir": rollout(policy, env_id, episodes, EVAL_SEED),
+        "near_threshold_steps": near,
+        "torch_dtype": "float64",
+    }
     if float32 is not None:
         final["torch_float32"] = float32
     return final
 
 
-def write_run(run_dir: Path, agent: BaseAlgorithm, policy: Policy | None,
-              files: dict[str, Any]) -> None:
+def write_run(
+    run_dir: Path, agent: BaseAlgorithm, policy: Policy | None, files: dict[str, Any]
+) -> None:
     """``model.zip``, ``policy.json`` (when there is a tree) and the JSON ``files`` written
     into a staging directory and then moved into ``run_dir``, and the learning curve of
     ``files["evaluations.json"]``: an interrupted run leaves no half-written file."""
@@ -184,23 +228,38 @@ def plot_learning_curve(summary: dict[str, Any], out: Path) -> None:
     evals = summary["evaluations"]
     steps = [e["step"] for e in evals]
     fig, ax = plt.subplots(figsize=(6, 3.5), dpi=100)
-    ax.plot(steps, [e["mean"] for e in evals], marker="o",
-            label=summary.get("curve_label", "float32 model (deterministic)"))
-    ax.fill_between(steps, [min(e["returns"]) for e in evals],
-                    [max(e["returns"]) for e in evals], alpha=0.25)
+    ax.plot(
+        steps,
+        [e["mean"] for e in evals],
+        marker="o",
+        label=summary.get("curve_label", "float32 model (deterministic)"),
+    )
+    ax.fill_between(
+        steps, [min(e["returns"]) for e in evals], [max(e["returns"]) for e in evals], alpha=0.25
+    )
     final = summary["final"]
     at = summary.get("kept_step", steps[-1] if steps else 0)
     kept = " (kept checkpoint)" if steps and at != steps[-1] else ""
-    for key, label, marker in (("ir", f"IR policy, evaluation episodes{kept}", "x"),
-                               ("expert", "expert, evaluation episodes", "+")):
+    for key, label, marker in (
+        ("ir", f"IR policy, evaluation episodes{kept}", "x"),
+        ("expert", "expert, evaluation episodes", "+"),
+    ):
         if final.get(key) and steps:
-            ax.scatter([at], [sum(final[key]) / len(final[key])], marker=marker,
-                       color="black", zorder=3, label=label)
+            ax.scatter(
+                [at],
+                [sum(final[key]) / len(final[key])],
+                marker=marker,
+                color="black",
+                zorder=3,
+                label=label,
+            )
     config = summary["config"]
-    what = f"a {config['leaves']}-leaf tree" if config.get("actor", "tree") == "tree" \
-        else "an MLP"
-    ax.set(xlabel=summary.get("x_label", "environment steps"), ylabel="evaluation return",
-           title=f"{config['env_id']}: {config.get('algo', 'distill')} with {what}")
+    what = f"a {config['leaves']}-leaf tree" if config.get("actor", "tree") == "tree" else "an MLP"
+    ax.set(
+        xlabel=summary.get("x_label", "environment steps"),
+        ylabel="evaluation return",
+        title=f"{config['env_id']}: {config.get('algo', 'distill')} with {what}",
+    )
     ax.legend(loc="lower right")
     fig.tight_layout()
     fig.savefig(out)
@@ -211,8 +270,10 @@ def load_config(run_dir: str | Path) -> TrainConfig:
     """The TrainConfig of a run; TrainError when ``run_dir`` is not a run directory."""
     path = Path(run_dir) / "config.json"
     if not (Path(run_dir) / "model.zip").is_file() or not path.is_file():
-        raise TrainError(f"{str(run_dir)!r} is not a run directory (expected config.json "
-                         f"and model.zip from 'icct train')")
+        raise TrainError(
+            f"{str(run_dir)!r} is not a run directory (expected config.json "
+            f"and model.zip from 'icct train')"
+        )
     try:
         data = json.loads(path.read_text())
         known = {f.name for f in fields(TrainConfig)}
@@ -236,13 +297,18 @@ def export_run(run_dir: str | Path) -> Policy:
         from ..recipe import DistillConfig
 
         known = {f.name for f in fields(DistillConfig)}
-        return export_agent(agent, config.env_id, metadata=run_metadata(
-            DistillConfig(**{k: v for k, v in raw.items() if k in known})))
+        return export_agent(
+            agent,
+            config.env_id,
+            metadata=run_metadata(DistillConfig(**{k: v for k, v in raw.items() if k in known})),
+        )
     return export_agent(agent, config.env_id, metadata=run_metadata(config))
 
 
-def torch_returns(agent: BaseAlgorithm, env_id: str, episodes: int,
-                  seed: int = EVAL_SEED) -> list[float]:
+def torch_returns(
+    agent: BaseAlgorithm, env_id: str, episodes: int, seed: int = EVAL_SEED
+) -> list[float]:
     """Deterministic episode returns of the torch agent on the given episode seeds."""
-    return run_episodes(env_id, lambda obs: agent.predict(obs, deterministic=True)[0],
-                        episodes, seed)
+    return run_episodes(
+        env_id, lambda obs: agent.predict(obs, deterministic=True)[0], episodes, seed
+    )

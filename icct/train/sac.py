@@ -32,18 +32,26 @@ from .errors import TrainError
 
 # The reference scripts' shared SAC settings (notes/reference-code.md); batch size and
 # learning_starts are per environment there (InvertedPendulum: 1024 and 10k).
-SAC_DEFAULTS: dict[str, Any] = {"learning_rate": 5e-4, "batch_size": 256, "tau": 0.01,
-                                "gamma": 0.99, "train_freq": 1, "gradient_steps": 1,
-                                "learning_starts": 1000, "buffer_size": 1_000_000,
-                                "ent_coef": "auto"}
+SAC_DEFAULTS: dict[str, Any] = {
+    "learning_rate": 5e-4,
+    "batch_size": 256,
+    "tau": 0.01,
+    "gamma": 0.99,
+    "train_freq": 1,
+    "gradient_steps": 1,
+    "learning_starts": 1000,
+    "buffer_size": 1_000_000,
+    "ent_coef": "auto",
+}
 NODE_PARAMETERS = ("node_weight", "comparator", "alpha", "leaf_selector")
 
 
 class ICCTActor(Actor):
     """An SB3 SAC actor whose mean and log-std come from an ICCT."""
 
-    def __init__(self, *args: Any, tree_kwargs: dict[str, Any], log_std: str = "leaf",
-                 **kwargs: Any) -> None:
+    def __init__(
+        self, *args: Any, tree_kwargs: dict[str, Any], log_std: str = "leaf", **kwargs: Any
+    ) -> None:
         if kwargs.get("use_sde"):
             raise TrainError("an ICCT actor does not support gSDE (use_sde)")
         if log_std not in LOG_STDS:
@@ -92,16 +100,23 @@ class ICCTSACPolicy(SACPolicy):
 
     actor: ICCTActor  # built by make_actor
 
-    def __init__(self, *args: Any, tree_kwargs: dict[str, Any] | None = None,
-                 log_std: str = "leaf", lr_scales: dict[str, float] | None = None,
-                 **kwargs: Any) -> None:
+    def __init__(
+        self,
+        *args: Any,
+        tree_kwargs: dict[str, Any] | None = None,
+        log_std: str = "leaf",
+        lr_scales: dict[str, float] | None = None,
+        **kwargs: Any,
+    ) -> None:
         self.tree_kwargs = dict(tree_kwargs or {"leaves": 4, "features": 2})
         self.log_std = log_std
         self.lr_scales = {"nodes": 1.0, "leaves": 1.0, **(lr_scales or {})}
         for name, scale in self.lr_scales.items():
             if name not in ("nodes", "leaves") or not scale > 0:
-                raise TrainError(f"learning-rate scales are positive factors for 'nodes' and "
-                                 f"'leaves', got {name!r}: {scale!r}")
+                raise TrainError(
+                    f"learning-rate scales are positive factors for 'nodes' and "
+                    f"'leaves', got {name!r}: {scale!r}"
+                )
         kwargs.setdefault("net_arch", {"pi": [], "qf": [256, 256]})
         super().__init__(*args, **kwargs)
         if self.actor.tree.l1 > 0:
@@ -112,8 +127,14 @@ class ICCTSACPolicy(SACPolicy):
         groups = self.actor.parameter_groups()
         # SB3 types optimizer_class as the base Optimizer, whose constructor takes no lr
         self.actor.optimizer = self.optimizer_class(  # type: ignore[call-arg]
-            [{"params": groups[name], "lr_scale": self.lr_scales[name]} for name in groups
-             if groups[name]], lr=lr_schedule(1), **self.optimizer_kwargs)
+            [
+                {"params": groups[name], "lr_scale": self.lr_scales[name]}
+                for name in groups
+                if groups[name]
+            ],
+            lr=lr_schedule(1),
+            **self.optimizer_kwargs,
+        )
         # SB3 sets every group's lr to its schedule before each update; the hooks apply
         # the factors around each optimizer step only.
         self.actor.optimizer.register_step_pre_hook(lambda opt, *_: _scale_lr(opt, True))
@@ -121,12 +142,17 @@ class ICCTSACPolicy(SACPolicy):
 
     def make_actor(self, features_extractor: Any = None) -> ICCTActor:
         actor_kwargs = self._update_features_extractor(self.actor_kwargs, features_extractor)
-        return ICCTActor(**actor_kwargs, tree_kwargs=self.tree_kwargs,
-                         log_std=self.log_std).to(self.device)
+        return ICCTActor(**actor_kwargs, tree_kwargs=self.tree_kwargs, log_std=self.log_std).to(
+            self.device
+        )
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
-        return {**super()._get_constructor_parameters(), "tree_kwargs": self.tree_kwargs,
-                "log_std": self.log_std, "lr_scales": self.lr_scales}
+        return {
+            **super()._get_constructor_parameters(),
+            "tree_kwargs": self.tree_kwargs,
+            "log_std": self.log_std,
+            "lr_scales": self.lr_scales,
+        }
 
     def _add_l1_gradient(self, *_: Any) -> None:
         """ICCT-L1-sparse: the actor step also descends the routing-weighted L1 penalty."""
@@ -134,14 +160,23 @@ class ICCTSACPolicy(SACPolicy):
         penalty = tree.l1_penalty()
         if penalty.requires_grad:
             (grad,) = torch.autograd.grad(penalty, tree.leaf_weight)
-            tree.leaf_weight.grad = grad if tree.leaf_weight.grad is None \
-                else tree.leaf_weight.grad + grad
+            tree.leaf_weight.grad = (
+                grad if tree.leaf_weight.grad is None else tree.leaf_weight.grad + grad
+            )
 
 
-def make_sac(env: gym.Env, *, leaves: int, features: int | None, seed: int | None = None,
-             tree_kwargs: dict[str, Any] | None = None, log_std: str = "leaf",
-             lr_scales: dict[str, float] | None = None, critic: tuple[int, ...] = (256, 256),
-             **sac_kwargs: Any) -> SAC:
+def make_sac(
+    env: gym.Env,
+    *,
+    leaves: int,
+    features: int | None,
+    seed: int | None = None,
+    tree_kwargs: dict[str, Any] | None = None,
+    log_std: str = "leaf",
+    lr_scales: dict[str, float] | None = None,
+    critic: tuple[int, ...] = (256, 256),
+    **sac_kwargs: Any,
+) -> SAC:
     """An SB3 SAC agent with an ICCT actor of ``leaves`` leaves and ``features``-feature
     leaves (None: complete), a critic with ``critic`` hidden units, the other settings from
     ``SAC_DEFAULTS``."""
@@ -149,8 +184,19 @@ def make_sac(env: gym.Env, *, leaves: int, features: int | None, seed: int | Non
         raise TrainError(f"SAC needs a continuous (Box) action space, got {env.action_space}")
     tree = {"leaves": leaves, "features": features, **(tree_kwargs or {})}
     settings = {**SAC_DEFAULTS, **sac_kwargs}
-    policy_kwargs = {"tree_kwargs": tree, "log_std": log_std, "lr_scales": lr_scales,
-                     "net_arch": {"pi": [], "qf": list(critic)},
-                     **settings.pop("policy_kwargs", {})}
-    return SAC(ICCTSACPolicy, env, seed=seed, policy_kwargs=policy_kwargs, verbose=0,
-               device="cpu", **settings)
+    policy_kwargs = {
+        "tree_kwargs": tree,
+        "log_std": log_std,
+        "lr_scales": lr_scales,
+        "net_arch": {"pi": [], "qf": list(critic)},
+        **settings.pop("policy_kwargs", {}),
+    }
+    return SAC(
+        ICCTSACPolicy,
+        env,
+        seed=seed,
+        policy_kwargs=policy_kwargs,
+        verbose=0,
+        device="cpu",
+        **settings,
+    )

@@ -31,8 +31,11 @@ def test_info_json_has_the_documented_keys(capsys: pytest.CaptureFixture[str]) -
     doc = json.loads(out)
     p, s = load(PENDULUM), stats(load(PENDULUM))
     assert code == 0
-    assert {k: doc[k] for k in ("depth", "leaves", "splits")} == \
-        {"depth": s.depth, "leaves": s.leaves, "splits": s.splits}
+    assert {k: doc[k] for k in ("depth", "leaves", "splits")} == {
+        "depth": s.depth,
+        "leaves": s.leaves,
+        "splits": s.splits,
+    }
     assert doc["inputs"] == list(p.input_names) and doc["outputs"] == ["force"]
     assert doc["actions"] is None and doc["features_used"] == list(s.features_used)
     lane = json.loads(run(capsys, "info", LANE, "--json")[1])
@@ -58,16 +61,27 @@ def test_eval_json_equals_the_evaluator(capsys: pytest.CaptureFixture[str]) -> N
     assert lines[0] == "node 0: pole_angle = 0.05 <= 0.013 is false -> node 4"
     assert lines[-1] == f"force = {float(evaluate(p, x)[0])!r} N"
     lane = load(LANE)
-    code, out, _ = run(capsys, "eval", LANE, "--input",
-                       "headway=10,left_gap=30,speed=20,driver_style=0.5", "--json")
+    code, out, _ = run(
+        capsys,
+        "eval",
+        LANE,
+        "--input",
+        "headway=10,left_gap=30,speed=20,driver_style=0.5",
+        "--json",
+    )
     doc = json.loads(out)
     assert doc["action"] == lane.actions[evaluate(lane, [10, 30, 20, 0.5])]
 
 
 def test_eval_out_of_domain_and_nan(capsys: pytest.CaptureFixture[str]) -> None:
-    code, out, _ = run(capsys, "eval", PENDULUM, "--input",
-                       "cart_position=5,pole_angle=nan,cart_velocity=0,pole_angular_velocity=0",
-                       "--json")
+    code, out, _ = run(
+        capsys,
+        "eval",
+        PENDULUM,
+        "--input",
+        "cart_position=5,pole_angle=nan,cart_velocity=0,pole_angular_velocity=0",
+        "--json",
+    )
     doc = json.loads(out)
     assert code == 0 and doc["in_domain"] is False
     assert doc["leaf"] == leaf_index(load(PENDULUM), [5.0, np.nan, 0.0, 0.0])
@@ -75,11 +89,13 @@ def test_eval_out_of_domain_and_nan(capsys: pytest.CaptureFixture[str]) -> None:
     assert code == 0 and "outside the declared domain" in out
 
 
-def test_prune_writes_an_equivalent_policy(tmp_path: Path,
-                                           capsys: pytest.CaptureFixture[str]) -> None:
+def test_prune_writes_an_equivalent_policy(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     target = tmp_path / "pruned.json"
-    code, out, _ = run(capsys, "prune", PENDULUM, "--domain", "pole_angle=0.02:",
-                       "-o", str(target), "--json")
+    code, out, _ = run(
+        capsys, "prune", PENDULUM, "--domain", "pole_angle=0.02:", "-o", str(target), "--json"
+    )
     summary = json.loads(out)
     got = load(target)
     assert code == 0
@@ -93,10 +109,12 @@ def test_prune_to_stdout(capsys: pytest.CaptureFixture[str]) -> None:
 
 
 def test_specialize_equals_evaluating_with_the_fixed_value(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     target = tmp_path / "person.json"
-    code, _, _ = run(capsys, "specialize", LANE, "--fix", "driver_style=0.5", "--prune",
-                     "-o", str(target))
+    code, _, _ = run(
+        capsys, "specialize", LANE, "--fix", "driver_style=0.5", "--prune", "-o", str(target)
+    )
     got, lane = load(target), load(LANE)
     assert code == 0 and got.input_names == ("headway", "left_gap", "speed")
     X = np.random.default_rng(0).uniform([0, 0, 0], [100, 100, 40], (500, 3))
@@ -109,8 +127,7 @@ BAD = [
     ("not json", ["info", "{PYPROJECT}"], "invalid JSON"),
     ("unknown input", ["eval", PENDULUM, "--input", "speed=1"], "unknown input 'speed'"),
     ("missing input", ["eval", PENDULUM, "--input", "pole_angle=0"], "missing values"),
-    ("not a number", ["eval", PENDULUM, "--input", POINT.replace("0.05", "abc")],
-     "not a number"),
+    ("not a number", ["eval", PENDULUM, "--input", POINT.replace("0.05", "abc")], "not a number"),
     ("bad pair", ["eval", PENDULUM, "--input", "pole_angle"], "name=value"),
     ("twice", ["eval", PENDULUM, "--input", POINT + ",pole_angle=1"], "given twice"),
     ("bad box", ["prune", PENDULUM, "--domain", "pole_angle=1"], "lo:hi"),
@@ -126,8 +143,9 @@ BAD = [
 
 
 @pytest.mark.parametrize(("argv", "fragment"), [b[1:] for b in BAD], ids=[b[0] for b in BAD])
-def test_bad_input_gives_one_line_and_status_2(argv: list[str], fragment: str, tmp_path: Path,
-                                               capsys: pytest.CaptureFixture[str]) -> None:
+def test_bad_input_gives_one_line_and_status_2(
+    argv: list[str], fragment: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     pyproject = str(Path(__file__).resolve().parents[2] / "pyproject.toml")
     argv = [a.replace("{PYPROJECT}", pyproject) for a in argv]
     target = tmp_path / "out.json"
@@ -141,7 +159,8 @@ def test_bad_input_gives_one_line_and_status_2(argv: list[str], fragment: str, t
 
 
 def test_invalid_policy_file_error_names_file_and_json_path(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     doc = json.loads(Path(PENDULUM).read_text())
     doc["nodes"][1]["split"]["feature"] = 9
     bad = tmp_path / "bad.json"
@@ -157,8 +176,9 @@ def test_failed_write_leaves_no_file(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert not target.parent.exists()
 
 
-def test_existing_output_is_untouched_on_error(tmp_path: Path,
-                                               capsys: pytest.CaptureFixture[str]) -> None:
+def test_existing_output_is_untouched_on_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     target = tmp_path / "out.json"
     target.write_text("keep me")
     code, _, _ = run(capsys, "specialize", PENDULUM, "--fix", "nope=1", "-o", str(target))
@@ -171,17 +191,16 @@ def test_console_script_runs_without_traceback() -> None:
     assert exe is not None, "the icct console script is installed with the project"
     ok = subprocess.run([exe, "info", PENDULUM, "--json"], capture_output=True, text=True)
     assert ok.returncode == 0 and json.loads(ok.stdout)["leaves"] == 4
-    bad = subprocess.run([exe, "eval", PENDULUM, "--input", "x=1"], capture_output=True,
-                         text=True)
+    bad = subprocess.run([exe, "eval", PENDULUM, "--input", "x=1"], capture_output=True, text=True)
     assert bad.returncode == 2 and bad.stderr.startswith("icct: error:")
     assert "Traceback" not in bad.stderr
-    debug = subprocess.run([exe, "--debug", "eval", PENDULUM, "--input", "x=1"],
-                           capture_output=True, text=True)
+    debug = subprocess.run(
+        [exe, "--debug", "eval", PENDULUM, "--input", "x=1"], capture_output=True, text=True
+    )
     assert debug.returncode != 0 and "Traceback" in debug.stderr
 
 
-def test_eval_csv_equals_the_evaluator(tmp_path: Path,
-                                       capsys: pytest.CaptureFixture[str]) -> None:
+def test_eval_csv_equals_the_evaluator(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     p = load(PENDULUM)
     rng = np.random.default_rng(1)
     X = rng.uniform(-0.3, 0.3, (50, 4))
@@ -203,16 +222,20 @@ def test_eval_csv_equals_the_evaluator(tmp_path: Path,
     assert rows[1][6] == "false"
 
 
-@pytest.mark.parametrize(("content", "fragment"), [
-    ("", "empty file"),
-    ("cart_position,pole_angle\n0,0\n", "missing columns"),
-    ("cart_position,pole_angle,cart_velocity,pole_angular_velocity,pole_angle\n", "twice"),
-    ("cart_position,pole_angle,cart_velocity,pole_angular_velocity,t\n", "unknown input"),
-    ("cart_position,pole_angle,cart_velocity,pole_angular_velocity\n0,0,x,0\n", "line 2"),
-    ("cart_position,pole_angle,cart_velocity,pole_angular_velocity\n0,0,0\n", "3 cells"),
-])
-def test_eval_csv_errors(content: str, fragment: str, tmp_path: Path,
-                         capsys: pytest.CaptureFixture[str]) -> None:
+@pytest.mark.parametrize(
+    ("content", "fragment"),
+    [
+        ("", "empty file"),
+        ("cart_position,pole_angle\n0,0\n", "missing columns"),
+        ("cart_position,pole_angle,cart_velocity,pole_angular_velocity,pole_angle\n", "twice"),
+        ("cart_position,pole_angle,cart_velocity,pole_angular_velocity,t\n", "unknown input"),
+        ("cart_position,pole_angle,cart_velocity,pole_angular_velocity\n0,0,x,0\n", "line 2"),
+        ("cart_position,pole_angle,cart_velocity,pole_angular_velocity\n0,0,0\n", "3 cells"),
+    ],
+)
+def test_eval_csv_errors(
+    content: str, fragment: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     src = tmp_path / "in.csv"
     src.write_text(content)
     target = tmp_path / "out.csv"
@@ -226,7 +249,8 @@ def test_eval_needs_exactly_one_source(capsys: pytest.CaptureFixture[str]) -> No
 
 
 def test_eval_csv_skips_bom_and_blank_lines_and_counts_real_lines(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     src = tmp_path / "in.csv"
     names = "cart_position,pole_angle,cart_velocity,pole_angular_velocity"
     src.write_text("\ufeff" + names + "\n\n0,0,0,0\n\n", encoding="utf-8")
@@ -238,14 +262,21 @@ def test_eval_csv_skips_bom_and_blank_lines_and_counts_real_lines(
 
 
 def test_debug_anywhere_shows_the_traceback_and_keeps_status_2(
-        capsys: pytest.CaptureFixture[str]) -> None:
+    capsys: pytest.CaptureFixture[str],
+) -> None:
     code, _, err = run(capsys, "info", "/nonexistent.json", "--debug")
-    assert code == 2 and "Traceback" in err and err.rstrip().endswith(
-        "icct: error: cannot read policy file '/nonexistent.json': No such file or directory")
+    assert (
+        code == 2
+        and "Traceback" in err
+        and err.rstrip().endswith(
+            "icct: error: cannot read policy file '/nonexistent.json': No such file or directory"
+        )
+    )
 
 
 def test_a_bug_is_reported_in_one_line_with_its_own_status(
-        monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
     import icct.cli
     import icct.cli.ir_commands
 
@@ -259,25 +290,34 @@ def test_a_bug_is_reported_in_one_line_with_its_own_status(
 
 
 def test_errors_stay_on_one_line_whatever_the_names(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     from icct.ir import ConstantLeaf, Input, Output, Policy, dump
-    p = Policy("p", [Input("a\u2028b"), Input("c\x0bd"), Input("e\nf")], [Output("y")],
-               [ConstantLeaf([0.0])])
+
+    p = Policy(
+        "p",
+        [Input("a\u2028b"), Input("c\x0bd"), Input("e\nf")],
+        [Output("y")],
+        [ConstantLeaf([0.0])],
+    )
     dump(p, tmp_path / "p.json")
     code, _, err = run(capsys, "eval", str(tmp_path / "p.json"), "--input", "z=1")
     assert code == 2 and len(err.splitlines()) == 1 and "\\u2028" in err
 
 
 def test_policy_without_inputs_evaluates_with_an_empty_spec(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     from icct.ir import ConstantLeaf, Output, Policy, dump
+
     dump(Policy("c", [], [Output("y")], [ConstantLeaf([4.0])]), tmp_path / "c.json")
     code, out, _ = run(capsys, "eval", str(tmp_path / "c.json"), "--input", "", "--json")
     assert code == 0 and json.loads(out)["outputs"] == {"y": 4.0}
 
 
 def test_output_files_keep_mode_follow_symlinks_and_name_the_given_path(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     target = tmp_path / "out.json"
     target.write_text("old")
     target.chmod(0o644)
@@ -289,37 +329,62 @@ def test_output_files_keep_mode_follow_symlinks_and_name_the_given_path(
     link.symlink_to(real)
     assert run(capsys, "prune", PENDULUM, "-o", str(link))[0] == 0
     assert link.is_symlink() and load(real).name == "inverted_pendulum"
-    for bad, says in ((str(tmp_path), f"cannot write {str(tmp_path)!r}: is a directory"),
-                      ("", "cannot write: empty output path")):
+    for bad, says in (
+        (str(tmp_path), f"cannot write {str(tmp_path)!r}: is a directory"),
+        ("", "cannot write: empty output path"),
+    ):
         code, _, err = run(capsys, "prune", PENDULUM, "-o", bad)
         assert code == 2 and says in err, err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["link.json", "out.json", "real.json"]
 
 
-@pytest.mark.parametrize("argv", [
-    ["eval", PENDULUM, "--input", POINT, "-o", "x.csv"],
-    ["eval", PENDULUM, "--input", POINT.replace("0.05", "5_0")],
-])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["eval", PENDULUM, "--input", POINT, "-o", "x.csv"],
+        ["eval", PENDULUM, "--input", POINT.replace("0.05", "5_0")],
+    ],
+)
 def test_more_bad_arguments(argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:
     code, _, err = run(capsys, *argv)
     assert code == 2 and err.startswith("icct: error:")
 
 
 def test_specialize_prune_and_prune_simplify_do_what_they_say(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     lane = load(LANE)
     plain, pruned = tmp_path / "plain.json", tmp_path / "pruned.json"
     run(capsys, "specialize", LANE, "--fix", "driver_style=0.5", "-o", str(plain))
-    code, out, _ = run(capsys, "specialize", LANE, "--fix", "driver_style=0.5", "--prune",
-                       "-o", str(pruned), "--json")
+    code, out, _ = run(
+        capsys,
+        "specialize",
+        LANE,
+        "--fix",
+        "driver_style=0.5",
+        "--prune",
+        "-o",
+        str(pruned),
+        "--json",
+    )
     assert code == 0 and json.loads(out)["inputs_after"] == ["headway", "left_gap", "speed"]
     assert load(plain) == specialize(lane, {"driver_style": 0.5})
     assert load(pruned) == simplify(prune(load(plain)))
     assert len(load(pruned).nodes) < len(load(plain).nodes)
     from icct.ir import ConstantLeaf, Input, Output, Policy, Split, dump
-    twins = Policy("t", [Input("x", low=0.0, high=1.0), Input("w")], [Output("y")],
-                   [Split(1, "<=", 0.0, 1, 2), ConstantLeaf([1.0]),
-                    Split(0, "<=", 5.0, 3, 4), ConstantLeaf([1.0]), ConstantLeaf([2.0])])
+
+    twins = Policy(
+        "t",
+        [Input("x", low=0.0, high=1.0), Input("w")],
+        [Output("y")],
+        [
+            Split(1, "<=", 0.0, 1, 2),
+            ConstantLeaf([1.0]),
+            Split(0, "<=", 5.0, 3, 4),
+            ConstantLeaf([1.0]),
+            ConstantLeaf([2.0]),
+        ],
+    )
     dump(twins, tmp_path / "twins.json")
     target = tmp_path / "ps.json"
     for extra, nodes in (([], 3), (["--simplify"], 1)):
@@ -342,14 +407,19 @@ def test_spec_syntax_details(capsys: pytest.CaptureFixture[str]) -> None:
     assert code == 2 and "empty entry" in err
 
 
-def test_eval_csv_flags_and_discrete_actions(tmp_path: Path,
-                                             capsys: pytest.CaptureFixture[str]) -> None:
+def test_eval_csv_flags_and_discrete_actions(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     lane = load(LANE)
     rng = np.random.default_rng(2)
     X = rng.uniform([-10, 0, 0, -1.5], [110, 100, 40, 1.5], (80, 4))
     src = tmp_path / "in.csv"
-    src.write_text(",".join(lane.input_names) + "\n" +
-                   "\n".join(",".join(repr(float(v)) for v in row) for row in X) + "\n")
+    src.write_text(
+        ",".join(lane.input_names)
+        + "\n"
+        + "\n".join(",".join(repr(float(v)) for v in row) for row in X)
+        + "\n"
+    )
     code, out, _ = run(capsys, "eval", LANE, "--csv", str(src))
     rows = [r.split(",") for r in out.splitlines()[1:]]
     assert code == 0
@@ -358,9 +428,11 @@ def test_eval_csv_flags_and_discrete_actions(tmp_path: Path,
     assert 0 < sum(r[6] == "true" for r in rows) < len(rows)
 
 
-def test_eval_csv_refuses_ambiguous_result_columns(tmp_path: Path,
-                                                   capsys: pytest.CaptureFixture[str]) -> None:
+def test_eval_csv_refuses_ambiguous_result_columns(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     from icct.ir import ConstantLeaf, Input, Output, Policy, dump
+
     dump(Policy("p", [Input("leaf")], [Output("y")], [ConstantLeaf([0.0])]), tmp_path / "p.json")
     (tmp_path / "in.csv").write_text("leaf\n1\n")
     code, _, err = run(capsys, "eval", str(tmp_path / "p.json"), "--csv", str(tmp_path / "in.csv"))
@@ -369,15 +441,18 @@ def test_eval_csv_refuses_ambiguous_result_columns(tmp_path: Path,
 
 def test_output_to_a_fifo_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     import os
+
     fifo = tmp_path / "fifo"
     os.mkfifo(fifo)
     code, _, err = run(capsys, "prune", PENDULUM, "-o", str(fifo))
     assert code == 2 and "not a regular file" in err and not fifo.is_file()
 
 
-def test_new_output_files_get_the_umask_mode(tmp_path: Path,
-                                             capsys: pytest.CaptureFixture[str]) -> None:
+def test_new_output_files_get_the_umask_mode(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     import os
+
     old = os.umask(0o027)
     try:
         assert run(capsys, "prune", PENDULUM, "-o", str(tmp_path / "new.json"))[0] == 0

@@ -37,17 +37,47 @@ def _one_error(code: int, out: str, err: str) -> None:
     assert out == ""
 
 
-@pytest.mark.parametrize("text", ["1e999", "-1e400", "١", "٣.٥", "1_0", " 5", "Infinity",
-                                  "INF", "NaN", "0x10", "1e", "", "+", "--1", "1.2.3",
-                                  "５"])
+@pytest.mark.parametrize(
+    "text",
+    [
+        "1e999",
+        "-1e400",
+        "١",
+        "٣.٥",
+        "1_0",
+        " 5",
+        "Infinity",
+        "INF",
+        "NaN",
+        "0x10",
+        "1e",
+        "",
+        "+",
+        "--1",
+        "1.2.3",
+        "５",
+    ],
+)
 def test_command_line_numbers_refuse_what_files_refuse(text: str) -> None:
     with pytest.raises(ValueError):
         parse_number(text, "x")
 
 
-@pytest.mark.parametrize(("text", "value"), [
-    ("2", 2.0), ("-0.5", -0.5), (".5", 0.5), ("5.", 5.0), ("1e-3", 1e-3), ("+1E+2", 100.0),
-    ("inf", math.inf), ("-inf", -math.inf), ("+inf", math.inf), ("1e-400", 0.0)])
+@pytest.mark.parametrize(
+    ("text", "value"),
+    [
+        ("2", 2.0),
+        ("-0.5", -0.5),
+        (".5", 0.5),
+        ("5.", 5.0),
+        ("1e-3", 1e-3),
+        ("+1E+2", 100.0),
+        ("inf", math.inf),
+        ("-inf", -math.inf),
+        ("+inf", math.inf),
+        ("1e-400", 0.0),
+    ],
+)
 def test_command_line_numbers_read_what_files_read(text: str, value: float) -> None:
     assert parse_number(text, "x") == value
 
@@ -67,8 +97,10 @@ def test_ranges_take_infinite_ends_as_unbounded_as_toml_does() -> None:
 
 
 def test_box_with_infinite_ends_equals_the_property_file_domain(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     from icct.ir import load
+
     assert parse_box(load(PENDULUM), "pole_angle=-inf:0.1") == {"pole_angle": (None, 0.1)}
     code, cli, _ = run(capsys, "bounds", PENDULUM, "--box", "pole_angle=-inf:inf", "--json")
     assert code == 0
@@ -76,24 +108,27 @@ def test_box_with_infinite_ends_equals_the_property_file_domain(
     assert json.loads(cli) == json.loads(plain)
 
 
-@pytest.mark.parametrize("argv", [
-    ["eval", PENDULUM, "--input", POINT.replace("0.05", "1e999")],
-    ["eval", PENDULUM, "--input", POINT.replace("0.05", "٠.٠٥")],
-    ["bounds", PENDULUM, "--box", "pole_angle=1e999:"],
-    ["robustness", PENDULUM, "--point", POINT, "--allowed", "force=٠:"],
-    ["switching", PENDULUM, "--top", "٣"],
-    ["switching", PENDULUM, "--top", "1_0"],
-    ["render", PENDULUM, "--format", "paragraph", "--precision", "١"],
-    ["robustness", PENDULUM, "--point", POINT, "--allowed", "0:"],
-    ["robustness", LANE, "--point", LANE_POINT, "--allowed", "x=0:"],
-    ["robustness", PENDULUM, "--point", POINT, "--allowed", "force=0:",
-     "--features", ""],
-    ["train", "--env", "CartPole-v1", "--features", "2", "--l1", "0.1", "-o", "X"],
-    ["train", "--env", "CartPole-v1", "--lr", "nan", "-o", "X"],
-    ["train", "--env", "CartPole-v1", "--seed", "-1", "-o", "X"],
-])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["eval", PENDULUM, "--input", POINT.replace("0.05", "1e999")],
+        ["eval", PENDULUM, "--input", POINT.replace("0.05", "٠.٠٥")],
+        ["bounds", PENDULUM, "--box", "pole_angle=1e999:"],
+        ["robustness", PENDULUM, "--point", POINT, "--allowed", "force=٠:"],
+        ["switching", PENDULUM, "--top", "٣"],
+        ["switching", PENDULUM, "--top", "1_0"],
+        ["render", PENDULUM, "--format", "paragraph", "--precision", "١"],
+        ["robustness", PENDULUM, "--point", POINT, "--allowed", "0:"],
+        ["robustness", LANE, "--point", LANE_POINT, "--allowed", "x=0:"],
+        ["robustness", PENDULUM, "--point", POINT, "--allowed", "force=0:", "--features", ""],
+        ["train", "--env", "CartPole-v1", "--features", "2", "--l1", "0.1", "-o", "X"],
+        ["train", "--env", "CartPole-v1", "--lr", "nan", "-o", "X"],
+        ["train", "--env", "CartPole-v1", "--seed", "-1", "-o", "X"],
+    ],
+)
 def test_bad_numbers_and_options_exit_2_naming_the_option(
-        argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:
+    argv: list[str], capsys: pytest.CaptureFixture[str]
+) -> None:
     code, out, err = run(capsys, *argv)
     _one_error(code, out, err)
     for api in ("min_perturbation", "features=None", "reachable_actions"):
@@ -101,11 +136,13 @@ def test_bad_numbers_and_options_exit_2_naming_the_option(
 
 
 @pytest.mark.parametrize("n", [1, 2])
-def test_counts_are_singular_or_plural(n: int, tmp_path: Path,
-                                       capsys: pytest.CaptureFixture[str]) -> None:
+def test_counts_are_singular_or_plural(
+    n: int, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     props = tmp_path / "p.toml"
-    props.write_text("".join(f'[[property]]\nname = "p{k}"\nguarantee = "force <= 3"\n'
-                             for k in range(n)))
+    props.write_text(
+        "".join(f'[[property]]\nname = "p{k}"\nguarantee = "force <= 3"\n' for k in range(n))
+    )
     code, out, _ = run(capsys, "verify", PENDULUM, str(props))
     assert code == 0
     assert f"{n} {'property' if n == 1 else 'properties'} from" in out
@@ -121,19 +158,22 @@ def _chain(levels: int) -> Policy:
 
 @pytest.mark.parametrize("fmt", ["svg", "png"])
 def test_a_picture_of_a_5000_level_tree_is_refused_quickly(
-        fmt: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    fmt: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     dump(_chain(5000), tmp_path / "deep.json")
     out = tmp_path / f"deep.{fmt}"
     start = time.perf_counter()
-    code, stdout, err = run(capsys, "render", str(tmp_path / "deep.json"), "--format", fmt,
-                            "-o", str(out))
+    code, stdout, err = run(
+        capsys, "render", str(tmp_path / "deep.json"), "--format", fmt, "-o", str(out)
+    )
     assert time.perf_counter() - start < 10
     _one_error(code, stdout, err)
     assert "10,001 nodes" in err and "1,023" in err and not out.exists()
 
 
 def test_the_text_forms_of_a_5000_level_tree_still_work(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     dump(_chain(5000), tmp_path / "deep.json")
     code, out, _ = run(capsys, "render", str(tmp_path / "deep.json"), "--format", "rules")
     assert code == 0 and out.count("\nrule ") == 5001
@@ -146,27 +186,42 @@ def _closed_pipe_run(*argv: str) -> subprocess.CompletedProcess[bytes]:
     os.close(read_end)
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     try:
-        return subprocess.run([sys.executable, "-c", "import sys; from icct.cli import main; "
-                               "sys.exit(main())", *argv], stdout=write_end,
-                              stderr=subprocess.PIPE, env=env, timeout=120, check=False)
+        return subprocess.run(
+            [
+                sys.executable,
+                "-c",
+                "import sys; from icct.cli import main; sys.exit(main())",
+                *argv,
+            ],
+            stdout=write_end,
+            stderr=subprocess.PIPE,
+            env=env,
+            timeout=120,
+            check=False,
+        )
     finally:
         os.close(write_end)
 
 
-@pytest.mark.parametrize("argv", [["info", PENDULUM], ["info", PENDULUM, "--json"],
-                                  ["render", PENDULUM, "--format", "png"],
-                                  ["verify", PENDULUM, str(ROOT / "examples" /
-                                                           "inverted_pendulum.props.toml")]])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["info", PENDULUM],
+        ["info", PENDULUM, "--json"],
+        ["render", PENDULUM, "--format", "png"],
+        ["verify", PENDULUM, str(ROOT / "examples" / "inverted_pendulum.props.toml")],
+    ],
+)
 def test_a_closed_pipe_ends_quietly(argv: list[str]) -> None:
     done = _closed_pipe_run(*argv)
     assert done.stderr == b"" and done.returncode == 141
 
 
 def test_a_long_expression_is_quoted_around_the_error_only(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     props = tmp_path / "p.toml"
-    props.write_text('[[property]]\nname = "p"\nguarantee = "' + "force + " * 1000
-                     + 'nope <= 3"\n')
+    props.write_text('[[property]]\nname = "p"\nguarantee = "' + "force + " * 1000 + 'nope <= 3"\n')
     code, out, err = run(capsys, "verify", PENDULUM, str(props))
     _one_error(code, out, err)
     assert "unknown name 'nope'" in err and len(err) < 600
@@ -174,7 +229,8 @@ def test_a_long_expression_is_quoted_around_the_error_only(
 
 
 def test_switching_on_a_domain_up_to_the_largest_double_prints_no_warning(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     doc = json.loads(Path(PENDULUM).read_text())
     doc["inputs"][0]["high"] = 1.7976931348623157e308
     (tmp_path / "p.json").write_text(json.dumps(doc))
@@ -183,11 +239,17 @@ def test_switching_on_a_domain_up_to_the_largest_double_prints_no_warning(
 
 
 @pytest.mark.skipif(not Path("/dev/zero").exists(), reason="needs /dev/zero")
-@pytest.mark.parametrize("argv", [["info", "/dev/zero"],
-                                  ["verify", PENDULUM, "/dev/zero"],
-                                  ["eval", PENDULUM, "--csv", "/dev/zero"]])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["info", "/dev/zero"],
+        ["verify", PENDULUM, "/dev/zero"],
+        ["eval", PENDULUM, "--csv", "/dev/zero"],
+    ],
+)
 def test_an_endless_input_file_is_refused_at_a_size_limit(
-        argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:
+    argv: list[str], capsys: pytest.CaptureFixture[str]
+) -> None:
     code, out, err = run(capsys, *argv)
     _one_error(code, out, err)
     assert "more than 256 MiB" in err
@@ -195,8 +257,10 @@ def test_an_endless_input_file_is_refused_at_a_size_limit(
 
 @pytest.mark.parametrize("fmt", ["svg", "png"])
 def test_a_picture_is_not_renamed_over_a_special_file(
-        fmt: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    fmt: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     import stat
+
     fifo = tmp_path / "pipe"
     os.mkfifo(fifo)
     code, out, err = run(capsys, "render", PENDULUM, "--format", fmt, "-o", str(fifo))
@@ -206,15 +270,18 @@ def test_a_picture_is_not_renamed_over_a_special_file(
 
 
 def test_a_graphviz_failure_is_one_line_without_error_twice(
-        monkeypatch: pytest.MonkeyPatch, tmp_path: Path,
-        capsys: pytest.CaptureFixture[str]) -> None:
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     import graphviz
 
     def fail(*_: object, **__: object) -> bytes:
-        raise graphviz.CalledProcessError(1, ["dot"], stderr=b"Warning: big\nError: trouble "
-                                          b"in init_rank\n")
+        raise graphviz.CalledProcessError(
+            1, ["dot"], stderr=b"Warning: big\nError: trouble in init_rank\n"
+        )
+
     monkeypatch.setattr(graphviz.Source, "pipe", fail)
-    code, out, err = run(capsys, "render", PENDULUM, "--format", "svg", "-o",
-                         str(tmp_path / "p.svg"))
+    code, out, err = run(
+        capsys, "render", PENDULUM, "--format", "svg", "-o", str(tmp_path / "p.svg")
+    )
     _one_error(code, out, err)
     assert err == "icct: error: Graphviz's dot failed: trouble in init_rank\n"

@@ -37,23 +37,28 @@ def _after(line: str, word: str) -> str:
     return line.split(word, 1)[1].split(" (leaf")[0]
 
 
-def test_the_issue_counterexample_replays_in_eval(tmp_path: Path,
-                                                  capsys: pytest.CaptureFixture[str]) -> None:
+def test_the_issue_counterexample_replays_in_eval(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     props = tmp_path / "p.toml"
-    props.write_text('[[property]]\nname = "P"\nassume = "headway <= 30 and speed <= 10"\n'
-                     "guarantee = 'action != \"keep_lane\"'\n")
+    props.write_text(
+        '[[property]]\nname = "P"\nassume = "headway <= 30 and speed <= 10"\n'
+        "guarantee = 'action != \"keep_lane\"'\n"
+    )
     code, out = run(capsys, "verify", LANE, str(props))
     assert code == 1
     line = next(ln for ln in out.splitlines() if "counterexample:" in ln)
     x = _point(_after(line, "counterexample: "))
     assert x["headway"] == 15.000000000000002
-    code, replay = run(capsys, "eval", LANE, "--input",
-                       ",".join(f"{k}={v!r}" for k, v in x.items()), "--json")
+    code, replay = run(
+        capsys, "eval", LANE, "--input", ",".join(f"{k}={v!r}" for k, v in x.items()), "--json"
+    )
     assert json.loads(replay)["action"] == "keep_lane"
 
 
-def test_verify_text_equals_json_exactly(tmp_path: Path,
-                                         capsys: pytest.CaptureFixture[str]) -> None:
+def test_verify_text_equals_json_exactly(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     props = str(EXAMPLES / "inverted_pendulum.props.toml")
     _, out = run(capsys, "verify", PENDULUM, props, "--json", str(tmp_path / "r.json"))
     doc = (tmp_path / "r.json").read_text()
@@ -73,7 +78,8 @@ def test_verify_text_equals_json_exactly(tmp_path: Path,
 
 
 def test_bounds_text_is_the_exact_extreme_at_the_printed_witness(
-        capsys: pytest.CaptureFixture[str]) -> None:
+    capsys: pytest.CaptureFixture[str],
+) -> None:
     policy = load(PENDULUM)
     _, out = run(capsys, "bounds", PENDULUM)
     lines = out.splitlines()
@@ -84,12 +90,12 @@ def test_bounds_text_is_the_exact_extreme_at_the_printed_witness(
         assert float(evaluate(policy, [x[n] for n in policy.input_names])[0]) == value
 
 
-def test_robustness_text_radius_and_witness_are_exact(
-        capsys: pytest.CaptureFixture[str]) -> None:
+def test_robustness_text_radius_and_witness_are_exact(capsys: pytest.CaptureFixture[str]) -> None:
     policy = load(PENDULUM)
     _, out = run(capsys, "robustness", PENDULUM, "--point", POINT, "--allowed", "force=0:")
-    _, doc = run(capsys, "robustness", PENDULUM, "--point", POINT, "--allowed", "force=0:",
-                 "--json")
+    _, doc = run(
+        capsys, "robustness", PENDULUM, "--point", POINT, "--allowed", "force=0:", "--json"
+    )
     r = json.loads(doc)
     radius = float(re.search(r"outside \[0, inf\]: (\S+) ", out).group(1))  # type: ignore
     assert radius == r["radius"]

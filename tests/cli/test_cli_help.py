@@ -9,8 +9,9 @@ from export.text import STYLES
 from icct.cli import build_parser
 
 
-def _commands(parser: argparse.ArgumentParser,
-              prefix: str = "icct") -> Iterator[tuple[str, argparse.ArgumentParser]]:
+def _commands(
+    parser: argparse.ArgumentParser, prefix: str = "icct"
+) -> Iterator[tuple[str, argparse.ArgumentParser]]:
     for action in parser._actions:
         if isinstance(action, argparse._SubParsersAction):
             for name, sub in action.choices.items():
@@ -30,8 +31,12 @@ def test_every_default_is_in_the_help() -> None:
             continue
         text = " ".join(parser.format_help().split())
         for action in parser._actions:
-            if not action.option_strings or action.default is None \
-                    or action.default is False or action.default is argparse.SUPPRESS:
+            if (
+                not action.option_strings
+                or action.default is None
+                or action.default is False
+                or action.default is argparse.SUPPRESS
+            ):
                 continue
             # the formatter's "(default: X)", or the help's own words ("default 4", "(default:
             # any free port)", "auto: ... (default)")
@@ -62,6 +67,7 @@ def test_exact_is_the_word_for_exact_numbers_in_the_api_too() -> None:
 
     from export import ExportError, to_dot, to_text
     from icct.ir import load
+
     p = load(Path(__file__).resolve().parents[2] / "examples" / "inverted_pendulum.json")
     assert to_text(p, precision="exact") == to_text(p, precision=None) != to_text(p, precision=1)
     assert to_dot(p, precision="exact") == to_dot(p, precision=None)

@@ -16,7 +16,8 @@ EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 
 
 def test_pnt_specialize_prune_drops_unreachable_nodes_and_keeps_the_function(
-        tmp_path: Path) -> None:
+    tmp_path: Path,
+) -> None:
     run = tmp_path / "run"
     run.mkdir()
     shutil.copy(EXAMPLES / "lane_change.json", run / "policy.json")

@@ -17,11 +17,12 @@ HEAVY = ("numpy", "z3", "cvxpy", "graphviz", "scipy", "control", "sklearn", "tor
 
 def imported(argv: list[str]) -> list[str]:
     """The heavy modules loaded by running ``icct argv`` in a fresh interpreter."""
-    code = ("import sys, json\nfrom icct.cli import main\n"
-            f"try:\n    main({argv!r})\nexcept SystemExit:\n    pass\n"
-            f"print(json.dumps([m for m in {HEAVY!r} if m in sys.modules]))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True)
+    code = (
+        "import sys, json\nfrom icct.cli import main\n"
+        f"try:\n    main({argv!r})\nexcept SystemExit:\n    pass\n"
+        f"print(json.dumps([m for m in {HEAVY!r} if m in sys.modules]))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
@@ -39,5 +40,6 @@ def test_bounds_and_linf_robustness_import_no_solver() -> None:
     pendulum = str(EXAMPLES[[p.name for p in EXAMPLES].index("inverted_pendulum.json")])
     assert imported(["bounds", pendulum]) == ["numpy"]
     point = "cart_position=0.1,pole_angle=0.05,cart_velocity=0,pole_angular_velocity=0.5"
-    assert imported(["robustness", pendulum, "--point", point, "--output", "force",
-                     "--allowed", "0:"]) == ["numpy"]
+    assert imported(
+        ["robustness", pendulum, "--point", point, "--output", "force", "--allowed", "0:"]
+    ) == ["numpy"]

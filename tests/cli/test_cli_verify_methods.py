@@ -33,21 +33,27 @@ def test_lp_method_decides_the_example_like_z3(capsys: pytest.CaptureFixture[str
 
 
 def test_lp_method_refuses_a_non_linear_property_before_deciding_any(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     props = tmp_path / "p.toml"
-    props.write_text('[[property]]\nname = "fine"\nguarantee = "force <= 3"\n'
-                     '[[property]]\nname = "mixed"\nguarantee = "force - pole_angle <= 3"\n')
+    props.write_text(
+        '[[property]]\nname = "fine"\nguarantee = "force <= 3"\n'
+        '[[property]]\nname = "mixed"\nguarantee = "force - pole_angle <= 3"\n'
+    )
     code, out, err = run(capsys, "verify", PENDULUM, str(props), "--method", "lp")
     assert code == 2 and "PROVED" not in out
     assert err.startswith("icct: error:") and "mixed" in err and err.count("\n") == 1
 
 
-def test_vacuous_proof_is_marked_and_strict_fails(tmp_path: Path,
-                                                  capsys: pytest.CaptureFixture[str]) -> None:
+def test_vacuous_proof_is_marked_and_strict_fails(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     props = tmp_path / "v.toml"
-    props.write_text('[[property]]\nname = "never"\n'
-                     'assume = "pole_angle + cart_position >= 5"\nguarantee = "force >= 100"\n'
-                     '[[property]]\nname = "real"\nguarantee = "force <= 3"\n')
+    props.write_text(
+        '[[property]]\nname = "never"\n'
+        'assume = "pole_angle + cart_position >= 5"\nguarantee = "force >= 100"\n'
+        '[[property]]\nname = "real"\nguarantee = "force <= 3"\n'
+    )
     xml = tmp_path / "v.xml"
     code, out, _ = run(capsys, "verify", PENDULUM, str(props), "--junit", str(xml))
     assert code == 0

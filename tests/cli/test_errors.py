@@ -15,8 +15,9 @@ from verify import PlantError, PropertyError, loads_properties
 from verify.smt import Unsupported
 
 
-@pytest.mark.parametrize("cls", [IRError, PropertyError, PlantError, ExportError, TrainError,
-                                 RunError, UsageError])
+@pytest.mark.parametrize(
+    "cls", [IRError, PropertyError, PlantError, ExportError, TrainError, RunError, UsageError]
+)
 def test_every_bad_input_error_is_an_icct_error(cls: type) -> None:
     assert issubclass(cls, IcctError)
     assert not issubclass(Unsupported, IcctError)
@@ -25,8 +26,10 @@ def test_every_bad_input_error_is_an_icct_error(cls: type) -> None:
 def test_raised_errors_are_caught_as_icct_errors() -> None:
     with pytest.raises(IcctError):
         loads("{}")
-    policy = loads('{"format": "icct.tree", "version": 1, "name": "p", "inputs": [{"name": '
-                   '"x"}], "outputs": [{"name": "y"}], "actions": null, "nodes": [{"leaf": '
-                   '{"kind": "constant", "values": [0.0]}}], "metadata": {}}')
+    policy = loads(
+        '{"format": "icct.tree", "version": 1, "name": "p", "inputs": [{"name": '
+        '"x"}], "outputs": [{"name": "y"}], "actions": null, "nodes": [{"leaf": '
+        '{"kind": "constant", "values": [0.0]}}], "metadata": {}}'
+    )
     with pytest.raises(IcctError):
         loads_properties(policy, '[[property]]\nname = "n"\nguarantee = "z <= 1"\n')

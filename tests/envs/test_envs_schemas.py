@@ -16,8 +16,13 @@ import envs
 from icct.ir import ConstantLeaf, Policy, dumps, loads
 
 OWN_IDS = ("icct/LaneKeeping-v0", "icct/InvertedPendulum-v5", "icct/LunarLanderContinuous-v3")
-SUMO_IDS = ("icct/Ring-v0", "icct/RingAccel-v0", "icct/MultiLaneRing-v0",
-            "icct/FigureEight-v0", "icct/FigureEightAccel-v0")
+SUMO_IDS = (
+    "icct/Ring-v0",
+    "icct/RingAccel-v0",
+    "icct/MultiLaneRing-v0",
+    "icct/FigureEight-v0",
+    "icct/FigureEightAccel-v0",
+)
 
 
 def _rollout(env: gym.Env, seed: int, steps: int) -> list[np.ndarray]:
@@ -39,8 +44,9 @@ def _rollout(env: gym.Env, seed: int, steps: int) -> list[np.ndarray]:
 
 
 def _digest(observations: list[np.ndarray]) -> str:
-    return hashlib.sha256(b"".join(np.asarray(o, np.float64).tobytes()
-                                   for o in observations)).hexdigest()
+    return hashlib.sha256(
+        b"".join(np.asarray(o, np.float64).tobytes() for o in observations)
+    ).hexdigest()
 
 
 def test_every_issue_id_is_registered_on_import() -> None:
@@ -61,8 +67,12 @@ def test_schema_matches_spaces_and_builds_an_ir_policy(env_id: str) -> None:
         assert len(schema.outputs) == env.action_space.shape[0]
         names = [i.name for i in schema.inputs] + [o.name for o in schema.outputs]
         assert len(set(names)) == len(names)
-        policy = Policy(name="probe", inputs=schema.inputs, outputs=schema.outputs,
-                        nodes=(ConstantLeaf((0.0,) * len(schema.outputs)),))
+        policy = Policy(
+            name="probe",
+            inputs=schema.inputs,
+            outputs=schema.outputs,
+            nodes=(ConstantLeaf((0.0,) * len(schema.outputs)),),
+        )
         assert loads(dumps(policy)) == policy
     finally:
         env.close()
@@ -138,8 +148,9 @@ def test_lane_keeping_reference_and_reward_on_the_sine_lane() -> None:
         x, y = base.vehicle.position
         centre = 5.0 * math.sin(2 * math.pi * x / 100.0)
         assert obs[8] == pytest.approx(centre, abs=1e-9)
-        assert obs[9] == pytest.approx(math.atan(0.1 * math.pi * math.cos(2 * math.pi * x / 100)),
-                                       abs=1e-12)
+        assert obs[9] == pytest.approx(
+            math.atan(0.1 * math.pi * math.cos(2 * math.pi * x / 100)), abs=1e-12
+        )
         assert reward == pytest.approx(1.0 - ((y - centre) / 10.0) ** 2, abs=1e-9)
         checked += 1
     env.close()

@@ -24,10 +24,20 @@ from envs.sumo.ring import AccelRingEnv, WaveAttenuationRingEnv
 from envs.sumo.simulation import active_session
 
 register_sumo_envs()
-IDS = ("icct/Ring-v0", "icct/RingAccel-v0", "icct/MultiLaneRing-v0", "icct/FigureEight-v0",
-       "icct/FigureEightAccel-v0")
-HORIZONS = {"icct/Ring-v0": 3000, "icct/RingAccel-v0": 750, "icct/MultiLaneRing-v0": 1500,
-            "icct/FigureEight-v0": 1500, "icct/FigureEightAccel-v0": 1500}
+IDS = (
+    "icct/Ring-v0",
+    "icct/RingAccel-v0",
+    "icct/MultiLaneRing-v0",
+    "icct/FigureEight-v0",
+    "icct/FigureEightAccel-v0",
+)
+HORIZONS = {
+    "icct/Ring-v0": 3000,
+    "icct/RingAccel-v0": 750,
+    "icct/MultiLaneRing-v0": 1500,
+    "icct/FigureEight-v0": 1500,
+    "icct/FigureEightAccel-v0": 1500,
+}
 
 
 def libsumo():
@@ -59,10 +69,11 @@ def test_schema_matches_spaces_and_registration(env_id: str) -> None:
 
 @pytest.mark.parametrize("env_id", IDS)
 @settings(max_examples=3)
-@given(seed=st.integers(0, 2**31 - 1), actions=st.lists(
-    st.floats(-4.0, 4.0, allow_nan=False), min_size=2, max_size=2))
-def test_observations_stay_in_declared_ranges(env_id: str, seed: int,
-                                              actions: list[float]) -> None:
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    actions=st.lists(st.floats(-4.0, 4.0, allow_nan=False), min_size=2, max_size=2),
+)
+def test_observations_stay_in_declared_ranges(env_id: str, seed: int, actions: list[float]) -> None:
     env = gymnasium.make(env_id)
     try:
         schema = env.unwrapped.schema.inputs
@@ -83,20 +94,31 @@ def test_observations_stay_in_declared_ranges(env_id: str, seed: int,
         env.close()
 
 
-@pytest.mark.parametrize("env_id,seeded", [
-    ("icct/Ring-v0", True), ("icct/FigureEight-v0", True),
-    # every car there is on SUMO's noise-free IDM and starts evenly spaced: nothing is drawn
-    ("icct/MultiLaneRing-v0", False)])
+@pytest.mark.parametrize(
+    "env_id,seeded",
+    [
+        ("icct/Ring-v0", True),
+        ("icct/FigureEight-v0", True),
+        # every car there is on SUMO's noise-free IDM and starts evenly spaced: nothing is drawn
+        ("icct/MultiLaneRing-v0", False),
+    ],
+)
 def test_same_seed_same_trajectory_different_seed_differs(env_id: str, seeded: bool) -> None:
     env = gymnasium.make(env_id)
     try:
+
         def run(seed: int) -> str:
             obs, _ = env.reset(seed=seed)
             observations = [obs]
             rng = np.random.default_rng(7)
             for _ in range(60):
-                observations.append(env.step(env.action_space.low + rng.random(
-                    env.action_space.shape) * (env.action_space.high - env.action_space.low))[0])
+                observations.append(
+                    env.step(
+                        env.action_space.low
+                        + rng.random(env.action_space.shape)
+                        * (env.action_space.high - env.action_space.low)
+                    )[0]
+                )
             return obs_hash(observations)
 
         first = run(1)
@@ -110,10 +132,18 @@ def test_same_seed_same_trajectory_different_seed_differs(env_id: str, seeded: b
 def read_positions(edges_of_loop: tuple[str, ...], ids: tuple[str, ...]) -> np.ndarray:
     """Position of each car along the loop by SUMO's own road distance from the loop start."""
     sumo = libsumo()
-    return np.array([
-        sumo.simulation.getDistanceRoad(edges_of_loop[0], 0.0, sumo.vehicle.getRoadID(car),
-                                        sumo.vehicle.getLanePosition(car), isDriving=True)
-        for car in ids])
+    return np.array(
+        [
+            sumo.simulation.getDistanceRoad(
+                edges_of_loop[0],
+                0.0,
+                sumo.vehicle.getRoadID(car),
+                sumo.vehicle.getLanePosition(car),
+                isDriving=True,
+            )
+            for car in ids
+        ]
+    )
 
 
 def loop_length(edges_of_loop: tuple[str, ...]) -> float:
@@ -121,8 +151,9 @@ def loop_length(edges_of_loop: tuple[str, ...]) -> float:
     sumo = libsumo()
     first, last = edges_of_loop[0], edges_of_loop[-1]
     end = sumo.lane.getLength(f"{last}_0")
-    return (sumo.simulation.getDistanceRoad(first, 0.0, last, end, isDriving=True)
-            + sumo.simulation.getDistanceRoad(last, end, first, 0.0, isDriving=True))
+    return sumo.simulation.getDistanceRoad(
+        first, 0.0, last, end, isDriving=True
+    ) + sumo.simulation.getDistanceRoad(last, end, first, 0.0, isDriving=True)
 
 
 def test_wave_attenuation_observation_and_reward_by_hand() -> None:
@@ -149,11 +180,18 @@ def test_wave_attenuation_observation_and_reward_by_hand() -> None:
         env.close()
 
 
-@pytest.mark.parametrize("env_id,target,scale", [
-    ("icct/RingAccel-v0", 20.0, 30.0), ("icct/FigureEight-v0", 20.0, 30.0),
-    ("icct/FigureEightAccel-v0", 5.0, 12.0), ("icct/MultiLaneRing-v0", 5.0, 12.0)])
+@pytest.mark.parametrize(
+    "env_id,target,scale",
+    [
+        ("icct/RingAccel-v0", 20.0, 30.0),
+        ("icct/FigureEight-v0", 20.0, 30.0),
+        ("icct/FigureEightAccel-v0", 5.0, 12.0),
+        ("icct/MultiLaneRing-v0", 5.0, 12.0),
+    ],
+)
 def test_speed_position_observation_and_desired_velocity_by_hand(
-        env_id: str, target: float, scale: float) -> None:
+    env_id: str, target: float, scale: float
+) -> None:
     env = gymnasium.make(env_id)
     try:
         env.reset(seed=5)
@@ -167,16 +205,20 @@ def test_speed_position_observation_and_desired_velocity_by_hand(
         speeds = np.array([sumo.vehicle.getSpeed(car) for car in ids])
         n = len(ids)
         np.testing.assert_allclose(obs[:n], speeds / scale, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(obs[n:2 * n], read_positions(edges, tuple(ids)) / length,
-                                   rtol=0, atol=1e-9)
+        np.testing.assert_allclose(
+            obs[n : 2 * n], read_positions(edges, tuple(ids)) / length, rtol=0, atol=1e-9
+        )
         if env_id == "icct/MultiLaneRing-v0":
             lanes = [sumo.vehicle.getLaneIndex(car) / 2 for car in ids]
-            np.testing.assert_array_equal(obs[2 * n:], lanes)
+            np.testing.assert_array_equal(obs[2 * n :], lanes)
         best = math.sqrt(sum(target**2 for _ in ids))
         cost = math.sqrt(sum((v - target) ** 2 for v in speeds))
         assert reward == pytest.approx(max(best - cost, 0.0) / best, abs=1e-12)
-        assert all(sumo.vehicle.getSpeedMode(car) == 25 for car in ids
-                   if env_id != "icct/MultiLaneRing-v0" or car == AV_ID)
+        assert all(
+            sumo.vehicle.getSpeedMode(car) == 25
+            for car in ids
+            if env_id != "icct/MultiLaneRing-v0" or car == AV_ID
+        )
     finally:
         env.close()
 
@@ -211,8 +253,15 @@ def test_followers_invert_the_leader_map() -> None:
 
 
 class _CrowdedRing(AccelRingEnv):
-    layout = Layout(humans=21, human_driver="python", lanes=1, speed_limit=30.0,
-                    warmup=0, horizon=10, bunching=200.0)
+    layout = Layout(
+        humans=21,
+        human_driver="python",
+        lanes=1,
+        speed_limit=30.0,
+        warmup=0,
+        horizon=10,
+        bunching=200.0,
+    )
 
 
 def test_every_car_is_inserted_or_reset_raises() -> None:

@@ -56,8 +56,9 @@ def check_c_results(u: Unit, X: np.ndarray, got: dict[str, np.ndarray]) -> None:
     X64 = X.astype(np.float64)
     where = f"{u.dtype}/{u.mode}/check {u.domain_check}"
     np.testing.assert_array_equal(got["leaf"], leaf_index(p, X64), err_msg=f"branches {where}")
-    np.testing.assert_array_equal(got["status"] != 0, expected_status(p, X64, u.domain_check),
-                                  err_msg=f"status {where}")
+    np.testing.assert_array_equal(
+        got["status"] != 0, expected_status(p, X64, u.domain_check), err_msg=f"status {where}"
+    )
     assert set(np.unique(got["status"])) <= {0, 1}
     # the batch entry point gives what one call per row gives, bit for bit
     np.testing.assert_array_equal(got["batch_status"], got["status"], err_msg=where)
@@ -77,8 +78,13 @@ def check_c_results(u: Unit, X: np.ndarray, got: dict[str, np.ndarray]) -> None:
     elif u.dtype == "double":
         same = same_doubles(got["values"], want)
         bad = ~same.all(axis=1)
-        assert not bad.any(), (where, dumps(p), X64[bad][:3].tolist(),
-                               got["values"][bad][:3].tolist(), want[bad][:3].tolist())
+        assert not bad.any(), (
+            where,
+            dumps(p),
+            X64[bad][:3].tolist(),
+            got["values"][bad][:3].tolist(),
+            want[bad][:3].tolist(),
+        )
     else:
         y = got["values"].astype(np.float64)
         finite = np.isfinite(want) & (np.abs(X64).max(axis=1, initial=0) < 1e30)[:, None]
@@ -91,17 +97,29 @@ def check_c_results(u: Unit, X: np.ndarray, got: dict[str, np.ndarray]) -> None:
 
 @needs_gcc
 # No shrinking: every step would compile again (a failure prints the whole example).
-@settings(max_examples=12, suppress_health_check=[HealthCheck.too_slow], deadline=None,
-          phases=[Phase.explicit, Phase.reuse, Phase.generate])
+@settings(
+    max_examples=12,
+    suppress_health_check=[HealthCheck.too_slow],
+    deadline=None,
+    phases=[Phase.explicit, Phase.reuse, Phase.generate],
+)
 @given(st.lists(export_policies(), min_size=1, max_size=5), st.integers(0, 2**31))
 def test_generated_c_matches_reference(trees: list[Policy], seed: int) -> None:
-    units = [Unit(p, dtype, mode, f"p{k}_{dtype}_{mode}")
-             for k, p in enumerate(trees) for dtype in ("double", "float")
-             for mode in ("nested", "table")]
-    units += [Unit(p, "double", mode, f"p{k}_unchecked_{mode}", domain_check=False)
-              for k, p in enumerate(trees[:2]) for mode in ("nested", "table")]
-    inputs = [double_probes(u.policy, seed) if u.dtype == "double"
-              else float_probes(u.policy, seed) for u in units]
+    units = [
+        Unit(p, dtype, mode, f"p{k}_{dtype}_{mode}")
+        for k, p in enumerate(trees)
+        for dtype in ("double", "float")
+        for mode in ("nested", "table")
+    ]
+    units += [
+        Unit(p, "double", mode, f"p{k}_unchecked_{mode}", domain_check=False)
+        for k, p in enumerate(trees[:2])
+        for mode in ("nested", "table")
+    ]
+    inputs = [
+        double_probes(u.policy, seed) if u.dtype == "double" else float_probes(u.policy, seed)
+        for u in units
+    ]
     with tempfile.TemporaryDirectory() as tmp:
         exe = compile_units(units, Path(tmp))
         results = run_units(exe, units, inputs)
@@ -119,8 +137,9 @@ def test_generated_python_matches_reference(policy: Policy, seed: int) -> None:
         for mode in ("nested", "table"):
             for check in (True, False):
                 expected = expected_status(policy, X, check)
-                mod = import_module(policy, Path(tmp), f"gen_{mode}_{check}", mode,
-                                    domain_check=check)
+                mod = import_module(
+                    policy, Path(tmp), f"gen_{mode}_{check}", mode, domain_check=check
+                )
                 for r, x in enumerate(X):
                     status, value = mod.evaluate(x.tolist())
                     assert mod.leaf(x) == leaves[r], (mode, x)
@@ -132,16 +151,41 @@ def test_generated_python_matches_reference(policy: Policy, seed: int) -> None:
                         assert same_doubles(np.array(value), want[r]).all(), (mode, x, value)
                 statuses, results = mod.evaluate_batch(X.tolist())
                 assert statuses == [mod.evaluate(x)[0] for x in X.tolist()]
-                assert results == [mod.evaluate(x)[1] for x in X.tolist()] or \
-                    same_doubles(np.array(results, dtype=float), want).all()
+                assert (
+                    results == [mod.evaluate(x)[1] for x in X.tolist()]
+                    or same_doubles(np.array(results, dtype=float), want).all()
+                )
 
 
-@pytest.mark.parametrize("t", [
-    0.013, -0.35, 0.1, -0.0, 0.0, 1e-300, -1e-300, 5e-324, 1e-45, 1.401298464324817e-45,
-    7.006492321624085e-46, 3.4028234663852886e38, -3.4028234663852886e38,
-    3.4028235677973366e38, 3.4028235677973362e38, -3.4028235677973366e38, 3.5e38, -3.5e38,
-    1e300, -1e300, 1.7976931348623157e308, -1.7976931348623157e308, 16777217.0, -16777217.0,
-])
+@pytest.mark.parametrize(
+    "t",
+    [
+        0.013,
+        -0.35,
+        0.1,
+        -0.0,
+        0.0,
+        1e-300,
+        -1e-300,
+        5e-324,
+        1e-45,
+        1.401298464324817e-45,
+        7.006492321624085e-46,
+        3.4028234663852886e38,
+        -3.4028234663852886e38,
+        3.4028235677973366e38,
+        3.4028235677973362e38,
+        -3.4028235677973366e38,
+        3.5e38,
+        -3.5e38,
+        1e300,
+        -1e300,
+        1.7976931348623157e308,
+        -1.7976931348623157e308,
+        16777217.0,
+        -16777217.0,
+    ],
+)
 def test_float_thresholds_decide_like_double(t: float) -> None:
     # Exhaustive near the threshold: f op t (float64) agrees with f <= F for every float32
     # f in a window of 64 neighbours around t's roundings, and the comparison is monotone in
@@ -183,8 +227,12 @@ def deep_chain(depth: int) -> Policy:
         nodes.append(LinearLeaf((LinearOutput(float(i), (Term(0, 0.5 + i),)),)))
         nodes[k] = Split(0, "<=" if i % 2 else "<", -1.0 + 2.0 * i / depth, k + 1, k + 2)
     nodes.append(ConstantLeaf((99.0,)))
-    return Policy("deep", [Input("x0", low=-2.0, high=2.0), Input("x1")],
-                  [Output("y", transform=Transform("clip", -50.0, 50.0))], nodes)
+    return Policy(
+        "deep",
+        [Input("x0", low=-2.0, high=2.0), Input("x1")],
+        [Output("y", transform=Transform("clip", -50.0, 50.0))],
+        nodes,
+    )
 
 
 @needs_gcc
@@ -194,14 +242,16 @@ def test_depth_500_chain_is_flat_nested_code(tmp_path: Path) -> None:
     policy = deep_chain(500)
     assert nesting(policy) == 1
     src = generate_c(policy, prefix="deep")["deep.c"]
-    walk = src[src.index("deep_walk("):src.index("\n}\n", src.index("deep_walk("))]
+    walk = src[src.index("deep_walk(") : src.index("\n}\n", src.index("deep_walk("))]
     assert "k_nodes" not in src and "\n    if (" in walk and "\n        if (" not in walk
     py = generate_python(policy, prefix="deep")["deep.py"]
     assert "_NODES" not in py and "\n            if " not in py
-    units = [Unit(policy, d, m, f"deep_{d}_{m}") for d in ("double", "float")
-             for m in ("auto", "table")]
-    inputs = [double_probes(policy, 1) if u.dtype == "double" else float_probes(policy, 1)
-              for u in units]
+    units = [
+        Unit(policy, d, m, f"deep_{d}_{m}") for d in ("double", "float") for m in ("auto", "table")
+    ]
+    inputs = [
+        double_probes(policy, 1) if u.dtype == "double" else float_probes(policy, 1) for u in units
+    ]
     results = run_units(compile_units(units, tmp_path), units, inputs)
     for u, X, got in zip(units, inputs, results, strict=True):
         check_c_results(u, X, got)
@@ -233,7 +283,7 @@ def test_generated_c_guards_and_checks_only_what_the_tree_reads() -> None:
     src = generate_c(policy)["policy.c"]
     assert "#if DBL_MANT_DIG != 53" in src and "sizeof(double_t) == sizeof(double)" in src
     assert "#if FLT_MANT_DIG != 24" in generate_c(policy, dtype="float")["policy.c"]
-    status = src[src.index("_status("):src.index("}", src.index("_status("))]
+    status = src[src.index("_status(") : src.index("}", src.index("_status("))]
     for i in range(len(policy.inputs)):
         assert (f"in[{i}]" in status) == (i in read), i
     unchecked = generate_c(policy, domain_check=False)
@@ -244,12 +294,14 @@ def test_generated_c_guards_and_checks_only_what_the_tree_reads() -> None:
 def test_generated_code_is_deterministic_and_names_the_digest() -> None:
     policy = load(EXAMPLES / "inverted_pendulum.json")
     from icct.ir import digest
+
     sha = digest(policy)
     for dtype in ("double", "float"):
         for mode in ("nested", "table"):
             a = generate_c(policy, prefix="pend", dtype=dtype, mode=mode)
-            assert a == generate_c(load(EXAMPLES / "inverted_pendulum.json"), prefix="pend",
-                                   dtype=dtype, mode=mode)
+            assert a == generate_c(
+                load(EXAMPLES / "inverted_pendulum.json"), prefix="pend", dtype=dtype, mode=mode
+            )
             assert all(sha in text for text in a.values())
     py = generate_python(policy, prefix="pend")
     assert py == generate_python(policy, prefix="pend") and sha in py["pend.py"]
@@ -261,8 +313,9 @@ def test_c_literals_are_exact_hex() -> None:
     assert "0.013" not in src.split("*/")[-1]  # decimal only in comments
 
 
-@pytest.mark.parametrize("prefix", ["", "1abc", "a-b", "int", "return", "class", "_x", "x y",
-                                    "math", "a" * 64, "é"])
+@pytest.mark.parametrize(
+    "prefix", ["", "1abc", "a-b", "int", "return", "class", "_x", "x y", "math", "a" * 64, "é"]
+)
 def test_bad_prefix_is_refused(prefix: str) -> None:
     policy = load(EXAMPLES / "inverted_pendulum.json")
     with pytest.raises(ExportError):
@@ -292,9 +345,21 @@ def test_no_fused_multiply_add_even_in_gnu_mode(tmp_path: Path) -> None:
         files = generate_c(policy, prefix="pend", mode=mode)
         for name, text in files.items():
             (tmp_path / name).write_text(text)
-        asm = subprocess.run([GCC or "gcc", "-std=gnu99", "-O3", "-march=haswell", "-S",
-                              "-o", "-", str(tmp_path / "pend.c")],
-                             capture_output=True, text=True, check=True).stdout
+        asm = subprocess.run(
+            [
+                GCC or "gcc",
+                "-std=gnu99",
+                "-O3",
+                "-march=haswell",
+                "-S",
+                "-o",
+                "-",
+                str(tmp_path / "pend.c"),
+            ],
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout
         assert "mulsd" in asm or "mulpd" in asm  # it did compile the arithmetic
         assert "fma" not in asm.lower(), mode
 
@@ -304,10 +369,16 @@ def test_examples_compile_and_match(tmp_path: Path) -> None:
     units = []
     for name in ("inverted_pendulum", "lane_change"):
         p = load(EXAMPLES / f"{name}.json")
-        units += [Unit(p, d, m, f"{name}_{d}_{m}") for d in ("double", "float")
-                  for m in ("nested", "table")]
-    inputs = [double_probes(u.policy, 3) if u.dtype == "double" else float_probes(u.policy, 3)
-              for u in units]
-    for u, X, got in zip(units, inputs, run_units(compile_units(units, tmp_path), units,
-                                                    inputs), strict=True):
+        units += [
+            Unit(p, d, m, f"{name}_{d}_{m}")
+            for d in ("double", "float")
+            for m in ("nested", "table")
+        ]
+    inputs = [
+        double_probes(u.policy, 3) if u.dtype == "double" else float_probes(u.policy, 3)
+        for u in units
+    ]
+    for u, X, got in zip(
+        units, inputs, run_units(compile_units(units, tmp_path), units, inputs), strict=True
+    ):
         check_c_results(u, X, got)

@@ -36,15 +36,21 @@ from tests.support.export_helpers import export_policies
 from tests.support.strategies import domain_samples, threshold_probes
 
 DOT = shutil.which("dot")
-needs_dot = pytest.mark.skipif(DOT is None, reason="graphviz's dot program is not installed "
-                               "(apt-get install graphviz)")
-OPS = {"≤": lambda a, b: a <= b, "<": lambda a, b: a < b,
-       "≥": lambda a, b: a >= b, ">": lambda a, b: a > b}
+needs_dot = pytest.mark.skipif(
+    DOT is None, reason="graphviz's dot program is not installed (apt-get install graphviz)"
+)
+OPS = {
+    "≤": lambda a, b: a <= b,
+    "<": lambda a, b: a < b,
+    "≥": lambda a, b: a >= b,
+    ">": lambda a, b: a > b,
+}
 
 
 def dot_json(text: str) -> dict:
-    out = subprocess.run([DOT or "dot", "-Tjson"], input=text.encode(), capture_output=True,
-                         check=True)
+    out = subprocess.run(
+        [DOT or "dot", "-Tjson"], input=text.encode(), capture_output=True, check=True
+    )
     return json.loads(out.stdout)
 
 
@@ -118,8 +124,9 @@ def test_highlight_must_fit_the_policy() -> None:
         to_dot(load(EXAMPLES / "inverted_pendulum.json"), highlight=[1.0])
 
 
-def one_feature(thresholds: list[tuple[str, float]], low: float | None = None,
-                high: float | None = None) -> Policy:
+def one_feature(
+    thresholds: list[tuple[str, float]], low: float | None = None, high: float | None = None
+) -> Policy:
     """A chain of splits on x, one per threshold, each true side a constant leaf."""
     nodes: list[object] = []
     for k, (op, t) in enumerate(thresholds):
@@ -138,8 +145,7 @@ def test_threshold_rule_adds_digits_when_rounding_misleads() -> None:
     n = Numbers(p, 3)
     # "1" is faithful for the first; for the second it would put 1.00001 between the printed
     # and the true threshold (and merge the two), so it gets the digits to stay apart.
-    assert (n.boundary(0, 1.00001, le=True), n.boundary(0, 1.00002, le=True)) == \
-        ("1", "1.00002")
+    assert (n.boundary(0, 1.00001, le=True), n.boundary(0, 1.00002, le=True)) == ("1", "1.00002")
     p = one_feature([("<=", 0.99999)], high=1.0)  # "1" would be the domain bound itself
     assert Numbers(p, 2).boundary(0, 0.99999, le=True) == "0.99999"
     p = one_feature([("<=", 0.013)])
@@ -181,8 +187,10 @@ def parse_conditions(policy: Policy, text: str) -> list[tuple[int, str, float]]:
         m = COND_RANGE.match(chunk)
         if m:
             f = policy.input_index(m.group(3))
-            result += [(f, "≥" if m.group(2) == "≤" else ">", float(m.group(1))),
-                       (f, m.group(4), float(m.group(5)))]
+            result += [
+                (f, "≥" if m.group(2) == "≤" else ">", float(m.group(1))),
+                (f, m.group(4), float(m.group(5))),
+            ]
             continue
         m = COND_ONE.match(chunk)
         assert m, chunk
@@ -200,7 +208,7 @@ def parse_paragraphs(policy: Policy, text: str) -> list[tuple[list, str]]:
             assert sep, para
             found.append((parse_conditions(policy, conds), then.rstrip(".")))
         elif para.startswith("In every case, "):
-            found.append(([], para[len("In every case, "):].rstrip(".")))
+            found.append(([], para[len("In every case, ") :].rstrip(".")))
     return found
 
 
@@ -261,27 +269,36 @@ def test_paragraph_conditions_select_the_evaluators_leaf(policy: Policy, seed: i
 @settings(max_examples=25, deadline=None)
 @given(export_policies(), st.integers(0, 2**31))
 def test_rounded_paragraphs_only_disagree_between_printed_and_true_thresholds(
-        policy: Policy, seed: int) -> None:
+    policy: Policy, seed: int
+) -> None:
     paragraphs = parse_paragraphs(policy, to_text(policy, precision=3))
     X = domain_samples(policy, np.random.default_rng(seed), 200)
     which = np.stack([holds(c, X) for c, _ in paragraphs], axis=1)
     picked = np.array(list(leaf_boxes(policy)))[which.argmax(axis=1)]
     wrong = (which.sum(axis=1) != 1) | (picked != leaf_index(policy, X))
-    exact = {(f, v) for c, _ in parse_paragraphs(policy, to_text(policy, precision=None))
-             for f, _, v in c}
+    exact = {
+        (f, v)
+        for c, _ in parse_paragraphs(policy, to_text(policy, precision=None))
+        for f, _, v in c
+    }
     shown = {(f, v) for c, _ in paragraphs for f, _, v in c}
     for r in np.flatnonzero(wrong):  # such an input lies within rounding of a threshold
         assert any(abs(X[r, f] - v) <= 1e-3 * max(1.0, abs(v)) for f, v in exact | shown), X[r]
 
 
 def test_paragraph_merges_ranges_drops_domain_bounds_and_keeps_units() -> None:
-    p = Policy("p", [Input("speed", "m/s", 0.0, 40.0), Input("gap", "m", None, None)],
-               [Output("accel", "m/s^2")],
-               [Split(0, "<=", 10.0, 1, 2),
-                Split(0, "<", 5.0, 3, 4),
-                ConstantLeaf((3.0,)),
-                ConstantLeaf((1.0,)),
-                ConstantLeaf((2.0,))])
+    p = Policy(
+        "p",
+        [Input("speed", "m/s", 0.0, 40.0), Input("gap", "m", None, None)],
+        [Output("accel", "m/s^2")],
+        [
+            Split(0, "<=", 10.0, 1, 2),
+            Split(0, "<", 5.0, 3, 4),
+            ConstantLeaf((3.0,)),
+            ConstantLeaf((1.0,)),
+            ConstantLeaf((2.0,)),
+        ],
+    )
     text = to_text(p)
     assert "If speed < 5 m/s, then accel = 1 m/s^2." in text
     assert "If 5 ≤ speed ≤ 10 m/s, then accel = 2 m/s^2." in text

@@ -19,8 +19,11 @@ LANE = Path(__file__).resolve().parents[2] / "examples" / "lane_change.json"
 
 
 def _grey_nodes(dot: str) -> set[int]:
-    return {int(m.group(1)) for m in re.finditer(r"^  n(\d+) \[(.*)\];$", dot, re.M)
-            if DEAD_COLOUR in m.group(2)}
+    return {
+        int(m.group(1))
+        for m in re.finditer(r"^  n(\d+) \[(.*)\];$", dot, re.M)
+        if DEAD_COLOUR in m.group(2)
+    }
 
 
 def test_the_example_leaf_that_is_never_reached_is_grey_and_counted() -> None:
@@ -47,5 +50,7 @@ def test_info_counts_reachable_leaves(capsys: pytest.CaptureFixture[str]) -> Non
     doc = json.loads(capsys.readouterr().out)
     assert doc["leaves"] == 6 and doc["reachable_leaves"] == 5
     assert main(["info", str(LANE)]) == 0
-    assert "5 of 6 leaves reachable in the declared domain: leaf 8 is never reached" \
+    assert (
+        "5 of 6 leaves reachable in the declared domain: leaf 8 is never reached"
         in capsys.readouterr().out
+    )

@@ -61,9 +61,18 @@ def test_box_corners_reach_their_leaf(policy: Policy, seed: int) -> None:
 
 
 def test_open_and_closed_ends_follow_the_operator() -> None:
-    p = Policy("p", [Input("x", low=-1.0, high=1.0)], [Output("y")],
-               [Split(0, "<=", 0.5, 1, 2), Split(0, "<", 0.0, 3, 4),
-                ConstantLeaf([3.0]), ConstantLeaf([1.0]), ConstantLeaf([2.0])])
+    p = Policy(
+        "p",
+        [Input("x", low=-1.0, high=1.0)],
+        [Output("y")],
+        [
+            Split(0, "<=", 0.5, 1, 2),
+            Split(0, "<", 0.0, 3, 4),
+            ConstantLeaf([3.0]),
+            ConstantLeaf([1.0]),
+            ConstantLeaf([2.0]),
+        ],
+    )
     boxes = leaf_boxes(p)
     assert boxes[3][0] == Interval(-1.0, 0.0, True, False)
     assert boxes[4][0] == Interval(0.0, 0.5, True, True)
@@ -71,12 +80,20 @@ def test_open_and_closed_ends_follow_the_operator() -> None:
 
 
 def test_unreachable_leaves_have_no_box() -> None:
-    p = Policy("p", [Input("x", low=0.0, high=1.0)], [Output("y")],
-               [Split(0, "<", 0.0, 1, 2), ConstantLeaf([1.0]), ConstantLeaf([2.0])])
+    p = Policy(
+        "p",
+        [Input("x", low=0.0, high=1.0)],
+        [Output("y")],
+        [Split(0, "<", 0.0, 1, 2), ConstantLeaf([1.0]), ConstantLeaf([2.0])],
+    )
     assert set(leaf_boxes(p)) == {2}
     # x <= 0 keeps x == 0 reachable.
-    q = Policy("p", [Input("x", low=0.0, high=1.0)], [Output("y")],
-               [Split(0, "<=", 0.0, 1, 2), ConstantLeaf([1.0]), ConstantLeaf([2.0])])
+    q = Policy(
+        "p",
+        [Input("x", low=0.0, high=1.0)],
+        [Output("y")],
+        [Split(0, "<=", 0.0, 1, 2), ConstantLeaf([1.0]), ConstantLeaf([2.0])],
+    )
     assert set(leaf_boxes(q)) == {1, 2}
 
 
@@ -85,15 +102,28 @@ def test_an_interval_with_no_double_inside_is_empty() -> None:
     nxt = math.nextafter(t, 2.0)
     assert Interval(t, nxt, False, False).is_empty()
     assert not Interval(t, nxt, False, True).is_empty()
-    p = Policy("p", [Input("x")], [Output("y")],
-               [Split(0, "<=", t, 1, 2), ConstantLeaf([1.0]),
-                Split(0, "<", nxt, 3, 4), ConstantLeaf([2.0]), ConstantLeaf([3.0])])
+    p = Policy(
+        "p",
+        [Input("x")],
+        [Output("y")],
+        [
+            Split(0, "<=", t, 1, 2),
+            ConstantLeaf([1.0]),
+            Split(0, "<", nxt, 3, 4),
+            ConstantLeaf([2.0]),
+            ConstantLeaf([3.0]),
+        ],
+    )
     assert set(leaf_boxes(p)) == {1, 4}
 
 
 def test_given_domain_is_intersected_with_the_declared_one() -> None:
-    p = Policy("p", [Input("x", low=0.0, high=1.0), Input("u")], [Output("y")],
-               [Split(0, "<=", 0.5, 1, 2), ConstantLeaf([1.0]), ConstantLeaf([2.0])])
+    p = Policy(
+        "p",
+        [Input("x", low=0.0, high=1.0), Input("u")],
+        [Output("y")],
+        [Split(0, "<=", 0.5, 1, 2), ConstantLeaf([1.0]), ConstantLeaf([2.0])],
+    )
     assert set(leaf_boxes(p, {"x": (0.7, 3.0)})) == {2}
     assert leaf_boxes(p, {"x": (0.7, 3.0)})[2][0] == Interval(0.7, 1.0, True, True)
     assert set(leaf_boxes(p, Box([Interval(-1.0, 0.5, True, False), Interval()]))) == {1}
@@ -112,9 +142,18 @@ def test_infinite_ends_are_open() -> None:
 
 
 def test_leaf_boxes_are_in_node_order_and_a_disjoint_box_is_an_error() -> None:
-    p = Policy("p", [Input("x", low=0.0, high=1.0)], [Output("y")],
-               [Split(0, "<=", 0.5, 1, 4), Split(0, "<=", 0.25, 2, 3), ConstantLeaf([1.0]),
-                ConstantLeaf([2.0]), ConstantLeaf([3.0])])
+    p = Policy(
+        "p",
+        [Input("x", low=0.0, high=1.0)],
+        [Output("y")],
+        [
+            Split(0, "<=", 0.5, 1, 4),
+            Split(0, "<=", 0.25, 2, 3),
+            ConstantLeaf([1.0]),
+            ConstantLeaf([2.0]),
+            ConstantLeaf([3.0]),
+        ],
+    )
     assert list(leaf_boxes(p)) == [2, 3, 4]
     with pytest.raises(IRError, match="does not meet"):
         leaf_boxes(p, Box([Interval(2.0, 3.0, True, True)]))

@@ -104,8 +104,12 @@ def test_single_input_equals_its_row_in_a_batch(policy: Policy, seed: int) -> No
 
 
 def _stump(op: str, threshold: float) -> Policy:
-    return Policy("stump", [Input("x", low=-1.0, high=1.0)], [Output("y")],
-                  [Split(0, op, threshold, 1, 2), ConstantLeaf([1.0]), ConstantLeaf([2.0])])
+    return Policy(
+        "stump",
+        [Input("x", low=-1.0, high=1.0)],
+        [Output("y")],
+        [Split(0, op, threshold, 1, 2), ConstantLeaf([1.0]), ConstantLeaf([2.0])],
+    )
 
 
 def test_split_operators_at_the_threshold() -> None:
@@ -129,26 +133,42 @@ def test_negative_zero_threshold_is_zero() -> None:
 
 def test_clip_keeps_the_sign_of_a_zero_equal_to_a_bound() -> None:
     for low, u in ((0.0, -0.0), (-0.0, 0.0)):
-        p = Policy("c", [Input("x")], [Output("y", transform=Transform("clip", low, 1.0))],
-                   [ConstantLeaf([u])])
+        p = Policy(
+            "c",
+            [Input("x")],
+            [Output("y", transform=Transform("clip", low, 1.0))],
+            [ConstantLeaf([u])],
+        )
         assert str(evaluate(p, [0.0])[0]) == str(u)
 
 
 def test_tanh_is_the_c_library_tanh() -> None:
-    p = Policy("t", [Input("x")], [Output("y", transform=Transform("tanh_affine", -1.0, 1.0))],
-               [LinearLeaf([LinearOutput(0.0, [Term(0, 1.0)])])])
+    p = Policy(
+        "t",
+        [Input("x")],
+        [Output("y", transform=Transform("tanh_affine", -1.0, 1.0))],
+        [LinearLeaf([LinearOutput(0.0, [Term(0, 1.0)])])],
+    )
     us = np.linspace(-20, 20, 4001)
     want = [-1.0 + (0.5 * (math.tanh(u) + 1.0)) * 2.0 for u in us]
     np.testing.assert_array_equal(evaluate(p, us.reshape(-1, 1))[:, 0], want)
 
 
 def test_transforms_are_applied_last() -> None:
-    clip = Policy("c", [Input("x")], [Output("y", transform=Transform("clip", -1.0, 0.5))],
-                  [LinearLeaf([LinearOutput(0.0, [Term(0, 1.0)])])])
+    clip = Policy(
+        "c",
+        [Input("x")],
+        [Output("y", transform=Transform("clip", -1.0, 0.5))],
+        [LinearLeaf([LinearOutput(0.0, [Term(0, 1.0)])])],
+    )
     assert list(evaluate(clip, [[-3.0], [0.25], [7.0], [math.nan]])[:, 0][:3]) == [-1.0, 0.25, 0.5]
     assert math.isnan(evaluate(clip, [math.nan])[0])
-    tanh = Policy("t", [Input("x")], [Output("y", transform=Transform("tanh_affine", -3.0, 1.0))],
-                  [LinearLeaf([LinearOutput(0.0, [Term(0, 1.0)])])])
+    tanh = Policy(
+        "t",
+        [Input("x")],
+        [Output("y", transform=Transform("tanh_affine", -3.0, 1.0))],
+        [LinearLeaf([LinearOutput(0.0, [Term(0, 1.0)])])],
+    )
     y = evaluate(tanh, [[0.0], [50.0], [-50.0], [0.7]])[:, 0]
     assert y[0] == -1.0 and y[1] == 1.0 and y[2] == -3.0
     assert y[3] == pytest.approx(-3.0 + 2.0 * (math.tanh(0.7) + 1.0), rel=1e-15)
@@ -166,15 +186,17 @@ def test_linear_leaf_sums_terms_left_to_right() -> None:
 
 
 def test_argmax_ties_pick_the_lowest_action() -> None:
-    p = Policy("d", [Input("x")], [], [CategoricalLeaf([0.25, 0.375, 0.375])],
-               actions=["a", "b", "c"])
+    p = Policy(
+        "d", [Input("x")], [], [CategoricalLeaf([0.25, 0.375, 0.375])], actions=["a", "b", "c"]
+    )
     assert evaluate(p, [0.0]) == 1
     np.testing.assert_array_equal(evaluate(p, [0.0], raw=True), [0.25, 0.375, 0.375])
 
 
 def test_in_domain_is_closed_and_rejects_non_finite() -> None:
-    p = Policy("d", [Input("x", low=0.0, high=1.0), Input("u")], [Output("y")],
-               [ConstantLeaf([0.0])])
+    p = Policy(
+        "d", [Input("x", low=0.0, high=1.0), Input("u")], [Output("y")], [ConstantLeaf([0.0])]
+    )
     got = in_domain(p, [[0.0, 5.0], [1.0, -5.0], [1.5, 0.0], [0.5, math.inf], [math.nan, 0.0]])
     assert list(got) == [True, True, False, False, False]
 
@@ -185,8 +207,20 @@ def test_large_batches_are_chunked_consistently() -> None:
     np.testing.assert_array_equal(evaluate(p, X)[:, 0], np.where(X[:, 0] < 0, 1.0, 2.0))
 
 
-@pytest.mark.parametrize("bad", [[1.0, 2.0], [[1.0, 2.0]], "x", [["a"]], np.zeros((2, 2, 1)),
-                                 ["0.5"], [None], [10**400], np.array([1j])])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        [1.0, 2.0],
+        [[1.0, 2.0]],
+        "x",
+        [["a"]],
+        np.zeros((2, 2, 1)),
+        ["0.5"],
+        [None],
+        [10**400],
+        np.array([1j]),
+    ],
+)
 def test_wrong_shapes_and_types_raise_irerror(bad: object) -> None:
     with pytest.raises(IRError):
         evaluate(_stump("<=", 0.0), bad)
@@ -203,9 +237,18 @@ def test_evaluate_in_leaves_needs_a_leaf_per_row() -> None:
 
 
 def test_path_is_root_to_leaf() -> None:
-    p = Policy("p", [Input("x")], [Output("y")],
-               [Split(0, "<=", 0.0, 1, 2), ConstantLeaf([1.0]),
-                Split(0, "<", 1.0, 3, 4), ConstantLeaf([2.0]), ConstantLeaf([3.0])])
+    p = Policy(
+        "p",
+        [Input("x")],
+        [Output("y")],
+        [
+            Split(0, "<=", 0.0, 1, 2),
+            ConstantLeaf([1.0]),
+            Split(0, "<", 1.0, 3, 4),
+            ConstantLeaf([2.0]),
+            ConstantLeaf([3.0]),
+        ],
+    )
     assert path(p, [0.0]) == [0, 1]
     assert path(p, [0.5]) == [0, 2, 3]
     assert path(p, [1.0]) == [0, 2, 4]

@@ -32,9 +32,14 @@ EXAMPLES = sorted((Path(__file__).resolve().parents[2] / "examples").glob("*.jso
 
 
 def _minimal() -> dict[str, Any]:
-    return {"format": "icct.tree", "version": 1, "name": "m", "inputs": [],
-            "outputs": [{"name": "y"}], "nodes": [{"leaf": {"kind": "constant",
-                                                            "values": [0.0]}}]}
+    return {
+        "format": "icct.tree",
+        "version": 1,
+        "name": "m",
+        "inputs": [],
+        "outputs": [{"name": "y"}],
+        "nodes": [{"leaf": {"kind": "constant", "values": [0.0]}}],
+    }
 
 
 BASES: list[dict[str, Any]] = [
@@ -49,11 +54,39 @@ NUMBER = re.compile(r"-?\d+(?:\.\d+)?(?:[eE][+-]?\d+)?")
 KEY = re.compile(r'"((?:[^"\\]|\\.)*)"\s*:')
 SCALAR = re.compile(r':\s*(-?\d[-+.\deE]*|"(?:[^"\\]|\\.)*"|true|false|null)')
 NAME_VALUE = re.compile(r'"name":\s*"')
-BAD_TOKENS = ["NaN", "Infinity", "-Infinity", "1e999", "-1e999", "1e400", "9" * 400,
-              str(2**53 + 1), "1" + "0" * 309, str(2**1024), "-0", "-0.0", "5e-324",
-              "1e-400", "0.1e1", "1E2", "true", "null", '""', "[]", "{}"]
-BAD_UTF8 = [b"\xff", b"\xfe", b"\xc3", b"\x80", b"\xed\xa0\x80", b"\xc0\xaf",
-            b"\xf8\x88\x80\x80\x80", b"\xf4\x90\x80\x80"]
+BAD_TOKENS = [
+    "NaN",
+    "Infinity",
+    "-Infinity",
+    "1e999",
+    "-1e999",
+    "1e400",
+    "9" * 400,
+    str(2**53 + 1),
+    "1" + "0" * 309,
+    str(2**1024),
+    "-0",
+    "-0.0",
+    "5e-324",
+    "1e-400",
+    "0.1e1",
+    "1E2",
+    "true",
+    "null",
+    '""',
+    "[]",
+    "{}",
+]
+BAD_UTF8 = [
+    b"\xff",
+    b"\xfe",
+    b"\xc3",
+    b"\x80",
+    b"\xed\xa0\x80",
+    b"\xc0\xaf",
+    b"\xf8\x88\x80\x80\x80",
+    b"\xf4\x90\x80\x80",
+]
 ESCAPES = ["\\ud800", "\\udfff", "\\ud83d", "\\u0000", "\\n", '\\"', "*/", "\\\\", "\u00e9"]
 CHARS = '{}[]:,"\\ 0123456789.-+eEtrufalsn\n\t\u00e9'
 
@@ -67,16 +100,31 @@ def _random_value(rnd: random.Random, avoid: type | None = None) -> Any:
         lambda: None,
         lambda: rnd.choice([True, False]),
         lambda: rnd.randint(-3, 10),
-        lambda: rnd.choice([2**53 + 1, -(2**53 + 1), 2**63, 10**30, 10**308, 2**1024,
-                            10**399, -(10**309)]),
-        lambda: rnd.choice([0.5, -1.25, 1e308, -1.7976931348623157e308, 5e-324, 1e-300,
-                            rnd.uniform(-1e6, 1e6)]),
+        lambda: rnd.choice(
+            [2**53 + 1, -(2**53 + 1), 2**63, 10**30, 10**308, 2**1024, 10**399, -(10**309)]
+        ),
+        lambda: rnd.choice(
+            [0.5, -1.25, 1e308, -1.7976931348623157e308, 5e-324, 1e-300, rnd.uniform(-1e6, 1e6)]
+        ),
         lambda: -0.0,
-        lambda: rnd.choice(["", " ", "x", "<=", "<", "identity", "constant", "categorical",
-                            "icct.tree", "\u00e9\u03b8", "\n", "*/"]),
+        lambda: rnd.choice(
+            [
+                "",
+                " ",
+                "x",
+                "<=",
+                "<",
+                "identity",
+                "constant",
+                "categorical",
+                "icct.tree",
+                "\u00e9\u03b8",
+                "\n",
+                "*/",
+            ]
+        ),
         lambda: rnd.choice([[], [0], [None], [1.0, 0.0], [[]], ["a", "a"]]),
-        lambda: rnd.choice([{}, {"kind": "constant"}, {"a": 1}, {"leaf": {}},
-                            {"name": "z"}]),
+        lambda: rnd.choice([{}, {"kind": "constant"}, {"a": 1}, {"leaf": {}}, {"name": "z"}]),
     ]
     for _ in range(8):
         value = rnd.choice(makers)()
@@ -94,8 +142,9 @@ def _paths(value: Any) -> list[tuple[Any, ...]]:
     stack: list[tuple[tuple[Any, ...], Any]] = [((), value)]
     while stack:
         prefix, v = stack.pop()
-        items: Any = v.items() if isinstance(v, dict) else (
-            enumerate(v) if isinstance(v, list) else ())
+        items: Any = (
+            v.items() if isinstance(v, dict) else (enumerate(v) if isinstance(v, list) else ())
+        )
         for key, item in items:
             out.append((*prefix, key))
             stack.append(((*prefix, key), item))
@@ -131,8 +180,24 @@ def _add_key(doc: Doc, rnd: random.Random) -> Doc:
     dicts = [p for p in _paths(doc) if isinstance(_get(doc, p), dict)]
     target = _get(doc, rnd.choice(dicts)) if dicts and rnd.random() < 0.8 else doc
     if isinstance(target, dict):
-        key = rnd.choice(["extra", "low", "high", "kind", "leaf", "split", "true", "terms",
-                          "probs", "values", "actions", "metadata", "role", ""])
+        key = rnd.choice(
+            [
+                "extra",
+                "low",
+                "high",
+                "kind",
+                "leaf",
+                "split",
+                "true",
+                "terms",
+                "probs",
+                "values",
+                "actions",
+                "metadata",
+                "role",
+                "",
+            ]
+        )
         target[key] = _random_value(rnd)
     return doc
 
@@ -144,7 +209,8 @@ def _shift_index(doc: Doc, rnd: random.Random) -> Doc:
     path = rnd.choice(paths)
     v = _get(doc, path)
     _get(doc, path[:-1])[path[-1]] = rnd.choice(
-        [v - 1, v + 1, v - 2, v + 2, -1, -v, 0, 2**31, 2**63, 10**100, -(10**100)])
+        [v - 1, v + 1, v - 2, v + 2, -1, -v, 0, 2**31, 2**63, 10**100, -(10**100)]
+    )
     return doc
 
 
@@ -230,7 +296,7 @@ def _delete_char(s: Source, rnd: random.Random) -> Source:
     if not s:
         return s
     i = rnd.randrange(len(s))
-    return s[:i] + s[i + 1:]
+    return s[:i] + s[i + 1 :]
 
 
 def _insert_char(s: Source, rnd: random.Random) -> Source:
@@ -249,7 +315,7 @@ def _flip_char(s: Source, rnd: random.Random) -> Source:
         return bytes(b)
     t = _text(s)
     i = rnd.randrange(len(t))
-    return t[:i] + rnd.choice(CHARS) + t[i + 1:]
+    return t[:i] + rnd.choice(CHARS) + t[i + 1 :]
 
 
 def _bad_number(s: Source, rnd: random.Random) -> Source:
@@ -258,7 +324,7 @@ def _bad_number(s: Source, rnd: random.Random) -> Source:
     numbers = list(NUMBER.finditer(t))
     if numbers and rnd.random() < 0.8:
         m = rnd.choice(numbers)
-        return t[: m.start()] + token + t[m.end():]
+        return t[: m.start()] + token + t[m.end() :]
     i = rnd.randrange(len(t) + 1)
     return t[:i] + token + t[i:]
 
@@ -271,7 +337,7 @@ def _duplicate_key(s: Source, rnd: random.Random) -> Source:
     m = rnd.choice(keys)
     value = json.dumps(_random_value(rnd))
     # Repeat the key (with a random value) just before its first occurrence.
-    return t[: m.start()] + f'"{m.group(1)}": {value}, ' + t[m.start():]
+    return t[: m.start()] + f'"{m.group(1)}": {value}, ' + t[m.start() :]
 
 
 def _bad_utf8(s: Source, rnd: random.Random) -> Source:
@@ -298,14 +364,14 @@ def _nest_text(s: Source, rnd: random.Random) -> Source:
     meta = re.search(r'"metadata":\s*\{', t)
     if meta and rnd.random() < 0.6:
         deep = f'"deep": {opener * depth}0{closer * depth}'
-        inner = t[meta.end():].lstrip()
+        inner = t[meta.end() :].lstrip()
         sep = "" if inner.startswith("}") else ", "
-        return t[: meta.end()] + deep + sep + t[meta.end():]
+        return t[: meta.end()] + deep + sep + t[meta.end() :]
     scalars = list(SCALAR.finditer(t))
     if not scalars:
         return t
     m = rnd.choice(scalars)
-    return t[: m.start(1)] + opener * depth + m.group(1) + closer * depth + t[m.end(1):]
+    return t[: m.start(1)] + opener * depth + m.group(1) + closer * depth + t[m.end(1) :]
 
 
 TEXT_MUTATIONS: dict[str, Callable[[Source, random.Random], Source]] = {
@@ -403,7 +469,8 @@ def test_fuzz_seeded() -> None:
             outcome["failed"] += 1
             key = _where(exc)
             failures.setdefault(key, []).append(
-                f"case {n} ops={ops}: {str(exc)[:60]!r} on {source[:100]!r}")
+                f"case {n} ops={ops}: {str(exc)[:60]!r} on {source[:100]!r}"
+            )
     report = "\n".join(f"{k} (x{len(v)}), e.g. {v[0]}" for k, v in failures.items())
     assert not failures, f"{outcome['failed']} of {N_SEEDED} mutants failed:\n{report}"
     assert outcome["accepted"] > 0 and outcome["rejected"] > 0, outcome
@@ -414,8 +481,9 @@ def test_fuzz_hypothesis() -> None:
     """Hypothesis chooses the base, the mutations and their random choices."""
     outcome: Counter[str] = Counter()
 
-    @settings(max_examples=200, deadline=None, database=None,
-              suppress_health_check=[HealthCheck.too_slow])
+    @settings(
+        max_examples=200, deadline=None, database=None, suppress_health_check=[HealthCheck.too_slow]
+    )
     @given(
         base=st.sampled_from(range(len(BASES))),
         ops=st.lists(st.sampled_from(ALL_OPS), min_size=1, max_size=3),

@@ -30,12 +30,15 @@ from tests.support.strategies import policies
 
 FLOATS = st.floats(allow_nan=False, allow_infinity=False)
 NAMES = st.text(st.characters(exclude_categories=("Cs",)), min_size=1, max_size=12).filter(
-    lambda s: s.strip() == s != "")
+    lambda s: s.strip() == s != ""
+)
 JSON_VALUES = st.recursive(
-    st.none() | st.booleans() | st.integers(-2**60, 2**60) | FLOATS | st.text(max_size=8),
-    lambda inner: st.lists(inner, max_size=3) | st.dictionaries(st.text(max_size=5), inner,
-                                                                 max_size=3),
-    max_leaves=10)
+    st.none() | st.booleans() | st.integers(-(2**60), 2**60) | FLOATS | st.text(max_size=8),
+    lambda inner: (
+        st.lists(inner, max_size=3) | st.dictionaries(st.text(max_size=5), inner, max_size=3)
+    ),
+    max_leaves=10,
+)
 
 
 def _bits(policy: Policy) -> list[bytes]:
@@ -77,11 +80,16 @@ def odd_policies(draw: st.DrawFn) -> Policy:
     return Policy(
         name=draw(NAMES),
         description=draw(st.none() | st.text(max_size=20)),
-        inputs=[Input(names[0], draw(st.text(max_size=5)), low, None),
-                Input(names[1], description=draw(st.text(max_size=5)))],
+        inputs=[
+            Input(names[0], draw(st.text(max_size=5)), low, None),
+            Input(names[1], description=draw(st.text(max_size=5))),
+        ],
         outputs=[Output(names[2], draw(st.text(max_size=5)))],
-        nodes=[Split(0, draw(st.sampled_from(["<=", "<"])), t, 1, 2),
-               LinearLeaf([LinearOutput(bias, [Term(1, coef)])]), ConstantLeaf([value])],
+        nodes=[
+            Split(0, draw(st.sampled_from(["<=", "<"])), t, 1, 2),
+            LinearLeaf([LinearOutput(bias, [Term(1, coef)])]),
+            ConstantLeaf([value]),
+        ],
         metadata=draw(st.dictionaries(st.text(max_size=6), JSON_VALUES, max_size=4)),
     )
 
@@ -96,12 +104,18 @@ def test_extreme_numbers_and_names_round_trip(policy: Policy) -> None:
 
 
 def test_canonical_text_is_one_node_per_line_and_json() -> None:
-    p = Policy("p", [Input("x", low=-1.0)], [Output("y")],
-               [Split(0, "<", -0.0, 1, 2), ConstantLeaf([5e-324]), ConstantLeaf([1e308])])
+    p = Policy(
+        "p",
+        [Input("x", low=-1.0)],
+        [Output("y")],
+        [Split(0, "<", -0.0, 1, 2), ConstantLeaf([5e-324]), ConstantLeaf([1e308])],
+    )
     text = dumps(p)
     lines = text.splitlines()
-    assert '    {"split": {"feature": 0, "op": "<", "threshold": -0.0}, "true": 1, "false": 2},' \
+    assert (
+        '    {"split": {"feature": 0, "op": "<", "threshold": -0.0}, "true": 1, "false": 2},'
         in lines
+    )
     assert '"high": null' in text and "Infinity" not in text and text.endswith("}\n")
     assert json.loads(text)["nodes"][1]["leaf"]["values"] == [5e-324]
 

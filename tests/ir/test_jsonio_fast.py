@@ -48,7 +48,7 @@ def fast_always(monkeypatch: pytest.MonkeyPatch) -> None:
 def test_canonical_texts_take_the_fast_path_and_round_trip(policy: Policy) -> None:
     text = dumps(policy)
     fast = jsonio._fast_loads(text)
-    if len(policy.nodes) > 1 or "\n  \"nodes\": [\n" in text:
+    if len(policy.nodes) > 1 or '\n  "nodes": [\n' in text:
         assert fast is not None
     if fast is not None:
         assert fast == policy and _bits(fast) == _bits(policy) and dumps(fast) == text
@@ -56,20 +56,32 @@ def test_canonical_texts_take_the_fast_path_and_round_trip(policy: Policy) -> No
 
 
 def base_continuous() -> str:
-    p = Policy("p", [Input("a", low=-1.0, high=1.0), Input("b")],
-               [Output("y", transform=Transform("clip", -2.0, 2.0)), Output("z")],
-               [Split(0, "<=", 0.25, 1, 2), Split(1, "<", -0.0, 3, 4),
-                LinearLeaf([LinearOutput(0.5, [Term(1, 2.0), Term(0, -1e-300)]),
-                            LinearOutput(-1.0, [])]),
-                ConstantLeaf([1.0, 2.5e-10]), ConstantLeaf([-3.0, 1e300])],
-               metadata={"source": "test", "n": [1, 2.5, None]})
+    p = Policy(
+        "p",
+        [Input("a", low=-1.0, high=1.0), Input("b")],
+        [Output("y", transform=Transform("clip", -2.0, 2.0)), Output("z")],
+        [
+            Split(0, "<=", 0.25, 1, 2),
+            Split(1, "<", -0.0, 3, 4),
+            LinearLeaf(
+                [LinearOutput(0.5, [Term(1, 2.0), Term(0, -1e-300)]), LinearOutput(-1.0, [])]
+            ),
+            ConstantLeaf([1.0, 2.5e-10]),
+            ConstantLeaf([-3.0, 1e300]),
+        ],
+        metadata={"source": "test", "n": [1, 2.5, None]},
+    )
     return dumps(p)
 
 
 def base_discrete() -> str:
-    p = Policy("d", [Input("a", low=0.0, high=1.0)], [],
-               [Split(0, "<=", 0.5, 1, 2), CategoricalLeaf([0.25, 0.75]),
-                CategoricalLeaf([1.0, 0.0])], actions=["left", "right"])
+    p = Policy(
+        "d",
+        [Input("a", low=0.0, high=1.0)],
+        [],
+        [Split(0, "<=", 0.5, 1, 2), CategoricalLeaf([0.25, 0.75]), CategoricalLeaf([1.0, 0.0])],
+        actions=["left", "right"],
+    )
     return dumps(p)
 
 
@@ -110,7 +122,7 @@ CONTINUOUS = [
     ('"high": 1.0', '"high": 1e999'),
     ('"kind": "clip", "low": -2.0', '"kind": "clip", "low": 3.0'),
     ('\n  "nodes": [\n', '\n  "nodes" : [\n'),
-    ('\n  ]', '\n  ],\n  "nodes": []'),
+    ("\n  ]", '\n  ],\n  "nodes": []'),
     ('"metadata": {', '"metadata": {"nodes": [], '),
 ]
 DISCRETE = [
@@ -123,10 +135,13 @@ DISCRETE = [
 ]
 
 
-@pytest.mark.parametrize(("base", "old", "new"),
-                         [("c", o, n) for o, n in CONTINUOUS] + [("d", o, n) for o, n in DISCRETE])
-def test_damaged_texts_fail_or_pass_as_on_the_strict_path(base: str, old: str, new: str,
-                                                          fast_always: None) -> None:
+@pytest.mark.parametrize(
+    ("base", "old", "new"),
+    [("c", o, n) for o, n in CONTINUOUS] + [("d", o, n) for o, n in DISCRETE],
+)
+def test_damaged_texts_fail_or_pass_as_on_the_strict_path(
+    base: str, old: str, new: str, fast_always: None
+) -> None:
     text = base_continuous() if base == "c" else base_discrete()
     assert old in text
     damaged = text.replace(old, new, 1)
@@ -138,10 +153,16 @@ def test_a_nodes_key_nested_deeper_is_not_taken_for_the_nodes(fast_always: None)
     the real nodes) is not the policy's nodes."""
     text = base_continuous()
     head, rest = text.split('  "inputs"', 1)
-    fake = ('  "metadata": {"x": {\n  "nodes": [\n'
-            '    {"leaf": {"kind": "constant", "values": [9.0, 9.0]}}\n  ]}},\n')
-    damaged = head + fake + '  "inputs"' + rest.replace(',\n  "metadata": {"source": "test", '
-                                                        '"n": [1, 2.5, null]}', '')
+    fake = (
+        '  "metadata": {"x": {\n  "nodes": [\n'
+        '    {"leaf": {"kind": "constant", "values": [9.0, 9.0]}}\n  ]}},\n'
+    )
+    damaged = (
+        head
+        + fake
+        + '  "inputs"'
+        + rest.replace(',\n  "metadata": {"source": "test", "n": [1, 2.5, null]}', "")
+    )
     assert jsonio._fast_loads(damaged) is None
     assert outcome(loads, damaged) == outcome(strict, damaged)
     assert outcome(loads, damaged)[0] == "ok"

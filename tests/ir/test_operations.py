@@ -79,8 +79,9 @@ def test_prune_with_a_given_domain_declares_it(policy: Policy, seed: int, data) 
 
 @settings(max_examples=150, deadline=None)
 @given(policies(), st.integers(0, 2**32 - 1), st.data())
-def test_specialize_equals_evaluating_with_the_fixed_values(policy: Policy, seed: int,
-                                                             data) -> None:
+def test_specialize_equals_evaluating_with_the_fixed_values(
+    policy: Policy, seed: int, data
+) -> None:
     rng = np.random.default_rng(seed)
     names = data.draw(st.lists(st.sampled_from(policy.input_names), unique=True, min_size=1))
     X = probes(policy, seed)
@@ -91,8 +92,9 @@ def test_specialize_equals_evaluating_with_the_fixed_values(policy: Policy, seed
     fixed = {}
     for n in names:
         i = policy.input_index(n)
-        at_thresholds = [node.threshold for node in policy.nodes
-                         if isinstance(node, Split) and node.feature == i]
+        at_thresholds = [
+            node.threshold for node in policy.nodes if isinstance(node, Split) and node.feature == i
+        ]
         candidates = [v for v in at_thresholds if in_domain(policy, _with(row, i, v))]
         fixed[n] = data.draw(st.sampled_from([float(row[i]), *candidates]))
     spec = specialize(policy, fixed)
@@ -105,16 +107,23 @@ def test_specialize_equals_evaluating_with_the_fixed_values(policy: Policy, seed
     want, got = evaluate(policy, full), evaluate(spec, full[:, keep])
     leading = all(
         all(t.feature in fixed_idx for t in o.terms[:k])
-        for node in policy.nodes if isinstance(node, LinearLeaf) for o in node.outputs
-        for k in [sum(t.feature in fixed_idx for t in o.terms)])
+        for node in policy.nodes
+        if isinstance(node, LinearLeaf)
+        for o in node.outputs
+        for k in [sum(t.feature in fixed_idx for t in o.terms)]
+    )
     if policy.is_discrete or leading:
         # Nothing to reassociate: every fixed term comes before the free ones.
         np.testing.assert_array_equal(got, want)
     else:
         # Folding reassociates float64 sums; routing is exact, values within rounding.
         np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
-        np.testing.assert_allclose(evaluate(spec, full[:, keep], raw=True),
-                                   evaluate(policy, full, raw=True), rtol=1e-12, atol=1e-11)
+        np.testing.assert_allclose(
+            evaluate(spec, full[:, keep], raw=True),
+            evaluate(policy, full, raw=True),
+            rtol=1e-12,
+            atol=1e-11,
+        )
     for node in spec.nodes:
         if isinstance(node, Split):
             assert 0 <= node.feature < len(keep)
@@ -137,19 +146,28 @@ def test_specialize_folds_leading_terms_as_the_evaluator_and_later_ones_exactly(
 def test_specialize_keeps_the_sign_of_zero() -> None:
     leaf = LinearLeaf([LinearOutput(-0.0, [Term(0, -1.0)])])
     p = Policy("p", [Input("w")], [Output("y")], [leaf])
-    assert str(evaluate(specialize(p, {"w": 0.0}), np.zeros((1, 0)))[0, 0]) == \
-        str(evaluate(p, [0.0])[0]) == "-0.0"
+    assert (
+        str(evaluate(specialize(p, {"w": 0.0}), np.zeros((1, 0)))[0, 0])
+        == str(evaluate(p, [0.0])[0])
+        == "-0.0"
+    )
 
 
 def test_specialize_ignores_whatever_metadata_holds() -> None:
-    p = Policy("p", [Input("w"), Input("x")], [Output("y")], [ConstantLeaf([1.0])],
-               metadata={"specialized": "by hand"})
+    p = Policy(
+        "p",
+        [Input("w"), Input("x")],
+        [Output("y")],
+        [ConstantLeaf([1.0])],
+        metadata={"specialized": "by hand"},
+    )
     assert dict(specialize(p, {"w": 0.5}).metadata["specialized"]) == {"w": 0.5}
 
 
 def test_specialize_rejects_bad_values() -> None:
-    p = Policy("p", [Input("x", low=0.0, high=1.0), Input("z")], [Output("y")],
-               [ConstantLeaf([0.0])])
+    p = Policy(
+        "p", [Input("x", low=0.0, high=1.0), Input("z")], [Output("y")], [ConstantLeaf([0.0])]
+    )
     with pytest.raises(IRError, match="outside its declared domain"):
         specialize(p, {"x": 2.0})
     with pytest.raises(IRError, match="finite"):
@@ -171,8 +189,9 @@ def _identical_subtrees(policy: Policy) -> bool:
         if isinstance(node, Split):
             if keys[node.true] == keys[node.false]:
                 return True
-            keys[i] = f"({node.feature}{node.op}{node.threshold!r}?{keys[node.true]}:" \
-                      f"{keys[node.false]})"
+            keys[i] = (
+                f"({node.feature}{node.op}{node.threshold!r}?{keys[node.true]}:{keys[node.false]})"
+            )
         else:
             keys[i] = dumps(policy.replace(nodes=[node])).split('"nodes"')[1]
     return False
@@ -192,18 +211,33 @@ def test_simplify_is_exact_and_leaves_no_identical_siblings(policy: Policy, seed
 
 def test_simplify_collapses_chains_and_keeps_signed_zeros_apart() -> None:
     a, b = ConstantLeaf([1.0]), ConstantLeaf([1.0])
-    p = Policy("p", [Input("x")], [Output("y")],
-               [Split(0, "<=", 0.0, 1, 4), Split(0, "<", 1.0, 2, 3), a, b, ConstantLeaf([1.0])])
+    p = Policy(
+        "p",
+        [Input("x")],
+        [Output("y")],
+        [Split(0, "<=", 0.0, 1, 4), Split(0, "<", 1.0, 2, 3), a, b, ConstantLeaf([1.0])],
+    )
     assert simplify(p).nodes == (ConstantLeaf([1.0]),)
-    q = Policy("q", [Input("x")], [Output("y")],
-               [Split(0, "<=", 0.0, 1, 2), ConstantLeaf([0.0]), ConstantLeaf([-0.0])])
+    q = Policy(
+        "q",
+        [Input("x")],
+        [Output("y")],
+        [Split(0, "<=", 0.0, 1, 2), ConstantLeaf([0.0]), ConstantLeaf([-0.0])],
+    )
     assert len(simplify(q).nodes) == 3
 
 
 def test_round_trip_after_operations() -> None:
-    p = Policy("p", [Input("x", low=-1.0, high=1.0), Input("z")], [Output("y")],
-               [Split(0, "<=", 0.0, 1, 2), LinearLeaf([LinearOutput(0.5, [Term(1, 2.0)])]),
-                ConstantLeaf([1.0])])
+    p = Policy(
+        "p",
+        [Input("x", low=-1.0, high=1.0), Input("z")],
+        [Output("y")],
+        [
+            Split(0, "<=", 0.0, 1, 2),
+            LinearLeaf([LinearOutput(0.5, [Term(1, 2.0)])]),
+            ConstantLeaf([1.0]),
+        ],
+    )
     for q in (prune(p), specialize(p, {"z": 0.5}), simplify(p)):
         assert loads(dumps(q)) == q
 
@@ -216,11 +250,17 @@ def test_stats_counts_a_complete_icct_like_tree() -> None:
     for i in range(n_leaves - 1):
         nodes.append(Split(i % n_in, "<=", 0.1 * i, 2 * i + 1, 2 * i + 2))
     for k in range(n_leaves):
-        nodes.append(LinearLeaf([LinearOutput(0.0, [Term(k % n_in, 1.0),
-                                                    Term((k + 1) % n_in, 2.0)])
-                                 for _ in range(d_a)]))
-    p = Policy("icct", [Input(f"x{i}") for i in range(n_in)],
-               [Output(f"y{j}") for j in range(d_a)], nodes)
+        nodes.append(
+            LinearLeaf(
+                [
+                    LinearOutput(0.0, [Term(k % n_in, 1.0), Term((k + 1) % n_in, 2.0)])
+                    for _ in range(d_a)
+                ]
+            )
+        )
+    p = Policy(
+        "icct", [Input(f"x{i}") for i in range(n_in)], [Output(f"y{j}") for j in range(d_a)], nodes
+    )
     s = stats(p)
     assert (s.depth, s.leaves, s.splits, s.linear_leaves) == (3, 8, 7, 8)
     assert s.active_parameters == 2 * (n_leaves - 1) + (2 * e + 1) * d_a * n_leaves
@@ -229,21 +269,32 @@ def test_stats_counts_a_complete_icct_like_tree() -> None:
 
 def test_stats_of_a_mixed_unbalanced_tree() -> None:
     """Counted by hand: the false branch is the deep one, leaves of two kinds."""
-    p = Policy("m", [Input("a"), Input("b"), Input("c")], [Output("y"), Output("z")],
-               [Split(0, "<=", 0.0, 1, 2),
-                ConstantLeaf([1.0, 2.0]),
-                Split(1, "<", 1.0, 3, 4),
-                LinearLeaf([LinearOutput(0.0, [Term(2, 1.0)]), LinearOutput(1.0)]),
-                Split(0, "<=", 2.0, 5, 6),
-                ConstantLeaf([0.0, 0.0]),
-                ConstantLeaf([3.0, 4.0])])
+    p = Policy(
+        "m",
+        [Input("a"), Input("b"), Input("c")],
+        [Output("y"), Output("z")],
+        [
+            Split(0, "<=", 0.0, 1, 2),
+            ConstantLeaf([1.0, 2.0]),
+            Split(1, "<", 1.0, 3, 4),
+            LinearLeaf([LinearOutput(0.0, [Term(2, 1.0)]), LinearOutput(1.0)]),
+            Split(0, "<=", 2.0, 5, 6),
+            ConstantLeaf([0.0, 0.0]),
+            ConstantLeaf([3.0, 4.0]),
+        ],
+    )
     s = stats(p)
     assert (s.depth, s.nodes, s.leaves, s.splits) == (3, 7, 4, 3)
     assert (s.constant_leaves, s.linear_leaves, s.categorical_leaves) == (3, 1, 0)
     assert s.features_used == ("a", "b", "c")  # c is read only by a linear term
     assert s.active_parameters == 3 * 2 + 3 * 2 + (1 + 2) + 1
-    d = Policy("d", [Input("a")], [], [Split(0, "<=", 0.0, 1, 2), CategoricalLeaf([1.0, 0.0]),
-                                      CategoricalLeaf([0.5, 0.5])], actions=["l", "r"])
+    d = Policy(
+        "d",
+        [Input("a")],
+        [],
+        [Split(0, "<=", 0.0, 1, 2), CategoricalLeaf([1.0, 0.0]), CategoricalLeaf([0.5, 0.5])],
+        actions=["l", "r"],
+    )
     assert stats(d).active_parameters == 2 + 2 + 2 and stats(d).categorical_leaves == 2
 
 
@@ -253,9 +304,12 @@ def test_simplify_merges_equivalent_spellings() -> None:
     leaf = ConstantLeaf([1.0])
 
     def two(a: Split, b: Split) -> Policy:
-        return Policy("p", [Input("x"), Input("w")], [Output("y")],
-                      [Split(1, "<=", 0.0, 1, 4), a, leaf, ConstantLeaf([2.0]), b,
-                       leaf, ConstantLeaf([2.0])])
+        return Policy(
+            "p",
+            [Input("x"), Input("w")],
+            [Output("y")],
+            [Split(1, "<=", 0.0, 1, 4), a, leaf, ConstantLeaf([2.0]), b, leaf, ConstantLeaf([2.0])],
+        )
 
     same_zero = two(Split(0, "<=", -0.0, 2, 3), Split(0, "<=", 0.0, 5, 6))
     assert len(simplify(same_zero).nodes) == 3
@@ -263,9 +317,12 @@ def test_simplify_merges_equivalent_spellings() -> None:
     assert len(simplify(same_cut).nodes) == 3
     different = two(Split(0, "<", t, 2, 3), Split(0, "<=", t, 5, 6))
     assert len(simplify(different).nodes) == 7
-    as_constant = Policy("p", [Input("x")], [Output("y")],
-                         [Split(0, "<=", 0.0, 1, 2), ConstantLeaf([1.5]),
-                          LinearLeaf([LinearOutput(1.5)])])
+    as_constant = Policy(
+        "p",
+        [Input("x")],
+        [Output("y")],
+        [Split(0, "<=", 0.0, 1, 2), ConstantLeaf([1.5]), LinearLeaf([LinearOutput(1.5)])],
+    )
     assert simplify(as_constant).nodes == (ConstantLeaf([1.5]),)
 
 
@@ -276,21 +333,23 @@ def test_chained_specialize_keeps_every_fixed_value() -> None:
     assert twice.input_names == ("c",)
 
 
-@pytest.mark.parametrize("bad", [
-    lambda: Split(0, "<=", math.nan, 1, 2),
-    lambda: Split(0, "<=", math.inf, 1, 2),
-])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        lambda: Split(0, "<=", math.nan, 1, 2),
+        lambda: Split(0, "<=", math.inf, 1, 2),
+    ],
+)
 def test_policies_built_in_python_are_validated_too(bad) -> None:
     with pytest.raises(IRError, match=r"\$\.nodes\[0\]\.split\.threshold"):
-        Policy("p", [Input("x")], [Output("y")], [bad(), ConstantLeaf([0.0]),
-                                                  ConstantLeaf([1.0])])
+        Policy("p", [Input("x")], [Output("y")], [bad(), ConstantLeaf([0.0]), ConstantLeaf([1.0])])
     with pytest.raises(IRError, match=r"\$\.nodes\[0\]\.leaf\.outputs\[0\]\.bias"):
         Policy("p", [Input("x")], [Output("y")], [LinearLeaf([LinearOutput(math.inf)])])
     with pytest.raises(IRError, match=r"\$\.nodes\[0\]\.leaf\.values\[0\]"):
         Policy("p", [Input("x")], [Output("y")], [ConstantLeaf([math.nan])])
     with pytest.raises(IRError, match=r"\$\.metadata\.a\[1\]"):
-        Policy("p", [Input("x")], [Output("y")], [ConstantLeaf([0.0])],
-               metadata={"a": [1.0, math.nan]})
+        Policy(
+            "p", [Input("x")], [Output("y")], [ConstantLeaf([0.0])], metadata={"a": [1.0, math.nan]}
+        )
     with pytest.raises(IRError, match="plain JSON"):
-        Policy("p", [Input("x")], [Output("y")], [ConstantLeaf([0.0])],
-               metadata={"a": object()})
+        Policy("p", [Input("x")], [Output("y")], [ConstantLeaf([0.0])], metadata={"a": object()})

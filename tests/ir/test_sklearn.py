@@ -28,8 +28,9 @@ F32_MAX = float(np.finfo(np.float32).max)
 F32_TINY = float(np.finfo(np.float32).smallest_subnormal)
 SETTINGS = settings(max_examples=50, deadline=None)
 # scikit-learn's finiteness check sums the input and may overflow on values near 3e38.
-pytestmark = pytest.mark.filterwarnings("ignore:overflow encountered in reduce",
-                                        "ignore:invalid value encountered in reduce")
+pytestmark = pytest.mark.filterwarnings(
+    "ignore:overflow encountered in reduce", "ignore:invalid value encountered in reduce"
+)
 
 # Where neighbouring float32 values are far enough apart (more than scikit-learn's
 # FEATURE_THRESHOLD, 1e-7) for a split to fall exactly on their float64 midpoint.
@@ -109,8 +110,9 @@ def fitted_regressors(draw: st.DrawFn) -> tuple[DecisionTreeRegressor, np.ndarra
     X, seed = draw(datasets())
     n_outputs = draw(st.sampled_from([1, 3]))
     values = st.floats(-1e6, 1e6, allow_nan=False) | st.sampled_from([0.0, 1.0, -2.5])
-    y = np.array(draw(st.lists(values, min_size=len(X) * n_outputs,
-                               max_size=len(X) * n_outputs))).reshape(len(X), n_outputs)
+    y = np.array(
+        draw(st.lists(values, min_size=len(X) * n_outputs, max_size=len(X) * n_outputs))
+    ).reshape(len(X), n_outputs)
     criterion = draw(st.sampled_from(["squared_error", "absolute_error"]))
     est = DecisionTreeRegressor(criterion=criterion, **tree_params(draw))
     est.fit(X, y[:, 0] if n_outputs == 1 else y)
@@ -145,9 +147,10 @@ def random_rows(rng: np.random.Generator, X: np.ndarray, count: int) -> np.ndarr
         col = X[:, j]
         picks = col[rng.integers(0, len(col), count)]
         with np.errstate(over="ignore"):
-            nudged = np.nextafter(picks.astype(np.float32),
-                                  np.where(rng.random(count) < 0.5, -np.inf, np.inf)
-                                  .astype(np.float32)).astype(np.float64)
+            nudged = np.nextafter(
+                picks.astype(np.float32),
+                np.where(rng.random(count) < 0.5, -np.inf, np.inf).astype(np.float32),
+            ).astype(np.float64)
         lo, hi = float(col.min()), float(col.max())
         uniform = lo + rng.random(count) * (hi - lo)
         bits = rng.integers(0, 2**32, count, dtype=np.uint64).astype(np.uint32)
@@ -175,8 +178,9 @@ def split_nodes(est: DecisionTreeRegressor | DecisionTreeClassifier) -> list[int
     return [int(k) for k in np.flatnonzero(est.tree_.children_left != -1)]
 
 
-def threshold_rows(est: DecisionTreeRegressor | DecisionTreeClassifier, X: np.ndarray,
-                   rng: np.random.Generator) -> np.ndarray:
+def threshold_rows(
+    est: DecisionTreeRegressor | DecisionTreeClassifier, X: np.ndarray, rng: np.random.Generator
+) -> np.ndarray:
     """For every split: rows whose split feature takes each of ``threshold_values``; the
     other coordinates come from training rows that reach the node, and from random rows."""
     tree = est.tree_
@@ -211,8 +215,9 @@ def same_partition(a: np.ndarray, b: np.ndarray) -> bool:
     return len(pairs) == len(set(a.tolist())) == len(set(b.tolist()))
 
 
-def assert_agrees(est: DecisionTreeRegressor | DecisionTreeClassifier, policy: object,
-                  X: np.ndarray, what: str) -> None:
+def assert_agrees(
+    est: DecisionTreeRegressor | DecisionTreeClassifier, policy: object, X: np.ndarray, what: str
+) -> None:
     """The IR deploys exactly ``est.predict`` on every row of X and reaches the same leaf."""
     if len(X) == 0:
         return
@@ -229,13 +234,16 @@ def assert_agrees(est: DecisionTreeRegressor | DecisionTreeClassifier, policy: o
         assert got.shape == expected.shape, what
     if not np.array_equal(got, expected):
         i = first_difference(got, expected)
-        pytest.fail(f"{what}: row {i} x={X[i].tolist()!r} float32(x)="
-                    f"{X[i].astype(np.float32).tolist()!r}: IR {got[i]!r}, sklearn {expected[i]!r}")
+        pytest.fail(
+            f"{what}: row {i} x={X[i].tolist()!r} float32(x)="
+            f"{X[i].astype(np.float32).tolist()!r}: IR {got[i]!r}, sklearn {expected[i]!r}"
+        )
     assert same_partition(leaf_index(policy, X), est.apply(X)), f"{what}: different leaves"
 
 
-def assert_node_decisions(est: DecisionTreeRegressor | DecisionTreeClassifier,
-                          policy: object) -> None:
+def assert_node_decisions(
+    est: DecisionTreeRegressor | DecisionTreeClassifier, policy: object
+) -> None:
     """Node by node: the IR split decides ``float32(v) <= threshold`` for every probe v."""
     tree = est.tree_
     for k in split_nodes(est):
@@ -250,8 +258,9 @@ def assert_node_decisions(est: DecisionTreeRegressor | DecisionTreeClassifier,
             assert child == (tree.children_left[k] if sk_true else tree.children_right[k])
 
 
-def cross_check(est: DecisionTreeRegressor | DecisionTreeClassifier, X: np.ndarray,
-                seed: int) -> None:
+def cross_check(
+    est: DecisionTreeRegressor | DecisionTreeClassifier, X: np.ndarray, seed: int
+) -> None:
     rng = np.random.default_rng(seed)
     policy = from_sklearn(est)
     assert len(policy.inputs) == X.shape[1]
@@ -273,25 +282,38 @@ def test_regressor_matches_predict(case: tuple[DecisionTreeRegressor, np.ndarray
 
 @SETTINGS
 @given(fitted_classifiers())
-def test_classifier_matches_predict(
-        case: tuple[DecisionTreeClassifier, np.ndarray, int]) -> None:
+def test_classifier_matches_predict(case: tuple[DecisionTreeClassifier, np.ndarray, int]) -> None:
     cross_check(*case)
 
 
 any_threshold = (
     st.floats(-1e300, 1e300, allow_nan=False)
     | st.floats(width=32, allow_nan=False, allow_infinity=False)
-    | st.sampled_from([0.0, -0.0, F32_TINY, -F32_TINY, F32_TINY / 2, F32_MAX, -F32_MAX,
-                       3.4028235677973366e38, 2.0**128, -(2.0**128)])
-    | st.tuples(st.floats(width=32, allow_nan=False, allow_infinity=False),
-                st.sampled_from([1, -1])).map(lambda p: (p[0] + f32_step(p[0], p[1])) / 2.0)
+    | st.sampled_from(
+        [
+            0.0,
+            -0.0,
+            F32_TINY,
+            -F32_TINY,
+            F32_TINY / 2,
+            F32_MAX,
+            -F32_MAX,
+            3.4028235677973366e38,
+            2.0**128,
+            -(2.0**128),
+        ]
+    )
+    | st.tuples(
+        st.floats(width=32, allow_nan=False, allow_infinity=False), st.sampled_from([1, -1])
+    ).map(lambda p: (p[0] + f32_step(p[0], p[1])) / 2.0)
 )
 
 
 @SETTINGS
 @given(fitted_regressors(), st.data())
 def test_arbitrary_thresholds_match_predict(
-        case: tuple[DecisionTreeRegressor, np.ndarray, int], data: st.DataObject) -> None:
+    case: tuple[DecisionTreeRegressor, np.ndarray, int], data: st.DataObject
+) -> None:
     """Thresholds scikit-learn itself would not pick (subnormal midpoints, float32 values,
     beyond float32 range) are still imported exactly: overwrite them in the fitted tree."""
     est, X, seed = case
@@ -341,8 +363,7 @@ def test_tie_rule_at_float32_midpoints(f: float, g: float, f_even: bool) -> None
     for t in (mid, below, above, f, g, math.nextafter(f, -math.inf), math.nextafter(g, math.inf)):
         est = one_split_tree(t)
         policy = from_sklearn(est)
-        xs = {f, g, mid, below, above, t, math.nextafter(t, -math.inf),
-              math.nextafter(t, math.inf)}
+        xs = {f, g, mid, below, above, t, math.nextafter(t, -math.inf), math.nextafter(t, math.inf)}
         xs = np.array(sorted(x for x in xs if abs(x) <= F32_MAX))
         oracle = np.array([float(np.float32(x)) <= t for x in xs])  # True: left leaf (0.0)
         assert np.array_equal(est.predict(xs[:, None]) == 0.0, oracle), t
@@ -427,14 +448,17 @@ def test_default_names() -> None:
 def test_names_domain_units_applied() -> None:
     est = small_regressor(3)
     policy = from_sklearn(
-        est, ["gap", "speed", "lane"], output_names=["accel", "steer", "brake"],
+        est,
+        ["gap", "speed", "lane"],
+        output_names=["accel", "steer", "brake"],
         domain={"gap": (0.0, 100.0), "speed": (None, 30.0)},
-        units={"gap": "m", "speed": "m/s", "accel": "m/s^2"}, name="driver")
+        units={"gap": "m", "speed": "m/s", "accel": "m/s^2"},
+        name="driver",
+    )
     assert policy.name == "driver"
     assert policy.input_names == ("gap", "speed", "lane")
     assert policy.output_names == ("accel", "steer", "brake")
-    assert [(i.low, i.high) for i in policy.inputs] == [(0.0, 100.0), (None, 30.0),
-                                                        (None, None)]
+    assert [(i.low, i.high) for i in policy.inputs] == [(0.0, 100.0), (None, 30.0), (None, None)]
     assert [i.unit for i in policy.inputs] == ["m", "m/s", ""]
     assert [o.unit for o in policy.outputs] == ["m/s^2", "", ""]
     X = np.random.default_rng(2).normal(size=(200, 3)) * 3

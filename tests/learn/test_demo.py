@@ -18,11 +18,18 @@ from icct.ir import Split, load
 
 def test_demo_pipeline_writes_everything_and_generated_code_matches(tmp_path: Path) -> None:
     out = io.StringIO()
-    summary = run_demo(tmp_path / "demo", DemoConfig(steps=300, probes=400), out=out,
-                       progress=None)
+    summary = run_demo(tmp_path / "demo", DemoConfig(steps=300, probes=400), out=out, progress=None)
     root = tmp_path / "demo"
-    for name in ("run/model.zip", "run/policy.json", "run/learning_curve.png", "policy.txt",
-                 "c/controller.c", "c/controller.h", "python/controller.py", "summary.json"):
+    for name in (
+        "run/model.zip",
+        "run/policy.json",
+        "run/learning_curve.png",
+        "policy.txt",
+        "c/controller.c",
+        "c/controller.h",
+        "python/controller.py",
+        "summary.json",
+    ):
         assert (root / name).is_file(), name
     assert json.loads((root / "summary.json").read_text()) == summary
     policy = load(root / "run" / "policy.json")
@@ -53,12 +60,23 @@ def test_probes_hit_every_threshold_and_its_neighbours(tmp_path: Path) -> None:
     assert np.all(inside)
 
 
-def test_a_bad_property_file_fails_before_training(tmp_path: Path,
-                                                   capsys: pytest.CaptureFixture[str]) -> None:
+def test_a_bad_property_file_fails_before_training(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     props = tmp_path / "bad.toml"
     props.write_text('[[property]]\nname = "p"\nguarantee = "thrust <= 1"\n')
-    code = main(["demo", "--steps", "100", "--properties", str(props), "-o",
-                 str(tmp_path / "out"), "--quiet"])
+    code = main(
+        [
+            "demo",
+            "--steps",
+            "100",
+            "--properties",
+            str(props),
+            "-o",
+            str(tmp_path / "out"),
+            "--quiet",
+        ]
+    )
     assert code == 2
     err = capsys.readouterr().err
     assert err.startswith("icct: error:") and "thrust" in err and err.count("\n") == 1
@@ -66,22 +84,31 @@ def test_a_bad_property_file_fails_before_training(tmp_path: Path,
 
 
 def test_another_env_is_checked_against_its_action_box(tmp_path: Path) -> None:
-    summary = run_demo(tmp_path / "lander", DemoConfig(env_id="icct/LunarLanderContinuous-v3",
-                                                       steps=200, probes=100),
-                       out=io.StringIO(), progress=None)
-    assert summary["properties"] == {"main_engine within its action box": "proved",
-                                     "lateral_engine within its action box": "proved"}
+    summary = run_demo(
+        tmp_path / "lander",
+        DemoConfig(env_id="icct/LunarLanderContinuous-v3", steps=200, probes=100),
+        out=io.StringIO(),
+        progress=None,
+    )
+    assert summary["properties"] == {
+        "main_engine within its action box": "proved",
+        "lateral_engine within its action box": "proved",
+    }
     assert set(summary["bounds"]) == {"main_engine", "lateral_engine"}
 
 
-@pytest.mark.parametrize("argv", [
-    ["--env", "NoSuch-v0"],
-    ["--env", "CartPole-v1"],
-    ["--features", "99"],
-    ["--leaves", "3"],
-])
-def test_bad_settings_fail_before_training(argv: list[str], tmp_path: Path,
-                                           capsys: pytest.CaptureFixture[str]) -> None:
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["--env", "NoSuch-v0"],
+        ["--env", "CartPole-v1"],
+        ["--features", "99"],
+        ["--leaves", "3"],
+    ],
+)
+def test_bad_settings_fail_before_training(
+    argv: list[str], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     assert main(["demo", *argv, "--steps", "100", "-o", str(tmp_path / "out"), "--quiet"]) == 2
     captured = capsys.readouterr()
     assert captured.err.startswith("icct: error:") and captured.err.count("\n") == 1
@@ -90,7 +117,8 @@ def test_bad_settings_fail_before_training(argv: list[str], tmp_path: Path,
 
 
 def test_an_output_path_that_is_a_file_fails_before_training(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     target = tmp_path / "afile"
     target.write_text("keep")
     assert main(["demo", "--steps", "100", "-o", str(target), "--quiet"]) == 2

@@ -68,14 +68,15 @@ def test_crisp_forward_equals_exported_ir(variant: str) -> None:
     # Disagreements exist only where float arithmetic rounds an input onto the other side.
     assert not (disagree & ~near_threshold(policy, x)).any()
     assert disagree.sum() <= (ROWS // 2)
-    assert (~disagree[ROWS // 2:]).all(), "a Gaussian input was routed differently"
+    assert (~disagree[ROWS // 2 :]).all(), "a Gaussian input was routed differently"
     agree = ~disagree
     got = _crisp_outputs(model, x)
     if isinstance(model, IDCT):
         assert np.array_equal(got[agree], evaluate(policy, x)[agree])
     else:
-        np.testing.assert_allclose(got[agree], evaluate(policy, x, raw=True)[agree],
-                                   rtol=1e-5, atol=1e-5)
+        np.testing.assert_allclose(
+            got[agree], evaluate(policy, x, raw=True)[agree], rtol=1e-5, atol=1e-5
+        )
 
 
 def test_ties_go_where_the_model_sends_them_in_float64() -> None:
@@ -128,11 +129,17 @@ def _hand_tree() -> Policy:
         Split(0, "<", 0.25, 1, 2),
         Split(1, "<=", -1.0, 5, 6),
         Split(1, "<", 2.0, 3, 4),
-        ConstantLeaf((1.0,)), lin, ConstantLeaf((-3.0,)),
+        ConstantLeaf((1.0,)),
+        lin,
+        ConstantLeaf((-3.0,)),
         LinearLeaf((LinearOutput(-0.0, (Term(0, 1.0), Term(1, -1.0))),)),
     ]
-    return Policy("hand", (Input("a", low=-5, high=5), Input("b")),
-                  (Output("u", transform=Transform("clip", -1, 1)),), tuple(nodes))
+    return Policy(
+        "hand",
+        (Input("a", low=-5, high=5), Input("b")),
+        (Output("u", transform=Transform("clip", -1, 1)),),
+        tuple(nodes),
+    )
 
 
 def test_user_tree_loads_and_computes_the_same() -> None:
@@ -167,8 +174,12 @@ def test_incomplete_tree_is_completed_without_changing_the_function(policy: Poli
 def test_names_and_transform_reach_the_ir() -> None:
     model = ICCT(2, 1, 2, 1)
     ins = [Input("angle", "rad", -0.2, 0.2), Input("rate", "rad/s")]
-    policy = to_policy(model, inputs=ins, outputs=[Output("force", "N")],
-                       transform=Transform("tanh_affine", -3.0, 3.0))
+    policy = to_policy(
+        model,
+        inputs=ins,
+        outputs=[Output("force", "N")],
+        transform=Transform("tanh_affine", -3.0, 3.0),
+    )
     assert policy.input_names == ("angle", "rate")
     assert policy.outputs[0].transform == Transform("tanh_affine", -3.0, 3.0)
     assert to_policy(model).input_names == ("x0", "x1")

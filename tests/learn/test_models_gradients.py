@@ -33,10 +33,14 @@ def test_credit_all_trains_every_coefficient_with_the_same_forward() -> None:
 
 
 @settings(max_examples=25, deadline=None)
-@given(seed=st.integers(0, 10_000), leaves=st.sampled_from([1, 2, 8]),
-       features=st.sampled_from([0, 1, 3, None]))
-def test_forward_without_gradient_is_the_forward_with_it(seed: int, leaves: int,
-                                                         features: int | None) -> None:
+@given(
+    seed=st.integers(0, 10_000),
+    leaves=st.sampled_from([1, 2, 8]),
+    features=st.sampled_from([0, 1, 3, None]),
+)
+def test_forward_without_gradient_is_the_forward_with_it(
+    seed: int, leaves: int, features: int | None
+) -> None:
     torch.manual_seed(seed)
     tree = ICCT(4, 2, leaves, features, dtype=torch.float64)
     randomize_signs(tree, seed)

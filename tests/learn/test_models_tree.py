@@ -18,15 +18,17 @@ from icct.models import (
 
 
 def test_diff_argmax_is_exactly_one_hot_with_softmax_gradient() -> None:
-    q = torch.tensor([[0.3, 1.7, -2.0], [-1e-17, 0.0, -1.0]], dtype=torch.float64,
-                     requires_grad=True)
+    q = torch.tensor(
+        [[0.3, 1.7, -2.0], [-1e-17, 0.0, -1.0]], dtype=torch.float64, requires_grad=True
+    )
     h = diff_argmax(q)
     assert h.tolist() == [[0.0, 1.0, 0.0], [0.0, 1.0, 0.0]]
     (h * torch.tensor([1.0, 2.0, 3.0], dtype=torch.float64)).sum().backward()
     soft = torch.softmax(q.detach(), dim=-1)
-    expected = soft * (torch.tensor([1.0, 2.0, 3.0], dtype=torch.float64)
-                       - (soft * torch.tensor([1.0, 2.0, 3.0], dtype=torch.float64))
-                       .sum(-1, keepdim=True))
+    expected = soft * (
+        torch.tensor([1.0, 2.0, 3.0], dtype=torch.float64)
+        - (soft * torch.tensor([1.0, 2.0, 3.0], dtype=torch.float64)).sum(-1, keepdim=True)
+    )
     torch.testing.assert_close(q.grad, expected)
 
 
@@ -69,8 +71,7 @@ def test_gradients_reach_every_parameter_straight_through() -> None:
     model = ICCT(4, 2, 8, 2)
     x = torch.randn(256, 4)
     model(x).pow(2).sum().backward()
-    for name in ("node_weight", "comparator", "alpha", "leaf_selector", "leaf_weight",
-                 "leaf_bias"):
+    for name in ("node_weight", "comparator", "alpha", "leaf_selector", "leaf_weight", "leaf_bias"):
         grad = getattr(model, name).grad
         assert grad is not None and grad.abs().sum() > 0, name
     # every node weight entry, not only the selected one, learns (through the softmax)
@@ -118,8 +119,9 @@ def test_parameter_counts_follow_chapter_7_7_1(leaves: int, m: int, e: int, d_a:
     assert active_parameters(ICCT(m, d_a, n, None)) == (m * d_a + d_a + 3) * n - 3
     assert active_parameters(ICCT(m, d_a, n, None, l1=0.1)) == (m * d_a + d_a + 3) * n - 3
     assert active_parameters(ICCT(m, d_a, n, 0, mode="soft")) == (d_a + m + 2) * n - m - 2
-    assert active_parameters(ICCT(m, d_a, n, None, mode="soft")) == \
-        (m * d_a + d_a + m + 2) * n - m - 2
+    assert (
+        active_parameters(ICCT(m, d_a, n, None, mode="soft")) == (m * d_a + d_a + m + 2) * n - m - 2
+    )
     # The IR counts a split as 2 (feature, threshold): one fewer than the paper's 3 (no alpha).
     model = ICCT(m, d_a, n, e)
     assert stats(to_policy(model)).active_parameters == active_parameters(model) - (n - 1)

@@ -27,8 +27,11 @@ def test_scheduling_demonstrators_choose_by_eq_6_7() -> None:
             f = person.options[t]
             j = np.rint(f[:, COL["id"]] * 19)
             h_id = (rho3 * j - (1 - rho3) * j) / (20 * 7)
-            score = (-rho1 * np.rint(80 * f[:, COL["deadline"]])
-                     - rho2 * np.rint(6 * f[:, COL["distance"]]) / 7 + h_id)
+            score = (
+                -rho1 * np.rint(80 * f[:, COL["deadline"]])
+                - rho2 * np.rint(6 * f[:, COL["distance"]]) / 7
+                + h_id
+            )
             ok = f[:, COL["available"]] == 1
             assert ok[a] and f[a, COL["enabled"]] == 1 and f[a, COL["occupied"]] == 0
             assert score[a] >= score[ok].max() - 1e-12
@@ -57,20 +60,32 @@ def test_pairwise_rows_follow_eq_6_4_to_6_6() -> None:
 
 def test_pairwise_export_equals_the_discretized_torch_model() -> None:
     data = make_dataset("scheduling", 2, n_train=6, n_test=2)
-    model = train_pnt(data, PNTConfig(depth=3, embedding_dim=2, epochs=2, pretrain_epochs=1,
-                                      batch_size=256, seed=2))
+    model = train_pnt(
+        data,
+        PNTConfig(depth=3, embedding_dim=2, epochs=2, pretrain_epochs=1, batch_size=256, seed=2),
+    )
     policy = dataset_policy(model.model, data)
     assert policy.actions == ("prefer_other", "prefer_this")
     assert [i.name for i in policy.inputs if i.role == "embedding"] == ["omega0", "omega1"]
     rng = np.random.default_rng(0)
-    rows = np.concatenate([with_embedding(decision_rows(data, p).reshape(-1, 17), rng.random(2))
-                           for p in data.test + data.train[:2]])
+    rows = np.concatenate(
+        [
+            with_embedding(decision_rows(data, p).reshape(-1, 17), rng.random(2))
+            for p in data.test + data.train[:2]
+        ]
+    )
     with torch.no_grad():
         crisp = model.model.discretized()(torch.tensor(rows, dtype=torch.float32)).argmax(1)
     ir = np.asarray(evaluate(policy, rows))
     differ = np.nonzero(ir != crisp.numpy())[0]
-    near = [any(isinstance(n, Split) and abs(rows[i, n.feature] - n.threshold)
-                <= 1e-6 * max(1.0, abs(n.threshold)) for n in policy.nodes) for i in differ]
+    near = [
+        any(
+            isinstance(n, Split)
+            and abs(rows[i, n.feature] - n.threshold) <= 1e-6 * max(1.0, abs(n.threshold))
+            for n in policy.nodes
+        )
+        for i in differ
+    ]
     assert all(near) and len(differ) <= 0.001 * len(rows)
 
 
@@ -87,7 +102,10 @@ def test_taxi_demonstrators_follow_their_own_trees() -> None:
                 f, k = tests[node]
                 node = 2 * node + (1 if row[f] >= k else 2)
             assert a == leaves[node - 3]
-    assert {tuple(p.strategy["leaves"]) for p in clean.train} != {tuple(clean.train[0]
-                                                                       .strategy["leaves"])}
-    assert any(not np.array_equal(p.actions, q.actions)
-               for p, q in zip(clean.train, noisy.train, strict=True))
+    assert {tuple(p.strategy["leaves"]) for p in clean.train} != {
+        tuple(clean.train[0].strategy["leaves"])
+    }
+    assert any(
+        not np.array_equal(p.actions, q.actions)
+        for p, q in zip(clean.train, noisy.train, strict=True)
+    )

@@ -46,8 +46,10 @@ def test_lowdim_labels_follow_the_rule_and_are_reproducible() -> None:
     for person in a.train + a.test:
         z, x = person.context[:, 0], person.context[:, 1]
         kind = person.strategy["lambda"]
-        want = [int(xi == 1 and ((zi >= 0) if kind == 1 else (zi < 0)))
-                for zi, xi in zip(z, x, strict=True)]
+        want = [
+            int(xi == 1 and ((zi >= 0) if kind == 1 else (zi < 0)))
+            for zi, xi in zip(z, x, strict=True)
+        ]
         assert person.actions.tolist() == want and person.decisions == 20
         xs.append(x)
     assert 0.85 < np.concatenate(xs).mean() < 0.95
@@ -60,7 +62,8 @@ def test_pnt_beats_a_homogeneous_tree_by_a_wide_margin() -> None:
     result = evaluate_heldout(model, dataset, policy)
     cart = DecisionTreeClassifier(max_depth=10, random_state=0).fit(
         np.concatenate([p.context for p in dataset.train]),
-        np.concatenate([p.actions for p in dataset.train]))
+        np.concatenate([p.actions for p in dataset.train]),
+    )
     later = [split_person(p)[1] for p in dataset.test]
     cart_acc = np.mean(np.concatenate([cart.predict(p.context) == p.actions for p in later]))
     assert result["scored_decisions"] == sum(p.decisions for p in later) == 300
@@ -89,8 +92,11 @@ def _crisp_actions(model: PNT, x: np.ndarray) -> np.ndarray:
 
 
 def _near_a_threshold(policy, row: np.ndarray) -> bool:
-    return any(isinstance(n, Split) and abs(row[n.feature] - n.threshold)
-               <= 1e-6 * max(1.0, abs(n.threshold)) for n in policy.nodes)
+    return any(
+        isinstance(n, Split)
+        and abs(row[n.feature] - n.threshold) <= 1e-6 * max(1.0, abs(n.threshold))
+        for n in policy.nodes
+    )
 
 
 def test_export_equals_the_discretized_torch_model_on_every_test_state() -> None:
@@ -98,8 +104,10 @@ def test_export_equals_the_discretized_torch_model_on_every_test_state() -> None
     policy = loads(dumps(dataset_policy(model.model, dataset)))
     rng = np.random.default_rng(0)
     inferred = infer_embeddings(model, dataset)
-    own = [with_embedding(p.context, info["embedding"])
-           for p, info in zip(dataset.test, inferred, strict=True)]
+    own = [
+        with_embedding(p.context, info["embedding"])
+        for p, info in zip(dataset.test, inferred, strict=True)
+    ]
     states = np.concatenate([p.context for p in dataset.test])
     anyone = np.concatenate([states, rng.random((len(states), 2))], axis=1)
     rows = np.concatenate([*own, anyone])
@@ -114,8 +122,10 @@ def _random_pnt(seed: int, n_features: int, d: int, depth: int) -> PNT:
     torch.manual_seed(seed)
     model = PNT(n_features, 3, d, depth).double()
     with torch.no_grad():
-        model.beta.copy_(torch.randint(-2, 3, model.beta.shape).double()
-                         * (2.0 ** torch.randint(-2, 3, model.beta.shape).double()))
+        model.beta.copy_(
+            torch.randint(-2, 3, model.beta.shape).double()
+            * (2.0 ** torch.randint(-2, 3, model.beta.shape).double())
+        )
         model.phi.copy_(torch.randn(model.phi.shape))
         model.alpha.fill_(float(np.random.default_rng(seed).choice([-1.5, 1.0, 2.0])))
         model.leaf_logits.copy_(torch.randn(model.leaf_logits.shape))
@@ -125,10 +135,12 @@ def _random_pnt(seed: int, n_features: int, d: int, depth: int) -> PNT:
 @settings(max_examples=30)
 @given(st.integers(0, 10_000), st.integers(1, 3), st.integers(0, 2), st.integers(1, 4))
 def test_export_is_exact_at_thresholds_and_everywhere_in_float64(
-        seed: int, n_features: int, d: int, depth: int) -> None:
+    seed: int, n_features: int, d: int, depth: int
+) -> None:
     model = _random_pnt(seed, n_features, d, depth)
-    policy = to_policy(model, [f"s{i}" for i in range(n_features)],
-                       [(None, None)] * n_features, ["a", "b", "c"])
+    policy = to_policy(
+        model, [f"s{i}" for i in range(n_features)], [(None, None)] * n_features, ["a", "b", "c"]
+    )
     rng = np.random.default_rng(seed)
     rows = rng.normal(size=(200, n_features + d))
     beta, phi = model.beta.detach().numpy(), model.phi.detach().numpy()
@@ -141,11 +153,13 @@ def test_export_is_exact_at_thresholds_and_everywhere_in_float64(
 
 
 @settings(max_examples=40)
-@given(st.lists(st.floats(0.0, 1.0), min_size=2, max_size=2),
-       st.lists(st.tuples(st.floats(-4, 4), st.sampled_from([0.0, 1.0])), min_size=1,
-                max_size=30))
+@given(
+    st.lists(st.floats(0.0, 1.0), min_size=2, max_size=2),
+    st.lists(st.tuples(st.floats(-4, 4), st.sampled_from([0.0, 1.0])), min_size=1, max_size=30),
+)
 def test_specialized_tree_equals_the_full_tree_with_that_embedding(
-        omega: list[float], states: list[tuple[float, float]]) -> None:
+    omega: list[float], states: list[tuple[float, float]]
+) -> None:
     model, dataset = trained()
     policy = dataset_policy(model.model, dataset)
     mine = person_policy(policy, omega)

@@ -52,9 +52,13 @@ def test_restarts_keep_the_initialisation_that_fits_the_training_people_best() -
 
     dataset = make_dataset("lowdim", 3, n_train=12, n_test=4)
     config = PNTConfig(depth=2, embedding_dim=1, epochs=3, pretrain_epochs=1, seed=3)
-    fits = [training_fit(train_pnt(dataset, PNTConfig(**{**config.as_dict(),
-                                                         "seed": restart_seed(3, r)})),
-                         dataset) for r in range(3)]
+    fits = [
+        training_fit(
+            train_pnt(dataset, PNTConfig(**{**config.as_dict(), "seed": restart_seed(3, r)})),
+            dataset,
+        )
+        for r in range(3)
+    ]
     best = train_pnt(dataset, PNTConfig(**{**config.as_dict(), "restarts": 3}))
     assert best.restart == max(range(3), key=lambda r: (fits[r], -r))
     assert training_fit(best, dataset) == max(fits)

@@ -27,8 +27,9 @@ TINY = {"samples": 300, "epochs": 2, "validation_episodes": 1, "eval_episodes": 
 
 
 def test_a_representable_linear_expert_is_recovered_to_1e_6(tmp_path: Path) -> None:
-    config = DistillConfig(PENDULUM, "tests.support.distill_experts:linear", leaves=1, features=2,
-                           iterations=1, **TINY)
+    config = DistillConfig(
+        PENDULUM, "tests.support.distill_experts:linear", leaves=1, features=2, iterations=1, **TINY
+    )
     summary = distill_run(config, tmp_path / "run", stream=None)
     policy = load(tmp_path / "run" / "policy.json")
     (leaf,) = [n for n in policy.nodes if isinstance(n, LinearLeaf)]
@@ -47,8 +48,9 @@ def test_a_representable_linear_expert_is_recovered_to_1e_6(tmp_path: Path) -> N
 
 
 def test_each_dagger_round_adds_the_states_the_tree_visited() -> None:
-    config = DistillConfig(PENDULUM, "tests.support.distill_experts:linear", leaves=2, features=1,
-                           iterations=2, **TINY)
+    config = DistillConfig(
+        PENDULUM, "tests.support.distill_experts:linear", leaves=2, features=1, iterations=2, **TINY
+    )
     env, task, expert = check_distill(config, Path("/nonexistent/run"))
     rounds, data = dagger(expert, env, task, config)
     assert [r.record["samples"] for r in rounds] == [300, 600, 900]
@@ -56,15 +58,19 @@ def test_each_dagger_round_adds_the_states_the_tree_visited() -> None:
     # Replaying round 0's tree from where the expert's episodes stopped gives rows 300-600,
     # labelled by the expert.
     _, expert_episodes = collect(env, lambda o: expert.act(o[None])[0], 300, 100_000)
-    visited, _ = collect(env, _ir_act(rounds[0].policy, task), 300,
-                         100_000 + expert_episodes)
+    visited, _ = collect(env, _ir_act(rounds[0].policy, task), 300, 100_000 + expert_episodes)
     np.testing.assert_array_equal(data.X[300:600], visited)
     np.testing.assert_array_equal(data.A[300:600], expert.act(visited))
 
 
 def test_an_idct_is_distilled_from_a_discrete_expert(tmp_path: Path) -> None:
-    config = DistillConfig("CartPole-v1", "tests.support.distill_experts:pole_velocity_sign",
-                           leaves=2, iterations=1, **{**TINY, "samples": 500})
+    config = DistillConfig(
+        "CartPole-v1",
+        "tests.support.distill_experts:pole_velocity_sign",
+        leaves=2,
+        iterations=1,
+        **{**TINY, "samples": 500},
+    )
     summary = distill_run(config, tmp_path / "run", stream=None)
     policy = load(tmp_path / "run" / "policy.json")
     assert policy.actions == ("push_left", "push_right")
@@ -75,33 +81,49 @@ def test_an_idct_is_distilled_from_a_discrete_expert(tmp_path: Path) -> None:
 
 
 def test_a_dqn_expert_is_read_and_weighted_as_viper(tmp_path: Path) -> None:
-    dqn = DQN("MlpPolicy", make_env("CartPole-v1"), learning_starts=50, seed=0,
-              policy_kwargs={"net_arch": [16]}, device="cpu")
+    dqn = DQN(
+        "MlpPolicy",
+        make_env("CartPole-v1"),
+        learning_starts=50,
+        seed=0,
+        policy_kwargs={"net_arch": [16]},
+        device="cpu",
+    )
     dqn.learn(100)
     dqn.save(tmp_path / "dqn.zip")
     expert = load_expert(str(tmp_path / "dqn.zip"), make_env("CartPole-v1"))
     x = np.random.default_rng(2).normal(size=(50, 4))
-    assert np.array_equal(expert.act(x), dqn.predict(x.astype(np.float32),
-                                                     deterministic=True)[0])
+    assert np.array_equal(expert.act(x), dqn.predict(x.astype(np.float32), deterministic=True)[0])
     q = expert.q_values(x)
     assert q.shape == (50, 2)
-    summary = distill_run(DistillConfig("CartPole-v1", str(tmp_path / "dqn.zip"), leaves=2,
-                                        iterations=0, **TINY), tmp_path / "run", stream=None)
+    summary = distill_run(
+        DistillConfig("CartPole-v1", str(tmp_path / "dqn.zip"), leaves=2, iterations=0, **TINY),
+        tmp_path / "run",
+        stream=None,
+    )
     assert summary["viper_weights"] and "DQN" in summary["expert"]
 
 
 @pytest.mark.parametrize("algo", ["sac", "ppo"])
 def test_sb3_experts_act_as_their_predict(tmp_path: Path, algo: str) -> None:
     env = make_env(PENDULUM)
-    model = SAC("MlpPolicy", env, seed=0, policy_kwargs={"net_arch": [8]}, device="cpu") \
-        if algo == "sac" else PPO("MlpPolicy", env, seed=0, device="cpu",
-                                  policy_kwargs={"net_arch": [8],
-                                                 "activation_fn": torch.nn.Tanh})
+    model = (
+        SAC("MlpPolicy", env, seed=0, policy_kwargs={"net_arch": [8]}, device="cpu")
+        if algo == "sac"
+        else PPO(
+            "MlpPolicy",
+            env,
+            seed=0,
+            device="cpu",
+            policy_kwargs={"net_arch": [8], "activation_fn": torch.nn.Tanh},
+        )
+    )
     model.save(tmp_path / "m.zip")
     expert = load_expert(str(tmp_path / "m.zip"), env)
     x = np.random.default_rng(3).normal(scale=0.1, size=(20, 4))
-    np.testing.assert_array_equal(expert.act(x),
-                                  model.predict(x.astype(np.float32), deterministic=True)[0])
+    np.testing.assert_array_equal(
+        expert.act(x), model.predict(x.astype(np.float32), deterministic=True)[0]
+    )
 
 
 class _Marker:
@@ -115,13 +137,16 @@ class _Marker:
 
 
 def test_a_model_file_is_read_without_unpickling_it(tmp_path: Path) -> None:
-    model = SAC("MlpPolicy", make_env(PENDULUM), seed=0, policy_kwargs={"net_arch": [8]},
-                device="cpu")
+    model = SAC(
+        "MlpPolicy", make_env(PENDULUM), seed=0, policy_kwargs={"net_arch": [8]}, device="cpu"
+    )
     model.save(tmp_path / "m.zip")
     marker = tmp_path / "unpickled"
     payload = base64.b64encode(pickle.dumps(_Marker(str(marker)))).decode()
-    with zipfile.ZipFile(tmp_path / "m.zip") as src, \
-            zipfile.ZipFile(tmp_path / "trap.zip", "w") as dst:
+    with (
+        zipfile.ZipFile(tmp_path / "m.zip") as src,
+        zipfile.ZipFile(tmp_path / "trap.zip", "w") as dst,
+    ):
         for name in src.namelist():
             raw = src.read(name)
             if name == "data":
@@ -148,27 +173,31 @@ def _bad_zip(tmp: Path) -> str:
 
 
 def _cartpole_dqn(tmp: Path) -> str:
-    DQN("MlpPolicy", make_env("CartPole-v1"), policy_kwargs={"net_arch": [8]},
-        device="cpu").save(tmp / "dqn.zip")
+    DQN("MlpPolicy", make_env("CartPole-v1"), policy_kwargs={"net_arch": [8]}, device="cpu").save(
+        tmp / "dqn.zip"
+    )
     return str(tmp / "dqn.zip")
 
 
-@pytest.mark.parametrize(("make_expert", "env", "message"), [
-    (lambda t: str(t / "notes.txt"), PENDULUM, "not a stable-baselines3 model"),
-    (_bad_zip, PENDULUM, "not a stable-baselines3 model"),
-    (lambda t: str(t / "missing.zip"), PENDULUM, "neither a file"),
-    (_cartpole_dqn, "icct/LunarLanderContinuous-v3", "observations of shape"),
-    (_cartpole_dqn, PENDULUM, "acts in Discrete(2)"),
-    (lambda t: "no_such_module_xyz:act", PENDULUM, "cannot import"),
-    (lambda t: "tests.support.distill_experts:nothing", PENDULUM, "has no"),
-    (lambda t: "tests.support.distill_experts:not_callable", PENDULUM, "not callable"),
-    (lambda t: "tests.support.distill_experts:wrong_shape", PENDULUM, "shape (3,)"),
-    (lambda t: "tests.support.distill_experts:fails", PENDULUM, "always fails"),
-    (lambda t: "tests.support.distill_experts:linear", "CartPole-v1", "action index"),
-])
-def test_bad_experts_exit_2_and_write_nothing(make_expert, env: str, message: str,
-                                              tmp_path: Path,
-                                              capsys: pytest.CaptureFixture[str]) -> None:
+@pytest.mark.parametrize(
+    ("make_expert", "env", "message"),
+    [
+        (lambda t: str(t / "notes.txt"), PENDULUM, "not a stable-baselines3 model"),
+        (_bad_zip, PENDULUM, "not a stable-baselines3 model"),
+        (lambda t: str(t / "missing.zip"), PENDULUM, "neither a file"),
+        (_cartpole_dqn, "icct/LunarLanderContinuous-v3", "observations of shape"),
+        (_cartpole_dqn, PENDULUM, "acts in Discrete(2)"),
+        (lambda t: "no_such_module_xyz:act", PENDULUM, "cannot import"),
+        (lambda t: "tests.support.distill_experts:nothing", PENDULUM, "has no"),
+        (lambda t: "tests.support.distill_experts:not_callable", PENDULUM, "not callable"),
+        (lambda t: "tests.support.distill_experts:wrong_shape", PENDULUM, "shape (3,)"),
+        (lambda t: "tests.support.distill_experts:fails", PENDULUM, "always fails"),
+        (lambda t: "tests.support.distill_experts:linear", "CartPole-v1", "action index"),
+    ],
+)
+def test_bad_experts_exit_2_and_write_nothing(
+    make_expert, env: str, message: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     (tmp_path / "notes.txt").write_text("hello")
     expert = make_expert(tmp_path)
     out = tmp_path / "run"
@@ -180,11 +209,33 @@ def test_bad_experts_exit_2_and_write_nothing(make_expert, env: str, message: st
 
 def test_distill_through_the_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "run"
-    assert main(["distill", "tests.support.distill_experts:linear", "--env", PENDULUM,
-                 "--leaves", "2",
-                 "--iterations", "1", "--samples", "300", "--epochs", "1",
-                 "--validation-episodes", "1", "--eval-episodes", "2", "--quiet", "--json",
-                 "-o", str(out)]) == 0
+    assert (
+        main(
+            [
+                "distill",
+                "tests.support.distill_experts:linear",
+                "--env",
+                PENDULUM,
+                "--leaves",
+                "2",
+                "--iterations",
+                "1",
+                "--samples",
+                "300",
+                "--epochs",
+                "1",
+                "--validation-episodes",
+                "1",
+                "--eval-episodes",
+                "2",
+                "--quiet",
+                "--json",
+                "-o",
+                str(out),
+            ]
+        )
+        == 0
+    )
     summary = json.loads(capsys.readouterr().out)
     assert len(summary["expert_returns"]) == len(summary["ir_returns"]) == 2
     saved = json.loads((out / "evaluations.json").read_text())
@@ -192,13 +243,16 @@ def test_distill_through_the_cli(tmp_path: Path, capsys: pytest.CaptureFixture[s
     assert saved["final"]["ir"] == summary["ir_returns"]
     for name in ("model.zip", "policy.json", "config.json", "learning_curve.png"):
         assert (out / name).stat().st_size > 0
-    assert main(["distill", "tests.support.distill_experts:linear", "--env", PENDULUM,
-                 "-o", str(out)]) == 2  # an existing run is not overwritten
+    assert (
+        main(["distill", "tests.support.distill_experts:linear", "--env", PENDULUM, "-o", str(out)])
+        == 2
+    )  # an existing run is not overwritten
 
 
 def test_static_leaves_fit_the_expert_mean() -> None:
-    config = DistillConfig(PENDULUM, "tests.support.distill_experts:linear", leaves=1, features=0,
-                           iterations=0, **TINY)
+    config = DistillConfig(
+        PENDULUM, "tests.support.distill_experts:linear", leaves=1, features=0, iterations=0, **TINY
+    )
     env, task, expert = check_distill(config, Path("/nonexistent/run"))
     rounds, data = dagger(expert, env, task, config)
     (leaf,) = [n for n in rounds[0].policy.nodes if isinstance(n, ConstantLeaf)]

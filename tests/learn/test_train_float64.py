@@ -22,7 +22,7 @@ def _scaled_inputs(policy: Policy, rows: int, seed: int) -> np.ndarray:
     """probe_inputs (half of them at or one ulp beside a threshold) plus wide inputs, so the
     leaves see large terms whose rounding would show a different order of additions."""
     x = probe_inputs(policy, rows, seed)
-    x[rows // 2:] *= np.random.default_rng(seed + 1).uniform(1, 1e3, size=(rows - rows // 2, 1))
+    x[rows // 2 :] *= np.random.default_rng(seed + 1).uniform(1, 1e3, size=(rows - rows // 2, 1))
     return x
 
 
@@ -43,11 +43,18 @@ def _sac(env_id: str, leaves: int, features: int | None, seed: int) -> BaseAlgor
     return agent
 
 
-@pytest.mark.parametrize(("env_id", "leaves", "features"), [
-    (PENDULUM, 4, 2), ("icct/LunarLanderContinuous-v3", 8, 3), (PENDULUM, 2, None),
-    (PENDULUM, 8, 0)])
+@pytest.mark.parametrize(
+    ("env_id", "leaves", "features"),
+    [
+        (PENDULUM, 4, 2),
+        ("icct/LunarLanderContinuous-v3", 8, 3),
+        (PENDULUM, 2, None),
+        (PENDULUM, 8, 0),
+    ],
+)
 def test_float64_copy_equals_the_ir_bit_for_bit_away_from_thresholds(
-        env_id: str, leaves: int, features: int | None) -> None:
+    env_id: str, leaves: int, features: int | None
+) -> None:
     agent = _sac(env_id, leaves, features, seed=leaves)
     policy = export_agent(agent, env_id)
     x = _scaled_inputs(policy, 10_000, seed=3)

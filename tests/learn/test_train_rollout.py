@@ -28,7 +28,8 @@ def _write(tmp_path: Path, inputs: tuple[Input, ...], name: str) -> str:
 
 @pytest.mark.parametrize("change", ["swap", "rename"])
 def test_inputs_that_do_not_match_the_schema_are_refused(
-        change: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    change: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     inputs = list(load(PENDULUM).inputs)
     if change == "swap":
         inputs[2], inputs[3] = inputs[3], inputs[2]
@@ -58,11 +59,13 @@ def test_record_keeps_every_step_exactly(tmp_path: Path) -> None:
     assert [int(r["leaf"]) for r in rows] == list(leaf_index(policy, X))
     assert [r["in_domain"] == "true" for r in rows] == list(in_domain(policy, X))
     assert [int(r["step"]) for r in rows if r["episode"] == "0"] == list(
-        range(int((trace.episode == 0).sum())))
+        range(int((trace.episode == 0).sum()))
+    )
 
 
-def test_steps_outside_the_domain_are_counted(tmp_path: Path,
-                                              capsys: pytest.CaptureFixture[str]) -> None:
+def test_steps_outside_the_domain_are_counted(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     inputs = list(load(PENDULUM).inputs)
     inputs[3] = Input(inputs[3].name, inputs[3].unit, -0.05, 0.05)  # a narrow domain
     path = _write(tmp_path, tuple(inputs), "narrow.json")
@@ -70,8 +73,23 @@ def test_steps_outside_the_domain_are_counted(tmp_path: Path,
     outside = int((np.abs(trace.inputs[:, 3]) > 0.05).sum())
     assert 0 < outside == trace.outside
     out_csv, out_png = tmp_path / "t.csv", tmp_path / "t.png"
-    assert main(["rollout", path, "--env", PENDULUM_ENV, "--episodes", "1", "--record",
-                 str(out_csv), "--plot", str(out_png)]) == 0
+    assert (
+        main(
+            [
+                "rollout",
+                path,
+                "--env",
+                PENDULUM_ENV,
+                "--episodes",
+                "1",
+                "--record",
+                str(out_csv),
+                "--plot",
+                str(out_png),
+            ]
+        )
+        == 0
+    )
     text = capsys.readouterr().out
     assert f"{outside} of {trace.steps} steps had an observation outside" in text
     assert out_png.read_bytes()[:4] == b"\x89PNG"
@@ -83,6 +101,7 @@ def test_steps_outside_the_domain_are_counted(tmp_path: Path,
 
 
 def test_plot_must_be_png(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["rollout", PENDULUM, "--env", PENDULUM_ENV, "--plot",
-                 str(tmp_path / "t.svg")]) == 2
+    assert (
+        main(["rollout", PENDULUM, "--env", PENDULUM_ENV, "--plot", str(tmp_path / "t.svg")]) == 2
+    )
     assert "ending in .png" in capsys.readouterr().err

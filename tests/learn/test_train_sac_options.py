@@ -25,16 +25,25 @@ def test_leaf_and_node_learning_rates_scale_their_groups_only_during_a_step() ->
     for name, p in actor.named_parameters():
         moved = (before[name] - p.detach()).abs()
         short = name.rsplit(".", 1)[-1]
-        want = 1e-4 if short in ("node_weight", "comparator", "alpha", "leaf_selector") \
-            else 1e-2
+        want = 1e-4 if short in ("node_weight", "comparator", "alpha", "leaf_selector") else 1e-2
         torch.testing.assert_close(moved, torch.full_like(moved, want), rtol=1e-3, atol=0)
     assert {g["lr"] for g in actor.optimizer.param_groups} == {1e-3}  # as SB3 set it
 
 
 def test_tree_settings_reach_the_tree_and_the_critic() -> None:
-    agent = make_agent(TrainConfig(PENDULUM, alpha_init=4.0, argmax_tau=0.5, credit="all",
-                                   log_std="shared", critic=(32, 16), gradient_steps=3,
-                                   ent_coef_init=0.2, target_entropy=-2.0))
+    agent = make_agent(
+        TrainConfig(
+            PENDULUM,
+            alpha_init=4.0,
+            argmax_tau=0.5,
+            credit="all",
+            log_std="shared",
+            critic=(32, 16),
+            gradient_steps=3,
+            ent_coef_init=0.2,
+            target_entropy=-2.0,
+        )
+    )
     tree = tree_of(agent)
     assert torch.all(tree.alpha == 4.0) and tree.tau == 0.5 and tree.credit == "all"
     assert agent.actor.leaf_log_std.shape == (1, 1)
@@ -44,19 +53,37 @@ def test_tree_settings_reach_the_tree_and_the_critic() -> None:
     assert abs(float(agent.log_ent_coef.detach().exp()) - 0.2) < 1e-6
 
 
-@pytest.mark.parametrize(("change", "message"), [
-    ({"credit": "some"}, "credit"), ({"log_std": "state"}, "log_std"),
-    ({"leaf_lr": 0.0}, "leaf_lr"), ({"critic": ()}, "critic"),
-    ({"gradient_steps": 0}, "gradient_steps"), ({"actor": "cnn"}, "actor")])
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"credit": "some"}, "credit"),
+        ({"log_std": "state"}, "log_std"),
+        ({"leaf_lr": 0.0}, "leaf_lr"),
+        ({"critic": ()}, "critic"),
+        ({"gradient_steps": 0}, "gradient_steps"),
+        ({"actor": "cnn"}, "actor"),
+    ],
+)
 def test_bad_settings_are_named(change: dict, message: str) -> None:
     with pytest.raises(TrainError, match=message):
         TrainConfig(PENDULUM, **change).check()
 
 
 def test_an_mlp_actor_run_has_no_tree(tmp_path: Path) -> None:
-    summary = train_run(TrainConfig(PENDULUM, actor="mlp", steps=200, learning_starts=100,
-                                    batch_size=16, eval_every=200, eval_episodes=1,
-                                    critic=(16,)), tmp_path / "mlp", stream=None)
+    summary = train_run(
+        TrainConfig(
+            PENDULUM,
+            actor="mlp",
+            steps=200,
+            learning_starts=100,
+            batch_size=16,
+            eval_every=200,
+            eval_episodes=1,
+            critic=(16,),
+        ),
+        tmp_path / "mlp",
+        stream=None,
+    )
     assert set(summary["final"]) == {"torch_float32"}
     assert (tmp_path / "mlp" / "model.zip").is_file()
     assert not (tmp_path / "mlp" / "policy.json").exists()
@@ -73,25 +100,37 @@ def test_median_splits_halve_the_states_at_every_node() -> None:
     randomize_signs(tree, seed=3)
     X = np.random.default_rng(0).normal(size=(4096, 4)) * [0.5, 0.05, 2.0, 1.0] + 3.0
     median_splits(tree, X)
-    counts = np.bincount(tree.leaf_index(torch.as_tensor(X)).numpy() - tree.n_nodes,
-                         minlength=8)
+    counts = np.bincount(tree.leaf_index(torch.as_tensor(X)).numpy() - tree.n_nodes, minlength=8)
     assert np.all(np.abs(counts - 512) <= 2)  # halved three times (ties at a median: +-1)
 
 
 def test_median_split_init_runs_once_after_the_random_steps(
-        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     from icct.train import callbacks
 
     calls = []
     monkeypatch.setattr(callbacks, "median_splits", lambda tree, X: calls.append(X.shape))
-    train_run(TrainConfig(PENDULUM, steps=150, learning_starts=100, batch_size=16,
-                          eval_every=150, eval_episodes=1, split_init="median",
-                          critic=(16,)), tmp_path / "run", stream=None)
+    train_run(
+        TrainConfig(
+            PENDULUM,
+            steps=150,
+            learning_starts=100,
+            batch_size=16,
+            eval_every=150,
+            eval_episodes=1,
+            split_init="median",
+            critic=(16,),
+        ),
+        tmp_path / "run",
+        stream=None,
+    )
     assert calls == [(100, 4)]
 
 
 def test_keep_best_restores_the_best_validated_parameters(
-        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     saved: dict[int, dict[str, torch.Tensor]] = {}
     original = EvaluationCallback.evaluate
 
@@ -101,9 +140,20 @@ def test_keep_best_restores_the_best_validated_parameters(
         saved[int(self.num_timesteps)] = {k: v.detach().clone() for k, v in state.items()}
 
     monkeypatch.setattr(EvaluationCallback, "evaluate", evaluate)
-    summary = train_run(TrainConfig(PENDULUM, steps=400, learning_starts=50, batch_size=16,
-                                    eval_every=100, keep_best=True, critic=(16,),
-                                    leaf_lr=5e-2), tmp_path / "run", stream=None)
+    summary = train_run(
+        TrainConfig(
+            PENDULUM,
+            steps=400,
+            learning_starts=50,
+            batch_size=16,
+            eval_every=100,
+            keep_best=True,
+            critic=(16,),
+            leaf_lr=5e-2,
+        ),
+        tmp_path / "run",
+        stream=None,
+    )
     means = [(e["mean"], e["step"]) for e in summary["evaluations"]]
     best_step = max(means)[1]  # ties: the later step
     assert summary["kept_step"] == best_step
@@ -113,8 +163,18 @@ def test_keep_best_restores_the_best_validated_parameters(
 
 
 def test_training_stops_at_the_first_validation_reaching_stop_return(tmp_path: Path) -> None:
-    summary = train_run(TrainConfig(PENDULUM, steps=1000, learning_starts=50, batch_size=16,
-                                    eval_every=100, critic=(16,), stop_return=1.0),
-                        tmp_path / "run", stream=None)
+    summary = train_run(
+        TrainConfig(
+            PENDULUM,
+            steps=1000,
+            learning_starts=50,
+            batch_size=16,
+            eval_every=100,
+            critic=(16,),
+            stop_return=1.0,
+        ),
+        tmp_path / "run",
+        stream=None,
+    )
     assert summary["steps_trained"] == 100 == summary["kept_step"]
     assert [e["step"] for e in summary["evaluations"]] == [100]

@@ -58,38 +58,72 @@ def test_ppo_deterministic_action_is_the_ir_action() -> None:
 
 
 def test_saved_agent_loads_with_its_tree(tmp_path: Path) -> None:
-    agent = make_sac(make_env(PENDULUM), leaves=2, features=1, seed=5,
-                     tree_kwargs={"l1": 0.0})
+    agent = make_sac(make_env(PENDULUM), leaves=2, features=1, seed=5, tree_kwargs={"l1": 0.0})
     agent.save(tmp_path / "m.zip")
     again = SAC.load(tmp_path / "m.zip", device="cpu")
     assert export_agent(again, PENDULUM) == export_agent(agent, PENDULUM)
     ppo = make_ppo(make_env("CartPole-v1"), leaves=2, seed=6)
     ppo.save(tmp_path / "p.zip")
-    assert export_agent(PPO.load(tmp_path / "p.zip", device="cpu"), "CartPole-v1") == \
-        export_agent(ppo, "CartPole-v1")
+    assert export_agent(PPO.load(tmp_path / "p.zip", device="cpu"), "CartPole-v1") == export_agent(
+        ppo, "CartPole-v1"
+    )
 
 
 def test_l1_sparse_actor_trains() -> None:
     torch.manual_seed(7)
-    agent = make_sac(make_env(PENDULUM), leaves=2, features=None, seed=7,
-                     tree_kwargs={"l1": 1.0}, learning_starts=50, batch_size=16)
+    agent = make_sac(
+        make_env(PENDULUM),
+        leaves=2,
+        features=None,
+        seed=7,
+        tree_kwargs={"l1": 1.0},
+        learning_starts=50,
+        batch_size=16,
+    )
     before = tree_of(agent).leaf_weight.detach().clone()
     agent.learn(total_timesteps=80)
     assert not torch.equal(before, tree_of(agent).leaf_weight.detach())
 
 
-def test_tiny_training_run_through_the_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]
-                                           ) -> None:
+def test_tiny_training_run_through_the_cli(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     run = tmp_path / "run"
-    status = main(["train", "--env", PENDULUM, "--leaves", "4", "--features", "2",
-                   "--steps", "300", "--learning-starts", "150", "--batch-size", "32",
-                   "--eval-every", "150", "--eval-episodes", "2", "--quiet", "--json",
-                   "-o", str(run)])
+    status = main(
+        [
+            "train",
+            "--env",
+            PENDULUM,
+            "--leaves",
+            "4",
+            "--features",
+            "2",
+            "--steps",
+            "300",
+            "--learning-starts",
+            "150",
+            "--batch-size",
+            "32",
+            "--eval-every",
+            "150",
+            "--eval-episodes",
+            "2",
+            "--quiet",
+            "--json",
+            "-o",
+            str(run),
+        ]
+    )
     assert status == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["torch_returns"] == summary["ir_returns"]
-    for name in ("model.zip", "policy.json", "evaluations.json", "learning_curve.png",
-                 "config.json"):
+    for name in (
+        "model.zip",
+        "policy.json",
+        "evaluations.json",
+        "learning_curve.png",
+        "config.json",
+    ):
         assert (run / name).stat().st_size > 0, name
     evaluations = json.loads((run / "evaluations.json").read_text())
     assert [e["step"] for e in evaluations["evaluations"]] == [150, 300]
@@ -99,32 +133,48 @@ def test_tiny_training_run_through_the_cli(tmp_path: Path, capsys: pytest.Captur
     policy = load(run / "policy.json")
     assert rollout(policy, PENDULUM, 2, seed=10_000) == summary["ir_returns"]
     capsys.readouterr()
-    assert main(["rollout", str(run / "policy.json"), "--env", PENDULUM, "--episodes", "1",
-                 "--json"]) == 0
+    assert (
+        main(["rollout", str(run / "policy.json"), "--env", PENDULUM, "--episodes", "1", "--json"])
+        == 0
+    )
     assert json.loads(capsys.readouterr().out)["returns"][0] > 0
     # the same directory is not overwritten
     assert main(["train", "--env", PENDULUM, "--steps", "10", "-o", str(run)]) == 2
 
 
 def test_tiny_ppo_run(tmp_path: Path) -> None:
-    summary = train_run(TrainConfig("CartPole-v1", algo="ppo", leaves=4, steps=128,
-                                    eval_every=128, eval_episodes=1, batch_size=32),
-                        tmp_path / "ppo", stream=None)
+    summary = train_run(
+        TrainConfig(
+            "CartPole-v1",
+            algo="ppo",
+            leaves=4,
+            steps=128,
+            eval_every=128,
+            eval_episodes=1,
+            batch_size=32,
+        ),
+        tmp_path / "ppo",
+        stream=None,
+    )
     assert summary["final"]["torch"] == summary["final"]["ir"]
     assert load(tmp_path / "ppo" / "policy.json").actions == ("push_left", "push_right")
 
 
-@pytest.mark.parametrize(("argv", "message"), [
-    (["train", "--env", "NoSuchEnv-v9", "-o", "{tmp}/a"], "unknown environment"),
-    (["train", "--env", PENDULUM, "--leaves", "6", "-o", "{tmp}/a"], "power of two"),
-    (["train", "--env", PENDULUM, "--features", "9", "-o", "{tmp}/a"], "exceeds"),
-    (["train", "--env", "CartPole-v1", "-o", "{tmp}/a"], "continuous"),
-    (["train", "--env", PENDULUM, "--features", "x", "-o", "{tmp}/a"], "'all'"),
-    (["export", "{tmp}"], "not a run directory"),
-    (["rollout", "examples/inverted_pendulum.json", "--env", "CartPole-v1"], "action space"),
-])
-def test_bad_input_is_a_usage_error(argv: list[str], message: str, tmp_path: Path,
-                                    capsys: pytest.CaptureFixture[str]) -> None:
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["train", "--env", "NoSuchEnv-v9", "-o", "{tmp}/a"], "unknown environment"),
+        (["train", "--env", PENDULUM, "--leaves", "6", "-o", "{tmp}/a"], "power of two"),
+        (["train", "--env", PENDULUM, "--features", "9", "-o", "{tmp}/a"], "exceeds"),
+        (["train", "--env", "CartPole-v1", "-o", "{tmp}/a"], "continuous"),
+        (["train", "--env", PENDULUM, "--features", "x", "-o", "{tmp}/a"], "'all'"),
+        (["export", "{tmp}"], "not a run directory"),
+        (["rollout", "examples/inverted_pendulum.json", "--env", "CartPole-v1"], "action space"),
+    ],
+)
+def test_bad_input_is_a_usage_error(
+    argv: list[str], message: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     assert main([a.replace("{tmp}", str(tmp_path)) for a in argv]) == 2
     err = capsys.readouterr().err
     assert err.startswith("icct: error:") and message in err and err.count("\n") == 1

@@ -32,10 +32,24 @@ def studio(tmp_path: Path) -> Iterator[tuple[str, Path]]:
     saved = tmp_path / "saved.json"
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     proc = subprocess.Popen(
-        [sys.executable, "-c", "import sys; from icct.cli import main; sys.exit(main())",
-         "studio", str(PENDULUM), "--properties", str(PROPS),
-         "--no-browser", "-o", str(saved)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=tmp_path)
+        [
+            sys.executable,
+            "-c",
+            "import sys; from icct.cli import main; sys.exit(main())",
+            "studio",
+            str(PENDULUM),
+            "--properties",
+            str(PROPS),
+            "--no-browser",
+            "-o",
+            str(saved),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+        cwd=tmp_path,
+    )
     try:
         assert proc.stdout is not None
         line = proc.stdout.readline()
@@ -47,8 +61,9 @@ def studio(tmp_path: Path) -> Iterator[tuple[str, Path]]:
         proc.wait(timeout=20)
 
 
-def test_studio_edit_a_threshold_and_see_the_verdict_change(studio: tuple[str, Path],
-                                                            tmp_path: Path) -> None:
+def test_studio_edit_a_threshold_and_see_the_verdict_change(
+    studio: tuple[str, Path], tmp_path: Path
+) -> None:
     url, saved = studio
     with browser(tmp_path / "chromium") as context:
         page = context.new_page()
@@ -60,8 +75,9 @@ def test_studio_edit_a_threshold_and_see_the_verdict_change(studio: tuple[str, P
         page.click("#picture g.node[data-node='0']")
         page.fill("#threshold", "0.15")
         page.press("#threshold", "Enter")
-        page.wait_for_selector("tr.property.changed[data-name='pushes right when the pole "
-                               "falls right']")
+        page.wait_for_selector(
+            "tr.property.changed[data-name='pushes right when the pole falls right']"
+        )
         assert row.locator(".verdict .badge").inner_text() == "violated"
         assert "was proved" in row.locator(".verdict").inner_text()
         assert "pole_angle <= 0.013 → pole_angle <= 0.15" in page.inner_text("#changes")

@@ -40,8 +40,18 @@ EVIL_OUT = "<script>window.__pwned=3</script>&lt;out"
 class Page(html.parser.HTMLParser):
     """Every element with its attributes, the text, and what the page would fetch."""
 
-    URL_ATTRS = ("src", "href", "xlink:href", "action", "formaction", "srcset", "poster",
-                 "data", "background", "ping")
+    URL_ATTRS = (
+        "src",
+        "href",
+        "xlink:href",
+        "action",
+        "formaction",
+        "srcset",
+        "poster",
+        "data",
+        "background",
+        "ping",
+    )
 
     def __init__(self) -> None:
         super().__init__(convert_charrefs=True)
@@ -61,10 +71,10 @@ class Page(html.parser.HTMLParser):
         (self.styles if self.in_style else self.text).append(data)
 
     def fetched(self) -> list[str]:
-        urls = [v or "" for _, attrs in self.tags for k, v in attrs.items()
-                if k in self.URL_ATTRS]
-        urls += [tag for tag, _ in self.tags if tag in ("link", "iframe", "object", "embed",
-                                                          "base")]
+        urls = [v or "" for _, attrs in self.tags for k, v in attrs.items() if k in self.URL_ATTRS]
+        urls += [
+            tag for tag, _ in self.tags if tag in ("link", "iframe", "object", "embed", "base")
+        ]
         for css in self.styles + [a.get("style") or "" for _, a in self.tags]:
             urls += re.findall(r"url\(([^)]*)\)|@import", css)
         return [u for u in urls if not u.startswith("data:")]
@@ -85,8 +95,11 @@ def test_the_report_is_self_contained_and_complete() -> None:
     assert page.fetched() == []
     assert not [t for t, _ in page.tags if t == "script"]
     assert not [k for _, a in page.tags for k in a if k.startswith("on")]
-    csp = next(a["content"] for t, a in page.tags if t == "meta"
-               and a.get("http-equiv") == "Content-Security-Policy")
+    csp = next(
+        a["content"]
+        for t, a in page.tags
+        if t == "meta" and a.get("http-equiv") == "Content-Security-Policy"
+    )
     assert "default-src 'none'" in (csp or "")
     sha = digest(policy)
     assert sha in generate_c(policy, prefix="p")["p.c"]  # the digest the C code carries
@@ -103,40 +116,61 @@ def test_the_report_is_self_contained_and_complete() -> None:
     assert repr(force.max.value) in body and repr(force.min.value) in body
     # the tree picture is inline SVG with one group per node; the plots are data URIs
     assert sum(1 for t, a in page.tags if t == "g" and "data-node" in a) == len(policy.nodes)
-    assert any(t == "img" and (a.get("src") or "").startswith("data:image/png;base64,")
-               for t, a in page.tags)
+    assert any(
+        t == "img" and (a.get("src") or "").startswith("data:image/png;base64,")
+        for t, a in page.tags
+    )
     assert "icct 0.1.0" in body or "icct" in body
 
 
 def nasty_policy(discrete: bool = False) -> Policy:
-    inputs = (Input(EVIL, EVIL_UNIT, 0.0, 1.0, description=EVIL),
-              Input("y&amp;<b>", "m", -1.0, 1.0))
+    inputs = (
+        Input(EVIL, EVIL_UNIT, 0.0, 1.0, description=EVIL),
+        Input("y&amp;<b>", "m", -1.0, 1.0),
+    )
     if discrete:
-        return Policy(name=EVIL, inputs=inputs, outputs=(), actions=(EVIL, "<i>ok</i>"),
-                      nodes=(Split(0, "<=", 0.5, 1, 2), CategoricalLeaf((0.9, 0.1)),
-                             CategoricalLeaf((0.2, 0.8))), description=EVIL,
-                      metadata={EVIL: EVIL})
+        return Policy(
+            name=EVIL,
+            inputs=inputs,
+            outputs=(),
+            actions=(EVIL, "<i>ok</i>"),
+            nodes=(
+                Split(0, "<=", 0.5, 1, 2),
+                CategoricalLeaf((0.9, 0.1)),
+                CategoricalLeaf((0.2, 0.8)),
+            ),
+            description=EVIL,
+            metadata={EVIL: EVIL},
+        )
     leaf = LinearLeaf((LinearOutput(0.5, (Term(0, 2.0), Term(1, -1.0))),))
-    return Policy(name=EVIL, inputs=inputs,
-                  outputs=(Output(EVIL_OUT, EVIL_UNIT, Transform("clip", -1.0, 1.0), EVIL),),
-                  nodes=(Split(0, "<=", 0.5, 1, 2), leaf, LinearLeaf(
-                      (LinearOutput(-0.5, (Term(1, 3.0),)),))),
-                  description=EVIL, metadata={EVIL: [EVIL]})
+    return Policy(
+        name=EVIL,
+        inputs=inputs,
+        outputs=(Output(EVIL_OUT, EVIL_UNIT, Transform("clip", -1.0, 1.0), EVIL),),
+        nodes=(Split(0, "<=", 0.5, 1, 2), leaf, LinearLeaf((LinearOutput(-0.5, (Term(1, 3.0),)),))),
+        description=EVIL,
+        metadata={EVIL: [EVIL]},
+    )
 
 
 @pytest.mark.parametrize("discrete", [False, True])
 def test_names_from_the_policy_cannot_inject_markup(discrete: bool) -> None:
     policy = nasty_policy(discrete)
     guarantee = 'action != "<i>ok</i>"' if discrete else f"-1 <= `{EVIL_OUT}` <= 0.9"
-    props = verify.loads_properties(policy, (
-        f"[[property]]\nname = {json.dumps(EVIL)}\ndescription = {json.dumps(EVIL)}\n"
-        f"guarantee = {json.dumps(guarantee)}\n"))
+    props = verify.loads_properties(
+        policy,
+        (
+            f"[[property]]\nname = {json.dumps(EVIL)}\ndescription = {json.dumps(EVIL)}\n"
+            f"guarantee = {json.dumps(guarantee)}\n"
+        ),
+    )
     text = build_report(policy, properties=props)
     page = parse(text)
     assert not [t for t, _ in page.tags if t in ("script", "iframe", "object", "embed")]
     assert not [(t, k) for t, a in page.tags for k in a if k.startswith("on")]
     assert [a for t, a in page.tags if t == "img"] == [
-        a for t, a in page.tags if t == "img" and (a.get("src") or "").startswith("data:")]
+        a for t, a in page.tags if t == "img" and (a.get("src") or "").startswith("data:")
+    ]
     assert page.fetched() == []
     # the text is all there, as text
     shown = " ".join(page.text)
@@ -147,13 +181,36 @@ def test_names_from_the_policy_cannot_inject_markup(discrete: bool) -> None:
 
 def test_icct_report_writes_the_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "r.html"
-    assert main(["report", PENDULUM, "--properties", PROPS, "--plant",
-                 "examples/cartpole_plant.toml", "--init",
-                 "cart_position=-0.05:0.05,pole_angle=-0.02:0.02,cart_velocity=-0.05:0.05,"
-                 "pole_angular_velocity=-0.05:0.05", "--safe", "-0.2 <= pole_angle <= 0.2",
-                 "--horizon", "5", "--closed-loop-method", "intervals", "--map",
-                 "pole_angle,cart_velocity", "--env", "icct/InvertedPendulum-v5", "--episodes",
-                 "2", "-o", str(out)]) == 0
+    assert (
+        main(
+            [
+                "report",
+                PENDULUM,
+                "--properties",
+                PROPS,
+                "--plant",
+                "examples/cartpole_plant.toml",
+                "--init",
+                "cart_position=-0.05:0.05,pole_angle=-0.02:0.02,cart_velocity=-0.05:0.05,"
+                "pole_angular_velocity=-0.05:0.05",
+                "--safe",
+                "-0.2 <= pole_angle <= 0.2",
+                "--horizon",
+                "5",
+                "--closed-loop-method",
+                "intervals",
+                "--map",
+                "pole_angle,cart_velocity",
+                "--env",
+                "icct/InvertedPendulum-v5",
+                "--episodes",
+                "2",
+                "-o",
+                str(out),
+            ]
+        )
+        == 0
+    )
     text = out.read_text()
     assert "Closed loop" in text and "intervals" in text.lower()
     assert "Rollouts in icct/InvertedPendulum-v5" in text
@@ -162,14 +219,18 @@ def test_icct_report_writes_the_file(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert capsys.readouterr().out.strip() == f"wrote {out}"
 
 
-@pytest.mark.parametrize(("argv", "message"), [
-    (["--plant", "examples/cartpole_plant.toml"], "needs all of --plant"),
-    (["--map", "pole_angle"], "two different input names"),
-    (["--map", "pole_angle,nope"], "unknown input 'nope'"),
-    (["--properties", "no/such.toml"], "cannot read property file"),
-])
-def test_icct_report_bad_input(argv: list[str], message: str, tmp_path: Path,
-                               capsys: pytest.CaptureFixture[str]) -> None:
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--plant", "examples/cartpole_plant.toml"], "needs all of --plant"),
+        (["--map", "pole_angle"], "two different input names"),
+        (["--map", "pole_angle,nope"], "unknown input 'nope'"),
+        (["--properties", "no/such.toml"], "cannot read property file"),
+    ],
+)
+def test_icct_report_bad_input(
+    argv: list[str], message: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     out = tmp_path / "r.html"
     assert main(["report", PENDULUM, *argv, "-o", str(out)]) == 2
     err = capsys.readouterr().err
@@ -177,8 +238,9 @@ def test_icct_report_bad_input(argv: list[str], message: str, tmp_path: Path,
     assert not out.exists()
 
 
-def test_info_json_gives_the_digest_the_c_code_carries(capsys: pytest.CaptureFixture[str],
-                                                       tmp_path: Path) -> None:
+def test_info_json_gives_the_digest_the_c_code_carries(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
     policy = load(PENDULUM)
     copy = tmp_path / "p.json"
     dump(policy.replace(name="other"), copy)
@@ -200,14 +262,30 @@ def test_repr_for_notebooks() -> None:
     assert svg is not None and "<svg" in svg and "pole_angle" in svg
 
 
-def test_icct_report_closed_loop_forever(tmp_path: Path,
-                                        capsys: pytest.CaptureFixture[str]) -> None:
+def test_icct_report_closed_loop_forever(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     """--horizon inf asks for a forward-invariant set; the car-following loop has one."""
     out = tmp_path / "r.html"
-    assert main(["report", "examples/car_following.json", "--plant",
-                 "examples/car_following_plant.toml", "--init",
-                 "gap=15:25,relative_speed=-2:2", "--safe", "gap >= 5 and gap <= 100",
-                 "--horizon", "inf", "-o", str(out)]) == 0
+    assert (
+        main(
+            [
+                "report",
+                "examples/car_following.json",
+                "--plant",
+                "examples/car_following_plant.toml",
+                "--init",
+                "gap=15:25,relative_speed=-2:2",
+                "--safe",
+                "gap >= 5 and gap <= 100",
+                "--horizon",
+                "inf",
+                "-o",
+                str(out),
+            ]
+        )
+        == 0
+    )
     text = out.read_text()
     assert "forever (a forward-invariant set)" in text and "safe" in text
     assert "inf steps" not in text and "None steps" not in text

@@ -17,20 +17,35 @@ from tests.support.review_helpers import STEP_PROPS, step_policy
 
 TOKEN = "t0ken-for-tests"
 BASE = "http://127.0.0.1:8123"
-ROUTES = [("GET", "/"), ("GET", "/api/policy"), ("POST", "/api/policy"), ("GET", "/api/state"),
-          ("POST", "/api/undo"), ("POST", "/api/redo"), ("POST", "/api/save"),
-          ("GET", "/api/report"), ("GET", "/api/plot"), ("POST", "/api/rollout"),
-          ("GET", "/no/such/page")]
+ROUTES = [
+    ("GET", "/"),
+    ("GET", "/api/policy"),
+    ("POST", "/api/policy"),
+    ("GET", "/api/state"),
+    ("POST", "/api/undo"),
+    ("POST", "/api/redo"),
+    ("POST", "/api/save"),
+    ("GET", "/api/report"),
+    ("GET", "/api/plot"),
+    ("POST", "/api/rollout"),
+    ("GET", "/no/such/page"),
+]
 
 
 @pytest.fixture
 def studio(tmp_path: Path) -> tuple[TestClient, Session, Path]:
     source = tmp_path / "step.json"
     dump(step_policy(), source)
-    session = Session(load(source), props_text=STEP_PROPS, props_source="step.props.toml",
-                      save_path=tmp_path / "saved.json", source=str(source))
-    client = TestClient(create_app(session, TOKEN), base_url=BASE,
-                        headers={"Authorization": f"Bearer {TOKEN}"})
+    session = Session(
+        load(source),
+        props_text=STEP_PROPS,
+        props_source="step.props.toml",
+        save_path=tmp_path / "saved.json",
+        source=str(source),
+    )
+    client = TestClient(
+        create_app(session, TOKEN), base_url=BASE, headers={"Authorization": f"Bearer {TOKEN}"}
+    )
     return client, session, tmp_path
 
 
@@ -45,20 +60,24 @@ def _status(view: dict[str, Any], name: str) -> str:
 
 
 @pytest.mark.parametrize(("method", "path"), ROUTES)
-def test_every_request_without_the_token_is_refused(studio: Any, method: str,
-                                                    path: str) -> None:
+def test_every_request_without_the_token_is_refused(studio: Any, method: str, path: str) -> None:
     client, _, _ = studio
     bare = TestClient(client.app, base_url=BASE)
-    for headers, query in (({}, ""), ({"Authorization": "Bearer wrong"}, ""),
-                           ({}, "?token=wrong"), ({"Authorization": f"Basic {TOKEN}"}, ""),
-                           ({}, f"?tok={TOKEN}")):
+    for headers, query in (
+        ({}, ""),
+        ({"Authorization": "Bearer wrong"}, ""),
+        ({}, "?token=wrong"),
+        ({"Authorization": f"Basic {TOKEN}"}, ""),
+        ({}, f"?tok={TOKEN}"),
+    ):
         r = bare.request(method, path + query, headers=headers)
         assert r.status_code == 403, (headers, query)
         assert r.json()["error"].startswith("forbidden")
     # the right token, as a query parameter or a bearer header, gets past the guard
     assert bare.request(method, f"{path}?token={TOKEN}").status_code != 403
-    assert bare.request(method, path, headers={"Authorization": f"Bearer {TOKEN}"}
-                        ).status_code != 403
+    assert (
+        bare.request(method, path, headers={"Authorization": f"Bearer {TOKEN}"}).status_code != 403
+    )
 
 
 def test_another_host_name_is_refused_even_with_the_token(studio: Any) -> None:
@@ -67,12 +86,15 @@ def test_another_host_name_is_refused_even_with_the_token(studio: Any) -> None:
     assert r.status_code == 403 and "loopback" in r.json()["error"]
 
 
-@pytest.mark.parametrize("body", [
-    b"{not json",
-    b'{"format": "icct.tree"}',
-    json.dumps({"x": 1}).encode(),
-    b"NaN",
-])
+@pytest.mark.parametrize(
+    "body",
+    [
+        b"{not json",
+        b'{"format": "icct.tree"}',
+        json.dumps({"x": 1}).encode(),
+        b"NaN",
+    ],
+)
 def test_a_broken_ir_is_422_and_changes_nothing(studio: Any, body: bytes) -> None:
     client, _, _ = studio
     before = client.get("/api/policy").json()
@@ -87,11 +109,13 @@ def test_a_broken_ir_is_422_and_changes_nothing(studio: Any, body: bytes) -> Non
 def test_semantically_broken_trees_are_422(studio: Any) -> None:
     client, _, _ = studio
     before = client.get("/api/policy").json()
-    for break_it in (lambda d: d["nodes"][0].update(true=0),          # a cycle
-                     lambda d: d["nodes"][0]["split"].update(threshold="5"),
-                     lambda d: d["nodes"][0]["split"].update(op="=="),
-                     lambda d: d["nodes"][1]["leaf"].update(values=[1.0, 2.0]),
-                     lambda d: d["inputs"][0].update(name="renamed")):  # props no longer fit
+    for break_it in (
+        lambda d: d["nodes"][0].update(true=0),  # a cycle
+        lambda d: d["nodes"][0]["split"].update(threshold="5"),
+        lambda d: d["nodes"][0]["split"].update(op="=="),
+        lambda d: d["nodes"][1]["leaf"].update(values=[1.0, 2.0]),
+        lambda d: d["inputs"][0].update(name="renamed"),
+    ):  # props no longer fit
         doc = json.loads(json.dumps(before))
         break_it(doc)
         r = client.post("/api/policy", json=doc)
@@ -115,8 +139,9 @@ def test_an_edit_turns_a_violation_into_a_proof(studio: Any) -> None:
     assert _status(view, "u within [0, 10]") == "proved"
     assert view["sha256"] == digest(loads(json.dumps(client.get("/api/policy").json())))
     assert view["sha256"] != first["sha256"]
-    assert view["changes"]["verdicts"] == [{"name": "small when x <= 6", "before": "violated",
-                                            "after": "proved"}]
+    assert view["changes"]["verdicts"] == [
+        {"name": "small when x <= 6", "before": "violated", "after": "proved"}
+    ]
     tree = view["changes"]["tree"]
     assert [c["kind"] for c in tree["changes"]] == ["split"]
     assert tree["changes"][0]["before"]["threshold"] == 5.0
@@ -179,9 +204,17 @@ def test_pruning_a_subtree_is_reported_by_path(tmp_path: Path) -> None:
     p = load("examples/inverted_pendulum.json")
     nodes = list(p.nodes)
     # replace the subtree at node 4 (leaves 5, 6) by a copy of leaf 5
-    pruned = Policy(name=p.name, inputs=p.inputs, outputs=p.outputs, description=p.description,
-                    nodes=(nodes[0].__class__(nodes[0].feature, nodes[0].op, nodes[0].threshold,
-                                              1, 4), *nodes[1:4], nodes[5]))
+    pruned = Policy(
+        name=p.name,
+        inputs=p.inputs,
+        outputs=p.outputs,
+        description=p.description,
+        nodes=(
+            nodes[0].__class__(nodes[0].feature, nodes[0].op, nodes[0].threshold, 1, 4),
+            *nodes[1:4],
+            nodes[5],
+        ),
+    )
     d = diff(p, pruned).to_json()
     assert [(c["kind"], c["node"], c["path"]) for c in d["changes"]] == [("pruned", 4, "root/no")]
     assert d["changes"][0]["before"] == {"leaves": [5, 6]}
@@ -198,6 +231,7 @@ def test_bodies_are_size_limited(studio: Any) -> None:
     def chunks() -> Any:  # no Content-Length: the limit holds while reading
         for _ in range(MAX_BODY // 65536 + 2):
             yield b" " * 65536
+
     r = client.post("/api/policy", content=chunks())
     assert r.status_code == 413
 
@@ -225,13 +259,17 @@ def test_the_page_runs_under_a_strict_content_security_policy(studio: Any) -> No
     assert client.get("/").headers["content-security-policy"] != csp  # a nonce per page
 
 
-@pytest.mark.parametrize(("argv", "message"), [
-    (["--properties", "no/such.toml"], "cannot read property file"),
-    (["--env", "NoSuchEnv-v9"], "NoSuchEnv-v9"),
-    (["--port", "70000"], "0..65535"),
-])
-def test_studio_bad_input_exits_2_before_serving(argv: list[str], message: str,
-                                                 capsys: pytest.CaptureFixture[str]) -> None:
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--properties", "no/such.toml"], "cannot read property file"),
+        (["--env", "NoSuchEnv-v9"], "NoSuchEnv-v9"),
+        (["--port", "70000"], "0..65535"),
+    ],
+)
+def test_studio_bad_input_exits_2_before_serving(
+    argv: list[str], message: str, capsys: pytest.CaptureFixture[str]
+) -> None:
     from icct.cli import main
 
     assert main(["studio", "examples/inverted_pendulum.json", "--no-browser", *argv]) == 2
@@ -240,8 +278,7 @@ def test_studio_bad_input_exits_2_before_serving(argv: list[str], message: str,
     assert captured.err.count("\n") == 1 and "icct studio: http" not in captured.out
 
 
-def test_studio_refuses_a_port_in_use(tmp_path: Path,
-                                      capsys: pytest.CaptureFixture[str]) -> None:
+def test_studio_refuses_a_port_in_use(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     import socket
 
     from icct.cli import main
@@ -250,16 +287,29 @@ def test_studio_refuses_a_port_in_use(tmp_path: Path,
         taken.bind(("127.0.0.1", 0))
         taken.listen(1)
         port = taken.getsockname()[1]
-        assert main(["studio", "examples/inverted_pendulum.json", "--no-browser", "--port",
-                     str(port), "-o", str(tmp_path / "s.json")]) == 2
+        assert (
+            main(
+                [
+                    "studio",
+                    "examples/inverted_pendulum.json",
+                    "--no-browser",
+                    "--port",
+                    str(port),
+                    "-o",
+                    str(tmp_path / "s.json"),
+                ]
+            )
+            == 2
+        )
     assert f"cannot listen on 127.0.0.1:{port}" in capsys.readouterr().err
 
 
 def test_rollout_of_the_working_policy(tmp_path: Path) -> None:
     policy = load("examples/inverted_pendulum.json")
     session = Session(policy, save_path=tmp_path / "s.json", env_id="icct/InvertedPendulum-v5")
-    client = TestClient(create_app(session, TOKEN), base_url=BASE,
-                        headers={"Authorization": f"Bearer {TOKEN}"})
+    client = TestClient(
+        create_app(session, TOKEN), base_url=BASE, headers={"Authorization": f"Bearer {TOKEN}"}
+    )
     assert client.post("/api/rollout", json={"episodes": 0}).status_code == 422
     assert client.post("/api/rollout", json={"episodes": "2"}).status_code == 422
     r = client.post("/api/rollout", json={"episodes": 2})

@@ -13,8 +13,14 @@ BIAS = 0.1
 
 
 def linear(obs: np.ndarray) -> np.ndarray:
-    return np.array([3.0 * math.tanh(GAINS["pole_angle"] * obs[1]
-                                     + GAINS["pole_angular_velocity"] * obs[3] + BIAS)])
+    return np.array(
+        [
+            3.0
+            * math.tanh(
+                GAINS["pole_angle"] * obs[1] + GAINS["pole_angular_velocity"] * obs[3] + BIAS
+            )
+        ]
+    )
 
 
 def pole_velocity_sign(obs: np.ndarray) -> int:

@@ -84,8 +84,9 @@ def compile_units(units: list[Unit], workdir: Path, cflags: list[str] | None = N
     driver = ["#include <stdio.h>", "#include <stdlib.h>", "#include <string.h>"]
     runners = []
     for i, u in enumerate(units):
-        files = generate_c(u.policy, prefix=u.prefix, dtype=u.dtype, mode=u.mode,
-                           domain_check=u.domain_check)
+        files = generate_c(
+            u.policy, prefix=u.prefix, dtype=u.dtype, mode=u.mode, domain_check=u.domain_check
+        )
         for name, text in files.items():
             (workdir / name).write_text(text)
         sources.append(str(workdir / f"{u.prefix}.c"))
@@ -95,8 +96,9 @@ def compile_units(units: list[Unit], workdir: Path, cflags: list[str] | None = N
         pre = u.prefix
         if u.policy.is_discrete:
             k = len(u.policy.actions or ())
-            call = (f"int y[1]; {t} pr[{k}]; int s = {pre}_eval(x, &y[0]); "
-                    f"int sp = {pre}_proba(x, pr);")
+            call = (
+                f"int y[1]; {t} pr[{k}]; int s = {pre}_eval(x, &y[0]); int sp = {pre}_proba(x, pr);"
+            )
             extra = f"fwrite(&sp, sizeof(int), 1, fo); fwrite(pr, sizeof({t}), {k}, fo);"
             width = "sizeof(int)"
             n_out = 1
@@ -149,15 +151,23 @@ static void run{i}(void)
     main += ["    return 0;", "}"]
     (workdir / "driver.c").write_text("\n".join(driver + runners + [""] + main) + "\n")
     exe = workdir / "driver"
-    cmd = [GCC or "gcc", *(cflags or CFLAGS), "-o", str(exe), str(workdir / "driver.c"),
-           *sources, "-lm"]
+    cmd = [
+        GCC or "gcc",
+        *(cflags or CFLAGS),
+        "-o",
+        str(exe),
+        str(workdir / "driver.c"),
+        *sources,
+        "-lm",
+    ]
     proc = subprocess.run(cmd, capture_output=True, text=True, cwd=workdir)
     assert proc.returncode == 0, f"gcc failed:\n{proc.stderr[:4000]}"
     return exe
 
 
-def run_units(exe: Path, units: list[Unit],
-              inputs: list[np.ndarray]) -> list[dict[str, np.ndarray]]:
+def run_units(
+    exe: Path, units: list[Unit], inputs: list[np.ndarray]
+) -> list[dict[str, np.ndarray]]:
     """Run the program on one input array per unit; per unit: status, leaf, values."""
     workdir = exe.parent
     for i, (u, X) in enumerate(zip(units, inputs, strict=True)):
@@ -170,8 +180,11 @@ def run_units(exe: Path, units: list[Unit],
         fields = [("status", np.int32), ("leaf", np.int32)]
         if u.policy.is_discrete:
             k = len(u.policy.actions or ())
-            fields += [("values", np.int32, (1,)), ("proba_status", np.int32),
-                       ("proba", real, (k,))]
+            fields += [
+                ("values", np.int32, (1,)),
+                ("proba_status", np.int32),
+                ("proba", real, (k,)),
+            ]
         else:
             fields.append(("values", real, (len(u.policy.outputs),)))
         data = np.frombuffer((workdir / f"out{i}.bin").read_bytes(), dtype=np.dtype(fields))
@@ -184,19 +197,20 @@ def run_units(exe: Path, units: list[Unit],
         batch = (workdir / f"batch{i}.bin").read_bytes()
         size = np.dtype(np.uintp).itemsize
         got["batch_bad"] = int(np.frombuffer(batch[:size], dtype=np.uintp)[0])
-        got["batch_status"] = np.frombuffer(batch[size:size + rows], dtype=np.uint8)
-        rest = np.frombuffer(batch[size + rows:], dtype=np.int32 if u.policy.is_discrete
-                             else real)
+        got["batch_status"] = np.frombuffer(batch[size : size + rows], dtype=np.uint8)
+        rest = np.frombuffer(batch[size + rows :], dtype=np.int32 if u.policy.is_discrete else real)
         got["batch_values"] = rest if u.policy.is_discrete else rest.reshape(rows, -1)
         results.append(got)
     return results
 
 
-def import_module(policy: Policy, workdir: Path, prefix: str, mode: str,
-                  domain_check: bool = True) -> ModuleType:
+def import_module(
+    policy: Policy, workdir: Path, prefix: str, mode: str, domain_check: bool = True
+) -> ModuleType:
     """Generate ``<prefix>.py`` in ``workdir`` and import it under a unique name."""
-    ((name, text),) = generate_python(policy, prefix=prefix, mode=mode,
-                                      domain_check=domain_check).items()
+    ((name, text),) = generate_python(
+        policy, prefix=prefix, mode=mode, domain_check=domain_check
+    ).items()
     path = workdir / name
     path.write_text(text)
     unique = f"_icct_generated_{prefix}_{abs(hash(str(workdir)))}"
@@ -230,16 +244,24 @@ def double_probes(policy: Policy, seed: int, count: int = 150) -> np.ndarray:
     domain), NaN, infinities, and values one ulp outside each bound."""
     rng = np.random.default_rng(seed)
     wide = rng.uniform(-6, 6, (count // 3, len(policy.inputs)))
-    return np.concatenate([domain_samples(policy, rng, count),
-                           threshold_probes(policy, rng, inside=False), wide,
-                           _outside(policy)])
+    return np.concatenate(
+        [
+            domain_samples(policy, rng, count),
+            threshold_probes(policy, rng, inside=False),
+            wide,
+            _outside(policy),
+        ]
+    )
 
 
 def _f32_neighbours(v: float) -> list[float]:
     f = np.float32(v)
     with np.errstate(over="ignore"):
-        return [float(np.nextafter(f, np.float32(-np.inf))), float(f),
-                float(np.nextafter(f, np.float32(np.inf)))]
+        return [
+            float(np.nextafter(f, np.float32(-np.inf))),
+            float(f),
+            float(np.nextafter(f, np.float32(np.inf))),
+        ]
 
 
 def float_probes(policy: Policy, seed: int, count: int = 150) -> np.ndarray:
@@ -249,23 +271,39 @@ def float_probes(policy: Policy, seed: int, count: int = 150) -> np.ndarray:
     rng = np.random.default_rng(seed)
     n = len(policy.inputs)
     with np.errstate(over="ignore"):
-        huge = (rng.standard_normal((count // 3, n)) *
-                10.0 ** rng.integers(-40, 39, (count // 3, n))).astype(np.float32)
-    X = [domain_samples(policy, rng, count).astype(np.float32),
-         rng.uniform(-6, 6, (count // 3, n)).astype(np.float32), huge]
+        huge = (
+            rng.standard_normal((count // 3, n)) * 10.0 ** rng.integers(-40, 39, (count // 3, n))
+        ).astype(np.float32)
+    X = [
+        domain_samples(policy, rng, count).astype(np.float32),
+        rng.uniform(-6, 6, (count // 3, n)).astype(np.float32),
+        huge,
+    ]
     landmarks: list[tuple[int, float]] = []
     for node in policy.nodes:
         if isinstance(node, Split):
             landmarks.append((node.feature, node.threshold))
     for i, inp in enumerate(policy.inputs):
         landmarks += [(i, b) for b in (inp.low, inp.high) if b is not None]
-    specials = [math.nan, math.inf, -math.inf, 3.4028234663852886e38, -3.4028234663852886e38,
-                1e-45, -1e-45, 0.0, -0.0]
+    specials = [
+        math.nan,
+        math.inf,
+        -math.inf,
+        3.4028234663852886e38,
+        -3.4028234663852886e38,
+        1e-45,
+        -1e-45,
+        0.0,
+        -0.0,
+    ]
     for i in range(n):
         landmarks += [(i, s) for s in specials]
     for feature, v in landmarks:
-        vals = {v} if math.isnan(v) else set(_f32_neighbours(float32_at_most(v)) +
-                                              _f32_neighbours(float32_at_least(v)))
+        vals = (
+            {v}
+            if math.isnan(v)
+            else set(_f32_neighbours(float32_at_most(v)) + _f32_neighbours(float32_at_least(v)))
+        )
         for val in vals:
             rows = domain_samples(policy, rng, 2).astype(np.float32)
             rows[:, feature] = np.float32(val)
@@ -279,12 +317,15 @@ def float_tolerance(policy: Policy, X: np.ndarray) -> np.ndarray:
     |high|) for clip and tanh_affine, S = |bias| + sum |coef x|."""
     leaves = leaf_index(policy, X.astype(np.float64))
     tol = np.empty((len(X), len(policy.outputs)))
-    eps = 2.0 ** -20
+    eps = 2.0**-20
     for r, leaf in enumerate(leaves):
         node = policy.nodes[int(leaf)]
         assert not isinstance(node, CategoricalLeaf)
-        parts = ([(v, ()) for v in node.values] if isinstance(node, ConstantLeaf) else
-                 [(o.bias, tuple((t.feature, t.coef) for t in o.terms)) for o in node.outputs])
+        parts = (
+            [(v, ()) for v in node.values]
+            if isinstance(node, ConstantLeaf)
+            else [(o.bias, tuple((t.feature, t.coef) for t in o.terms)) for o in node.outputs]
+        )
         for j, (bias, terms) in enumerate(parts):
             s = abs(bias) + sum(abs(c * float(X[r, f])) for f, c in terms)
             t = policy.outputs[j].transform

@@ -33,8 +33,9 @@ def _solve(A: Matrix, b: list[Fraction]) -> list[Fraction] | None:
     return [M[r][n] for r in range(n)]
 
 
-def exact_max(c: np.ndarray, G: np.ndarray, h: np.ndarray, lo: np.ndarray,
-              hi: np.ndarray) -> Fraction | None:
+def exact_max(
+    c: np.ndarray, G: np.ndarray, h: np.ndarray, lo: np.ndarray, hi: np.ndarray
+) -> Fraction | None:
     """The exact optimum (None when infeasible), every float taken as its exact value."""
     n = len(c)
     rows: Matrix = [[Fraction(float(v)) for v in g] for g in G]
@@ -52,20 +53,24 @@ def exact_max(c: np.ndarray, G: np.ndarray, h: np.ndarray, lo: np.ndarray,
         z = _solve([rows[k] for k in idx], [rhs[k] for k in idx])
         if z is None:
             continue
-        if all(sum((a * v for a, v in zip(row, z, strict=True)), Fraction(0)) <= r
-               for row, r in zip(rows, rhs, strict=True)):
+        if all(
+            sum((a * v for a, v in zip(row, z, strict=True)), Fraction(0)) <= r
+            for row, r in zip(rows, rhs, strict=True)
+        ):
             value = sum((a * v for a, v in zip(cq, z, strict=True)), Fraction(0))
             best = value if best is None else max(best, value)
     return best
 
 
-def exact_bound(c: np.ndarray, G: np.ndarray, h: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-                y: np.ndarray) -> Fraction:
+def exact_bound(
+    c: np.ndarray, G: np.ndarray, h: np.ndarray, lo: np.ndarray, hi: np.ndarray, y: np.ndarray
+) -> Fraction:
     """yᵀh + max over the box of (c − Gᵀy)ᵀz, in exact arithmetic (y clipped to ≥ 0)."""
     yq = [Fraction(float(v)) if v > 0 else Fraction(0) for v in y]
     total = sum((a * Fraction(float(b)) for a, b in zip(yq, h, strict=True)), Fraction(0))
     for i in range(len(c)):
-        r = Fraction(float(c[i])) - sum((Fraction(float(G[k, i])) * yq[k]
-                                         for k in range(len(yq))), Fraction(0))
+        r = Fraction(float(c[i])) - sum(
+            (Fraction(float(G[k, i])) * yq[k] for k in range(len(yq))), Fraction(0)
+        )
         total += max(r * Fraction(float(lo[i])), r * Fraction(float(hi[i])))
     return total

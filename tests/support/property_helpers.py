@@ -35,6 +35,7 @@ KEYWORDS = {"and", "or", "not", "true", "false", "prob", "action"}
 
 # ---------------------------------------------------------------------------- numbers
 
+
 def dec(q: Fraction | float | int) -> str:
     """The exact decimal text of q (whose denominator must be 2^a·5^b): positional when
     short, else scientific (d.ddd...e-k, so tiny doubles stay within the parser's limits
@@ -82,6 +83,7 @@ def float_up(q: Fraction) -> float:
 
 
 # ---------------------------------------------------------------------------- the AST
+
 
 def name_text(name: str) -> str:
     """A name as written in an expression (backquotes when not a plain identifier)."""
@@ -133,8 +135,13 @@ def num(value: Fraction | float | int) -> Lin:
     return Lin((), Fraction(value))
 
 
-OPS = {"<=": lambda a, b: a <= b, "<": lambda a, b: a < b, ">=": lambda a, b: a >= b,
-       ">": lambda a, b: a > b, "==": lambda a, b: a == b}
+OPS = {
+    "<=": lambda a, b: a <= b,
+    "<": lambda a, b: a < b,
+    ">=": lambda a, b: a >= b,
+    ">": lambda a, b: a > b,
+    "==": lambda a, b: a == b,
+}
 
 
 @dataclass(frozen=True)
@@ -184,6 +191,7 @@ Spec = Cmp | Chain | Act | Bool | Neg | All | Some
 def render(f: Spec, parens: bool = False) -> str:
     """The expression text, with the parentheses precedence needs (all of them if
     ``parens``)."""
+
     def wrap(s: str, need: bool) -> str:
         return f"({s})" if need or parens else s
 
@@ -237,6 +245,7 @@ def names_in(f: Spec) -> set[str]:
 
 # ---------------------------------------------------------------------------- evaluation
 
+
 def columns(policy: Policy, X: np.ndarray) -> tuple[dict[str, np.ndarray], np.ndarray | None]:
     """Every name's float64 value per row (inputs, deployed outputs or probabilities),
     and the deployed action index per row (discrete)."""
@@ -262,8 +271,12 @@ def env_of(policy: Policy, x: Sequence[float]) -> tuple[dict[str, Fraction], str
     return env, action, finite
 
 
-def truth_rows(f: Spec, cols: Mapping[str, np.ndarray],
-               action: np.ndarray | None, actions: Sequence[str] | None) -> np.ndarray:
+def truth_rows(
+    f: Spec,
+    cols: Mapping[str, np.ndarray],
+    action: np.ndarray | None,
+    actions: Sequence[str] | None,
+) -> np.ndarray:
     """Exact truth of f on every row: float screening, exact Fractions where it is close."""
     rows = len(next(iter(cols.values())))
 
@@ -278,8 +291,9 @@ def truth_rows(f: Spec, cols: Mapping[str, np.ndarray],
         sure = np.abs(v) > 1e-9 * size + 1e-300
         res = OPS[op](v, 0.0) & sure
         for r in np.flatnonzero(~sure):
-            exact = const + sum((c * Fraction(float(cols[n][r])) for n, c in diff.items()),
-                                Fraction(0))
+            exact = const + sum(
+                (c * Fraction(float(cols[n][r])) for n, c in diff.items()), Fraction(0)
+            )
             res[r] = OPS[op](exact, 0)
         return res
 
@@ -306,8 +320,9 @@ def violations(policy: Policy, X: np.ndarray, assume: Spec, guarantee: Spec) -> 
     if len(X) == 0:
         return X
     cols, action = columns(policy, X)
-    bad = truth_rows(assume, cols, action, policy.actions) & \
-        ~truth_rows(guarantee, cols, action, policy.actions)
+    bad = truth_rows(assume, cols, action, policy.actions) & ~truth_rows(
+        guarantee, cols, action, policy.actions
+    )
     nonfinite = np.zeros(len(X), dtype=bool)
     for n in names_in(guarantee):
         nonfinite |= ~np.isfinite(cols[n])
@@ -315,6 +330,7 @@ def violations(policy: Policy, X: np.ndarray, assume: Spec, guarantee: Spec) -> 
 
 
 # ---------------------------------------------------------------------------- regions
+
 
 def bounded(policy: Policy, bounds: Sequence[tuple[float, float]]) -> Policy:
     """The same tree with every unbounded domain end replaced by the given one."""
@@ -328,8 +344,9 @@ def bounded(policy: Policy, bounds: Sequence[tuple[float, float]]) -> Policy:
     return Policy(policy.name, inputs, policy.outputs, policy.nodes, actions=policy.actions)
 
 
-def closed_box(policy: Policy, lows: Sequence[float | None],
-               highs: Sequence[float | None]) -> Box | None:
+def closed_box(
+    policy: Policy, lows: Sequence[float | None], highs: Sequence[float | None]
+) -> Box | None:
     """Declared domain ∩ the closed float box; None when it holds no double."""
     ivs = []
     for inp, lo, hi in zip(policy.inputs, lows, highs, strict=True):
@@ -386,9 +403,15 @@ def real_extremes(policy: Policy, box: Box, j: int) -> tuple[Fraction, Fraction]
                 assert isinstance(node, LinearLeaf)
                 out = node.outputs[j]
                 u = Fraction(out.bias) + sum(
-                    (Fraction(term.coef) * Fraction(float(hi[term.feature] if sign * term.coef > 0
-                                                          else lo[term.feature]))
-                     for term in out.terms), Fraction(0))
+                    (
+                        Fraction(term.coef)
+                        * Fraction(
+                            float(hi[term.feature] if sign * term.coef > 0 else lo[term.feature])
+                        )
+                        for term in out.terms
+                    ),
+                    Fraction(0),
+                )
             if t.kind == "clip":
                 u = min(max(u, Fraction(t.low)), Fraction(t.high))  # type: ignore[arg-type]
             values.append(u)
@@ -411,8 +434,9 @@ def leaf_corners(policy: Policy, box: Box, limit: int = 4000) -> np.ndarray:
     return np.array(rows, dtype=np.float64).reshape(-1, len(policy.inputs))
 
 
-def dense_samples(policy: Policy, box: Box, rng: np.random.Generator,
-                  count: int = 600) -> np.ndarray:
+def dense_samples(
+    policy: Policy, box: Box, rng: np.random.Generator, count: int = 600
+) -> np.ndarray:
     """Uniform doubles of a bounded box, its leaf-box corners, and every split threshold
     with its float neighbours, all inside box."""
     lo = np.array([iv.float_bounds()[0] for iv in box])
@@ -421,8 +445,11 @@ def dense_samples(policy: Policy, box: Box, rng: np.random.Generator,
     probes = []
     for node in policy.nodes:
         if hasattr(node, "threshold"):
-            for v in (math.nextafter(node.threshold, -math.inf), node.threshold,
-                      math.nextafter(node.threshold, math.inf)):
+            for v in (
+                math.nextafter(node.threshold, -math.inf),
+                node.threshold,
+                math.nextafter(node.threshold, math.inf),
+            ):
                 rows = rng.uniform(lo, hi, size=(3, len(lo)))
                 rows[:, node.feature] = v
                 probes.append(rows)

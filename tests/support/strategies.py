@@ -56,19 +56,22 @@ def leaves(draw: st.DrawFn, kind: str, n_in: int, n_out: int, n_act: int) -> obj
             weights[draw(st.integers(0, n_act - 1))] = 1
         return CategoricalLeaf(tuple(w / sum(weights) for w in weights))
     if kind == "constant" or n_in == 0:
-        return ConstantLeaf(tuple(draw(st.floats(-10, 10, allow_nan=False))
-                                  for _ in range(n_out)))
+        return ConstantLeaf(tuple(draw(st.floats(-10, 10, allow_nan=False)) for _ in range(n_out)))
     outs = []
     for _ in range(n_out):
         feats = draw(st.lists(st.integers(0, n_in - 1), max_size=min(n_in, 3), unique=True))
-        outs.append(LinearOutput(draw(st.floats(-5, 5, allow_nan=False)),
-                                 tuple(Term(f, draw(COEFS)) for f in feats)))
+        outs.append(
+            LinearOutput(
+                draw(st.floats(-5, 5, allow_nan=False)), tuple(Term(f, draw(COEFS)) for f in feats)
+            )
+        )
     return LinearLeaf(tuple(outs))
 
 
 @st.composite
-def policies(draw: st.DrawFn, discrete: bool | None = None, max_depth: int = 5,
-             max_inputs: int = 4) -> Policy:
+def policies(
+    draw: st.DrawFn, discrete: bool | None = None, max_depth: int = 5, max_inputs: int = 4
+) -> Policy:
     """A random valid policy: continuous (constant and linear leaves, all transforms)
     or discrete (categorical leaves), both split operators, any domain."""
     if discrete is None:
@@ -78,8 +81,11 @@ def policies(draw: st.DrawFn, discrete: bool | None = None, max_depth: int = 5,
     n_act = draw(st.integers(1, 4)) if discrete else 0
     n_out = 0 if discrete else draw(st.integers(1, 3))
     outputs = [Output(f"y{j}", "N", draw(transforms())) for j in range(n_out)]
-    kinds = ["categorical"] if discrete else draw(
-        st.sampled_from([["constant"], ["linear"], ["constant", "linear"]]))
+    kinds = (
+        ["categorical"]
+        if discrete
+        else draw(st.sampled_from([["constant"], ["linear"], ["constant", "linear"]]))
+    )
     nodes: list[object] = []
 
     def grow(depth: int) -> int:

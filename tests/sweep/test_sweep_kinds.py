@@ -11,12 +11,26 @@ from icct.sweep.trial import run_trial
 
 
 def test_distill_and_pnt_trials_report_their_run_directories(tmp_path: Path) -> None:
-    trials = parse_doc({"seeds": [0], "grid": [
-        {"kind": "distill", "env": "icct/InvertedPendulum-v5",
-         "expert": "tests.support.distill_experts:linear", "leaves": [1], "features": [2],
-         "iterations": 1, "samples": 300, "epochs": 2, "eval_episodes": 1,
-         "validation_episodes": 1},
-        {"kind": "pnt", "datasets": ["lowdim"], "quick": True, "epochs": 2}]})
+    trials = parse_doc(
+        {
+            "seeds": [0],
+            "grid": [
+                {
+                    "kind": "distill",
+                    "env": "icct/InvertedPendulum-v5",
+                    "expert": "tests.support.distill_experts:linear",
+                    "leaves": [1],
+                    "features": [2],
+                    "iterations": 1,
+                    "samples": 300,
+                    "epochs": 2,
+                    "eval_episodes": 1,
+                    "validation_episodes": 1,
+                },
+                {"kind": "pnt", "datasets": ["lowdim"], "quick": True, "epochs": 2},
+            ],
+        }
+    )
     check_trials(trials)
     distill, pnt = (run_trial(t, tmp_path) for t in trials)
     assert distill["status"] == pnt["status"] == "ok", (distill["error"], pnt["error"])
@@ -31,6 +45,5 @@ def test_distill_and_pnt_trials_report_their_run_directories(tmp_path: Path) -> 
 
     metrics = json.loads((Path(pnt["run_dir"]) / "metrics.json").read_text())
     assert (pnt["env"], pnt["algo"], pnt["seed"]) == ("pnt/lowdim", "pnt", 0)
-    assert (pnt["return_ir"], pnt["return_torch"]) == (metrics["accuracy_ir"],
-                                                       metrics["accuracy"])
+    assert (pnt["return_ir"], pnt["return_torch"]) == (metrics["accuracy_ir"], metrics["accuracy"])
     assert pnt["leaves"] == 2 ** metrics["config"]["depth"] and pnt["steps"] == 2

@@ -45,8 +45,7 @@ def ray_session() -> Iterator[None]:
     from icct.sweep.runner import import_ray
 
     import_ray()  # Ray's quiet settings, as icct sweep uses them
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False,
-             configure_logging=False)
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)
     yield
     ray.shutdown()
 
@@ -79,28 +78,56 @@ def _count_parameters(policy: dict) -> int:
 def test_each_row_is_its_own_run_directory(first_sweep: Path) -> None:
     out = first_sweep / "out"
     rows = _rows(out)
-    assert list(rows[0]) == ["env", "algo", "leaves", "features", "seed", "steps", "return_ir",
-                             "return_torch", "active_parameters", "seconds", "run_dir",
-                             "status", "error"]
+    assert list(rows[0]) == [
+        "env",
+        "algo",
+        "leaves",
+        "features",
+        "seed",
+        "steps",
+        "return_ir",
+        "return_torch",
+        "active_parameters",
+        "seconds",
+        "run_dir",
+        "status",
+        "error",
+    ]
     ok = [r for r in rows if r["status"] == "ok"]
     assert sorted(r["seed"] for r in ok) == ["0", "1"]
     for row in ok:
         run = Path(row["run_dir"])
         assert run.parent == out / "runs"
-        assert {p.name for p in run.iterdir()} == {"config.json", "evaluations.json",
-                                                   "learning_curve.png", "model.zip",
-                                                   "policy.json"}
+        assert {p.name for p in run.iterdir()} == {
+            "config.json",
+            "evaluations.json",
+            "learning_curve.png",
+            "model.zip",
+            "policy.json",
+        }
         evaluations = json.loads((run / "evaluations.json").read_text())
         config = json.loads((run / "config.json").read_text())
         final = evaluations["final"]
-        assert float(row["return_ir"]) == pytest.approx(sum(final["ir"]) / len(final["ir"]),
-                                                        rel=1e-12, abs=1e-12)
+        assert float(row["return_ir"]) == pytest.approx(
+            sum(final["ir"]) / len(final["ir"]), rel=1e-12, abs=1e-12
+        )
         assert float(row["return_torch"]) == pytest.approx(
-            sum(final["torch"]) / len(final["torch"]), rel=1e-12, abs=1e-12)
+            sum(final["torch"]) / len(final["torch"]), rel=1e-12, abs=1e-12
+        )
         assert int(row["steps"]) == evaluations["steps_trained"] == config["steps"] == 200
-        assert (row["env"], row["algo"], int(row["leaves"]), int(row["features"]),
-                int(row["seed"])) == (config["env_id"], config["algo"], config["leaves"],
-                                      config["features"], config["seed"])
+        assert (
+            row["env"],
+            row["algo"],
+            int(row["leaves"]),
+            int(row["features"]),
+            int(row["seed"]),
+        ) == (
+            config["env_id"],
+            config["algo"],
+            config["leaves"],
+            config["features"],
+            config["seed"],
+        )
         policy = json.loads((run / "policy.json").read_text())
         assert int(row["active_parameters"]) == _count_parameters(policy)
         assert float(row["seconds"]) >= evaluations["train_seconds"]
@@ -118,8 +145,9 @@ def test_a_failing_trial_is_recorded_and_the_others_finish(first_sweep: Path) ->
     assert (out / "pareto.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-def test_resume_runs_only_what_did_not_finish(first_sweep: Path,
-                                              capsys: pytest.CaptureFixture[str]) -> None:
+def test_resume_runs_only_what_did_not_finish(
+    first_sweep: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     out = first_sweep / "out"
     capsys.readouterr()
     rows = {r["seed"] + r["features"]: r for r in _rows(out)}
@@ -135,7 +163,12 @@ def test_resume_runs_only_what_did_not_finish(first_sweep: Path,
     assert code == 1  # the impossible trial fails again
     assert "1 of 3 trials finished before, 2 to run" in err
     assert (kept / "model.zip").stat().st_mtime_ns == kept_stamp
-    assert sorted(os.listdir(killed)) == ["config.json", "evaluations.json",
-                                          "learning_curve.png", "model.zip", "policy.json"]
+    assert sorted(os.listdir(killed)) == [
+        "config.json",
+        "evaluations.json",
+        "learning_curve.png",
+        "model.zip",
+        "policy.json",
+    ]
     assert [r["status"] for r in _rows(out)] == ["ok", "ok", "error"]
     assert err.count("| ok ") == 1 and err.count("| FAILED ") == 1

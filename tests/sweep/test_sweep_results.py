@@ -17,24 +17,34 @@ REPO = Path(__file__).resolve().parents[2]
 
 
 def _records(out: Path, returns: list[float]) -> tuple[list, dict]:
-    trials = parse_doc({"env": ENV, "leaves": [4], "features": [2],
-                        "seeds": list(range(len(returns) + 1))})
+    trials = parse_doc(
+        {"env": ENV, "leaves": [4], "features": [2], "seeds": list(range(len(returns) + 1))}
+    )
     records = {}
     for trial, ret in zip(trials, returns, strict=False):  # the last trial never ran
-        records[trial.name] = {**base_record(trial, out), "status": "ok", "steps": 100,
-                               "return_ir": ret, "return_torch": ret,
-                               "active_parameters": 26, "seconds": 10.0}
+        records[trial.name] = {
+            **base_record(trial, out),
+            "status": "ok",
+            "steps": 100,
+            "return_ir": ret,
+            "return_torch": ret,
+            "active_parameters": 26,
+            "seconds": 10.0,
+        }
     return trials, records
 
 
 def test_the_summary_has_median_quartiles_and_the_dissertations_row(tmp_path: Path) -> None:
     trials, records = _records(tmp_path, [10.0, 20.0, 30.0, 40.0, 1000.0])
-    text = summary_markdown(trials, [records.get(t.name) or {**base_record(t, tmp_path),
-                                                              "status": "not run"}
-                                     for t in trials])
+    text = summary_markdown(
+        trials,
+        [records.get(t.name) or {**base_record(t, tmp_path), "status": "not run"} for t in trials],
+    )
     # 5 values: median 30, inclusive quartiles 20 and 40, range 10-1000; 5 of 6 trials ran
-    assert "| icct/InvertedPendulum-v5 | sac L4 F2 | 5/6 | 30.0 [20.0-40.0] (10.0-1000.0) " \
+    assert (
+        "| icct/InvertedPendulum-v5 | sac L4 F2 | 5/6 | 30.0 [20.0-40.0] (10.0-1000.0) "
         "| 26 | 10 | ICCT-2-feature: 1000.0 ± 0.0 (4 leaves, 29 params) |" in text
+    )
     assert "sac L4 F2 seed 5 on icct/InvertedPendulum-v5: not run" in text
 
 
@@ -62,8 +72,13 @@ def test_the_bench_config_is_table_7_1s_rows_and_checks() -> None:
     methods = {(t.settings["env_id"], table_row(t.kind, t.settings).method) for t in trials}
     for env in ("icct/InvertedPendulum-v5", "icct/LunarLanderContinuous-v3"):
         assert {m for e, m in methods if e == env} == {
-            "ICCT-static", "ICCT-1-feature", "ICCT-2-feature", "ICCT-3-feature",
-            "ICCT-complete", "MLP-Max"}
+            "ICCT-static",
+            "ICCT-1-feature",
+            "ICCT-2-feature",
+            "ICCT-3-feature",
+            "ICCT-complete",
+            "MLP-Max",
+        }
     for t in trials:  # each tree has the leaves its Table 7.1 row reports
         row = table_row(t.kind, t.settings)
         assert row.leaves == t.settings.get("leaves")

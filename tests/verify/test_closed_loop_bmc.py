@@ -27,13 +27,26 @@ def _case(seed: int) -> tuple[Policy, Plant, tuple[np.ndarray, np.ndarray]]:
     rng = np.random.default_rng(seed)
     kind = ("identity", "clip")[seed % 2]
     transform = Transform(kind, -1.0, 1.0) if kind == "clip" else Transform()
-    leaves = [LinearLeaf((LinearOutput(round(float(rng.uniform(-0.2, 0.2)), 3), (
-        Term(0, round(float(rng.uniform(-0.8, 0.0)), 3)),
-        Term(1, round(float(rng.uniform(-0.8, 0.0)), 3)))),)) for _ in range(2)]
-    policy = Policy(name="rand", inputs=tuple(Input(n, low=-10.0, high=10.0) for n in NAMES),
-                    outputs=(Output("u", transform=transform),),
-                    nodes=(Split(0, "<=", round(float(rng.uniform(-0.3, 0.3)), 3), 1, 2),
-                           *leaves))
+    leaves = [
+        LinearLeaf(
+            (
+                LinearOutput(
+                    round(float(rng.uniform(-0.2, 0.2)), 3),
+                    (
+                        Term(0, round(float(rng.uniform(-0.8, 0.0)), 3)),
+                        Term(1, round(float(rng.uniform(-0.8, 0.0)), 3)),
+                    ),
+                ),
+            )
+        )
+        for _ in range(2)
+    ]
+    policy = Policy(
+        name="rand",
+        inputs=tuple(Input(n, low=-10.0, high=10.0) for n in NAMES),
+        outputs=(Output("u", transform=transform),),
+        nodes=(Split(0, "<=", round(float(rng.uniform(-0.3, 0.3)), 3), 1, 2), *leaves),
+    )
     A = np.array([[1.0, 0.1], [round(float(rng.uniform(-0.3, 0.3)), 2), 0.9]])
     B = np.array([[0.0], [0.5]])
     plant = Plant(NAMES, A, B, np.zeros(2), np.eye(2), np.zeros(2), ("u",), NAMES, 0.1)
@@ -42,8 +55,10 @@ def _case(seed: int) -> tuple[Policy, Plant, tuple[np.ndarray, np.ndarray]]:
 
 
 def _grid(init: tuple[np.ndarray, np.ndarray], k: int) -> list[np.ndarray]:
-    return [np.array(x) for x in itertools.product(*(np.linspace(a, b, k)
-                                                      for a, b in zip(*init, strict=True)))]
+    return [
+        np.array(x)
+        for x in itertools.product(*(np.linspace(a, b, k) for a, b in zip(*init, strict=True)))
+    ]
 
 
 def _replays(policy: Policy, plant: Plant, safe: object, traj: np.ndarray) -> None:
@@ -86,8 +101,9 @@ def test_bmc_proves_a_safe_case_and_margin_matters() -> None:
 
 def test_observation_outside_the_domain_is_a_violation() -> None:
     policy, plant, init = _case(0)
-    narrow = policy.replace(inputs=(Input("p", low=-0.6, high=0.6), Input("v", low=-10.0,
-                                                                           high=10.0)))
+    narrow = policy.replace(
+        inputs=(Input("p", low=-0.6, high=0.6), Input("v", low=-10.0, high=10.0))
+    )
     r = bmc(narrow, plant, (init[0], init[1] + 0.5), parse_safe(plant, "true"), 2, timeout=10)
     assert r.status == "unsafe" and "domain" in (r.reason or "")
     assert r.trajectory is not None and abs(r.trajectory[-1][0]) > 0.6
@@ -108,8 +124,7 @@ def test_intervals_contain_every_simulated_trajectory() -> None:
 
 def test_intervals_verdicts_are_sound() -> None:
     policy, plant, init = _case(2)
-    assert intervals(policy, plant, init, parse_safe(plant, "-50 <= p <= 50"), 10).status == \
-        "safe"
+    assert intervals(policy, plant, init, parse_safe(plant, "-50 <= p <= 50"), 10).status == "safe"
     r = intervals(policy, plant, init, parse_safe(plant, "p <= 0.45"), 10)
     assert r.status == "unsafe" and r.trajectory is not None
     _replays(policy, plant, parse_safe(plant, "p <= 0.45"), r.trajectory)
@@ -122,8 +137,11 @@ def pendulum() -> tuple[Policy, Plant]:
 
 def test_pendulum_tanh_bmc_is_a_proof_and_intervals_contain(pendulum) -> None:
     policy, plant = pendulum
-    init = parse_init(plant, "cart_position=-0.05:0.05,pole_angle=-0.02:0.02,"
-                      "cart_velocity=-0.05:0.05,pole_angular_velocity=-0.05:0.05")
+    init = parse_init(
+        plant,
+        "cart_position=-0.05:0.05,pole_angle=-0.02:0.02,"
+        "cart_velocity=-0.05:0.05,pole_angular_velocity=-0.05:0.05",
+    )
     safe = "-0.2 <= pole_angle <= 0.2"
     r = bmc(policy, plant, init, parse_safe(plant, safe), 1, timeout=20, prune=False)
     assert r.status == "safe" and "tanh_affine enclosed" in r.method

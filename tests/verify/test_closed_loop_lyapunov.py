@@ -12,24 +12,50 @@ from verify.plants import Plant, load_plant
 
 def _switched(mats: list[np.ndarray]) -> tuple[Policy, Plant]:
     """x⁺ = u, u = M_q x with q the quadrant: M_0 in quadrants 1 and 3, M_1 in 2 and 4."""
+
     def leaf(M: np.ndarray) -> LinearLeaf:
-        return LinearLeaf(tuple(LinearOutput(0.0, (Term(0, float(M[r, 0])),
-                                                   Term(1, float(M[r, 1])))) for r in (0, 1)))
+        return LinearLeaf(
+            tuple(
+                LinearOutput(0.0, (Term(0, float(M[r, 0])), Term(1, float(M[r, 1]))))
+                for r in (0, 1)
+            )
+        )
+
     a, b = mats
-    policy = Policy(name="sw", inputs=(Input("x", low=-1.0, high=1.0),
-                                       Input("y", low=-1.0, high=1.0)),
-                    outputs=(Output("ux"), Output("uy")),
-                    nodes=(Split(0, "<=", 0.0, 1, 4), Split(1, "<=", 0.0, 2, 3), leaf(a),
-                           leaf(b), Split(1, "<=", 0.0, 5, 6), leaf(b), leaf(a)))
-    plant = Plant(("x", "y"), np.zeros((2, 2)), np.eye(2), np.zeros(2), np.eye(2), np.zeros(2),
-                  ("ux", "uy"), ("x", "y"), 0.05)
+    policy = Policy(
+        name="sw",
+        inputs=(Input("x", low=-1.0, high=1.0), Input("y", low=-1.0, high=1.0)),
+        outputs=(Output("ux"), Output("uy")),
+        nodes=(
+            Split(0, "<=", 0.0, 1, 4),
+            Split(1, "<=", 0.0, 2, 3),
+            leaf(a),
+            leaf(b),
+            Split(1, "<=", 0.0, 5, 6),
+            leaf(b),
+            leaf(a),
+        ),
+    )
+    plant = Plant(
+        ("x", "y"),
+        np.zeros((2, 2)),
+        np.eye(2),
+        np.zeros(2),
+        np.eye(2),
+        np.zeros(2),
+        ("ux", "uy"),
+        ("x", "y"),
+        0.05,
+    )
     return policy, plant
 
 
 def _unstable_pair() -> list[np.ndarray]:
     h = 0.05
-    return [scipy.linalg.expm(h * np.array([[-0.1, 10.0], [-1.0, -0.1]])),
-            scipy.linalg.expm(h * np.array([[-0.1, 1.0], [-10.0, -0.1]]))]
+    return [
+        scipy.linalg.expm(h * np.array([[-0.1, 10.0], [-1.0, -0.1]])),
+        scipy.linalg.expm(h * np.array([[-0.1, 1.0], [-10.0, -0.1]])),
+    ]
 
 
 def test_stable_pair_is_certified_and_rechecked() -> None:
@@ -57,8 +83,10 @@ def test_unstable_switching_of_stable_modes_is_not_certified() -> None:
 
 
 def test_leaf_analysis_of_the_car_following_example() -> None:
-    policy, plant = load("examples/car_following.json"), load_plant(
-        "examples/car_following_plant.toml")
+    policy, plant = (
+        load("examples/car_following.json"),
+        load_plant("examples/car_following_plant.toml"),
+    )
     result = leaf_analysis(policy, plant)
     follow = next(a for a in result.leaves if a.leaf == 1)
     assert follow.stable and follow.inside
@@ -72,8 +100,10 @@ def test_offsets_shift_the_certificate_to_the_equilibrium() -> None:
     """The car-following loop rests at gap 10, not at the origin: the piecewise-quadratic
     certificate is built around that point, and re-checked here: each V_l is positive away
     from it and decreases along every mode's step between sampled region points."""
-    policy, plant = load("examples/car_following.json"), load_plant(
-        "examples/car_following_plant.toml")
+    policy, plant = (
+        load("examples/car_following.json"),
+        load_plant("examples/car_following_plant.toml"),
+    )
     cert = piecewise_lyapunov(policy, plant)
     assert cert.status == "certified" and cert.P is not None, cert
     assert "x_e = (10, " in cert.proves
@@ -87,8 +117,10 @@ def test_offsets_shift_the_certificate_to_the_equilibrium() -> None:
             v = z @ cert.P[i] @ z
             assert v >= 0.99 * float((x - x_e) @ (x - x_e))
             nxt = m.M @ x + m.e
-            j = next((k for k, mm in enumerate(ms) if np.all(nxt >= mm.lo) and
-                      np.all(nxt <= mm.hi)), None)
+            j = next(
+                (k for k, mm in enumerate(ms) if np.all(nxt >= mm.lo) and np.all(nxt <= mm.hi)),
+                None,
+            )
             if j is None:
                 continue  # the step leaves the domain: nothing is claimed there
             z2 = np.append(nxt - x_e, 1.0)
@@ -100,8 +132,10 @@ def test_offsets_shift_the_certificate_to_the_equilibrium() -> None:
 def test_a_loop_without_a_rest_point_gets_the_reason() -> None:
     """The example cart-pole tree pushes with bias 0.05 at rest: no leaf mode holds its own
     equilibrium, so nothing can converge; the simulated cart indeed drifts away."""
-    policy, plant = load("examples/inverted_pendulum.json"), load_plant(
-        "examples/cartpole_plant.toml")
+    policy, plant = (
+        load("examples/inverted_pendulum.json"),
+        load_plant("examples/cartpole_plant.toml"),
+    )
     cert = piecewise_lyapunov(policy, plant)
     assert cert.status == "not certified" and "rest point" in (cert.reason or "")
     xs = plant.bind(policy).simulate(policy, [0.0, 0.0, 0.0, 0.0], 300)

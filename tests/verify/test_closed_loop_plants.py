@@ -15,8 +15,10 @@ from icct.ir import load
 from verify.plants import PlantError, from_statespace, identify, load_plant
 
 PEND = ["examples/inverted_pendulum.json", "examples/cartpole_plant.toml"]
-INIT = ("cart_position=-0.05:0.05,pole_angle=-0.02:0.02,cart_velocity=-0.05:0.05,"
-        "pole_angular_velocity=-0.05:0.05")
+INIT = (
+    "cart_position=-0.05:0.05,pole_angle=-0.02:0.02,cart_velocity=-0.05:0.05,"
+    "pole_angular_velocity=-0.05:0.05"
+)
 
 
 def test_continuous_model_is_discretized_with_zero_order_hold() -> None:
@@ -52,17 +54,20 @@ def test_identify_recovers_a_plant_and_reports_the_fit_error() -> None:
         identify(X[:3], U[:3], Y[:3], ["a", "b"])
 
 
-@pytest.mark.parametrize(("text", "message"), [
-    ("state = ['a']\nA = [[1.0]]\n", "missing key 'B'"),
-    ("state = ['a']\nA = [[1.0, 2.0]]\nB = [[1.0]]\n", "A must be a 1 x 1 matrix"),
-    ("state = ['a']\nA = [[1.0]]\nB = [[1.0]]\nc = [1, 2]\n", "c must be a list of 1"),
-    ("state = ['a']\nA = [['x']]\nB = [[1.0]]\n", r"A\[0\]\[0\] must be a finite number"),
-    ("state = ['a']\nA = [[1.0]]\nB = [[1.0]]\ncontinuous = true\n", "needs dt"),
-    ("state = ['a']\nA = [[1.0]]\nB = [[1.0]]\ndt = -1\n", "dt must be a positive"),
-    ("state = ['a', 'a']\nA = [[1.0, 0], [0, 1]]\nB = [[1.0], [0]]\n", "repeated name"),
-    ("state = ['a']\nA = [[1.0]]\nB = [[1.0]]\nspeed = 3\n", "unknown key 'speed'"),
-    ("state = [\n", "not valid TOML"),
-])
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("state = ['a']\nA = [[1.0]]\n", "missing key 'B'"),
+        ("state = ['a']\nA = [[1.0, 2.0]]\nB = [[1.0]]\n", "A must be a 1 x 1 matrix"),
+        ("state = ['a']\nA = [[1.0]]\nB = [[1.0]]\nc = [1, 2]\n", "c must be a list of 1"),
+        ("state = ['a']\nA = [['x']]\nB = [[1.0]]\n", r"A\[0\]\[0\] must be a finite number"),
+        ("state = ['a']\nA = [[1.0]]\nB = [[1.0]]\ncontinuous = true\n", "needs dt"),
+        ("state = ['a']\nA = [[1.0]]\nB = [[1.0]]\ndt = -1\n", "dt must be a positive"),
+        ("state = ['a', 'a']\nA = [[1.0, 0], [0, 1]]\nB = [[1.0], [0]]\n", "repeated name"),
+        ("state = ['a']\nA = [[1.0]]\nB = [[1.0]]\nspeed = 3\n", "unknown key 'speed'"),
+        ("state = [\n", "not valid TOML"),
+    ],
+)
 def test_plant_file_errors_name_the_problem(tmp_path: Path, text: str, message: str) -> None:
     path = tmp_path / "plant.toml"
     path.write_text(text)
@@ -79,31 +84,71 @@ def test_bind_checks_names_against_the_policy() -> None:
 
 
 def test_cli_exit_codes(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
-    code = main(["closed-loop", *PEND, "--init", INIT, "--safe",
-                 "-0.2 <= pole_angle <= 0.2", "--horizon", "5", "--json"])
+    code = main(
+        [
+            "closed-loop",
+            *PEND,
+            "--init",
+            INIT,
+            "--safe",
+            "-0.2 <= pole_angle <= 0.2",
+            "--horizon",
+            "5",
+            "--json",
+        ]
+    )
     out = json.loads(capsys.readouterr().out)
     assert code == 0 and out["status"] == "safe" and out["trajectory"] is None
     assert set(out) >= {"status", "method", "trajectory", "seconds"}
-    code = main(["closed-loop", *PEND, "--init", INIT, "--safe",
-                 "-0.01 <= pole_angle <= 0.01", "--horizon", "10", "--json"])
+    code = main(
+        [
+            "closed-loop",
+            *PEND,
+            "--init",
+            INIT,
+            "--safe",
+            "-0.01 <= pole_angle <= 0.01",
+            "--horizon",
+            "10",
+            "--json",
+        ]
+    )
     out = json.loads(capsys.readouterr().out)
     assert code == 1 and out["status"] == "unsafe"
     policy, plant = load(PEND[0]), load_plant(PEND[1]).bind(load(PEND[0]))
     traj = np.array(out["trajectory"])
     np.testing.assert_array_equal(plant.simulate(policy, traj[0], len(traj) - 1), traj)
-    code = main(["closed-loop", "examples/car_following.json",
-                 "examples/car_following_plant.toml", "--init", "gap=8:15,relative_speed=-2:2",
-                 "--safe", "gap >= 2", "--horizon", "30", "--method", "intervals"])
+    code = main(
+        [
+            "closed-loop",
+            "examples/car_following.json",
+            "examples/car_following_plant.toml",
+            "--init",
+            "gap=8:15,relative_speed=-2:2",
+            "--safe",
+            "gap >= 2",
+            "--horizon",
+            "30",
+            "--method",
+            "intervals",
+        ]
+    )
     assert code == 3 and "unknown" in capsys.readouterr().out
     bad = tmp_path / "bad.toml"
     bad.write_text("state = ['x']\n")
-    for argv in (["--init", INIT, "--safe", "pole_angle <= 1", "--horizon", "-1"],
-                 ["--init", "pole_angle=0:1", "--safe", "pole_angle <= 1", "--horizon", "2"],
-                 ["--init", INIT, "--safe", "pole_angel <= 1", "--horizon", "2"],
-                 ["--init", INIT, "--safe", "force <= 1", "--horizon", "2"]):
+    for argv in (
+        ["--init", INIT, "--safe", "pole_angle <= 1", "--horizon", "-1"],
+        ["--init", "pole_angle=0:1", "--safe", "pole_angle <= 1", "--horizon", "2"],
+        ["--init", INIT, "--safe", "pole_angel <= 1", "--horizon", "2"],
+        ["--init", INIT, "--safe", "force <= 1", "--horizon", "2"],
+    ):
         assert main(["closed-loop", *PEND, *argv]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and err[0].startswith("icct: error: ")
-    assert main(["closed-loop", PEND[0], str(bad), "--init", INIT, "--safe", "x <= 1",
-                 "--horizon", "2"]) == 2
+    assert (
+        main(
+            ["closed-loop", PEND[0], str(bad), "--init", INIT, "--safe", "x <= 1", "--horizon", "2"]
+        )
+        == 2
+    )
     assert "missing key 'A'" in capsys.readouterr().err

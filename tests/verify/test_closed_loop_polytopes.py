@@ -36,14 +36,18 @@ from verify.closed_loop.common import Deadline
 from verify.closed_loop.polytopes import polytopes
 from verify.plants import Plant, PlantError, load_plant
 
-SETTINGS = settings(max_examples=40, deadline=None,
-                    suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+SETTINGS = settings(
+    max_examples=40,
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much],
+)
 NAMES = ("p", "v", "w")
 
 
 @st.composite
-def loops(draw: st.DrawFn, max_states: int = 3) -> tuple[Policy, Plant,
-                                                         tuple[np.ndarray, np.ndarray]]:
+def loops(
+    draw: st.DrawFn, max_states: int = 3
+) -> tuple[Policy, Plant, tuple[np.ndarray, np.ndarray]]:
     """A random tree (2-8 leaves, identity or clip) driving a random 2-3 state plant."""
     n = draw(st.integers(2, max_states))
     seed = draw(st.integers(0, 2**32 - 1))
@@ -56,8 +60,18 @@ def loops(draw: st.DrawFn, max_states: int = 3) -> tuple[Policy, Plant,
     def grow(d: int) -> int:
         me = len(nodes)
         if d == 0 or (d < depth and rng.random() < 0.3):
-            nodes.append(LinearLeaf((LinearOutput(round(float(rng.uniform(-0.2, 0.2)), 3), tuple(
-                Term(f, round(float(rng.uniform(-0.9, 0.1)), 3)) for f in range(n))),)))
+            nodes.append(
+                LinearLeaf(
+                    (
+                        LinearOutput(
+                            round(float(rng.uniform(-0.2, 0.2)), 3),
+                            tuple(
+                                Term(f, round(float(rng.uniform(-0.9, 0.1)), 3)) for f in range(n)
+                            ),
+                        ),
+                    )
+                )
+            )
             return me
         nodes.append(None)
         t = round(float(rng.uniform(-0.3, 0.3)), 3)
@@ -68,9 +82,12 @@ def loops(draw: st.DrawFn, max_states: int = 3) -> tuple[Policy, Plant,
         return me
 
     grow(depth)
-    policy = Policy(name="loop", inputs=tuple(Input(NAMES[i], low=-10.0, high=10.0)
-                                              for i in range(n)),
-                    outputs=(Output("u", transform=transform),), nodes=tuple(nodes))  # type: ignore[arg-type]
+    policy = Policy(
+        name="loop",
+        inputs=tuple(Input(NAMES[i], low=-10.0, high=10.0) for i in range(n)),
+        outputs=(Output("u", transform=transform),),
+        nodes=tuple(nodes),
+    )  # type: ignore[arg-type]
     A = np.eye(n) + np.diag(np.full(n - 1, 0.1), 1)
     A[-1, 0] = round(float(rng.uniform(-0.3, 0.3)), 2)
     A[-1, -1] = 0.9
@@ -82,8 +99,9 @@ def loops(draw: st.DrawFn, max_states: int = 3) -> tuple[Policy, Plant,
 
 
 def grid(init: tuple[np.ndarray, np.ndarray], k: int) -> np.ndarray:
-    return np.array(list(itertools.product(*(np.linspace(a, b, k)
-                                             for a, b in zip(*init, strict=True)))))
+    return np.array(
+        list(itertools.product(*(np.linspace(a, b, k) for a, b in zip(*init, strict=True))))
+    )
 
 
 def replays(policy: Policy, plant: Plant, safe: object, traj: np.ndarray) -> None:
@@ -106,8 +124,12 @@ def test_generated_loops_against_dense_simulation() -> None:
     def run(case: tuple, above: bool) -> None:
         policy, plant, init = case
         horizon = 8
-        starts = np.vstack([grid(init, 7), np.random.default_rng(0).uniform(*init, (300, 2 if
-                            len(init[0]) == 2 else 3))])
+        starts = np.vstack(
+            [
+                grid(init, 7),
+                np.random.default_rng(0).uniform(*init, (300, 2 if len(init[0]) == 2 else 3)),
+            ]
+        )
         trajs = plant.simulate_many(policy, starts, horizon)
         peak = float(np.abs(trajs[:, :, 0]).max())
         bound = Fraction(round(peak * (1.5 if above else 0.7), 4)).limit_denominator(10**4)
@@ -150,8 +172,10 @@ def test_polytopes_agree_with_bmc_on_short_horizons() -> None:
 
 
 def test_double_integrator_example_is_safe_for_30_steps_and_forever() -> None:
-    policy, plant = load("examples/car_following.json"), load_plant(
-        "examples/car_following_plant.toml")
+    policy, plant = (
+        load("examples/car_following.json"),
+        load_plant("examples/car_following_plant.toml"),
+    )
     init = parse_init(plant, "gap=15:25,relative_speed=-2:2")
     safe = parse_safe(plant, "gap >= 5")
     r = check_closed_loop(policy, plant, init, safe, 30, timeout=30)
@@ -167,8 +191,9 @@ def test_double_integrator_example_is_safe_for_30_steps_and_forever() -> None:
     replays(policy, plant.bind(policy), tight, r.trajectory)
 
 
-def recheck_invariant(policy: Policy, plant: Plant, init: tuple[np.ndarray, np.ndarray],
-                      safe: object, inv: dict) -> None:
+def recheck_invariant(
+    policy: Policy, plant: Plant, init: tuple[np.ndarray, np.ndarray], safe: object, inv: dict
+) -> None:
     """X0 ⊆ S, S ⊆ safe, S inside the domain, and f(S ∩ leaf cell ∩ clip piece) ⊆ S, each by
     an independent float LP (scipy linprog) per piece, plus one-step simulation from many
     sampled states of S."""
@@ -195,8 +220,11 @@ def recheck_invariant(policy: Policy, plant: Plant, init: tuple[np.ndarray, np.n
         for term in out.terms:
             K[term.feature] = term.coef
         cell = [iv.float_bounds() for iv in box]
-        pieces = [("mid", None)] if t.kind == "identity" else [("low", t.low), ("mid", None),
-                                                                ("high", t.high)]
+        pieces = (
+            [("mid", None)]
+            if t.kind == "identity"
+            else [("low", t.low), ("mid", None), ("high", t.high)]
+        )
         for piece, value in pieces:
             rows, rhs = [A], [b]
             if piece == "low":
@@ -219,8 +247,7 @@ def recheck_invariant(policy: Policy, plant: Plant, init: tuple[np.ndarray, np.n
                 assert -res.fun + A[i] @ e <= b[i] + 1e-7 * scale, (leaf, piece, i)
     rng = np.random.default_rng(0)
     lo = np.array([linprog(np.eye(n)[k], A_ub=A, b_ub=b, bounds=bounds).fun for k in range(n)])
-    hi = np.array([-linprog(-np.eye(n)[k], A_ub=A, b_ub=b, bounds=bounds).fun
-                   for k in range(n)])
+    hi = np.array([-linprog(-np.eye(n)[k], A_ub=A, b_ub=b, bounds=bounds).fun for k in range(n)])
     X = rng.uniform(lo, hi, (20000, n))
     X = X[(b >= X @ A.T).all(axis=1)]
     assert len(X) > 1000
@@ -251,43 +278,75 @@ def test_generated_invariants_recheck() -> None:
 
 
 def test_a_loop_that_leaves_the_domain_is_unsafe_with_the_step() -> None:
-    policy = Policy(name="push", inputs=(Input("p", low=-1.0, high=1.0),
-                                         Input("v", low=-1.0, high=1.0)),
-                    outputs=(Output("u"),),
-                    nodes=(LinearLeaf((LinearOutput(0.5, ()),)),))
-    plant = Plant(("p", "v"), np.array([[1.0, 0.1], [0.0, 1.0]]), np.array([[0.0], [0.1]]),
-                  np.zeros(2), np.eye(2), np.zeros(2), ("u",), ("p", "v"), 0.1)
+    policy = Policy(
+        name="push",
+        inputs=(Input("p", low=-1.0, high=1.0), Input("v", low=-1.0, high=1.0)),
+        outputs=(Output("u"),),
+        nodes=(LinearLeaf((LinearOutput(0.5, ()),)),),
+    )
+    plant = Plant(
+        ("p", "v"),
+        np.array([[1.0, 0.1], [0.0, 1.0]]),
+        np.array([[0.0], [0.1]]),
+        np.zeros(2),
+        np.eye(2),
+        np.zeros(2),
+        ("u",),
+        ("p", "v"),
+        0.1,
+    )
     init = (np.array([-0.1, -0.1]), np.array([0.1, 0.1]))
-    r = polytopes(policy, plant, init, parse_safe(plant, "-5 <= p <= 5"), 40,
-                  deadline=Deadline(20))
+    r = polytopes(policy, plant, init, parse_safe(plant, "-5 <= p <= 5"), 40, deadline=Deadline(20))
     assert r.status == "unsafe" and "domain" in (r.reason or "")
     replays(policy, plant, parse_safe(plant, "-5 <= p <= 5"), r.trajectory)
 
 
 def test_the_timeout_bounds_the_whole_call() -> None:
-    policy, plant = load("examples/inverted_pendulum.json"), load_plant(
-        "examples/cartpole_plant.toml")
-    init = parse_init(plant, "cart_position=-0.05:0.05,pole_angle=-0.02:0.02,"
-                             "cart_velocity=-0.05:0.05,pole_angular_velocity=-0.05:0.05")
+    policy, plant = (
+        load("examples/inverted_pendulum.json"),
+        load_plant("examples/cartpole_plant.toml"),
+    )
+    init = parse_init(
+        plant,
+        "cart_position=-0.05:0.05,pole_angle=-0.02:0.02,"
+        "cart_velocity=-0.05:0.05,pole_angular_velocity=-0.05:0.05",
+    )
     d = Deadline(1.0)
     r = check_closed_loop(policy, plant, init, "-0.2 <= pole_angle <= 0.2", 100, timeout=1.0)
     assert d.elapsed() < 4.0
     assert r.status == "unknown" and "timeout" in (r.reason or "")
 
 
-@pytest.mark.parametrize(("kwargs", "message"), [
-    ({"horizon": None, "method": "bmc"}, "--horizon inf needs method polytopes"),
-    ({"horizon": None, "safe": "gap >= 5"}, "unbounded"),
-    ({"horizon": 10**9}, "between 0 and"),
-])
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"horizon": None, "method": "bmc"}, "--horizon inf needs method polytopes"),
+        ({"horizon": None, "safe": "gap >= 5"}, "unbounded"),
+        ({"horizon": 10**9}, "between 0 and"),
+    ],
+)
 def test_requests_that_cannot_be_answered_are_refused(kwargs: dict, message: str) -> None:
     policy = load("examples/car_following.json")
     plant = load_plant("examples/car_following_plant.toml")
     init = parse_init(plant, "gap=15:25,relative_speed=-2:2")
-    args = {"safe": "gap >= 5 and gap <= 1000 and relative_speed <= 50 and "
-                    "relative_speed >= -50", "horizon": 10, "method": "auto"} | kwargs
-    policy_bounded = policy.replace(inputs=(policy.inputs[0].__class__(
-        "gap", "m", None, None), policy.inputs[1].__class__("relative_speed", "m/s", None, None)))
+    args = {
+        "safe": "gap >= 5 and gap <= 1000 and relative_speed <= 50 and relative_speed >= -50",
+        "horizon": 10,
+        "method": "auto",
+    } | kwargs
+    policy_bounded = policy.replace(
+        inputs=(
+            policy.inputs[0].__class__("gap", "m", None, None),
+            policy.inputs[1].__class__("relative_speed", "m/s", None, None),
+        )
+    )
     with pytest.raises(PlantError, match=message):
-        check_closed_loop(policy_bounded if "unbounded" in message else policy, plant, init,
-                          args["safe"], args["horizon"], method=args["method"], timeout=10)
+        check_closed_loop(
+            policy_bounded if "unbounded" in message else policy,
+            plant,
+            init,
+            args["safe"],
+            args["horizon"],
+            method=args["method"],
+            timeout=10,
+        )

@@ -63,23 +63,34 @@ from tests.support.strategies import policies
 from verify import Property, PropertyError, PropertyResult, check, loads_properties, parse
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
-SETTINGS = settings(max_examples=120, deadline=None,
-                    suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+SETTINGS = settings(
+    max_examples=120,
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much],
+)
 WIDE = ("none", "none", "low", "high", "both", "eq")
 DOMAIN_ENDS = st.sampled_from([-3.0, -2.0, -1.5, -1.0, 1.0, 1.5, 2.0, 3.0])
 
 
 # ---------------------------------------------------------------------------- plumbing
 
-def toml_file(props: list[tuple[str, Spec, Spec]], domain: dict[str, tuple[float, float]]
-              | None = None, timeout: float | None = None) -> str:
+
+def toml_file(
+    props: list[tuple[str, Spec, Spec]],
+    domain: dict[str, tuple[float, float]] | None = None,
+    timeout: float | None = None,
+) -> str:
     lines = []
     if domain:
         lines.append("[domain]")
         lines += [f'"{k}" = [{lo!r}, {hi!r}]' for k, (lo, hi) in domain.items()]
     for name, a, g in props:
-        lines += ["[[property]]", f'name = "{name}"', f"assume = '{render(a)}'",
-                  f"guarantee = '{render(g)}'"]
+        lines += [
+            "[[property]]",
+            f'name = "{name}"',
+            f"assume = '{render(a)}'",
+            f"guarantee = '{render(g)}'",
+        ]
         if timeout is not None:
             lines.append(f"timeout = {timeout!r}")
     return "\n".join(lines) + "\n"
@@ -96,8 +107,9 @@ def region_of(policy: Policy, domain: dict[str, tuple[float, float]] | None) -> 
     return box
 
 
-def assert_replays(policy: Policy, region: Box, assume_: Spec, guarantee: Spec,
-                   result: PropertyResult) -> None:
+def assert_replays(
+    policy: Policy, region: Box, assume_: Spec, guarantee: Spec, result: PropertyResult
+) -> None:
     """A violated result's counterexample, replayed independently."""
     assert result.status == "violated"
     x = result.counterexample
@@ -117,17 +129,25 @@ def assert_replays(policy: Policy, region: Box, assume_: Spec, guarantee: Spec,
         np.testing.assert_array_equal(np.array(result.outputs), y)
 
 
-def assert_sampling_consistent(policy: Policy, region: Box, assume_: Spec, guarantee: Spec,
-                               result: PropertyResult, rng: np.random.Generator) -> None:
+def assert_sampling_consistent(
+    policy: Policy,
+    region: Box,
+    assume_: Spec,
+    guarantee: Spec,
+    result: PropertyResult,
+    rng: np.random.Generator,
+) -> None:
     """A sampled input breaking the property means the verdict must not be 'proved'."""
     X = dense_samples(policy, region, rng)
     bad = violations(policy, X, assume_, guarantee)
     if len(bad):
         assert result.status != "proved", (
-            f"proved, but {tuple(bad[0])} breaks {render(assume_)} => {render(guarantee)}")
+            f"proved, but {tuple(bad[0])} breaks {render(assume_)} => {render(guarantee)}"
+        )
 
 
 # ---------------------------------------------------------------------------- generators
+
 
 def lower_double(c: Fraction, strict: bool) -> float:
     """Smallest double with x >= c (or x > c)."""
@@ -141,8 +161,9 @@ def upper_double(c: Fraction, strict: bool) -> float:
 
 
 @st.composite
-def bounded_policies(draw: st.DrawFn, discrete: bool, max_depth: int = 4,
-                     max_inputs: int = 3) -> Policy:
+def bounded_policies(
+    draw: st.DrawFn, discrete: bool, max_depth: int = 4, max_inputs: int = 3
+) -> Policy:
     policy = draw(policies(discrete=discrete, max_depth=max_depth, max_inputs=max_inputs))
     ends = [(draw(DOMAIN_ENDS), draw(DOMAIN_ENDS)) for _ in policy.inputs]
     return bounded(policy, [(min(e), max(e)) for e in ends])
@@ -154,9 +175,11 @@ def constants_near(draw: st.DrawFn, policy: Policy, i: int) -> Fraction:
     a short decimal (not a double), or a random double."""
     thresholds = [n.threshold for n in policy.nodes if isinstance(n, Split) and n.feature == i]
     inp = policy.inputs[i]
-    options = [st.floats(inp.low, inp.high).map(Fraction),
-               st.sampled_from(["0.1", "-0.3", "1.7", "-1.1", "0.25"]).map(Fraction),
-               st.sampled_from([inp.low, inp.high]).map(Fraction)]
+    options = [
+        st.floats(inp.low, inp.high).map(Fraction),
+        st.sampled_from(["0.1", "-0.3", "1.7", "-1.1", "0.25"]).map(Fraction),
+        st.sampled_from([inp.low, inp.high]).map(Fraction),
+    ]
     if thresholds:
         options.append(st.sampled_from(thresholds).map(Fraction))
     return draw(st.one_of(options))
@@ -177,9 +200,12 @@ def bound_spec(draw: st.DrawFn, name: str, op: str, c: Fraction) -> Spec:
 
 
 @st.composite
-def box_assumptions(draw: st.DrawFn, policy: Policy, region: Box,
-                    kinds: tuple[str, ...] = ("none", "low", "high", "both", "both", "eq")
-                    ) -> tuple[Spec, Box | None]:
+def box_assumptions(
+    draw: st.DrawFn,
+    policy: Policy,
+    region: Box,
+    kinds: tuple[str, ...] = ("none", "low", "high", "both", "both", "eq"),
+) -> tuple[Spec, Box | None]:
     """A box assumption (bounds on single inputs, strict or not) and the closed float box
     of the doubles of the region it admits (None: no double)."""
     parts: list[Spec] = []
@@ -203,8 +229,12 @@ def box_assumptions(draw: st.DrawFn, policy: Policy, region: Box,
             strict = draw(st.booleans())
             if kind == "both" and draw(st.booleans()):
                 hstrict = draw(st.booleans())
-                parts.append(Chain((num(a), var(inp.name), num(b)),
-                                   ("<" if strict else "<=", "<" if hstrict else "<=")))
+                parts.append(
+                    Chain(
+                        (num(a), var(inp.name), num(b)),
+                        ("<" if strict else "<=", "<" if hstrict else "<="),
+                    )
+                )
                 lows[i] = max(lows[i], lower_double(a, strict))
                 highs[i] = min(highs[i], upper_double(b, hstrict))
                 continue
@@ -232,8 +262,9 @@ def domains_for(draw: st.DrawFn, policy: Policy) -> dict[str, tuple[float, float
 
 
 @st.composite
-def output_constant(draw: st.DrawFn, extreme: float, sampled: list[float],
-                    real: Fraction | None = None) -> Fraction:
+def output_constant(
+    draw: st.DrawFn, extreme: float, sampled: list[float], real: Fraction | None = None
+) -> Fraction:
     """Near the true extreme: exactly at it, its short repr (another rational unless
     the double is short), the extreme in exact real arithmetic (the float leaf sum may
     round past it), a tiny or small step from it, or a sampled output."""
@@ -246,12 +277,14 @@ def output_constant(draw: st.DrawFn, extreme: float, sampled: list[float],
         return Fraction(repr(extreme))
     if mode == "sample":
         return Fraction(draw(st.sampled_from(sampled)))
-    step = draw(st.sampled_from([Fraction(1, 10**9), Fraction(1, 10**6), Fraction(1, 100),
-                                 Fraction(3, 10)]))
+    step = draw(
+        st.sampled_from([Fraction(1, 10**9), Fraction(1, 10**6), Fraction(1, 100), Fraction(3, 10)])
+    )
     return Fraction(extreme) + draw(st.sampled_from([-1, 1])) * step
 
 
 # ---------------------------------------------------------------------------- box shaped
+
 
 @st.composite
 def continuous_box_cases(draw: st.DrawFn):
@@ -263,8 +296,9 @@ def continuous_box_cases(draw: st.DrawFn):
         a, box = draw(box_assumptions(policy, region))
         conjuncts: list[Spec] = []
         expected = True
-        outs = draw(st.lists(st.integers(0, len(policy.outputs) - 1), min_size=1, max_size=3,
-                             unique=True))
+        outs = draw(
+            st.lists(st.integers(0, len(policy.outputs) - 1), min_size=1, max_size=3, unique=True)
+        )
         for j in outs:
             name = policy.outputs[j].name
             if box is None:  # vacuous: any guarantee
@@ -291,16 +325,18 @@ def continuous_box_cases(draw: st.DrawFn):
                 cl = draw(output_constant(lo, sampled, rlo))
                 expected &= Fraction(lo) >= cl if lop == ">=" else Fraction(lo) > cl
             if which == "both" and draw(st.booleans()):
-                conjuncts.append(Chain((num(cl), var(name), num(cu)),
-                                       ({">=": "<=", ">": "<"}[lop], op)))
+                conjuncts.append(
+                    Chain((num(cl), var(name), num(cu)), ({">=": "<=", ">": "<"}[lop], op))
+                )
             else:
                 if which in ("upper", "both"):
                     conjuncts.append(bound_spec(draw, name, op, cu))
                 if which in ("lower", "both"):
                     conjuncts.append(bound_spec(draw, name, lop, cl))
         g = All(tuple(conjuncts)) if len(conjuncts) > 1 else conjuncts[0]
-        props.append((f"p{k}", a, g, "proved" if expected or box is None else "violated",
-                      box is None))
+        props.append(
+            (f"p{k}", a, g, "proved" if expected or box is None else "violated", box is None)
+        )
     return policy, domain, region, props
 
 
@@ -318,8 +354,9 @@ def test_box_method_equals_exact_truth_and_z3() -> None:
         by_smt = check(policy, ps, method="smt")
         by_auto = check(policy, ps)
         rng = np.random.default_rng(seed)
-        for (name, a, g, expected, vacuous), rb, rs, ra in zip(props, by_box, by_smt, by_auto,
-                                                               strict=True):
+        for (name, a, g, expected, vacuous), rb, rs, ra in zip(
+            props, by_box, by_smt, by_auto, strict=True
+        ):
             context = f"{render(a)} => {render(g)}: box {rb}, smt {rs}"
             assert rb.name == rs.name == ra.name == name
             assert rb.status == expected, context
@@ -380,8 +417,11 @@ def discrete_guarantees(draw: st.DrawFn, policy: Policy, box_shaped: bool) -> Sp
         elif kind == "not":
             items.append(Act(a, False))
         elif kind == "any":
-            chosen = draw(st.lists(st.sampled_from(actions), min_size=2, max_size=3,
-                                   unique=True)) if len(actions) > 1 else [a, a]
+            chosen = (
+                draw(st.lists(st.sampled_from(actions), min_size=2, max_size=3, unique=True))
+                if len(actions) > 1
+                else [a, a]
+            )
             items.append(Some(tuple(Act(b) for b in chosen)))
         else:
             c = Fraction(draw(st.sampled_from([*probs, 0.5, 0.3])))
@@ -403,8 +443,9 @@ def discrete_guarantees(draw: st.DrawFn, policy: Policy, box_shaped: bool) -> Sp
         else:
             b = draw(st.sampled_from(actions))
             c = Fraction(draw(st.sampled_from([0.5, 0.75, 0.9, 1.0])))
-            items = [Cmp(Lin(((prob_key(a), Fraction(1)), (prob_key(b), Fraction(1, 2)))),
-                         ">=", num(c))]
+            items = [
+                Cmp(Lin(((prob_key(a), Fraction(1)), (prob_key(b), Fraction(1, 2)))), ">=", num(c))
+            ]
     return All(tuple(items)) if len(items) > 1 else items[0]
 
 
@@ -440,9 +481,11 @@ def test_discrete_box_method_equals_exact_truth_and_z3() -> None:
 
 # ---------------------------------------------------------------------------- non-box
 
+
 @st.composite
-def linear_assumptions(draw: st.DrawFn, policy: Policy, region: Box,
-                       rng: np.random.Generator) -> Spec:
+def linear_assumptions(
+    draw: st.DrawFn, policy: Policy, region: Box, rng: np.random.Generator
+) -> Spec:
     """Linear combinations of inputs, disjunctions and negations (not box-shaped)."""
     X = dense_samples(policy, region, rng, count=50)
     names = [inp.name for inp in policy.inputs]
@@ -451,8 +494,9 @@ def linear_assumptions(draw: st.DrawFn, policy: Policy, region: Box,
         chosen = draw(st.lists(st.sampled_from(names), min_size=1, max_size=3, unique=True))
         coefs = [Fraction(draw(st.sampled_from([1, -1, 2, 0.5, -0.25, 3]))) for _ in chosen]
         lin = Lin(tuple(zip(chosen, coefs, strict=True)))
-        vals = sorted(sum(float(c) * X[:, names.index(n)]
-                          for n, c in zip(chosen, coefs, strict=True)))
+        vals = sorted(
+            sum(float(c) * X[:, names.index(n)] for n, c in zip(chosen, coefs, strict=True))
+        )
         c = Fraction(vals[draw(st.integers(0, len(vals) - 1))])
         kind = draw(st.sampled_from(["le", "ge", "not", "or"]))
         if kind == "le":
@@ -466,14 +510,16 @@ def linear_assumptions(draw: st.DrawFn, policy: Policy, region: Box,
             c2 = Fraction(draw(st.floats(inp.low, inp.high)))
             parts.append(Some((Cmp(lin, "<=", num(c)), Cmp(var(inp.name), ">=", num(c2)))))
     if len(chosen) == 1 and len(parts) == 1 and isinstance(parts[0], Cmp):
-        parts.append(Cmp(Lin(((names[0], Fraction(1)), (names[-1], Fraction(1)))), "<=",
-                         num(100)))  # keep it non-box (and harmless)
+        parts.append(
+            Cmp(Lin(((names[0], Fraction(1)), (names[-1], Fraction(1)))), "<=", num(100))
+        )  # keep it non-box (and harmless)
     return All(tuple(parts)) if len(parts) > 1 else parts[0]
 
 
 @st.composite
-def continuous_guarantees(draw: st.DrawFn, policy: Policy, region: Box,
-                          rng: np.random.Generator) -> tuple[Spec, bool]:
+def continuous_guarantees(
+    draw: st.DrawFn, policy: Policy, region: Box, rng: np.random.Generator
+) -> tuple[Spec, bool]:
     """A non-box guarantee, and whether it puts a tanh_affine output inside a linear
     combination (which z3 cannot decide exactly)."""
     X = dense_samples(policy, region, rng, count=50)
@@ -484,8 +530,9 @@ def continuous_guarantees(draw: st.DrawFn, policy: Policy, region: Box,
     y = draw(st.sampled_from(outs))
 
     def near(values: np.ndarray) -> Fraction:
-        base = float(draw(st.sampled_from([np.max(values), np.min(values),
-                                           float(np.median(values))])))
+        base = float(
+            draw(st.sampled_from([np.max(values), np.min(values), float(np.median(values))]))
+        )
         step = draw(st.sampled_from([0, Fraction(1, 10**6), Fraction(1, 100)]))
         return Fraction(base) + draw(st.sampled_from([-1, 1])) * step
 
@@ -499,8 +546,7 @@ def continuous_guarantees(draw: st.DrawFn, policy: Policy, region: Box,
     if kind == "sum" and len(outs) > 1:
         y2 = draw(st.sampled_from([o for o in outs if o != y]))
         c = near(cols[y] + cols[y2])
-        return Cmp(Lin(((y, Fraction(1)), (y2, Fraction(1)))), "<=", num(c)), \
-            bool({y, y2} & tanh)
+        return Cmp(Lin(((y, Fraction(1)), (y2, Fraction(1)))), "<=", num(c)), bool({y, y2} & tanh)
     y2 = draw(st.sampled_from(outs))
     c1, c2 = near(cols[y]), near(cols[y2])
     if kind == "not":
@@ -574,13 +620,19 @@ def test_discrete_non_box_properties_agree_with_dense_sampling() -> None:
 
 # ---------------------------------------------------------------------------- fixed cases
 
+
 def ramp(transform: Transform | None = None) -> Policy:
     """y = 2·x0 - x1 on x0 <= 0.5, else the constant 4; x in [-1, 1]^2."""
-    return Policy("ramp", [Input("x0", low=-1.0, high=1.0), Input("x1", low=-1.0, high=1.0)],
-                  [Output("y", transform=transform or Transform())],
-                  [Split(0, "<=", 0.5, 1, 2),
-                   LinearLeaf([LinearOutput(0.0, (Term(0, 2.0), Term(1, -1.0)))]),
-                   ConstantLeaf([4.0])])
+    return Policy(
+        "ramp",
+        [Input("x0", low=-1.0, high=1.0), Input("x1", low=-1.0, high=1.0)],
+        [Output("y", transform=transform or Transform())],
+        [
+            Split(0, "<=", 0.5, 1, 2),
+            LinearLeaf([LinearOutput(0.0, (Term(0, 2.0), Term(1, -1.0)))]),
+            ConstantLeaf([4.0]),
+        ],
+    )
 
 
 def results(policy: Policy, text: str, method: str = "auto") -> tuple[PropertyResult, ...]:
@@ -607,8 +659,10 @@ def test_hand_computed_verdicts_and_boundaries() -> None:
         "linear strict": ("x0 + x1 <= 0", "y - 3 * x0 < 2.5", "proved"),
         "linear violated": ("x0 + x1 <= 0", "y - 3 * x0 <= 2.49", "violated"),
     }
-    text = "".join(f"[[property]]\nname = '{k}'\nassume = '{a}'\nguarantee = '{g}'\n"
-                   for k, (a, g, _) in cases.items())
+    text = "".join(
+        f"[[property]]\nname = '{k}'\nassume = '{a}'\nguarantee = '{g}'\n"
+        for k, (a, g, _) in cases.items()
+    )
     for r in results(p, text):
         assert r.status == cases[r.name][2], r
         if r.status == "violated":
@@ -635,14 +689,20 @@ def test_numbers_are_exact_decimals_not_doubles() -> None:
     """0.1 in a property is one tenth: the double 0.1 is above it."""
     p = Policy("c", [Input("x", low=0.0, high=1.0)], [Output("y")], [ConstantLeaf([0.1])])
     exact_double = dec(0.1)  # 0.1000000000000000055511151231257827021181583404541015625
-    text = ("[[property]]\nname = 'tenth'\nguarantee = 'y <= 0.1'\n"
-            f"[[property]]\nname = 'double'\nguarantee = 'y <= {exact_double}'\n"
-            f"[[property]]\nname = 'eq double'\nguarantee = 'y == {exact_double}'\n"
-            "[[property]]\nname = 'eq tenth'\nguarantee = 'y == 0.1'\n")
+    text = (
+        "[[property]]\nname = 'tenth'\nguarantee = 'y <= 0.1'\n"
+        f"[[property]]\nname = 'double'\nguarantee = 'y <= {exact_double}'\n"
+        f"[[property]]\nname = 'eq double'\nguarantee = 'y == {exact_double}'\n"
+        "[[property]]\nname = 'eq tenth'\nguarantee = 'y == 0.1'\n"
+    )
     for method in ("box", "smt"):
         got = {r.name: r.status for r in results(p, text, method)}
-        assert got == {"tenth": "violated", "double": "proved", "eq double": "proved",
-                       "eq tenth": "violated"}, method
+        assert got == {
+            "tenth": "violated",
+            "double": "proved",
+            "eq double": "proved",
+            "eq tenth": "violated",
+        }, method
 
 
 def test_clip_output_in_a_combination() -> None:
@@ -651,13 +711,13 @@ def test_clip_output_in_a_combination() -> None:
     p = ramp(Transform("clip", -1.0, 1.5))
     region = region_of(p, None)
     lin = Lin((("y", Fraction(1)), ("x0", Fraction(-1))))
-    specs = {"slack": Cmp(lin, "<=", num(Fraction("1.2500001"))),
-             "below": Cmp(lin, "<", num(Fraction(5, 4))),
-             "tight": Cmp(lin, "<=", num(Fraction(5, 4))),
-             "clipped": Cmp(Lin((("y", Fraction(1)), ("x1", Fraction(1)))), "<=",
-                            num(Fraction(5, 2)))}
-    out = check(p, loads_properties(p, toml_file([(k, Bool(True), g)
-                                                 for k, g in specs.items()])))
+    specs = {
+        "slack": Cmp(lin, "<=", num(Fraction("1.2500001"))),
+        "below": Cmp(lin, "<", num(Fraction(5, 4))),
+        "tight": Cmp(lin, "<=", num(Fraction(5, 4))),
+        "clipped": Cmp(Lin((("y", Fraction(1)), ("x1", Fraction(1)))), "<=", num(Fraction(5, 2))),
+    }
+    out = check(p, loads_properties(p, toml_file([(k, Bool(True), g) for k, g in specs.items()])))
     got = {r.name: r for r in out}
     assert got["slack"].status == "proved"
     # attained exactly at (0.25, -1): never proved; z3 may miss it (unknown, with a reason)
@@ -677,30 +737,39 @@ def test_float_rounding_of_the_leaf_sum_is_accounted_for() -> None:
     0.1d + 0.2d = 0.30000000000000001665..., but the controller computes 0.1 + 0.2 =
     0.30000000000000004 at x = 1. A bound at the real max is violated by the float64
     controller: neither method may prove it."""
-    p = Policy("r", [Input("x", low=0.0, high=1.0)], [Output("y")],
-               [LinearLeaf([LinearOutput(0.1, (Term(0, 0.2),))])])
+    p = Policy(
+        "r",
+        [Input("x", low=0.0, high=1.0)],
+        [Output("y")],
+        [LinearLeaf([LinearOutput(0.1, (Term(0, 0.2),))])],
+    )
     real_max = Fraction(0.1) + Fraction(0.2)
     assert Fraction(float(evaluate(p, np.array([1.0]))[0])) > real_max
-    text = (f"[[property]]\nname = 'box'\nguarantee = 'y <= {dec(real_max)}'\n"
-            f"[[property]]\nname = 'mixed'\nguarantee = 'y + x <= {dec(real_max + 1)}'\n"
-            f"[[property]]\nname = 'or'\nguarantee = 'y <= {dec(real_max)} or x < 1'\n")
+    text = (
+        f"[[property]]\nname = 'box'\nguarantee = 'y <= {dec(real_max)}'\n"
+        f"[[property]]\nname = 'mixed'\nguarantee = 'y + x <= {dec(real_max + 1)}'\n"
+        f"[[property]]\nname = 'or'\nguarantee = 'y <= {dec(real_max)} or x < 1'\n"
+    )
     for method in ("auto", "smt"):
         for r in results(p, text, method):
             assert r.status != "proved", (method, r)
             if r.status == "violated":
                 assert r.counterexample == (1.0,)
-    (r,) = results(p, text.split("[[property]]")[0] + "[[property]]" +
-                   text.split("[[property]]")[1], "box")
+    (r,) = results(
+        p, text.split("[[property]]")[0] + "[[property]]" + text.split("[[property]]")[1], "box"
+    )
     assert r.status == "violated"
 
 
 def test_tanh_affine_inside_a_combination_is_unknown_with_the_reason() -> None:
     p = ramp(Transform("tanh_affine", -2.0, 2.0))
-    text = ("[[property]]\nname = 'mixed'\nguarantee = 'y + x0 <= 10'\n"
-            "[[property]]\nname = 'alone'\nguarantee = 'y <= 2'\n"
-            "[[property]]\nname = 'alone in a disjunction'\n"
-            "guarantee = 'y <= 1.93 or x0 > 0.5'\n"
-            "[[property]]\nname = 'negated alone'\nguarantee = 'not y > 2'\n")
+    text = (
+        "[[property]]\nname = 'mixed'\nguarantee = 'y + x0 <= 10'\n"
+        "[[property]]\nname = 'alone'\nguarantee = 'y <= 2'\n"
+        "[[property]]\nname = 'alone in a disjunction'\n"
+        "guarantee = 'y <= 1.93 or x0 > 0.5'\n"
+        "[[property]]\nname = 'negated alone'\nguarantee = 'not y > 2'\n"
+    )
     got = {r.name: r for r in results(p, text)}
     assert got["mixed"].status == "unknown"
     assert "tanh_affine" in (got["mixed"].reason or "")
@@ -734,23 +803,35 @@ def injective_points(t: Transform, start: float, count: int) -> list[float]:
     return out
 
 
-@pytest.mark.parametrize(("t", "c"), [
-    *[(TANH01, c) for c in injective_points(TANH01, -0.7, 3)],
-    (Transform("tanh_affine", -1.0, 2.0), 0.5), (Transform("tanh_affine", -1.0, 2.0), -2.0),
-    (Transform("tanh_affine", -3.0, 3.0), 0.01)])
+@pytest.mark.parametrize(
+    ("t", "c"),
+    [
+        *[(TANH01, c) for c in injective_points(TANH01, -0.7, 3)],
+        (Transform("tanh_affine", -1.0, 2.0), 0.5),
+        (Transform("tanh_affine", -1.0, 2.0), -2.0),
+        (Transform("tanh_affine", -3.0, 3.0), 0.01),
+    ],
+)
 def test_tanh_affine_bounds_are_exact_to_the_last_double(t: Transform, c: float) -> None:
     """A constant leaf u = c under tanh_affine: y = T(c) exactly (the reference's value).
     Bounds one double either side of T(c) are decided exactly by both methods (z3 via the
     inverse thresholds over the doubles), also inside a disjunction and a negation."""
-    p = Policy("t", [Input("x", low=0.0, high=1.0)], [Output("y", transform=t)],
-               [Split(0, "<=", 0.5, 1, 2), ConstantLeaf([c]), ConstantLeaf([-5.0])])
+    p = Policy(
+        "t",
+        [Input("x", low=0.0, high=1.0)],
+        [Output("y", transform=t)],
+        [Split(0, "<=", 0.5, 1, 2), ConstantLeaf([c]), ConstantLeaf([-5.0])],
+    )
     y = float(apply_transform(t, np.array([c]))[0])
     assert float(evaluate(p, np.array([0.2]))[0]) == y
     below, above = math.nextafter(y, -math.inf), math.nextafter(y, math.inf)
     cases = {
-        f"y <= {dec(y)}": "proved", f"y < {dec(y)}": "violated",
-        f"y <= {dec(below)}": "violated", f"y < {dec(above)}": "proved",
-        f"x > 0.5 or y > {dec(below)}": "proved", f"x > 0.5 or y > {dec(y)}": "violated",
+        f"y <= {dec(y)}": "proved",
+        f"y < {dec(y)}": "violated",
+        f"y <= {dec(below)}": "violated",
+        f"y < {dec(above)}": "proved",
+        f"x > 0.5 or y > {dec(below)}": "proved",
+        f"x > 0.5 or y > {dec(y)}": "violated",
         f"x > 0.5 or y <= {dec(below)}": "violated",
         f"not (y > {dec(y)} and x <= 0.5)": "proved",
         f"x > 0.5 or y >= {dec(y)}": "proved",
@@ -758,8 +839,7 @@ def test_tanh_affine_bounds_are_exact_to_the_last_double(t: Transform, c: float)
         f"x > 0.5 or y == {dec(y)}": "proved",
         f"x > 0.5 or y == {dec(above)}": "violated",
     }
-    text = "".join(f"[[property]]\nname = 'p{k}'\nguarantee = '{g}'\n"
-                   for k, g in enumerate(cases))
+    text = "".join(f"[[property]]\nname = 'p{k}'\nguarantee = '{g}'\n" for k, g in enumerate(cases))
     for method in ("auto", "smt"):
         for (g, want), r in zip(cases.items(), results(p, text, method), strict=True):
             assert r.status == want, (method, g, r)
@@ -770,12 +850,14 @@ def test_tanh_affine_bounds_are_exact_to_the_last_double(t: Transform, c: float)
 
 def test_vacuous_box_assumption_is_proved_with_a_reason() -> None:
     p = ramp()
-    text = ("[[property]]\nname = 'empty'\nassume = 'x0 >= 0.7 and x0 <= 0.6'\n"
-            "guarantee = 'y <= -100'\n"
-            "[[property]]\nname = 'not a double'\nassume = 'x0 == 0.3'\n"
-            "guarantee = 'y <= -100'\n"
-            "[[property]]\nname = 'outside the domain'\nassume = 'x1 >= 5'\n"
-            "guarantee = 'y <= -100'\n")
+    text = (
+        "[[property]]\nname = 'empty'\nassume = 'x0 >= 0.7 and x0 <= 0.6'\n"
+        "guarantee = 'y <= -100'\n"
+        "[[property]]\nname = 'not a double'\nassume = 'x0 == 0.3'\n"
+        "guarantee = 'y <= -100'\n"
+        "[[property]]\nname = 'outside the domain'\nassume = 'x1 >= 5'\n"
+        "guarantee = 'y <= -100'\n"
+    )
     for r in results(p, text, "box"):
         assert r.status == "proved", r
         assert r.reason is not None and "vacuous" in r.reason, r
@@ -786,11 +868,12 @@ def test_vacuous_assumption_decided_by_z3_is_proved_with_a_reason(method: str) -
     """A proof that holds only because no input meets the assumption must say so, whichever
     method decided it (PropertyResult.reason: 'a note (e.g. a vacuous proof)')."""
     p = ramp()
-    text = ("[[property]]\nname = 'empty sum'\nassume = 'x0 + x1 >= 2.5'\n"
-            "guarantee = 'y <= -100'\n")
+    text = "[[property]]\nname = 'empty sum'\nassume = 'x0 + x1 >= 2.5'\nguarantee = 'y <= -100'\n"
     if method == "smt":
-        text += ("[[property]]\nname = 'empty box'\nassume = 'x0 >= 0.7 and x0 <= 0.6'\n"
-                 "guarantee = 'y <= -100'\n")
+        text += (
+            "[[property]]\nname = 'empty box'\nassume = 'x0 >= 0.7 and x0 <= 0.6'\n"
+            "guarantee = 'y <= -100'\n"
+        )
     for r in results(p, text, method):
         assert r.status == "proved", r
         assert r.reason is not None and "vacuous" in r.reason, r
@@ -804,12 +887,14 @@ def test_domain_table_narrows_the_region() -> None:
     assert wide.counterexample is not None and wide.counterexample[0] > 0.5
     (narrow,) = results(p, "[domain]\nx0 = [-1.0, 0.5]\n" + body)
     assert narrow.status == "proved"
-    (smt,) = results(p, "[domain]\nx0 = [-1.0, 0.5]\n[[property]]\nname = 's'\n"
-                        "guarantee = 'y <= 2.001'\n", "smt")
+    (smt,) = results(
+        p, "[domain]\nx0 = [-1.0, 0.5]\n[[property]]\nname = 's'\nguarantee = 'y <= 2.001'\n", "smt"
+    )
     assert smt.status == "proved"
     # a violation must be found inside the narrowed region
-    (r,) = results(p, "[domain]\nx0 = [0.0, 0.4]\n[[property]]\nname = 'n'\n"
-                      "guarantee = 'y <= 1.7'\n")
+    (r,) = results(
+        p, "[domain]\nx0 = [0.0, 0.4]\n[[property]]\nname = 'n'\nguarantee = 'y <= 1.7'\n"
+    )
     assert r.status == "violated"
     assert r.counterexample is not None and 0.0 <= r.counterexample[0] <= 0.4
     with pytest.raises(PropertyError, match="x0"):
@@ -818,8 +903,10 @@ def test_domain_table_narrows_the_region() -> None:
 
 def test_check_api() -> None:
     p = ramp()
-    props = [Property("a", parse(p, "x0 <= 0", allow={"x"}), parse(p, "y <= 0.5")),
-             Property("b", parse(p, "true", allow={"x"}), parse(p, "y <= 4"))]
+    props = [
+        Property("a", parse(p, "x0 <= 0", allow={"x"}), parse(p, "y <= 0.5")),
+        Property("b", parse(p, "true", allow={"x"}), parse(p, "y <= 4")),
+    ]
     seen: list[PropertyResult] = []
     out = check(p, props, on_result=seen.append)
     assert [r.name for r in out] == ["a", "b"] == [r.name for r in seen]
@@ -827,12 +914,16 @@ def test_check_api() -> None:
     with pytest.raises(PropertyError, match="method"):
         check(p, props, method="guess")  # type: ignore[arg-type]
     with pytest.raises(PropertyError, match="box-shaped"):
-        check(p, [Property("c", parse(p, "x0 + x1 <= 0", allow={"x"}), parse(p, "y <= 1"))],
-              method="box")
+        check(
+            p,
+            [Property("c", parse(p, "x0 + x1 <= 0", allow={"x"}), parse(p, "y <= 1"))],
+            method="box",
+        )
     assert check(p, []) == ()
 
 
 # ---------------------------------------------------------------------------- timeouts
+
 
 def big_tree(depth: int = 10, n_in: int = 6, seed: int = 0) -> Policy:
     rng = np.random.default_rng(seed)
@@ -840,16 +931,36 @@ def big_tree(depth: int = 10, n_in: int = 6, seed: int = 0) -> Policy:
     splits = 2**depth - 1
     for i in range(2 * splits + 1):
         if i < splits:
-            nodes.append(Split(int(rng.integers(n_in)), "<=" if rng.random() < 0.5 else "<",
-                               float(rng.uniform(-1, 1)), 2 * i + 1, 2 * i + 2))
+            nodes.append(
+                Split(
+                    int(rng.integers(n_in)),
+                    "<=" if rng.random() < 0.5 else "<",
+                    float(rng.uniform(-1, 1)),
+                    2 * i + 1,
+                    2 * i + 2,
+                )
+            )
         else:
-            nodes.append(LinearLeaf([LinearOutput(
-                float(rng.uniform(-1, 1)),
-                tuple(Term(int(f), float(rng.uniform(-2, 2)))
-                      for f in rng.choice(n_in, 3, replace=False)))
-                for _ in range(2)]))
-    return Policy("big", [Input(f"x{i}", low=-1.0, high=1.0) for i in range(n_in)],
-                  [Output("y0"), Output("y1", transform=Transform("clip", -1.0, 1.0))], nodes)
+            nodes.append(
+                LinearLeaf(
+                    [
+                        LinearOutput(
+                            float(rng.uniform(-1, 1)),
+                            tuple(
+                                Term(int(f), float(rng.uniform(-2, 2)))
+                                for f in rng.choice(n_in, 3, replace=False)
+                            ),
+                        )
+                        for _ in range(2)
+                    ]
+                )
+            )
+    return Policy(
+        "big",
+        [Input(f"x{i}", low=-1.0, high=1.0) for i in range(n_in)],
+        [Output("y0"), Output("y1", transform=Transform("clip", -1.0, 1.0))],
+        nodes,
+    )
 
 
 @pytest.mark.parametrize(("depth", "timeout"), [(10, 0.001), (6, 0.02)])
@@ -864,8 +975,10 @@ def test_tiny_timeout_gives_unknown_or_a_correct_verdict(depth: int, timeout: fl
     hi = float(np.max(cols["y0"] + cols["y1"] - cols["x0"]))
     a = Cmp(Lin((("x0", Fraction(1)), ("x1", Fraction(1)))), "<=", num(Fraction(1, 2)))
     lin = Lin((("y0", Fraction(1)), ("y1", Fraction(1)), ("x0", Fraction(-1))))
-    specs = [("above sampled max", a, Cmp(lin, "<=", num(hi + 1))),
-             ("below sampled max", Bool(True), Cmp(lin, "<=", num(hi - 1)))]
+    specs = [
+        ("above sampled max", a, Cmp(lin, "<=", num(hi + 1))),
+        ("below sampled max", Bool(True), Cmp(lin, "<=", num(hi - 1))),
+    ]
     ps = loads_properties(p, toml_file(specs, timeout=timeout))
     assert all(prop.timeout == timeout for prop in ps.properties)
     out = check(p, ps)
@@ -881,6 +994,7 @@ def test_tiny_timeout_gives_unknown_or_a_correct_verdict(depth: int, timeout: fl
 
 # ---------------------------------------------------------------------------- the example
 
+
 def test_example_property_file() -> None:
     policy = load(EXAMPLES / "inverted_pendulum.json")
     text = (EXAMPLES / "inverted_pendulum.props.toml").read_text()
@@ -893,19 +1007,23 @@ def test_example_property_file() -> None:
     h = Fraction
 
     def breaks(name: str, env: dict[str, Fraction]) -> bool:
-        a, v, w, f = (env["pole_angle"], env["cart_velocity"], env["pole_angular_velocity"],
-                      env["force"])
+        a, v, w, f = (
+            env["pole_angle"],
+            env["cart_velocity"],
+            env["pole_angular_velocity"],
+            env["force"],
+        )
         assert -5 <= v <= 5 and -1 <= env["cart_position"] <= 1
         assert h(-0.2) <= a <= h(0.2) and -10 <= w <= 10  # the declared doubles
         return {
             "force within actuator limits": not (-3 <= f <= 3),
-            "pushes right when the pole falls right":
-                a >= h("0.1") and w >= h("0.5") and not f >= 1,
-            "gentle near upright":
-                h("-0.01") <= a <= h("0.01") and h("-0.1") <= w <= h("0.1")
-                and not -1 <= f <= 1,
-            "no push left when the tip moves right":
-                a + h("0.1") * w >= h("0.05") and not f >= 0,
+            "pushes right when the pole falls right": a >= h("0.1")
+            and w >= h("0.5")
+            and not f >= 1,
+            "gentle near upright": h("-0.01") <= a <= h("0.01")
+            and h("-0.1") <= w <= h("0.1")
+            and not -1 <= f <= 1,
+            "no push left when the tip moves right": a + h("0.1") * w >= h("0.05") and not f >= 0,
         }[name]
 
     for r in out:
@@ -916,8 +1034,9 @@ def test_example_property_file() -> None:
             assert r.leaf == leaf_index(policy, np.array(r.counterexample))
         elif r.status == "proved":
             rng = np.random.default_rng(0)
-            X = dense_samples(policy, region_of(policy, {"cart_velocity": (-5.0, 5.0)}), rng,
-                              count=20000)
+            X = dense_samples(
+                policy, region_of(policy, {"cart_velocity": (-5.0, 5.0)}), rng, count=20000
+            )
             for x in X[:: max(1, len(X) // 3000)]:
                 env, _, _ = env_of(policy, x)
                 assert not breaks(r.name, env), (r, x)
@@ -929,28 +1048,61 @@ def test_discrete_example_by_hand() -> None:
     policy = load(EXAMPLES / "lane_change.json")
     h, gap, speed = var("headway"), var("left_gap"), var("speed")
     cases: list[tuple[str, Spec, Spec, str]] = [
-        ("slow when boxed in", All((Cmp(h, "<=", num(15)), Cmp(gap, "<", num(20)))),
-         Act("slow_down"), "proved"),
-        ("no change left when close", Cmp(h, "<=", num(15)), Act("change_left", False),
-         "violated"),
-        ("keeps lane when free", All((Cmp(h, ">", num(15)), Cmp(speed, "<=", num(35)))),
-         All((Act("keep_lane"), Cmp(var(prob_key("keep_lane")), ">=", num(Fraction("0.9499"))))),
-         "proved"),
-        ("0.95 is not the double 0.95",
-         All((Cmp(h, ">", num(15)), Cmp(speed, "<=", num(35)))),
-         Cmp(var(prob_key("keep_lane")), ">=", num(Fraction("0.95"))), "violated"),
-        ("fast traffic", All((Cmp(speed, ">", num(35)), Cmp(h, ">", num(15)))),
-         Some((Act("slow_down"), Act("keep_lane"))), "proved"),
-        ("sum", Cmp(Lin((("headway", Fraction(1)), ("left_gap", Fraction(1)))), "<=", num(30)),
-         Act("keep_lane", False), "violated"),
-        ("not far", Neg(Cmp(h, ">", num(15))),
-         Cmp(var(prob_key("change_left")), "<=", num(Fraction("0.9"))), "violated"),
-        ("not far (double)", Neg(Cmp(h, ">", num(15))),
-         Cmp(var(prob_key("change_left")), "<=", num(0.9)), "proved"),
-        ("no gap", Cmp(gap, "<=", num(0)),
-         Some((Act("slow_down"), Act("change_left"), Cmp(h, ">", num(15)))), "proved"),
-        ("style", Cmp(var("driver_style"), ">", num(0)),
-         Some((Act("change_left"), Cmp(h, ">", num(15)), Cmp(gap, "<", num(20)))), "proved"),
+        (
+            "slow when boxed in",
+            All((Cmp(h, "<=", num(15)), Cmp(gap, "<", num(20)))),
+            Act("slow_down"),
+            "proved",
+        ),
+        ("no change left when close", Cmp(h, "<=", num(15)), Act("change_left", False), "violated"),
+        (
+            "keeps lane when free",
+            All((Cmp(h, ">", num(15)), Cmp(speed, "<=", num(35)))),
+            All((Act("keep_lane"), Cmp(var(prob_key("keep_lane")), ">=", num(Fraction("0.9499"))))),
+            "proved",
+        ),
+        (
+            "0.95 is not the double 0.95",
+            All((Cmp(h, ">", num(15)), Cmp(speed, "<=", num(35)))),
+            Cmp(var(prob_key("keep_lane")), ">=", num(Fraction("0.95"))),
+            "violated",
+        ),
+        (
+            "fast traffic",
+            All((Cmp(speed, ">", num(35)), Cmp(h, ">", num(15)))),
+            Some((Act("slow_down"), Act("keep_lane"))),
+            "proved",
+        ),
+        (
+            "sum",
+            Cmp(Lin((("headway", Fraction(1)), ("left_gap", Fraction(1)))), "<=", num(30)),
+            Act("keep_lane", False),
+            "violated",
+        ),
+        (
+            "not far",
+            Neg(Cmp(h, ">", num(15))),
+            Cmp(var(prob_key("change_left")), "<=", num(Fraction("0.9"))),
+            "violated",
+        ),
+        (
+            "not far (double)",
+            Neg(Cmp(h, ">", num(15))),
+            Cmp(var(prob_key("change_left")), "<=", num(0.9)),
+            "proved",
+        ),
+        (
+            "no gap",
+            Cmp(gap, "<=", num(0)),
+            Some((Act("slow_down"), Act("change_left"), Cmp(h, ">", num(15)))),
+            "proved",
+        ),
+        (
+            "style",
+            Cmp(var("driver_style"), ">", num(0)),
+            Some((Act("change_left"), Cmp(h, ">", num(15)), Cmp(gap, "<", num(20)))),
+            "proved",
+        ),
     ]
     region = region_of(policy, None)
     ps = loads_properties(policy, toml_file([(n, a, g) for n, a, g, _ in cases]))
@@ -967,14 +1119,19 @@ def test_discrete_example_by_hand() -> None:
 def test_unbounded_domains() -> None:
     """Leaf boxes handle an unbounded domain exactly (an overflowing output breaks the
     guarantee that mentions it); z3 cannot bound the rounding there and says so."""
-    p = Policy("u", [Input("x0"), Input("x1")], [Output("y"), Output("z")],
-               [LinearLeaf([LinearOutput(0.0, (Term(0, 10.0), Term(1, -10.0))),
-                            LinearOutput(1.0, ())])])
-    text = ("[[property]]\nname = 'overflow'\nguarantee = 'y <= 1e400'\n"
-            "[[property]]\nname = 'other output'\nguarantee = 'z <= 1'\n"
-            "[[property]]\nname = 'boxed'\nassume = '-1 <= x0 <= 1 and -1 <= x1 <= 1'\n"
-            "guarantee = 'y <= 20'\n"
-            "[[property]]\nname = 'mixed'\nguarantee = 'y - x0 <= 1'\n")
+    p = Policy(
+        "u",
+        [Input("x0"), Input("x1")],
+        [Output("y"), Output("z")],
+        [LinearLeaf([LinearOutput(0.0, (Term(0, 10.0), Term(1, -10.0))), LinearOutput(1.0, ())])],
+    )
+    text = (
+        "[[property]]\nname = 'overflow'\nguarantee = 'y <= 1e400'\n"
+        "[[property]]\nname = 'other output'\nguarantee = 'z <= 1'\n"
+        "[[property]]\nname = 'boxed'\nassume = '-1 <= x0 <= 1 and -1 <= x1 <= 1'\n"
+        "guarantee = 'y <= 20'\n"
+        "[[property]]\nname = 'mixed'\nguarantee = 'y - x0 <= 1'\n"
+    )
     got = {r.name: r for r in results(p, text)}
     assert got["overflow"].status == "violated"
     x = got["overflow"].counterexample
@@ -984,8 +1141,11 @@ def test_unbounded_domains() -> None:
     assert got["mixed"].status == "unknown"
     assert "bound" in (got["mixed"].reason or "")
     # with a [domain] the same property is decided
-    (r,) = results(p, "[domain]\nx0 = [-1.0, 1.0]\nx1 = [-1.0, 1.0]\n"
-                      "[[property]]\nname = 'mixed'\nguarantee = 'y - x0 <= 1'\n")
+    (r,) = results(
+        p,
+        "[domain]\nx0 = [-1.0, 1.0]\nx1 = [-1.0, 1.0]\n"
+        "[[property]]\nname = 'mixed'\nguarantee = 'y - x0 <= 1'\n",
+    )
     assert r.status == "violated"
     env, _, _ = env_of(p, r.counterexample or ())
     assert env["y"] - env["x0"] > 1

@@ -51,13 +51,23 @@ from verify.expressions import (
 
 CONT = Policy(
     "cont",
-    [Input("speed", "m/s", 0.0, 40.0), Input("gap", "m", 0.0, 100.0),
-     Input("lane offset", "m", -2.0, 2.0), Input("and", "", 0.0, 1.0), Input("x_1")],
+    [
+        Input("speed", "m/s", 0.0, 40.0),
+        Input("gap", "m", 0.0, 100.0),
+        Input("lane offset", "m", -2.0, 2.0),
+        Input("and", "", 0.0, 1.0),
+        Input("x_1"),
+    ],
     [Output("accel"), Output("steer", transform=Transform("tanh_affine", -1.0, 1.0))],
-    [ConstantLeaf([0.0, 0.0])])
+    [ConstantLeaf([0.0, 0.0])],
+)
 DISC = Policy(
-    "disc", [Input("speed", "m/s", 0.0, 40.0), Input("gap", "m", 0.0, 100.0)], [],
-    [CategoricalLeaf([0.5, 0.25, 0.25])], actions=["brake", "keep", "go left"])
+    "disc",
+    [Input("speed", "m/s", 0.0, 40.0), Input("gap", "m", 0.0, 100.0)],
+    [],
+    [CategoricalLeaf([0.5, 0.25, 0.25])],
+    actions=["brake", "keep", "go left"],
+)
 CONT_NAMES = ["speed", "gap", "lane offset", "and", "x_1", "accel", "steer"]
 DISC_NAMES = ["speed", "gap", prob_key("brake"), prob_key("keep"), prob_key("go left")]
 FAST = settings(max_examples=300, deadline=None)
@@ -92,18 +102,19 @@ def nothing_evaluated() -> Iterator[list[str]]:
         def f(*args: object, **kwargs: object) -> None:
             calls.append(name)
             raise AssertionError(f"the parser called {name}")
+
         return f
 
-    with mock.patch.multiple(builtins, eval=trap("eval"), exec=trap("exec"),
-                             compile=trap("compile"), open=trap("open")):
+    with mock.patch.multiple(
+        builtins, eval=trap("eval"), exec=trap("exec"), compile=trap("compile"), open=trap("open")
+    ):
         yield calls
 
 
 def assert_well_formed(f: object, policy: Policy, allow: set[str]) -> None:
     """A Formula of the documented node types, with exact, sorted, non-zero terms on
     variables of the allowed kinds and existing indices."""
-    sizes = {"x": len(policy.inputs), "y": len(policy.outputs),
-             "p": len(policy.actions or ())}
+    sizes = {"x": len(policy.inputs), "y": len(policy.outputs), "p": len(policy.actions or ())}
     if isinstance(f, Compare):
         assert f.op in ("<=", "<", "==")
         assert isinstance(f.lin, Linear) and isinstance(f.lin.const, Fraction)
@@ -127,16 +138,99 @@ def assert_well_formed(f: object, policy: Policy, allow: set[str]) -> None:
 
 # ---------------------------------------------------------------------------- fuzz
 
-TOKENS = ["and", "or", "not", "(", ")", "<=", "<", ">=", ">", "==", "!=", "+", "-", "*", "/",
-          "0", "1.5", "1e3", ".5", "7.", "speed", "gap", "`lane offset`", "`and`", "accel",
-          "steer", "x_1", "prob", "action", '"brake"', "'keep'", '"go left"', "true", "false",
-          'prob("brake")', "`steer`"]
-JUNK = ["__import__", "os", ".", "[", "]", "=", "**", "lambda", ":", "\\", "{", "}", "#", "@",
-        "$", ";", ",", "``", '"', "'", "`", "open", "eval", "x.y", "\n", "\t", "é", "𝔁", "0x10",
-        "1_0", "∞", "nan", "inf", "1e99", "0.0000", "\x00", "\u200b", "exec(", "import",
-        "system", "__class__", "%", "^", "~", "!", "&", "|", "?", "is", "in", "if", "else"]
-POLICIES = st.sampled_from([(CONT, {"x", "y"}), (CONT, {"x"}), (DISC, {"x", "p"}),
-                            (DISC, {"x"})])
+TOKENS = [
+    "and",
+    "or",
+    "not",
+    "(",
+    ")",
+    "<=",
+    "<",
+    ">=",
+    ">",
+    "==",
+    "!=",
+    "+",
+    "-",
+    "*",
+    "/",
+    "0",
+    "1.5",
+    "1e3",
+    ".5",
+    "7.",
+    "speed",
+    "gap",
+    "`lane offset`",
+    "`and`",
+    "accel",
+    "steer",
+    "x_1",
+    "prob",
+    "action",
+    '"brake"',
+    "'keep'",
+    '"go left"',
+    "true",
+    "false",
+    'prob("brake")',
+    "`steer`",
+]
+JUNK = [
+    "__import__",
+    "os",
+    ".",
+    "[",
+    "]",
+    "=",
+    "**",
+    "lambda",
+    ":",
+    "\\",
+    "{",
+    "}",
+    "#",
+    "@",
+    "$",
+    ";",
+    ",",
+    "``",
+    '"',
+    "'",
+    "`",
+    "open",
+    "eval",
+    "x.y",
+    "\n",
+    "\t",
+    "é",
+    "𝔁",
+    "0x10",
+    "1_0",
+    "∞",
+    "nan",
+    "inf",
+    "1e99",
+    "0.0000",
+    "\x00",
+    "\u200b",
+    "exec(",
+    "import",
+    "system",
+    "__class__",
+    "%",
+    "^",
+    "~",
+    "!",
+    "&",
+    "|",
+    "?",
+    "is",
+    "in",
+    "if",
+    "else",
+]
+POLICIES = st.sampled_from([(CONT, {"x", "y"}), (CONT, {"x"}), (DISC, {"x", "p"}), (DISC, {"x"})])
 
 
 def parse_or_error(policy: Policy, text: str, allow: set[str]) -> object:
@@ -162,10 +256,12 @@ def test_fuzz_random_text(case: tuple[Policy, set[str]], text: str) -> None:
 
 
 @FAST
-@given(POLICIES, st.lists(st.sampled_from(TOKENS) | st.sampled_from(JUNK), max_size=14),
-       st.sampled_from([" ", "", "  "]))
-def test_fuzz_token_sequences(case: tuple[Policy, set[str]], tokens: list[str],
-                              sep: str) -> None:
+@given(
+    POLICIES,
+    st.lists(st.sampled_from(TOKENS) | st.sampled_from(JUNK), max_size=14),
+    st.sampled_from([" ", "", "  "]),
+)
+def test_fuzz_token_sequences(case: tuple[Policy, set[str]], tokens: list[str], sep: str) -> None:
     parse_or_error(case[0], sep.join(tokens), case[1])
 
 
@@ -177,16 +273,16 @@ def test_fuzz_grammar_tokens_only(case: tuple[Policy, set[str]], tokens: list[st
 
 @FAST
 @given(st.sampled_from([(CONT, {"x", "y"}), (DISC, {"x", "p"}), (DISC, {"x"})]), st.data())
-def test_fuzz_mutated_well_formed_formulas(case: tuple[Policy, set[str]],
-                                           data: st.DataObject) -> None:
+def test_fuzz_mutated_well_formed_formulas(
+    case: tuple[Policy, set[str]], data: st.DataObject
+) -> None:
     """Well-formed formulas with one to three tokens deleted, duplicated, swapped or
     replaced (by grammar tokens or junk): deep into the grammar, still only a Formula or a
     PropertyError."""
     policy, allow = case
     names = CONT_NAMES if policy is CONT else DISC_NAMES
     spec = data.draw(formulas(names, list(policy.actions or ())))
-    tokens = render(spec, data.draw(st.booleans())).replace("(", "( ").replace(")", " )") \
-        .split(" ")
+    tokens = render(spec, data.draw(st.booleans())).replace("(", "( ").replace(")", " )").split(" ")
     for _ in range(data.draw(st.integers(1, 3))):
         k = data.draw(st.integers(0, len(tokens) - 1))
         how = data.draw(st.sampled_from(["delete", "dup", "swap", "insert", "replace"]))
@@ -205,13 +301,17 @@ def test_fuzz_mutated_well_formed_formulas(case: tuple[Policy, set[str]],
     parse_or_error(policy, " ".join(tokens), allow)
 
 
-@pytest.mark.parametrize(("text", "same_as"), [
-    ("(" * 200 + "speed <= 1" + ")" * 200, "speed <= 1"),
-    ("speed <= " + "(" * 200 + "1" + ")" * 200, "speed <= 1"),
-    ("not " * 1200 + "speed <= 1", "speed <= 1"),
-    ("-" * 1200 + "1 <= speed", "1 <= speed"),
-    ("+" * 1200 + "1 <= speed", "1 <= speed"),
-], ids=["parens", "arithmetic parens", "not", "minus", "plus"])
+@pytest.mark.parametrize(
+    ("text", "same_as"),
+    [
+        ("(" * 200 + "speed <= 1" + ")" * 200, "speed <= 1"),
+        ("speed <= " + "(" * 200 + "1" + ")" * 200, "speed <= 1"),
+        ("not " * 1200 + "speed <= 1", "speed <= 1"),
+        ("-" * 1200 + "1 <= speed", "1 <= speed"),
+        ("+" * 1200 + "1 <= speed", "1 <= speed"),
+    ],
+    ids=["parens", "arithmetic parens", "not", "minus", "plus"],
+)
 def test_deep_nesting_gives_a_formula_or_a_property_error(text: str, same_as: str) -> None:
     """Nesting is not limited by the grammar: a deep expression must still give a Formula
     (or a PropertyError saying it is too deep), never a RecursionError."""
@@ -236,11 +336,13 @@ def test_huge_exponents_give_a_result_or_an_error_promptly() -> None:
         "        parse(CONT, text)\n"
         "    except PropertyError:\n"
         "        pass\n"
-        "print('done')\n")
+        "print('done')\n"
+    )
     root = Path(__file__).resolve().parents[2]
     try:
-        run = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True,
-                             text=True, timeout=10)
+        run = subprocess.run(
+            [sys.executable, "-c", code], cwd=root, capture_output=True, text=True, timeout=10
+        )
     except subprocess.TimeoutExpired:
         pytest.fail("parse('speed <= 1e999999999') did not finish in 10 s")
     assert run.returncode == 0 and run.stdout.strip() == "done", run.stderr[-2000:]
@@ -248,8 +350,7 @@ def test_huge_exponents_give_a_result_or_an_error_promptly() -> None:
 
 # ---------------------------------------------------------------------------- arithmetic
 
-DECIMALS = st.builds(lambda n, k: Fraction(n, 10**k), st.integers(-3000, 3000),
-                     st.integers(0, 3))
+DECIMALS = st.builds(lambda n, k: Fraction(n, 10**k), st.integers(-3000, 3000), st.integers(0, 3))
 
 
 def number_text(q: Fraction, draw: st.DrawFn) -> str:
@@ -271,8 +372,9 @@ def arith(draw: st.DrawFn, names: list[str], depth: int = 0) -> tuple[str, int, 
     """(text, precedence level, tree) of a random linear expression; levels:
     1 sum, 2 product, 3 unary, 4 atom. Trees: ('num', q), ('var', name), ('neg', t),
     ('add'|'sub', a, b), ('mul', q, t), ('div', t, q)."""
-    kinds = ["num", "var"] + (["neg", "add", "sub", "mul", "mulr", "div", "paren"]
-                              if depth < 4 else [])
+    kinds = ["num", "var"] + (
+        ["neg", "add", "sub", "mul", "mulr", "div", "paren"] if depth < 4 else []
+    )
     kind = draw(st.sampled_from(kinds))
     if kind == "num":
         q = abs(draw(DECIMALS))
@@ -360,8 +462,9 @@ ENV_VALUES = st.one_of(DECIMALS, st.floats(-1e3, 1e3, allow_nan=False).map(Fract
 
 @settings(max_examples=300, deadline=None)
 @given(st.sampled_from([(CONT, CONT_NAMES), (DISC, DISC_NAMES)]), st.data())
-def test_linear_expressions_parse_to_their_exact_form(case: tuple[Policy, list[str]],
-                                                      data: st.DataObject) -> None:
+def test_linear_expressions_parse_to_their_exact_form(
+    case: tuple[Policy, list[str]], data: st.DataObject
+) -> None:
     policy, names = case
     left, _, lt = data.draw(arith(names))
     right, _, rt = data.draw(arith(names))
@@ -375,8 +478,10 @@ def test_linear_expressions_parse_to_their_exact_form(case: tuple[Policy, list[s
         diff[n] = diff.get(n, Fraction(0)) - v
     # a op b is stored as (a - b) op 0, and a >= b as (b - a) <= 0
     if op in (">=", ">"):
-        want = Compare(expected_linear(policy, {n: -v for n, v in diff.items()}, kr - kl),
-                       "<=" if op == ">=" else "<")
+        want = Compare(
+            expected_linear(policy, {n: -v for n, v in diff.items()}, kr - kl),
+            "<=" if op == ">=" else "<",
+        )
     else:
         want = Compare(expected_linear(policy, diff, kl - kr), op)  # type: ignore[arg-type]
     assert f == want, text
@@ -401,39 +506,50 @@ def test_exact_decimals() -> None:
     assert f == Compare(Linear(((("x", 0), Fraction(1)),), Fraction(-1, 10)), "<=")
     f = parse(CONT, "2.5E2 * gap - 1e-3 >= .5 + 7.")
     # (0.5 + 7) - (250·gap - 0.001) <= 0
-    assert f == Compare(Linear(((("x", 1), Fraction(-250)),), Fraction(15, 2)
-                               + Fraction(1, 1000)), "<=")
+    assert f == Compare(
+        Linear(((("x", 1), Fraction(-250)),), Fraction(15, 2) + Fraction(1, 1000)), "<="
+    )
     assert parse(CONT, "speed / 3 <= 1") == Compare(
-        Linear(((("x", 0), Fraction(1, 3)),), Fraction(-1)), "<=")
+        Linear(((("x", 0), Fraction(1, 3)),), Fraction(-1)), "<="
+    )
     # products with a constant on either side, and a cancellation that removes the term
-    assert parse(CONT, "(speed + 1) * 2 - 2 * speed <= 3") == Compare(Linear((), Fraction(-1)),
-                                                                      "<=")
+    assert parse(CONT, "(speed + 1) * 2 - 2 * speed <= 3") == Compare(
+        Linear((), Fraction(-1)), "<="
+    )
     assert parse(CONT, "0 * speed + accel <= 0") == Compare(
-        Linear(((("y", 0), Fraction(1)),), Fraction(0)), "<=")
+        Linear(((("y", 0), Fraction(1)),), Fraction(0)), "<="
+    )
 
 
 # ---------------------------------------------------------------------------- formulas
 
+
 @st.composite
 def lins(draw: st.DrawFn, names: list[str]) -> Lin:
     chosen = draw(st.lists(st.sampled_from(names), max_size=2, unique=True))
-    return Lin(tuple((n, draw(DECIMALS.filter(lambda q: q != 0))) for n in chosen),
-               draw(DECIMALS))
+    return Lin(tuple((n, draw(DECIMALS.filter(lambda q: q != 0))) for n in chosen), draw(DECIMALS))
 
 
 @st.composite
 def formulas(draw: st.DrawFn, names: list[str], actions: list[str], depth: int = 0) -> Spec:
-    kinds = ["cmp", "chain", "bool"] + (["act"] if actions else []) + \
-        (["not", "and", "or"] if depth < 3 else [])
+    kinds = (
+        ["cmp", "chain", "bool"]
+        + (["act"] if actions else [])
+        + (["not", "and", "or"] if depth < 3 else [])
+    )
     kind = draw(st.sampled_from(kinds))
     if kind == "cmp":
-        return Cmp(draw(lins(names)), draw(st.sampled_from(["<=", "<", ">=", ">", "=="])),
-                   draw(lins(names)))
+        return Cmp(
+            draw(lins(names)),
+            draw(st.sampled_from(["<=", "<", ">=", ">", "=="])),
+            draw(lins(names)),
+        )
     if kind == "chain":
         k = draw(st.integers(3, 4))
-        return Chain(tuple(draw(lins(names)) for _ in range(k)),
-                     tuple(draw(st.sampled_from(["<=", "<", ">=", ">", "=="]))
-                           for _ in range(k - 1)))
+        return Chain(
+            tuple(draw(lins(names)) for _ in range(k)),
+            tuple(draw(st.sampled_from(["<=", "<", ">=", ">", "=="])) for _ in range(k - 1)),
+        )
     if kind == "bool":
         return Bool(draw(st.booleans()))
     if kind == "act":
@@ -465,10 +581,14 @@ def no_not(f: object) -> bool:
 
 
 @settings(max_examples=250, deadline=None)
-@given(st.sampled_from([(CONT, CONT_NAMES, []), (DISC, DISC_NAMES, list(DISC.actions or ()))]),
-       st.booleans(), st.data())
-def test_formulas_hold_exactly_when_the_generated_expression_does(case: Any, parens: bool,
-                                                                   data: st.DataObject) -> None:
+@given(
+    st.sampled_from([(CONT, CONT_NAMES, []), (DISC, DISC_NAMES, list(DISC.actions or ()))]),
+    st.booleans(),
+    st.data(),
+)
+def test_formulas_hold_exactly_when_the_generated_expression_does(
+    case: Any, parens: bool, data: st.DataObject
+) -> None:
     """Random and/or/not/chains (rendered with only the parentheses precedence needs, or
     with all of them): holds() agrees with the generated formula, and nnf() keeps the
     meaning (and its negation negates it) with no Not left."""
@@ -496,23 +616,32 @@ A, B, C = "speed <= 1", "gap <= 1", "accel <= 1"
 
 
 def env_for(a: bool, b: bool, c: bool) -> dict[tuple[str, int], Fraction]:
-    return {("x", 0): Fraction(0 if a else 2), ("x", 1): Fraction(1 if b else 3),
-            ("y", 0): Fraction(1 if c else 5), ("x", 2): Fraction(0), ("x", 3): Fraction(0),
-            ("x", 4): Fraction(0), ("y", 1): Fraction(0)}
+    return {
+        ("x", 0): Fraction(0 if a else 2),
+        ("x", 1): Fraction(1 if b else 3),
+        ("y", 0): Fraction(1 if c else 5),
+        ("x", 2): Fraction(0),
+        ("x", 3): Fraction(0),
+        ("x", 4): Fraction(0),
+        ("y", 1): Fraction(0),
+    }
 
 
-@pytest.mark.parametrize(("text", "meaning"), [
-    (f"not {A} and {B} or {C}", lambda a, b, c: ((not a) and b) or c),
-    (f"{A} or {B} and {C}", lambda a, b, c: a or (b and c)),
-    (f"not {A} or {B}", lambda a, b, c: (not a) or b),
-    (f"not ({A} or {B})", lambda a, b, c: not (a or b)),
-    (f"not not {A}", lambda a, b, c: a),
-    (f"{A} and not {B} or not {C} and {A}", lambda a, b, c: (a and not b) or (not c and a)),
-    (f"({A} or {B}) and {C}", lambda a, b, c: (a or b) and c),
-    (f"{A} or not {B} and {C} or {B}", lambda a, b, c: a or ((not b) and c) or b),
-    (f"true and {A} or false", lambda a, b, c: a),
-    (f"{A} and ({B} or {C}) and not false", lambda a, b, c: a and (b or c)),
-])
+@pytest.mark.parametrize(
+    ("text", "meaning"),
+    [
+        (f"not {A} and {B} or {C}", lambda a, b, c: ((not a) and b) or c),
+        (f"{A} or {B} and {C}", lambda a, b, c: a or (b and c)),
+        (f"not {A} or {B}", lambda a, b, c: (not a) or b),
+        (f"not ({A} or {B})", lambda a, b, c: not (a or b)),
+        (f"not not {A}", lambda a, b, c: a),
+        (f"{A} and not {B} or not {C} and {A}", lambda a, b, c: (a and not b) or (not c and a)),
+        (f"({A} or {B}) and {C}", lambda a, b, c: (a or b) and c),
+        (f"{A} or not {B} and {C} or {B}", lambda a, b, c: a or ((not b) and c) or b),
+        (f"true and {A} or false", lambda a, b, c: a),
+        (f"{A} and ({B} or {C}) and not false", lambda a, b, c: a and (b or c)),
+    ],
+)
 def test_precedence_not_over_and_over_or(text: str, meaning: Any) -> None:
     f = parse(CONT, text)
     for a in BOOLS:
@@ -523,17 +652,21 @@ def test_precedence_not_over_and_over_or(text: str, meaning: Any) -> None:
 
 def test_comparison_binds_tighter_than_not_and_arithmetic_tighter_than_comparison() -> None:
     f = parse(CONT, "not speed + 1 <= 2 * gap")
-    assert f == Not(Compare(Linear(((("x", 0), Fraction(1)), (("x", 1), Fraction(-2))),
-                                   Fraction(1)), "<="))
+    assert f == Not(
+        Compare(Linear(((("x", 0), Fraction(1)), (("x", 1), Fraction(-2))), Fraction(1)), "<=")
+    )
 
 
-@pytest.mark.parametrize(("text", "parts"), [
-    ("0 <= speed <= 1", [("0", "<=", "speed"), ("speed", "<=", "1")]),
-    ("0 < speed < gap <= 5", [("0", "<", "speed"), ("speed", "<", "gap"), ("gap", "<=", "5")]),
-    ("1 >= speed > -1", [("1", ">=", "speed"), ("speed", ">", "-1")]),
-    ("speed == gap == 2", [("speed", "==", "gap"), ("gap", "==", "2")]),
-    ("-1 <= speed - gap <= 1", [("-1", "<=", "speed - gap"), ("speed - gap", "<=", "1")]),
-])
+@pytest.mark.parametrize(
+    ("text", "parts"),
+    [
+        ("0 <= speed <= 1", [("0", "<=", "speed"), ("speed", "<=", "1")]),
+        ("0 < speed < gap <= 5", [("0", "<", "speed"), ("speed", "<", "gap"), ("gap", "<=", "5")]),
+        ("1 >= speed > -1", [("1", ">=", "speed"), ("speed", ">", "-1")]),
+        ("speed == gap == 2", [("speed", "==", "gap"), ("gap", "==", "2")]),
+        ("-1 <= speed - gap <= 1", [("-1", "<=", "speed - gap"), ("speed - gap", "<=", "1")]),
+    ],
+)
 def test_chains_are_conjunctions_of_neighbouring_comparisons(text: str, parts: list) -> None:
     f = parse(CONT, text)
     assert isinstance(f, And) and len(f.args) == len(parts)
@@ -550,25 +683,36 @@ def test_chains_are_conjunctions_of_neighbouring_comparisons(text: str, parts: l
 
 # ---------------------------------------------------------------------------- names
 
+
 def test_quoted_names_keywords_and_discrete_atoms() -> None:
     assert parse(CONT, "`lane offset` + 2 * `and` >= x_1") == Compare(
-        Linear(((("x", 2), Fraction(-1)), (("x", 3), Fraction(-2)), (("x", 4), Fraction(1))),
-               Fraction(0)), "<=")
+        Linear(
+            ((("x", 2), Fraction(-1)), (("x", 3), Fraction(-2)), (("x", 4), Fraction(1))),
+            Fraction(0),
+        ),
+        "<=",
+    )
     assert parse(CONT, "`speed` <= 1") == parse(CONT, "speed <= 1")
-    assert parse(CONT, "steer <= 0.5 or accel >= 1") == Or((
-        Compare(Linear(((("y", 1), Fraction(1)),), Fraction(-1, 2)), "<="),
-        Compare(Linear(((("y", 0), Fraction(-1)),), Fraction(1)), "<=")))
+    assert parse(CONT, "steer <= 0.5 or accel >= 1") == Or(
+        (
+            Compare(Linear(((("y", 1), Fraction(1)),), Fraction(-1, 2)), "<="),
+            Compare(Linear(((("y", 0), Fraction(-1)),), Fraction(1)), "<="),
+        )
+    )
     assert parse(DISC, 'action == "go left"') == ActionIs(2, True)
     assert parse(DISC, "action != 'keep'") == ActionIs(1, False)
     assert parse(DISC, '"brake" == action') == ActionIs(0, True)
     assert parse(DISC, 'prob("go left") >= 0.5') == Compare(
-        Linear(((("p", 2), Fraction(-1)),), Fraction(1, 2)), "<=")
-    assert parse(DISC, 'action == "brake" or action == "keep"') == Or((ActionIs(0),
-                                                                       ActionIs(1)))
+        Linear(((("p", 2), Fraction(-1)),), Fraction(1, 2)), "<="
+    )
+    assert parse(DISC, 'action == "brake" or action == "keep"') == Or((ActionIs(0), ActionIs(1)))
     assert parse(DISC, 'not action == "brake"') == Not(ActionIs(0))
-    assert parse(DISC, 'speed <= 3 and prob("keep") + prob("brake") < 1') == And((
-        Compare(Linear(((("x", 0), Fraction(1)),), Fraction(-3)), "<="),
-        Compare(Linear(((("p", 0), Fraction(1)), (("p", 1), Fraction(1))), Fraction(-1)), "<")))
+    assert parse(DISC, 'speed <= 3 and prob("keep") + prob("brake") < 1') == And(
+        (
+            Compare(Linear(((("x", 0), Fraction(1)),), Fraction(-3)), "<="),
+            Compare(Linear(((("p", 0), Fraction(1)), (("p", 1), Fraction(1))), Fraction(-1)), "<"),
+        )
+    )
     assert parse(CONT, "true") == Const(True) and parse(CONT, "(false)") == Const(False)
 
 
@@ -576,7 +720,8 @@ def test_assumptions_may_use_inputs_only() -> None:
     f = parse(CONT, "speed <= 1 and `lane offset` > 0", allow={"x"})
     assert isinstance(f, And)
     assert parse(DISC, "gap >= 2", allow={"x"}) == Compare(
-        Linear(((("x", 1), Fraction(-1)),), Fraction(2)), "<=")
+        Linear(((("x", 1), Fraction(-1)),), Fraction(2)), "<="
+    )
 
 
 # ---------------------------------------------------------------------------- rejections
@@ -654,14 +799,19 @@ R = [
 ]
 
 
-@pytest.mark.parametrize(("policy", "allow", "text", "where", "words"), R,
-                         ids=[repr(r[2])[:40] for r in R])
-def test_rejections_point_at_the_offending_text(policy: Policy, allow: set[str] | None,
-                                                text: str, where: object,
-                                                words: list[str]) -> None:
+@pytest.mark.parametrize(
+    ("policy", "allow", "text", "where", "words"), R, ids=[repr(r[2])[:40] for r in R]
+)
+def test_rejections_point_at_the_offending_text(
+    policy: Policy, allow: set[str] | None, text: str, where: object, words: list[str]
+) -> None:
     with nothing_evaluated(), pytest.raises(PropertyError) as info:
-        parse(policy, text, where="prop 'p' guarantee",
-              **({"allow": allow} if allow is not None else {}))
+        parse(
+            policy,
+            text,
+            where="prop 'p' guarantee",
+            **({"allow": allow} if allow is not None else {}),
+        )
     message = str(info.value)
     assert message.startswith("prop 'p' guarantee: ")
     assert repr(text) in message  # the text is quoted
@@ -670,7 +820,7 @@ def test_rejections_point_at_the_offending_text(policy: Policy, allow: set[str] 
         assert col == len(text) + 1 or not text.strip(), message
     else:
         spans = []
-        for piece in ([where] if isinstance(where, str) else where):  # type: ignore[union-attr]
+        for piece in [where] if isinstance(where, str) else where:  # type: ignore[union-attr]
             start = text.index(piece)
             spans.append(range(start + 1, start + len(piece) + 1))
         assert any(col in s for s in spans), f"column {col} is not at {where!r}: {message}"
@@ -694,10 +844,12 @@ def test_non_strings_are_rejected() -> None:
 
 def test_nothing_is_evaluated_even_for_code_that_would_have_effects(tmp_path: Any) -> None:
     marker = tmp_path / "pwned"
-    texts = [f"__import__('os').system('touch {marker}')",
-             f"open('{marker}', 'w').write('x')",
-             f"exec(\"open('{marker}', 'w')\")",
-             "().__class__.__bases__[0].__subclasses__()"]
+    texts = [
+        f"__import__('os').system('touch {marker}')",
+        f"open('{marker}', 'w').write('x')",
+        f"exec(\"open('{marker}', 'w')\")",
+        "().__class__.__bases__[0].__subclasses__()",
+    ]
     for text in texts:
         with pytest.raises(PropertyError):
             parse(CONT, text)

@@ -56,8 +56,10 @@ def same_array(a: np.ndarray, b: np.ndarray) -> bool:
     if a.dtype == bool or a.dtype.kind in "iu":
         return bool(np.array_equal(a, b))
     nan = np.isnan(a)
-    return bool((nan == np.isnan(b)).all() and
-                np.array_equal(a[~nan].view(np.int64), b[~nan].view(np.int64)))
+    return bool(
+        (nan == np.isnan(b)).all()
+        and np.array_equal(a[~nan].view(np.int64), b[~nan].view(np.int64))
+    )
 
 
 @st.composite
@@ -69,10 +71,12 @@ def open_boxes(draw: st.DrawFn, policy: Policy) -> Box | dict | None:
         return None
     if kind == "mapping":
         return draw(sub_boxes(policy))
-    marks = sorted({float(n.threshold) for n in policy.nodes if isinstance(n, Split)}
-                   | {-1.0, 0.0, 1.0})
-    near = [v for t in marks for v in (math.nextafter(t, -math.inf), t,
-                                       math.nextafter(t, math.inf))]
+    marks = sorted(
+        {float(n.threshold) for n in policy.nodes if isinstance(n, Split)} | {-1.0, 0.0, 1.0}
+    )
+    near = [
+        v for t in marks for v in (math.nextafter(t, -math.inf), t, math.nextafter(t, math.inf))
+    ]
     ends = st.sampled_from(near) | st.floats(-3, 3, allow_nan=False)
     intervals = []
     for _ in policy.inputs:
@@ -80,9 +84,14 @@ def open_boxes(draw: st.DrawFn, policy: Policy) -> Box | dict | None:
         hi = draw(st.none() | ends)
         if lo is not None and hi is not None and lo > hi:
             lo, hi = hi, lo
-        intervals.append(Interval(-math.inf if lo is None else lo,
-                                  math.inf if hi is None else hi,
-                                  draw(st.booleans()), draw(st.booleans())))
+        intervals.append(
+            Interval(
+                -math.inf if lo is None else lo,
+                math.inf if hi is None else hi,
+                draw(st.booleans()),
+                draw(st.booleans()),
+            )
+        )
     return Box(tuple(intervals))
 
 
@@ -147,17 +156,22 @@ def assert_same_ranges(got: tuple, want: tuple) -> None:
 
 
 @pytest.mark.parametrize("exact_rows", [verify.ranges._EXACT_ROWS, 0])
-@settings(max_examples=150, deadline=None,
-          suppress_health_check=[HealthCheck.function_scoped_fixture])  # one setting per run
+@settings(
+    max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)  # one setting per run
 @given(data=st.data())
-def test_output_ranges_equal_the_exact_path(exact_rows: int, data: st.DataObject,
-                                            monkeypatch: pytest.MonkeyPatch) -> None:
+def test_output_ranges_equal_the_exact_path(
+    exact_rows: int, data: st.DataObject, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """Many boxes at once, each answered as the region-by-region path answers it (also
     with the numpy-tanh preselection forced on every tanh_affine output: exact_rows 0)."""
     monkeypatch.setattr(verify.ranges, "_EXACT_ROWS", exact_rows)
     policy = data.draw(continuous_policies(max_depth=data.draw(st.integers(1, 6))))
-    boxes = [b for b in data.draw(st.lists(open_boxes(policy), min_size=1, max_size=5))
-             if meets_domain(policy, b)]
+    boxes = [
+        b
+        for b in data.draw(st.lists(open_boxes(policy), min_size=1, max_size=5))
+        if meets_domain(policy, b)
+    ]
     got = output_ranges(policy, boxes)
     assert len(got) == len(boxes)
     for box, ranges in zip(boxes, got, strict=True):
@@ -182,11 +196,13 @@ def test_output_ranges_refuse_what_output_range_refuses() -> None:
 
 
 @pytest.mark.parametrize("chunk", [verify.robustness._CHUNK_ELEMENTS, 7])
-@settings(max_examples=120, deadline=None,
-          suppress_health_check=[HealthCheck.function_scoped_fixture])  # one setting per run
+@settings(
+    max_examples=120, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)  # one setting per run
 @given(data=st.data(), seed=st.integers(0, 2**32 - 1))
-def test_linf_batch_equals_the_exact_path(chunk: int, data: st.DataObject, seed: int,
-                                          monkeypatch: pytest.MonkeyPatch) -> None:
+def test_linf_batch_equals_the_exact_path(
+    chunk: int, data: st.DataObject, seed: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """One pass over the leaves for all points gives what the closed form over every
     (point, leaf) pair gave (also with tiny chunks: chunk 7)."""
     monkeypatch.setattr(verify.robustness, "_CHUNK_ELEMENTS", chunk)
@@ -202,8 +218,10 @@ def test_linf_batch_equals_the_exact_path(chunk: int, data: st.DataObject, seed:
     y = y[np.isfinite(y)]
     mid = float(np.median(y)) if len(y) else 0.0
     spread = data.draw(st.sampled_from([0.0, 0.1, 1.0, 5.0]))
-    allowed = (data.draw(st.sampled_from([None, mid - spread])),
-               data.draw(st.sampled_from([None, mid + spread])))
+    allowed = (
+        data.draw(st.sampled_from([None, mid - spread])),
+        data.draw(st.sampled_from([None, mid + spread])),
+    )
     features = None
     if data.draw(st.booleans()):
         features = [n for n in policy.input_names if data.draw(st.booleans())]
@@ -217,9 +235,14 @@ def test_linf_batch_equals_the_exact_path(chunk: int, data: st.DataObject, seed:
     for g, w in zip(got, want, strict=True):
         assert bits(g.radius) == bits(w.radius), (g, w)
         assert (None if g.witness is None else [bits(v) for v in g.witness]) == (
-            None if w.witness is None else [bits(v) for v in w.witness]), (g, w)
-        assert (g.leaf, bits(g.value), g.norm, g.method) == (w.leaf, bits(w.value), w.norm,
-                                                             w.method)
+            None if w.witness is None else [bits(v) for v in w.witness]
+        ), (g, w)
+        assert (g.leaf, bits(g.value), g.norm, g.method) == (
+            w.leaf,
+            bits(w.value),
+            w.norm,
+            w.method,
+        )
 
 
 # ---------------------------------------------------------------------------------------
@@ -232,16 +255,25 @@ def test_few_rows_are_evaluated_as_in_a_large_batch(policy: Policy, seed: int) -
     """Up to ``_FEW`` rows take a scalar path: bit for bit the numpy path's results (NaN
     inputs and infinities included)."""
     X = probes(policy, seed, count=40)
-    X = np.concatenate([X, np.full((1, X.shape[1]), np.nan),
-                        np.full((1, X.shape[1]), np.inf), np.full((1, X.shape[1]), -np.inf)])
+    X = np.concatenate(
+        [
+            X,
+            np.full((1, X.shape[1]), np.nan),
+            np.full((1, X.shape[1]), np.inf),
+            np.full((1, X.shape[1]), -np.inf),
+        ]
+    )
     assert len(X) > _FEW
     for raw in (False, True):
         whole = evaluate(policy, X, raw=raw)
-        parts = np.concatenate([evaluate(policy, X[k:k + 3], raw=raw)
-                                for k in range(0, len(X), 3)])
+        parts = np.concatenate(
+            [evaluate(policy, X[k : k + 3], raw=raw) for k in range(0, len(X), 3)]
+        )
         assert same_array(np.asarray(parts), np.asarray(whole))
-    assert np.array_equal(np.concatenate([leaf_index(policy, X[k:k + 5])
-                                          for k in range(0, len(X), 5)]), leaf_index(policy, X))
+    assert np.array_equal(
+        np.concatenate([leaf_index(policy, X[k : k + 5]) for k in range(0, len(X), 5)]),
+        leaf_index(policy, X),
+    )
 
 
 # ---------------------------------------------------------------------------------------
@@ -261,15 +293,23 @@ def test_unit_scales_by_hand_equal_input_units() -> None:
         b = min_perturbation_batch(p, X, "y", allowed, scale=ones)
         for u, v in zip(a, b, strict=True):
             assert (bits(u.radius), u.witness, u.leaf, bits(u.value)) == (
-                bits(v.radius), v.witness, v.leaf, bits(v.value))
+                bits(v.radius),
+                v.witness,
+                v.leaf,
+                bits(v.value),
+            )
             assert (u.scale, v.scale) == ("units", "custom")
 
 
 def test_domain_scale_refuses_unbounded_inputs() -> None:
     from icct.ir import ConstantLeaf, Input, Output
 
-    p = Policy("p", [Input("a", low=0.0, high=1.0), Input("b", low=0.0)], [Output("y")],
-               [Split(0, "<=", 0.5, 1, 2), ConstantLeaf((0.0,)), ConstantLeaf((1.0,))])
+    p = Policy(
+        "p",
+        [Input("a", low=0.0, high=1.0), Input("b", low=0.0)],
+        [Output("y")],
+        [Split(0, "<=", 0.5, 1, 2), ConstantLeaf((0.0,)), ConstantLeaf((1.0,))],
+    )
     with pytest.raises(IRError, match="'b' is unbounded above"):
         min_perturbation(p, [0.2, 0.0], "y", (None, 0.5), scale="domain")
     # only inputs that may move need a width

@@ -41,17 +41,26 @@ from verify import check, loads_properties
 from verify.check import LP_METHOD
 from verify.lp import LP, maximize, slack_lp, upper_bound
 
-SETTINGS = settings(max_examples=80, deadline=None,
-                    suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+SETTINGS = settings(
+    max_examples=80,
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much],
+)
 
 # ---------------------------------------------------------------------------- verify.lp
 
-NUMBERS = st.one_of(st.floats(-10, 10, allow_nan=False, allow_subnormal=False),
-                    st.sampled_from([0.0, 1.0, -1.0, 0.1, 1e-9, 3.0000000000000004, 1e8]))
+NUMBERS = st.one_of(
+    st.floats(-10, 10, allow_nan=False, allow_subnormal=False),
+    st.sampled_from([0.0, 1.0, -1.0, 0.1, 1e-9, 3.0000000000000004, 1e8]),
+)
 # HiGHS drops matrix entries below 1e-9 and scales badly across 1e17: bounds stay rigorous
 # there (tested with NUMBERS) but are tight only on well-scaled data.
-TAME = st.one_of(st.just(0.0), st.floats(0.01, 10), st.floats(-10, -0.01),
-                 st.sampled_from([1.0, -1.0, 0.1, 3.0000000000000004]))
+TAME = st.one_of(
+    st.just(0.0),
+    st.floats(0.01, 10),
+    st.floats(-10, -0.01),
+    st.sampled_from([1.0, -1.0, 0.1, 3.0000000000000004]),
+)
 
 
 @st.composite
@@ -118,12 +127,12 @@ def test_slack_lp_proves_only_empty_polytopes(lp: LP) -> None:
 
 
 def test_bound_overflow_is_no_claim() -> None:
-    lp = LP(np.array([1e300]), np.zeros((0, 1)), np.zeros(0), np.array([-1e300]),
-            np.array([1e300]))
+    lp = LP(np.array([1e300]), np.zeros((0, 1)), np.zeros(0), np.array([-1e300]), np.array([1e300]))
     assert upper_bound(lp, np.zeros(0)) == float("inf")
 
 
 # ---------------------------------------------------------------------------- properties
+
 
 def test_lp_agrees_with_z3_and_dense_sampling() -> None:
     """Non-box linear properties on generated policies, many on purpose at a boundary: the
@@ -193,25 +202,42 @@ def test_lp_equals_the_exact_box_method_on_box_properties() -> None:
     assert tally["violated"] > 20 and tally["proved"] > 20, tally
 
 
-def dense_tree(depth: int, n: int = 6, seed: int = 0,
-               transform: Transform | None = None) -> Policy:
+def dense_tree(depth: int, n: int = 6, seed: int = 0, transform: Transform | None = None) -> Policy:
     """A complete tree of the given depth, dense linear leaves over n inputs in [-1, 1]."""
     rng = np.random.default_rng(seed)
-    nodes: list[object] = [Split(int(rng.integers(n)), "<=",
-                                 round(float(rng.uniform(-0.8, 0.8)), 3), 2 * i + 1, 2 * i + 2)
-                           for i in range(2**depth - 1)]
-    nodes += [LinearLeaf((LinearOutput(round(float(rng.uniform(-1, 1)), 3), tuple(
-        Term(f, round(float(rng.uniform(-2, 2)), 3)) for f in range(n))),))
-        for _ in range(2**depth)]
-    return Policy(name="dense", inputs=tuple(Input(f"x{i}", low=-1.0, high=1.0)
-                                             for i in range(n)),
-                  outputs=(Output("y0", transform=transform or Transform()),),
-                  nodes=tuple(nodes))  # type: ignore[arg-type]
+    nodes: list[object] = [
+        Split(
+            int(rng.integers(n)),
+            "<=",
+            round(float(rng.uniform(-0.8, 0.8)), 3),
+            2 * i + 1,
+            2 * i + 2,
+        )
+        for i in range(2**depth - 1)
+    ]
+    nodes += [
+        LinearLeaf(
+            (
+                LinearOutput(
+                    round(float(rng.uniform(-1, 1)), 3),
+                    tuple(Term(f, round(float(rng.uniform(-2, 2)), 3)) for f in range(n)),
+                ),
+            )
+        )
+        for _ in range(2**depth)
+    ]
+    return Policy(
+        name="dense",
+        inputs=tuple(Input(f"x{i}", low=-1.0, high=1.0) for i in range(n)),
+        outputs=(Output("y0", transform=transform or Transform()),),
+        nodes=tuple(nodes),
+    )  # type: ignore[arg-type]
 
 
 def oracle(policy: Policy, s: float, t: float) -> float:
     """max y0 over x0 + x1 <= s, x2 - x3 >= t by a plain per-leaf linprog (no rigour)."""
     from icct.ir import leaf_boxes
+
     best = -np.inf
     n = len(policy.inputs)
     A = np.zeros((2, n))
@@ -240,16 +266,43 @@ def test_dense_tree_non_box_property_matches_an_independent_lp(transform: Transf
     top = oracle(policy.replace(outputs=(Output("y0"),)), s, t)
     for c in np.linspace(top - 3, top + 1, 9):
         c = round(float(c), 4)
-        expected = "violated" if min(max(top, -2.0), 2.5) > c + 1e-6 else "proved" \
-            if transform.kind == "identity" and top < c - 1e-6 else None
+        expected = (
+            "violated"
+            if min(max(top, -2.0), 2.5) > c + 1e-6
+            else "proved"
+            if transform.kind == "identity" and top < c - 1e-6
+            else None
+        )
         if transform.kind == "clip":
             clipped = min(max(top, -2.0), 2.5)
-            expected = "violated" if clipped > c + 1e-6 else "proved" if clipped < c - 1e-6 \
-                else None
-        ps = loads_properties(policy, toml_file([("p", All((
-            Cmp(Lin((("x0", Fraction(1)), ("x1", Fraction(1)))), "<=", num(Fraction(s))),
-            Cmp(Lin((("x2", Fraction(1)), ("x3", Fraction(-1)))), ">=", num(Fraction(t))))),
-            Cmp(var("y0"), "<=", num(Fraction(c))))]))
+            expected = (
+                "violated" if clipped > c + 1e-6 else "proved" if clipped < c - 1e-6 else None
+            )
+        ps = loads_properties(
+            policy,
+            toml_file(
+                [
+                    (
+                        "p",
+                        All(
+                            (
+                                Cmp(
+                                    Lin((("x0", Fraction(1)), ("x1", Fraction(1)))),
+                                    "<=",
+                                    num(Fraction(s)),
+                                ),
+                                Cmp(
+                                    Lin((("x2", Fraction(1)), ("x3", Fraction(-1)))),
+                                    ">=",
+                                    num(Fraction(t)),
+                                ),
+                            )
+                        ),
+                        Cmp(var("y0"), "<=", num(Fraction(c))),
+                    )
+                ]
+            ),
+        )
         (r,) = check(policy, ps)
         assert r.method == LP_METHOD and r.status != "unknown", r
         if expected is not None:
@@ -262,6 +315,7 @@ def test_dense_tree_non_box_property_matches_an_independent_lp(transform: Transf
 def test_shipped_example_properties_by_lp_agree_with_z3() -> None:
     policy = load_policy(EXAMPLES / "inverted_pendulum.json")
     from verify import load_properties
+
     ps = load_properties(policy, EXAMPLES / "inverted_pendulum.props.toml")
     by_lp = check(policy, ps, method="lp")
     by_smt = check(policy, ps, method="smt")
@@ -270,42 +324,53 @@ def test_shipped_example_properties_by_lp_agree_with_z3() -> None:
 
 
 def _ramp(right: LinearLeaf) -> Policy:
-    return Policy(name="ramp", inputs=(Input("a", low=0.0, high=1.0),
-                                       Input("b", low=-1.0, high=1.0)),
-                  outputs=(Output("y"),),
-                  nodes=(Split(0, "<=", 0.5, 1, 2),
-                         LinearLeaf((LinearOutput(0.0, (Term(0, 2.0),)),)), right))
+    return Policy(
+        name="ramp",
+        inputs=(Input("a", low=0.0, high=1.0), Input("b", low=-1.0, high=1.0)),
+        outputs=(Output("y"),),
+        nodes=(Split(0, "<=", 0.5, 1, 2), LinearLeaf((LinearOutput(0.0, (Term(0, 2.0),)),)), right),
+    )
 
 
-@pytest.mark.parametrize(("right", "assume", "guarantee", "status"), [
-    # y = 2a on a <= 0.5; beyond: y = 1 + b (linear) or y = 2 (constant)
-    ("linear", "a + b <= 3", "y <= 2", "proved"),  # max exactly 2 at the vertex (1, 1)
-    ("linear", "a + b <= 3", "y < 2", "violated"),
-    ("constant", "a + b >= 2", "y < 2", "violated"),  # the assumption is the point (1, 1)
-    ("constant", "a + b >= 2", "y <= 2", "proved"),
-    ("constant", "a + b > 2", "y <= 0", "proved"),  # vacuous
-    ("constant", "a - b >= 1.5 and a <= 0.5", "y < 1", "violated"),
-])
-def test_knife_edges_are_decided_exactly(right: str, assume: str, guarantee: str,
-                                         status: str) -> None:
+@pytest.mark.parametrize(
+    ("right", "assume", "guarantee", "status"),
+    [
+        # y = 2a on a <= 0.5; beyond: y = 1 + b (linear) or y = 2 (constant)
+        ("linear", "a + b <= 3", "y <= 2", "proved"),  # max exactly 2 at the vertex (1, 1)
+        ("linear", "a + b <= 3", "y < 2", "violated"),
+        ("constant", "a + b >= 2", "y < 2", "violated"),  # the assumption is the point (1, 1)
+        ("constant", "a + b >= 2", "y <= 2", "proved"),
+        ("constant", "a + b > 2", "y <= 0", "proved"),  # vacuous
+        ("constant", "a - b >= 1.5 and a <= 0.5", "y < 1", "violated"),
+    ],
+)
+def test_knife_edges_are_decided_exactly(
+    right: str, assume: str, guarantee: str, status: str
+) -> None:
     """Bounds exactly at an attained extreme: the vertex or exact-rational stage decides."""
-    leaf = LinearLeaf((LinearOutput(1.0, (Term(1, 1.0),)),)) if right == "linear" else \
-        LinearLeaf((LinearOutput(2.0, ()),))
+    leaf = (
+        LinearLeaf((LinearOutput(1.0, (Term(1, 1.0),)),))
+        if right == "linear"
+        else LinearLeaf((LinearOutput(2.0, ()),))
+    )
     policy = _ramp(leaf)
-    ps = loads_properties(policy, f'[[property]]\nname = "k"\nassume = "{assume}"\n'
-                                  f'guarantee = "{guarantee}"\n')
+    ps = loads_properties(
+        policy, f'[[property]]\nname = "k"\nassume = "{assume}"\nguarantee = "{guarantee}"\n'
+    )
     (r,) = check(policy, ps, method="lp")
     assert r.status == status, r
 
 
 def test_vacuous_linear_assumption_is_marked() -> None:
     policy = dense_tree(3, n=4)
-    ps = loads_properties(policy, '[[property]]\nname = "v"\nassume = "x0 + x1 >= 2.5"\n'
-                                  'guarantee = "y0 <= -100"\n')
+    ps = loads_properties(
+        policy, '[[property]]\nname = "v"\nassume = "x0 + x1 >= 2.5"\nguarantee = "y0 <= -100"\n'
+    )
     (r,) = check(policy, ps, method="lp")
     assert r.status == "proved" and r.vacuous and "vacuous" in (r.reason or "")
-    ps = loads_properties(policy, '[[property]]\nname = "v"\nassume = "x0 + x1 >= 1.5"\n'
-                                  'guarantee = "y0 <= 100"\n')
+    ps = loads_properties(
+        policy, '[[property]]\nname = "v"\nassume = "x0 + x1 >= 1.5"\nguarantee = "y0 <= 100"\n'
+    )
     (r,) = check(policy, ps, method="lp")
     assert r.status == "proved" and not r.vacuous
 
@@ -315,8 +380,12 @@ def test_proved_results_hold_on_dense_samples_of_a_big_tree() -> None:
     region = region_of(policy, None)
     rng = np.random.default_rng(1)
     X = dense_samples(policy, region, rng, count=20000)
-    assume = All((Cmp(Lin((("x0", Fraction(1)), ("x1", Fraction(1)))), "<=", num(0)),
-                  Cmp(Lin((("x2", Fraction(1)), ("x3", Fraction(-1)))), ">=", num(0))))
+    assume = All(
+        (
+            Cmp(Lin((("x0", Fraction(1)), ("x1", Fraction(1)))), "<=", num(0)),
+            Cmp(Lin((("x2", Fraction(1)), ("x3", Fraction(-1)))), ">=", num(0)),
+        )
+    )
     for c in (Fraction(5), Fraction(6), Fraction(7), Fraction(8)):
         g = Cmp(var("y0"), "<=", num(c))
         (r,) = check(policy, loads_properties(policy, toml_file([("p", assume, g)])))
@@ -335,11 +404,15 @@ def test_z3_retry_slack_follows_the_numbers_that_matter(monkeypatch: pytest.Monk
     import verify.smt_properties as sp
     from icct.ir import ConstantLeaf
 
-    policy = Policy(name="s", inputs=(Input("x"),), outputs=(Output("y"),),
-                    nodes=(Split(0, "<=", 0.1, 1, 2), ConstantLeaf((5.0,)),
-                           ConstantLeaf((-5.0,))))
-    ps = loads_properties(policy, '[[property]]\nname = "n"\nassume = "x <= 0.1 and '
-                                  'x >= 0"\nguarantee = "y <= 0"\n')
+    policy = Policy(
+        name="s",
+        inputs=(Input("x"),),
+        outputs=(Output("y"),),
+        nodes=(Split(0, "<=", 0.1, 1, 2), ConstantLeaf((5.0,)), ConstantLeaf((-5.0,))),
+    )
+    ps = loads_properties(
+        policy, '[[property]]\nname = "n"\nassume = "x <= 0.1 and x >= 0"\nguarantee = "y <= 0"\n'
+    )
     calls: list[Fraction] = []
     real = sp.find_violation
 

@@ -20,11 +20,22 @@ from verify import PropertyError, PropertySet, load_properties, loads_properties
 from verify.expressions import And, Compare, Const, Linear
 
 POLICY = Policy(
-    "p", [Input("speed", "m/s", 0.0, 40.0), Input("gap", "m", 0.0, 100.0),
-          Input("lane offset", "m", -2.0, 2.0)],
-    [Output("accel")], [ConstantLeaf([0.0])])
-DISC = Policy("d", [Input("speed", "m/s", 0.0, 40.0)], [], [CategoricalLeaf([1.0, 0.0])],
-              actions=["brake", "keep"])
+    "p",
+    [
+        Input("speed", "m/s", 0.0, 40.0),
+        Input("gap", "m", 0.0, 100.0),
+        Input("lane offset", "m", -2.0, 2.0),
+    ],
+    [Output("accel")],
+    [ConstantLeaf([0.0])],
+)
+DISC = Policy(
+    "d",
+    [Input("speed", "m/s", 0.0, 40.0)],
+    [],
+    [CategoricalLeaf([1.0, 0.0])],
+    actions=["brake", "keep"],
+)
 
 VALID = """
 # a comment
@@ -62,6 +73,7 @@ def prop(body: str, name: str = "p1") -> str:
 
 # ---------------------------------------------------------------------------- valid
 
+
 def test_a_valid_file_loads_field_by_field() -> None:
     ps = loads(VALID)
     assert ps.source is None
@@ -71,9 +83,12 @@ def test_a_valid_file_loads_field_by_field() -> None:
     assert first.name == "gentle when close"
     assert first.assume_text == "gap <= 5 and speed >= 0"
     assert first.guarantee_text == "accel <= 1.5"
-    assert first.assume == And((
-        Compare(Linear(((("x", 1), Fraction(1)),), Fraction(-5)), "<="),
-        Compare(Linear(((("x", 0), Fraction(-1)),), Fraction(0)), "<=")))
+    assert first.assume == And(
+        (
+            Compare(Linear(((("x", 1), Fraction(1)),), Fraction(-5)), "<="),
+            Compare(Linear(((("x", 0), Fraction(-1)),), Fraction(0)), "<="),
+        )
+    )
     assert first.guarantee == Compare(Linear(((("y", 0), Fraction(1)),), Fraction(-3, 2)), "<=")
     assert first.timeout == 10.0 and isinstance(first.timeout, float)
     assert first.description == "decelerate gently"
@@ -108,8 +123,10 @@ def test_load_from_a_path_names_the_file(tmp_path: Path) -> None:
 
 
 def test_unicode_names_and_discrete_guarantees() -> None:
-    text = ('[[property]]\nname = "bremst früh ✓"\nassume = "speed >= 20"\n'
-            "guarantee = 'action == \"brake\" or prob(\"keep\") <= 0.1'\n")
+    text = (
+        '[[property]]\nname = "bremst früh ✓"\nassume = "speed >= 20"\n'
+        'guarantee = \'action == "brake" or prob("keep") <= 0.1\'\n'
+    )
     (p,) = loads(text, DISC).properties
     assert p.name == "bremst früh ✓"
     assert p.guarantee == parse(DISC, 'action == "brake" or prob("keep") <= 0.1')
@@ -130,20 +147,21 @@ BAD = [
     ("[domain]\nspeed = [0.0, 1.0]\n", ["no [[property]]"]),
     # unknown keys: named, with the property's position
     (prop('guarantee = "accel <= 1"\ngaurantee = "accel <= 2"'), ["gaurantee", "property 1"]),
-    (prop('guarantee = "accel <= 1"') + prop('guarantee = "accel <= 1"\nassumes = "speed >= 1"',
-                                             "p2"), ["assumes", "property 2"]),
+    (
+        prop('guarantee = "accel <= 1"')
+        + prop('guarantee = "accel <= 1"\nassumes = "speed >= 1"', "p2"),
+        ["assumes", "property 2"],
+    ),
     (prop('guarantee = "accel <= 1"\n[property.sub]\nx = 1'), ["sub"]),
     # names
     (prop('assume = "speed >= 1"'), ["'p1'", "guarantee"]),
-    (prop('guarantee = "accel <= 1"') + prop('guarantee = "accel <= 2"', "p1"),
-     ["'p1'", "twice"]),
+    (prop('guarantee = "accel <= 1"') + prop('guarantee = "accel <= 2"', "p1"), ["'p1'", "twice"]),
     ('[[property]]\nname = ""\nguarantee = "accel <= 1"', ["name"]),
     ('[[property]]\nname = "   "\nguarantee = "accel <= 1"', ["name"]),
     ('[[property]]\nname = 3\nguarantee = "accel <= 1"', ["name"]),
     ('[[property]]\nguarantee = "accel <= 1"', ["name"]),
     # [domain]
-    ("[domain]\nsped = [0.0, 1.0]\n" + prop('guarantee = "accel <= 1"'),
-     ["'sped'", "speed"]),
+    ("[domain]\nsped = [0.0, 1.0]\n" + prop('guarantee = "accel <= 1"'), ["'sped'", "speed"]),
     ("[domain]\naccel = [0.0, 1.0]\n" + prop('guarantee = "accel <= 1"'), ["'accel'"]),
     ("[domain]\nspeed = [1.0]\n" + prop('guarantee = "accel <= 1"'), ["speed", "[low, high]"]),
     ("[domain]\nspeed = [0.0, 1.0, 2.0]\n" + prop('guarantee = "accel <= 1"'), ["speed"]),
@@ -166,12 +184,16 @@ BAD = [
     (prop('assume = true\nguarantee = "accel <= 1"'), ["'p1'", "assume", "string"]),
     (prop('guarantee = "accel <= 1"\ndescription = 3'), ["'p1'", "description", "string"]),
     # timeouts
-    *[(prop(f'guarantee = "accel <= 1"\ntimeout = {t}'), ["'p1'", "timeout"])
-      for t in ("0", "-1", "0.0", '"10"', "true", "inf", "nan", "[]", "-inf")],
+    *[
+        (prop(f'guarantee = "accel <= 1"\ntimeout = {t}'), ["'p1'", "timeout"])
+        for t in ("0", "-1", "0.0", '"10"', "true", "inf", "nan", "[]", "-inf")
+    ],
     # expressions: the property, which expression, the column
     (prop('guarantee = "acel <= 1"'), ["'p1'", "guarantee", "'acel'", "'accel'", "column 1"]),
-    (prop('assume = "speed >= 1 and accel <= 2"\nguarantee = "accel <= 1"'),
-     ["'p1'", "assume", "accel", "column 16"]),
+    (
+        prop('assume = "speed >= 1 and accel <= 2"\nguarantee = "accel <= 1"'),
+        ["'p1'", "assume", "accel", "column 16"],
+    ),
     (prop('guarantee = "accel * speed <= 1"'), ["'p1'", "non-linear", "column"]),
     (prop('guarantee = "__import__(\\"os\\")"'), ["'p1'", "__import__"]),
     (prop('guarantee = ""'), ["'p1'", "empty"]),
@@ -195,8 +217,7 @@ def test_discrete_assumptions_may_not_mention_the_action() -> None:
 
 def test_not_utf8_and_unreadable_files(tmp_path: Path) -> None:
     path = tmp_path / "latin1.toml"
-    path.write_bytes(prop('description = "café"\nguarantee = "accel <= 1"')
-                     .encode("latin-1"))
+    path.write_bytes(prop('description = "café"\nguarantee = "accel <= 1"').encode("latin-1"))
     with pytest.raises(PropertyError, match="UTF-8") as info:
         load_properties(POLICY, path)
     assert str(path) in str(info.value)
@@ -212,10 +233,13 @@ def test_not_utf8_and_unreadable_files(tmp_path: Path) -> None:
 # ---------------------------------------------------------------------------- random files
 
 NAMES = st.text(min_size=1, max_size=12).filter(lambda s: s.strip())
-ASSUMES = ["true", "speed >= 1", "0 <= gap <= 5 and `lane offset` < 0",
-           "speed + 2 * gap <= 30 or not speed > 3"]
-GUARANTEES = ["accel <= 1.5", "-3 <= accel <= 3", "accel - speed >= 0 or gap > 5",
-              "not accel == 0"]
+ASSUMES = [
+    "true",
+    "speed >= 1",
+    "0 <= gap <= 5 and `lane offset` < 0",
+    "speed + 2 * gap <= 30 or not speed > 3",
+]
+GUARANTEES = ["accel <= 1.5", "-3 <= accel <= 3", "accel - speed >= 0 or gap > 5", "not accel == 0"]
 INPUTS = ["speed", "gap", "lane offset"]
 
 
@@ -230,8 +254,15 @@ def toml_value(v: Any) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, float):
-        return "nan" if math.isnan(v) else "inf" if v == math.inf else \
-            "-inf" if v == -math.inf else repr(v)
+        return (
+            "nan"
+            if math.isnan(v)
+            else "inf"
+            if v == math.inf
+            else "-inf"
+            if v == -math.inf
+            else repr(v)
+        )
     if isinstance(v, list):
         return "[" + ", ".join(toml_value(x) for x in v) + "]"
     return repr(v)
@@ -275,9 +306,10 @@ def models(draw: st.DrawFn) -> dict[str, Any]:
 
 
 def assert_matches(ps: PropertySet, model: dict[str, Any]) -> None:
-    want_domain = {k: (None if v[0] == -math.inf else float(v[0]),
-                       None if v[1] == math.inf else float(v[1]))
-                   for k, v in (model["domain"] or {}).items()}
+    want_domain = {
+        k: (None if v[0] == -math.inf else float(v[0]), None if v[1] == math.inf else float(v[1]))
+        for k, v in (model["domain"] or {}).items()
+    }
     assert ps.domain == want_domain
     assert len(ps.properties) == len(model["properties"])
     for got, p in zip(ps.properties, model["properties"], strict=True):
@@ -290,16 +322,31 @@ def assert_matches(ps: PropertySet, model: dict[str, Any]) -> None:
         assert got.description == p.get("description")
 
 
-MUTATIONS = ["none", "drop guarantee", "duplicate name", "unknown key", "bad timeout",
-             "non-string guarantee", "empty name", "unknown input", "low > high", "bad shape",
-             "nan bound", "unknown top", "bad expression", "output in assume", "truncate",
-             "insert char"]
+MUTATIONS = [
+    "none",
+    "drop guarantee",
+    "duplicate name",
+    "unknown key",
+    "bad timeout",
+    "non-string guarantee",
+    "empty name",
+    "unknown input",
+    "low > high",
+    "bad shape",
+    "nan bound",
+    "unknown top",
+    "bad expression",
+    "output in assume",
+    "truncate",
+    "insert char",
+]
 
 
 @settings(max_examples=300, deadline=None)
 @given(models(), st.sampled_from(MUTATIONS), st.data())
-def test_random_files_with_mutations(model: dict[str, Any], mutation: str,
-                                     data: st.DataObject) -> None:
+def test_random_files_with_mutations(
+    model: dict[str, Any], mutation: str, data: st.DataObject
+) -> None:
     props = model["properties"]
     k = data.draw(st.integers(0, len(props) - 1))
     target = props[k]
@@ -316,8 +363,9 @@ def test_random_files_with_mutations(model: dict[str, Any], mutation: str,
         target[key] = "x"
         words = [key]
     elif mutation == "bad timeout":
-        target["timeout"] = data.draw(st.sampled_from([0, -1, 0.0, -0.5, "10", True,
-                                                       math.inf, math.nan, [1]]))
+        target["timeout"] = data.draw(
+            st.sampled_from([0, -1, 0.0, -0.5, "10", True, math.inf, math.nan, [1]])
+        )
         words = ["timeout"]
     elif mutation == "non-string guarantee":
         target["guarantee"] = data.draw(st.sampled_from([1, 2.5, True, ["accel <= 1"]]))
@@ -335,8 +383,9 @@ def test_random_files_with_mutations(model: dict[str, Any], mutation: str,
         elif mutation == "low > high":
             dom[name] = [1.0, data.draw(st.floats(-10, 0.999))]
         elif mutation == "bad shape":
-            dom[name] = data.draw(st.sampled_from([[1.0], [0.0, 1.0, 2.0], 1.0, "0:1",
-                                                   [True, 1.0], ["0", "1"], []]))
+            dom[name] = data.draw(
+                st.sampled_from([[1.0], [0.0, 1.0, 2.0], 1.0, "0:1", [True, 1.0], ["0", "1"], []])
+            )
         else:
             dom[name] = data.draw(st.sampled_from([[math.nan, 1.0], [0.0, math.nan]]))
         words = [name, "[domain]"]
@@ -346,10 +395,18 @@ def test_random_files_with_mutations(model: dict[str, Any], mutation: str,
         model["top"] = {key: 1}
         words = [key]
     elif mutation == "bad expression":
-        text, word = data.draw(st.sampled_from([
-            ("accel ** 2 <= 1", "**"), ("acel <= 1", "acel"), ("open('f')", "open"),
-            ("speed * gap <= 1", "non-linear"), ("accel <= 1 and", "column"),
-            ("accel.real <= 1", "attribute")]))
+        text, word = data.draw(
+            st.sampled_from(
+                [
+                    ("accel ** 2 <= 1", "**"),
+                    ("acel <= 1", "acel"),
+                    ("open('f')", "open"),
+                    ("speed * gap <= 1", "non-linear"),
+                    ("accel <= 1 and", "column"),
+                    ("accel.real <= 1", "attribute"),
+                ]
+            )
+        )
         target["guarantee"] = text
         words = [word, "guarantee"]
     elif mutation == "output in assume":
@@ -357,7 +414,7 @@ def test_random_files_with_mutations(model: dict[str, Any], mutation: str,
         words = ["assume", "accel"]
     text = render_file(model)
     if mutation == "truncate":
-        text = text[:data.draw(st.integers(0, len(text)))]
+        text = text[: data.draw(st.integers(0, len(text)))]
     elif mutation == "insert char":
         at = data.draw(st.integers(0, len(text)))
         text = text[:at] + data.draw(st.characters(codec="utf-8")) + text[at:]
@@ -371,8 +428,11 @@ def test_random_files_with_mutations(model: dict[str, Any], mutation: str,
         for word in words:
             assert word in message, message
         if names_property and words:
-            assert repr(target["name"]) in message or f"property {k + 1}" in message \
-                or re.search(r"property \d+", message), message
+            assert (
+                repr(target["name"]) in message
+                or f"property {k + 1}" in message
+                or re.search(r"property \d+", message)
+            ), message
         return
     assert mutation in ("none", "truncate", "insert char"), f"{mutation} was accepted"
     assert ps.source == "f.toml"
@@ -382,8 +442,9 @@ def test_random_files_with_mutations(model: dict[str, Any], mutation: str,
 
 @settings(max_examples=50, deadline=None)
 @given(models(), st.data())
-def test_files_with_invalid_utf8_bytes(tmp_path_factory: Any, model: dict[str, Any],
-                                       data: st.DataObject) -> None:
+def test_files_with_invalid_utf8_bytes(
+    tmp_path_factory: Any, model: dict[str, Any], data: st.DataObject
+) -> None:
     raw = render_file(model).encode("utf-8")
     at = data.draw(st.integers(0, len(raw)))
     bad = data.draw(st.sampled_from([b"\xff", b"\xc3", b"\xe2\x82", b"\xed\xa0\x80", b"\x80"]))

@@ -165,12 +165,12 @@ def z3_extremes(policy: Policy, j: int) -> tuple[Fraction, Fraction]:
                 constraints.append(z3.Or(cond, x >= z3_real(math.nextafter(t, math.inf))))
             else:
                 cond = x < z3_real(t)
-                constraints.append(z3.Or(x <= z3_real(math.nextafter(t, -math.inf)),
-                                         x >= z3_real(t)))
+                constraints.append(
+                    z3.Or(x <= z3_real(math.nextafter(t, -math.inf)), x >= z3_real(t))
+                )
             return z3.If(cond, expr(node.true), expr(node.false))
         bias, coef = leaf_affine(policy, k, j)
-        return z3.Sum([z3_real(bias)] + [z3_real(c) * xs[i] for i, c in enumerate(coef)
-                                          if c != 0])
+        return z3.Sum([z3_real(bias)] + [z3_real(c) * xs[i] for i, c in enumerate(coef) if c != 0])
 
     tree = expr(0)
     found = []
@@ -243,8 +243,9 @@ def test_reachable_actions_are_the_argmax_of_the_reachable_leaves(data: st.DataO
 # dtai-veritas on scikit-learn trees
 
 
-def veritas_bounds(at: object, box: dict[int, tuple[float | None, float | None]]
-                   ) -> tuple[float, float, float, float]:
+def veritas_bounds(
+    at: object, box: dict[int, tuple[float | None, float | None]]
+) -> tuple[float, float, float, float]:
     """(min, max) by veritas's best-first search, and (min, max) of the leaf values of
     its tree pruned to the box. ``box`` holds closed float64 intervals, converted to
     veritas's half-open [lo, hi) reals as [lo, nextafter(hi, inf)): with double thresholds
@@ -313,8 +314,10 @@ def test_output_range_equals_veritas_on_sklearn_trees(seed: int, n: int, depth: 
         for f in range(n):
             if rng.random() < 0.7:
                 lo, hi = sorted(rng.choice(ends[f], 2))
-                box[f] = (None if rng.random() < 0.15 else float(lo),
-                          None if rng.random() < 0.15 else float(hi))
+                box[f] = (
+                    None if rng.random() < 0.15 else float(lo),
+                    None if rng.random() < 0.15 else float(hi),
+                )
         boxes.append(box)
     for box in boxes:
         ours = output_range(policy, {f"x{f}": b for f, b in box.items()})[0]
@@ -333,11 +336,15 @@ def test_output_range_equals_veritas_on_sklearn_trees(seed: int, n: int, depth: 
 # Edge cases
 
 
-def one_input(op: str, leaf_true: object, leaf_false: object,
-              transform: Transform | None = None) -> Policy:
-    return Policy("p", [Input("x", low=0.0, high=2.0)],
-                  [Output("y", transform=transform or Transform())],
-                  [Split(0, op, 1.0, 1, 2), leaf_true, leaf_false])
+def one_input(
+    op: str, leaf_true: object, leaf_false: object, transform: Transform | None = None
+) -> Policy:
+    return Policy(
+        "p",
+        [Input("x", low=0.0, high=2.0)],
+        [Output("y", transform=transform or Transform())],
+        [Split(0, op, 1.0, 1, 2), leaf_true, leaf_false],
+    )
 
 
 def linear(bias: float, coef: float) -> LinearLeaf:
@@ -350,7 +357,11 @@ def test_strict_split_open_end_attains_the_max() -> None:
     (r,) = output_range(one_input("<", linear(0.0, 1.0), linear(0.0, -1.0)))
     below_one = math.nextafter(1.0, 0.0)
     assert (r.max.value, r.max.witness, r.max.leaf, r.max.open_end) == (
-        below_one, (below_one,), 1, True)
+        below_one,
+        (below_one,),
+        1,
+        True,
+    )
     assert (r.min.value, r.min.witness, r.min.leaf, r.min.open_end) == (-2.0, (2.0,), 2, False)
 
 
@@ -362,15 +373,20 @@ def test_closed_split_end_is_attained() -> None:
     p = one_input("<=", ConstantLeaf((-5.0,)), linear(0.0, -1.0))
     (r,) = output_range(p)
     assert (r.max.value, r.max.witness, r.max.leaf, r.max.open_end) == (
-        -above_one, (above_one,), 2, True)
+        -above_one,
+        (above_one,),
+        2,
+        True,
+    )
 
 
 def test_transforms_map_the_leaf_extremes() -> None:
     p = one_input("<=", linear(0.0, 3.0), ConstantLeaf((-4.0,)), Transform("clip", -1.0, 2.5))
     (r,) = output_range(p)
     assert (r.min.value, r.max.value) == (-1.0, 2.5)
-    p = one_input("<=", linear(0.0, 3.0), ConstantLeaf((-4.0,)),
-                  Transform("tanh_affine", -1.0, 1.0))
+    p = one_input(
+        "<=", linear(0.0, 3.0), ConstantLeaf((-4.0,)), Transform("tanh_affine", -1.0, 1.0)
+    )
     (r,) = output_range(p)
     assert r.max.value == -1.0 + (0.5 * (math.tanh(3.0) + 1.0)) * 2.0
     assert r.min.value == -1.0 + (0.5 * (math.tanh(-4.0) + 1.0)) * 2.0
@@ -387,8 +403,13 @@ def test_box_that_misses_the_domain_is_an_error() -> None:
 
 
 def test_discrete_policy_is_an_error() -> None:
-    p = Policy("d", [Input("x", low=0.0, high=1.0)], [],
-               [CategoricalLeaf((0.25, 0.75))], actions=["a", "b"])
+    p = Policy(
+        "d",
+        [Input("x", low=0.0, high=1.0)],
+        [],
+        [CategoricalLeaf((0.25, 0.75))],
+        actions=["a", "b"],
+    )
     with pytest.raises(IRError):
         output_range(p)
     assert [a.action for a in reachable_actions(p)] == ["b"]
@@ -400,8 +421,12 @@ def test_nan_anywhere_in_the_region_is_reported() -> None:
     """y = 2a − 2b on an unbounded domain: at a = b = DBL_MAX the controller computes
     inf − inf = NaN, a deployed output inside the domain. The bounds' own rule is "NaN wins"
     (verify.ranges: the deployed output is NaN there), so neither bound may be a number."""
-    p = Policy("p", [Input("a"), Input("b")], [Output("y")],
-               [LinearLeaf((LinearOutput(0.0, (Term(0, 2.0), Term(1, -2.0))),))])
+    p = Policy(
+        "p",
+        [Input("a"), Input("b")],
+        [Output("y")],
+        [LinearLeaf((LinearOutput(0.0, (Term(0, 2.0), Term(1, -2.0))),))],
+    )
     assert math.isnan(evaluate(p, [DBL_MAX, DBL_MAX])[0])
     (r,) = output_range(p)
     assert math.isnan(r.max.value) and math.isnan(r.min.value), r

@@ -40,8 +40,27 @@ _U = Fraction(1, 2**53)
 _TINY = Fraction(1, 2**1074)
 MARGIN = Fraction(1, 10**6)  # a violation by this much survives float64 replay
 _TANH_PAD = Fraction(1, 10**12)  # assumed bound on |math.tanh - tanh|, and slope rounding
-_BREAKS = (0.0, 0.125, 0.25, 0.375, 0.5, 0.625, 0.75, 0.875, 1.0, 1.25, 1.5, 1.75, 2.0,
-           2.5, 3.0, 4.0, 5.0, 7.0, 10.0)
+_BREAKS = (
+    0.0,
+    0.125,
+    0.25,
+    0.375,
+    0.5,
+    0.625,
+    0.75,
+    0.875,
+    1.0,
+    1.25,
+    1.5,
+    1.75,
+    2.0,
+    2.5,
+    3.0,
+    4.0,
+    5.0,
+    7.0,
+    10.0,
+)
 
 
 def _deployed(enc: Encoding, j: int, u_range: tuple[float, float] | None) -> z3.ArithRef:
@@ -70,13 +89,15 @@ def _tanh(u: z3.ArithRef, w: z3.ArithRef, u_range: tuple[float, float] | None) -
             continue
         if math.isinf(a):  # (-inf, b], convex: below tanh(b), above the tangent at b
             tb, sb = real(math.tanh(b)), real(1 - math.tanh(b) ** 2)
-            cases.append(z3.And(u <= real(b), w <= tb + pad, w >= -1,
-                                w >= tb + sb * (u - real(b)) - pad))
+            cases.append(
+                z3.And(u <= real(b), w <= tb + pad, w >= -1, w >= tb + sb * (u - real(b)) - pad)
+            )
             continue
         if math.isinf(b):
             ta, sa = real(math.tanh(a)), real(1 - math.tanh(a) ** 2)
-            cases.append(z3.And(u >= real(a), w >= ta - pad, w <= 1,
-                                w <= ta + sa * (u - real(a)) + pad))
+            cases.append(
+                z3.And(u >= real(a), w >= ta - pad, w <= 1, w <= ta + sa * (u - real(a)) + pad)
+            )
             continue
         fa, fb = math.tanh(a), math.tanh(b)
         ra, rb = real(a), real(b)
@@ -85,10 +106,16 @@ def _tanh(u: z3.ArithRef, w: z3.ArithRef, u_range: tuple[float, float] | None) -
         tangents = [real(f) + real(1 - f * f) * (u - r) for f, r in ((fa, ra), (fb, rb))]
         line = real(fa) + real(chord) * (u - ra)
         sp = side * pad
-        cases.append(z3.And(
-            u >= ra, u <= rb, w >= real(fa) - pad, w <= real(fb) + pad,
-            *[(w <= t + sp) if side > 0 else (w >= t + sp) for t in tangents],
-            (w >= line - sp) if side > 0 else (w <= line - sp)))
+        cases.append(
+            z3.And(
+                u >= ra,
+                u <= rb,
+                w >= real(fa) - pad,
+                w <= real(fb) + pad,
+                *[(w <= t + sp) if side > 0 else (w >= t + sp) for t in tangents],
+                (w >= line - sp) if side > 0 else (w <= line - sp),
+            )
+        )
     return z3.Or(cases)
 
 
@@ -138,14 +165,27 @@ def _outside_domain(policy: Policy, z: Sequence[z3.ArithRef], margin: Fraction) 
 
 def _method(policy: Policy) -> str:
     kinds = {o.transform.kind for o in policy.outputs}
-    tail = ("; tanh_affine enclosed by chords/tangents: a violation may be spurious"
-            if "tanh_affine" in kinds else "; transforms exact")
-    return ("bmc: z3 linear real arithmetic, exact rational plant, float64 controller "
-            "(observations rounded, leaf rounding bounded)" + tail)
+    tail = (
+        "; tanh_affine enclosed by chords/tangents: a violation may be spurious"
+        if "tanh_affine" in kinds
+        else "; transforms exact"
+    )
+    return (
+        "bmc: z3 linear real arithmetic, exact rational plant, float64 controller "
+        "(observations rounded, leaf rounding bounded)" + tail
+    )
 
 
-def bmc(policy: Policy, plant: Plant, init: tuple[np.ndarray, np.ndarray], safe: Formula,
-        horizon: int, *, timeout: float = 60.0, prune: bool = True) -> ClosedLoopResult:
+def bmc(
+    policy: Policy,
+    plant: Plant,
+    init: tuple[np.ndarray, np.ndarray],
+    safe: Formula,
+    horizon: int,
+    *,
+    timeout: float = 60.0,
+    prune: bool = True,
+) -> ClosedLoopResult:
     """Bounded model checking of ``safe`` for ``horizon`` steps from the box ``init``
     (plant bound to the policy). Incremental: step k's violation is sought under the
     assumption that steps < k are fine, so the first violating step is found."""
@@ -155,10 +195,13 @@ def bmc(policy: Policy, plant: Plant, init: tuple[np.ndarray, np.ndarray], safe:
 
     deadline = start + timeout
 
-    def result(status: Status, traj: np.ndarray | None = None, step: int | None = None,
-               reason: str | None = None) -> ClosedLoopResult:
-        return ClosedLoopResult(status, method, traj, step, reason,
-                                time.perf_counter() - start)
+    def result(
+        status: Status,
+        traj: np.ndarray | None = None,
+        step: int | None = None,
+        reason: str | None = None,
+    ) -> ClosedLoopResult:
+        return ClosedLoopResult(status, method, traj, step, reason, time.perf_counter() - start)
 
     def verdict(found: tuple[Status, np.ndarray | None, str], k: int) -> ClosedLoopResult:
         status, traj, reason = found  # unsafe: the replay's own first violating step
@@ -177,9 +220,16 @@ def bmc(policy: Policy, plant: Plant, init: tuple[np.ndarray, np.ndarray], safe:
             for v, a, b in zip(x, lo, hi, strict=True):
                 solver.add(v >= real(float(a)), v <= real(float(b)))
         if box is None or not box_safe(safe, *box):
-            found = _violation(solver, policy, plant, safe,
-                               functools.partial(_z3, neg_safe, list(x)), horizon, deadline,
-                               f"state at step {k}")
+            found = _violation(
+                solver,
+                policy,
+                plant,
+                safe,
+                functools.partial(_z3, neg_safe, list(x)),
+                horizon,
+                deadline,
+                f"state at step {k}",
+            )
             if found is not None:
                 return verdict(found, k)
         if k == horizon:
@@ -190,27 +240,39 @@ def bmc(policy: Policy, plant: Plant, init: tuple[np.ndarray, np.ndarray], safe:
         o_box = obs_box(plant, *box) if box is not None else None
         for r, (zr, o) in enumerate(zip(z, obs, strict=True)):
             if o_box is not None:  # |z − o| <= u·max|o| + tiny, rounded up to a power of 2
-                gap = real(pow2_up(Fraction(_U) * Fraction(float(max(
-                    abs(o_box[0][r]), abs(o_box[1][r])))) + Fraction(_TINY)))
+                gap = real(
+                    pow2_up(
+                        Fraction(_U) * Fraction(float(max(abs(o_box[0][r]), abs(o_box[1][r]))))
+                        + Fraction(_TINY)
+                    )
+                )
                 solver.add(zr - o <= gap, o - zr <= gap)
             else:
                 mag = z3.If(o >= 0, o, -o)
-                solver.add(zr - o <= real(_U) * mag + real(_TINY),
-                           o - zr <= real(_U) * mag + real(_TINY))
-        inside = o_box is not None and in_domain(policy, o_box[0]) and in_domain(policy,
-                                                                                 o_box[1])
+                solver.add(
+                    zr - o <= real(_U) * mag + real(_TINY), o - zr <= real(_U) * mag + real(_TINY)
+                )
+        inside = o_box is not None and in_domain(policy, o_box[0]) and in_domain(policy, o_box[1])
         if not inside:
-            found = _violation(solver, policy, plant, safe,
-                               functools.partial(_outside_domain, policy, z), horizon,
-                               deadline, f"observation at step {k}")
+            found = _violation(
+                solver,
+                policy,
+                plant,
+                safe,
+                functools.partial(_outside_domain, policy, z),
+                horizon,
+                deadline,
+                f"observation at step {k}",
+            )
             if found is not None:
                 return verdict(found, k)
-        enc = Encoding(policy, declared_domain(policy), inputs=z, tag=str(k),
-                       uniform_rounding=True)
+        enc = Encoding(policy, declared_domain(policy), inputs=z, tag=str(k), uniform_rounding=True)
         u_range = leaf_value_range(policy, *o_box) if inside and o_box is not None else None
         try:
-            y = [_deployed(enc, j, None if u_range is None else (u_range[0][j], u_range[1][j]))
-                 for j in range(len(policy.outputs))]
+            y = [
+                _deployed(enc, j, None if u_range is None else (u_range[0][j], u_range[1][j]))
+                for j in range(len(policy.outputs))
+            ]
         except Unsupported as exc:
             return result("unknown", None, k, str(exc))
         solver.add(*enc.constraints)
@@ -221,9 +283,16 @@ def bmc(policy: Policy, plant: Plant, init: tuple[np.ndarray, np.ndarray], safe:
     raise AssertionError("unreachable")
 
 
-def _violation(solver: z3.Solver, policy: Policy, plant: Plant, safe: Formula,
-               bad: Callable[[Fraction], z3.BoolRef], horizon: int,
-               deadline: float, what: str) -> tuple[Status, np.ndarray | None, str] | None:
+def _violation(
+    solver: z3.Solver,
+    policy: Policy,
+    plant: Plant,
+    safe: Formula,
+    bad: Callable[[Fraction], z3.BoolRef],
+    horizon: int,
+    deadline: float,
+    what: str,
+) -> tuple[Status, np.ndarray | None, str] | None:
     """None when ``bad`` (a function of the margin) is unsat under the solver's
     constraints; otherwise the replayed verdict."""
     x0 = [z3.Real(f"s0_{i}") for i in range(plant.n)]
@@ -245,20 +314,30 @@ def _violation(solver: z3.Solver, policy: Policy, plant: Plant, safe: Formula,
         if verdict == z3.unsat:
             if margin == 0:
                 return None
-            return "unknown", None, (f"the {what} can violate in real arithmetic but not by "
-                                     f"{float(MARGIN)}, and the candidate did not replay "
-                                     "in float64")
+            return (
+                "unknown",
+                None,
+                (
+                    f"the {what} can violate in real arithmetic but not by "
+                    f"{float(MARGIN)}, and the candidate did not replay "
+                    "in float64"
+                ),
+            )
         found = replay(policy, plant, safe, start, horizon)
         if found is not None:
             return "unsafe", found[0], found[2] + " (replayed in float64)"
         candidate = True
     assert candidate
-    return "unknown", None, (f"z3 found a violation of the {what} (by {float(MARGIN)}) "
-                             "that does not replay in float64: the tanh enclosure or the "
-                             "rounding bounds over-approximate")
+    return (
+        "unknown",
+        None,
+        (
+            f"z3 found a violation of the {what} (by {float(MARGIN)}) "
+            "that does not replay in float64: the tanh enclosure or the "
+            "rounding bounds over-approximate"
+        ),
+    )
 
 
 def _as_float(v: z3.ExprRef) -> float:
     return float(Fraction(v.numerator_as_long(), v.denominator_as_long()))
-
-

@@ -49,8 +49,12 @@ class ClosedLoopResult:
 def state_policy(plant: Plant) -> Policy:
     """A one-leaf policy whose inputs are the plant's states: the name table for parsing."""
     name = "_".join(("out", *plant.state))
-    return Policy(name="state", inputs=tuple(Input(s) for s in plant.state),
-                  outputs=(Output(name),), nodes=(ConstantLeaf((0.0,)),))
+    return Policy(
+        name="state",
+        inputs=tuple(Input(s) for s in plant.state),
+        outputs=(Output(name),),
+        nodes=(ConstantLeaf((0.0,)),),
+    )
 
 
 def parse_safe(plant: Plant, text: str) -> Formula:
@@ -71,8 +75,9 @@ def parse_init(plant: Plant, spec: str) -> tuple[np.ndarray, np.ndarray]:
     return lo, hi
 
 
-def first_violation(policy: Policy, plant: Plant, safe: Formula,
-                    xs: np.ndarray) -> tuple[int, str] | None:
+def first_violation(
+    policy: Policy, plant: Plant, safe: Formula, xs: np.ndarray
+) -> tuple[int, str] | None:
     """The first step of a float64 trajectory that is unsafe (exactly, on its doubles) or
     whose observation leaves the policy's domain, with what went wrong."""
     for k, x in enumerate(xs):
@@ -83,31 +88,44 @@ def first_violation(policy: Policy, plant: Plant, safe: Formula,
     return None
 
 
-def replay(policy: Policy, plant: Plant, safe: Formula, x0: Sequence[float],
-           horizon: int) -> tuple[np.ndarray, int, str] | None:
+def replay(
+    policy: Policy, plant: Plant, safe: Formula, x0: Sequence[float], horizon: int
+) -> tuple[np.ndarray, int, str] | None:
     """The float64 trajectory from x0 up to its first violation, the step and what went
     wrong; None when it stays safe and in the domain for ``horizon`` steps."""
     xs = plant.simulate(policy, x0, horizon)
     found = first_violation(policy, plant, safe, xs)
     if found is None:
         return None
-    return xs[:found[0] + 1], found[0], found[1]
+    return xs[: found[0] + 1], found[0], found[1]
 
 
-def falsify(policy: Policy, plant: Plant, init: tuple[np.ndarray, np.ndarray], safe: Formula,
-            horizon: int, samples: int = 64, seed: int = 0,
-            extra: Sequence[np.ndarray] = ()) -> tuple[np.ndarray, int, str] | None:
+def falsify(
+    policy: Policy,
+    plant: Plant,
+    init: tuple[np.ndarray, np.ndarray],
+    safe: Formula,
+    horizon: int,
+    samples: int = 64,
+    seed: int = 0,
+    extra: Sequence[np.ndarray] = (),
+) -> tuple[np.ndarray, int, str] | None:
     """A violating float64 trajectory from the centre, the corners (up to 256), ``extra``
     points or random points of X0 (plant bound), or None: cheap, and exact when it finds one.
 
     All starts are simulated together (``Plant.simulate_many``); the first that violates is
     simulated again alone (``replay``), and that trajectory is the one reported."""
     lo, hi = (np.asarray(a, float) for a in init)
-    corners = [np.where(np.array(bits, bool), hi, lo)
-               for bits in itertools.islice(itertools.product((0, 1), repeat=plant.n), 256)]
+    corners = [
+        np.where(np.array(bits, bool), hi, lo)
+        for bits in itertools.islice(itertools.product((0, 1), repeat=plant.n), 256)
+    ]
     rng = np.random.default_rng(seed)
-    starts = np.clip(np.array([(lo + hi) / 2, *corners, *extra,
-                               *rng.uniform(lo, hi, (samples, plant.n))]), lo, hi)
+    starts = np.clip(
+        np.array([(lo + hi) / 2, *corners, *extra, *rng.uniform(lo, hi, (samples, plant.n))]),
+        lo,
+        hi,
+    )
     for k in candidates(policy, plant, safe, plant.simulate_many(policy, starts, horizon)):
         found = replay(policy, plant, safe, starts[k], horizon)
         if found is not None:

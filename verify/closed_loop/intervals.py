@@ -52,8 +52,9 @@ def obs_box(plant: Plant, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, n
     return o_lo - o_err - _TINY, o_hi + o_err + _TINY
 
 
-def leaf_value_range(policy: Policy, o_lo: np.ndarray,
-                      o_hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def leaf_value_range(
+    policy: Policy, o_lo: np.ndarray, o_hi: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Bounds on every output's float leaf value for inputs in [o_lo, o_hi] (padded well
     beyond the leaf rounding bound)."""
     R = regions(policy, _bounds(policy, o_lo, o_hi))
@@ -62,19 +63,20 @@ def leaf_value_range(policy: Policy, o_lo: np.ndarray,
     c_hi = np.where(R.coef > 0, R.coef * zh[:, None, :], R.coef * zl[:, None, :])
     u_lo = (R.bias + c_lo.sum(axis=2)).min(axis=0)
     u_hi = (R.bias + c_hi.sum(axis=2)).max(axis=0)
-    size = np.abs(R.bias).max(axis=0) + (np.abs(R.coef) * np.maximum(
-        np.abs(zl), np.abs(zh))[:, None, :]).sum(axis=2).max(axis=0)
+    size = np.abs(R.bias).max(axis=0) + (
+        np.abs(R.coef) * np.maximum(np.abs(zl), np.abs(zh))[:, None, :]
+    ).sum(axis=2).max(axis=0)
     pad = 1e-9 * size + 1e-300
     return u_lo - pad, u_hi + pad
 
 
 def _bounds(policy: Policy, lo: np.ndarray, hi: np.ndarray) -> dict[str, tuple[float, float]]:
-    return {inp.name: (float(a), float(b)) for inp, a, b in zip(policy.inputs, lo, hi,
-                                                                strict=True)}
+    return {inp.name: (float(a), float(b)) for inp, a, b in zip(policy.inputs, lo, hi, strict=True)}
 
 
-def _step_box(policy: Policy, plant: Plant, lo: np.ndarray,
-              hi: np.ndarray) -> tuple[np.ndarray, np.ndarray] | str:
+def _step_box(
+    policy: Policy, plant: Plant, lo: np.ndarray, hi: np.ndarray
+) -> tuple[np.ndarray, np.ndarray] | str:
     """The box of successors of the box [lo, hi], or why it cannot be computed."""
     C, d = plant.C, plant.d
     o_lo, o_hi = obs_box(plant, lo, hi)
@@ -100,9 +102,16 @@ def _step_box(policy: Policy, plant: Plant, lo: np.ndarray,
     return out_lo, out_hi
 
 
-def _leaf_successor(policy: Policy, plant: Plant, K: np.ndarray, b: np.ndarray,
-                    zl: np.ndarray, zh: np.ndarray, xl: np.ndarray,
-                    xh: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _leaf_successor(
+    policy: Policy,
+    plant: Plant,
+    K: np.ndarray,
+    b: np.ndarray,
+    zl: np.ndarray,
+    zh: np.ndarray,
+    xl: np.ndarray,
+    xh: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
     """x⁺ over one leaf: u = b + K z, y = f(u_c) + s (u − u_c) with s a secant slope."""
     zc, zr = (zl + zh) / 2, (zh - zl) / 2
     u_c = b + K @ zc
@@ -119,8 +128,11 @@ def _leaf_successor(policy: Policy, plant: Plant, K: np.ndarray, b: np.ndarray,
         s_lo, s_hi = _slope(out.transform, a_, b_)
         s_m, s_r = (s_lo + s_hi) / 2, (s_hi - s_lo) / 2
         f_c = deployed(out.transform, float(u_c[j]))
-        f_pad = 0.0 if out.transform.kind != "tanh_affine" else 2e-12 * (
-            abs(out.transform.low) + abs(out.transform.high))  # type: ignore[arg-type]
+        f_pad = (
+            0.0
+            if out.transform.kind != "tanh_affine"
+            else 2e-12 * (abs(out.transform.low) + abs(out.transform.high))  # type: ignore[arg-type]
+        )
         gain[j] = s_m * K[j]  # y ≈ f_c + s_m·(K (C x + d) + b − u_c)
         const[j] = f_c + s_m * (b[j] - u_c[j])
         err[j] = s_r * (b_ - a_) / 2 + s_m * (eps[j] + obs_err[j]) + f_pad
@@ -144,14 +156,17 @@ def box_safe(f: Formula, lo: np.ndarray, hi: np.ndarray) -> bool:
     assert isinstance(f, Compare)
     if f.op == "==":
         return all(lo[i] == hi[i] for (_, i), _ in f.lin.terms) and holds(
-            f, {("x", i): Fraction(float(lo[i])) for i in range(len(lo))})
-    worst = f.lin.const + sum((c * Fraction(float(hi[i] if c > 0 else lo[i]))
-                               for (_, i), c in f.lin.terms), Fraction(0))
+            f, {("x", i): Fraction(float(lo[i])) for i in range(len(lo))}
+        )
+    worst = f.lin.const + sum(
+        (c * Fraction(float(hi[i] if c > 0 else lo[i])) for (_, i), c in f.lin.terms), Fraction(0)
+    )
     return worst <= 0 if f.op == "<=" else worst < 0
 
 
-def reach(policy: Policy, plant: Plant, init: tuple[np.ndarray, np.ndarray],
-          horizon: int) -> tuple[list[tuple[np.ndarray, np.ndarray]], str | None]:
+def reach(
+    policy: Policy, plant: Plant, init: tuple[np.ndarray, np.ndarray], horizon: int
+) -> tuple[list[tuple[np.ndarray, np.ndarray]], str | None]:
     """Boxes containing every state at steps 0..k (k = horizon unless a step could not be
     bounded; then the reason). Sound but incomplete (an over-approximation)."""
     plant = plant.bind(policy)
@@ -164,8 +179,9 @@ def reach(policy: Policy, plant: Plant, init: tuple[np.ndarray, np.ndarray],
     return boxes, None
 
 
-def intervals(policy: Policy, plant: Plant, init: tuple[np.ndarray, np.ndarray],
-              safe: Formula, horizon: int) -> ClosedLoopResult:
+def intervals(
+    policy: Policy, plant: Plant, init: tuple[np.ndarray, np.ndarray], safe: Formula, horizon: int
+) -> ClosedLoopResult:
     """Safety by interval propagation: "safe" is a proof; otherwise the corners and the
     centre of X0 are simulated, and a violating one is "unsafe" (replayed), else unknown."""
     start = time.perf_counter()
@@ -178,13 +194,11 @@ def intervals(policy: Policy, plant: Plant, init: tuple[np.ndarray, np.ndarray],
             break
     else:
         if why is None:
-            return ClosedLoopResult("safe", method, None, None, None,
-                                    time.perf_counter() - start)
+            return ClosedLoopResult("safe", method, None, None, None, time.perf_counter() - start)
         k = len(boxes) - 1
     found = falsify(policy, plant, init, safe, horizon)
     if found is not None:
-        return ClosedLoopResult("unsafe", method + "; counterexample by simulation", *found,
-                                time.perf_counter() - start)
+        return ClosedLoopResult(
+            "unsafe", method + "; counterexample by simulation", *found, time.perf_counter() - start
+        )
     return ClosedLoopResult("unknown", method, None, k, why, time.perf_counter() - start)
-
-

@@ -34,8 +34,10 @@ from .common import ClosedLoopResult, Deadline
 from .pieces import Affine, Loop, Piece, obs_ranges, step, supports
 from .polytopes import Progress, directions, domain_bounds, unsafe_rows, unsafe_witness
 
-METHOD = ("invariant: a forward-invariant template polytope checked by LPs per leaf piece "
-          "(rigorous bounds), exact rational plant, float64 controller")
+METHOD = (
+    "invariant: a forward-invariant template polytope checked by LPs per leaf piece "
+    "(rigorous bounds), exact rational plant, float64 controller"
+)
 MAX_ROUNDS = 60
 _LYAPUNOV_DIRECTIONS = 24  # in the plane of a 2-state plant
 
@@ -71,9 +73,15 @@ def template(policy: Policy, plant: Plant) -> np.ndarray:
     return np.vstack([H, extra]) if len(extra) else H
 
 
-def find_invariant(policy: Policy, plant: Plant, init: tuple[np.ndarray, np.ndarray],
-                   safe: Formula, *, deadline: Deadline,
-                   progress: Progress | None = None) -> ClosedLoopResult | str:
+def find_invariant(
+    policy: Policy,
+    plant: Plant,
+    init: tuple[np.ndarray, np.ndarray],
+    safe: Formula,
+    *,
+    deadline: Deadline,
+    progress: Progress | None = None,
+) -> ClosedLoopResult | str:
     """A "safe" result carrying the invariant ({"A", "b"} over the plant state), or the
     reason none was found."""
     start = time.perf_counter()
@@ -90,25 +98,31 @@ def find_invariant(policy: Policy, plant: Plant, init: tuple[np.ndarray, np.ndar
     for rnd in range(MAX_ROUNDS):
         if deadline.passed():
             return f"timeout after {rnd} rounds of the invariant search"
-        S = Piece(D[2 * n:], h[2 * n:], -h[n:2 * n], h[:n], np.eye(n), np.zeros(n),
-                  np.zeros(n), 0)
+        S = Piece(
+            D[2 * n :], h[2 * n :], -h[n : 2 * n], h[:n], np.eye(n), np.zeros(n), np.zeros(n), 0
+        )
         if unsafe_witness([S], bad, n) is not None:
-            return (f"the candidate of round {rnd} leaves the safe set (the reach hull in "
-                    "the template is not inside it)")
+            return (
+                f"the candidate of round {rnd} leaves the safe set (the reach hull in "
+                "the template is not inside it)"
+            )
         ((zl, zh),) = obs_ranges(loop, [S])
         if (bounded & ((zl < d_lo) | (zh > d_hi))).any():
-            return (f"the candidate of round {rnd} leaves the policy's domain (its "
-                    "observations are not all inside it)")
+            return (
+                f"the candidate of round {rnd} leaves the policy's domain (its "
+                "observations are not all inside it)"
+            )
         succ = step(loop, [S], [(zl, zh)])
-        sup = np.max(np.array(supports([(s.piece, f) for s in succ])), axis=0) if succ \
+        sup = (
+            np.max(np.array(supports([(s.piece, f) for s in succ])), axis=0)
+            if succ
             else np.full(len(D), -np.inf)
+        )
         if progress is not None:
             progress(rnd + 1, MAX_ROUNDS, len(succ), time.perf_counter() - start)
         if (sup <= h).all():
-            result = ClosedLoopResult("safe", METHOD, None, None, None,
-                                      time.perf_counter() - start)
-            return replace(result, invariant={"A": D.tolist(), "b": h.tolist()},
-                           sets=[[S]])
+            result = ClosedLoopResult("safe", METHOD, None, None, None, time.perf_counter() - start)
+            return replace(result, invariant={"A": D.tolist(), "b": h.tolist()}, sets=[[S]])
         new = np.maximum(sup - h, 0.0)
         weight = 0.0 if rnd < 2 else 2.0 ** (rnd - 3)
         growth = np.maximum(growth * 0.5, new)

@@ -82,9 +82,16 @@ class Piece:
     @staticmethod
     def box(lo: np.ndarray, hi: np.ndarray, origin: int = 0) -> Piece:
         n = len(lo)
-        return Piece(np.zeros((0, n)), np.zeros(0), np.asarray(lo, float).copy(),
-                     np.asarray(hi, float).copy(), np.eye(n), np.zeros(n), np.zeros(n),
-                     origin)
+        return Piece(
+            np.zeros((0, n)),
+            np.zeros(0),
+            np.asarray(lo, float).copy(),
+            np.asarray(hi, float).copy(),
+            np.eye(n),
+            np.zeros(n),
+            np.zeros(n),
+            origin,
+        )
 
     @property
     def xi_mag(self) -> np.ndarray:
@@ -113,8 +120,12 @@ def in_base(piece: Piece, f: Affine) -> tuple[np.ndarray, np.ndarray, np.ndarray
     c = f.A @ piece.T
     k = f.A @ piece.t + f.a0
     absA = np.abs(f.A)
-    slack = (absA @ piece.rho + pad(absA @ np.abs(piece.T)) @ piece.xi_mag
-             + pad(absA @ np.abs(piece.t) + np.abs(f.a0)) + f.err)
+    slack = (
+        absA @ piece.rho
+        + pad(absA @ np.abs(piece.T)) @ piece.xi_mag
+        + pad(absA @ np.abs(piece.t) + np.abs(f.a0))
+        + f.err
+    )
     return c, k, slack * (1 + 4 * PAD) + TINY
 
 
@@ -141,8 +152,7 @@ def supports(items: Sequence[tuple[Piece, Affine]]) -> list[np.ndarray]:
     (``lp.maximize_directions``)."""
     lps: list[LP] = []
     offsets = []
-    many: list[tuple[int, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
-                     np.ndarray]] = []
+    many: list[tuple[int, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray], np.ndarray]] = []
     for i, (piece, f) in enumerate(items):
         if len(f.a0) >= 8:
             c, k, slack = in_base(piece, f)
@@ -152,8 +162,13 @@ def supports(items: Sequence[tuple[Piece, Affine]]) -> list[np.ndarray]:
         got, off = support_lps(piece, f)
         lps += got
         offsets.append(off)
-    found = dict(zip([i for i, _, _ in many],
-                     maximize_directions([(poly, c) for _, poly, c in many]), strict=True))
+    found = dict(
+        zip(
+            [i for i, _, _ in many],
+            maximize_directions([(poly, c) for _, poly, c in many]),
+            strict=True,
+        )
+    )
     sols = iter(maximize(lps))
     out = []
     for i, off in enumerate(offsets):
@@ -196,13 +211,14 @@ def witness(piece: Piece, f: Affine | None = None) -> np.ndarray | None:
         if s is None:
             return (piece.lo + piece.hi) / 2
         (sol,) = maximize([s.lp])
-        return None if sol.x is None else np.clip(sol.x[:len(piece.lo)], piece.lo, piece.hi)
+        return None if sol.x is None else np.clip(sol.x[: len(piece.lo)], piece.lo, piece.hi)
     lps, _ = support_lps(piece, f)
     (sol,) = maximize(lps[:1])
     return None if sol.x is None else np.clip(sol.x, piece.lo, piece.hi)
 
 
 # ------------------------------------------------------------------ the closed-loop step
+
 
 @dataclass(frozen=True)
 class Loop:
@@ -228,8 +244,9 @@ class Loop:
         """Per observation: whether [lo, hi] (widened by rounding) meets a split threshold
         or a domain bound of that input, where the exact range matters."""
         fl, fh, _ = rounded(lo, hi)
-        return np.array([bool(((c >= fl[i]) & (c <= fh[i])).any())
-                         for i, c in enumerate(self._cuts)])  # type: ignore[attr-defined]
+        return np.array(
+            [bool(((c >= fl[i]) & (c <= fh[i])).any()) for i, c in enumerate(self._cuts)]  # type: ignore[attr-defined]
+        )
 
     def observation(self) -> Affine:
         C, d = self.plant.C, self.plant.d
@@ -271,16 +288,22 @@ def rounded(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.
     return lo - delta, hi + delta, delta
 
 
-def step(loop: Loop, pieces: Sequence[Piece],
-         ranges: Sequence[tuple[np.ndarray, np.ndarray]]) -> list[Successor]:
+def step(
+    loop: Loop, pieces: Sequence[Piece], ranges: Sequence[tuple[np.ndarray, np.ndarray]]
+) -> list[Successor]:
     """Every piece's successors under the closed loop (its observations assumed in the
     policy's domain; the caller checks that first)."""
     policy, plant = loop.policy, loop.plant
     cells: list[tuple[Piece, int, dict[str, np.ndarray], int]] = []
     for piece, (zl, zh) in zip(pieces, ranges, strict=True):
         fl, fh, delta = rounded(zl, zh)
-        reg = regions(policy, {inp.name: (float(a), float(b)) for inp, a, b in
-                               zip(policy.inputs, fl, fh, strict=True)})
+        reg = regions(
+            policy,
+            {
+                inp.name: (float(a), float(b))
+                for inp, a, b in zip(policy.inputs, fl, fh, strict=True)
+            },
+        )
         for r in range(len(reg)):
             lo_l, hi_l = reg.lo[r], reg.hi[r]
             sub = piece
@@ -290,20 +313,32 @@ def step(loop: Loop, pieces: Sequence[Piece],
                 obs = loop.observation()
                 rows = np.flatnonzero(tight_hi)
                 if len(rows):
-                    sub = constrain(sub, Affine(obs.A[rows], obs.a0[rows], obs.err[rows]),
-                                    hi_l[rows] + delta[rows])
+                    sub = constrain(
+                        sub,
+                        Affine(obs.A[rows], obs.a0[rows], obs.err[rows]),
+                        hi_l[rows] + delta[rows],
+                    )
                 rows = np.flatnonzero(tight_lo)
                 if len(rows):
-                    sub = constrain(sub, Affine(-obs.A[rows], -obs.a0[rows], obs.err[rows]),
-                                    -(lo_l[rows] - delta[rows]))
+                    sub = constrain(
+                        sub,
+                        Affine(-obs.A[rows], -obs.a0[rows], obs.err[rows]),
+                        -(lo_l[rows] - delta[rows]),
+                    )
             zlo, zhi = np.maximum(lo_l, fl), np.minimum(hi_l, fh)
             mag = np.maximum(np.abs(zlo), np.abs(zhi))
             n_terms = np.array([len(reg.terms[r][j]) for j in range(len(policy.outputs))])
-            eps = rounding_bounds(reg.bias[r], reg.coef[r], n_terms, np.tile(mag, (len(
-                policy.outputs), 1)))
-            cells.append((sub, int(reg.leaf[r]), {"K": reg.coef[r], "b": reg.bias[r],
-                                                   "delta": delta, "eps": eps},
-                          piece.G.shape[0]))
+            eps = rounding_bounds(
+                reg.bias[r], reg.coef[r], n_terms, np.tile(mag, (len(policy.outputs), 1))
+            )
+            cells.append(
+                (
+                    sub,
+                    int(reg.leaf[r]),
+                    {"K": reg.coef[r], "b": reg.bias[r], "delta": delta, "eps": eps},
+                    piece.G.shape[0],
+                )
+            )
     alive = nonempty([c[0] for c in cells], [c[3] for c in cells])
     # leaf values U(x) = K (C x + d) + b, with |u_float − U(x)| ≤ |K| δ + ε
     laws = []
@@ -314,7 +349,8 @@ def step(loop: Loop, pieces: Sequence[Piece],
         A = K @ plant.C
         a0 = K @ plant.d + b
         err = pad(np.abs(K) @ np.abs(plant.C)) @ sub.state_mag() + pad(
-            np.abs(K) @ np.abs(plant.d) + np.abs(b))
+            np.abs(K) @ np.abs(plant.d) + np.abs(b)
+        )
         noise = np.abs(K) @ law["delta"] + law["eps"]
         laws.append((sub, leaf, Affine(A, a0, err), noise))
     nonlinear = [j for j, o in enumerate(policy.outputs) if o.transform.kind != "identity"]
@@ -341,9 +377,13 @@ def step(loop: Loop, pieces: Sequence[Piece],
     return [s for s, ok in zip(out, keep, strict=True) if ok]
 
 
-def _transform_pieces(policy: Policy, sub: Piece, U: Affine, noise: np.ndarray,
-                      u_range: tuple[np.ndarray, np.ndarray] | None
-                      ) -> list[tuple[Piece, np.ndarray, np.ndarray, np.ndarray]]:
+def _transform_pieces(
+    policy: Policy,
+    sub: Piece,
+    U: Affine,
+    noise: np.ndarray,
+    u_range: tuple[np.ndarray, np.ndarray] | None,
+) -> list[tuple[Piece, np.ndarray, np.ndarray, np.ndarray]]:
     """The parts of a leaf's sub-piece on which every output is affine in x: (part, S, s,
     dist) with y ∈ S x + s ± dist there."""
     m, n = U.A.shape
@@ -360,9 +400,14 @@ def _transform_pieces(policy: Policy, sub: Piece, U: Affine, noise: np.ndarray,
     return parts
 
 
-def _one_output(t: Transform, part: Piece, U: Affine, j: int, noise: float,
-                u_range: tuple[np.ndarray, np.ndarray] | None
-                ) -> list[tuple[Piece, np.ndarray, float, float]]:
+def _one_output(
+    t: Transform,
+    part: Piece,
+    U: Affine,
+    j: int,
+    noise: float,
+    u_range: tuple[np.ndarray, np.ndarray] | None,
+) -> list[tuple[Piece, np.ndarray, float, float]]:
     """Output j on a part: [(part, gain row, constant, disturbance bound)]."""
     row, c, err = U.A[j], float(U.a0[j]), float(U.err[j])
     linear = (part, row, c, noise + err)
@@ -376,22 +421,22 @@ def _one_output(t: Transform, part: Piece, U: Affine, j: int, noise: float,
             return [(part, np.zeros_like(row), low, 0.0)]
         if a > high:
             return [(part, np.zeros_like(row), high, 0.0)]
-        Uj = Affine(U.A[j:j + 1], U.a0[j:j + 1], U.err[j:j + 1])
+        Uj = Affine(U.A[j : j + 1], U.a0[j : j + 1], U.err[j : j + 1])
         neg = Affine(-Uj.A, -Uj.a0, Uj.err)
         out = []
         mid = part
         if a < low:  # u < low possible: y = low where U(x) < low + noise
-            out.append((constrain(part, Uj, np.array([low + noise])), np.zeros_like(row),
-                        low, 0.0))
+            out.append((constrain(part, Uj, np.array([low + noise])), np.zeros_like(row), low, 0.0))
             mid = constrain(mid, neg, np.array([-(low - noise)]))
         if b > high:
-            out.append((constrain(part, neg, np.array([-(high - noise)])), np.zeros_like(row),
-                        high, 0.0))
+            out.append(
+                (constrain(part, neg, np.array([-(high - noise)])), np.zeros_like(row), high, 0.0)
+            )
             mid = constrain(mid, Uj, np.array([high + noise]))
         out.append((mid, row, c, noise + err))
         return out
     cuts = _segments(a, b)
-    Uj = Affine(U.A[j:j + 1], U.a0[j:j + 1], U.err[j:j + 1])
+    Uj = Affine(U.A[j : j + 1], U.a0[j : j + 1], U.err[j : j + 1])
     neg = Affine(-Uj.A, -Uj.a0, Uj.err)
     out = []
     for k, (s0, s1) in enumerate(itertools.pairwise(cuts)):
@@ -401,11 +446,19 @@ def _one_output(t: Transform, part: Piece, U: Affine, j: int, noise: float,
         if k < len(cuts) - 2:
             seg = constrain(seg, Uj, np.array([s1 + noise]))
         wide = 2 * (noise + err) + pad(abs(s0) + abs(s1))  # u_float on the segment's part
-        slope, offset, half = tanh_band(t, s0 - wide if k > 0 else a,
-                                        s1 + wide if k < len(cuts) - 2 else b)
-        out.append((seg, slope * row, slope * c + offset,
-                    abs(slope) * (noise + err) + half + pad(
-                        abs(slope) * (abs(c) + np.abs(row).sum()) + abs(offset))))
+        slope, offset, half = tanh_band(
+            t, s0 - wide if k > 0 else a, s1 + wide if k < len(cuts) - 2 else b
+        )
+        out.append(
+            (
+                seg,
+                slope * row,
+                slope * c + offset,
+                abs(slope) * (noise + err)
+                + half
+                + pad(abs(slope) * (abs(c) + np.abs(row).sum()) + abs(offset)),
+            )
+        )
     return out
 
 
@@ -435,8 +488,9 @@ def tanh_band(t: Transform, a: float, b: float) -> tuple[float, float, float]:
     return alpha, (lo_d + hi_d) / 2, (hi_d - lo_d) / 2 + err
 
 
-def _advance(loop: Loop, part: Piece, S: np.ndarray, s: np.ndarray, dist: np.ndarray,
-             leaf: int) -> Piece:
+def _advance(
+    loop: Loop, part: Piece, S: np.ndarray, s: np.ndarray, dist: np.ndarray, leaf: int
+) -> Piece:
     """The image of a part under x⁺ = A x + B y + c with y ∈ S x + s ± dist."""
     A, B, c = loop.plant.A, loop.plant.B, loop.plant.c
     absB = np.abs(B)
@@ -447,6 +501,12 @@ def _advance(loop: Loop, part: Piece, S: np.ndarray, s: np.ndarray, dist: np.nda
     T2 = M @ part.T
     t2 = M @ part.t + e
     absM = np.abs(M)
-    rho = (absM @ part.rho + err_M @ part.state_mag() + err_e + absB @ dist
-           + pad(absM @ np.abs(part.T)) @ part.xi_mag + pad(absM @ np.abs(part.t) + np.abs(e)))
+    rho = (
+        absM @ part.rho
+        + err_M @ part.state_mag()
+        + err_e
+        + absB @ dist
+        + pad(absM @ np.abs(part.T)) @ part.xi_mag
+        + pad(absM @ np.abs(part.t) + np.abs(e))
+    )
     return replace(part, T=T2, t=t2, rho=rho * (1 + 8 * PAD) + TINY, leaf=leaf)

@@ -41,9 +41,14 @@ def polygon(pieces: Sequence[Piece], i: int, j: int, n: int) -> list[np.ndarray]
     return out
 
 
-def draw(result: ClosedLoopResult, plant: Plant, safe: Formula,
-         init: tuple[np.ndarray, np.ndarray], path: str | Path,
-         states: tuple[int, int] = (0, 1)) -> None:
+def draw(
+    result: ClosedLoopResult,
+    plant: Plant,
+    safe: Formula,
+    init: tuple[np.ndarray, np.ndarray],
+    path: str | Path,
+    states: tuple[int, int] = (0, 1),
+) -> None:
     """Write the picture as PNG (atomically, by the caller's writer)."""
     import matplotlib
 
@@ -63,21 +68,39 @@ def draw(result: ClosedLoopResult, plant: Plant, safe: Formula,
         cmap = plt.get_cmap("viridis")
         for k in chosen:
             for verts in polygon(sets[k], i, j, n):
-                ax.add_patch(Polygon(verts, closed=True, alpha=0.35, lw=0.6,
-                                     facecolor=cmap(k / max(1, len(sets) - 1)),
-                                     edgecolor=cmap(k / max(1, len(sets) - 1))))
+                ax.add_patch(
+                    Polygon(
+                        verts,
+                        closed=True,
+                        alpha=0.35,
+                        lw=0.6,
+                        facecolor=cmap(k / max(1, len(sets) - 1)),
+                        edgecolor=cmap(k / max(1, len(sets) - 1)),
+                    )
+                )
         sm = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(0, len(sets) - 1))
         fig.colorbar(sm, ax=ax, label="step" if result.invariant is None else "round")
     lo, hi = init
-    ax.add_patch(Rectangle((lo[i], lo[j]), hi[i] - lo[i], hi[j] - lo[j], fill=False,
-                           lw=1.5, ec="black", label="initial box"))
+    ax.add_patch(
+        Rectangle(
+            (lo[i], lo[j]),
+            hi[i] - lo[i],
+            hi[j] - lo[j],
+            fill=False,
+            lw=1.5,
+            ec="black",
+            label="initial box",
+        )
+    )
     if result.invariant is not None:
         A, b = np.array(result.invariant["A"]), np.array(result.invariant["b"])
-        S = Piece(A[2 * n:], b[2 * n:], -b[n:2 * n], b[:n], np.eye(n), np.zeros(n),
-                  np.zeros(n), 0)
+        S = Piece(
+            A[2 * n :], b[2 * n :], -b[n : 2 * n], b[:n], np.eye(n), np.zeros(n), np.zeros(n), 0
+        )
         for verts in polygon([S], i, j, n):
-            ax.add_patch(Polygon(verts, closed=True, fill=False, lw=2, ec="tab:green",
-                                 label="invariant"))
+            ax.add_patch(
+                Polygon(verts, closed=True, fill=False, lw=2, ec="tab:green", label="invariant")
+            )
     if result.trajectory is not None:
         tr = result.trajectory
         ax.plot(tr[:, i], tr[:, j], "-o", ms=3, color="tab:red", label="counterexample")
@@ -137,7 +160,10 @@ def _safe_lines(ax: object, plant: Plant, safe: Formula, i: int, j: int) -> None
             else:
                 xv = -c / a
                 ax.axvline(xv, ls="--", color="tab:orange", lw=1.5, label=label)  # type: ignore[attr-defined]
-                ax.axvspan(*(sorted((xv, x0 if a > 0 else x1))), color="tab:orange",  # type: ignore[attr-defined]
-                           alpha=0.12)
+                ax.axvspan(  # type: ignore[attr-defined]
+                    *(sorted((xv, x0 if a > 0 else x1))),
+                    color="tab:orange",
+                    alpha=0.12,
+                )
     ax.set_xlim(x0, x1)  # type: ignore[attr-defined]
     ax.set_ylim(y0, y1)  # type: ignore[attr-defined]

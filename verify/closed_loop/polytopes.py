@@ -53,9 +53,11 @@ MAX_ROWS = 128  # a piece with more rows (added by leaf cells since its hull) is
 MAX_DEPTH = 12  # halvings of the initial box
 EXTRA_PIECES = 4  # pieces whose box normals join a hull's template
 CARRIED_ROWS = 32  # rows of the largest piece carried into it
-METHOD = ("polytopes: piecewise-affine reachability by LPs per leaf piece (rigorous bounds), "
-          "exact rational plant, float64 controller (observations rounded, leaf rounding "
-          "bounded)")
+METHOD = (
+    "polytopes: piecewise-affine reachability by LPs per leaf piece (rigorous bounds), "
+    "exact rational plant, float64 controller (observations rounded, leaf rounding "
+    "bounded)"
+)
 
 Progress = Callable[[int, int, int, float], None]  # step, horizon, pieces, seconds so far
 
@@ -118,8 +120,8 @@ def hull(pieces: list[Piece], origin: int, H: np.ndarray) -> Piece:
     D = _distinct(np.vstack([H, *([np.array(extra)] if extra else [])]), 2 * n)
     f = Affine(D, np.zeros(len(D)), np.zeros(len(D)))
     h = np.max(np.array(supports([(p, f) for p in pieces])), axis=0)
-    hi, lo = h[:n], -h[n:2 * n]
-    return Piece(D[2 * n:], h[2 * n:], lo, hi, np.eye(n), np.zeros(n), np.zeros(n), origin)
+    hi, lo = h[:n], -h[n : 2 * n]
+    return Piece(D[2 * n :], h[2 * n :], lo, hi, np.eye(n), np.zeros(n), np.zeros(n), origin)
 
 
 def _distinct(D: np.ndarray, keep: int) -> np.ndarray:
@@ -159,9 +161,18 @@ def domain_bounds(policy: Policy) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return lo, hi, np.isfinite(lo) | np.isfinite(hi)
 
 
-def polytopes(policy: Policy, plant: Plant, init: tuple[np.ndarray, np.ndarray], safe: Formula,
-              horizon: int, *, deadline: Deadline, max_pieces: int = MAX_PIECES,
-              progress: Progress | None = None, keep_sets: bool = False) -> ClosedLoopResult:
+def polytopes(
+    policy: Policy,
+    plant: Plant,
+    init: tuple[np.ndarray, np.ndarray],
+    safe: Formula,
+    horizon: int,
+    *,
+    deadline: Deadline,
+    max_pieces: int = MAX_PIECES,
+    progress: Progress | None = None,
+    keep_sets: bool = False,
+) -> ClosedLoopResult:
     """Safety of ``safe`` for ``horizon`` steps from the box ``init`` (see the module)."""
     start = time.perf_counter()
     plant = plant.bind(policy)
@@ -175,14 +186,30 @@ def polytopes(policy: Policy, plant: Plant, init: tuple[np.ndarray, np.ndarray],
     reason = None
     while queue:
         lo, hi, depth, inherited = queue.pop()
-        run = _reach(loop, bad, safe, (lo, hi), horizon, deadline, max_pieces,
-                     progress if depth == 0 else None, keep_sets and depth == 0)
+        run = _reach(
+            loop,
+            bad,
+            safe,
+            (lo, hi),
+            horizon,
+            deadline,
+            max_pieces,
+            progress if depth == 0 else None,
+            keep_sets and depth == 0,
+        )
         first = first or run
         parts += 1
         if run.status == "unsafe":
-            return ClosedLoopResult("unsafe", METHOD, run.trajectory, run.step, run.reason,
-                                    time.perf_counter() - start, stats=tuple(first.stats or ()),
-                                    sets=first.sets)
+            return ClosedLoopResult(
+                "unsafe",
+                METHOD,
+                run.trajectory,
+                run.step,
+                run.reason,
+                time.perf_counter() - start,
+                stats=tuple(first.stats or ()),
+                sets=first.sets,
+            )
         if run.status == "safe":
             continue
         if run.status == "timeout" or depth >= MAX_DEPTH or deadline.passed():
@@ -190,17 +217,23 @@ def polytopes(policy: Policy, plant: Plant, init: tuple[np.ndarray, np.ndarray],
             if run.status == "timeout" and depth == 0:
                 reason = run.reason
             elif run.status == "timeout" or deadline.passed():
-                reason = (f"timeout while refining: {parts} parts of the initial box checked, "
-                          f"split up to {depth} times")
+                reason = (
+                    f"timeout while refining: {parts} parts of the initial box checked, "
+                    f"split up to {depth} times"
+                )
             else:
-                reason = (f"{run.reason}; the initial box was split {depth} times without "
-                          "deciding it")
+                reason = (
+                    f"{run.reason}; the initial box was split {depth} times without deciding it"
+                )
             proved = min([proved, *(q[3] for q in queue)])
             queue.clear()
             break
         proved_here = max(run.proved, inherited)
-        k = run.split if run.split is not None else int(np.argmax((hi - lo) / np.maximum(
-            hi0 - lo0, 1e-300)))
+        k = (
+            run.split
+            if run.split is not None
+            else int(np.argmax((hi - lo) / np.maximum(hi0 - lo0, 1e-300)))
+        )
         mid = (lo[k] + hi[k]) / 2
         left_hi, right_lo = hi.copy(), lo.copy()
         left_hi[k], right_lo[k] = mid, mid
@@ -213,16 +246,39 @@ def polytopes(policy: Policy, plant: Plant, init: tuple[np.ndarray, np.ndarray],
         return ClosedLoopResult("safe", METHOD, None, None, note, seconds, stats, sets)
     found = falsify(policy, plant, init, safe, horizon)
     if found is not None:
-        return ClosedLoopResult("unsafe", METHOD + "; counterexample by simulation", *found,
-                                time.perf_counter() - start, stats, sets)
-    return ClosedLoopResult("unknown", METHOD, None, proved,
-                            f"{reason}; steps 0..{proved - 1} proved safe for every initial "
-                            f"state" if proved > 0 else reason, seconds, stats, sets)
+        return ClosedLoopResult(
+            "unsafe",
+            METHOD + "; counterexample by simulation",
+            *found,
+            time.perf_counter() - start,
+            stats,
+            sets,
+        )
+    return ClosedLoopResult(
+        "unknown",
+        METHOD,
+        None,
+        proved,
+        f"{reason}; steps 0..{proved - 1} proved safe for every initial state"
+        if proved > 0
+        else reason,
+        seconds,
+        stats,
+        sets,
+    )
 
 
-def _reach(loop: Loop, bad: list[Case], safe: Formula, box: tuple[np.ndarray, np.ndarray],
-           horizon: int, deadline: Deadline, max_pieces: int, progress: Progress | None,
-           keep_sets: bool) -> _Run:
+def _reach(
+    loop: Loop,
+    bad: list[Case],
+    safe: Formula,
+    box: tuple[np.ndarray, np.ndarray],
+    horizon: int,
+    deadline: Deadline,
+    max_pieces: int,
+    progress: Progress | None,
+    keep_sets: bool,
+) -> _Run:
     policy, plant = loop.policy, loop.plant
     n = plant.n
     H = directions(n)
@@ -243,16 +299,23 @@ def _reach(loop: Loop, bad: list[Case], safe: Formula, box: tuple[np.ndarray, np
         if piece.origin == 0:
             influence = np.abs(piece.T).sum(axis=0) * (box[1] - box[0])
             split = int(np.argmax(influence))
-        return _Run("open", k, reason=f"the {what} at step {k} could not be proved",
-                    split=split, sets=sets, stats=stats)
+        return _Run(
+            "open",
+            k,
+            reason=f"the {what} at step {k} could not be proved",
+            split=split,
+            sets=sets,
+            stats=stats,
+        )
 
     violated = unsafe_witness(pieces, bad, n)
     if violated is not None:
         return candidate(pieces[violated[0]], violated[1], 0, "safe set")
     for k in range(horizon):
         if deadline.passed():
-            return _Run("timeout", k, reason=f"timeout at step {k} of {horizon}", sets=sets,
-                        stats=stats)
+            return _Run(
+                "timeout", k, reason=f"timeout at step {k} of {horizon}", sets=sets, stats=stats
+            )
         ranges = obs_ranges(loop, pieces)
         for i, (zl, zh) in enumerate(ranges):
             outside = bounded & ((zl < d_lo) | (zh > d_hi))
@@ -260,9 +323,8 @@ def _reach(loop: Loop, bad: list[Case], safe: Formula, box: tuple[np.ndarray, np
                 r = int(np.flatnonzero(outside)[0])
                 sign = 1.0 if zh[r] > d_hi[r] else -1.0
                 obs = loop.observation()
-                f = Affine(sign * obs.A[r:r + 1], sign * obs.a0[r:r + 1], obs.err[r:r + 1])
-                return candidate(pieces[i], witness(pieces[i], f), k,
-                                 "observation's domain check")
+                f = Affine(sign * obs.A[r : r + 1], sign * obs.a0[r : r + 1], obs.err[r : r + 1])
+                return candidate(pieces[i], witness(pieces[i], f), k, "observation's domain check")
         succ = step(loop, pieces, ranges)
         pieces = [s.piece for s in succ]
         violated = unsafe_witness(pieces, bad, n)
@@ -270,8 +332,9 @@ def _reach(loop: Loop, bad: list[Case], safe: Formula, box: tuple[np.ndarray, np
             return candidate(pieces[violated[0]], violated[1], k + 1, "safe set")
         if len(pieces) > max_pieces:
             pieces = [hull(pieces, k + 1, H)]
-        pieces = [hull([p], k + 1, H) if p.G.shape[0] > MAX_ROWS and p.origin <= k else p
-                  for p in pieces]
+        pieces = [
+            hull([p], k + 1, H) if p.G.shape[0] > MAX_ROWS and p.origin <= k else p for p in pieces
+        ]
         if sets is not None:
             sets.append(pieces)
         stats.append(StepStats(k + 1, len(pieces), time.perf_counter() - t0))
@@ -280,8 +343,9 @@ def _reach(loop: Loop, bad: list[Case], safe: Formula, box: tuple[np.ndarray, np
     return _Run("safe", horizon, sets=sets, stats=stats)
 
 
-def unsafe_witness(pieces: list[Piece], bad: list[Case], n: int
-                ) -> tuple[int, np.ndarray | None] | None:
+def unsafe_witness(
+    pieces: list[Piece], bad: list[Case], n: int
+) -> tuple[int, np.ndarray | None] | None:
     """None when every piece is proved inside the safe set; else a piece index and a
     candidate base point of it outside (the solver's)."""
     if not bad:
@@ -299,4 +363,3 @@ def unsafe_witness(pieces: list[Piece], bad: list[Case], n: int
         if ok:
             return i, witness(piece)
     return None
-

@@ -9,8 +9,11 @@ from .lowdim import make_lowdim
 from .scheduling import make_scheduling
 from .taxi import make_taxi
 
-MAKERS: dict[str, Callable[..., Dataset]] = {"lowdim": make_lowdim, "scheduling": make_scheduling,
-                                           "taxi": make_taxi}
+MAKERS: dict[str, Callable[..., Dataset]] = {
+    "lowdim": make_lowdim,
+    "scheduling": make_scheduling,
+    "taxi": make_taxi,
+}
 
 
 def make_dataset(name: str, seed: int, **sizes: int) -> Dataset:
@@ -20,5 +23,12 @@ def make_dataset(name: str, seed: int, **sizes: int) -> Dataset:
     return MAKERS[name](seed, **sizes)
 
 
-__all__ = ["MAKERS", "Dataset", "Person", "make_dataset", "make_lowdim", "make_scheduling",
-           "make_taxi"]
+__all__ = [
+    "MAKERS",
+    "Dataset",
+    "Person",
+    "make_dataset",
+    "make_lowdim",
+    "make_scheduling",
+    "make_taxi",
+]

@@ -63,5 +63,6 @@ class Dataset:
         """(T, c + A·k): the whole decision state as one vector, for pointwise baselines."""
         if person.options is None:
             return person.context
-        return np.concatenate([person.context,
-                               person.options.reshape(person.decisions, -1)], axis=1)
+        return np.concatenate(
+            [person.context, person.options.reshape(person.decisions, -1)], axis=1
+        )

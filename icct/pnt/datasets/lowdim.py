@@ -34,6 +34,12 @@ def make_lowdim(seed: int, n_train: int = 50, n_test: int = 50, steps: int = STE
     the dissertation uses 50 and 50 (plus 10 for validation, unused here)."""
     rng = np.random.default_rng([seed, 6_3_1])
     people = [_person(rng, steps) for _ in range(n_train + n_test)]
-    return Dataset("lowdim", ("z", "x"), ((None, None), (0.0, 1.0)), ("y0", "y1"),
-                   tuple(people[:n_train]), tuple(people[n_train:]),
-                   description="synthetic low-dimensional environment (chapter 6.3)")
+    return Dataset(
+        "lowdim",
+        ("z", "x"),
+        ((None, None), (0.0, 1.0)),
+        ("y0", "y1"),
+        tuple(people[:n_train]),
+        tuple(people[n_train:]),
+        description="synthetic low-dimensional environment (chapter 6.3)",
+    )

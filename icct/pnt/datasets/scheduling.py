@@ -43,11 +43,30 @@ from .base import Dataset, Person
 
 TASKS, AGENTS, GRID, HORIZON = 20, 2, 4, 80
 MAX_TRAVEL = 2 * (GRID - 1)
-OPTION_NAMES = ("id", "agent_idle", "finished", "enabled", "alive", "travel_ok", "occupied",
-                "distance", "orientation", "deadline", "in_progress", "orientation_x_distance",
-                "tasks_in_cell", "available")
-OPTION_BOUNDS = ((0.0, 1.0),) * 8 + ((-1.0, 1.0), (0.0, 1.0), (0.0, 1.0), (-1.0, 1.0),
-                                     (0.0, 1.0), (0.0, 1.0))
+OPTION_NAMES = (
+    "id",
+    "agent_idle",
+    "finished",
+    "enabled",
+    "alive",
+    "travel_ok",
+    "occupied",
+    "distance",
+    "orientation",
+    "deadline",
+    "in_progress",
+    "orientation_x_distance",
+    "tasks_in_cell",
+    "available",
+)
+OPTION_BOUNDS = ((0.0, 1.0),) * 8 + (
+    (-1.0, 1.0),
+    (0.0, 1.0),
+    (0.0, 1.0),
+    (-1.0, 1.0),
+    (0.0, 1.0),
+    (0.0, 1.0),
+)
 CONTEXT_NAMES = ("agent", "time", "done")
 
 
@@ -64,8 +83,10 @@ def _schedule(rng: np.random.Generator) -> Person:
     cell = rng.integers(0, GRID, size=(TASKS, 2))
     duration = rng.integers(1, 6, size=TASKS)
     deadline = rng.integers(15, HORIZON, size=TASKS)
-    waits = [(int(i), int(j), int(rng.integers(1, 6)))
-             for i, j in (sorted(rng.choice(TASKS, 2, replace=False)) for _ in range(6))]
+    waits = [
+        (int(i), int(j), int(rng.integers(1, 6)))
+        for i, j in (sorted(rng.choice(TASKS, 2, replace=False)) for _ in range(6))
+    ]
     position = rng.integers(0, GRID, size=(AGENTS, 2))
     free_at = np.zeros(AGENTS, dtype=np.int64)
     working_cell = np.full((AGENTS, 2), -1)
@@ -96,11 +117,25 @@ def _schedule(rng: np.random.Generator) -> Person:
             delta = cell - position[agent]
             orientation = np.arctan2(delta[:, 1], delta[:, 0]) / np.pi
             slack = (deadline - now).astype(np.float64)
-            features = np.stack([
-                np.arange(TASKS) / (TASKS - 1), np.ones(TASKS), finished, enabled, alive,
-                travel_ok, occupied, travel / MAX_TRAVEL, orientation,
-                np.clip(slack, 0, None) / HORIZON, in_progress,
-                orientation * travel / MAX_TRAVEL, per_cell, available], axis=1)
+            features = np.stack(
+                [
+                    np.arange(TASKS) / (TASKS - 1),
+                    np.ones(TASKS),
+                    finished,
+                    enabled,
+                    alive,
+                    travel_ok,
+                    occupied,
+                    travel / MAX_TRAVEL,
+                    orientation,
+                    np.clip(slack, 0, None) / HORIZON,
+                    in_progress,
+                    orientation * travel / MAX_TRAVEL,
+                    per_cell,
+                    available,
+                ],
+                axis=1,
+            )
             score = np.where(available, _score(rho, slack, travel), -np.inf)
             choice = int(np.argmax(score))
             contexts.append([agent, now / HORIZON, finished.mean()])
@@ -111,8 +146,12 @@ def _schedule(rng: np.random.Generator) -> Person:
             free_at[agent] = finish[choice]
             position[agent] = cell[choice]
             working_cell[agent] = cell[choice]
-    return Person(np.array(contexts, dtype=np.float64), np.array(actions, dtype=np.int64),
-                  np.array(options), strategy={"rho": list(rho)})
+    return Person(
+        np.array(contexts, dtype=np.float64),
+        np.array(actions, dtype=np.int64),
+        np.array(options),
+        strategy={"rho": list(rho)},
+    )
 
 
 def make_scheduling(seed: int, n_train: int = 150, n_test: int = 100) -> Dataset:
@@ -124,8 +163,14 @@ def make_scheduling(seed: int, n_train: int = 150, n_test: int = 100) -> Dataset
         person = _schedule(rng)
         if person.decisions >= 4:
             people.append(person)
-    return Dataset("scheduling", CONTEXT_NAMES, ((0.0, 1.0),) * 3,
-                   tuple(f"task{j}" for j in range(TASKS)), tuple(people[:n_train]),
-                   tuple(people[n_train:]), option_names=OPTION_NAMES,
-                   option_bounds=OPTION_BOUNDS,
-                   description="synthetic scheduling environment (chapter 6.3, eq. 6.7)")
+    return Dataset(
+        "scheduling",
+        CONTEXT_NAMES,
+        ((0.0, 1.0),) * 3,
+        tuple(f"task{j}" for j in range(TASKS)),
+        tuple(people[:n_train]),
+        tuple(people[n_train:]),
+        option_names=OPTION_NAMES,
+        option_bounds=OPTION_BOUNDS,
+        description="synthetic scheduling environment (chapter 6.3, eq. 6.7)",
+    )

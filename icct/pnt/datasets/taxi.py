@@ -57,17 +57,32 @@ def _person(rng: np.random.Generator, trajectories: int, steps: int, noise: floa
                 s[2 if a == 1 else 1] = 1.0
                 s[3] = 0.0
             s[4] = float(np.clip(s[4] + rng.integers(-1, 2), 0, 3))
-    return Person(np.array(states), np.array(actions, dtype=np.int64),
-                  strategy={"tests": [list(t) for t in tree[0]], "leaves": tree[1].tolist()})
+    return Person(
+        np.array(states),
+        np.array(actions, dtype=np.int64),
+        strategy={"tests": [list(t) for t in tree[0]], "leaves": tree[1].tolist()},
+    )
 
 
-def make_taxi(seed: int, n_train: int = 50, n_test: int = 20, trajectories: int = 25,
-              steps: int = 6, noise: float = 0.1) -> Dataset:
+def make_taxi(
+    seed: int,
+    n_train: int = 50,
+    n_test: int = 20,
+    trajectories: int = 25,
+    steps: int = 6,
+    noise: float = 0.1,
+) -> Dataset:
     """``n_train`` training and ``n_test`` held-out demonstrators (70 in all by default, as
     the dissertation's 70 tree policies)."""
     rng = np.random.default_rng([seed, 6_3_3])
     people = [_person(rng, trajectories, steps, noise) for _ in range(n_train + n_test)]
     bounds = ((0.0, 1.0),) * 3 + ((0.0, 3.0), (0.0, 3.0))
-    return Dataset("taxi", STATE_NAMES, bounds, ACTIONS, tuple(people[:n_train]),
-                   tuple(people[n_train:]),
-                   description="taxi domain with generated tree-policy demonstrators")
+    return Dataset(
+        "taxi",
+        STATE_NAMES,
+        bounds,
+        ACTIONS,
+        tuple(people[:n_train]),
+        tuple(people[n_train:]),
+        description="taxi domain with generated tree-policy demonstrators",
+    )

@@ -31,8 +31,12 @@ from .session import Session, StudioError
 
 MAX_BODY = 4 * 1024 * 1024  # bytes: far above any hand-edited tree, far below harm
 HOST = "127.0.0.1"
-_HEADERS = {"X-Content-Type-Options": "nosniff", "Referrer-Policy": "no-referrer",
-            "Cache-Control": "no-store", "X-Frame-Options": "DENY"}
+_HEADERS = {
+    "X-Content-Type-Options": "nosniff",
+    "Referrer-Policy": "no-referrer",
+    "Cache-Control": "no-store",
+    "X-Frame-Options": "DENY",
+}
 
 
 def _error(status: int, message: str) -> JSONResponse:
@@ -46,8 +50,9 @@ class Guard:
         self.app, self.token, self.hosts = app, token, hosts
 
     def _allowed(self, scope: Scope) -> str | None:
-        headers = {k.decode("latin-1").lower(): v.decode("latin-1")
-                   for k, v in scope.get("headers", [])}
+        headers = {
+            k.decode("latin-1").lower(): v.decode("latin-1") for k, v in scope.get("headers", [])
+        }
         if _hostname(headers.get("host", "")) not in self.hosts:
             return "forbidden: the studio answers only on the loopback address"
         given = parse_qs(scope.get("query_string", b"").decode("latin-1")).get("token", [])
@@ -80,7 +85,7 @@ class Guard:
 def _hostname(host: str) -> str:
     """``127.0.0.1:8000`` -> ``127.0.0.1``; ``[::1]:8000`` -> ``[::1]``."""
     if host.startswith("["):
-        return host[:host.find("]") + 1]
+        return host[: host.find("]") + 1]
     return host.rsplit(":", 1)[0]
 
 
@@ -99,12 +104,14 @@ def _page_template() -> str:
     """The page with its CSS and JS inlined (read once, from the package itself)."""
     static = resources.files(__package__) / "static"
     page = (static / "page.html").read_text(encoding="utf-8")
-    return (page.replace("{{CSS}}", (static / "studio.css").read_text(encoding="utf-8"))
-            .replace("{{JS}}", (static / "studio.js").read_text(encoding="utf-8")))
+    return page.replace("{{CSS}}", (static / "studio.css").read_text(encoding="utf-8")).replace(
+        "{{JS}}", (static / "studio.js").read_text(encoding="utf-8")
+    )
 
 
-def create_app(session: Session, token: str,
-               hosts: frozenset[str] = frozenset({HOST, "localhost"})) -> ASGIApp:
+def create_app(
+    session: Session, token: str, hosts: frozenset[str] = frozenset({HOST, "localhost"})
+) -> ASGIApp:
     """The studio as an ASGI app answering only requests that carry ``token``."""
 
     template = _page_template()
@@ -115,11 +122,15 @@ def create_app(session: Session, token: str,
 
     async def page(request: Request) -> Response:
         nonce = secrets.token_urlsafe(16)
-        csp = (f"default-src 'none'; script-src 'nonce-{nonce}'; style-src 'nonce-{nonce}'; "
-               "img-src 'self' data:; connect-src 'self'; base-uri 'none'; "
-               "form-action 'none'; frame-ancestors 'none'")
-        return HTMLResponse(template.replace("{{NONCE}}", nonce), headers={**_HEADERS,
-                                                   "Content-Security-Policy": csp})
+        csp = (
+            f"default-src 'none'; script-src 'nonce-{nonce}'; style-src 'nonce-{nonce}'; "
+            "img-src 'self' data:; connect-src 'self'; base-uri 'none'; "
+            "form-action 'none'; frame-ancestors 'none'"
+        )
+        return HTMLResponse(
+            template.replace("{{NONCE}}", nonce),
+            headers={**_HEADERS, "Content-Security-Policy": csp},
+        )
 
     async def get_policy(request: Request) -> Response:
         return json_response(session.policy_document())
@@ -143,9 +154,14 @@ def create_app(session: Session, token: str,
 
     async def report(request: Request) -> Response:
         html = await _run(session.report)
-        return HTMLResponse(html, headers={**_HEADERS, "Content-Security-Policy":
-                                           "default-src 'none'; style-src 'unsafe-inline'; "
-                                           "img-src data:"})
+        return HTMLResponse(
+            html,
+            headers={
+                **_HEADERS,
+                "Content-Security-Policy": "default-src 'none'; style-src 'unsafe-inline'; "
+                "img-src data:",
+            },
+        )
 
     async def plot(request: Request) -> Response:
         q = request.query_params
@@ -170,17 +186,22 @@ def create_app(session: Session, token: str,
     async def not_found(request: Request, exc: Exception) -> Response:
         return _error(getattr(exc, "status_code", 404), "no such page")
 
-    routes = [Route("/", page), Route("/api/policy", get_policy, methods=["GET"]),
-              Route("/api/policy", post_policy, methods=["POST"]),
-              Route("/api/state", state, methods=["GET"]),
-              Route("/api/undo", undo, methods=["POST"]),
-              Route("/api/redo", redo, methods=["POST"]),
-              Route("/api/save", save, methods=["POST"]),
-              Route("/api/report", report, methods=["GET"]),
-              Route("/api/plot", plot, methods=["GET"]),
-              Route("/api/rollout", rollout, methods=["POST"])]
-    app = Starlette(routes=routes, exception_handlers={StudioError: studio_error,
-                                                       404: not_found, 405: not_found})
+    routes = [
+        Route("/", page),
+        Route("/api/policy", get_policy, methods=["GET"]),
+        Route("/api/policy", post_policy, methods=["POST"]),
+        Route("/api/state", state, methods=["GET"]),
+        Route("/api/undo", undo, methods=["POST"]),
+        Route("/api/redo", redo, methods=["POST"]),
+        Route("/api/save", save, methods=["POST"]),
+        Route("/api/report", report, methods=["GET"]),
+        Route("/api/plot", plot, methods=["GET"]),
+        Route("/api/rollout", rollout, methods=["POST"]),
+    ]
+    app = Starlette(
+        routes=routes,
+        exception_handlers={StudioError: studio_error, 404: not_found, 405: not_found},
+    )
     return Guard(app, token, hosts)
 
 
@@ -210,10 +231,18 @@ def serve(session: Session, port: int = 0, open_browser: bool = True) -> int:
     token = secrets.token_urlsafe(32)
     url = f"http://{HOST}:{real_port}/?token={token}"
     print(f"icct studio: {url}", flush=True)
-    print(f"editing {session.source or 'the policy'}; Save writes {session.save_path}; "
-          "Ctrl-C stops", file=sys.stderr, flush=True)
-    config = uvicorn.Config(create_app(session, token), log_level="warning", lifespan="off",
-                            access_log=False, server_header=False)
+    print(
+        f"editing {session.source or 'the policy'}; Save writes {session.save_path}; Ctrl-C stops",
+        file=sys.stderr,
+        flush=True,
+    )
+    config = uvicorn.Config(
+        create_app(session, token),
+        log_level="warning",
+        lifespan="off",
+        access_log=False,
+        server_header=False,
+    )
     server = uvicorn.Server(config)
     if open_browser:
         threading.Timer(0.5, webbrowser.open, args=(url,)).start()

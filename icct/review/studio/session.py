@@ -56,14 +56,25 @@ def default_save_path(policy_path: str | Path) -> Path:
 class Session:
     """The studio's state; every method is safe to call from several threads."""
 
-    def __init__(self, policy: Policy, *, props_text: str | None = None,
-                 props_source: str | None = None, save_path: str | Path,
-                 source: str | None = None, env_id: str | None = None,
-                 method: str = "auto") -> None:
+    def __init__(
+        self,
+        policy: Policy,
+        *,
+        props_text: str | None = None,
+        props_source: str | None = None,
+        save_path: str | Path,
+        source: str | None = None,
+        env_id: str | None = None,
+        method: str = "auto",
+    ) -> None:
         self._lock = threading.Lock()
         self.props_text, self.props_source = props_text, props_source
         self.save_path, self.source, self.env_id, self.method = (
-            Path(save_path), source, env_id, method)
+            Path(save_path),
+            source,
+            env_id,
+            method,
+        )
         first = self._state(policy, [])
         self.history: list[State] = [first]
         self.index = 0
@@ -87,8 +98,9 @@ class Session:
         try:
             return loads_properties(policy, self.props_text, source=self.props_source)
         except PropertyError as exc:
-            raise StudioError(422, f"the property file does not fit the edited policy: "
-                                   f"{exc}") from None
+            raise StudioError(
+                422, f"the property file does not fit the edited policy: {exc}"
+            ) from None
 
     def _state(self, policy: Policy, changes: list[dict[str, Any]]) -> State:
         props = self._properties(policy)
@@ -108,21 +120,29 @@ class Session:
         state, original = self.current, self.original
         svg, why = self._picture(state)
         tree = diff(original.policy, state.policy).to_json()
-        return {**state.analysis,
-                "changes": {**compare(original.analysis, state.analysis), "tree": tree},
-                "original": {"sha256": original.analysis["sha256"],
-                             "properties": {p["name"]: p["status"]
-                                            for p in original.analysis["properties"]},
-                             "bounds": original.analysis["bounds"]},
-                "edits": self.edits(), "can_undo": self.index > 0,
-                "can_redo": self.index < len(self.history) - 1,
-                "picture": svg, "picture_note": why,
-                "inputs": list(state.policy.input_names),
-                "plot_axes": list(plots.default_axes(state.policy))
-                if len(state.policy.inputs) >= 2 else None,
-                "outputs": [] if state.policy.is_discrete else list(state.policy.output_names),
-                "env": self.env_id, "save_path": str(self.save_path),
-                "source": self.source, "properties_source": self.props_source}
+        return {
+            **state.analysis,
+            "changes": {**compare(original.analysis, state.analysis), "tree": tree},
+            "original": {
+                "sha256": original.analysis["sha256"],
+                "properties": {p["name"]: p["status"] for p in original.analysis["properties"]},
+                "bounds": original.analysis["bounds"],
+            },
+            "edits": self.edits(),
+            "can_undo": self.index > 0,
+            "can_redo": self.index < len(self.history) - 1,
+            "picture": svg,
+            "picture_note": why,
+            "inputs": list(state.policy.input_names),
+            "plot_axes": list(plots.default_axes(state.policy))
+            if len(state.policy.inputs) >= 2
+            else None,
+            "outputs": [] if state.policy.is_discrete else list(state.policy.output_names),
+            "env": self.env_id,
+            "save_path": str(self.save_path),
+            "source": self.source,
+            "properties_source": self.props_source,
+        }
 
     def view(self) -> dict[str, Any]:
         """The working policy's analysis and everything the page shows beside it."""
@@ -137,8 +157,11 @@ class Session:
     def edits(self) -> list[dict[str, Any]]:
         """Every change from the original to the working policy, edit by edit (undone
         edits excluded)."""
-        return [{"edit": k, **c} for k, s in enumerate(self.history[1:self.index + 1], 1)
-                for c in s.changes]
+        return [
+            {"edit": k, **c}
+            for k, s in enumerate(self.history[1 : self.index + 1], 1)
+            for c in s.changes
+        ]
 
     # ------------------------------------------------------------------ editing
 
@@ -156,7 +179,7 @@ class Session:
                 return self._view()
             changes = [c.to_json() for c in diff(current.policy, policy).changes]
             state = self._state(policy, changes)
-            del self.history[self.index + 1:]
+            del self.history[self.index + 1 :]
             self.history.append(state)
             self.index += 1
             return self._view()
@@ -191,11 +214,15 @@ class Session:
         try:
             dump(policy, self.save_path)
         except OSError as exc:
-            raise StudioError(500, f"cannot write {str(self.save_path)!r}: "
-                                   f"{exc.strerror or exc}") from None
-        return {"path": str(self.save_path), "sha256": digest(policy),
-                "edited_from": policy.metadata["edited_from"],
-                "edits": len(policy.metadata["edits"])}
+            raise StudioError(
+                500, f"cannot write {str(self.save_path)!r}: {exc.strerror or exc}"
+            ) from None
+        return {
+            "path": str(self.save_path),
+            "sha256": digest(policy),
+            "edited_from": policy.metadata["edited_from"],
+            "edits": len(policy.metadata["edits"]),
+        }
 
     # ------------------------------------------------------------------ pictures
 
@@ -212,9 +239,13 @@ class Session:
             try:
                 if x is None or y is None:
                     x, y = plots.default_axes(policy)
-                marks = [plots.Mark(p["name"], [p["counterexample"][n] or 0.0
-                                                for n in policy.input_names])
-                         for p in state.analysis["properties"] if p["counterexample"]]
+                marks = [
+                    plots.Mark(
+                        p["name"], [p["counterexample"][n] or 0.0 for n in policy.input_names]
+                    )
+                    for p in state.analysis["properties"]
+                    if p["counterexample"]
+                ]
                 fig = plots.output_map(policy, x, y, output=output or None, marks=marks)
             except IRError as exc:
                 raise StudioError(422, str(exc)) from None
@@ -249,7 +280,16 @@ class Session:
 
         with self._lock:
             state = self.current
-            trace = self._trace if self._trace is not None \
-                and digest(self._trace.policy) == state.analysis["sha256"] else None
-            return build_report(state.policy, properties=state.properties,
-                                analysis=state.analysis, source=self.source, trace=trace)
+            trace = (
+                self._trace
+                if self._trace is not None
+                and digest(self._trace.policy) == state.analysis["sha256"]
+                else None
+            )
+            return build_report(
+                state.policy,
+                properties=state.properties,
+                analysis=state.analysis,
+                source=self.source,
+                trace=trace,
+            )
