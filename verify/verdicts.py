@@ -54,8 +54,9 @@ def replay_violation(
         action = int(evaluate(policy, X))
         if holds(prop.guarantee, env, action):
             return None
+        assert policy.actions is not None  # a discrete policy names its actions
         return PropertyResult(
-            prop.name, "violated", "", 0.0, x, leaf, action=policy.actions[action]  # type: ignore[index]
+            prop.name, "violated", "", 0.0, x, leaf, action=policy.actions[action]
         )
     y = evaluate(policy, X)
     nonfinite = any(v[0] == "y" and not math.isfinite(y[v[1]]) for v in used)
