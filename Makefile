@@ -13,7 +13,7 @@ PROPS := examples/inverted_pendulum.props.toml
 $(STAMP): pyproject.toml
 	@echo "$(PYTHON) -m venv $(VENV)"
 	@$(PYTHON) -m venv $(VENV) || { echo "'$(PYTHON) -m venv' failed: install Python's venv module (Debian/Ubuntu: apt-get install python3-venv) or set PYTHON=/path/to/python3.11"; rm -rf $(VENV); exit 1; }
-	$(BIN)/python -m pip install --quiet "$(TORCH_PIN)" -e ".[train,envs,sumo,sklearn,studio,dev]"
+	$(BIN)/python -m pip install --quiet "$(TORCH_PIN)" -e ".[train,envs,sumo,sklearn,studio,sweep,dev]"
 	touch $(STAMP)
 
 # graphviz's `dot` renders SVG/PNG; installed with apt when we are root, else explained.
@@ -43,8 +43,10 @@ chromium:
 setup: $(STAMP) graphviz chromium
 
 DEMO := build/demo
-# About 3 minutes of SAC on 2 cores; the demo's summary says what return it reached.
-DEMO_STEPS ?= 15000
+# At most this many SAC steps; training stops once a validation evaluation balances the
+# pole for whole episodes (bench/results/train_recipe.md: how long that took). The demo's
+# summary says what return it reached.
+DEMO_STEPS ?= 20000
 POINT := cart_position=0.1,pole_angle=0.05,cart_velocity=0,pole_angular_velocity=0.5
 TOUR := build/tour
 

@@ -10,7 +10,7 @@ carries excess precision (x87).
 
 The float variant takes ``float`` inputs and takes the IR's branch for every float input:
 each threshold is replaced by the float ``F`` with ``f <= F`` iff ``(double)f op t`` (see
-``export.floats``), domain bounds likewise. Its leaf arithmetic and transforms are float
+``icct.ir.floats``), domain bounds likewise. Its leaf arithmetic and transforms are float
 (``tanhf``); the outputs differ from the reference by rounding only: for a leaf
 ``u = b + sum c_k x_k`` and ``S = |b| + sum |c_k x_k|``, ``|y_float - y| <= 2^-20 (1 + S)``
 for identity and clip, times ``max(1, high - low)`` plus ``2^-20 (|low| + |high|)`` for
@@ -39,19 +39,18 @@ from __future__ import annotations
 import math
 
 from icct.ir import Policy, Split, Transform, digest
-
-from .errors import ExportError
-from .floats import (
-    DOUBLE_MAX,
+from icct.ir.floats import (
+    DBL_MAX,
     FLOAT_MAX,
-    c_double,
-    c_float,
-    double_le_threshold,
-    float_at_least,
-    float_at_most,
-    float_le_threshold,
+    float32_at_least,
+    float32_at_most,
+    float32_le_threshold,
+    le_threshold,
     nearest_float32,
 )
+
+from .errors import ExportError
+from .literals import c_double, c_float
 from .names import c_comment, c_string, check_prefix, macro_names
 from .plan import (
     argmax,
@@ -103,9 +102,11 @@ class _Real:
             return c_double(x)
         f = nearest_float32(x)
         if math.isinf(f) and math.isfinite(x) and not clip:
-            raise ExportError(f"the constant {x!r} is beyond the range of float (largest "
-                              f"{FLOAT_MAX!r}): the float variant cannot compute this "
-                              "policy; use dtype 'double'")
+            raise ExportError(
+                f"the constant {x!r} is beyond the range of float (largest "
+                f"{FLOAT_MAX!r}): the float variant cannot compute this "
+                "policy; use dtype 'double'"
+            )
         return c_float(f)
 
     def exact(self, x: float) -> str:
@@ -115,24 +116,30 @@ class _Real:
     def split(self, node: Split, table: bool) -> tuple[str, str]:
         """(operator, literal) deciding ``x op t`` exactly like the IR for this type."""
         if self.is_float:
-            return "<=", c_float(float_le_threshold(node.op, node.threshold))
+            return "<=", c_float(float32_le_threshold(node.op, node.threshold))
         if table:
-            return "<=", c_double(double_le_threshold(node.op, node.threshold))
+            return "<=", c_double(le_threshold(node.op, node.threshold))
         return node.op, c_double(node.threshold)
 
     def bounds(self, low: float | None, high: float | None) -> tuple[str, str]:
         """Literals L, H with ``L <= x && x <= H`` iff x is finite and in [low, high]."""
         if self.is_float:
-            lo = -FLOAT_MAX if low is None else float_at_least(low)
-            hi = FLOAT_MAX if high is None else float_at_most(high)
+            lo = -FLOAT_MAX if low is None else float32_at_least(low)
+            hi = FLOAT_MAX if high is None else float32_at_most(high)
         else:
-            lo = -DOUBLE_MAX if low is None else low
-            hi = DOUBLE_MAX if high is None else high
+            lo = -DBL_MAX if low is None else low
+            hi = DBL_MAX if high is None else high
         return self.exact(lo), self.exact(hi)
 
 
-def generate_c(policy: Policy, *, prefix: str = "policy", dtype: str = "double",
-               mode: str = "auto", domain_check: bool = True) -> dict[str, str]:
+def generate_c(
+    policy: Policy,
+    *,
+    prefix: str = "policy",
+    dtype: str = "double",
+    mode: str = "auto",
+    domain_check: bool = True,
+) -> dict[str, str]:
     """``{"<prefix>.h": ..., "<prefix>.c": ...}`` for ``policy``.
 
     Functions: ``int <prefix>_eval(const T in[], T out[])`` (discrete:
@@ -154,15 +161,17 @@ def generate_c(policy: Policy, *, prefix: str = "policy", dtype: str = "double",
         raise ExportError(f"dtype must be 'double' or 'float', got {dtype!r}")
     chosen = choose_mode(policy, mode, AUTO_NODES)
     if chosen == "nested" and nesting(policy) > NESTED_LIMIT:  # needs 2**100 nodes
-        raise ExportError(f"nested C code is limited to {NESTED_LIMIT} levels of blocks: "
-                          "use mode 'table'")
+        raise ExportError(
+            f"nested C code is limited to {NESTED_LIMIT} levels of blocks: use mode 'table'"
+        )
     writer = _Writer(policy, prefix, _Real(dtype), chosen, domain_check)
     return {f"{prefix}.h": writer.header(), f"{prefix}.c": writer.source()}
 
 
 class _Writer:
-    def __init__(self, policy: Policy, prefix: str, real: _Real, mode: str,
-                 domain_check: bool) -> None:
+    def __init__(
+        self, policy: Policy, prefix: str, real: _Real, mode: str, domain_check: bool
+    ) -> None:
         self.p = policy
         self.prefix = prefix
         self.macro = prefix.upper()
@@ -178,56 +187,79 @@ class _Writer:
     # ---------------------------------------------------------------- header
     def banner(self, filename: str) -> str:
         check = "" if self.domain_check else ", no domain check"
-        return (f"/* {filename}: policy \"{c_comment(self.p.name)}\", generated by icct "
-                f"(export.generate_c, {self.real.name}, {self.mode} mode{check}).\n"
-                f" * IR sha256 {self.sha}. Do not edit: regenerate from the policy file. */\n")
+        return (
+            f'/* {filename}: policy "{c_comment(self.p.name)}", generated by icct '
+            f"(export.generate_c, {self.real.name}, {self.mode} mode{check}).\n"
+            f" * IR sha256 {self.sha}. Do not edit: regenerate from the policy file. */\n"
+        )
 
     def status_note(self) -> list[str]:
         if not self.domain_check:
-            return ["/* Generated without the domain check (unsafe): the status is always 0,",
-                    "   even for NaN or out-of-domain inputs; the caller guarantees them. */"]
-        return ["/* The status: 0 when every input the policy reads is finite and inside its",
-                "   declared domain, 1 otherwise (the result is computed by the IR semantics",
-                "   either way; inputs the policy never reads cannot change it). */"]
+            return [
+                "/* Generated without the domain check (unsafe): the status is always 0,",
+                "   even for NaN or out-of-domain inputs; the caller guarantees them. */",
+            ]
+        return [
+            "/* The status: 0 when every input the policy reads is finite and inside its",
+            "   declared domain, 1 otherwise (the result is computed by the IR semantics",
+            "   either way; inputs the policy never reads cannot change it). */",
+        ]
 
     def header(self) -> str:
         p, m, pre, t = self.p, self.macro, self.prefix, self.real.name
         guard = f"{m}_H_{self.sha[:12].upper()}"
-        lines = [self.banner(f"{pre}.h"), f"#ifndef {guard}", f"#define {guard}", "",
-                 "#include <stddef.h>", "",
-                 "#ifdef __cplusplus", 'extern "C" {', "#endif", "",
-                 f'#define {m}_IR_SHA256 "{self.sha}"', f"#define {m}_N_IN {len(p.inputs)}"]
+        lines = [
+            self.banner(f"{pre}.h"),
+            f"#ifndef {guard}",
+            f"#define {guard}",
+            "",
+            "#include <stddef.h>",
+            "",
+            "#ifdef __cplusplus",
+            'extern "C" {',
+            "#endif",
+            "",
+            f'#define {m}_IR_SHA256 "{self.sha}"',
+            f"#define {m}_N_IN {len(p.inputs)}",
+        ]
         if p.is_discrete:
             assert p.actions is not None
             lines.append(f"#define {m}_N_ACTIONS {len(p.actions)}")
         else:
             lines.append(f"#define {m}_N_OUT {len(p.outputs)}")
         lines += ["", "/* Inputs: index in in[], name [unit], declared domain (closed). */"]
-        for ident, i in zip(macro_names(p.input_names, "IN"), range(len(p.inputs)),
-                            strict=True):
+        for ident, i in zip(macro_names(p.input_names, "IN"), range(len(p.inputs)), strict=True):
             inp = p.inputs[i]
             lo = "-inf" if inp.low is None else repr(inp.low)
             hi = "inf" if inp.high is None else repr(inp.high)
-            lines.append(f"#define {m}_IN_{ident} {i} /* {c_comment(inp.name)} "
-                         f"[{c_comment(inp.unit)}] {lo} .. {hi} */")
+            lines.append(
+                f"#define {m}_IN_{ident} {i} /* {c_comment(inp.name)} "
+                f"[{c_comment(inp.unit)}] {lo} .. {hi} */"
+            )
         if p.is_discrete:
             assert p.actions is not None
             lines += ["", "/* Actions: the value *action takes. */"]
-            for ident, k in zip(macro_names(p.actions, "ACTION"), range(len(p.actions)),
-                                strict=True):
+            for ident, k in zip(
+                macro_names(p.actions, "ACTION"), range(len(p.actions)), strict=True
+            ):
                 lines.append(f"#define {m}_ACTION_{ident} {k} /* {c_comment(p.actions[k])} */")
         else:
             lines += ["", "/* Outputs: index in out[], name [unit], deployed transform. */"]
-            for ident, j in zip(macro_names(p.output_names, "OUT"), range(len(p.outputs)),
-                                strict=True):
+            for ident, j in zip(
+                macro_names(p.output_names, "OUT"), range(len(p.outputs)), strict=True
+            ):
                 out = p.outputs[j]
-                lines.append(f"#define {m}_OUT_{ident} {j} /* {c_comment(out.name)} "
-                             f"[{c_comment(out.unit)}] {_transform_note(out.transform)} */")
+                lines.append(
+                    f"#define {m}_OUT_{ident} {j} /* {c_comment(out.name)} "
+                    f"[{c_comment(out.unit)}] {_transform_note(out.transform)} */"
+                )
         what = "the action index" if p.is_discrete else "the deployed outputs"
         result = "int action[]" if p.is_discrete else f"{t} out[]"
         width = "" if p.is_discrete else f" {m}_N_OUT"
         lines += [
-            "", *self.status_note(), "",
+            "",
+            *self.status_note(),
+            "",
             f"/* Writes {what}; returns the status. */",
             f"int {pre}_eval({self.in_type}, {self.out_param});",
             "",
@@ -238,47 +270,76 @@ class _Writer:
             "unsigned char status[]);",
         ]
         if p.is_discrete:
-            lines += ["", f"/* The class probabilities of the leaf reached ({m}_N_ACTIONS "
-                      "values; the action is", "   their argmax, lowest index on ties); "
-                      "returns the status. */",
-                      f"int {pre}_proba({self.in_type}, {t} proba[]);"]
+            lines += [
+                "",
+                f"/* The class probabilities of the leaf reached ({m}_N_ACTIONS "
+                "values; the action is",
+                "   their argmax, lowest index on ties); returns the status. */",
+                f"int {pre}_proba({self.in_type}, {t} proba[]);",
+            ]
         lines += [
             "",
             "/* The IR node id of the leaf the input reaches. */",
             f"int {pre}_leaf({self.in_type});",
         ]
         if p.is_discrete:
-            lines += ["", "/* The name of an action as a UTF-8 string; NULL (0) when out of "
-                      "range. */", f"const char *{pre}_action_name(int action);"]
+            lines += [
+                "",
+                "/* The name of an action as a UTF-8 string; NULL (0) when out of range. */",
+                f"const char *{pre}_action_name(int action);",
+            ]
         lines += ["", "#ifdef __cplusplus", "}", "#endif", "", f"#endif /* {guard} */", ""]
         return "\n".join(lines)
 
     # ---------------------------------------------------------------- source
     def source(self) -> str:
         pre = self.prefix
-        parts = [self.banner(f"{pre}.c"), "#include <float.h>", "#include <math.h>",
-                 "#include <stdint.h>", f'#include "{pre}.h"', "", _NO_CONTRACT]
+        parts = [
+            self.banner(f"{pre}.c"),
+            "#include <float.h>",
+            "#include <math.h>",
+            "#include <stdint.h>",
+            f'#include "{pre}.h"',
+            "",
+            _NO_CONTRACT,
+        ]
         if self.real.is_float:
-            parts += ["#if FLT_MANT_DIG != 24 || FLT_RADIX != 2",
-                      f'#error "{pre}.c needs IEEE 754 binary32 floats: FLT_MANT_DIG == 24"',
-                      "#endif", ""]
+            parts += [
+                "#if FLT_MANT_DIG != 24 || FLT_RADIX != 2",
+                f'#error "{pre}.c needs IEEE 754 binary32 floats: FLT_MANT_DIG == 24"',
+                "#endif",
+                "",
+            ]
         else:
-            parts += ["/* Bit-exact results need IEEE 754 binary64 doubles, and double "
-                      "arithmetic without", "   excess precision. */",
-                      "#if DBL_MANT_DIG != 53 || FLT_RADIX != 2",
-                      f'#error "{pre}.c needs IEEE 754 binary64 doubles: DBL_MANT_DIG == 53"',
-                      "#endif",
-                      f"typedef char {pre}_needs_plain_double"
-                      "[sizeof(double_t) == sizeof(double) ? 1 : -1];", ""]
+            parts += [
+                "/* Bit-exact results need IEEE 754 binary64 doubles, and double "
+                "arithmetic without",
+                "   excess precision. */",
+                "#if DBL_MANT_DIG != 53 || FLT_RADIX != 2",
+                f'#error "{pre}.c needs IEEE 754 binary64 doubles: DBL_MANT_DIG == 53"',
+                "#endif",
+                f"typedef char {pre}_needs_plain_double"
+                "[sizeof(double_t) == sizeof(double) ? 1 : -1];",
+                "",
+            ]
         if len(self.p.nodes) - 1 > 32767:
-            parts += ["#include <limits.h>", f"#if INT_MAX < {len(self.p.nodes) - 1}",
-                      f'#error "{pre}_leaf returns node ids up to {len(self.p.nodes) - 1} '
-                      'in an int"', "#endif", ""]
+            parts += [
+                "#include <limits.h>",
+                f"#if INT_MAX < {len(self.p.nodes) - 1}",
+                f'#error "{pre}_leaf returns node ids up to {len(self.p.nodes) - 1} in an int"',
+                "#endif",
+                "",
+            ]
         if len(self.p.nodes) <= INLINE_NODES:
             m = self.macro
-            parts += ["#if defined(__GNUC__)",
-                      f"#define {m}_INLINE static inline __attribute__((always_inline))",
-                      "#else", f"#define {m}_INLINE static inline", "#endif", ""]
+            parts += [
+                "#if defined(__GNUC__)",
+                f"#define {m}_INLINE static inline __attribute__((always_inline))",
+                "#else",
+                f"#define {m}_INLINE static inline",
+                "#endif",
+                "",
+            ]
         parts.append(self.status_function())
         if self.mode == "table":
             parts.append(self.tables())
@@ -316,19 +377,20 @@ class _Writer:
 
     def leaf_values(self, i: int, indent: str) -> list[str]:
         """Code computing the deployed outputs y0.. at leaf ``i`` (continuous)."""
-        node = self.p.nodes[i]
         lines = []
-        for j, (bias, terms) in enumerate(leaf_terms(self.p, node)):  # type: ignore[arg-type]
+        for j, (bias, terms) in enumerate(leaf_terms(self.p, i)):
             t = self.real.name
             if not terms:
                 value = self.real.lit(deployed(self.p, j, bias))
                 lines.append(f"{indent}const {t} y{j} = {value};")
                 continue
-            expr = " + ".join([self.real.lit(bias)] +
-                              [f"{self.real.lit(c)} * in[{f}]" for f, c in terms])
+            expr = " + ".join(
+                [self.real.lit(bias)] + [f"{self.real.lit(c)} * in[{f}]" for f, c in terms]
+            )
             lines.append(f"{indent}const {t} u{j} = {expr};")
-            lines.append(f"{indent}const {t} y{j} = "
-                         f"{self.transform(self.p.outputs[j].transform, f'u{j}')};")
+            lines.append(
+                f"{indent}const {t} y{j} = {self.transform(self.p.outputs[j].transform, f'u{j}')};"
+            )
         return lines
 
     def transform(self, t: Transform, u: str) -> str:
@@ -342,8 +404,11 @@ class _Writer:
             lo, hi = r.lit(t.low, clip=True), r.lit(t.high, clip=True)
             return f"{u} < {lo} ? {lo} : ({u} > {hi} ? {hi} : {u})"
         lo = r.lit(t.low)
-        span = (r.lit(nearest_float32(t.high) - nearest_float32(t.low)) if r.is_float
-                else c_double(t.high - t.low))
+        span = (
+            r.lit(nearest_float32(t.high) - nearest_float32(t.low))
+            if r.is_float
+            else c_double(t.high - t.low)
+        )
         return f"{lo} + (0.5{r.suffix} * ({r.tanh}({u}) + 1.0{r.suffix})) * {span}"
 
     def walk_signature(self) -> str:
@@ -363,8 +428,11 @@ class _Writer:
             what = "the leaf number of the leaf reached (an index into the tables above)"
         else:
             what = "writes the deployed outputs of the leaf reached and returns its IR node id"
-        lines = [f"/* The tree, nesting only the smaller side of each split: {what}. */",
-                 self.walk_signature(), "{"]
+        lines = [
+            f"/* The tree, nesting only the smaller side of each split: {what}. */",
+            self.walk_signature(),
+            "{",
+        ]
         if not any(isinstance(n, Split) for n in p.nodes):
             lines.append("    (void)in;")
         for event, i, level, side in flat_preorder(p):
@@ -402,15 +470,19 @@ class _Writer:
         k = len(p.actions)
         probs = [r.lit(v) for i in self.leaves for v in p.nodes[i].probs]  # type: ignore[union-attr]
         actions = [str(argmax(p.nodes[i].probs)) for i in self.leaves]  # type: ignore[union-attr]
-        return "\n".join([
-            "/* Per leaf number: the IR node id, the deployed action (argmax, lowest index on",
-            f"   ties) and the class probabilities ({k} per leaf). */",
-            _array(f"static const {_uint(len(p.nodes) - 1)} k_leaf_id[{len(self.leaves)}]",
-                   [str(i) for i in self.leaves]),
-            _array(f"static const {_uint(k - 1)} k_action[{len(actions)}]", actions),
-            _array(f"static const {r.name} k_proba[{len(probs)}]", probs),
-            "",
-        ])
+        return "\n".join(
+            [
+                "/* Per leaf number: the IR node id, the deployed action (argmax, lowest index on",
+                f"   ties) and the class probabilities ({k} per leaf). */",
+                _array(
+                    f"static const {_uint(len(p.nodes) - 1)} k_leaf_id[{len(self.leaves)}]",
+                    [str(i) for i in self.leaves],
+                ),
+                _array(f"static const {_uint(k - 1)} k_action[{len(actions)}]", actions),
+                _array(f"static const {r.name} k_proba[{len(probs)}]", probs),
+                "",
+            ]
+        )
 
     def entry_points(self) -> str:
         pre, p, t, m = self.prefix, self.p, self.real.name, self.macro
@@ -490,25 +562,34 @@ class _Writer:
         for i, node in enumerate(p.nodes):
             if isinstance(node, Split):
                 _, lit = r.split(node, table=True)
-                rows.append(f"    {{{lit}, {node.feature}, {{{node.false}, {node.true}}}}}, "
-                            f"/* {c_comment(node_note(p, i))} */")
+                rows.append(
+                    f"    {{{lit}, {node.feature}, {{{node.false}, {node.true}}}}}, "
+                    f"/* {c_comment(node_note(p, i))} */"
+                )
             else:
                 k = self.leaf_number[i]
                 rows.append(f"    {{0, {n_in}, {{{k}, {k}}}}}, /* {c_comment(node_note(p, i))} */")
-        lines = [
-            "/* One row per IR node: threshold, feature, children {false, true}. A split sends",
-            "   x to child[in[feature] <= threshold]; a leaf has feature N_IN and holds its",
-            "   leaf number in child. */",
-            f"struct {self.prefix}_node {{ {r.name} threshold; {feature_t} feature; "
-            f"{child_t} child[2]; }};",
-            f"static const struct {self.prefix}_node k_nodes[{n}] = {{", *rows, "};", "",
-        ] if any(isinstance(node, Split) for node in p.nodes) else []  # one leaf: no walk
+        lines = (
+            [
+                "/* One row per IR node: threshold, feature, children {false, true}. A split sends",
+                "   x to child[in[feature] <= threshold]; a leaf has feature N_IN and holds its",
+                "   leaf number in child. */",
+                f"struct {self.prefix}_node {{ {r.name} threshold; {feature_t} feature; "
+                f"{child_t} child[2]; }};",
+                f"static const struct {self.prefix}_node k_nodes[{n}] = {{",
+                *rows,
+                "};",
+                "",
+            ]
+            if any(isinstance(node, Split) for node in p.nodes)
+            else []
+        )  # one leaf: no walk
         if p.is_discrete:
             return "\n".join(lines) + "\n" + self.discrete_tables()
         m = len(p.outputs)
         bias, start, feature, coef = [], [0], [], []
         for i in self.leaves:
-            for j, (b, terms) in enumerate(leaf_terms(p, p.nodes[i])):  # type: ignore[arg-type]
+            for j, (b, terms) in enumerate(leaf_terms(p, i)):
                 bias.append(r.lit(b if terms else deployed(p, j, b)))
                 feature += [str(f) for f, _ in terms]
                 coef += [r.lit(c) for _, c in terms]
@@ -519,13 +600,18 @@ class _Writer:
             "   added in this order, then transformed; without terms k_bias holds the deployed",
             "   output itself. */",
             _array(f"static const {r.name} k_bias[{len(bias)}]", bias),
-            _array(f"static const {_uint(len(feature))} k_start[{len(start)}]",
-                   [str(s) for s in start]),
-            _array(f"static const {_uint(max(0, n_in - 1))} k_feature[{max(1, len(feature))}]",
-                   feature or ["0"]),
+            _array(
+                f"static const {_uint(len(feature))} k_start[{len(start)}]", [str(s) for s in start]
+            ),
+            _array(
+                f"static const {_uint(max(0, n_in - 1))} k_feature[{max(1, len(feature))}]",
+                feature or ["0"],
+            ),
             _array(f"static const {r.name} k_coef[{max(1, len(coef))}]", coef or ["0"]),
-            _array(f"static const {_uint(n - 1)} k_leaf_id[{len(self.leaves)}]",
-                   [str(i) for i in self.leaves]),
+            _array(
+                f"static const {_uint(n - 1)} k_leaf_id[{len(self.leaves)}]",
+                [str(i) for i in self.leaves],
+            ),
             "",
         ]
         return "\n".join(lines)
@@ -533,8 +619,11 @@ class _Writer:
     def table_walk(self) -> str:
         pre, r, p, m = self.prefix, self.real, self.p, self.macro
         name = "walk" if p.is_discrete else "route"
-        route = ["/* The leaf number of the leaf the input reaches. */",
-                 f"static size_t {pre}_{name}({self.in_type})", "{"]
+        route = [
+            "/* The leaf number of the leaf the input reaches. */",
+            f"static size_t {pre}_{name}({self.in_type})",
+            "{",
+        ]
         if any(isinstance(node, Split) for node in p.nodes):
             route += [
                 "    size_t n = 0;",
@@ -565,10 +654,14 @@ class _Writer:
             "            v += k_coef[k] * in[k_feature[k]];",
             "        u[j] = v;",
             "    }",
-            *[f"    out[{j}] = u[{j}];" if o.transform.kind == "identity" else
-              f"    out[{j}] = k_start[leaf * {n_out} + {j}] == k_start[leaf * {n_out} + {j + 1}]"
-              f" ? u[{j}] : {self.transform(o.transform, f'u[{j}]')};"
-              for j, o in enumerate(p.outputs)],
+            *[
+                f"    out[{j}] = u[{j}];"
+                if o.transform.kind == "identity"
+                else f"    out[{j}] = k_start[leaf * {n_out} + {j}] == "
+                f"k_start[leaf * {n_out} + {j + 1}]"
+                f" ? u[{j}] : {self.transform(o.transform, f'u[{j}]')};"
+                for j, o in enumerate(p.outputs)
+            ],
             "    return (int)k_leaf_id[leaf];",
             "}",
             "",
@@ -579,18 +672,23 @@ class _Writer:
         assert self.p.actions is not None
         names = [f"    {c_string(a)}, /* {c_comment(a)} */" for a in self.p.actions]
         k = len(self.p.actions)
-        return "\n".join([
-            f"static const char *const k_action_names[{k}] = {{", *names, "};", "",
-            f"const char *{self.prefix}_action_name(int action)",
-            "{",
-            f"    return action >= 0 && action < {k} ? k_action_names[action] : 0;",
-            "}",
-            "",
-        ])
+        return "\n".join(
+            [
+                f"static const char *const k_action_names[{k}] = {{",
+                *names,
+                "};",
+                "",
+                f"const char *{self.prefix}_action_name(int action)",
+                "{",
+                f"    return action >= 0 && action < {k} ? k_action_names[action] : 0;",
+                "}",
+                "",
+            ]
+        )
 
 
 def _array(decl: str, values: list[str], per_line: int = 6) -> str:
-    rows = [", ".join(values[i:i + per_line]) for i in range(0, len(values), per_line)]
+    rows = [", ".join(values[i : i + per_line]) for i in range(0, len(values), per_line)]
     return f"{decl} = {{\n    " + ",\n    ".join(rows) + "\n};"
 
 

@@ -6,7 +6,14 @@ from collections.abc import Iterator
 
 import numpy as np
 
-from icct.ir import CategoricalLeaf, ConstantLeaf, LinearLeaf, Policy, Split, apply_transform, stats
+from icct.ir import (
+    CategoricalLeaf,
+    Policy,
+    Split,
+    apply_transform,
+    leaf_table,
+    stats,
+)
 
 from .errors import ExportError
 
@@ -53,16 +60,20 @@ def flat_preorder(policy: Policy) -> Iterator[tuple[str, int, int, bool]]:
             side = size[node.true] <= size[node.false]
             inner, outer = (node.true, node.false) if side else (node.false, node.true)
             yield "if", i, level, side
-            stack += [("node", outer, level, False), ("end", i, level, side),
-                      ("node", inner, level + 1, False)]
+            stack += [
+                ("node", outer, level, False),
+                ("end", i, level, side),
+                ("node", inner, level + 1, False),
+            ]
         else:
             yield "leaf", i, level, False
 
 
 def nesting(policy: Policy) -> int:
     """The deepest block ``flat_preorder`` opens (0: a single leaf)."""
-    return max((level + 1 for kind, _, level, _ in flat_preorder(policy) if kind == "if"),
-               default=0)
+    return max(
+        (level + 1 for kind, _, level, _ in flat_preorder(policy) if kind == "if"), default=0
+    )
 
 
 def features_read(policy: Policy) -> list[int]:
@@ -81,16 +92,14 @@ def argmax(probs: tuple[float, ...]) -> int:
     return best
 
 
-def leaf_terms(policy: Policy, node: ConstantLeaf | LinearLeaf,
-               ) -> Iterator[tuple[float, tuple[tuple[int, float], ...]]]:
-    """Per output: (bias, ((feature, coef), ...)) in the stored order; a constant leaf is a
-    bias without terms."""
-    if isinstance(node, ConstantLeaf):
-        for v in node.values:
-            yield v, ()
-    else:
-        for out in node.outputs:
-            yield out.bias, tuple((t.feature, t.coef) for t in out.terms)
+def leaf_terms(policy: Policy, i: int) -> list[tuple[float, tuple[tuple[int, float], ...]]]:
+    """Per output of leaf ``i``: (bias, ((feature, coef), ...)) in the stored order, from
+    the IR's leaf table; a constant leaf is a bias without terms."""
+    table = leaf_table(policy)
+    r = table.row[i]
+    return [
+        (float(b), terms) for b, terms in zip(table.bias[r].tolist(), table.terms[r], strict=True)
+    ]
 
 
 def deployed(policy: Policy, j: int, value: float) -> float:
@@ -108,13 +117,12 @@ def node_note(policy: Policy, i: int) -> str:
     """Plain description of node ``i`` for a comment (names as in the IR, repr numbers)."""
     node = policy.nodes[i]
     if isinstance(node, Split):
-        return (f"node {i}: {policy.inputs[node.feature].name} {node.op} "
-                f"{node.threshold!r}")
+        return f"node {i}: {policy.inputs[node.feature].name} {node.op} {node.threshold!r}"
     if isinstance(node, CategoricalLeaf):
         assert policy.actions is not None
         return f"leaf {i}: action {policy.actions[argmax(node.probs)]}"
     parts = []
-    for out, (bias, terms) in zip(policy.outputs, leaf_terms(policy, node), strict=True):
+    for out, (bias, terms) in zip(policy.outputs, leaf_terms(policy, i), strict=True):
         expr = " + ".join([repr(bias)] + [f"{c!r}*{policy.inputs[f].name}" for f, c in terms])
         parts.append(f"{out.name} = {expr}")
     return f"leaf {i}: " + "; ".join(parts)
@@ -132,7 +140,11 @@ def preorder(policy: Policy) -> Iterator[tuple[str, int, int]]:
             yield kind, i, level
         elif isinstance(node, Split):
             yield "split", i, level
-            stack += [("end", i, level), ("node", node.false, level + 1),
-                      ("else", i, level), ("node", node.true, level + 1)]
+            stack += [
+                ("end", i, level),
+                ("node", node.false, level + 1),
+                ("else", i, level),
+                ("node", node.true, level + 1),
+            ]
         else:
             yield "leaf", i, level

@@ -16,9 +16,15 @@ def read_bytes(path: str | os.PathLike[str]) -> bytes:
     with open(path, "rb") as fh:
         data = fh.read(MAX_BYTES + 1)
     if len(data) > MAX_BYTES:
-        raise OSError(errno.EFBIG, f"more than {MAX_BYTES >> 20} MiB (not an input file?)",
-                      os.fspath(path))
+        raise OSError(
+            errno.EFBIG, f"more than {MAX_BYTES >> 20} MiB (not an input file?)", os.fspath(path)
+        )
     return data
+
+
+def write_text_atomic(path: str | os.PathLike[str], text: str) -> None:
+    """Write ``text`` (UTF-8) to ``path`` so that the file is either complete or untouched."""
+    write_atomic(path, text.encode("utf-8"))
 
 
 def write_atomic(path: str | os.PathLike[str], data: bytes) -> None:
@@ -64,5 +70,3 @@ def write_atomic(path: str | os.PathLike[str], data: bytes) -> None:
         if isinstance(exc, OSError):
             raise OSError(exc.errno, exc.strerror, shown) from None
         raise
-
-

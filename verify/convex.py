@@ -48,14 +48,20 @@ def _attempts(norm: str) -> list[dict[str, Any]]:
     """cvxpy solve() arguments tried in turn until a leaf's answer is certified."""
     import cvxpy as cp
 
-    tight = {"solver": cp.CLARABEL, "tol_gap_abs": 1e-13, "tol_gap_rel": 1e-13,
-             "tol_feas": 1e-13, "max_iter": 500}
+    tight = {
+        "solver": cp.CLARABEL,
+        "tol_gap_abs": 1e-13,
+        "tol_gap_rel": 1e-13,
+        "tol_feas": 1e-13,
+        "max_iter": 500,
+    }
     extra = [{"solver": cp.HIGHS}] if norm == "1" else []
     return [{}, tight, *extra]
 
 
-def _solve(lz: np.ndarray, hz: np.ndarray, cz: np.ndarray, rhs: float, norm: str,
-           options: dict[str, Any]) -> tuple[np.ndarray, float] | None:
+def _solve(
+    lz: np.ndarray, hz: np.ndarray, cz: np.ndarray, rhs: float, norm: str, options: dict[str, Any]
+) -> tuple[np.ndarray, float] | None:
     """argmin ‖z‖ subject to lz <= z <= hz (infinite ends: no bound), cz·z >= rhs, and the
     half-space's dual multiplier; None when the solver fails."""
     import cvxpy as cp
@@ -79,8 +85,9 @@ def _solve(lz: np.ndarray, hz: np.ndarray, cz: np.ndarray, rhs: float, norm: str
     return np.asarray(z.value, dtype=np.float64), lam if math.isfinite(lam) and lam > 0 else 0.0
 
 
-def _dual_bound(lz: np.ndarray, hz: np.ndarray, cz: np.ndarray, rhs: float, lam: float,
-                norm: str, size: float) -> float:
+def _dual_bound(
+    lz: np.ndarray, hz: np.ndarray, cz: np.ndarray, rhs: float, lam: float, norm: str, size: float
+) -> float:
     """A lower bound on min ‖z‖ over lz <= z <= hz, cz·z >= rhs, from weak duality with the
     multiplier ``lam`` >= 0 (any value gives a bound; the solver's gives a tight one).
 
@@ -129,8 +136,15 @@ def _leaves_at(policy: Policy, q: _Query, leaf: int, x: np.ndarray) -> bool:
     return bool(_outside(q, np.array([y]))[0]) and leaf_index(policy, x) == leaf
 
 
-def _first_outside(policy: Policy, q: _Query, leaf: int, x: np.ndarray, extreme: np.ndarray,
-                   lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, float]:
+def _first_outside(
+    policy: Policy,
+    q: _Query,
+    leaf: int,
+    x: np.ndarray,
+    extreme: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+) -> tuple[np.ndarray, float]:
     """The point nearest ``x`` on the segment to ``extreme`` (which is outside the range, in
     the leaf) that the reference evaluator puts outside the range in the leaf (bisection
     over the step; the output along the segment is monotone up to rounding), and its
@@ -159,8 +173,9 @@ def _first_outside(policy: Policy, q: _Query, leaf: int, x: np.ndarray, extreme:
     return best[0], best[1]
 
 
-def min_perturbation_convex(policy: Policy, reg: Regions, q: _Query, x0: np.ndarray,
-                            norm: str) -> Perturbation:
+def min_perturbation_convex(
+    policy: Policy, reg: Regions, q: _Query, x0: np.ndarray, norm: str
+) -> Perturbation:
     from .robustness import Perturbation, _method
 
     method = _method(norm)
@@ -191,19 +206,35 @@ def min_perturbation_convex(policy: Policy, reg: Regions, q: _Query, x0: np.ndar
             worst = np.where(c > 0, lo, np.where(c < 0, hi, 0.0))
             leaf = int(reg.leaf[r])
             solved = None
-            if float(c @ np.where(mov, worst, x0)) < rhs and np.any(c[mov] != 0) and \
-                    not _leaves_at(policy, q, leaf, nearest):
-                solved = _leaf_program(policy, q, leaf, x0, lo, hi, c, rhs, extreme[r],
-                                       reg.bias[r, q.output], norm, width,
-                                       _distance(nearest, x0, norm, width))
+            if (
+                float(c @ np.where(mov, worst, x0)) < rhs
+                and np.any(c[mov] != 0)
+                and not _leaves_at(policy, q, leaf, nearest)
+            ):
+                solved = _leaf_program(
+                    policy,
+                    q,
+                    leaf,
+                    x0,
+                    lo,
+                    hi,
+                    c,
+                    rhs,
+                    extreme[r],
+                    reg.bias[r, q.output],
+                    norm,
+                    width,
+                    _distance(nearest, x0, norm, width),
+                )
             if solved is None:
                 # the whole reachable box is outside (or the leaf is constant in the movable
                 # inputs): the box's nearest point, whose distance is the leaf's minimum
                 # unless the replay has to move it
                 candidate, y = _first_outside(policy, q, leaf, nearest, extreme[r], lo, hi)
                 radius = _distance(candidate, x0, norm, width)
-                leaf_bound = radius if (candidate == nearest).all() \
-                    else _distance(nearest, x0, norm, width)
+                leaf_bound = (
+                    radius if (candidate == nearest).all() else _distance(nearest, x0, norm, width)
+                )
             else:
                 radius, candidate, y, leaf_bound = solved
             bound = min(bound, leaf_bound)
@@ -214,16 +245,36 @@ def min_perturbation_convex(policy: Policy, reg: Regions, q: _Query, x0: np.ndar
     radius, witness, leaf, value = best
     lower_bound = min(bound, radius)
     if radius - lower_bound > _TOL * radius:
-        method += (f"; NOT certified minimal: the smallest radius is only known to be "
-                   f">= {lower_bound!r}")
-    return Perturbation(radius, tuple(float(v) for v in witness), leaf, value, norm, method,
-                        q.scale, lower=lower_bound)
+        method += (
+            f"; NOT certified minimal: the smallest radius is only known to be >= {lower_bound!r}"
+        )
+    return Perturbation(
+        radius,
+        tuple(float(v) for v in witness),
+        leaf,
+        value,
+        norm,
+        method,
+        q.scale,
+        lower=lower_bound,
+    )
 
 
-def _leaf_program(policy: Policy, q: _Query, leaf: int, x0: np.ndarray, lo: np.ndarray,
-                  hi: np.ndarray, c: np.ndarray, rhs: float, extreme: np.ndarray, bias: float,
-                  norm: str, width: np.ndarray | None, box_distance: float
-                  ) -> tuple[float, np.ndarray, float, float] | None:
+def _leaf_program(
+    policy: Policy,
+    q: _Query,
+    leaf: int,
+    x0: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    c: np.ndarray,
+    rhs: float,
+    extreme: np.ndarray,
+    bias: float,
+    norm: str,
+    width: np.ndarray | None,
+    box_distance: float,
+) -> tuple[float, np.ndarray, float, float] | None:
     """One leaf's convex program, retried until its witness's radius is within ``_TOL`` of
     its lower bound (the larger of the dual bound and ``box_distance``, the distance to
     the leaf box): (radius, witness, deployed output, lower bound), or None when no
@@ -262,8 +313,9 @@ def _leaf_program(policy: Policy, q: _Query, leaf: int, x0: np.ndarray, lo: np.n
         candidate, y = _first_outside(policy, q, leaf, nearest, candidate, lo, hi)
         radius = _distance(candidate, x0, norm, width)
         size = _distance(x, x0, norm, width)
-        leaf_bound = min(radius, max(box_distance,
-                                     _dual_bound(lz, hz, cz, rest - slack, lam, norm, size)))
+        leaf_bound = min(
+            radius, max(box_distance, _dual_bound(lz, hz, cz, rest - slack, lam, norm, size))
+        )
         if best is None:
             best = (radius, candidate, y, leaf_bound)
         else:  # every radius found is attained, every bound holds: keep the best of each

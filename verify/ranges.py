@@ -4,7 +4,7 @@ Within one leaf the deployed output is a non-decreasing function of each input w
 coefficient is positive and non-increasing in each whose coefficient is negative — also in
 float64, because the leaf sum is evaluated left to right with each input appearing once,
 float addition and multiplication are monotone, and so is every transform (see
-``verify.floats``). So the leaf's maximum over its float box is attained at the vertex the
+``verify.rounding``). So the leaf's maximum over its float box is attained at the vertex the
 signs pick, and the policy's maximum is the largest of those; the same for the minimum.
 The value reported is the reference evaluator's output at that vertex: exact for what the
 controller computes, not an estimate in real arithmetic.
@@ -27,15 +27,23 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from icct.ir import Box, IRError, Policy, apply_transform, evaluate, evaluate_in_leaves, leaf_index
+from icct.ir import (
+    Box,
+    IRError,
+    Policy,
+    apply_transform,
+    evaluate,
+    evaluate_in_leaves,
+    leaf_index,
+    leaf_table,
+)
 from icct.ir.boxes import Bounds
+from icct.ir.floats import DBL_MAX
 
-from .floats import DBL_MAX
 from .regions import (
     FloatBox,
     Regions,
     clip_rows,
-    leaf_table,
     meets,
     region_box,
     regions,
@@ -100,7 +108,7 @@ def nan_witness(reg: Regions, j: int) -> tuple[int, np.ndarray] | None:
         reach = np.abs(reg.coef[:, j, :]) * np.maximum(np.abs(reg.lo), np.abs(reg.hi))
     # below this no product or partial sum of the at most n terms can overflow
     safe = DBL_MAX / (2 * reg.coef.shape[2] + 2)
-    for r in np.flatnonzero((reach >= safe).any(axis=1)):
+    for r in np.flatnonzero((reach >= safe).any(axis=1)).tolist():
         terms = reg.terms[r][j]
         lo, hi = reg.lo[r], reg.hi[r]
         top = np.clip(0.0, lo, hi)  # the prefix at its maximum, and at its minimum
@@ -134,13 +142,17 @@ def output_range(policy: Policy, box: Box | Bounds | None = None) -> tuple[Outpu
     return output_ranges(policy, (box,))[0]
 
 
-def output_ranges(policy: Policy, boxes: Iterable[Box | Bounds | None],
-                  ) -> list[tuple[OutputRange, ...]]:
+def output_ranges(
+    policy: Policy,
+    boxes: Iterable[Box | Bounds | None],
+) -> list[tuple[OutputRange, ...]]:
     """``output_range`` of each box, answered together from the domain's leaf arrays (the
     same results, bit for bit, as one ``output_range`` call per box)."""
     if policy.is_discrete:
-        raise IRError("a discrete policy has no continuous outputs to bound; "
-                      "use reachable_actions (or `icct bounds`, which lists the actions)")
+        raise IRError(
+            "a discrete policy has no continuous outputs to bound; "
+            "use reachable_actions (or `icct bounds`, which lists the actions)"
+        )
     dom = regions(policy)
     if not all(nan_free(policy)):  # some leaf sum may be inf − inf: region by region
         return [_region_ranges(policy, regions(policy, box)) for box in boxes]
@@ -160,11 +172,11 @@ def _constant_picks(policy: Policy, dom: Regions, fbs: list[FloatBox]) -> list[l
     L, n = dom.lo.shape
     step = max(1, _CHUNK_ELEMENTS // max(1, L * n))
     for start in range(0, len(fbs), step):
-        part = fbs[start:start + step]
+        part = fbs[start : start + step]
         blo = np.array([fb.lo for fb in part]).reshape(len(part), n)
         bhi = np.array([fb.hi for fb in part]).reshape(len(part), n)
         empty = ~(blo <= bhi).all(axis=1)
-        meet = ((dom.lo[None] <= bhi[:, None]) & (dom.hi[None] >= blo[:, None])).all(axis=2)
+        meet = np.all((dom.lo[None] <= bhi[:, None]) & (dom.hi[None] >= blo[:, None]), axis=2)
         meet[empty] = False
         rows = []  # (B, 2m): the min of each output, then the max
         for upward in (False, True):
@@ -179,20 +191,23 @@ def _constant_picks(policy: Policy, dom: Regions, fbs: list[FloatBox]) -> list[l
         hi = np.where(hi < bhi[:, None], hi, bhi[:, None])
         X = np.clip(0.0, lo, hi)  # no coefficient: the point nearest zero
         leaves = dom.leaf[R].tolist()
-        out += [[_Pick(k % m, k >= m, X[b, k], leaves[b][k], False) for k in range(2 * m)]
-                for b in range(len(part))]
+        out += [
+            [_Pick(k % m, k >= m, X[b, k], leaves[b][k], False) for k in range(2 * m)]
+            for b in range(len(part))
+        ]
     return out
 
 
 def _constant_outputs(policy: Policy, dom: Regions) -> np.ndarray:
     """(L, m) each domain row's deployed outputs when no leaf has terms (cached)."""
-    cached = policy._cache.get("verify.constant_outputs")
-    if cached is None:
-        cached = dom.bias.copy()
+
+    def build() -> np.ndarray:
+        values = dom.bias.copy()
         for j, out in enumerate(policy.outputs):
-            cached[:, j] = apply_transform(out.transform, cached[:, j])
-        policy._cache["verify.constant_outputs"] = cached
-    return cached
+            values[:, j] = apply_transform(out.transform, values[:, j])
+        return values
+
+    return policy.memo("verify.constant_outputs", build)
 
 
 @dataclass(frozen=True)
@@ -222,16 +237,15 @@ def _box_picks(policy: Policy, dom: Regions, fb: FloatBox) -> list[_Pick]:
     best.sort(key=lambda b: b[1])  # the minima first, then the maxima
     # the 2m witnesses at once: each pick's vertex of its clipped leaf box
     r = np.array([b[2] for b in best], dtype=np.intp)
-    j = np.array([b[0] for b in best], dtype=np.intp)
+    outs = np.array([b[0] for b in best], dtype=np.intp)
     sign = np.repeat([-1.0, 1.0], m)[:, None]
-    c = sign * dom.coef[rows[r], j]
+    c = sign * dom.coef[rows[r], outs]
     picked = clip_rows(dom, rows[r], fb)
     lo, hi = picked.lo, picked.hi
     X = np.where(c > 0, hi, np.where(c < 0, lo, np.clip(0.0, lo, hi)))
     open_end = (((c > 0) & picked.open_high) | ((c < 0) & picked.open_low)).any(axis=1)
     leaves = dom.leaf[rows[r]].tolist()
-    return [_Pick(jj, up, X[k], leaves[k], bool(open_end[k]))
-            for k, (jj, up, _) in enumerate(best)]
+    return [_Pick(jj, up, X[k], leaves[k], bool(open_end[k])) for k, (jj, up, _) in enumerate(best)]
 
 
 @dataclass(frozen=True)
@@ -248,25 +262,35 @@ class _Slots:
 
 
 def _slots(policy: Policy, dom: Regions) -> _Slots:
-    cached = policy._cache.get("verify.domain_slots")
-    if cached is None:
+    def build() -> _Slots:
         table = leaf_table(policy)
         at = table.row
         rows = np.array([at[k] for k in dom.leaf.tolist()], dtype=np.intp)
         coef = table.slot_coef[rows]
         used = table.slot_used[rows]
-        cached = _Slots(table.bias[rows], coef, table.slot_feature[rows], used, coef > 0,
-                        coef < 0, bool((used & (coef == 0)).any()))
-        policy._cache["verify.domain_slots"] = cached
-    return cached
+        return _Slots(
+            table.bias[rows],
+            coef,
+            table.slot_feature[rows],
+            used,
+            coef > 0,
+            coef < 0,
+            bool((used & (coef == 0)).any()),
+        )
+
+    return policy.memo("verify.domain_slots", build)
 
 
-def _vertex_values(forms: _Slots, rows: np.ndarray | None, box: FloatBox | None,
-                   ) -> np.ndarray:
+def _vertex_values(
+    forms: _Slots,
+    rows: np.ndarray | None,
+    box: FloatBox | None,
+) -> np.ndarray:
     """(2, K, m) leaf values at each leaf's vertex of its clipped box that minimizes
     ([0]) and maximizes ([1]) each output (``rows`` of the domain; None: all of them),
     computed with the reference evaluator's float operations: ``bias``, then each term's
     ``coef * x[feature]`` added in stored order. Without terms: the biases (``box`` None)."""
+
     def take(a: np.ndarray) -> np.ndarray:
         return a if rows is None else a[rows]
 
@@ -300,7 +324,7 @@ def _best(transform: object, low_u: np.ndarray, high_u: np.ndarray) -> tuple[int
     if kind == "identity":
         return int(np.argmin(low_u)), int(np.argmax(high_u))
     y = apply_transform(transform, np.concatenate([low_u, high_u]))  # type: ignore[arg-type]
-    return int(np.argmin(y[:len(low_u)])), int(np.argmax(y[len(low_u):]))
+    return int(np.argmin(y[: len(low_u)])), int(np.argmax(y[len(low_u) :]))
 
 
 def _tanh_best(transform: object, u: np.ndarray, upward: bool) -> int:
@@ -324,8 +348,10 @@ def _replay(policy: Policy, pending: list[list[_Pick]]) -> list[tuple[OutputRang
     if picks:
         W = np.array([p.witness for p in picks])
         values = evaluate(policy, W)[np.arange(len(picks)), [p.output for p in picks]]
-        if not np.array_equal(leaf_index(policy, W), [p.leaf for p in picks]) \
-                or np.isnan(values).any():
+        if (
+            not np.array_equal(leaf_index(policy, W), [p.leaf for p in picks])
+            or np.isnan(values).any()
+        ):
             raise RuntimeError("a bound's witness failed its replay (please report)")
     names = policy.output_names
     out: list[tuple[OutputRange, ...]] = []
@@ -333,23 +359,25 @@ def _replay(policy: Policy, pending: list[list[_Pick]]) -> list[tuple[OutputRang
     for item in pending:
         ext: dict[tuple[int, bool], Extreme] = {}
         for p in item:
-            ext[p.output, p.upward] = Extreme(float(values[k]), tuple(p.witness.tolist()),
-                                              p.leaf, p.open_end)
+            ext[p.output, p.upward] = Extreme(
+                float(values[k]), tuple(p.witness.tolist()), p.leaf, p.open_end
+            )
             k += 1
-        out.append(tuple(OutputRange(name, ext[j, False], ext[j, True])
-                         for j, name in enumerate(names)))
+        out.append(
+            tuple(OutputRange(name, ext[j, False], ext[j, True]) for j, name in enumerate(names))
+        )
     return out
 
 
 def nan_free(policy: Policy) -> tuple[bool, ...]:
     """Per output: no leaf sum is inf − inf anywhere in the declared domain (so in no box
     of it either: the reach of every prefix only shrinks with the box). Cached."""
-    cached = policy._cache.get("verify.nan_free")
-    if cached is None:
+
+    def build() -> tuple[bool, ...]:
         dom = regions(policy)
-        cached = tuple(nan_witness(dom, j) is None for j in range(len(policy.outputs)))
-        policy._cache["verify.nan_free"] = cached
-    return cached
+        return tuple(nan_witness(dom, j) is None for j in range(len(policy.outputs)))
+
+    return policy.memo("verify.nan_free", build)
 
 
 def _extreme(policy: Policy, reg: Regions, j: int, upward: bool) -> Extreme:
@@ -377,13 +405,13 @@ def _region_ranges(policy: Policy, reg: Regions) -> tuple[OutputRange, ...]:
             ext = Extreme(y, tuple(float(v) for v in x), int(reg.leaf[r]), False)
             ranges.append(OutputRange(out.name, ext, ext))
             continue
-        ranges.append(OutputRange(out.name, _extreme(policy, reg, j, False),
-                                  _extreme(policy, reg, j, True)))
+        ranges.append(
+            OutputRange(out.name, _extreme(policy, reg, j, False), _extreme(policy, reg, j, True))
+        )
     return tuple(ranges)
 
 
-def reachable_actions(policy: Policy,
-                      box: Box | Bounds | None = None) -> tuple[ActionWitness, ...]:
+def reachable_actions(policy: Policy, box: Box | Bounds | None = None) -> tuple[ActionWitness, ...]:
     """Every action a discrete policy deploys somewhere in ``box`` ∩ domain, in action order,
     each with an input taking it (the first leaf, by node id, that deploys it)."""
     if not policy.is_discrete:
@@ -394,6 +422,9 @@ def reachable_actions(policy: Policy,
     found: dict[int, ActionWitness] = {}
     for r, a in enumerate(actions.tolist()):
         if a not in found:
-            found[a] = ActionWitness(policy.actions[a], tuple(float(v) for v in X[r]),  # type: ignore[index]
-                                     int(reg.leaf[r]))
+            found[a] = ActionWitness(
+                policy.actions[a],  # type: ignore[index]
+                tuple(float(v) for v in X[r]),
+                int(reg.leaf[r]),
+            )
     return tuple(found[a] for a in sorted(found))

@@ -25,12 +25,10 @@ import numpy as np
 
 from icct.ir import (
     Box,
-    CategoricalLeaf,
-    ConstantLeaf,
-    LinearLeaf,
     Policy,
     Split,
     domain_box,
+    leaf_table,
 )
 from icct.ir.boxes import Bounds
 
@@ -71,12 +69,9 @@ def regions(policy: Policy, box: Box | Bounds | None = None) -> Regions:
     IRError when ``box`` does not meet the declared domain. Cached on the policy per region
     (policies are immutable), so repeated queries on one region pay for it once."""
     if box is None:  # the declared domain: kept apart, without building its Box each time
-        found = policy._cache.get("verify.domain_regions")
-        if found is None:
-            found = policy._cache["verify.domain_regions"] = _regions(policy, domain_box(policy))
-        return found
+        return policy.memo("verify.domain_regions", lambda: _regions(policy, domain_box(policy)))
     region = domain_box(policy, box)
-    cache = policy._cache.setdefault("verify.regions", {})
+    cache: dict[Box, Regions] = policy.memo("verify.regions", dict)
     if region not in cache:
         if region == domain_box(policy):
             found = regions(policy)
@@ -97,8 +92,12 @@ def float_box(region: Box) -> FloatBox:
         hi.append(b)
         olo.append(not iv.low_closed and math.isfinite(iv.low))
         ohi.append(not iv.high_closed and math.isfinite(iv.high))
-    return FloatBox(np.array(lo, dtype=np.float64), np.array(hi, dtype=np.float64),
-                    np.array(olo, dtype=bool), np.array(ohi, dtype=bool))
+    return FloatBox(
+        np.array(lo, dtype=np.float64),
+        np.array(hi, dtype=np.float64),
+        np.array(olo, dtype=bool),
+        np.array(ohi, dtype=bool),
+    )
 
 
 def region_box(policy: Policy, box: Box | Bounds | None = None) -> FloatBox:
@@ -154,21 +153,19 @@ def _ends(bounds: Any) -> tuple[float | None, float | None] | None:
 
 
 def _input_index(policy: Policy) -> dict[str, int]:
-    index = policy._cache.get("verify.input_index")
-    if index is None:
-        index = {inp.name: i for i, inp in enumerate(policy.inputs)}
-        policy._cache["verify.input_index"] = index
-    return index
+    return policy.memo(
+        "verify.input_index", lambda: {inp.name: i for i, inp in enumerate(policy.inputs)}
+    )
 
 
 def _domain_bounds(policy: Policy) -> FloatBox:
-    dom = policy._cache.get("verify.domain_bounds")
-    if dom is None:
-        dom = float_box(domain_box(policy))
-        for a in dom:
-            a.setflags(write=False)
-        policy._cache["verify.domain_bounds"] = dom
-    return dom
+    return policy.memo("verify.domain_bounds", lambda: _read_only(float_box(domain_box(policy))))
+
+
+def _read_only(box: FloatBox) -> FloatBox:
+    for a in box:
+        a.setflags(write=False)  # shared through the policy's memo
+    return box
 
 
 def meets(reg: Regions, box: FloatBox) -> np.ndarray:
@@ -189,8 +186,7 @@ def clip_rows(reg: Regions, rows: np.ndarray, box: FloatBox) -> FloatBox:
     new_lo = np.where(lo > box.lo, lo, box.lo)
     new_hi = np.where(hi < box.hi, hi, box.hi)
     new_olo = np.where(lo > box.lo, olo, np.where(box.lo > lo, box.open_low, olo & box.open_low))
-    new_ohi = np.where(hi < box.hi, ohi,
-                       np.where(box.hi < hi, box.open_high, ohi & box.open_high))
+    new_ohi = np.where(hi < box.hi, ohi, np.where(box.hi < hi, box.open_high, ohi & box.open_high))
     return FloatBox(new_lo, new_hi, new_olo, new_ohi)
 
 
@@ -204,69 +200,9 @@ def restrict(reg: Regions, box: FloatBox) -> Regions:
     return Regions(*arrays, tuple(reg.terms[r] for r in rows.tolist()))
 
 
-@dataclass(frozen=True)
-class LeafTable:
-    """Every leaf's linear form, by leaf position (node order); region-independent.
-
-    ``slot_*`` hold each output's terms in their stored order (padded, ``slot_used``
-    False on padding), so that a leaf value can be computed with the reference
-    evaluator's own float operations: ``((bias + c0*x[f0]) + c1*x[f1]) + ...``."""
-
-    leaf: np.ndarray  # (L,) node ids
-    row: dict[int, int]  # node id -> position
-    bias: np.ndarray  # (L, m)
-    coef: np.ndarray  # (L, m, n)
-    terms: tuple[tuple[tuple[tuple[int, float], ...], ...], ...]
-    slot_feature: np.ndarray  # (L, m, S) intp
-    slot_coef: np.ndarray  # (L, m, S)
-    slot_used: np.ndarray  # (L, m, S) bool
-
-
-def leaf_table(policy: Policy) -> LeafTable:
-    """The policy's ``LeafTable``, built once and cached on the policy."""
-    cached = policy._cache.get("verify.leaf_forms")
-    if cached is not None:
-        return cached
-    n = len(policy.inputs)
-    m = len(policy.actions) if policy.actions is not None else len(policy.outputs)
-    nodes = policy.nodes
-    ids = [i for i, node in enumerate(nodes) if type(node) is not Split]
-    bias, coef = np.zeros((len(ids), m)), np.zeros((len(ids), m, n))
-    slots = max((len(o.terms) for i in ids if isinstance(nodes[i], LinearLeaf)
-                 for o in nodes[i].outputs), default=0)
-    sf = np.zeros((len(ids), m, slots), dtype=np.intp)
-    sc = np.zeros((len(ids), m, slots))
-    su = np.zeros((len(ids), m, slots), dtype=bool)
-    none = ((),) * m
-    terms: list[tuple[tuple[tuple[int, float], ...], ...]] = []
-    values = [nodes[i].values for i in ids if type(nodes[i]) is ConstantLeaf]
-    if len(values) == len(ids) and ids:  # constant leaves only (e.g. scikit-learn trees)
-        bias[:] = values
-        terms = [none] * len(ids)
-    else:
-        for r, node_id in enumerate(ids):
-            node = nodes[node_id]
-            if isinstance(node, ConstantLeaf):
-                bias[r] = node.values
-            elif isinstance(node, CategoricalLeaf):
-                bias[r] = node.probs
-            elif isinstance(node, LinearLeaf):
-                for j, out in enumerate(node.outputs):
-                    bias[r, j] = out.bias
-                    for s, term in enumerate(out.terms):
-                        coef[r, j, term.feature] = term.coef
-                        sf[r, j, s], sc[r, j, s], su[r, j, s] = term.feature, term.coef, True
-            terms.append(tuple(tuple((t.feature, float(t.coef)) for t in out.terms)
-                               for out in node.outputs) if isinstance(node, LinearLeaf)
-                         else none)
-    table = LeafTable(np.array(ids, dtype=np.intp), {k: r for r, k in enumerate(ids)},
-                      bias, coef, tuple(terms), sf, sc, su)
-    policy._cache["verify.leaf_forms"] = table
-    return table
-
-
-def leaf_float_bounds(policy: Policy, region: Box) -> tuple[list[int], np.ndarray, np.ndarray,
-                                                             np.ndarray, np.ndarray]:
+def leaf_float_bounds(
+    policy: Policy, region: Box
+) -> tuple[list[int], np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The leaves some double of ``region`` reaches, in node order, with each leaf's smallest
     and largest double per input and whether that end comes from a strict (open) split.
 
@@ -280,8 +216,9 @@ def leaf_float_bounds(policy: Policy, region: Box) -> tuple[list[int], np.ndarra
     if not (start.lo <= start.hi).all():
         return _as_arrays([], len(start.lo))
     # bushy trees have few levels; a thin deep one (a chain) is cheaper node by node
-    found = _walk_levels(_node_arrays(policy), start,
-                         min(_MAX_LEVELS, max(64, len(policy.nodes) // _BUSHY)))
+    found = _walk_levels(
+        _node_arrays(policy), start, min(_MAX_LEVELS, max(64, len(policy.nodes) // _BUSHY))
+    )
     return found if found is not None else _walk_nodes(policy, start)
 
 
@@ -295,12 +232,13 @@ class _NodeArrays(NamedTuple):
 
 
 def _node_arrays(policy: Policy) -> _NodeArrays:
-    cached = policy._cache.get("verify.node_arrays")
-    if cached is not None:
-        return cached
+    return policy.memo("verify.node_arrays", lambda: _build_node_arrays(policy))
+
+
+def _build_node_arrays(policy: Policy) -> _NodeArrays:
     nodes = policy.nodes
     ids = [i for i, node in enumerate(nodes) if type(node) is Split]
-    splits = [nodes[i] for i in ids]
+    splits = [node for node in nodes if type(node) is Split]
     feature = np.full(len(nodes), -1, dtype=np.intp)
     true, false = np.zeros(len(nodes), dtype=np.intp), np.zeros(len(nodes), dtype=np.intp)
     t, strict = np.zeros(len(nodes)), np.zeros(len(nodes), dtype=bool)
@@ -312,13 +250,14 @@ def _node_arrays(policy: Policy) -> _NodeArrays:
         strict[ids] = [s.op == "<" for s in splits]
     cut_hi = np.where(strict, np.nextafter(t, -np.inf), t)
     cut_lo = np.where(strict, t, np.nextafter(t, np.inf))
-    arrays = _NodeArrays(feature, cut_hi, cut_lo, strict, true, false)
-    policy._cache["verify.node_arrays"] = arrays
-    return arrays
+    return _NodeArrays(feature, cut_hi, cut_lo, strict, true, false)
 
 
-def _walk_levels(a: _NodeArrays, start: FloatBox, max_levels: int | None = None,
-                 ) -> tuple[list[int], np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+def _walk_levels(
+    a: _NodeArrays,
+    start: FloatBox,
+    max_levels: int | None = None,
+) -> tuple[list[int], np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
     """The float walk over a whole level of the tree at a time (every array op is
     elementwise, so each leaf gets exactly the bounds the node-by-node walk gives); None
     when the tree is deeper than ``max_levels`` (thin trees are walked node by node)."""
@@ -347,8 +286,7 @@ def _walk_levels(a: _NodeArrays, start: FloatBox, max_levels: int | None = None,
         # false side: x >= cut_lo
         f_ok = cut_lo <= hi_g
         f_lo = np.where(cut_lo > lo_g, cut_lo, lo_g)  # max() keeping lo_g on ties (±0)
-        f_open = np.where(f_lo > cut_lo, olo_g,
-                          np.where(f_lo > lo_g, ~strict, olo_g & ~strict))
+        f_open = np.where(f_lo > cut_lo, olo_g, np.where(f_lo > lo_g, ~strict, olo_g & ~strict))
         # true side: x <= cut_hi
         t_ok = lo_g <= cut_hi
         t_hi = np.where(cut_hi < hi_g, cut_hi, hi_g)
@@ -371,8 +309,9 @@ def _walk_levels(a: _NodeArrays, start: FloatBox, max_levels: int | None = None,
     return ids[order].tolist(), parts[0], parts[1], parts[2], parts[3]
 
 
-def _walk_nodes(policy: Policy, start: FloatBox) -> tuple[list[int], np.ndarray, np.ndarray,
-                                                          np.ndarray, np.ndarray]:
+def _walk_nodes(
+    policy: Policy, start: FloatBox
+) -> tuple[list[int], np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     lo, hi = start.lo.tolist(), start.hi.tolist()
     olo, ohi = start.open_low.tolist(), start.open_high.tolist()
     found: list[tuple[int, list[float], list[float], list[bool], list[bool]]] = []
@@ -398,8 +337,11 @@ def _walk_nodes(policy: Policy, start: FloatBox) -> tuple[list[int], np.ndarray,
         cut_lo = t if strict else math.nextafter(t, math.inf)  # false side: x >= cut_lo
         if cut_lo <= hi[g]:
             new_lo = max(lo[g], cut_lo)
-            o = olo[g] if new_lo > cut_lo else (not strict if new_lo > lo[g]
-                                                 else olo[g] and not strict)
+            o = (
+                olo[g]
+                if new_lo > cut_lo
+                else (not strict if new_lo > lo[g] else olo[g] and not strict)
+            )
             stack.append((node.false, g, new_lo, hi[g], o, ohi[g]))
         if lo[g] <= cut_hi:
             new_hi = min(hi[g], cut_hi)
@@ -409,12 +351,15 @@ def _walk_nodes(policy: Policy, start: FloatBox) -> tuple[list[int], np.ndarray,
     return _as_arrays(found, len(lo))
 
 
-def _as_arrays(found: list[tuple[int, list[float], list[float], list[bool], list[bool]]],
-               n: int) -> tuple[list[int], np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def _as_arrays(
+    found: list[tuple[int, list[float], list[float], list[bool], list[bool]]], n: int
+) -> tuple[list[int], np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     ids = [leaf[0] for leaf in found]
     shape = (len(found), n)
-    arrays = [np.array([leaf[k] for leaf in found], dtype=np.float64 if k < 3 else bool)
-              .reshape(shape) for k in (1, 2, 3, 4)]
+    arrays = [
+        np.array([leaf[k] for leaf in found], dtype=np.float64 if k < 3 else bool).reshape(shape)
+        for k in (1, 2, 3, 4)
+    ]
     return ids, arrays[0], arrays[1], arrays[2], arrays[3]
 
 
@@ -422,8 +367,15 @@ def _regions(policy: Policy, region: Box) -> Regions:
     ids, lo, hi, open_low, open_high = leaf_float_bounds(policy, region)
     forms = leaf_table(policy)
     rows = np.array([forms.row[i] for i in ids], dtype=np.intp)
-    arrays = (np.array(ids, dtype=np.intp), lo, hi, open_low, open_high,
-              forms.bias[rows], forms.coef[rows])
+    arrays = (
+        np.array(ids, dtype=np.intp),
+        lo,
+        hi,
+        open_low,
+        open_high,
+        forms.bias[rows],
+        forms.coef[rows],
+    )
     for a in arrays:
         a.setflags(write=False)  # shared through the cache
     return Regions(*arrays, tuple(forms.terms[r] for r in rows.tolist()))

@@ -58,17 +58,18 @@ from icct.ir import (
     leaf_index,
 )
 from icct.ir.boxes import Bounds
+from icct.ir.floats import DBL_MAX, float_down
 
-from .floats import DBL_MAX, first_above, float_down, last_below
 from .ranges import nan_free, nan_witness, vertices
 from .regions import Regions, regions
+from .rounding import first_above, last_below
 
 Norm = Literal["inf", "1", "2"]
 NORMS: tuple[str, ...] = ("inf", "1", "2")
 SCALES: tuple[str, ...] = ("units", "domain")
 Scale = Literal["units", "domain"] | Mapping[str, float]
 _CHUNK_ELEMENTS = 1 << 21  # points × leaves (× inputs) per vectorized chunk
-_BRACKET = 2.0 ** -46  # relative width around t* searched over the doubles
+_BRACKET = 2.0**-46  # relative width around t* searched over the doubles
 _GRID = 256  # most probes per bracket and round of that search
 _GRID_ROWS = 1 << 14  # probes per round over all brackets
 _TIE = 1e-9  # pairs whose crossing is within this (relative) of the best are bisected
@@ -107,8 +108,13 @@ class _Query:
     scale: str
 
 
-def _query(policy: Policy, output: str | int, allowed: tuple[float | None, float | None],
-           features: Sequence[str] | None, scale: Scale = "units") -> _Query:
+def _query(
+    policy: Policy,
+    output: str | int,
+    allowed: tuple[float | None, float | None],
+    features: Sequence[str] | None,
+    scale: Scale = "units",
+) -> _Query:
     if policy.is_discrete:
         raise IRError("min_perturbation bounds a continuous output; this policy is discrete")
     if isinstance(output, str):
@@ -140,8 +146,16 @@ def _query(policy: Policy, output: str | int, allowed: tuple[float | None, float
     width, name = _widths(policy, scale, movable)
     movable &= width > 0  # an input whose domain is one value cannot move ...
     width[width == 0] = 1.0  # ... so its unit never counts
-    return _Query(j, None if b is None else first_above(transform, b),
-                  None if a is None else last_below(transform, a), a, b, movable, width, name)
+    return _Query(
+        j,
+        None if b is None else first_above(transform, b),
+        None if a is None else last_below(transform, a),
+        a,
+        b,
+        movable,
+        width,
+        name,
+    )
 
 
 def _widths(policy: Policy, scale: Scale, movable: np.ndarray) -> tuple[np.ndarray, str]:
@@ -156,13 +170,17 @@ def _widths(policy: Policy, scale: Scale, movable: np.ndarray) -> tuple[np.ndarr
                 continue
             if inp.low is None or inp.high is None:
                 side = "below" if inp.low is None else "above"
-                raise IRError(f"scale 'domain' measures each input as a fraction of its "
-                              f"declared domain, but input {inp.name!r} is unbounded {side}; "
-                              "declare its low and high, or keep it fixed")
+                raise IRError(
+                    f"scale 'domain' measures each input as a fraction of its "
+                    f"declared domain, but input {inp.name!r} is unbounded {side}; "
+                    "declare its low and high, or keep it fixed"
+                )
             width[i] = inp.high - inp.low
             if not math.isfinite(width[i]):
-                raise IRError(f"scale 'domain': the domain width of input {inp.name!r} "
-                              f"({inp.low!r} .. {inp.high!r}) overflows float64")
+                raise IRError(
+                    f"scale 'domain': the domain width of input {inp.name!r} "
+                    f"({inp.low!r} .. {inp.high!r}) overflows float64"
+                )
         return width, "domain"
     if isinstance(scale, Mapping):
         width = np.ones(n)
@@ -173,12 +191,15 @@ def _widths(policy: Policy, scale: Scale, movable: np.ndarray) -> tuple[np.ndarr
             except (TypeError, ValueError, OverflowError):
                 v = math.nan
             if not (math.isfinite(v) and v > 0):
-                raise IRError(f"the scale of input {name!r} must be a positive finite number, "
-                              f"got {value!r}")
+                raise IRError(
+                    f"the scale of input {name!r} must be a positive finite number, got {value!r}"
+                )
             width[i] = v
         return width, "custom"
-    raise IRError(f"unknown scale {scale!r}; use one of: {', '.join(SCALES)} (or a mapping "
-                  "input name -> unit)")
+    raise IRError(
+        f"unknown scale {scale!r}; use one of: {', '.join(SCALES)} (or a mapping "
+        "input name -> unit)"
+    )
 
 
 def _points(policy: Policy, X: Any) -> np.ndarray:
@@ -247,8 +268,14 @@ def _floor_add_mul(x: np.ndarray, t: np.ndarray, w: np.ndarray) -> np.ndarray:
         S, e3 = _two_sum(s, g)
         out = np.where(e3 + e2 < 0, np.nextafter(S, -np.inf), S)
     x, t, w = np.broadcast_arrays(x, t, w)
-    sure = (((p == 0) | (p >= 2.0 ** -900)) & (p < 1e290) & (t < 1e290) & (w < 1e290)
-            & (np.abs(x) < 1e290) & np.isfinite(S))
+    sure = (
+        ((p == 0) | (p >= 2.0**-900))
+        & (p < 1e290)
+        & (t < 1e290)
+        & (w < 1e290)
+        & (np.abs(x) < 1e290)
+        & np.isfinite(S)
+    )
     if not sure.all():
         out = np.array(out, dtype=np.float64)
         for i in zip(*np.nonzero(~sure), strict=True):
@@ -273,12 +300,23 @@ class _Pairs:
     d: np.ndarray  # (K,) weighted L∞ distance from x to the leaf box (movable inputs)
 
     @staticmethod
-    def of(reg: Regions, q: _Query, X: np.ndarray, sign: float, p: np.ndarray,
-           r: np.ndarray) -> _Pairs:
+    def of(
+        reg: Regions, q: _Query, X: np.ndarray, sign: float, p: np.ndarray, r: np.ndarray
+    ) -> _Pairs:
         x, lo, hi = X[p], reg.lo[r], reg.hi[r]
         gap = np.where(q.movable, np.maximum(np.maximum(lo - x, x - hi), 0.0), 0.0) / q.width
-        return _Pairs(reg, q, sign, p, r, x, lo, hi, sign * reg.coef[r, q.output, :],
-                      gap.max(axis=1, initial=0.0))
+        return _Pairs(
+            reg,
+            q,
+            sign,
+            p,
+            r,
+            x,
+            lo,
+            hi,
+            sign * reg.coef[r, q.output, :],
+            gap.max(axis=1, initial=0.0),
+        )
 
     def __len__(self) -> int:
         return len(self.p)
@@ -293,8 +331,7 @@ class _Pairs:
     def saturate(self) -> np.ndarray:
         """The radius at which every influential coordinate reached its box end."""
         stop = np.where(self.c > 0, self.hi - self.x, self.x - self.lo) / self.q.width
-        return np.maximum(self.d, np.where(np.abs(self.c) > 0, stop, 0.0).max(axis=1,
-                                                                                initial=0.0))
+        return np.maximum(self.d, np.where(np.abs(self.c) > 0, stop, 0.0).max(axis=1, initial=0.0))
 
     def rounding(self, t: np.ndarray) -> np.ndarray:
         """(K,) a bound on |float64 leaf sum − real leaf sum| at any input within t (times
@@ -302,8 +339,7 @@ class _Pairs:
         ..., left to right; k terms: at most k·eps/2 of the terms' magnitudes, here
         (k + 2)·eps), plus half the smallest subnormal per product (which may underflow)."""
         terms = self.reg.terms
-        k = max((len(out) for row in terms for out in row), default=0) if terms else \
-            self.c.shape[1]
+        k = max((len(out) for row in terms for out in row), default=0) if terms else self.c.shape[1]
         acoef = np.abs(self.c)
         if any(len({f for f, _ in out}) < len(out) for row in terms for out in row):
             acoef = np.zeros_like(self.c)  # a feature in two terms: |c| can understate
@@ -312,11 +348,13 @@ class _Pairs:
                     acoef[i, f] += abs(coef)
         with np.errstate(over="ignore", invalid="ignore"):
             step = t[:, None] * self.q.width
-            reach = np.maximum(np.abs(np.clip(self.x - step, self.lo, self.hi)),
-                               np.abs(np.clip(self.x + step, self.lo, self.hi)))
+            reach = np.maximum(
+                np.abs(np.clip(self.x - step, self.lo, self.hi)),
+                np.abs(np.clip(self.x + step, self.lo, self.hi)),
+            )
             mag = np.where(self.q.movable, reach, np.abs(self.x))
             total = np.abs(self.reg.bias[self.r, self.q.output]) + (acoef * mag).sum(axis=1)
-            return (k + 2) * _EPS * total + (k + 1) * 2.0 ** -1074
+            return (k + 2) * _EPS * total + (k + 1) * 2.0**-1074
 
     def crossing(self, threshold: float | np.ndarray) -> np.ndarray:
         """Real-arithmetic smallest t >= d where the leaf's extreme reaches ``threshold``
@@ -327,8 +365,11 @@ class _Pairs:
             t0 = self.d[:, None]  # the radius-d box touches the leaf: start there
             v0 = np.where(c > 0, np.minimum(hi, x + t0 * w), np.maximum(lo, x - t0 * w))
             fixed_part = np.where(mov, 0.0, c * x).sum(axis=1)
-            val = (self.sign * self.reg.bias[self.r, self.q.output] + fixed_part
-                   + np.where(mov, c * v0, 0.0).sum(axis=1))
+            val = (
+                self.sign * self.reg.bias[self.r, self.q.output]
+                + fixed_part
+                + np.where(mov, c * v0, 0.0).sum(axis=1)
+            )
             slope_w = np.where(mov, np.abs(c) * w, 0.0)
             stop = np.where(c > 0, hi - x, x - lo) / w  # radius at which each coordinate saturates
             active = (slope_w > 0) & (stop > self.d[:, None])
@@ -392,8 +433,9 @@ def _distances(reg: Regions, q: _Query, X: np.ndarray, rows: np.ndarray) -> np.n
     return np.where(ok, d, np.inf)
 
 
-def _side(policy: Policy, reg: Regions, q: _Query, X: np.ndarray, sign: float,
-          threshold: float) -> tuple[_Pairs, np.ndarray, np.ndarray] | None:
+def _side(
+    policy: Policy, reg: Regions, q: _Query, X: np.ndarray, sign: float, threshold: float
+) -> tuple[_Pairs, np.ndarray, np.ndarray] | None:
     """Every pair that can decide each point's answer on one side, bisected: (pairs,
     radius, witness).
 
@@ -407,8 +449,7 @@ def _side(policy: Policy, reg: Regions, q: _Query, X: np.ndarray, sign: float,
     rounding at radius R (``_Pairs.rounding``) — is bisected too; what is left cannot be
     nearer than R."""
     every = q.movable.all()
-    rows = np.flatnonzero(_leaf_feasible(policy, reg, q, sign)) if every \
-        else np.arange(len(reg))
+    rows = np.flatnonzero(_leaf_feasible(policy, reg, q, sign)) if every else np.arange(len(reg))
     if not len(rows):
         return None
     d = _distances(reg, q, X, rows)
@@ -450,15 +491,14 @@ def _side(policy: Policy, reg: Regions, q: _Query, X: np.ndarray, sign: float,
         r_cap = best[cand.p]
         lowered = sign * threshold - 2 * cand.rounding(r_cap)  # 2x: the closed form's own
         with np.errstate(over="ignore"):
-            more[part] = cand.crossing(lowered) * (1 - 2.0 ** -40) <= r_cap
+            more[part] = cand.crossing(lowered) * (1 - 2.0**-40) <= r_cap
     if not more.any():
         return pairs, radius, witness
     p2, r2 = p2[more], rows[k2[more]]
     tstar2, saturate2 = _tstar(reg, q, X, sign, threshold, p2, r2)
     extra = _Pairs.of(reg, q, X, sign, p2, r2)
     radius2, witness2 = _bisect(policy, q, extra, tstar2, saturate2)
-    both = _Pairs.of(reg, q, X, sign, np.concatenate([pairs.p, p2]),
-                     np.concatenate([pairs.r, r2]))
+    both = _Pairs.of(reg, q, X, sign, np.concatenate([pairs.p, p2]), np.concatenate([pairs.r, r2]))
     return both, np.concatenate([radius, radius2]), np.concatenate([witness, witness2])
 
 
@@ -467,8 +507,15 @@ def _chunks(count: int, n: int) -> list[slice]:
     return [slice(s, min(count, s + step)) for s in range(0, count, step)]
 
 
-def _tstar(reg: Regions, q: _Query, X: np.ndarray, sign: float, threshold: float,
-           p: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _tstar(
+    reg: Regions,
+    q: _Query,
+    X: np.ndarray,
+    sign: float,
+    threshold: float,
+    p: np.ndarray,
+    r: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
     """Each pair's t* (the saturation radius where real arithmetic misses a crossing the
     floats make), and its saturation radius; in chunks that bound memory."""
     tstar, saturate = np.empty(len(p)), np.empty(len(p))
@@ -479,8 +526,9 @@ def _tstar(reg: Regions, q: _Query, X: np.ndarray, sign: float, threshold: float
     return tstar, saturate
 
 
-def _linf_chunk(policy: Policy, reg: Regions, q: _Query,
-                X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _linf_chunk(
+    policy: Policy, reg: Regions, q: _Query, X: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per point: the L∞ radius (inf: none), its witness and its leaf id (-1: none)."""
     P = X.shape[0]
     best_t = np.full(P, np.inf)
@@ -508,8 +556,9 @@ def _linf_chunk(policy: Policy, reg: Regions, q: _Query,
     return best_t, best_x, best_leaf
 
 
-def _bisect(policy: Policy, q: _Query, pairs: _Pairs, tstar: np.ndarray,
-            saturate: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _bisect(
+    policy: Policy, q: _Query, pairs: _Pairs, tstar: np.ndarray, saturate: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """For each (point, leaf) pair: the smallest double t whose vertex the deployed output
     really puts outside [a, b] (searched around the real t*), its vertex and exact radius."""
     x, lo, hi, c = pairs.x, pairs.lo, pairs.hi, pairs.c
@@ -566,16 +615,17 @@ def _bisect(policy: Policy, q: _Query, pairs: _Pairs, tstar: np.ndarray,
     while open_.size:  # invariant: bad(hi), not bad(lo)
         width = (hi_k[open_] - lo_k[open_])[:, None]
         stride = np.where(width >= grid, width // grid, 1)  # no int64 overflow
-        probe = np.clip(lo_k[open_, None] + stride * steps, lo_k[open_, None] + 1,
-                        hi_k[open_, None] - 1)  # (K, G-1), ascending
+        probe = np.clip(
+            lo_k[open_, None] + stride * steps, lo_k[open_, None] + 1, hi_k[open_, None] - 1
+        )  # (K, G-1), ascending
         owners = np.repeat(open_, len(steps))
         is_bad = bad(probe.reshape(-1).view(np.float64), owners).reshape(probe.shape)
         first_bad = np.where(is_bad.any(axis=1), is_bad.argmax(axis=1), len(steps))
         rows = np.arange(len(open_))
-        new_hi = np.where(first_bad < len(steps),
-                          probe[rows, np.minimum(first_bad, len(steps) - 1)], hi_k[open_])
-        new_lo = np.where(first_bad > 0, probe[rows, np.maximum(first_bad - 1, 0)],
-                          lo_k[open_])
+        new_hi = np.where(
+            first_bad < len(steps), probe[rows, np.minimum(first_bad, len(steps) - 1)], hi_k[open_]
+        )
+        new_lo = np.where(first_bad > 0, probe[rows, np.maximum(first_bad - 1, 0)], lo_k[open_])
         hi_k[open_], lo_k[open_] = new_hi, new_lo
         open_ = open_[hi_k[open_] - lo_k[open_] > 1]
     witness = vertex(hi_k.view(np.float64), everyone)
@@ -614,8 +664,16 @@ def _weighted_linf(a: np.ndarray, b: np.ndarray, width: np.ndarray) -> np.ndarra
     out = np.empty(len(a))
     for i in range(len(a)):
         ks = np.flatnonzero(est[i] >= top[i] * (1 - 1e-12))
-        out[i] = _round_up(max((abs(Fraction(float(a[i, k])) - Fraction(float(b[i, k])))
-                                / Fraction(float(width[k])) for k in ks), default=Fraction(0)))
+        out[i] = _round_up(
+            max(
+                (
+                    abs(Fraction(float(a[i, k])) - Fraction(float(b[i, k])))
+                    / Fraction(float(width[k]))
+                    for k in ks
+                ),
+                default=Fraction(0),
+            )
+        )
     return out
 
 
@@ -623,8 +681,10 @@ def weighted_distance(a: Any, b: Any, width: Any, norm: str) -> float:
     """‖(a − b) / width‖ exactly in rational arithmetic, rounded to a double: up for L∞
     (so it never understates), to nearest for L1; L2 is the square root of the exact sum
     of squares rounded to nearest (within an ulp of the real norm)."""
-    terms = [abs(Fraction(float(u)) - Fraction(float(v))) / Fraction(float(w))
-             for u, v, w in zip(np.ravel(a), np.ravel(b), np.ravel(width), strict=True)]
+    terms = [
+        abs(Fraction(float(u)) - Fraction(float(v))) / Fraction(float(w))
+        for u, v, w in zip(np.ravel(a), np.ravel(b), np.ravel(width), strict=True)
+    ]
     if norm == "inf":
         return _round_up(max(terms, default=Fraction(0)))
     if norm == "1":
@@ -632,11 +692,17 @@ def weighted_distance(a: Any, b: Any, width: Any, norm: str) -> float:
     return math.sqrt(float(sum((t * t for t in terms), Fraction(0))))
 
 
-def min_perturbation(policy: Policy, x: Any, output: str | int,
-                     allowed: tuple[float | None, float | None], *, norm: Norm = "inf",
-                     features: Sequence[str] | None = None,
-                     domain: Box | Bounds | None = None, scale: Scale = "units",
-                     ) -> Perturbation:
+def min_perturbation(
+    policy: Policy,
+    x: Any,
+    output: str | int,
+    allowed: tuple[float | None, float | None],
+    *,
+    norm: Norm = "inf",
+    features: Sequence[str] | None = None,
+    domain: Box | Bounds | None = None,
+    scale: Scale = "units",
+) -> Perturbation:
     """The smallest change of ``x`` (in ``norm``) that drives the deployed ``output`` out of
     ``allowed`` = (a, b) (None = unbounded side) while staying in the domain.
 
@@ -646,16 +712,29 @@ def min_perturbation(policy: Policy, x: Any, output: str | int,
     may move has no finite domain); a mapping name -> unit sets the units by hand. Radius 0
     means x itself is already outside the range.
     """
-    return min_perturbation_batch(policy, np.asarray(x, dtype=np.float64).reshape(1, -1),
-                                  output, allowed, norm=norm, features=features,
-                                  domain=domain, scale=scale)[0]
+    return min_perturbation_batch(
+        policy,
+        np.asarray(x, dtype=np.float64).reshape(1, -1),
+        output,
+        allowed,
+        norm=norm,
+        features=features,
+        domain=domain,
+        scale=scale,
+    )[0]
 
 
-def min_perturbation_batch(policy: Policy, X: Any, output: str | int,
-                           allowed: tuple[float | None, float | None], *, norm: Norm = "inf",
-                           features: Sequence[str] | None = None,
-                           domain: Box | Bounds | None = None, scale: Scale = "units",
-                           ) -> list[Perturbation]:
+def min_perturbation_batch(
+    policy: Policy,
+    X: Any,
+    output: str | int,
+    allowed: tuple[float | None, float | None],
+    *,
+    norm: Norm = "inf",
+    features: Sequence[str] | None = None,
+    domain: Box | Bounds | None = None,
+    scale: Scale = "units",
+) -> list[Perturbation]:
     """``min_perturbation`` for every row of ``X`` (for L∞: one pass over the leaves for
     all points, the same answers as one call per point)."""
     if norm not in NORMS:
@@ -668,9 +747,11 @@ def min_perturbation_batch(policy: Policy, X: Any, output: str | int,
     nan = None if nan_free(policy)[q.output] else nan_witness(reg, q.output)
     if nan is not None:  # no radius would be right without the distance to the NaN set
         r, x = nan
-        raise IRError(f"output {policy.outputs[q.output].name!r} is NaN (float overflow, "
-                      f"inf - inf) in leaf {int(reg.leaf[r])} at {tuple(x.tolist())!r}: "
-                      "bound the domain to analyse robustness")
+        raise IRError(
+            f"output {policy.outputs[q.output].name!r} is NaN (float overflow, "
+            f"inf - inf) in leaf {int(reg.leaf[r])} at {tuple(x.tolist())!r}: "
+            "bound the domain to analyse robustness"
+        )
     results: list[Perturbation | None] = [None] * X.shape[0]
     if len(reg) == 0:
         return [Perturbation(None, None, None, None, norm, method, q.scale)] * X.shape[0]
@@ -679,8 +760,9 @@ def min_perturbation_batch(policy: Policy, X: Any, output: str | int,
     zero = region.contains(X) & _outside(q, y0)
     leaf0 = leaf_index(policy, X)
     for p in np.flatnonzero(zero):
-        results[p] = Perturbation(0.0, tuple(X[p].tolist()), int(leaf0[p]), float(y0[p]),
-                                  norm, method, q.scale)
+        results[p] = Perturbation(
+            0.0, tuple(X[p].tolist()), int(leaf0[p]), float(y0[p]), norm, method, q.scale
+        )
     rest = np.flatnonzero(~zero)
     if norm != "inf":
         from .convex import min_perturbation_convex
@@ -690,20 +772,31 @@ def min_perturbation_batch(policy: Policy, X: Any, output: str | int,
         return results  # type: ignore[return-value]
     per_chunk = max(1, _CHUNK_ELEMENTS // max(1, len(reg)))
     for start in range(0, len(rest), per_chunk):
-        rows = rest[start:start + per_chunk]
+        rows = rest[start : start + per_chunk]
         radius, witness, leaf = _linf_chunk(policy, reg, q, X[rows])
         hit = leaf >= 0
         values = np.full(len(rows), np.nan)
         if hit.any():
             values[hit] = evaluate(policy, witness[hit])[:, q.output]
-            if not (np.array_equal(leaf_index(policy, witness[hit]), leaf[hit])
-                    and _outside(q, values[hit]).all()):
+            if not (
+                np.array_equal(leaf_index(policy, witness[hit]), leaf[hit])
+                and _outside(q, values[hit]).all()
+            ):
                 raise RuntimeError("a perturbation witness failed its replay (please report)")
         for k, p in enumerate(rows):
-            results[p] = (Perturbation(float(radius[k]), tuple(witness[k].tolist()),
-                                       int(leaf[k]), float(values[k]), norm, method, q.scale)
-                          if hit[k] else Perturbation(None, None, None, None, norm, method,
-                                                      q.scale))
+            results[p] = (
+                Perturbation(
+                    float(radius[k]),
+                    tuple(witness[k].tolist()),
+                    int(leaf[k]),
+                    float(values[k]),
+                    norm,
+                    method,
+                    q.scale,
+                )
+                if hit[k]
+                else Perturbation(None, None, None, None, norm, method, q.scale)
+            )
     return results  # type: ignore[return-value]
 
 

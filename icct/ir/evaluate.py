@@ -19,14 +19,15 @@ from __future__ import annotations
 
 import math
 import sys
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
 from .errors import IRError
-from .model import ConstantLeaf, LinearLeaf, Policy, Split, Transform
+from .model import CategoricalLeaf, ConstantLeaf, LinearLeaf, Policy, Split, Transform
+from .tables import leaf_table
 
 _CHUNK = 1 << 15
 _FEW = 16  # batches up to this many rows take the scalar path
@@ -43,21 +44,11 @@ class _Routing:
     leaf_number: np.ndarray  # (N,) intp: position among leaves, -1 for splits
 
 
-@dataclass(frozen=True)
-class _Leaves:
-    """Leaf tables, indexed by leaf number."""
-
-    bias: np.ndarray  # (L, m) constant values or linear biases; (L, k) probs if discrete
-    term_feature: np.ndarray  # (L, m, S) intp
-    term_coef: np.ndarray  # (L, m, S) float64
-    term_used: np.ndarray  # (L, m, S) bool
-    action: np.ndarray  # (L,) argmax action, discrete policies only
-
-
 def _routing(policy: Policy) -> _Routing:
-    cached = policy._cache.get("routing")
-    if cached is not None:
-        return cached
+    return policy.memo("ir.routing", lambda: _build_routing(policy))
+
+
+def _build_routing(policy: Policy) -> _Routing:
     nodes = policy.nodes
     n = len(nodes)
     feature = np.zeros(n, dtype=np.intp)
@@ -77,41 +68,7 @@ def _routing(policy: Policy) -> _Routing:
         else:
             leaf_number[i] = leaves
             leaves += 1
-    routing = _Routing(feature, threshold, children, int(depth.max()), leaf_number)
-    policy._cache["routing"] = routing
-    return routing
-
-
-def _leaves(policy: Policy) -> _Leaves:
-    cached = policy._cache.get("leaves")
-    if cached is not None:
-        return cached
-    leaves = [policy.nodes[i] for i in policy.leaf_ids()]
-    n_leaves = len(leaves)
-    if policy.is_discrete:
-        probs = np.array([leaf.probs for leaf in leaves], dtype=np.float64)
-        empty = np.zeros((n_leaves, 0, 0))
-        table = _Leaves(probs, empty.astype(np.intp), empty, empty.astype(bool),
-                        np.argmax(probs, axis=1))
-    else:
-        m = len(policy.outputs)
-        slots = max((len(o.terms) for leaf in leaves if isinstance(leaf, LinearLeaf)
-                     for o in leaf.outputs), default=0)
-        bias = np.zeros((n_leaves, m))
-        tf = np.zeros((n_leaves, m, slots), dtype=np.intp)
-        tc = np.zeros((n_leaves, m, slots))
-        tu = np.zeros((n_leaves, m, slots), dtype=bool)
-        for li, leaf in enumerate(leaves):
-            if isinstance(leaf, ConstantLeaf):
-                bias[li] = leaf.values
-                continue
-            for j, out in enumerate(leaf.outputs):
-                bias[li, j] = out.bias
-                for s, term in enumerate(out.terms):
-                    tf[li, j, s], tc[li, j, s], tu[li, j, s] = term.feature, term.coef, True
-        table = _Leaves(bias, tf, tc, tu, np.zeros(0, dtype=np.intp))
-    policy._cache["leaves"] = table
-    return table
+    return _Routing(feature, threshold, children, int(depth.max()), leaf_number)
 
 
 def as_inputs(policy: Policy, x: Any) -> tuple[np.ndarray, bool]:
@@ -138,8 +95,9 @@ def as_inputs(policy: Policy, x: Any) -> tuple[np.ndarray, bool]:
         return arr.reshape(1, n), True
     if arr.ndim == 2 and arr.shape[1] == n:
         return arr, False
-    raise IRError(f"expected {n} inputs per row (shape ({n},) or (batch, {n})), "
-                  f"got shape {arr.shape}")
+    raise IRError(
+        f"expected {n} inputs per row (shape ({n},) or (batch, {n})), got shape {arr.shape}"
+    )
 
 
 def _columns(x: Any) -> dict[Any, Any] | None:
@@ -202,8 +160,10 @@ def _by_name(policy: Policy, named: dict[Any, Any], single: bool) -> tuple[np.nd
             parts.append(f"missing inputs: {', '.join(map(repr, missing))}")
         if extra:
             parts.append(f"unknown names: {', '.join(map(repr, extra))}")
-        raise IRError(f"inputs given by name do not match the policy ({'; '.join(parts)}); "
-                      f"its inputs are: {', '.join(names)}")
+        raise IRError(
+            f"inputs given by name do not match the policy ({'; '.join(parts)}); "
+            f"its inputs are: {', '.join(names)}"
+        )
     columns = []
     for name in names:
         try:
@@ -251,8 +211,11 @@ def _route_one(nodes: tuple[Any, ...], x: list[float]) -> int:
     node = nodes[0]
     while type(node) is Split:
         v = x[node.feature]
-        i = node.true if (v <= node.threshold if node.op == "<=" else v < node.threshold) \
+        i = (
+            node.true
+            if (v <= node.threshold if node.op == "<=" else v < node.threshold)
             else node.false
+        )
         node = nodes[i]
     return i
 
@@ -274,8 +237,11 @@ def path(policy: Policy, x: Any) -> list[int]:
     node = policy.nodes[0]
     while isinstance(node, Split):
         v = row[node.feature]
-        nxt = node.true if (v <= node.threshold if node.op == "<=" else v < node.threshold) \
+        nxt = (
+            node.true
+            if (v <= node.threshold if node.op == "<=" else v < node.threshold)
             else node.false
+        )
         visited.append(nxt)
         node = policy.nodes[nxt]
     return visited
@@ -308,20 +274,20 @@ def apply_transform(transform: Transform, u: np.ndarray) -> np.ndarray:
 
 
 def _leaf_values(policy: Policy, X: np.ndarray, leaf_numbers: np.ndarray) -> np.ndarray:
-    table = _leaves(policy)
+    table = leaf_table(policy)
     u = table.bias.take(leaf_numbers, axis=0)
-    slots = table.term_coef.shape[2]
+    slots = table.slot_coef.shape[2]
     if slots == 0:
         return u
     flat = X.reshape(-1)
     base = (np.arange(X.shape[0], dtype=np.intp) * X.shape[1])[:, None]
     with np.errstate(invalid="ignore", over="ignore"):
         for s in range(slots):
-            used = table.term_used[:, :, s]
+            used = table.slot_used[:, :, s]
             if not used.any():
                 continue
-            feature = table.term_feature[:, :, s].take(leaf_numbers, axis=0)
-            term = table.term_coef[:, :, s].take(leaf_numbers, axis=0) * flat[base + feature]
+            feature = table.slot_feature[:, :, s].take(leaf_numbers, axis=0)
+            term = table.slot_coef[:, :, s].take(leaf_numbers, axis=0) * flat[base + feature]
             if used.all():  # e.g. every e-feature ICCT leaf: no padding to skip
                 u += term
             else:
@@ -341,13 +307,14 @@ def _few_outputs(policy: Policy, X: np.ndarray, leaves: list[int], raw: bool) ->
     time, then the same transforms; the argmax is the first largest probability."""
     nodes = policy.nodes
     if policy.is_discrete:
-        probs = [nodes[i].probs for i in leaves]  # type: ignore[union-attr]
+        # the leaves of a discrete policy are categorical, those of a continuous one
+        # constant or linear (check_policy)
+        probs = [cast(CategoricalLeaf, nodes[i]).probs for i in leaves]
         if raw:
             return np.array(probs, dtype=np.float64).reshape(len(leaves), -1)
-        return np.array([max(range(len(p)), key=p.__getitem__) for p in probs],
-                        dtype=np.intp)
+        return np.array([max(range(len(p)), key=p.__getitem__) for p in probs], dtype=np.intp)
     rows = X.tolist()
-    values = []
+    values: list[Sequence[float]] = []
     for x, i in zip(rows, leaves, strict=True):
         node = nodes[i]
         if isinstance(node, LinearLeaf):
@@ -359,11 +326,12 @@ def _few_outputs(policy: Policy, X: np.ndarray, leaves: list[int], raw: bool) ->
                 out.append(v)
             values.append(out)
         else:
-            values.append(node.values)  # type: ignore[union-attr]
+            values.append(cast(ConstantLeaf, node).values)
     if not raw:
         transforms = [out.transform for out in policy.outputs]
-        values = [[_deployed_one(t, v) for t, v in zip(transforms, row, strict=True)]
-                  for row in values]
+        values = [
+            [_deployed_one(t, v) for t, v in zip(transforms, row, strict=True)] for row in values
+        ]
     return np.array(values, dtype=np.float64).reshape(len(leaves), len(policy.outputs))
 
 
@@ -378,10 +346,9 @@ def _deployed_one(transform: Transform, u: float) -> float:
     return low + (0.5 * (math.tanh(u) + 1.0)) * (high - low)
 
 
-def _leaf_outputs(policy: Policy, X: np.ndarray, leaf_numbers: np.ndarray,
-                  raw: bool) -> np.ndarray:
+def _leaf_outputs(policy: Policy, X: np.ndarray, leaf_numbers: np.ndarray, raw: bool) -> np.ndarray:
     if policy.is_discrete:
-        table = _leaves(policy)
+        table = leaf_table(policy)
         return table.bias[leaf_numbers] if raw else table.action[leaf_numbers]
     u = _leaf_values(policy, X, leaf_numbers)
     if raw:
@@ -402,8 +369,9 @@ def evaluate(policy: Policy, x: Any, *, raw: bool = False) -> Any:
     if X.shape[0] <= _CHUNK:
         result = _evaluate_rows(policy, X, raw)
     else:
-        result = np.concatenate([_evaluate_rows(policy, X[i:i + _CHUNK], raw)
-                                 for i in range(0, X.shape[0], _CHUNK)])
+        result = np.concatenate(
+            [_evaluate_rows(policy, X[i : i + _CHUNK], raw) for i in range(0, X.shape[0], _CHUNK)]
+        )
     if not single:
         return result
     return int(result[0]) if result.ndim == 1 else result[0]
@@ -417,9 +385,13 @@ def evaluate_in_leaves(policy: Policy, X: Any, leaves: Any, *, raw: bool = False
     """
     X2, _ = as_inputs(policy, X)
     ids = np.asarray(leaves, dtype=np.intp)
-    if X2.shape[0] <= _FEW and ids.shape == (X2.shape[0],) \
-            and all(0 <= i < len(policy.nodes) and type(policy.nodes[i]) is not Split
-                    for i in ids.tolist()):
+    if (
+        X2.shape[0] <= _FEW
+        and ids.shape == (X2.shape[0],)
+        and all(
+            0 <= i < len(policy.nodes) and type(policy.nodes[i]) is not Split for i in ids.tolist()
+        )
+    ):
         return _few_outputs(policy, X2, ids.tolist(), raw)
     numbers = _routing(policy).leaf_number[ids]
     if X2.shape[0] != numbers.shape[0] or (numbers < 0).any():
@@ -437,4 +409,3 @@ def in_domain(policy: Policy, x: Any) -> Any:
         if inp.high is not None:
             ok &= X[:, i] <= inp.high
     return bool(ok[0]) if single else ok
-

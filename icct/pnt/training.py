@@ -19,7 +19,7 @@ feature (held-out 76.2/71.1% on seeds 0/1, annealed 86.5/87.3%).
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from typing import Any, TextIO
 
 import numpy as np
@@ -50,6 +50,7 @@ class PNTConfig:
     anneal_fraction: float = 0.0
     tau_start: float = 1.0
     tau_end: float = 0.05
+    restarts: int = 1
     seed: int = 0
 
     def as_dict(self) -> dict[str, Any]:
@@ -65,6 +66,8 @@ class TrainedPNT:
     posterior: Posterior | None
     embeddings: torch.Tensor
     config: PNTConfig
+    restart: int = 0  # which of config.restarts initialisations this is
+    loss_history: list[float] = field(default_factory=list)  # mean training loss per epoch
 
     def mean_embedding(self) -> torch.Tensor:
         """Ω̄, the start of a new person's embedding (Algorithm 4)."""
@@ -80,8 +83,11 @@ def _stack_rows(dataset: Dataset) -> tuple[torch.Tensor, torch.Tensor, torch.Ten
         xs.append(x)
         ys.append(y)
         ps.append(np.full(len(y), p))
-    return (torch.tensor(np.concatenate(xs), dtype=torch.float32),
-            torch.tensor(np.concatenate(ys)), torch.tensor(np.concatenate(ps)))
+    return (
+        torch.tensor(np.concatenate(xs), dtype=torch.float32),
+        torch.tensor(np.concatenate(ys)),
+        torch.tensor(np.concatenate(ps)),
+    )
 
 
 def log_likelihood(pmf: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
@@ -97,12 +103,59 @@ def selector_tau(config: PNTConfig, epoch: int) -> float | None:
     return config.tau_start * (config.tau_end / config.tau_start) ** (epoch / max(soft - 1, 1))
 
 
-def train_pnt(dataset: Dataset, config: PNTConfig, stream: TextIO | None = None,
-              label: str = "pnt") -> TrainedPNT:
+def restart_seed(seed: int, restart: int) -> int:
+    """The torch seed of restart ``restart`` of a run with ``seed`` (restart 0: ``seed``)."""
+    if restart == 0:
+        return seed
+    return int(np.random.SeedSequence([seed, restart]).generate_state(1)[0])
+
+
+def training_fit(trained: TrainedPNT, dataset: Dataset) -> tuple[float, float]:
+    """(accuracy of the discretized tree, mean log-likelihood of the PNT) on the training
+    demonstrators' own decisions with their learned embeddings: how a restart is scored
+    (nothing of the held-out demonstrators is used)."""
+    x, y, person = _stack_rows(dataset)
+    if len(y) == 0:
+        return 0.0, 0.0
+    rows = torch.cat([x, trained.embeddings[person]], dim=1)
+    with torch.no_grad():
+        crisp = trained.model.discretized()(rows).argmax(dim=1)
+        return (float((crisp == y).double().mean()), float(log_likelihood(trained.model(rows), y)))
+
+
+def train_pnt(
+    dataset: Dataset, config: PNTConfig, stream: TextIO | None = None, label: str = "pnt"
+) -> TrainedPNT:
     """Train a PNT on ``dataset.train`` (deterministic for a given ``config.seed``); a
-    progress bar called ``label`` goes to ``stream``."""
-    torch.manual_seed(config.seed)
-    generator = torch.Generator().manual_seed(config.seed)
+    progress bar called ``label`` goes to ``stream``.
+
+    With ``config.restarts`` > 1 the whole training is repeated from that many
+    initialisations (restart r has torch seed ``restart_seed(seed, r)``) and the restart
+    with the best ``training_fit`` (discretized training accuracy, then log-likelihood) is
+    returned: a bad initialisation (the embedding not separating the demonstrators' types)
+    shows on the training data already.
+    """
+    if config.restarts < 1:
+        raise ValueError(f"restarts must be at least 1, got {config.restarts}")
+    best: tuple[tuple[float, float], TrainedPNT] | None = None
+    for restart in range(config.restarts):
+        suffix = f" {restart + 1}/{config.restarts}" if config.restarts > 1 else ""
+        trained = _train_once(
+            dataset, config, restart_seed(config.seed, restart), stream, label + suffix
+        )
+        trained.restart = restart
+        fit = training_fit(trained, dataset)
+        if best is None or fit > best[0]:
+            best = (fit, trained)
+    assert best is not None
+    return best[1]
+
+
+def _train_once(
+    dataset: Dataset, config: PNTConfig, seed: int, stream: TextIO | None, label: str
+) -> TrainedPNT:
+    torch.manual_seed(seed)
+    generator = torch.Generator().manual_seed(seed)
     x, y, person = _stack_rows(dataset)
     n_features, n_classes, d = x.shape[1], len(classes(dataset)), config.embedding_dim
     model = PNT(n_features, n_classes, d, config.depth, config.alpha)
@@ -110,29 +163,34 @@ def train_pnt(dataset: Dataset, config: PNTConfig, stream: TextIO | None = None,
     posterior = Posterior(n_features, n_classes, d) if d > 0 else None
     groups: list[dict[str, Any]] = [{"params": model.parameters(), "lr": config.lr_theta}]
     if posterior is not None:
-        groups += [{"params": [embeddings], "lr": config.lr_omega},
-                   {"params": posterior.parameters(), "lr": config.lr_zeta}]
+        groups += [
+            {"params": [embeddings], "lr": config.lr_omega},
+            {"params": posterior.parameters(), "lr": config.lr_zeta},
+        ]
     optimizer = torch.optim.Adam(groups)
     bar = Progress(f"{label} {dataset.name}", config.epochs, stream, unit="epochs")
+    history: list[float] = []
     for epoch in range(config.epochs):
         model.selector_tau = selector_tau(config, epoch)
         order = torch.randperm(len(y), generator=generator)
         total = 0.0
         for start in range(0, len(y), config.batch_size):
-            rows = order[start:start + config.batch_size]
+            rows = order[start : start + config.batch_size]
             omega = embeddings[person[rows]]
             pmf = model(torch.cat([x[rows], omega], dim=1))
             loss = -log_likelihood(pmf, y[rows])
             if posterior is not None and epoch >= config.pretrain_epochs:
                 loss = loss + config.mi_weight * mutual_information_loss(
-                    posterior, x[rows], pmf, omega)
+                    posterior, x[rows], pmf, omega
+                )
             optimizer.zero_grad()
             loss.backward()
             optimizer.step()
             with torch.no_grad():
                 embeddings.clamp_(0.0, 1.0)
             total += float(loss.detach()) * len(rows)
-        bar.advance(f"loss {total / len(y):.4f}")
+        history.append(total / len(y))
+        bar.advance(f"loss {history[-1]:.4f}")
     model.selector_tau = None
     model.eval()
-    return TrainedPNT(model, posterior, embeddings.detach().clone(), config)
+    return TrainedPNT(model, posterior, embeddings.detach().clone(), config, loss_history=history)
