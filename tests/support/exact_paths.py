@@ -12,6 +12,7 @@ computed before they answered from arrays built once per policy.
 
 from __future__ import annotations
 
+import sys
 from typing import Any
 
 import numpy as np
@@ -43,6 +44,8 @@ from verify.robustness import (
     _query,
 )
 
+EPS = sys.float_info.epsilon
+
 
 def walked_regions(policy: Policy, box: Box | Bounds | None = None) -> Regions:
     """The regions of ``box`` by walking the tree node by node with that box."""
@@ -54,12 +57,22 @@ def walked_regions(policy: Policy, box: Box | Bounds | None = None) -> Regions:
         ids, lo, hi, olo, ohi = _as_arrays([], len(start.lo))
     forms = leaf_table(policy)
     rows = np.array([forms.row[i] for i in ids], dtype=np.intp)
-    return Regions(np.array(ids, dtype=np.intp), lo, hi, olo, ohi, forms.bias[rows],
-                   forms.coef[rows], tuple(forms.terms[r] for r in rows.tolist()))
+    return Regions(
+        np.array(ids, dtype=np.intp),
+        lo,
+        hi,
+        olo,
+        ohi,
+        forms.bias[rows],
+        forms.coef[rows],
+        tuple(forms.terms[r] for r in rows.tolist()),
+    )
 
 
-def exact_output_range(policy: Policy, box: Box | Bounds | None = None,
-                       ) -> tuple[OutputRange, ...]:
+def exact_output_range(
+    policy: Policy,
+    box: Box | Bounds | None = None,
+) -> tuple[OutputRange, ...]:
     """output_range as computed before: leaf region by leaf region of the walked box."""
     return _region_ranges(policy, walked_regions(policy, box))
 
@@ -100,7 +113,26 @@ class _Leaves:
         moved = np.where(self.c > 0, self.hi, np.where(self.c < 0, self.lo, near))
         return np.where(self.mov, moved, self.x)
 
-    def crossing(self, threshold: float) -> np.ndarray:
+    def rounding(self, t: np.ndarray) -> np.ndarray:
+        """(P, L) a bound on the float64 leaf sum's rounding within t of each point: the
+        left-to-right sum of k terms is off by at most (k + 2)·eps of the terms' magnitudes,
+        plus half the smallest subnormal per (maybe underflowing) product."""
+        k = max((len(out) for row in self.reg.terms for out in row), default=0)
+        acoef = np.zeros(self.c.shape[1:])  # (L, n): a feature may appear in two terms
+        for r, row in enumerate(self.reg.terms):
+            for f, coef in row[self.q.output]:
+                acoef[r, f] += abs(coef)
+        with np.errstate(over="ignore", invalid="ignore"):
+            step = t[:, None, None]
+            reach = np.maximum(
+                np.abs(np.clip(self.x - step, self.lo, self.hi)),
+                np.abs(np.clip(self.x + step, self.lo, self.hi)),
+            )
+            mag = np.where(self.mov, reach, np.abs(self.x))
+            total = np.abs(self.reg.bias[None, :, self.q.output]) + (acoef[None] * mag).sum(axis=2)
+            return (k + 2) * EPS * total + (k + 1) * 2.0**-1074
+
+    def crossing(self, threshold: float | np.ndarray) -> np.ndarray:
         """Real-arithmetic smallest t >= d where the leaf's extreme reaches ``threshold``
         (in sign-adjusted leaf-value units); inf where it never does."""
         c, lo, hi, x = self.c, self.lo, self.hi, self.x
@@ -108,8 +140,11 @@ class _Leaves:
             t0 = self.d[..., None]  # the radius-d box touches the leaf: start there
             v0 = np.where(c > 0, np.minimum(hi, x + t0), np.maximum(lo, x - t0))
             fixed_part = np.where(self.mov, 0.0, c * x).sum(axis=2)
-            val = (self.sign * self.reg.bias[None, :, self.q.output] + fixed_part
-                   + np.where(self.mov, c * v0, 0.0).sum(axis=2))
+            val = (
+                self.sign * self.reg.bias[None, :, self.q.output]
+                + fixed_part
+                + np.where(self.mov, c * v0, 0.0).sum(axis=2)
+            )
             w = np.where(self.mov, np.abs(c), 0.0)
             stop = np.where(c > 0, hi - x, x - lo)  # radius at which each coordinate saturates
             active = (w > 0) & (stop > self.d[..., None])
@@ -136,8 +171,9 @@ def _deployed_outside(policy: Policy, q: _Query, V: np.ndarray) -> np.ndarray:
     return _outside(q, evaluate(policy, flat)[:, q.output]).reshape(V.shape[:-1])
 
 
-def _linf_chunk(policy: Policy, reg: Regions, q: _Query,
-                X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _linf_chunk(
+    policy: Policy, reg: Regions, q: _Query, X: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per point: the L∞ radius (inf: none), its witness and its leaf id (-1: none)."""
     P = X.shape[0]
     best_t = np.full(P, np.inf)
@@ -151,16 +187,35 @@ def _linf_chunk(policy: Policy, reg: Regions, q: _Query,
         if not feasible.any():
             continue
         tstar = side.crossing(sign * threshold)
-        saturate = np.maximum(side.d, np.where(
-            np.abs(side.c) > 0, np.where(side.c > 0, side.hi - side.x, side.x - side.lo),
-            0.0).max(axis=2))
+        saturate = np.maximum(
+            side.d,
+            np.where(
+                np.abs(side.c) > 0, np.where(side.c > 0, side.hi - side.x, side.x - side.lo), 0.0
+            ).max(axis=2),
+        )
         tstar = np.where(np.isfinite(tstar), tstar, saturate)  # rounding: real misses, float hits
         tstar = np.where(feasible, tstar, np.inf)
         low_t = tstar.min(axis=1, initial=np.inf)
         candidates = feasible & (tstar <= low_t[:, None] * (1 + 1e-9) + 1e-300)
         p_idx, r_idx = np.nonzero(candidates)
-        radius, witness = _bisect(policy, q, side, p_idx, r_idx, tstar[p_idx, r_idx],
-                                  saturate[p_idx, r_idx])
+        radius, witness = _bisect(
+            policy, q, side, p_idx, r_idx, tstar[p_idx, r_idx], saturate[p_idx, r_idx]
+        )
+        # t* is real arithmetic: where the float leaf sum rounds, a float radius can exceed
+        # the best t*; then every other pair nearer than that radius whose crossing with
+        # the threshold lowered by the sum's rounding is not beyond it is bisected too
+        low_r = np.full(P, np.inf)
+        np.minimum.at(low_r, p_idx, radius)
+        with np.errstate(over="ignore"):
+            near = feasible & ~candidates & (side.d <= (low_r * (1 + 4 * EPS))[:, None])
+        if near.any():
+            lowered = sign * threshold - 2 * side.rounding(low_r)
+            with np.errstate(over="ignore"):
+                near &= side.crossing(lowered) * (1 - 2.0**-40) <= low_r[:, None]
+            p2, r2 = np.nonzero(near)
+            radius2, witness2 = _bisect(policy, q, side, p2, r2, tstar[p2, r2], saturate[p2, r2])
+            p_idx, r_idx = np.concatenate([p_idx, p2]), np.concatenate([r_idx, r2])
+            radius, witness = np.concatenate([radius, radius2]), np.concatenate([witness, witness2])
         leaf = reg.leaf[r_idx]
         # per point: smallest radius, then lowest leaf id, against what the other side found
         radius = np.concatenate([best_t, radius])
@@ -176,8 +231,15 @@ def _linf_chunk(policy: Policy, reg: Regions, q: _Query,
     return best_t, best_x, best_leaf
 
 
-def _bisect(policy: Policy, q: _Query, side: _Leaves, p_idx: np.ndarray, r_idx: np.ndarray,
-            tstar: np.ndarray, saturate: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _bisect(
+    policy: Policy,
+    q: _Query,
+    side: _Leaves,
+    p_idx: np.ndarray,
+    r_idx: np.ndarray,
+    tstar: np.ndarray,
+    saturate: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
     """For each (point, leaf) pair: the smallest double t whose vertex the deployed output
     really puts outside [a, b] (searched around the real t*), its vertex and exact radius."""
     x = side.x[p_idx, 0]  # (K, n)
@@ -225,16 +287,17 @@ def _bisect(policy: Policy, q: _Query, side: _Leaves, p_idx: np.ndarray, r_idx: 
     while open_.size:  # invariant: bad(hi), not bad(lo)
         width = (hi_k[open_] - lo_k[open_])[:, None]
         stride = np.where(width >= grid, width // grid, 1)  # no int64 overflow
-        probe = np.clip(lo_k[open_, None] + stride * steps, lo_k[open_, None] + 1,
-                        hi_k[open_, None] - 1)  # (K, G-1), ascending
+        probe = np.clip(
+            lo_k[open_, None] + stride * steps, lo_k[open_, None] + 1, hi_k[open_, None] - 1
+        )  # (K, G-1), ascending
         owners = np.repeat(open_, len(steps))
         is_bad = bad(probe.reshape(-1).view(np.float64), owners).reshape(probe.shape)
         first_bad = np.where(is_bad.any(axis=1), is_bad.argmax(axis=1), len(steps))
         rows = np.arange(len(open_))
-        new_hi = np.where(first_bad < len(steps),
-                          probe[rows, np.minimum(first_bad, len(steps) - 1)], hi_k[open_])
-        new_lo = np.where(first_bad > 0, probe[rows, np.maximum(first_bad - 1, 0)],
-                          lo_k[open_])
+        new_hi = np.where(
+            first_bad < len(steps), probe[rows, np.minimum(first_bad, len(steps) - 1)], hi_k[open_]
+        )
+        new_lo = np.where(first_bad > 0, probe[rows, np.maximum(first_bad - 1, 0)], lo_k[open_])
         hi_k[open_], lo_k[open_] = new_hi, new_lo
         open_ = open_[hi_k[open_] - lo_k[open_] > 1]
     witness = vertex(hi_k.view(np.float64), everyone)
@@ -257,11 +320,15 @@ def _linf_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.where(under, np.nextafter(mag, np.inf), mag).max(axis=1, initial=0.0)
 
 
-
-def exact_linf_batch(policy: Policy, X: Any, output: str | int,
-                     allowed: tuple[float | None, float | None], *,
-                     features: list[str] | None = None,
-                     domain: Box | Bounds | None = None) -> list[Perturbation]:
+def exact_linf_batch(
+    policy: Policy,
+    X: Any,
+    output: str | int,
+    allowed: tuple[float | None, float | None],
+    *,
+    features: list[str] | None = None,
+    domain: Box | Bounds | None = None,
+) -> list[Perturbation]:
     """min_perturbation_batch for L∞ as computed before (walked regions, all pairs)."""
     norm = "inf"
     q = _query(policy, output, allowed, features)
@@ -278,20 +345,29 @@ def exact_linf_batch(policy: Policy, X: Any, output: str | int,
     zero = region.contains(X) & _outside(q, y0)
     leaf0 = leaf_index(policy, X)
     for p in np.flatnonzero(zero):
-        results[p] = Perturbation(0.0, tuple(X[p].tolist()), int(leaf0[p]), float(y0[p]),
-                                  norm, _method(norm))
+        results[p] = Perturbation(
+            0.0, tuple(X[p].tolist()), int(leaf0[p]), float(y0[p]), norm, _method(norm)
+        )
     rest = np.flatnonzero(~zero)
     per_chunk = max(1, _CHUNK_ELEMENTS // max(1, len(reg) * len(policy.inputs)))
     for start in range(0, len(rest), per_chunk):
-        rows = rest[start:start + per_chunk]
+        rows = rest[start : start + per_chunk]
         radius, witness, leaf = _linf_chunk(policy, reg, q, X[rows])
         hit = leaf >= 0
         values = np.full(len(rows), np.nan)
         if hit.any():
             values[hit] = evaluate(policy, witness[hit])[:, q.output]
         for k, p in enumerate(rows):
-            results[p] = (Perturbation(float(radius[k]), tuple(witness[k].tolist()),
-                                       int(leaf[k]), float(values[k]), norm, _method(norm))
-                          if hit[k] else Perturbation(None, None, None, None, norm,
-                                                      _method(norm)))
+            results[p] = (
+                Perturbation(
+                    float(radius[k]),
+                    tuple(witness[k].tolist()),
+                    int(leaf[k]),
+                    float(values[k]),
+                    norm,
+                    _method(norm),
+                )
+                if hit[k]
+                else Perturbation(None, None, None, None, norm, _method(norm))
+            )
     return results  # type: ignore[return-value]

@@ -35,8 +35,9 @@ HIGHS = [0.0, 0.5, 1.0, 2.0, 3.0]
 
 
 @st.composite
-def continuous_policies(draw: st.DrawFn, max_depth: int = 5, max_inputs: int = 6,
-                        bounded: bool = False) -> Policy:
+def continuous_policies(
+    draw: st.DrawFn, max_depth: int = 5, max_inputs: int = 6, bounded: bool = False
+) -> Policy:
     """A continuous ``tests.support.strategies.policies()`` tree with its domain redrawn to be
     mostly bounded and wide enough for several leaves: each end keeps its value or is
     replaced by one of ``LOWS``/``HIGHS``; an unbounded end stays unbounded with
@@ -131,8 +132,9 @@ def leaf_float_boxes(policy: Policy, box: dict | None = None) -> dict[int, Float
     n = len(policy.inputs)
     out: dict[int, FloatBox] = {}
 
-    def walk(node_id: int, lo: np.ndarray, hi: np.ndarray, olo: np.ndarray,
-             ohi: np.ndarray) -> None:
+    def walk(
+        node_id: int, lo: np.ndarray, hi: np.ndarray, olo: np.ndarray, ohi: np.ndarray
+    ) -> None:
         if not (lo <= hi).all():
             return
         node = policy.nodes[node_id]
@@ -176,8 +178,9 @@ def vertices(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     return np.array(list(itertools.product(*ends)), dtype=np.float64).reshape(-1, len(lo))
 
 
-def uniform_in(lo: np.ndarray, hi: np.ndarray, rng: np.random.Generator, count: int,
-               clip: float = 4.0) -> np.ndarray:
+def uniform_in(
+    lo: np.ndarray, hi: np.ndarray, rng: np.random.Generator, count: int, clip: float = 4.0
+) -> np.ndarray:
     """Random doubles in [lo, hi], unbounded (±DBL_MAX) sides clipped to ±``clip`` when
     that leaves something (else the end itself); ends over-represented."""
     a = np.where(lo <= -DBL_MAX, np.minimum(-clip, hi), lo)
@@ -246,6 +249,7 @@ def crossing(transform: Transform, bound: float, above: bool) -> tuple[float, fl
         if maybe <= -1.0:
             return None
         lo, hi = -_atanh(maybe), -_atanh(sure)
+
     def widen(v: float, step: float) -> float:  # absorbs the rounding of atanh
         return v + step * (1 + abs(v)) if math.isfinite(v) else v
 
@@ -264,36 +268,57 @@ def _linf_problem(n: int) -> tuple:
 
     if n not in _LP_CACHE:
         x, t = cp.Variable(n), cp.Variable()
-        lo, hi, c, x0 = (cp.Parameter(n) for _ in range(4))
+        lo, hi, c, x0, w = (cp.Parameter(n) for _ in range(5))
         rhs = cp.Parameter()
-        problem = cp.Problem(cp.Minimize(t), [x >= lo, x <= hi, x - x0 <= t, x0 - x <= t,
-                                              c @ x >= rhs])
-        _LP_CACHE[n] = (problem, t, lo, hi, c, x0, rhs)
+        problem = cp.Problem(
+            cp.Minimize(t),
+            [
+                x >= lo,
+                x <= hi,
+                x - x0 <= cp.multiply(w, t),
+                x0 - x <= cp.multiply(w, t),
+                c @ x >= rhs,
+            ],
+        )
+        _LP_CACHE[n] = (problem, t, lo, hi, c, x0, w, rhs)
     return _LP_CACHE[n]
 
 
-def linf_lp(x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, c: np.ndarray,
-            rhs: float) -> float:
-    """min t s.t. |x − x0|∞ <= t, lo <= x <= hi, c·x >= rhs (a cvxpy LP, HiGHS simplex);
-    inf when infeasible. Fixed inputs are given as lo = hi = x0. Bounds must be finite.
-    c = 0: feasible (at the distance to the box) iff 0 >= rhs."""
+def linf_lp(
+    x0: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    c: np.ndarray,
+    rhs: float,
+    width: np.ndarray | None = None,
+) -> float:
+    """min t s.t. |x − x0| <= t·width (elementwise; width 1 unless given, positive),
+    lo <= x <= hi, c·x >= rhs (a cvxpy LP, HiGHS simplex); inf when infeasible. Fixed
+    inputs are given as lo = hi = x0. Bounds must be finite. c = 0: feasible (at the
+    distance to the box) iff 0 >= rhs."""
     import cvxpy as cp
 
+    w = np.ones_like(x0) if width is None else np.asarray(width, dtype=np.float64)
     scale = float(np.abs(c).max())
     if scale == 0 or rhs == -math.inf:
-        return box_distance(x0, lo, hi, np.inf) if rhs <= 0 else math.inf
+        return box_distance(x0, lo, hi, np.inf, w) if rhs <= 0 else math.inf
     # Scaled so that the solver's absolute feasibility tolerance means the same for every
     # leaf (1e-162·x >= 1e-15 must not pass as "feasible within 1e-10").
     c, rhs = c / scale, rhs / scale
     if rhs > float(c @ np.where(c > 0, hi, lo)):
         return math.inf  # beyond the leaf's largest value (HiGHS reads |rhs| >= 1e20 as inf)
     if rhs <= float(c @ np.where(c > 0, lo, hi)):
-        return box_distance(x0, lo, hi, np.inf)  # met everywhere in the leaf
-    problem, t, p_lo, p_hi, p_c, p_x0, p_rhs = _linf_problem(len(x0))
-    p_lo.value, p_hi.value, p_c.value, p_x0.value = lo, hi, c, x0
+        return box_distance(x0, lo, hi, np.inf, w)  # met everywhere in the leaf
+    problem, t, p_lo, p_hi, p_c, p_x0, p_w, p_rhs = _linf_problem(len(x0))
+    p_lo.value, p_hi.value, p_c.value, p_x0.value, p_w.value = lo, hi, c, x0, w
     p_rhs.value = rhs
-    problem.solve(solver=cp.HIGHS, primal_feasibility_tolerance=1e-10,
-                  dual_feasibility_tolerance=1e-10)
+    # no warm start: HiGHS started from the previous leaf's basis fails now and then
+    problem.solve(
+        solver=cp.HIGHS,
+        warm_start=False,
+        primal_feasibility_tolerance=1e-10,
+        dual_feasibility_tolerance=1e-10,
+    )
     if problem.status == cp.INFEASIBLE:
         return math.inf
     assert problem.status == cp.OPTIMAL, problem.status
@@ -309,13 +334,15 @@ def norm_of(v: np.ndarray, order: float) -> float:
     return math.fsum(a) if order == 1 else math.hypot(*a)
 
 
-def box_distance(x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, norm: float) -> float:
+def box_distance(
+    x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, norm: float, width: np.ndarray | None = None
+) -> float:
+    """‖gap / width‖ from x0 to the box (width 1 unless given)."""
     gap = np.maximum(np.maximum(lo - x0, x0 - hi), 0.0)
-    return norm_of(gap, norm)
+    return norm_of(gap if width is None else gap / width, norm)
 
 
-def l1_greedy(x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, c: np.ndarray,
-              rhs: float) -> float:
+def l1_greedy(x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, c: np.ndarray, rhs: float) -> float:
     """min ‖x − x0‖₁ s.t. lo <= x <= hi, c·x >= rhs, exactly (real arithmetic, up to
     rounding): first the forced move onto the box, then a fractional knapsack that moves
     the coordinates in decreasing order of |c_i| (output per unit of distance)."""
@@ -338,11 +365,13 @@ def l1_greedy(x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, c: np.ndarray,
     return math.inf
 
 
-def l2_projection(x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, c: np.ndarray,
-                  rhs: float) -> float:
+def l2_projection(
+    x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, c: np.ndarray, rhs: float
+) -> float:
     """min ‖x − x0‖₂ s.t. lo <= x <= hi, c·x >= rhs: by KKT the minimizer is
     clip(x0 + λc, lo, hi) for the smallest λ >= 0 meeting c·x >= rhs (c·x is
     non-decreasing in λ), found by bisection."""
+
     def at(lam: float) -> np.ndarray:
         return np.clip(x0 + lam * c, lo, hi)
 
@@ -369,8 +398,10 @@ def l2_projection(x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, c: np.ndarray,
 
 def exact_distance(a: np.ndarray, b: np.ndarray) -> Fraction:
     """max |a_i − b_i|, exactly."""
-    return max((abs(Fraction(float(u)) - Fraction(float(v))) for u, v in zip(a, b, strict=True)),
-               default=Fraction(0))
+    return max(
+        (abs(Fraction(float(u)) - Fraction(float(v))) for u, v in zip(a, b, strict=True)),
+        default=Fraction(0),
+    )
 
 
 def distance(a: np.ndarray, b: np.ndarray, order: float) -> float:

@@ -16,7 +16,9 @@
 
 from __future__ import annotations
 
+import functools
 import math
+import warnings
 from collections.abc import Callable
 from fractions import Fraction
 
@@ -65,6 +67,7 @@ from verify.ranges import output_range
 from verify.robustness import min_perturbation, min_perturbation_batch
 
 Allowed = tuple[float | None, float | None]
+TINY = 5e-324  # the smallest subnormal double
 
 
 def outside(y: np.ndarray, allowed: Allowed) -> np.ndarray:
@@ -85,8 +88,13 @@ KINDS = ("both",) * 4 + ("upper", "lower", "outside", "none")
 
 
 @st.composite
-def queries(draw: st.DrawFn, policy: Policy, seed: int, kinds: tuple[str, ...] = KINDS,
-            restrict: bool = True) -> tuple[np.ndarray, int, Allowed, np.ndarray]:
+def queries(
+    draw: st.DrawFn,
+    policy: Policy,
+    seed: int,
+    kinds: tuple[str, ...] = KINDS,
+    restrict: bool = True,
+) -> tuple[np.ndarray, int, Allowed, np.ndarray]:
     """x0 (in the domain; often on a threshold or next to it), an output, an allowed
     range around (sometimes not around) the output at x0, and which inputs may move.
 
@@ -125,8 +133,9 @@ def queries(draw: st.DrawFn, policy: Policy, seed: int, kinds: tuple[str, ...] =
         a = b = None
     movable = np.ones(len(policy.inputs), dtype=bool)
     if restrict and draw(st.booleans()):
-        movable = np.array(draw(st.lists(st.booleans(), min_size=len(movable),
-                                         max_size=len(movable))))
+        movable = np.array(
+            draw(st.lists(st.booleans(), min_size=len(movable), max_size=len(movable)))
+        )
     return x0, j, (a, b), movable
 
 
@@ -140,21 +149,33 @@ def feature_names(policy: Policy, movable: np.ndarray) -> list[str] | None:
 # Independent per-leaf answers
 
 
-def per_leaf_reference(policy: Policy, x0: np.ndarray, j: int, allowed: Allowed,
-                       movable: np.ndarray, norm: str, box: dict | None = None
-                       ) -> tuple[float, float]:
+def per_leaf_reference(
+    policy: Policy,
+    x0: np.ndarray,
+    j: int,
+    allowed: Allowed,
+    movable: np.ndarray,
+    norm: str,
+    box: dict | None = None,
+    width: np.ndarray | None = None,
+) -> tuple[float, float]:
     """(R_lo, R_hi) bracketing the smallest ``norm`` distance from x0 to a double of
-    box ∩ domain (fixed inputs at x0) whose deployed output j leaves ``allowed``.
+    box ∩ domain (fixed inputs at x0) whose deployed output j leaves ``allowed``; for L∞
+    optionally weighted, max |x_i − x0_i| / width_i (width > 0).
 
     Per leaf and side: where the leaf value is constant over the part of the leaf the
     movable inputs reach, the reference evaluator decides and the answer is the distance to
     the leaf box; otherwise the smallest distance at which the leaf value reaches the
     threshold from ``crossing`` (LP for L∞, greedy for L1, projection for L2), once at the
     lower end of its bracket (R_lo) and once at the upper end (R_hi). The brackets also
-    absorb the rounding of the float64 leaf sum (4 eps of its terms' magnitude). For
+    absorb the rounding of the float64 leaf sum (4 eps of its terms' magnitude, and one
+    smallest subnormal per product, which may underflow). For
     identity and clip outputs the bracket is one ulp wide; for tanh_affine it widens only
     near the saturation of tanh."""
-    solve = {"inf": linf_lp, "1": l1_greedy, "2": l2_projection}[norm]
+    assert width is None or norm == "inf"
+    solve = {"inf": functools.partial(linf_lp, width=width), "1": l1_greedy, "2": l2_projection}[
+        norm
+    ]
     order = {"inf": np.inf, "1": 1, "2": 2}[norm]
     transform = policy.outputs[j].transform
     fixed = ~movable
@@ -174,14 +195,19 @@ def per_leaf_reference(policy: Policy, x0: np.ndarray, j: int, allowed: Allowed,
             sign = 1.0 if above else -1.0
             c = np.where(movable, sign * coef, 0.0)
             if not (c != 0).any():
-                y = evaluate(policy, np.clip(x0, lo, hi))[j:j + 1]
+                y = evaluate(policy, np.clip(x0, lo, hi))[j : j + 1]
                 if outside(y, (None, bound) if above else (bound, None))[0]:
-                    d = box_distance(x0, lo, hi, order)
+                    d = box_distance(x0, lo, hi, order, width)
                     r_lo, r_hi = min(r_lo, d), min(r_hi, d)
                 continue
             rest = sign * (bias + float(np.where(fixed, coef * x0, 0.0).sum()))
             reach = np.abs(c) * np.maximum(abs(lo), abs(hi))
-            delta = 4 * EPS * (abs(bias) + float(np.abs(coef) @ np.maximum(abs(lo), abs(hi))))
+            # each product that underflows is off by up to half the smallest subnormal,
+            # whatever its relative error
+            delta = (
+                4 * EPS * (abs(bias) + float(np.abs(coef) @ np.maximum(abs(lo), abs(hi))))
+                + len(c) * TINY
+            )
             # Coefficients negligible next to the largest (1e-162 beside 1.1) make an LP
             # badly scaled: drop them and widen the bracket by all they can contribute.
             tiny = np.abs(c) < 1e-9 * np.abs(c).max()
@@ -196,8 +222,7 @@ def per_leaf_reference(policy: Policy, x0: np.ndarray, j: int, allowed: Allowed,
     return r_lo, r_hi
 
 
-def assert_matches_reference(radius: float | None, ref: tuple[float, float],
-                             rel: float) -> None:
+def assert_matches_reference(radius: float | None, ref: tuple[float, float], rel: float) -> None:
     r_lo, r_hi = ref
     if radius is None:
         assert r_hi == math.inf, f"radius None, but a leaf surely leaves at {r_hi}"
@@ -211,14 +236,22 @@ def assert_matches_reference(radius: float | None, ref: tuple[float, float],
 # Replay and sampled minimality
 
 
-def check_result(policy: Policy, x0: np.ndarray, j: int, allowed: Allowed,
-                 movable: np.ndarray, res: object, seed: int, box: dict | None = None,
-                 norm: str = "inf") -> None:
+def check_result(
+    policy: Policy,
+    x0: np.ndarray,
+    j: int,
+    allowed: Allowed,
+    movable: np.ndarray,
+    res: object,
+    seed: int,
+    box: dict | None = None,
+    norm: str = "inf",
+) -> None:
     reg = region(policy, box)
     assert reg is not None
     assert res.norm == norm  # type: ignore[attr-defined]
     radius, witness = res.radius, res.witness  # type: ignore[attr-defined]
-    x0_out = bool(outside(evaluate(policy, x0)[j:j + 1], allowed)[0])
+    x0_out = bool(outside(evaluate(policy, x0)[j : j + 1], allowed)[0])
     if x0_out and inside(x0[None], *reg)[0]:
         assert radius == 0.0 and witness == tuple(x0.tolist()), res
     if radius is None:
@@ -254,9 +287,16 @@ def check_result(policy: Policy, x0: np.ndarray, j: int, allowed: Allowed,
         assert abs(d - radius) <= 1e-12 * d, f"radius {radius!r}, witness distance {d!r}"
 
 
-def check_nothing_leaves(policy: Policy, x0: np.ndarray, j: int, allowed: Allowed,
-                         movable: np.ndarray, r: float, seed: int,
-                         box: dict | None = None) -> None:
+def check_nothing_leaves(
+    policy: Policy,
+    x0: np.ndarray,
+    j: int,
+    allowed: Allowed,
+    movable: np.ndarray,
+    r: float,
+    seed: int,
+    box: dict | None = None,
+) -> None:
     """No double of box ∩ domain within L∞ distance r·(1 − 1e-9) of x0 (fixed inputs at x0)
     leaves ``allowed``: checked on every vertex of the ball ∩ each leaf's float box, and on
     random points of the ball ∩ domain. (r = 0: there is nothing strictly closer.)"""
@@ -313,17 +353,18 @@ def test_linf_radius_equals_lp_per_leaf(data: st.DataObject, seed: int) -> None:
     policy = data.draw(continuous_policies(max_depth=4, max_inputs=5, bounded=True))
     for _ in range(2):
         x0, j, allowed, movable = data.draw(queries(policy, seed))
-        res = min_perturbation(policy, x0, policy.outputs[j].name, allowed,
-                               features=feature_names(policy, movable))
-        assert_matches_reference(res.radius, per_leaf_reference(
-            policy, x0, j, allowed, movable, "inf"), rel=1e-7)
+        res = min_perturbation(
+            policy, x0, policy.outputs[j].name, allowed, features=feature_names(policy, movable)
+        )
+        assert_matches_reference(
+            res.radius, per_leaf_reference(policy, x0, j, allowed, movable, "inf"), rel=1e-7
+        )
         check_result(policy, x0, j, allowed, movable, res, seed)
 
 
 @settings(max_examples=120, deadline=None)
 @given(st.data(), st.integers(0, 2**32 - 1))
-def test_linf_witness_replays_and_nothing_closer_leaves(data: st.DataObject,
-                                                        seed: int) -> None:
+def test_linf_witness_replays_and_nothing_closer_leaves(data: st.DataObject, seed: int) -> None:
     """Also on domains with unbounded sides, 1-6 inputs, and with a narrowed domain."""
     policy = data.draw(continuous_policies())
     box = data.draw(sub_boxes(policy)) if data.draw(st.booleans()) else None
@@ -332,8 +373,14 @@ def test_linf_witness_replays_and_nothing_closer_leaves(data: st.DataObject,
         with pytest.raises(IRError):
             min_perturbation(policy, x0, j, allowed, domain=box)
         return
-    res = perturb(policy, j, box, lambda: min_perturbation(
-        policy, x0, j, allowed, features=feature_names(policy, movable), domain=box))
+    res = perturb(
+        policy,
+        j,
+        box,
+        lambda: min_perturbation(
+            policy, x0, j, allowed, features=feature_names(policy, movable), domain=box
+        ),
+    )
     if res is not None:
         check_result(policy, x0, j, allowed, movable, res, seed, box)
 
@@ -350,8 +397,12 @@ def test_batch_equals_one_point_at_a_time(data: st.DataObject, seed: int) -> Non
     X = probes(policy, seed, count=15)
     X = np.concatenate([X[rng.permutation(len(X))[:20]], x0[None], x0[None]])
     features = feature_names(policy, movable)
-    batch = perturb(policy, j, box, lambda: min_perturbation_batch(
-        policy, X, j, allowed, features=features, domain=box))
+    batch = perturb(
+        policy,
+        j,
+        box,
+        lambda: min_perturbation_batch(policy, X, j, allowed, features=features, domain=box),
+    )
     if batch is None:  # refused (NaN reachable): so must every single point be
         with pytest.raises(IRError):
             min_perturbation(policy, x0, j, allowed, features=features, domain=box)
@@ -360,9 +411,17 @@ def test_batch_equals_one_point_at_a_time(data: st.DataObject, seed: int) -> Non
     for x, got in zip(X, batch, strict=True):  # type: ignore[call-overload]
         one = min_perturbation(policy, x, j, allowed, features=features, domain=box)
         assert (got.radius, got.witness, got.leaf, got.norm, got.method) == (
-            one.radius, one.witness, one.leaf, one.norm, one.method)
-        assert (got.value is None and one.value is None) or got.value == one.value or (
-            math.isnan(got.value) and math.isnan(one.value))
+            one.radius,
+            one.witness,
+            one.leaf,
+            one.norm,
+            one.method,
+        )
+        assert (
+            (got.value is None and one.value is None)
+            or got.value == one.value
+            or (math.isnan(got.value) and math.isnan(one.value))
+        )
 
 
 # ---------------------------------------------------------------------------------------
@@ -372,31 +431,160 @@ def test_batch_equals_one_point_at_a_time(data: st.DataObject, seed: int) -> Non
 @pytest.mark.parametrize("norm", ["1", "2"])
 @settings(max_examples=20, deadline=None)
 @given(data=st.data(), seed=st.integers(0, 2**32 - 1))
-def test_l1_l2_radius_equals_exact_per_leaf_and_bounds_linf(norm: str, data: st.DataObject,
-                                                            seed: int) -> None:
+def test_l1_l2_radius_equals_exact_per_leaf_and_bounds_linf(
+    norm: str, data: st.DataObject, seed: int
+) -> None:
     """cvxpy's answer is accurate to its tolerance, so the exact per-leaf answers (greedy
     for L1, KKT projection for L2) are matched to 1e-6. The L∞ radius is exact and
     ‖v‖₁ >= ‖v‖₂ >= ‖v‖∞, so neither radius may be smaller than it."""
     policy = data.draw(continuous_policies(max_depth=3, max_inputs=3, bounded=True))
-    x0, j, allowed, movable = data.draw(queries(
-        policy, seed, kinds=("both", "both", "upper", "lower"), restrict=data.draw(
-            st.integers(0, 3)) == 0))
+    x0, j, allowed, movable = data.draw(
+        queries(
+            policy,
+            seed,
+            kinds=("both", "both", "upper", "lower"),
+            restrict=data.draw(st.integers(0, 3)) == 0,
+        )
+    )
     # Mostly questions where a linear leaf whose output varies has to be solved for (cvxpy
     # is slow: spend it where it matters).
     V = np.concatenate([vertices(fb.lo, fb.hi) for fb in leaf_float_boxes(policy).values()])
     Y = evaluate(policy, V)[:, j]
-    linear = [k for k in leaf_float_boxes(policy) if isinstance(policy.nodes[k], LinearLeaf)
-              and (leaf_affine(policy, k, j)[1] != 0).any()]
+    linear = [
+        k
+        for k in leaf_float_boxes(policy)
+        if isinstance(policy.nodes[k], LinearLeaf) and (leaf_affine(policy, k, j)[1] != 0).any()
+    ]
     assume((linear and Y.max() > Y.min()) or data.draw(st.integers(0, 4)) == 0)
     features = feature_names(policy, movable)
     res = min_perturbation(policy, x0, j, allowed, norm=norm, features=features)  # type: ignore[arg-type]
-    assert_matches_reference(res.radius, per_leaf_reference(
-        policy, x0, j, allowed, movable, norm), rel=1e-6)
+    assert_matches_reference(
+        res.radius, per_leaf_reference(policy, x0, j, allowed, movable, norm), rel=1e-6
+    )
     check_result(policy, x0, j, allowed, movable, res, seed, norm=norm)
+    check_certified(res, per_leaf_reference(policy, x0, j, allowed, movable, norm))
     linf = min_perturbation(policy, x0, j, allowed, features=features)
     assert (res.radius is None) == (linf.radius is None)
     if res.radius is not None:
         assert res.radius >= linf.radius * (1 - 1e-9)
+
+
+def check_certified(res: object, ref: tuple[float, float]) -> None:
+    """An L1/L2 answer carries its lower bound: below the reference's upper end (it is a
+    bound), within 1e-7 of the radius unless the method says it is not, and so wherever
+    the reference itself is that sure (its bracket is as wide as the leaf sum's rounding:
+    radii of a few ulps of the inputs cannot be certified by either)."""
+    radius, lower = res.radius, res.lower  # type: ignore[attr-defined]
+    if radius is None or radius == 0.0:
+        return
+    assert lower is not None and lower <= radius
+    assert lower <= ref[1] * (1 + 1e-6) + 1e-12, (lower, ref)
+    certified = "NOT certified" not in res.method  # type: ignore[attr-defined]
+    assert certified == (radius - lower <= 1e-7 * radius), res
+    if math.isfinite(ref[1]) and ref[1] - ref[0] <= 1e-9 * ref[1]:
+        assert certified, f"the solvers could not certify {res} (reference {ref})"
+
+
+def fixed_input_dwarfs_movable() -> Policy:
+    """y0 = 2.2e-36·x0 + 2.6e-275·x2 + x1 in (-2, -0.5], zero elsewhere; x1's domain is
+    the single value 0."""
+    zero = LinearLeaf((LinearOutput(0.0, ()), LinearOutput(0.0, ())))
+    linear = LinearLeaf(
+        (
+            LinearOutput(
+                0.0,
+                (Term(0, 2.186857759880622e-36), Term(2, 2.6248017634336914e-275), Term(1, 1.0)),
+            ),
+            LinearOutput(0.0, (Term(0, 1.0),)),
+        )
+    )
+    return Policy(
+        "p",
+        [
+            Input("x0", low=-3.0, high=0.0),
+            Input("x1", low=0.0, high=0.0),
+            Input("x2", low=-3.0, high=0.0),
+        ],
+        [Output("y0"), Output("y1")],
+        [Split(0, "<=", -0.5, 1, 4), Split(0, "<=", -2.0, 2, 3), zero, linear, zero],
+    )
+
+
+@pytest.mark.parametrize("norm", ["1", "2"])
+def test_l1_l2_fixed_inputs_are_constants_not_constraints(norm: str) -> None:
+    """Only x0 moves. As an equality constraint inside the program, x1's coefficient (1.0,
+    4.6e35 times x0's once scaled) wrecked the solver's tolerances, no point came back, and
+    the extreme vertex x0 = -0.5 was reported (0.589). The nearest leaving point is where
+    2.2e-36·x0 falls below the range's low end -1.64e-36: x0 = -0.74999…, 0.3391 away (as
+    the exact per-leaf answer and the L∞ radius, in one dimension)."""
+    p = fixed_input_dwarfs_movable()
+    x0 = np.array([-1.089114938035637, 0.0, -1.2854105078107172])
+    allowed = (-3.7918964060389086e-36, -1.6401380715123017e-36)
+    movable = np.array([True, False, False])
+    res = min_perturbation(p, x0, 0, allowed, norm=norm, features=["x0"])  # type: ignore[arg-type]
+    ref = per_leaf_reference(p, x0, 0, allowed, movable, norm)
+    assert_matches_reference(res.radius, ref, rel=1e-6)
+    assert abs(res.radius - 0.33911733800799) < 1e-9
+    check_result(p, x0, 0, allowed, movable, res, 0, norm=norm)
+    check_certified(res, ref)
+    linf = min_perturbation(p, x0, 0, allowed, features=["x0"])
+    assert abs(res.radius - linf.radius) <= 1e-7 * linf.radius
+
+
+def rounded_crossing() -> Policy:
+    """Leaf 2: y = a + 0.001·b − c, summed left to right: with a = c = 1e10 fixed, the
+    float sum moves in steps of 2**-19 (cancellation), so it exceeds 2e-6 only at
+    b = 0.00286…, though the real sum does at b = 0.002. Leaf 1 (b <= -0.0025): y = 10."""
+    leaf = LinearLeaf((LinearOutput(0.0, (Term(0, 1.0), Term(1, 1e-3), Term(2, -1.0))),))
+    return Policy(
+        "p",
+        [Input("a"), Input("b", low=-1.0, high=1.0), Input("c")],
+        [Output("y")],
+        [Split(1, "<=", -2.5e-3, 1, 2), ConstantLeaf((10.0,)), leaf],
+    )
+
+
+@pytest.mark.parametrize("scale", ["units", {"a": 1.0, "b": 2.0, "c": 1.0}])
+def test_linf_a_leaf_nearer_than_a_rounded_crossing_is_found(scale: object) -> None:
+    """The candidates were the leaves whose real crossing t* is within 1e-9 of the best
+    (0.002, leaf 2), but leaf 2's float crossing is at 0.00286: leaf 1, 0.0025 away, was
+    never tried, and 0.00286 was reported as minimal."""
+    p = rounded_crossing()
+    x0 = np.array([1e10, 0.0, 1e10])
+    assert evaluate(p, [1e10, 0.002, 1e10])[0] <= 2e-6 < evaluate(p, [1e10, 0.0029, 1e10])[0]
+    unit = 1.0 if scale == "units" else 2.0
+    res = min_perturbation(p, x0, "y", (None, 2e-6), features=["b"], scale=scale)  # type: ignore[arg-type]
+    assert res.leaf == 1 and res.witness == (1e10, -2.5e-3, 1e10)
+    assert res.radius == 2.5e-3 / unit
+    movable = np.array([False, True, False])
+    batch = min_perturbation_batch(
+        p, np.array([x0, x0]), "y", (None, 2e-6), features=["b"], scale=scale
+    )  # type: ignore[arg-type]
+    assert [r.radius for r in batch] == [res.radius] * 2
+    if scale == "units":
+        check_result(p, x0, 0, (None, 2e-6), movable, res, 0)
+        assert_matches_reference(
+            res.radius, per_leaf_reference(p, x0, 0, (None, 2e-6), movable, "inf"), rel=1e-7
+        )
+
+
+def test_linf_radius_near_dbl_max_is_exact_without_overflow() -> None:
+    """t*·(1 + 2**-46) overflows for t* within 2**-46 of DBL_MAX: the bracket's top is
+    then the saturation radius, as unrounded, with no warning, and the answer is exact."""
+    p = Policy(
+        "p", [Input("a")], [Output("y")], [LinearLeaf((LinearOutput(0.0, (Term(0, 1.0),)),))]
+    )
+    x0, b = -DBL_MAX / 2, DBL_MAX / 2 * (1 - 2**-50)
+    with warnings.catch_warnings():  # (x0 − DBL_MAX, the distance to the far end, does
+        # overflow to -inf, harmlessly: that end is on the other side)
+        warnings.filterwarnings("error", "overflow encountered in multiply", RuntimeWarning)
+        res = min_perturbation(p, [x0], "y", (None, b))
+    assert res.witness is not None and res.witness[0] > b
+    # the nearest leaving input is the double above b; the radius is the smallest double
+    # at least its distance (the witness may be a double further: radii are 2**971 apart)
+    d = Fraction(math.nextafter(b, math.inf)) - Fraction(x0)
+    assert Fraction(res.radius) >= d > Fraction(math.nextafter(res.radius, 0.0))
+    assert Fraction(res.radius) >= Fraction(res.witness[0]) - Fraction(x0)
 
 
 # ---------------------------------------------------------------------------------------
@@ -406,8 +594,12 @@ def test_l1_l2_radius_equals_exact_per_leaf_and_bounds_linf(norm: str, data: st.
 def ramp() -> Policy:
     """y = x0 + 10·x1 on [-2, 2]², split at x0 <= 0.5 into two copies."""
     leaf = LinearLeaf((LinearOutput(0.0, (Term(0, 1.0), Term(1, 10.0))),))
-    return Policy("ramp", [Input("a", low=-2.0, high=2.0), Input("b", low=-2.0, high=2.0)],
-                  [Output("y")], [Split(0, "<=", 0.5, 1, 2), leaf, leaf])
+    return Policy(
+        "ramp",
+        [Input("a", low=-2.0, high=2.0), Input("b", low=-2.0, high=2.0)],
+        [Output("y")],
+        [Split(0, "<=", 0.5, 1, 2), leaf, leaf],
+    )
 
 
 def test_closed_form_example() -> None:
@@ -439,15 +631,23 @@ def test_point_already_outside_has_radius_zero() -> None:
 
 def test_transformed_outputs_use_the_deployed_value() -> None:
     leaf = LinearLeaf((LinearOutput(0.0, (Term(0, 1.0),)),))
-    tanh = Policy("t", [Input("a", low=-3.0, high=3.0)],
-                  [Output("y", transform=Transform("tanh_affine", -2.0, 2.0))], [leaf])
+    tanh = Policy(
+        "t",
+        [Input("a", low=-3.0, high=3.0)],
+        [Output("y", transform=Transform("tanh_affine", -2.0, 2.0))],
+        [leaf],
+    )
     # y = 2·tanh(a) > 1  <=>  a > atanh(0.5)
     res = min_perturbation(tanh, [0.0], "y", (None, 1.0))
     assert abs(res.radius - math.atanh(0.5)) <= 1e-12 and res.value > 1.0
     # y = 2·tanh(a) never exceeds 2.
     assert min_perturbation(tanh, [0.0], "y", (None, 2.0)).radius is None
-    clip = Policy("c", [Input("a", low=-3.0, high=3.0)],
-                  [Output("y", transform=Transform("clip", -1.0, 1.0))], [leaf])
+    clip = Policy(
+        "c",
+        [Input("a", low=-3.0, high=3.0)],
+        [Output("y", transform=Transform("clip", -1.0, 1.0))],
+        [leaf],
+    )
     assert min_perturbation(clip, [0.0], "y", (None, 1.0)).radius is None
     assert min_perturbation(clip, [0.0], "y", (None, 0.5)).radius == math.nextafter(0.5, 1)
     # Below the clip's low end: every point is outside.
@@ -456,8 +656,13 @@ def test_transformed_outputs_use_the_deployed_value() -> None:
 
 def test_bad_questions_are_errors() -> None:
     p = ramp()
-    discrete = Policy("d", [Input("x", low=0.0, high=1.0)], [],
-                      [CategoricalLeaf((0.25, 0.75))], actions=["a", "b"])
+    discrete = Policy(
+        "d",
+        [Input("x", low=0.0, high=1.0)],
+        [],
+        [CategoricalLeaf((0.25, 0.75))],
+        actions=["a", "b"],
+    )
     with pytest.raises(IRError):
         min_perturbation(discrete, [0.5], 0, (0.0, 1.0))
     with pytest.raises(IRError):
@@ -481,8 +686,14 @@ def test_bad_questions_are_errors() -> None:
     with pytest.raises(IRError):
         min_perturbation_batch(p, [[0.0, 0.0]], "y", (2.0, 1.0))
     with pytest.raises(IRError):
-        min_perturbation(Policy("c", [Input("a")], [Output("y")], [ConstantLeaf((1.0,))]),
-                         [0.0], "y", (None, 0.0), norm="2", domain={"b": (0.0, 1.0)})
+        min_perturbation(
+            Policy("c", [Input("a")], [Output("y")], [ConstantLeaf((1.0,))]),
+            [0.0],
+            "y",
+            (None, 0.0),
+            norm="2",
+            domain={"b": (0.0, 1.0)},
+        )
 
 
 def test_nan_output_is_not_called_robust() -> None:
@@ -490,8 +701,12 @@ def test_nan_output_is_not_called_robust() -> None:
     no interval ("NaN counts as outside"), so even with no bound on y some input of the
     domain leaves the allowed range: the answer must not be None (robust everywhere). A
     refusal (IRError) is acceptable; a radius must come with a NaN witness."""
-    p = Policy("p", [Input("a"), Input("b")], [Output("y")],
-               [LinearLeaf((LinearOutput(0.0, (Term(0, 2.0), Term(1, -2.0))),))])
+    p = Policy(
+        "p",
+        [Input("a"), Input("b")],
+        [Output("y")],
+        [LinearLeaf((LinearOutput(0.0, (Term(0, 2.0), Term(1, -2.0))),))],
+    )
     assert math.isnan(evaluate(p, [DBL_MAX, DBL_MAX])[0])
     for allowed in ((None, None), (-1.0, 1.0)):
         try:
@@ -509,8 +724,12 @@ def test_nan_output_is_not_called_robust() -> None:
 def test_l2_radius_of_a_tiny_perturbation_is_not_zero() -> None:
     """From x = 0 the output leaves at the next double, 5e-324 away: the L2 (and L1) radius
     is that distance, not 0 (radius 0 means x itself is already outside)."""
-    p = Policy("p", [Input("x", low=-1.0, high=1.0)], [Output("y")],
-               [Split(0, "<=", 0.0, 1, 2), ConstantLeaf((0.0,)), ConstantLeaf((1.0,))])
+    p = Policy(
+        "p",
+        [Input("x", low=-1.0, high=1.0)],
+        [Output("y")],
+        [Split(0, "<=", 0.0, 1, 2), ConstantLeaf((0.0,)), ConstantLeaf((1.0,))],
+    )
     for norm in ("inf", "1", "2"):
         res = min_perturbation(p, [0.0], "y", (None, 0.5), norm=norm)  # type: ignore[arg-type]
         assert res.witness == (5e-324,) and res.radius == 5e-324, (norm, res)
@@ -522,8 +741,12 @@ def test_norms_agree_in_one_dimension_at_any_scale(coef: float) -> None:
     (up to cvxpy's tolerance: 1e-6, as in the per-leaf comparison): y = coef·x on [-3, 0]
     from x = -1 first exceeds -coef/2 just past x = -1/2, whatever the coefficient's scale
     (a solver left unscaled reads coef·x >= rhs with coef = 1e-200 as met anywhere)."""
-    p = Policy("p", [Input("x", low=-3.0, high=0.0)], [Output("y")],
-               [LinearLeaf((LinearOutput(0.0, (Term(0, coef),)),))])
+    p = Policy(
+        "p",
+        [Input("x", low=-3.0, high=0.0)],
+        [Output("y")],
+        [LinearLeaf((LinearOutput(0.0, (Term(0, coef),)),))],
+    )
     exact = min_perturbation(p, [-1.0], "y", (None, -coef / 2)).radius
     assert exact is not None and abs(exact - 0.5) <= 1e-15
     for norm in ("1", "2"):
