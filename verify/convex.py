@@ -36,8 +36,8 @@ from icct.ir import Policy, evaluate, leaf_index
 from .ranges import vertices
 
 if TYPE_CHECKING:
+    from .perturbation import Perturbation, Query
     from .regions import Regions
-    from .robustness import Perturbation, _Query
 
 _TOL = 1e-7  # relative gap between a witness's radius and the dual bound taken as minimal
 _EPS = float(np.finfo(np.float64).eps)
@@ -128,17 +128,17 @@ def _distance(a: np.ndarray, b: np.ndarray, norm: str, width: np.ndarray | None)
     return math.fsum(d) if norm == "1" else math.hypot(*d)
 
 
-def _leaves_at(policy: Policy, q: _Query, leaf: int, x: np.ndarray) -> bool:
+def _leaves_at(policy: Policy, q: Query, leaf: int, x: np.ndarray) -> bool:
     """Whether the reference evaluator puts ``x`` outside the range, in ``leaf``."""
-    from .robustness import _outside
+    from .perturbation import outside
 
     y = evaluate(policy, x)[q.output]
-    return bool(_outside(q, np.array([y]))[0]) and leaf_index(policy, x) == leaf
+    return bool(outside(q, np.array([y]))[0]) and leaf_index(policy, x) == leaf
 
 
 def _first_outside(
     policy: Policy,
-    q: _Query,
+    q: Query,
     leaf: int,
     x: np.ndarray,
     extreme: np.ndarray,
@@ -149,12 +149,12 @@ def _first_outside(
     the leaf) that the reference evaluator puts outside the range in the leaf (bisection
     over the step; the output along the segment is monotone up to rounding), and its
     deployed output."""
-    from .robustness import _outside
+    from .perturbation import outside
 
     def at(s: float) -> tuple[np.ndarray, float, bool]:
         point = np.clip(x + s * (extreme - x), lo, hi) if s < 1.0 else extreme
         y = float(evaluate(policy, point)[q.output])
-        return point, y, bool(_outside(q, np.array([y]))[0]) and leaf_index(policy, point) == leaf
+        return point, y, bool(outside(q, np.array([y]))[0]) and leaf_index(policy, point) == leaf
 
     point, y, bad = at(0.0)
     if bad:
@@ -174,11 +174,11 @@ def _first_outside(
 
 
 def min_perturbation_convex(
-    policy: Policy, reg: Regions, q: _Query, x0: np.ndarray, norm: str
+    policy: Policy, reg: Regions, q: Query, x0: np.ndarray, norm: str
 ) -> Perturbation:
-    from .robustness import Perturbation, _method
+    from .perturbation import Perturbation, method_text
 
-    method = _method(norm)
+    method = method_text(norm)
     width = None if q.scale == "units" else q.width
     mov = q.movable
     gap = np.where(mov, np.maximum(np.maximum(reg.lo - x0, x0 - reg.hi), 0.0), 0.0)
@@ -262,7 +262,7 @@ def min_perturbation_convex(
 
 def _leaf_program(
     policy: Policy,
-    q: _Query,
+    q: Query,
     leaf: int,
     x0: np.ndarray,
     lo: np.ndarray,

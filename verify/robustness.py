@@ -60,6 +60,7 @@ from icct.ir import (
 from icct.ir.boxes import Bounds
 from icct.ir.floats import DBL_MAX, float_down
 
+from .perturbation import Perturbation, Query, method_text, outside
 from .ranges import nan_free, nan_witness, vertices
 from .regions import Regions, regions
 from .rounding import first_above, last_below
@@ -76,45 +77,13 @@ _TIE = 1e-9  # pairs whose crossing is within this (relative) of the best are bi
 _EPS = float(np.finfo(np.float64).eps)
 
 
-@dataclass(frozen=True)
-class Perturbation:
-    """The smallest perturbation found, or radius None: nothing in the domain (with only the
-    allowed features moving) leaves the allowed range."""
-
-    radius: float | None
-    witness: tuple[float, ...] | None
-    leaf: int | None
-    value: float | None  # the deployed output at the witness
-    norm: str
-    method: str
-    scale: str = "units"  # "units": input units; "domain": fractions of the domain widths
-    # L1 / L2: a lower bound on the smallest radius (the solvers' dual bound); equal to the
-    # radius to within 1e-7 of it unless the method says "NOT certified minimal". L∞: None
-    # (the radius is exact).
-    lower: float | None = None
-
-
-@dataclass(frozen=True)
-class _Query:
-    """A validated min_perturbation question."""
-
-    output: int
-    above: float | None  # smallest leaf value whose deployed output exceeds b
-    below: float | None  # largest leaf value whose deployed output is below a
-    low: float | None
-    high: float | None
-    movable: np.ndarray  # (n,) bool
-    width: np.ndarray  # (n,) the unit of each input's distance (ones, or domain widths)
-    scale: str
-
-
 def _query(
     policy: Policy,
     output: str | int,
     allowed: tuple[float | None, float | None],
     features: Sequence[str] | None,
     scale: Scale = "units",
-) -> _Query:
+) -> Query:
     if policy.is_discrete:
         raise IRError("min_perturbation bounds a continuous output; this policy is discrete")
     if isinstance(output, str):
@@ -146,7 +115,7 @@ def _query(
     width, name = _widths(policy, scale, movable)
     movable &= width > 0  # an input whose domain is one value cannot move ...
     width[width == 0] = 1.0  # ... so its unit never counts
-    return _Query(
+    return Query(
         j,
         None if b is None else first_above(transform, b),
         None if a is None else last_below(transform, a),
@@ -209,16 +178,6 @@ def _points(policy: Policy, X: Any) -> np.ndarray:
     if not np.isfinite(X).all():
         raise IRError("points must be finite (NaN or inf given)")
     return X
-
-
-def _outside(q: _Query, y: np.ndarray) -> np.ndarray:
-    """Deployed outputs outside [a, b] (NaN counts as outside: it is in no interval)."""
-    out = np.isnan(y)
-    if q.high is not None:
-        out |= y > q.high
-    if q.low is not None:
-        out |= y < q.low
-    return out
 
 
 def _down_add(x: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -289,7 +248,7 @@ class _Pairs:
     """Some (point, leaf) pairs for one direction (sign of the output), as flat arrays."""
 
     reg: Regions
-    q: _Query
+    q: Query
     sign: float
     p: np.ndarray  # (K,) point of each pair
     r: np.ndarray  # (K,) leaf row of each pair
@@ -301,7 +260,7 @@ class _Pairs:
 
     @staticmethod
     def of(
-        reg: Regions, q: _Query, X: np.ndarray, sign: float, p: np.ndarray, r: np.ndarray
+        reg: Regions, q: Query, X: np.ndarray, sign: float, p: np.ndarray, r: np.ndarray
     ) -> _Pairs:
         x, lo, hi = X[p], reg.lo[r], reg.hi[r]
         gap = np.where(q.movable, np.maximum(np.maximum(lo - x, x - hi), 0.0), 0.0) / q.width
@@ -393,12 +352,12 @@ class _Pairs:
         return tstar
 
 
-def _deployed_outside(policy: Policy, q: _Query, V: np.ndarray, leaves: np.ndarray) -> np.ndarray:
+def _deployed_outside(policy: Policy, q: Query, V: np.ndarray, leaves: np.ndarray) -> np.ndarray:
     """Whether the deployed output at each vertex (in the given leaf) leaves the range."""
-    return _outside(q, evaluate_in_leaves(policy, V, leaves)[:, q.output])
+    return outside(q, evaluate_in_leaves(policy, V, leaves)[:, q.output])
 
 
-def _leaf_feasible(policy: Policy, reg: Regions, q: _Query, sign: float) -> np.ndarray:
+def _leaf_feasible(policy: Policy, reg: Regions, q: Query, sign: float) -> np.ndarray:
     """(L,) whether each leaf's extreme vertex, all inputs moving, leaves the range (the
     sign of a zero term at the vertex can differ from the per-point vertex, never whether
     the output is outside). Cached per region and question."""
@@ -414,7 +373,7 @@ def _leaf_feasible(policy: Policy, reg: Regions, q: _Query, sign: float) -> np.n
     return found[1]
 
 
-def _distances(reg: Regions, q: _Query, X: np.ndarray, rows: np.ndarray) -> np.ndarray:
+def _distances(reg: Regions, q: Query, X: np.ndarray, rows: np.ndarray) -> np.ndarray:
     """(P, len(rows)) weighted L∞ distance from each point to each leaf box over the
     movable inputs; inf where a fixed input lies outside the leaf box. The same floats
     as ``_Pairs.d`` (max is exact, and each term is the same float operations)."""
@@ -434,7 +393,7 @@ def _distances(reg: Regions, q: _Query, X: np.ndarray, rows: np.ndarray) -> np.n
 
 
 def _side(
-    policy: Policy, reg: Regions, q: _Query, X: np.ndarray, sign: float, threshold: float
+    policy: Policy, reg: Regions, q: Query, X: np.ndarray, sign: float, threshold: float
 ) -> tuple[_Pairs, np.ndarray, np.ndarray] | None:
     """Every pair that can decide each point's answer on one side, bisected: (pairs,
     radius, witness).
@@ -509,7 +468,7 @@ def _chunks(count: int, n: int) -> list[slice]:
 
 def _tstar(
     reg: Regions,
-    q: _Query,
+    q: Query,
     X: np.ndarray,
     sign: float,
     threshold: float,
@@ -527,7 +486,7 @@ def _tstar(
 
 
 def _linf_chunk(
-    policy: Policy, reg: Regions, q: _Query, X: np.ndarray
+    policy: Policy, reg: Regions, q: Query, X: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per point: the L∞ radius (inf: none), its witness and its leaf id (-1: none)."""
     P = X.shape[0]
@@ -557,7 +516,7 @@ def _linf_chunk(
 
 
 def _bisect(
-    policy: Policy, q: _Query, pairs: _Pairs, tstar: np.ndarray, saturate: np.ndarray
+    policy: Policy, q: Query, pairs: _Pairs, tstar: np.ndarray, saturate: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """For each (point, leaf) pair: the smallest double t whose vertex the deployed output
     really puts outside [a, b] (searched around the real t*), its vertex and exact radius."""
@@ -585,7 +544,7 @@ def _bisect(
     def bad(t: np.ndarray, k: np.ndarray) -> np.ndarray:
         """Whether the vertex at t leaves [a, b]; it lies in the pair's leaf by construction."""
         u = evaluate_in_leaves(policy, vertex(t, k), leaf[k], raw=True)[:, q.output]
-        return _outside(q, apply_transform(transform, u))
+        return outside(q, apply_transform(transform, u))
 
     K = len(pairs)
     everyone = np.arange(K)
@@ -743,7 +702,7 @@ def min_perturbation_batch(
     X = _points(policy, X)
     region = domain_box(policy, domain)
     reg = regions(policy, region)
-    method = _method(norm)
+    method = method_text(norm)
     nan = None if nan_free(policy)[q.output] else nan_witness(reg, q.output)
     if nan is not None:  # no radius would be right without the distance to the NaN set
         r, x = nan
@@ -757,7 +716,7 @@ def min_perturbation_batch(
         return [Perturbation(None, None, None, None, norm, method, q.scale)] * X.shape[0]
     # Points already outside the range (inside the region): radius 0, witness the point.
     y0 = evaluate(policy, X)[:, q.output]
-    zero = region.contains(X) & _outside(q, y0)
+    zero = region.contains(X) & outside(q, y0)
     leaf0 = leaf_index(policy, X)
     for p in np.flatnonzero(zero):
         results[p] = Perturbation(
@@ -780,7 +739,7 @@ def min_perturbation_batch(
             values[hit] = evaluate(policy, witness[hit])[:, q.output]
             if not (
                 np.array_equal(leaf_index(policy, witness[hit]), leaf[hit])
-                and _outside(q, values[hit]).all()
+                and outside(q, values[hit]).all()
             ):
                 raise RuntimeError("a perturbation witness failed its replay (please report)")
         for k, p in enumerate(rows):
@@ -798,10 +757,3 @@ def min_perturbation_batch(
                 else Perturbation(None, None, None, None, norm, method, q.scale)
             )
     return results  # type: ignore[return-value]
-
-
-def _method(norm: str) -> str:
-    if norm == "inf":
-        return "L∞ closed form per leaf (exact), witness replayed"
-    kind = "LP" if norm == "1" else "SOCP"
-    return f"cvxpy per leaf ({kind}), solver tolerance; witness replayed"

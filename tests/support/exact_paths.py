@@ -28,6 +28,7 @@ from icct.ir import (
     leaf_table,
 )
 from icct.ir.boxes import Bounds
+from verify.perturbation import Perturbation, Query, method_text, outside
 from verify.ranges import OutputRange, _region_ranges, nan_witness
 from verify.regions import Regions, _as_arrays, _walk_nodes, float_box
 from verify.robustness import (
@@ -36,11 +37,7 @@ from verify.robustness import (
     _GRID,
     _GRID_ROWS,
     DBL_MAX,
-    Perturbation,
-    _method,
-    _outside,
     _points,
-    _Query,
     _query,
 )
 
@@ -94,7 +91,7 @@ def _up_sub(x: np.ndarray, t: np.ndarray) -> np.ndarray:
 class _Leaves:
     """One chunk of points against every leaf, for one direction (sign of the output)."""
 
-    def __init__(self, reg: Regions, q: _Query, X: np.ndarray, sign: float) -> None:
+    def __init__(self, reg: Regions, q: Query, X: np.ndarray, sign: float) -> None:
         self.reg, self.q, self.X, self.sign = reg, q, X, sign
         lo, hi = reg.lo[None], reg.hi[None]  # (1, L, n)
         x = X[:, None, :]  # (P, 1, n)
@@ -166,13 +163,13 @@ class _Leaves:
         return tstar
 
 
-def _deployed_outside(policy: Policy, q: _Query, V: np.ndarray) -> np.ndarray:
+def _deployed_outside(policy: Policy, q: Query, V: np.ndarray) -> np.ndarray:
     flat = V.reshape(-1, V.shape[-1])
-    return _outside(q, evaluate(policy, flat)[:, q.output]).reshape(V.shape[:-1])
+    return outside(q, evaluate(policy, flat)[:, q.output]).reshape(V.shape[:-1])
 
 
 def _linf_chunk(
-    policy: Policy, reg: Regions, q: _Query, X: np.ndarray
+    policy: Policy, reg: Regions, q: Query, X: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per point: the L∞ radius (inf: none), its witness and its leaf id (-1: none)."""
     P = X.shape[0]
@@ -233,7 +230,7 @@ def _linf_chunk(
 
 def _bisect(
     policy: Policy,
-    q: _Query,
+    q: Query,
     side: _Leaves,
     p_idx: np.ndarray,
     r_idx: np.ndarray,
@@ -263,7 +260,7 @@ def _bisect(
     def bad(t: np.ndarray, k: np.ndarray) -> np.ndarray:
         """Whether the vertex at t leaves [a, b]; it lies in the pair's leaf by construction."""
         u = evaluate_in_leaves(policy, vertex(t, k), leaf[k], raw=True)[:, q.output]
-        return _outside(q, apply_transform(transform, u))
+        return outside(q, apply_transform(transform, u))
 
     K = len(p_idx)
     everyone = np.arange(K)
@@ -339,14 +336,14 @@ def exact_linf_batch(
         raise ValueError("NaN reachable: the fast path refuses (IRError); so did the exact one")
     results: list[Perturbation | None] = [None] * X.shape[0]
     if len(reg) == 0:
-        return [Perturbation(None, None, None, None, norm, _method(norm))] * X.shape[0]
+        return [Perturbation(None, None, None, None, norm, method_text(norm))] * X.shape[0]
     # Points already outside the range (inside the region): radius 0, witness the point.
     y0 = evaluate(policy, X)[:, q.output]
-    zero = region.contains(X) & _outside(q, y0)
+    zero = region.contains(X) & outside(q, y0)
     leaf0 = leaf_index(policy, X)
     for p in np.flatnonzero(zero):
         results[p] = Perturbation(
-            0.0, tuple(X[p].tolist()), int(leaf0[p]), float(y0[p]), norm, _method(norm)
+            0.0, tuple(X[p].tolist()), int(leaf0[p]), float(y0[p]), norm, method_text(norm)
         )
     rest = np.flatnonzero(~zero)
     per_chunk = max(1, _CHUNK_ELEMENTS // max(1, len(reg) * len(policy.inputs)))
@@ -365,9 +362,9 @@ def exact_linf_batch(
                     int(leaf[k]),
                     float(values[k]),
                     norm,
-                    _method(norm),
+                    method_text(norm),
                 )
                 if hit[k]
-                else Perturbation(None, None, None, None, norm, _method(norm))
+                else Perturbation(None, None, None, None, norm, method_text(norm))
             )
     return results  # type: ignore[return-value]
