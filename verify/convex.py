@@ -33,10 +33,10 @@ import numpy as np
 
 from icct.ir import Policy, evaluate, leaf_index
 
+from .perturbation import Perturbation, Query, method_text, outside, weighted_distance
 from .ranges import vertices
 
 if TYPE_CHECKING:
-    from .perturbation import Perturbation, Query
     from .regions import Regions
 
 _TOL = 1e-7  # relative gap between a witness's radius and the dual bound taken as minimal
@@ -121,8 +121,6 @@ def _distance(a: np.ndarray, b: np.ndarray, norm: str, width: np.ndarray | None)
     """‖a − b‖ without underflow (a subnormal step squared is 0): fsum / hypot; weighted
     by ``width``, exactly (see ``weighted_distance``)."""
     if width is not None:
-        from .robustness import weighted_distance
-
         return weighted_distance(a, b, width, norm)
     d = np.abs(a - b).tolist()
     return math.fsum(d) if norm == "1" else math.hypot(*d)
@@ -130,7 +128,6 @@ def _distance(a: np.ndarray, b: np.ndarray, norm: str, width: np.ndarray | None)
 
 def _leaves_at(policy: Policy, q: Query, leaf: int, x: np.ndarray) -> bool:
     """Whether the reference evaluator puts ``x`` outside the range, in ``leaf``."""
-    from .perturbation import outside
 
     y = evaluate(policy, x)[q.output]
     return bool(outside(q, np.array([y]))[0]) and leaf_index(policy, x) == leaf
@@ -149,7 +146,6 @@ def _first_outside(
     the leaf) that the reference evaluator puts outside the range in the leaf (bisection
     over the step; the output along the segment is monotone up to rounding), and its
     deployed output."""
-    from .perturbation import outside
 
     def at(s: float) -> tuple[np.ndarray, float, bool]:
         point = np.clip(x + s * (extreme - x), lo, hi) if s < 1.0 else extreme
@@ -176,7 +172,6 @@ def _first_outside(
 def min_perturbation_convex(
     policy: Policy, reg: Regions, q: Query, x0: np.ndarray, norm: str
 ) -> Perturbation:
-    from .perturbation import Perturbation, method_text
 
     method = method_text(norm)
     width = None if q.scale == "units" else q.width

@@ -3,9 +3,14 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from fractions import Fraction
+from typing import Any
 
 import numpy as np
+
+from icct.ir.floats import float_up
 
 
 @dataclass(frozen=True)
@@ -56,3 +61,18 @@ def method_text(norm: str) -> str:
         return "L∞ closed form per leaf (exact), witness replayed"
     kind = "LP" if norm == "1" else "SOCP"
     return f"cvxpy per leaf ({kind}), solver tolerance; witness replayed"
+
+
+def weighted_distance(a: Any, b: Any, width: Any, norm: str) -> float:
+    """‖(a − b) / width‖ exactly in rational arithmetic, rounded to a double: up for L∞
+    (so it never understates), to nearest for L1; L2 is the square root of the exact sum
+    of squares rounded to nearest (within an ulp of the real norm)."""
+    terms = [
+        abs(Fraction(float(u)) - Fraction(float(v))) / Fraction(float(w))
+        for u, v, w in zip(np.ravel(a), np.ravel(b), np.ravel(width), strict=True)
+    ]
+    if norm == "inf":
+        return float_up(max(terms, default=Fraction(0)))
+    if norm == "1":
+        return float(sum(terms, Fraction(0)))
+    return math.sqrt(float(sum((t * t for t in terms), Fraction(0))))

@@ -58,7 +58,7 @@ from icct.ir import (
     leaf_index,
 )
 from icct.ir.boxes import Bounds
-from icct.ir.floats import DBL_MAX, float_down
+from icct.ir.floats import DBL_MAX, float_down, float_up
 
 from .perturbation import Perturbation, Query, method_text, outside
 from .ranges import nan_free, nan_witness, vertices
@@ -608,12 +608,6 @@ def _linf_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.where(under, np.nextafter(mag, np.inf), mag).max(axis=1, initial=0.0)
 
 
-def _round_up(value: Fraction) -> float:
-    """The smallest double >= ``value`` (finite, non-negative)."""
-    f = float(value)
-    return math.nextafter(f, math.inf) if Fraction(f) < value else f
-
-
 def _weighted_linf(a: np.ndarray, b: np.ndarray, width: np.ndarray) -> np.ndarray:
     """max |a − b| / width per row, exactly (rational arithmetic on the coordinates whose
     float estimate can be the largest), rounded up to a double."""
@@ -623,7 +617,7 @@ def _weighted_linf(a: np.ndarray, b: np.ndarray, width: np.ndarray) -> np.ndarra
     out = np.empty(len(a))
     for i in range(len(a)):
         ks = np.flatnonzero(est[i] >= top[i] * (1 - 1e-12))
-        out[i] = _round_up(
+        out[i] = float_up(
             max(
                 (
                     abs(Fraction(float(a[i, k])) - Fraction(float(b[i, k])))
@@ -634,21 +628,6 @@ def _weighted_linf(a: np.ndarray, b: np.ndarray, width: np.ndarray) -> np.ndarra
             )
         )
     return out
-
-
-def weighted_distance(a: Any, b: Any, width: Any, norm: str) -> float:
-    """‖(a − b) / width‖ exactly in rational arithmetic, rounded to a double: up for L∞
-    (so it never understates), to nearest for L1; L2 is the square root of the exact sum
-    of squares rounded to nearest (within an ulp of the real norm)."""
-    terms = [
-        abs(Fraction(float(u)) - Fraction(float(v))) / Fraction(float(w))
-        for u, v, w in zip(np.ravel(a), np.ravel(b), np.ravel(width), strict=True)
-    ]
-    if norm == "inf":
-        return _round_up(max(terms, default=Fraction(0)))
-    if norm == "1":
-        return float(sum(terms, Fraction(0)))
-    return math.sqrt(float(sum((t * t for t in terms), Fraction(0))))
 
 
 def min_perturbation(
