@@ -135,7 +135,7 @@ def cases(policy: Policy, f: Formula) -> list[Case]:
 
 def _piece_rows(policy: Policy, j: int, piece: str) -> list[Row]:
     t = policy.outputs[j].transform
-    low, high = Fraction(t.low), Fraction(t.high)  # type: ignore[arg-type]
+    low, high = map(Fraction, t.ends())
     one = ((j, Fraction(1)),)
     neg = ((j, Fraction(-1)),)
     if piece == "low":  # u < low
@@ -170,7 +170,7 @@ def _rows(policy: Policy, a: Compare, pieces: dict[int, str]) -> list[Row] | Non
             t = policy.outputs[i].transform
             piece = pieces.get(i, "mid")
             if t.kind == "clip" and piece != "mid":
-                const += k * Fraction(t.low if piece == "low" else t.high)  # type: ignore[arg-type]
+                const += k * Fraction(t.ends()[0 if piece == "low" else 1])
             else:
                 us[i] = us.get(i, Fraction(0)) + k
     row = Row(

@@ -81,7 +81,7 @@ class Certificate:
 
 def _slope(t: Transform) -> tuple[float, float]:
     if t.kind == "tanh_affine":
-        low, high = float(t.low), float(t.high)  # type: ignore[arg-type]
+        low, high = t.ends()
         return 0.5 * (high - low), 0.5 * (low + high)
     return 1.0, 0.0
 

@@ -31,6 +31,7 @@ from icct.ir import (
     Box,
     IRError,
     Policy,
+    Transform,
     apply_transform,
     evaluate,
     evaluate_in_leaves,
@@ -315,30 +316,30 @@ def _vertex_values(
     return u
 
 
-def _best(transform: object, low_u: np.ndarray, high_u: np.ndarray) -> tuple[int, int]:
+def _best(transform: Transform, low_u: np.ndarray, high_u: np.ndarray) -> tuple[int, int]:
     """Rows of the smallest deployed output from the leaf values ``low_u`` and of the
     largest from ``high_u``, the first one on ties (the lowest leaf id)."""
-    kind = transform.kind  # type: ignore[attr-defined]
+    kind = transform.kind
     if kind == "tanh_affine" and len(low_u) > _EXACT_ROWS:
         return _tanh_best(transform, low_u, False), _tanh_best(transform, high_u, True)
     if kind == "identity":
         return int(np.argmin(low_u)), int(np.argmax(high_u))
-    y = apply_transform(transform, np.concatenate([low_u, high_u]))  # type: ignore[arg-type]
+    y = apply_transform(transform, np.concatenate([low_u, high_u]))
     return int(np.argmin(y[: len(low_u)])), int(np.argmax(y[len(low_u) :]))
 
 
-def _tanh_best(transform: object, u: np.ndarray, upward: bool) -> int:
+def _tanh_best(transform: Transform, u: np.ndarray, upward: bool) -> int:
     """``_best`` for tanh_affine over many leaves: numpy's tanh picks the few rows that
     can hold the extreme (within ``_TANH_TOLERANCE``), the C library's decides among them."""
-    low, high = float(transform.low), float(transform.high)  # type: ignore[attr-defined]
+    low, high = transform.ends()
     estimate = low + (0.5 * (np.tanh(u) + 1.0)) * (high - low)
     tol = _TANH_TOLERANCE * (abs(low) + abs(high))
     edge = estimate.max() - 2 * tol if upward else estimate.min() + 2 * tol
     cand = np.flatnonzero(estimate >= edge if upward else estimate <= edge)
-    y = apply_transform(transform, u[cand])  # type: ignore[arg-type]
+    y = apply_transform(transform, u[cand])
     if np.abs(y - estimate[cand]).max() <= tol:  # numpy's tanh as close as assumed
         return int(cand[np.argmax(y) if upward else np.argmin(y)])
-    y = apply_transform(transform, u)  # type: ignore[arg-type]
+    y = apply_transform(transform, u)
     return int(np.argmax(y) if upward else np.argmin(y))
 
 
@@ -414,7 +415,7 @@ def _region_ranges(policy: Policy, reg: Regions) -> tuple[OutputRange, ...]:
 def reachable_actions(policy: Policy, box: Box | Bounds | None = None) -> tuple[ActionWitness, ...]:
     """Every action a discrete policy deploys somewhere in ``box`` ∩ domain, in action order,
     each with an input taking it (the first leaf, by node id, that deploys it)."""
-    if not policy.is_discrete:
+    if policy.actions is None:  # continuous
         raise IRError("reachable_actions is for discrete policies; use output_range")
     reg = regions(policy, box)
     X = np.clip(0.0, reg.lo, reg.hi)  # the point of each leaf box nearest zero
@@ -423,7 +424,7 @@ def reachable_actions(policy: Policy, box: Box | Bounds | None = None) -> tuple[
     for r, a in enumerate(actions.tolist()):
         if a not in found:
             found[a] = ActionWitness(
-                policy.actions[a],  # type: ignore[index]
+                policy.actions[a],
                 tuple(float(v) for v in X[r]),
                 int(reg.leaf[r]),
             )

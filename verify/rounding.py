@@ -76,7 +76,7 @@ def deployed(transform: Transform, u: float) -> float:
     order, as the reference ``icct.ir.apply_transform`` (which the tests hold it to)."""
     if transform.kind == "identity":
         return u
-    low, high = float(transform.low), float(transform.high)  # type: ignore[arg-type]
+    low, high = transform.ends()
     if transform.kind == "clip":
         return low if u < low else (high if u > high else u)
     return low + (0.5 * (math.tanh(u) + 1.0)) * (high - low)

@@ -162,7 +162,7 @@ class Encoding:
         if t.kind == "identity":
             return u
         if t.kind == "clip":
-            lo, hi = real(t.low), real(t.high)  # type: ignore[arg-type]
+            lo, hi = map(real, t.ends())
             return z3.If(u < lo, lo, z3.If(u > hi, hi, u))
         raise Unsupported(
             f"tanh_affine output {self.policy.outputs[j].name!r} inside a linear "

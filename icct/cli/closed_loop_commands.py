@@ -113,9 +113,9 @@ def cmd_closed_loop(args: argparse.Namespace) -> int:
         print(
             f"  pieces: {max(s.pieces for s in r.stats)} at most, {last.pieces} at step {last.step}"
         )
-    if traj is not None:
+    if r.trajectory is not None:
         print("  trajectory (" + ", ".join(name_text(s) for s in plant.state) + "):")
-        for k, x in enumerate(r.trajectory.tolist()):  # type: ignore[union-attr]
+        for k, x in enumerate(r.trajectory.tolist()):
             print(f"    {k:3d}: " + ", ".join(number(v) for v in x))
     if args.plot is not None:
         print(f"  picture: {printable(args.plot)}")

@@ -210,11 +210,13 @@ def _walk(policy: Policy, domain: Box | Bounds | None) -> Iterator[tuple[int, li
     while stack:
         i, f, iv = stack.pop()
         if i < 0:
-            ivs[f] = iv  # type: ignore[assignment]
+            assert iv is not None  # a restore entry carries the interval it restores
+            ivs[f] = iv
             continue
         if f >= 0:
+            assert iv is not None  # only the root entry (f = -1) carries none
             stack.append((-1, f, ivs[f]))
-            ivs[f] = iv  # type: ignore[assignment]
+            ivs[f] = iv
         node = nodes[i]
         yield i, ivs
         if isinstance(node, Split):

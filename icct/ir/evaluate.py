@@ -267,7 +267,7 @@ def apply_transform(transform: Transform, u: np.ndarray) -> np.ndarray:
     """
     if transform.kind == "identity":
         return u
-    low, high = float(transform.low), float(transform.high)  # type: ignore[arg-type]
+    low, high = transform.ends()
     if transform.kind == "clip":
         return np.where(u < low, low, np.where(u > high, high, u))
     return low + (0.5 * (tanh(u) + 1.0)) * (high - low)
@@ -340,7 +340,7 @@ def _deployed_one(transform: Transform, u: float) -> float:
     order (the few-rows path; the tests hold the two bit-equal)."""
     if transform.kind == "identity":
         return u
-    low, high = float(transform.low), float(transform.high)  # type: ignore[arg-type]
+    low, high = transform.ends()
     if transform.kind == "clip":
         return low if u < low else (high if u > high else u)
     return low + (0.5 * (math.tanh(u) + 1.0)) * (high - low)

@@ -26,8 +26,10 @@ from .model import (
     LinearLeaf,
     LinearOutput,
     Node,
+    Op,
     Output,
     Policy,
+    Role,
     Split,
     Term,
     Transform,
@@ -189,7 +191,7 @@ def _input(r: _Reader, value: Any, path: str) -> Input:
         unit=r.str(d.get("unit", ""), f"{path}.unit"),
         low=r.opt_num(d.get("low"), f"{path}.low"),
         high=r.opt_num(d.get("high"), f"{path}.high"),
-        role=r.str(d.get("role", "state"), f"{path}.role"),  # type: ignore[arg-type]
+        role=cast(Role, r.str(d.get("role", "state"), f"{path}.role")),  # check_policy checks it
         description=None
         if d.get("description") is None
         else r.str(d["description"], f"{path}.description"),
@@ -251,7 +253,7 @@ def _node(r: _Reader, value: Any, path: str) -> Node:
         s = r.obj(d["split"], spath, ("feature", "op", "threshold"))
         return Split(
             feature=r.int(s["feature"], f"{spath}.feature"),
-            op=r.str(s["op"], f"{spath}.op"),  # type: ignore[arg-type]
+            op=cast(Op, r.str(s["op"], f"{spath}.op")),  # check_policy checks it
             threshold=r.num(s["threshold"], f"{spath}.threshold"),
             true=r.int(d["true"], f"{path}.true"),
             false=r.int(d["false"], f"{path}.false"),
@@ -471,7 +473,8 @@ def _num(x: float | None) -> Any:
 def _transform_doc(t: Transform) -> dict[str, Any]:
     if t.kind == "identity":
         return {"kind": "identity"}
-    return {"kind": t.kind, "low": float(t.low), "high": float(t.high)}  # type: ignore[arg-type]
+    low, high = t.ends()
+    return {"kind": t.kind, "low": low, "high": high}
 
 
 def _node_doc(node: Node) -> dict[str, Any]:

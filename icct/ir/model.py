@@ -92,6 +92,13 @@ class Transform:
             high=None if self.high is None else _real(self.high),
         )
 
+    def ends(self) -> tuple[float, float]:
+        """``(low, high)`` as floats, for a clip or tanh_affine transform (which validation
+        gives both ends); a ValueError for one without them (identity)."""
+        if self.low is None or self.high is None:
+            raise ValueError(f"a {self.kind} transform has no low/high")
+        return float(self.low), float(self.high)
+
 
 IDENTITY = Transform()
 

@@ -50,4 +50,4 @@ def rebuild(
     for k, split in kept.items():
         true, false = children[k]
         out[k] = Split(map_feature(split.feature), split.op, split.threshold, true, false)
-    return out  # type: ignore[return-value]
+    return out  # type: ignore[return-value]  # the loop above filled every None

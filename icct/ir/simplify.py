@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from .model import ConstantLeaf, LinearLeaf, Node, Policy, Split
+from .model import CategoricalLeaf, ConstantLeaf, LinearLeaf, Node, Policy, Split
 from .rebuild import rebuild
 
 Key = tuple[object, ...]
@@ -33,7 +33,8 @@ def _leaf_key(leaf: Node) -> Key:
                 for o in leaf.outputs
             ),
         )
-    return ("p", *map(_bits, leaf.probs))  # type: ignore[union-attr]
+    assert isinstance(leaf, CategoricalLeaf)  # the third leaf kind
+    return ("p", *map(_bits, leaf.probs))
 
 
 def simplify(policy: Policy) -> Policy:

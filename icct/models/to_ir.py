@@ -148,7 +148,7 @@ def to_policy(
     if len(inputs) != model.n_inputs:
         raise IRError(f"the model has {model.n_inputs} inputs, {len(inputs)} names given")
     want = model.n_actions if discrete else model.n_outputs
-    given = len(actions) if discrete else len(outputs)  # type: ignore[arg-type]
+    given = len(outputs) if actions is None else len(actions)
     if given != want:
         raise IRError(
             f"the model has {want} {'actions' if discrete else 'outputs'}, {given} names given"
@@ -225,7 +225,7 @@ def from_policy(policy: Policy, *, dtype: torch.dtype = torch.float64) -> ICCT |
         model.node_weight.copy_(weight)
         model.alpha.fill_(1.0)
         if isinstance(model, IDCT):
-            probs = torch.tensor([leaf.probs for leaf in leaves], dtype=dtype)  # type: ignore[union-attr]
+            probs = torch.tensor([leaf.probs for leaf in leaves], dtype=dtype)  # type: ignore[union-attr]  # a discrete policy has only categorical leaves
             model.leaf_logits.copy_(torch.log(probs.clamp_min(1e-300)))
         else:
             _load_leaves(model, leaves)

@@ -83,6 +83,5 @@ def decide(dataset: Dataset, probs: np.ndarray) -> np.ndarray:
     n = dataset.n_actions
     a, _ = _pairs(dataset)
     scores = np.zeros((probs.shape[0], n))
-    # numpy's stubs reject a (slice, array) index, which ufunc.at accepts
-    np.add.at(scores, (slice(None), a), probs[:, :, 1])  # type: ignore[arg-type]
+    np.add.at(scores.T, a, probs[:, :, 1].T)  # scores[:, a[r]] += probs[:, r, 1], r in order
     return scores.argmax(axis=1)

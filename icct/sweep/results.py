@@ -118,7 +118,7 @@ def summary_markdown(trials: Sequence[Trial], table: list[dict[str, Any]]) -> st
     ]
     for g in groups(trials, table):
         ok = g.ok
-        ret = _spread([metric(r) for r in ok])  # type: ignore[misc]
+        ret = _spread([m for r in ok if (m := metric(r)) is not None])  # ok rows all have one
         params = _median(
             [float(r["active_parameters"]) for r in ok if r["active_parameters"] != ""], "{:.0f}"
         )
@@ -184,7 +184,7 @@ def pareto_png(trials: Sequence[Trial], table: list[dict[str, Any]]) -> bytes:
         for i, g in enumerate(gs):
             color = f"C{i % 10}"
             xs = [float(r["active_parameters"]) for r in g.ok]
-            ys = [float(metric(r)) for r in g.ok]  # type: ignore[arg-type]
+            ys = [float(m) for r in g.ok if (m := metric(r)) is not None]  # all, as above
             ax.scatter(xs, ys, s=14, alpha=0.45, color=color)
             (x1, x2, x3), (y1, y2, y3) = quartiles(xs), quartiles(ys)
             ax.errorbar(

@@ -94,8 +94,8 @@ class Task:
         space = env.action_space
         self.discrete = isinstance(space, gym.spaces.Discrete)
         self.n_inputs = int(np.prod(env.observation_space.shape or (1,)))
-        if self.discrete:
-            self.n_actions = int(space.n)  # type: ignore[attr-defined]
+        if isinstance(space, gym.spaces.Discrete):
+            self.n_actions = int(space.n)
         else:
             assert isinstance(space, gym.spaces.Box)
             self.low = space.low.astype(np.float64).reshape(-1)
@@ -148,6 +148,8 @@ def cart_routing(tree: ICCT | IDCT, task: Task, data: Dataset, seed: int) -> Non
     for pos in range(tree.n_nodes):
         node = nodes.get(pos)
         mask = next(m for p, m in regions if p == pos)
+        left: int | None
+        right: int | None
         if node is not None and t.children_left[node] != -1:
             k, threshold = int(t.feature[node]), float(t.threshold[node])
             left, right = int(t.children_left[node]), int(t.children_right[node])
@@ -155,7 +157,7 @@ def cart_routing(tree: ICCT | IDCT, task: Task, data: Dataset, seed: int) -> Non
             rows = data.X[mask]
             k = int(np.argmax(rows.var(axis=0))) if len(rows) > 1 else 0
             threshold = float(np.median(rows[:, k])) if len(rows) else 0.0
-            left = right = None  # type: ignore[assignment]
+            left = right = None
         weight[pos, k], comparator[pos] = -1.0, -threshold  # left iff x_k <= threshold
         go_left = data.X[:, k] <= threshold
         nodes[2 * pos + 1], nodes[2 * pos + 2] = left, right

@@ -231,8 +231,9 @@ def _check_sb3_spaces(policy: BasePolicy, env: gym.Env, path: str) -> None:
     if isinstance(act, gym.spaces.Discrete) != isinstance(env_act, gym.spaces.Discrete):
         raise ExpertError(f"expert {path!r} acts in {act}, the environment in {env_act}")
     if isinstance(act, gym.spaces.Discrete):
-        if act.n != env_act.n:  # type: ignore[attr-defined]
-            raise ExpertError(f"expert {path!r} has {act.n} actions, the environment {env_act.n}")  # type: ignore[attr-defined]
+        assert isinstance(env_act, gym.spaces.Discrete)  # same kind as act, checked above
+        if act.n != env_act.n:
+            raise ExpertError(f"expert {path!r} has {act.n} actions, the environment {env_act.n}")
         return
     assert isinstance(act, gym.spaces.Box) and isinstance(env_act, gym.spaces.Box)
     if act.shape != env_act.shape or not (

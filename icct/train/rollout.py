@@ -178,8 +178,8 @@ class Trace:
         header = ["episode", "step", *p.input_names, *outs, "reward", "leaf", "in_domain"]
         lines = [",".join(_csv_cell(h) for h in header)]
         for t in range(self.steps):
-            if p.is_discrete:
-                out_cells = [_csv_cell(p.actions[int(self.outputs[t])])]  # type: ignore[index]
+            if p.actions is not None:  # discrete
+                out_cells = [_csv_cell(p.actions[int(self.outputs[t])])]
             else:
                 out_cells = [_number(v) for v in self.outputs[t]]
             cells = [

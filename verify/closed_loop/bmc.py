@@ -121,7 +121,7 @@ def _tanh(u: z3.ArithRef, w: z3.ArithRef, u_range: tuple[float, float] | None) -
 
 def _affine(t: Transform, w: z3.ArithRef, y: z3.ArithRef) -> list[z3.BoolRef]:
     """y = low + 0.5·(w + 1)·(high − low), widened by the float error of those 4 ops."""
-    low, high = Fraction(t.low), Fraction(t.high)  # type: ignore[arg-type]
+    low, high = map(Fraction, t.ends())
     pad = Fraction(16, 2**53) * (abs(low) + abs(high) + abs(high - low))
     exact = real(low) + real(Fraction(1, 2) * (high - low)) * (w + 1)
     return [y >= exact - real(pad), y <= exact + real(pad)]

@@ -31,7 +31,7 @@ def _slope(t: Transform, a: float, b: float) -> tuple[float, float]:
     """Bounds on secant slopes of the transform between leaf values in [a, b]."""
     if t.kind == "identity":
         return 1.0, 1.0
-    low, high = float(t.low), float(t.high)  # type: ignore[arg-type]
+    low, high = t.ends()
     if t.kind == "clip":
         if a > low and b < high:
             return 1.0, 1.0
@@ -128,11 +128,10 @@ def _leaf_successor(
         s_lo, s_hi = _slope(out.transform, a_, b_)
         s_m, s_r = (s_lo + s_hi) / 2, (s_hi - s_lo) / 2
         f_c = deployed(out.transform, float(u_c[j]))
-        f_pad = (
-            0.0
-            if out.transform.kind != "tanh_affine"
-            else 2e-12 * (abs(out.transform.low) + abs(out.transform.high))  # type: ignore[arg-type]
-        )
+        f_pad = 0.0
+        if out.transform.kind == "tanh_affine":
+            t_low, t_high = out.transform.ends()
+            f_pad = 2e-12 * (abs(t_low) + abs(t_high))
         gain[j] = s_m * K[j]  # y ≈ f_c + s_m·(K (C x + d) + b − u_c)
         const[j] = f_c + s_m * (b[j] - u_c[j])
         err[j] = s_r * (b_ - a_) / 2 + s_m * (eps[j] + obs_err[j]) + f_pad

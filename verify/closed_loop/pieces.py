@@ -415,7 +415,7 @@ def _one_output(
         return [linear]
     assert u_range is not None
     a, b = float(u_range[0][j]), float(u_range[1][j])
-    low, high = float(t.low), float(t.high)  # type: ignore[arg-type]
+    low, high = t.ends()
     if t.kind == "clip":
         if b < low:
             return [(part, np.zeros_like(row), low, 0.0)]
@@ -471,7 +471,7 @@ def _segments(a: float, b: float) -> list[float]:
 
 def tanh_band(t: Transform, a: float, b: float) -> tuple[float, float, float]:
     """Slope α, offset β and half-width w with |deployed(u) − (α u + β)| ≤ w on [a, b]."""
-    low, high = float(t.low), float(t.high)  # type: ignore[arg-type]
+    low, high = t.ends()
     h = 0.5 * (high - low)
     ga, gb = deployed(t, a), deployed(t, b)
     alpha = (gb - ga) / (b - a) if b > a else h * (1 - math.tanh(a) ** 2)
