@@ -6,6 +6,8 @@ Importing this module imports MuJoCo and Box2D; ``import envs`` does not.
 
 from __future__ import annotations
 
+from typing import Any
+
 from gymnasium.envs.box2d.lunar_lander import LunarLander
 from gymnasium.envs.mujoco.inverted_pendulum_v5 import InvertedPendulumEnv
 
@@ -23,6 +25,6 @@ class LunarLanderContinuous(LunarLander):
 
     schema = SCHEMAS["LunarLanderContinuous-v3"]
 
-    def __init__(self, **kwargs: object) -> None:
+    def __init__(self, **kwargs: Any) -> None:
         kwargs.setdefault("continuous", True)
-        super().__init__(**kwargs)  # type: ignore[arg-type]
+        super().__init__(**kwargs)

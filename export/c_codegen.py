@@ -38,7 +38,7 @@ from __future__ import annotations
 
 import math
 
-from icct.ir import Policy, Split, Transform, digest
+from icct.ir import CategoricalLeaf, Policy, Split, Transform, digest
 from icct.ir.floats import (
     DBL_MAX,
     FLOAT_MAX,
@@ -468,8 +468,11 @@ class _Writer:
         p, r = self.p, self.real
         assert p.actions is not None
         k = len(p.actions)
-        probs = [r.lit(v) for i in self.leaves for v in p.nodes[i].probs]  # type: ignore[union-attr]
-        actions = [str(argmax(p.nodes[i].probs)) for i in self.leaves]  # type: ignore[union-attr]
+        leaves = [p.nodes[i] for i in self.leaves]
+        cats = [leaf for leaf in leaves if isinstance(leaf, CategoricalLeaf)]
+        assert len(cats) == len(leaves)  # a discrete policy has only categorical leaves
+        probs = [r.lit(v) for leaf in cats for v in leaf.probs]
+        actions = [str(argmax(leaf.probs)) for leaf in cats]
         return "\n".join(
             [
                 "/* Per leaf number: the IR node id, the deployed action (argmax, lowest index on",

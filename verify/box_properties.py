@@ -122,6 +122,8 @@ def decide_box(
 def _decide_discrete(
     policy: Policy, box: Box, items: list[Formula]
 ) -> tuple[Status, tuple[float, ...] | None]:
+    names = policy.actions
+    assert names is not None  # a discrete policy
     actions = reachable_actions(policy, box)
     for c in items:
         if isinstance(c, ActionIs | Or):
@@ -131,8 +133,11 @@ def _decide_discrete(
                 else {a.action for a in c.args if isinstance(a, ActionIs)}
             )
             for seen in actions:
-                k = policy.actions.index(seen.action)  # type: ignore[union-attr]
-                bad = (k not in allowed) if allowed is not None else k == c.action  # type: ignore[union-attr]
+                k = names.index(seen.action)
+                if allowed is not None:
+                    bad = k not in allowed
+                else:  # a negated ActionIs
+                    bad = isinstance(c, ActionIs) and k == c.action
                 if bad:
                     return "violated", seen.witness
             continue

@@ -189,7 +189,9 @@ def min_perturbation_convex(
         extreme = np.where(mov, extreme, x0)
         values = evaluate(policy, extreme)[:, q.output] if len(reg) else np.zeros(0)
         # past this side's end (an extreme below a does not make the leaf go above b)
-        past = values > q.high if sign > 0 else values < q.low  # type: ignore[operator]
+        end = q.high if sign > 0 else q.low
+        assert end is not None  # Query sets above only with high, below only with low
+        past = values > end if sign > 0 else values < end
         feasible = fixed_ok & (past | np.isnan(values))
         for r in np.argsort(lower, kind="stable"):
             if not feasible[r] or (best is not None and lower[r] > best[0]):

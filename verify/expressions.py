@@ -28,7 +28,7 @@ import re
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from fractions import Fraction
-from typing import Literal
+from typing import Literal, NoReturn
 
 from icct.ir import Policy
 
@@ -171,7 +171,7 @@ class _Fail:
     def __init__(self, where: str, text: str) -> None:
         self.where, self.text = where, text
 
-    def __call__(self, col: int, message: str) -> None:
+    def __call__(self, col: int, message: str) -> NoReturn:
         text = self.text
         if len(text) > QUOTE_LIMIT:  # quote the neighbourhood of the column, not all of it
             start = max(0, min(col - 1 - QUOTE_LIMIT // 2, len(text) - QUOTE_LIMIT))
@@ -453,7 +453,7 @@ class _Parser:
                 else "a number"
             )
             self.fail(tok.col, f"expected a condition, found {what}")
-        return v  # type: ignore[return-value]
+        return v
 
     def compare(self, left: Value, op: _Token, right: Value, ltok: _Token, rtok: _Token) -> Formula:
         lact = isinstance(left, _Num) and (left.action or left.string is not None)
@@ -468,7 +468,7 @@ class _Parser:
             )
         if op.text in (">=", ">"):
             return Compare(diff.scale(Fraction(-1)), "<=" if op.text == ">=" else "<")
-        return Compare(diff, op.text)  # type: ignore[arg-type]
+        return Compare(diff, op.text)  # type: ignore[arg-type]  # "<=", "<" or "==" by now
 
     def compare_action(
         self, left: Value, op: _Token, right: Value, ltok: _Token, rtok: _Token

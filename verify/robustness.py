@@ -662,6 +662,13 @@ def min_perturbation(
     )[0]
 
 
+def _all_set(results: list[Perturbation | None]) -> list[Perturbation]:
+    """``results`` once every row has its answer (the caller sets each one)."""
+    done = [r for r in results if r is not None]
+    assert len(done) == len(results)
+    return done
+
+
 def min_perturbation_batch(
     policy: Policy,
     X: Any,
@@ -707,7 +714,7 @@ def min_perturbation_batch(
 
         for p in rest:
             results[p] = min_perturbation_convex(policy, reg, q, X[p], norm)
-        return results  # type: ignore[return-value]
+        return _all_set(results)
     per_chunk = max(1, _CHUNK_ELEMENTS // max(1, len(reg)))
     for start in range(0, len(rest), per_chunk):
         rows = rest[start : start + per_chunk]
@@ -735,4 +742,4 @@ def min_perturbation_batch(
                 if hit[k]
                 else Perturbation(None, None, None, None, norm, method, q.scale)
             )
-    return results  # type: ignore[return-value]
+    return _all_set(results)

@@ -225,7 +225,9 @@ def from_policy(policy: Policy, *, dtype: torch.dtype = torch.float64) -> ICCT |
         model.node_weight.copy_(weight)
         model.alpha.fill_(1.0)
         if isinstance(model, IDCT):
-            probs = torch.tensor([leaf.probs for leaf in leaves], dtype=dtype)  # type: ignore[union-attr]  # a discrete policy has only categorical leaves
+            cats = [leaf for leaf in leaves if isinstance(leaf, CategoricalLeaf)]
+            assert len(cats) == len(leaves)  # a discrete policy has only categorical leaves
+            probs = torch.tensor([leaf.probs for leaf in cats], dtype=dtype)
             model.leaf_logits.copy_(torch.log(probs.clamp_min(1e-300)))
         else:
             _load_leaves(model, leaves)

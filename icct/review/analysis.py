@@ -112,7 +112,7 @@ def analyse(
     """The analysis document of ``policy``: its sha256, every property's result (when a
     property set is given), the exact bounds and the switching jumps, with timings."""
     start = time.perf_counter()
-    results = () if properties is None else verify.check(policy, properties, method=method)  # type: ignore[arg-type]
+    results = () if properties is None else verify.check(policy, properties, method=method)  # type: ignore[arg-type]  # check rejects an unknown str
     checked = time.perf_counter()
     bounds = bounds_json(policy)
     jumps = switching_json(policy)

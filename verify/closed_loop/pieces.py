@@ -34,7 +34,7 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import overload
 
 import numpy as np
@@ -226,6 +226,7 @@ class Loop:
 
     policy: Policy
     plant: Plant
+    _cuts: list[np.ndarray] = field(init=False, repr=False, compare=False)  # per input
 
     def __post_init__(self) -> None:
         cuts: list[list[float]] = [[] for _ in self.policy.inputs]
@@ -245,7 +246,7 @@ class Loop:
         or a domain bound of that input, where the exact range matters."""
         fl, fh, _ = rounded(lo, hi)
         return np.array(
-            [bool(((c >= fl[i]) & (c <= fh[i])).any()) for i, c in enumerate(self._cuts)]  # type: ignore[attr-defined]
+            [bool(((c >= fl[i]) & (c <= fh[i])).any()) for i, c in enumerate(self._cuts)]
         )
 
     def observation(self) -> Affine:
