@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -15,6 +16,9 @@ from ..lp_properties import cases
 from ..plants import Plant
 from .common import ClosedLoopResult, state_policy
 from .pieces import Affine, Piece, supports
+
+if TYPE_CHECKING:  # matplotlib is imported only when a picture is drawn
+    from matplotlib.axes import Axes
 
 _DIRECTIONS = 16  # support directions per projected polygon
 _MAX_POLYGONS = 400  # steps are thinned to keep the picture (and its LPs) small
@@ -117,11 +121,11 @@ def draw(
     plt.close(fig)
 
 
-def _include_boundaries(ax: object, plant: Plant, safe: Formula, i: int, j: int) -> None:
+def _include_boundaries(ax: Axes, plant: Plant, safe: Formula, i: int, j: int) -> None:
     """Widen the view to show a safe-set boundary on one drawn state when it lies within
     the view's width of the data."""
-    x0, x1 = ax.get_xlim()  # type: ignore[attr-defined]
-    y0, y1 = ax.get_ylim()  # type: ignore[attr-defined]
+    x0, x1 = ax.get_xlim()
+    y0, y1 = ax.get_ylim()
     for case in cases(state_policy(plant), nnf(safe, True)):
         for row in case.rows:
             coef = dict(row.x)
@@ -133,15 +137,15 @@ def _include_boundaries(ax: object, plant: Plant, safe: Formula, i: int, j: int)
                 x0, x1 = min(x0, v - 0.05 * (x1 - x0)), max(x1, v + 0.05 * (x1 - x0))
             if k == j and y0 - (y1 - y0) <= v <= y1 + (y1 - y0):
                 y0, y1 = min(y0, v - 0.05 * (y1 - y0)), max(y1, v + 0.05 * (y1 - y0))
-    ax.set_xlim(x0, x1)  # type: ignore[attr-defined]
-    ax.set_ylim(y0, y1)  # type: ignore[attr-defined]
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(y0, y1)
 
 
-def _safe_lines(ax: object, plant: Plant, safe: Formula, i: int, j: int) -> None:
+def _safe_lines(ax: Axes, plant: Plant, safe: Formula, i: int, j: int) -> None:
     """The boundaries of the safe set's constraints that involve only the two states drawn
     (the unsafe side hatched)."""
-    x0, x1 = ax.get_xlim()  # type: ignore[attr-defined]
-    y0, y1 = ax.get_ylim()  # type: ignore[attr-defined]
+    x0, x1 = ax.get_xlim()
+    y0, y1 = ax.get_ylim()
     first = True
     for case in cases(state_policy(plant), nnf(safe, True)):
         for row in case.rows:
@@ -154,16 +158,16 @@ def _safe_lines(ax: object, plant: Plant, safe: Formula, i: int, j: int) -> None
             first = False
             if abs(b) > 1e-12:  # unsafe: a x + b y + c <= 0 (or <)
                 ys = -(a * xs + c) / b
-                ax.plot(xs, ys, "--", color="tab:orange", lw=1.5, label=label)  # type: ignore[attr-defined]
+                ax.plot(xs, ys, "--", color="tab:orange", lw=1.5, label=label)
                 edge = y0 if b > 0 else y1
-                ax.fill_between(xs, ys, edge, color="tab:orange", alpha=0.12)  # type: ignore[attr-defined]
+                ax.fill_between(xs, ys, edge, color="tab:orange", alpha=0.12)
             else:
                 xv = -c / a
-                ax.axvline(xv, ls="--", color="tab:orange", lw=1.5, label=label)  # type: ignore[attr-defined]
-                ax.axvspan(  # type: ignore[attr-defined]
+                ax.axvline(xv, ls="--", color="tab:orange", lw=1.5, label=label)
+                ax.axvspan(
                     *(sorted((xv, x0 if a > 0 else x1))),
                     color="tab:orange",
                     alpha=0.12,
                 )
-    ax.set_xlim(x0, x1)  # type: ignore[attr-defined]
-    ax.set_ylim(y0, y1)  # type: ignore[attr-defined]
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(y0, y1)
