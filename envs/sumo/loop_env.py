@@ -54,8 +54,7 @@ class Layout:
 class LoopTrafficEnv(gymnasium.Env, abc.ABC):
     """Base class: a loop network, its cars, stepping and reset; subclasses define the MDP."""
 
-    # gymnasium.Env types metadata as an instance attribute; here it is one per class
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": []}  # type: ignore[misc]
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": []}  # type: ignore[misc]  # gymnasium: per instance
     layout: ClassVar[Layout]
     idm: ClassVar[IDM] = IDM()
     action_space: gymnasium.spaces.Box  # set from _action_space() in __init__

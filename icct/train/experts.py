@@ -205,8 +205,7 @@ def load_sb3_policy(path: str | Path) -> tuple[BasePolicy, str]:
     _, params, _ = load_from_zip_file(path, custom_objects=stand_ins, device="cpu")
     try:
         policy = cls(obs_space, act_space, lambda _: 0.0, **kwargs)
-        # SB3 types the saved params as tensors; each entry is a module's state dict
-        policy.load_state_dict(params["policy"])  # type: ignore[arg-type]
+        policy.load_state_dict(params["policy"])  # type: ignore[arg-type]  # SB3 types it as a Tensor
     except (TypeError, ValueError, KeyError, RuntimeError) as exc:
         raise ExpertError(
             f"{str(path)!r}: cannot rebuild its {cls.__name__}: "

@@ -47,8 +47,7 @@ class IDCTPolicy(ActorCriticPolicy):
         super()._build(lr_schedule)
         tree = IDCT(self.mlp_extractor.latent_dim_pi, int(self.action_space.n), **self.tree_kwargs)
         self.action_net = TreeLogits(tree)
-        # SB3 types optimizer_class as the base Optimizer, whose constructor takes no lr
-        self.optimizer = self.optimizer_class(  # type: ignore[call-arg]
+        self.optimizer = self.optimizer_class(  # type: ignore[call-arg]  # SB3 types it as Optimizer, no lr
             self.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs
         )
 

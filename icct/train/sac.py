@@ -125,8 +125,7 @@ class ICCTSACPolicy(SACPolicy):
     def _build(self, lr_schedule: Schedule) -> None:
         super()._build(lr_schedule)
         groups = self.actor.parameter_groups()
-        # SB3 types optimizer_class as the base Optimizer, whose constructor takes no lr
-        self.actor.optimizer = self.optimizer_class(  # type: ignore[call-arg]
+        self.actor.optimizer = self.optimizer_class(  # type: ignore[call-arg]  # SB3 types it as Optimizer, no lr
             [
                 {"params": groups[name], "lr_scale": self.lr_scales[name]}
                 for name in groups
