@@ -205,8 +205,7 @@ def load_sb3_policy(path: str | Path) -> tuple[BasePolicy, str]:
     _, params, _ = load_from_zip_file(path, custom_objects=stand_ins, device="cpu")
     try:
         policy = cls(obs_space, act_space, lambda _: 0.0, **kwargs)
-        # SB3 types the saved params as tensors; each entry is a module's state dict
-        policy.load_state_dict(params["policy"])  # type: ignore[arg-type]
+        policy.load_state_dict(params["policy"])  # type: ignore[arg-type]  # SB3 types it as a Tensor
     except (TypeError, ValueError, KeyError, RuntimeError) as exc:
         raise ExpertError(
             f"{str(path)!r}: cannot rebuild its {cls.__name__}: "
@@ -231,8 +230,9 @@ def _check_sb3_spaces(policy: BasePolicy, env: gym.Env, path: str) -> None:
     if isinstance(act, gym.spaces.Discrete) != isinstance(env_act, gym.spaces.Discrete):
         raise ExpertError(f"expert {path!r} acts in {act}, the environment in {env_act}")
     if isinstance(act, gym.spaces.Discrete):
-        if act.n != env_act.n:  # type: ignore[attr-defined]
-            raise ExpertError(f"expert {path!r} has {act.n} actions, the environment {env_act.n}")  # type: ignore[attr-defined]
+        assert isinstance(env_act, gym.spaces.Discrete)  # same kind as act, checked above
+        if act.n != env_act.n:
+            raise ExpertError(f"expert {path!r} has {act.n} actions, the environment {env_act.n}")
         return
     assert isinstance(act, gym.spaces.Box) and isinstance(env_act, gym.spaces.Box)
     if act.shape != env_act.shape or not (

@@ -34,7 +34,7 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import overload
 
 import numpy as np
@@ -226,6 +226,7 @@ class Loop:
 
     policy: Policy
     plant: Plant
+    _cuts: list[np.ndarray] = field(init=False, repr=False, compare=False)  # per input
 
     def __post_init__(self) -> None:
         cuts: list[list[float]] = [[] for _ in self.policy.inputs]
@@ -245,7 +246,7 @@ class Loop:
         or a domain bound of that input, where the exact range matters."""
         fl, fh, _ = rounded(lo, hi)
         return np.array(
-            [bool(((c >= fl[i]) & (c <= fh[i])).any()) for i, c in enumerate(self._cuts)]  # type: ignore[attr-defined]
+            [bool(((c >= fl[i]) & (c <= fh[i])).any()) for i, c in enumerate(self._cuts)]
         )
 
     def observation(self) -> Affine:
@@ -415,7 +416,7 @@ def _one_output(
         return [linear]
     assert u_range is not None
     a, b = float(u_range[0][j]), float(u_range[1][j])
-    low, high = float(t.low), float(t.high)  # type: ignore[arg-type]
+    low, high = t.ends()
     if t.kind == "clip":
         if b < low:
             return [(part, np.zeros_like(row), low, 0.0)]
@@ -471,7 +472,7 @@ def _segments(a: float, b: float) -> list[float]:
 
 def tanh_band(t: Transform, a: float, b: float) -> tuple[float, float, float]:
     """Slope α, offset β and half-width w with |deployed(u) − (α u + β)| ≤ w on [a, b]."""
-    low, high = float(t.low), float(t.high)  # type: ignore[arg-type]
+    low, high = t.ends()
     h = 0.5 * (high - low)
     ga, gb = deployed(t, a), deployed(t, b)
     alpha = (gb - ga) / (b - a) if b > a else h * (1 - math.tanh(a) ** 2)
