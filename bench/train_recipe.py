@@ -426,16 +426,17 @@ def _stats(values: list[float]) -> str:
 def table(result: dict[str, Any]) -> str:
     """The markdown summary: one row per (stage, variant)."""
     lines = []
-    groups: dict[tuple[str, str, int], list[dict[str, Any]]] = {}
+    groups: dict[tuple[str, str, int, float | None], list[dict[str, Any]]] = {}
     for r in result["runs"]:
-        groups.setdefault((r["stage"], r["variant"], r["steps"]), []).append(r)
+        stop = r["settings"].get("stop_return")
+        groups.setdefault((r["stage"], r["variant"], r["steps"], stop), []).append(r)
     lines += [
         "| stage | variant | what changed | seeds | steps | final return min / median "
         f"/ max | seeds >= {TARGET:.0f} | first step at >= {TARGET:.0f} (median) | "
         "steps/s (median) |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
-    for (stage, name, steps), rows in groups.items():
+    for (stage, name, steps, stop), rows in groups.items():
         finals = [statistics.mean(r.get("final_ir", r["final_float32"])) for r in rows]
         reached = [r["first_step_at_target"] for r in rows]
         hit = [s for s in reached if s is not None]
@@ -448,6 +449,8 @@ def table(result: dict[str, Any]) -> str:
                 "mlp_actor": "SB3's MLP actor [256, 256], same SAC settings",
             }.get(name, name)
         )
+        if stop is not None:
+            what += f", stopped at the first validation mean >= {stop:.0f}"
         lines.append(
             f"| {stage} | {name} | {what} | {','.join(str(r['seed']) for r in rows)} "
             f"| {steps} | {_stats(finals)} | {sum(f >= TARGET for f in finals)}/"
