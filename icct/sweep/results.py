@@ -17,8 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from ..display import printable
-from ..files import write_atomic
-from ..ir.jsonio import write_text_atomic
+from ..files import write_atomic, write_text_atomic
 from .spec import Trial
 from .table71 import table_row
 from .trial import base_record

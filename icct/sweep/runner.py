@@ -31,7 +31,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from ..display import printable
-from ..ir.jsonio import write_text_atomic
+from ..files import write_text_atomic
 from .results import metric, write_outputs
 from .spec import SweepError, Trial
 from .trial import TRIALS, read_record, record_path, run_dir, write_record

@@ -18,7 +18,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from ..ir.jsonio import write_text_atomic
+from ..files import write_text_atomic
 from .spec import Trial
 
 RUNS = "runs"
