@@ -55,6 +55,8 @@ BENCHMARKS: dict[str, dict[str, Any]] = {
         "expert": "sac-mlp",
         "iterations": 4,
         "samples": 4000,
+        "restarts": 5,  # chosen on seeds 0-9: 1 restart (3 validation episodes) kept >= 95 % on 7 of 10, 3 restarts (5) on 8, 5 (5) on 9
+        "validation_episodes": 5,
         "dissertation": {
             "dt_dagger": (32, 776.6),
             "icct_2_feature": (4, 1000.0),
@@ -113,8 +115,10 @@ def _mean(values: list[float]) -> float:
     return sum(values) / len(values)
 
 
-def run_benchmark(name: str, seeds: list[int]) -> dict[str, Any]:
-    spec = BENCHMARKS[name]
+def run_benchmark(name: str, seeds: list[int], overrides: dict[str, int | None]) -> dict[str, Any]:
+    """Every seed of one benchmark; ``overrides`` replaces its restarts or validation
+    episodes (tuning runs)."""
+    spec = {**BENCHMARKS[name], **{k: v for k, v in overrides.items() if v}}
     expert = sac_expert(spec["env"]) if spec["expert"] == "sac-mlp" else spec["expert"]
     rows = []
     for seed in seeds:
@@ -126,6 +130,8 @@ def run_benchmark(name: str, seeds: list[int]) -> dict[str, Any]:
             seed=seed,
             iterations=spec["iterations"],
             samples=spec["samples"],
+            restarts=spec.get("restarts", 1),
+            validation_episodes=spec.get("validation_episodes", 3),
         )
         with tempfile.TemporaryDirectory() as tmp:
             summary = distill_run(config, Path(tmp) / "run", stream=None)
@@ -215,19 +221,26 @@ def main() -> int:
     parser.add_argument("--benchmarks", default=",".join(BENCHMARKS))
     parser.add_argument("--seeds", type=int, default=10)
     parser.add_argument("--first-seed", type=int, default=100)
+    parser.add_argument("--restarts", type=int, help="fits per DAgger round (tuning)")
+    parser.add_argument("--validation-episodes", type=int, help="episodes that pick a fit (tuning)")
+    parser.add_argument("--out", type=Path, default=RESULTS / "distill.json")
     args = parser.parse_args()
+    overrides = {
+        "restarts": args.restarts,
+        "validation_episodes": args.validation_episodes,
+    }
     torch.set_num_threads(1)
     names = args.benchmarks.split(",")
     unknown = [n for n in names if n not in BENCHMARKS]
     if unknown:
         parser.error(f"unknown benchmarks: {', '.join(unknown)}")
     RESULTS.mkdir(exist_ok=True)
-    out = RESULTS / "distill.json"
+    out = args.out
     results = json.loads(out.read_text()).get("results", {}) if out.exists() else {}
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))
     for name in names:
-        results[name] = run_benchmark(name, seeds)
-        plot(name, results[name], RESULTS / f"distill_{name}.png")
+        results[name] = run_benchmark(name, seeds, overrides)
+        plot(name, results[name], out.with_name(f"{out.stem}_{name}.png"))
         out.write_text(
             json.dumps(
                 {

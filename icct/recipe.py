@@ -118,6 +118,7 @@ class DistillConfig:
     epochs: int = 10
     batch_size: int = 512
     learning_rate: float = 1e-2
+    restarts: int = 1
     validation_episodes: int = 3
     eval_episodes: int = 5
     finetune: int = 0
@@ -132,7 +133,14 @@ class DistillConfig:
             check_leaves(self.leaves)
         except ValueError as exc:
             raise TrainError(str(exc)) from None
-        for name in ("samples", "epochs", "batch_size", "validation_episodes", "eval_episodes"):
+        for name in (
+            "samples",
+            "epochs",
+            "batch_size",
+            "restarts",
+            "validation_episodes",
+            "eval_episodes",
+        ):
             if getattr(self, name) < 1:
                 raise TrainError(f"{name} must be at least 1, got {getattr(self, name)}")
         if self.iterations < 0 or self.finetune < 0:

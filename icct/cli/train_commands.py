@@ -205,6 +205,7 @@ def _distill(args: argparse.Namespace) -> int:
         iterations=args.iterations,
         samples=args.samples,
         epochs=args.epochs,
+        restarts=args.restarts,
         validation_episodes=args.validation_episodes,
         eval_episodes=args.eval_episodes,
         finetune=args.finetune,
@@ -520,6 +521,14 @@ def register(command: AddCommand, sub: Any) -> None:
         type=int_at_least(1),
         default=dd.epochs,
         help="gradient epochs per fit (default: %(default)s)",
+    )
+    x.add_argument(
+        "--restarts",
+        type=int_at_least(1),
+        default=dd.restarts,
+        metavar="N",
+        help="trees fit per round (different seeds), the best on validation kept "
+        "(default: %(default)s)",
     )
     x.add_argument(
         "--validation-episodes",

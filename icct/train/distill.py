@@ -23,7 +23,10 @@ Fitting one dataset:
    weighted loss on the dataset is kept.
 
 After each round the tree is exported and run on ``validation`` episodes (seeds that neither
-training nor the final evaluation uses); the best round's tree is the result. It is wrapped
+training nor the final evaluation uses); the best round's tree is the result. With ``restarts`` > 1 each round fits that many trees
+(different seeds of the routing and the gradient epochs) and keeps the one with the best
+validation return: a 4-leaf pendulum tree is a knife edge, and one fit in several drops the
+pole where another of the same data balances it. It is wrapped
 in an SB3 agent (SAC with an ICCT actor, or PPO with an IDCT) so the run directory is a
 training run's, and ``--finetune`` can continue with SAC: the critic first learns with the
 tree fixed (half the steps), then both; the fine-tuned tree is kept only if its validation
@@ -434,32 +437,35 @@ def dagger(
     data = Dataset(X, *_labels(expert, task, X))
     rounds: list[Round] = []
     for it in range(config.iterations + 1):
-        tree, how = fit_tree(task, data, config, config.seed + it)
-        agent = _tree_agent(tree, task, config)
-        policy = export_agent(agent, config.env_id)
-        returns = rollout(policy, config.env_id, config.validation_episodes, VALIDATION_SEED)
-        mean = sum(returns) / len(returns)
-        rounds.append(
-            Round(
-                tree,
-                agent,
-                policy,
-                {
-                    "step": it,
-                    "samples": len(data.X),
-                    "returns": returns,
-                    "mean": mean,
-                    "loss": _dataset_loss(tree, task, data),
-                    "fit": how,
-                },
-            )
-        )
+        tried = [_candidate(task, data, config, it, r) for r in range(config.restarts)]
+        best = max(tried, key=lambda r: r.record["mean"])  # ties: the first
+        best.record["restart_means"] = [r.record["mean"] for r in tried]
+        rounds.append(best)
+        mean, policy = best.record["mean"], best.policy
         bar.advance(f"validation {mean:.1f}")
         if it < config.iterations:
             X, begun = collect(env, _ir_act(policy, task), config.samples, seeds + episodes)
             episodes += begun
             data.add(X, *_labels(expert, task, X))
     return rounds, data
+
+
+def _candidate(task: Task, data: Dataset, config: DistillConfig, it: int, restart: int) -> Round:
+    """One fit of round ``it`` (seeded by the run's seed, the round and the restart), exported
+    and run on the validation episodes."""
+    tree, how = fit_tree(task, data, config, config.seed + it + 1000 * restart)
+    agent = _tree_agent(tree, task, config)
+    policy = export_agent(agent, config.env_id)
+    returns = rollout(policy, config.env_id, config.validation_episodes, VALIDATION_SEED)
+    record = {
+        "step": it,
+        "samples": len(data.X),
+        "returns": returns,
+        "mean": sum(returns) / len(returns),
+        "loss": _dataset_loss(tree, task, data),
+        "fit": how,
+    }
+    return Round(tree, agent, policy, record)
 
 
 def check_distill(config: DistillConfig, run_dir: Path) -> tuple[gym.Env, Task, Expert]:

@@ -17,7 +17,14 @@ from icct.cli import main
 from icct.ir import ConstantLeaf, LinearLeaf, evaluate, load
 from icct.recipe import DistillConfig
 from icct.train import make_env
-from icct.train.distill import _ir_act, check_distill, collect, dagger, distill_run
+from icct.train.distill import (
+    _candidate,
+    _ir_act,
+    check_distill,
+    collect,
+    dagger,
+    distill_run,
+)
 from icct.train.experts import load_expert
 from icct.train.runs import export_run
 from tests.support import distill_experts
@@ -61,6 +68,32 @@ def test_each_dagger_round_adds_the_states_the_tree_visited() -> None:
     visited, _ = collect(env, _ir_act(rounds[0].policy, task), 300, 100_000 + expert_episodes)
     np.testing.assert_array_equal(data.X[300:600], visited)
     np.testing.assert_array_equal(data.A[300:600], expert.act(visited))
+
+
+def test_restarts_keep_each_rounds_best_validated_fit() -> None:
+    config = DistillConfig(
+        PENDULUM,
+        "tests.support.distill_experts:linear",
+        leaves=2,
+        features=1,
+        iterations=1,
+        restarts=3,
+        **TINY,
+    )
+    env, task, expert = check_distill(config, Path("/nonexistent/run"))
+    rounds, data = dagger(expert, env, task, config)
+    for it, kept in enumerate(rounds):
+        means = kept.record["restart_means"]
+        assert len(means) == 3 and kept.record["mean"] == max(means)
+        restart = means.index(max(means))  # ties: the first
+        head = type(data)(
+            data.X[: kept.record["samples"]],
+            data.A[: kept.record["samples"]],
+            data.W[: kept.record["samples"]],
+        )
+        again = _candidate(task, head, config, it, restart)
+        assert again.record["mean"] == kept.record["mean"]
+        assert again.policy == kept.policy
 
 
 def test_an_idct_is_distilled_from_a_discrete_expert(tmp_path: Path) -> None:
