@@ -55,7 +55,9 @@ BENCHMARKS: dict[str, dict[str, Any]] = {
         "expert": "sac-mlp",
         "iterations": 4,
         "samples": 4000,
-        "restarts": 5,  # chosen on seeds 0-9: 1 restart (3 validation episodes) kept >= 95 % on 7 of 10, 3 restarts (5) on 8, 5 (5) on 9
+        # chosen on seeds 0-9 (kept >= 95 %): 1 restart and 3 validation episodes on 7 of
+        # 10 seeds, 3 restarts and 5 episodes on 8, 5 and 5 on 9
+        "restarts": 5,
         "validation_episodes": 5,
         "dissertation": {
             "dt_dagger": (32, 776.6),
