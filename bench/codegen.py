@@ -261,6 +261,9 @@ def chain_tree() -> RandomForestRegressor:
     ).fit(X, y)
 
 
+EMLEARN_MAX_LEAVES = 4_000
+
+
 def peers(
     work: Path,
     case: str,
@@ -315,6 +318,16 @@ def peers(
     )
     differ = int((got[:, 0] != want).sum())
     add(case, "TL2cgen C", ns, f"{differ} rows differ from predict", sec)
+    leaves = int(tree.tree_.n_leaves)
+    if leaves > EMLEARN_MAX_LEAVES:
+        add(
+            case,
+            "emlearn C (float)",
+            math.nan,
+            f"skipped: {leaves} leaves (emlearn.convert de-duplicates leaves pairwise, "
+            f"quadratic in the leaves: over 10 minutes for a depth-20 tree)",
+        )
+        return
     em_dir = work / f"{case}_emlearn"
     em_dir.mkdir(parents=True, exist_ok=True)
     try:
