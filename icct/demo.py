@@ -33,7 +33,7 @@ from verify import PropertySet, check, load_properties, loads_properties, output
 from .display import number
 from .files import write_text_atomic
 from .ir import ConstantLeaf, Policy, Split, evaluate, load, stats
-from .recipe import DEMO_STEPS
+from .recipe import DEMO_CRITIC, DEMO_STEPS
 from .train import TrainConfig, TrainError, train_run
 
 DEFAULT_ENV = "icct/InvertedPendulum-v5"
@@ -224,12 +224,14 @@ def run_demo(
         steps=config.steps,
         seed=config.seed,
         stop_return=STOP_RETURNS.get(config.env_id),
+        critic=DEMO_CRITIC,
     )
     train.check()
     _check_properties(config)
     stage = Stage(out, 6)
     stage(
-        f"training SAC with a {config.leaves}-leaf ICCT ({config.features}-feature leaves) "
+        f"training SAC ({list(DEMO_CRITIC)} critic) with a {config.leaves}-leaf ICCT "
+        f"({config.features}-feature leaves) "
         f"on {config.env_id} for at most {config.steps} steps"
         + (
             f" (stops at a validation return of {STOP_RETURNS[config.env_id]:g})"

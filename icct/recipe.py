@@ -10,6 +10,9 @@ from dataclasses import dataclass
 
 ALGOS = ("sac", "ppo")
 DEMO_STEPS = 20_000  # icct demo / make demo: at most this many steps (it stops once solved)
+# The demo's critic: half the time per step of the default [256, 256]; on seeds 0-9 it kept
+# >= 950 on 9 of 10 (the default: 10 of 10), and seed 0, the demo's, balances at 8,000 steps.
+DEMO_CRITIC = (64, 64)
 ACTORS = ("tree", "mlp")
 LOG_STDS = ("leaf", "shared")
 CREDITS = ("chosen", "all")

@@ -32,6 +32,8 @@ def test_demo_pipeline_writes_everything_and_generated_code_matches(tmp_path: Pa
     ):
         assert (root / name).is_file(), name
     assert json.loads((root / "summary.json").read_text()) == summary
+    # the demo trains with its smaller critic (recipe.DEMO_CRITIC), as run/config.json says
+    assert json.loads((root / "run" / "config.json").read_text())["critic"] == [64, 64]
     policy = load(root / "run" / "policy.json")
     splits = sum(isinstance(n, Split) for n in policy.nodes)
     assert summary["probes"] == 400 + 3 * splits
