@@ -27,11 +27,10 @@ training nor the final evaluation uses); the best round's tree is the result. Wi
 ``restarts`` > 1 each round fits that many trees (different seeds of the routing and the
 gradient epochs) and keeps the one with the best validation return: a 4-leaf pendulum tree
 is a knife edge, and one fit in several drops the pole where another of the same data
-balances it. It is wrapped
-in an SB3 agent (SAC with an ICCT actor, or PPO with an IDCT) so the run directory is a
-training run's, and ``--finetune`` can continue with SAC: the critic first learns with the
-tree fixed (half the steps), then both; the fine-tuned tree is kept only if its validation
-return is at least the distilled one's.
+balances it. The result is wrapped in an SB3 agent (SAC with an ICCT actor, or PPO with an
+IDCT) so the run directory is a training run's, and ``--finetune`` can continue with SAC:
+the critic first learns with the tree fixed (half the steps), then both; the fine-tuned
+tree is kept only if its validation return is at least the distilled one's.
 """
 
 from __future__ import annotations

@@ -18,6 +18,7 @@ from icct.ir import ConstantLeaf, LinearLeaf, evaluate, load
 from icct.recipe import DistillConfig
 from icct.train import make_env
 from icct.train.distill import (
+    Dataset,
     _candidate,
     _ir_act,
     check_distill,
@@ -86,11 +87,8 @@ def test_restarts_keep_each_rounds_best_validated_fit() -> None:
         means = kept.record["restart_means"]
         assert len(means) == 3 and kept.record["mean"] == max(means)
         restart = means.index(max(means))  # ties: the first
-        head = type(data)(
-            data.X[: kept.record["samples"]],
-            data.A[: kept.record["samples"]],
-            data.W[: kept.record["samples"]],
-        )
+        n = kept.record["samples"]  # the data the round was fit on
+        head = Dataset(data.X[:n], data.A[:n], data.W[:n])
         again = _candidate(task, head, config, it, restart)
         assert again.record["mean"] == kept.record["mean"]
         assert again.policy == kept.policy
