@@ -426,7 +426,10 @@ def _side(
     bound[has] = _tstar(reg, q, X, sign, threshold, np.flatnonzero(has), rows[near[has]])[0]
     with np.errstate(over="ignore"):  # as the candidates' test below, at its loosest
         limit = bound * (1 + _TIE) + 1e-300
-    p, k = np.nonzero(d <= limit[:, None])
+    # finite d only: a point's bound is inf where its nearest leaf cannot cross this
+    # side's threshold (its extreme is outside on the other side), and inf <= inf would
+    # take in every leaf that cannot be reached at all
+    p, k = np.nonzero(np.isfinite(d) & (d <= limit[:, None]))
     r = rows[k]
     tstar, saturate = _tstar(reg, q, X, sign, threshold, p, r)
     low = np.full(len(X), np.inf)

@@ -385,6 +385,37 @@ def test_linf_witness_replays_and_nothing_closer_leaves(data: st.DataObject, see
         check_result(policy, x0, j, allowed, movable, res, seed, box)
 
 
+def test_a_leaf_beyond_the_range_on_one_side_is_found_from_the_other_side() -> None:
+    """Found by hypothesis (test_batch_equals_one_point_at_a_time): with only x4 movable and
+    x4 on the threshold, the one leaf outside [0, 0] (y = x0 + x1 = -2.38, below it) is
+    reached one double above -2. The search for crossings above the range took in every
+    leaf it could not reach (inf <= inf) and reported the point itself."""
+    zero = LinearLeaf((LinearOutput(0.0, ()),))
+    sum01 = LinearLeaf((LinearOutput(0.0, (Term(0, 1.0), Term(1, 1.0))),))
+    policy = Policy(
+        "one_leaf_below",
+        tuple(Input(f"x{i}", "m", None, None, "state") for i in range(5)),
+        (Output("y0", "N", Transform("identity")),),
+        actions=None,
+        nodes=(
+            Split(4, "<=", -2.0, 1, 2),  # x4 <= -2: zero
+            zero,
+            Split(0, "<=", -2.0, 3, 4),  # x4 > -2 and x0 <= -2: x0 + x1
+            sum01,
+            zero,
+        ),
+    )
+    x = np.array([-2.870027544791747, 0.49120614040178356, 3.85554154501365, -1.44, -2.0])
+    want = math.nextafter(-2.0, math.inf)
+    for got in (
+        min_perturbation(policy, x, "y0", (0.0, 0.0), features=["x4"]),
+        *min_perturbation_batch(policy, x[None], "y0", (0.0, 0.0), features=["x4"]),
+    ):
+        assert got.radius == want - -2.0 and got.leaf == 3
+        assert got.witness == (*x[:4].tolist(), want)
+        assert evaluate(policy, np.array(got.witness))[0] == x[0] + x[1]
+
+
 @settings(max_examples=50, deadline=None)
 @given(st.data(), st.integers(0, 2**32 - 1))
 def test_batch_equals_one_point_at_a_time(data: st.DataObject, seed: int) -> None:
