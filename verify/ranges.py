@@ -14,8 +14,10 @@ built once per policy: the leaves a box meets, their boxes clipped to it, and ea
 value at its sign-picked vertex, computed with the reference evaluator's own float
 operations over all met leaves at once. Only a ``tanh_affine`` output over many leaves
 takes an estimate (numpy's tanh), and then only to choose the few leaves that can hold the
-extreme, whose outputs are computed exactly. Every witness is replayed on the reference
-evaluator. Where some leaf sum can be inf − inf (huge or unbounded domains), each box is
+extreme, whose outputs are computed exactly. A tree of at most 64 leaves takes the same
+steps one Python float at a time (``_small_picks``: numpy's cost per call is more than the
+arithmetic there), and its witnesses are replayed by the evaluator's list form
+(``evaluate_rows``). Every witness is replayed on the reference evaluator. Where some leaf sum can be inf − inf (huge or unbounded domains), each box is
 answered leaf region by leaf region instead (``nan_witness``).
 """
 
@@ -24,6 +26,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
@@ -35,6 +38,7 @@ from icct.ir import (
     apply_transform,
     evaluate,
     evaluate_in_leaves,
+    evaluate_rows,
     leaf_index,
     leaf_table,
 )
@@ -54,6 +58,7 @@ METHOD = "leaf boxes (exact)"
 _EXACT_ROWS = 64  # up to this many leaves, tanh_affine outputs are computed exactly for all
 _TANH_TOLERANCE = 1e-9  # |numpy tanh estimate − deployed output| allowed, per output scale
 _CHUNK_ELEMENTS = 1 << 22  # boxes × leaves × inputs compared in one array operation
+_SMALL_LEAVES = 64  # up to this many domain leaves, a box is answered in Python floats
 
 
 @dataclass(frozen=True)
@@ -158,6 +163,10 @@ def output_ranges(
     if not all(nan_free(policy)):  # some leaf sum may be inf − inf: region by region
         return [_region_ranges(policy, regions(policy, box)) for box in boxes]
     fbs = [region_box(policy, box) for box in boxes]
+    if len(dom) <= _SMALL_LEAVES:
+        small = [_small_picks(policy, dom, fb) for fb in fbs]
+        if all(s is not None for s in small):
+            return _small_replay(policy, cast(list[list[_Small]], small))
     if _slots(policy, dom).coef.shape[2] == 0:  # constant leaves: all boxes at once
         return _replay(policy, _constant_picks(policy, dom, fbs))
     return _replay(policy, [_box_picks(policy, dom, fb) for fb in fbs])
@@ -197,6 +206,187 @@ def _constant_picks(policy: Policy, dom: Regions, fbs: list[FloatBox]) -> list[l
             for b in range(len(part))
         ]
     return out
+
+
+@dataclass(frozen=True)
+class _Leaves:
+    """The domain's leaves as Python lists, for ``_small_picks``: each leaf's box only
+    where it is narrower than the domain's (the inputs its path splits on), since a box
+    inside the domain meets the rest of it everywhere."""
+
+    leaf: list[int]
+    own: list[dict[int, tuple[float, float, bool, bool]]]  # input -> lo, hi, open ends
+    bias: list[list[float]]  # [row][output]
+    terms: tuple[tuple[tuple[tuple[int, float], ...], ...], ...]  # [row][output]: in order
+    coef: list[list[list[float]]]  # [row][output][input], 0.0 where absent
+    domain: tuple[list[float], list[float], list[bool], list[bool]]
+
+
+def _leaves(policy: Policy, dom: Regions) -> _Leaves:
+    def build() -> _Leaves:
+        d = region_box(policy)
+        dlo, dhi, dolo, dohi = (a.tolist() for a in d)
+        own = []
+        for lo, hi, olo, ohi in zip(
+            dom.lo.tolist(),
+            dom.hi.tolist(),
+            dom.open_low.tolist(),
+            dom.open_high.tolist(),
+            strict=True,
+        ):
+            same = [  # the domain's own doubles and flags (-0.0 is not 0.0)
+                _bits(lo[i]) == _bits(dlo[i])
+                and _bits(hi[i]) == _bits(dhi[i])
+                and olo[i] == dolo[i]
+                and ohi[i] == dohi[i]
+                for i in range(len(lo))
+            ]
+            own.append({i: (lo[i], hi[i], olo[i], ohi[i]) for i in range(len(lo)) if not same[i]})
+        return _Leaves(
+            dom.leaf.tolist(),
+            own,
+            dom.bias.tolist(),
+            dom.terms,
+            dom.coef.tolist(),
+            (dlo, dhi, dolo, dohi),
+        )
+
+    return policy.memo("verify.domain_leaf_lists", build)
+
+
+def _bits(v: float) -> tuple[float, float]:
+    return v, math.copysign(1.0, v)
+
+
+def _clip(
+    lo: float, hi: float, olo: bool, ohi: bool, blo: float, bhi: float, bolo: bool, bohi: bool
+) -> tuple[float, float, bool, bool]:
+    """One input of a leaf box intersected with the box, as ``clip_rows`` does it."""
+    return (
+        lo if lo > blo else blo,
+        hi if hi < bhi else bhi,
+        olo if lo > blo else (bolo if blo > lo else olo and bolo),
+        ohi if hi < bhi else (bohi if bhi < hi else ohi and bohi),
+    )
+
+
+def _small_picks(policy: Policy, dom: Regions, fb: FloatBox) -> list[_Small] | None:
+    """``_box_picks`` for a tree of few leaves, one Python float at a time: the same
+    comparisons, the same float operations in the same order (Python floats are IEEE
+    doubles) and the same first-on-ties choices as the array path, without its numpy
+    calls, which cost more than the arithmetic at this size. None when the box holds no
+    double of some leaf (the array path decides that case)."""
+    t = _leaves(policy, dom)
+    blo, bhi = fb.lo.tolist(), fb.hi.tolist()
+    bolo, bohi = fb.open_low.tolist(), fb.open_high.tolist()
+    dlo, dhi, dolo, dohi = t.domain
+    rows = meets(dom, fb).tolist()  # numpy: faster than Python even at this size
+    if not rows:
+        return None
+    # every input of the domain clipped to the box (a leaf's inputs off its path)
+    base = [_clip(*v) for v in zip(dlo, dhi, dolo, dohi, blo, bhi, bolo, bohi, strict=True)]
+    picks: list[tuple[int, bool, int]] = []
+    for j, out in enumerate(policy.outputs):
+        low_u, high_u = [], []
+        for r in rows:
+            own = t.own[r]
+            down = up = t.bias[r][j]
+            for f, c in t.terms[r][j]:
+                mine = own.get(f)
+                if mine is None:
+                    a, b = base[f][0], base[f][1]
+                else:  # the box's end on ties, as clip_rows
+                    a = mine[0] if mine[0] > blo[f] else blo[f]
+                    b = mine[1] if mine[1] < bhi[f] else bhi[f]
+                if c > 0:
+                    down, up = down + c * a, up + c * b
+                elif c < 0:
+                    down, up = down + c * b, up + c * a
+                else:  # the point nearest zero, as np.clip(0.0, a, b)
+                    z = 0.0 if a < 0.0 else a
+                    z = z if z < b else b
+                    down, up = down + c * z, up + c * z
+            low_u.append(down)
+            high_u.append(up)
+        low_y = _deployed_all(out.transform, low_u)
+        high_y = _deployed_all(out.transform, high_u)
+        at = range(len(rows))
+        picks.append((j, False, rows[min(at, key=low_y.__getitem__)]))  # the first on ties
+        picks.append((j, True, rows[max(at, key=high_y.__getitem__)]))
+    picks.sort(key=lambda p: p[1])  # the minima first, then the maxima
+    zero = [_nearest_zero(a, b) for a, b, _, _ in base]
+    found = []
+    for j, upward, r in picks:
+        own = t.own[r]
+        x, open_end = list(zero), False
+        sign = 1.0 if upward else -1.0
+        for i, (lo, hi, _, _) in own.items():  # without a term (or a zero one) here
+            x[i] = _nearest_zero(lo if lo > blo[i] else blo[i], hi if hi < bhi[i] else bhi[i])
+        for f, c in t.terms[r][j]:
+            mine = own.get(f)
+            a, b, oa, ob = (
+                base[f] if mine is None else _clip(*mine, blo[f], bhi[f], bolo[f], bohi[f])
+            )
+            c = sign * c
+            if c > 0:
+                x[f] = b
+                open_end = open_end or ob
+            elif c < 0:
+                x[f] = a
+                open_end = open_end or oa
+        found.append(_Small(j, upward, x, t.leaf[r], open_end))
+    return found
+
+
+def _nearest_zero(a: float, b: float) -> float:
+    """np.clip(0.0, a, b), signed zeros included."""
+    z = 0.0 if a < 0.0 else a
+    return z if z < b else b
+
+
+@dataclass(frozen=True)
+class _Small:
+    """A bound found by ``_small_picks``, before its replay (the witness as a list)."""
+
+    output: int
+    upward: bool
+    witness: list[float]
+    leaf: int
+    open_end: bool
+
+
+def _small_replay(policy: Policy, pending: list[list[_Small]]) -> list[tuple[OutputRange, ...]]:
+    """``_replay`` for the picks of ``_small_picks``: every witness through the reference
+    evaluator's few-rows path (``evaluate_rows``)."""
+    picks = [p for item in pending for p in item]
+    leaves, values = evaluate_rows(policy, [p.witness for p in picks])
+    got = [v[p.output] for p, v in zip(picks, values, strict=True)]
+    if leaves != [p.leaf for p in picks] or any(math.isnan(v) for v in got):
+        raise RuntimeError("a bound's witness failed its replay (please report)")
+    names = policy.output_names
+    out = []
+    k = 0
+    for item in pending:
+        ext: dict[tuple[int, bool], Extreme] = {}
+        for p in item:
+            ext[p.output, p.upward] = Extreme(got[k], tuple(p.witness), p.leaf, p.open_end)
+            k += 1
+        out.append(
+            tuple(OutputRange(name, ext[j, False], ext[j, True]) for j, name in enumerate(names))
+        )
+    return out
+
+
+def _deployed_all(transform: Transform, us: list[float]) -> list[float]:
+    """``rounding.deployed`` of each leaf value: the same float operations, in the same
+    order, with the transform's ends read once."""
+    if transform.kind == "identity":
+        return us
+    low, high = transform.ends()
+    if transform.kind == "clip":
+        return [low if u < low else (high if u > high else u) for u in us]
+    tanh, span = math.tanh, high - low
+    return [low + (0.5 * (tanh(u) + 1.0)) * span for u in us]
 
 
 def _constant_outputs(policy: Policy, dom: Regions) -> np.ndarray:
@@ -348,11 +538,14 @@ def _replay(policy: Policy, pending: list[list[_Pick]]) -> list[tuple[OutputRang
     picks = [p for item in pending for p in item]
     if picks:
         W = np.array([p.witness for p in picks])
-        values = evaluate(policy, W)[np.arange(len(picks)), [p.output for p in picks]]
-        if (
-            not np.array_equal(leaf_index(policy, W), [p.leaf for p in picks])
-            or np.isnan(values).any()
-        ):
+        leaves = leaf_index(policy, W)
+        if not np.array_equal(leaves, [p.leaf for p in picks]):
+            raise RuntimeError("a bound's witness failed its replay (please report)")
+        # each witness reaches its leaf: its outputs there are what ``evaluate`` gives it
+        values = evaluate_in_leaves(policy, W, leaves)[
+            np.arange(len(picks)), [p.output for p in picks]
+        ]
+        if np.isnan(values).any():
             raise RuntimeError("a bound's witness failed its replay (please report)")
     names = policy.output_names
     out: list[tuple[OutputRange, ...]] = []

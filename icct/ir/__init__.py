@@ -41,7 +41,15 @@ _LAZY = {
         ".boxes",
     ),
     **dict.fromkeys(
-        ["apply_transform", "evaluate", "evaluate_in_leaves", "in_domain", "leaf_index", "path"],
+        [
+            "apply_transform",
+            "evaluate",
+            "evaluate_in_leaves",
+            "evaluate_rows",
+            "in_domain",
+            "leaf_index",
+            "path",
+        ],
         ".evaluate",
     ),
     **dict.fromkeys(["LeafTable", "leaf_table"], ".tables"),
@@ -51,7 +59,15 @@ _LAZY = {
 
 if TYPE_CHECKING:  # what the lazy names are, for the type checker
     from .boxes import Box, Interval, declared_domain, domain_box, leaf_boxes, node_boxes, reachable
-    from .evaluate import apply_transform, evaluate, evaluate_in_leaves, in_domain, leaf_index, path
+    from .evaluate import (
+        apply_transform,
+        evaluate,
+        evaluate_in_leaves,
+        evaluate_rows,
+        in_domain,
+        leaf_index,
+        path,
+    )
     from .prune import prune
     from .sklearn import from_sklearn
     from .tables import LeafTable, leaf_table
@@ -82,6 +98,7 @@ __all__ = [
     "dumps",
     "evaluate",
     "evaluate_in_leaves",
+    "evaluate_rows",
     "from_document",
     "from_sklearn",
     "in_domain",

@@ -313,7 +313,15 @@ def _few_outputs(policy: Policy, X: np.ndarray, leaves: list[int], raw: bool) ->
         if raw:
             return np.array(probs, dtype=np.float64).reshape(len(leaves), -1)
         return np.array([max(range(len(p)), key=p.__getitem__) for p in probs], dtype=np.intp)
-    rows = X.tolist()
+    values = _row_values(policy, X.tolist(), leaves, raw)
+    return np.array(values, dtype=np.float64).reshape(len(leaves), len(policy.outputs))
+
+
+def _row_values(
+    policy: Policy, rows: list[list[float]], leaves: list[int], raw: bool
+) -> list[Sequence[float]]:
+    """Each row's leaf values (``raw``) or deployed outputs, computed by its leaf."""
+    nodes = policy.nodes
     values: list[Sequence[float]] = []
     for x, i in zip(rows, leaves, strict=True):
         node = nodes[i]
@@ -332,7 +340,20 @@ def _few_outputs(policy: Policy, X: np.ndarray, leaves: list[int], raw: bool) ->
         values = [
             [_deployed_one(t, v) for t, v in zip(transforms, row, strict=True)] for row in values
         ]
-    return np.array(values, dtype=np.float64).reshape(len(leaves), len(policy.outputs))
+    return values
+
+
+def evaluate_rows(
+    policy: Policy, rows: list[list[float]]
+) -> tuple[list[int], list[Sequence[float]]]:
+    """The reference evaluator on a few inputs given as lists of Python floats (the
+    path ``evaluate`` takes for up to 16 rows, without the arrays): the leaf each row
+    reaches and its deployed outputs there. For continuous policies; analyses that
+    replay a handful of witnesses call it."""
+    if policy.is_discrete:
+        raise IRError("evaluate_rows is for continuous policies; use evaluate")
+    leaves = [_route_one(policy.nodes, x) for x in rows]
+    return leaves, _row_values(policy, rows, leaves, False)
 
 
 def _deployed_one(transform: Transform, u: float) -> float:

@@ -155,17 +155,27 @@ def assert_same_ranges(got: tuple, want: tuple) -> None:
             assert (a.leaf, a.open_end) == (b.leaf, b.open_end), (a, b)
 
 
-@pytest.mark.parametrize("exact_rows", [verify.ranges._EXACT_ROWS, 0])
+@pytest.mark.parametrize(
+    ("exact_rows", "small_leaves"),
+    [
+        (verify.ranges._EXACT_ROWS, verify.ranges._SMALL_LEAVES),
+        (verify.ranges._EXACT_ROWS, 0),
+        (0, 0),
+    ],
+)
 @settings(
     max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
 )  # one setting per run
 @given(data=st.data())
 def test_output_ranges_equal_the_exact_path(
-    exact_rows: int, data: st.DataObject, monkeypatch: pytest.MonkeyPatch
+    exact_rows: int, small_leaves: int, data: st.DataObject, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """Many boxes at once, each answered as the region-by-region path answers it (also
-    with the numpy-tanh preselection forced on every tanh_affine output: exact_rows 0)."""
+    """Many boxes at once, each answered as the region-by-region path answers it: by the
+    Python-float path of small trees (the default for these trees), by the array path
+    (small_leaves 0), and with the numpy-tanh preselection forced on every tanh_affine
+    output (exact_rows 0)."""
     monkeypatch.setattr(verify.ranges, "_EXACT_ROWS", exact_rows)
+    monkeypatch.setattr(verify.ranges, "_SMALL_LEAVES", small_leaves)
     policy = data.draw(continuous_policies(max_depth=data.draw(st.integers(1, 6))))
     boxes = [
         b
@@ -177,6 +187,31 @@ def test_output_ranges_equal_the_exact_path(
     for box, ranges in zip(boxes, got, strict=True):
         assert_same_ranges(ranges, exact_output_range(policy, box))
         assert_same_ranges(output_range(policy, box), ranges)
+
+
+@pytest.mark.parametrize("low", [-1.0, -0.0, 0.0, 0.5])
+@pytest.mark.parametrize("high", [-0.5, -0.0, 0.0, 1.0])
+def test_nearest_zero_is_numpys_clip_with_signed_zeros(low: float, high: float) -> None:
+    if low > high:
+        return
+    want = np.clip(0.0, np.array([low]), np.array([high]))[0]
+    assert bits(verify.ranges._nearest_zero(low, high)) == bits(float(want))
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.data())
+def test_evaluate_rows_is_evaluate(data: st.DataObject) -> None:
+    """The list form of the few-rows evaluator: the same leaves and the same doubles."""
+    from icct.ir import evaluate_rows
+
+    policy = data.draw(continuous_policies(max_depth=4))
+    X = probes(policy, data.draw(st.integers(0, 2**32 - 1)), count=8)
+    X = X[data.draw(st.integers(0, max(0, len(X) - _FEW))) :][:_FEW]
+    leaves, values = evaluate_rows(policy, X.tolist())
+    assert leaves == leaf_index(policy, X).tolist()
+    assert same_array(
+        np.array(values, dtype=np.float64).reshape(X.shape[0], -1), evaluate(policy, X)
+    )
 
 
 def test_output_ranges_refuse_what_output_range_refuses() -> None:
