@@ -180,17 +180,18 @@ def maximize_directions(items: Sequence[tuple[Polytope, np.ndarray]]) -> list[np
     the multipliers of the constraints tight there (least squares, non-negative least
     squares at degenerate vertices) feed ``upper_bounds``, which makes the answer rigorous
     whatever their accuracy. A polytope Qhull cannot handle (flat, empty, too many
-    variables) goes to ``maximize``."""
+    variables), or whose multipliers non-negative least squares cannot find, goes to
+    ``maximize``."""
     out: list[np.ndarray | None] = [None] * len(items)
     vertexable = [
         i
         for i, ((G, *_), C) in enumerate(items)
         if G.shape[1] <= _VERTEX_DIM and len(C) >= _VERTEX_MIN
     ]
-    centers = _chebyshev([items[i][0] for i in vertexable])
-    for i, center in zip(vertexable, centers, strict=True):
+    found = vertices([items[i][0] for i in vertexable])
+    for i, V in zip(vertexable, found, strict=True):
         (G, h, lo, hi), C = items[i]
-        ys = None if center is None else _vertex_multipliers(G, h, lo, hi, C, center)
+        ys = None if V is None else _vertex_multipliers(G, h, lo, hi, C, V)
         if ys is not None:
             out[i] = upper_bounds([LP(c, G, h, lo, hi) for c in C], ys)
     rest = [i for i, got in enumerate(out) if got is None]
@@ -205,36 +206,83 @@ _VERTEX_DIM = 6  # vertex enumeration for polytopes of at most this many variabl
 _VERTEX_MIN = 8  # ... asked for at least this many directions
 
 
-def _vertex_multipliers(
-    G: np.ndarray, h: np.ndarray, lo: np.ndarray, hi: np.ndarray, C: np.ndarray, center: np.ndarray
-) -> list[np.ndarray] | None:
-    from scipy.optimize import nnls
+def vertices(polytopes: Sequence[Polytope]) -> list[np.ndarray | None]:
+    """The vertices of each polytope {G z ≤ h, lo ≤ z ≤ hi} (Qhull's halfspace
+    intersection from a Chebyshev centre; the centres of all come from one HiGHS call), or
+    None when it is (nearly) flat or empty or Qhull fails. Float results: a hint, which
+    callers make rigorous (multipliers) or use only where a wrong answer is still sound."""
     from scipy.spatial import HalfspaceIntersection, QhullError
+
+    out: list[np.ndarray | None] = []
+    for (G, h, lo, hi), center in zip(polytopes, _chebyshev(polytopes), strict=True):
+        if center is None:
+            out.append(None)
+            continue
+        n = G.shape[1]
+        A = np.vstack([G, np.eye(n), -np.eye(n)])
+        b = np.concatenate([h, hi, -lo])
+        try:
+            V = HalfspaceIntersection(np.column_stack([A, -b]), center).intersections
+        except (QhullError, ValueError):
+            V = None
+        out.append(V if V is not None and len(V) and np.isfinite(V).all() else None)
+    return out
+
+
+def _vertex_multipliers(
+    G: np.ndarray, h: np.ndarray, lo: np.ndarray, hi: np.ndarray, C: np.ndarray, V: np.ndarray
+) -> list[np.ndarray] | None:
+    """Multipliers y ≥ 0 of G's rows for each direction of C, from the vertex (of V) where
+    the direction is largest: at a simple vertex (exactly n tight rows) the square system
+    A_Tᵀ y = c, all of them in one batched solve; at other vertices, or where that gives a
+    negative multiplier, least squares and then non-negative least squares on the tight
+    rows. Any y ≥ 0 makes ``upper_bounds`` rigorous; these make it tight."""
+    from scipy.optimize import nnls
 
     n = G.shape[1]
     A = np.vstack([G, np.eye(n), -np.eye(n)])
     b = np.concatenate([h, hi, -lo])
-    try:
-        V = HalfspaceIntersection(np.column_stack([A, -b]), center).intersections
-    except (QhullError, ValueError):
-        return None
-    if not len(V) or not np.isfinite(V).all():
-        return None
     scale = 1.0 + np.abs(b)
-    best = np.argmax(V @ C.T, axis=0)
-    m = G.shape[0]
+    best = np.argmax(V @ C.T, axis=0)  # each direction's optimal vertex
+    tight = (b[:, None] - A @ V.T) <= 1e-7 * scale[:, None]  # (rows, vertices)
+    count = tight.sum(axis=0)
     ys = np.zeros((len(C), len(b)))
-    for vi in np.unique(best):  # the directions optimal at one vertex share its tight rows
-        tight = np.flatnonzero(b - A @ V[vi] <= 1e-7 * scale)
-        rows = np.flatnonzero(best == vi)
-        if not len(tight):
+    simple = np.flatnonzero(count[best] == n)
+    if len(simple):
+        rows = np.nonzero(tight.T[best[simple]])[1].reshape(-1, n)  # ascending per vertex
+        At = np.transpose(A[rows], (0, 2, 1))  # (k, n, n): the tight rows as columns
+        with np.errstate(all="ignore"):
+            try:
+                Y = np.linalg.solve(At, C[simple][:, :, None])[:, :, 0]
+            except np.linalg.LinAlgError:  # a singular one: each alone below
+                Y = np.full((len(simple), n), -1.0)
+        ok = np.isfinite(Y).all(axis=1) & (Y >= 0).all(axis=1)
+        ys[simple[ok]] = _scatter(ys[simple[ok]], rows[ok], Y[ok])
+        rest = np.setdiff1d(np.arange(len(C)), simple[ok])
+    else:
+        rest = np.arange(len(C))
+    for vi in np.unique(best[rest]):  # the directions optimal at one vertex share its rows
+        rows_v = np.flatnonzero(tight[:, vi])
+        dirs = rest[best[rest] == vi]
+        if not len(rows_v):
             continue
-        At = A[tight].T
-        Y, *_ = np.linalg.lstsq(At, C[rows].T, rcond=None)
+        At = A[rows_v].T
+        Y, *_ = np.linalg.lstsq(At, C[dirs].T, rcond=None)
         for col in np.flatnonzero((Y < 0).any(axis=0)):  # degenerate vertex: stay in the cone
-            Y[:, col], _ = nnls(At, C[rows[col]])
-        ys[np.ix_(rows, tight)] = np.maximum(Y.T, 0.0)
+            try:
+                Y[:, col], _ = nnls(At, C[dirs[col]])
+            except RuntimeError:  # nnls gave up (its iteration limit): LPs decide instead
+                return None
+        ys[np.ix_(dirs, rows_v)] = np.maximum(Y.T, 0.0)
+    m = G.shape[0]
     return list(ys[:, :m])  # the box's multipliers are implicit in upper_bound's box term
+
+
+def _scatter(base: np.ndarray, cols: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """``base`` with ``values[k]`` written at columns ``cols[k]`` of row k."""
+    out = base.copy()
+    out[np.arange(len(out))[:, None], cols] = values
+    return out
 
 
 def _chebyshev(polytopes: Sequence[Polytope]) -> list[np.ndarray | None]:

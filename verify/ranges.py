@@ -17,8 +17,9 @@ takes an estimate (numpy's tanh), and then only to choose the few leaves that ca
 extreme, whose outputs are computed exactly. A tree of at most 64 leaves takes the same
 steps one Python float at a time (``_small_picks``: numpy's cost per call is more than the
 arithmetic there), and its witnesses are replayed by the evaluator's list form
-(``evaluate_rows``). Every witness is replayed on the reference evaluator. Where some leaf sum can be inf − inf (huge or unbounded domains), each box is
-answered leaf region by leaf region instead (``nan_witness``).
+(``evaluate_rows``). Every witness is replayed on the reference evaluator. Where some
+leaf sum can be inf − inf (huge or unbounded domains), each box is answered leaf region
+by leaf region instead (``nan_witness``).
 """
 
 from __future__ import annotations

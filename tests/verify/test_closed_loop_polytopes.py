@@ -191,6 +191,31 @@ def test_double_integrator_example_is_safe_for_30_steps_and_forever() -> None:
     replays(policy, plant.bind(policy), tight, r.trajectory)
 
 
+def test_cartpole_example_is_safe_for_100_steps() -> None:
+    """The tanh_affine example whose set chatters across the tree's thresholds: proved for
+    100 steps (merges in the modes' directions), with dense simulation in agreement; a
+    bound the loop crosses is unsafe with a trajectory that replays."""
+    policy, plant = (
+        load("examples/inverted_pendulum.json"),
+        load_plant("examples/cartpole_plant.toml"),
+    )
+    init = parse_init(
+        plant,
+        "cart_position=-0.05:0.05,pole_angle=-0.02:0.02,"
+        "cart_velocity=-0.05:0.05,pole_angular_velocity=-0.05:0.05",
+    )
+    safe = parse_safe(plant, "-0.2 <= pole_angle <= 0.2")
+    r = check_closed_loop(policy, plant, init, safe, 100, timeout=120)
+    assert r.status == "safe", r.reason
+    bound = plant.bind(policy)
+    trajs = bound.simulate_many(policy, grid(init, 4), 100)
+    assert not any(first_violation(policy, bound, safe, t) for t in trajs)
+    tight = parse_safe(plant, "-0.1 <= pole_angle <= 0.1")  # simulated peak about 0.129
+    r = check_closed_loop(policy, plant, init, tight, 100, timeout=60)
+    assert r.status == "unsafe" and r.trajectory is not None
+    replays(policy, bound, tight, r.trajectory)
+
+
 def recheck_invariant(
     policy: Policy, plant: Plant, init: tuple[np.ndarray, np.ndarray], safe: object, inv: dict
 ) -> None:

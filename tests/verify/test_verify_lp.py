@@ -39,7 +39,7 @@ from tests.verify.test_verify_check import (
 )
 from verify import check, loads_properties
 from verify.check import LP_METHOD
-from verify.lp import LP, maximize, slack_lp, upper_bound
+from verify.lp import LP, maximize, maximize_directions, slack_lp, upper_bound
 
 SETTINGS = settings(
     max_examples=80,
@@ -103,6 +103,44 @@ def test_solver_bounds_are_rigorous_and_tight(lps: list[LP]) -> None:
         assert sol.bound <= float(best) + 1e-6 * scale, (sol.bound, float(best))
         (alone,) = maximize([lp])
         assert abs(alone.bound - sol.bound) <= 1e-6 * scale
+
+
+@st.composite
+def polytopes_and_directions(
+    draw: st.DrawFn,
+) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray], np.ndarray]:
+    """A polytope of 2-3 variables (a box cut by 0-6 rows, some repeated or redundant:
+    degenerate vertices) and 8-20 directions, for the vertex path of maximize_directions."""
+    n = draw(st.integers(2, 3))
+    m = draw(st.integers(0, 6))
+    G = np.array([[draw(TAME) for _ in range(n)] for _ in range(m)]).reshape(m, n)
+    h = np.array([draw(st.floats(0.1, 5)) for _ in range(m)])
+    if m and draw(st.booleans()):  # a row twice, and one only a little looser
+        G = np.vstack([G, G[:1], G[:1]])
+        h = np.concatenate([h, h[:1], h[:1] + 1e-3])
+    lo = np.array([draw(st.floats(-3, -0.5)) for _ in range(n)])
+    hi = np.array([draw(st.floats(0.5, 3)) for _ in range(n)])
+    k = draw(st.integers(8, 20))
+    C = np.array([[draw(TAME) for _ in range(n)] for _ in range(k)])
+    return (G, h, lo, hi), C
+
+
+@SETTINGS
+@given(st.lists(polytopes_and_directions(), min_size=1, max_size=3))
+def test_direction_bounds_are_rigorous_and_tight(
+    items: list[tuple[tuple[np.ndarray, ...], np.ndarray]],
+) -> None:
+    """The vertex path (Qhull, batched square solves, least squares and nnls at degenerate
+    vertices): every bound >= the exact optimum of its direction and within 1e-6 of it."""
+    got = maximize_directions(items)  # type: ignore[arg-type]
+    for ((G, h, lo, hi), C), bounds in zip(items, got, strict=True):
+        assert bounds.shape == (len(C),)
+        for c, b in zip(C, bounds, strict=True):
+            best = exact_max(c, G, h, lo, hi)
+            assert best is not None  # the origin is inside: h > 0, lo < 0 < hi
+            assert Fraction(float(b)) >= best
+            scale = 1 + float(np.abs(c) @ np.maximum(np.abs(lo), np.abs(hi)))
+            assert float(b) <= float(best) + 1e-6 * scale, (b, float(best))
 
 
 @SETTINGS

@@ -19,12 +19,10 @@ Mᵀ P M − P = −I, in which the mode contracts in every direction.
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import replace
 
 import numpy as np
-import scipy.linalg
 
 from icct.ir import Policy
 
@@ -32,45 +30,14 @@ from ..expressions import Formula
 from ..plants import Plant
 from .common import ClosedLoopResult, Deadline
 from .pieces import Affine, Loop, Piece, obs_ranges, step, supports
-from .polytopes import Progress, directions, domain_bounds, unsafe_rows, unsafe_witness
+from .polytopes import Progress, domain_bounds, unsafe_rows, unsafe_witness
+from .templates import invariant_template
 
 METHOD = (
     "invariant: a forward-invariant template polytope checked by LPs per leaf piece "
     "(rigorous bounds), exact rational plant, float64 controller"
 )
 MAX_ROUNDS = 60
-_LYAPUNOV_DIRECTIONS = 24  # in the plane of a 2-state plant
-
-
-def lyapunov_directions(policy: Policy, plant: Plant) -> np.ndarray:
-    """Directions of a polygon around a Lyapunov level set of the leaf mode that holds its
-    own equilibrium (empty when there is none, or it is not stable)."""
-    from ..lyapunov import equilibrium_mode
-
-    found = equilibrium_mode(policy, plant)
-    if found is None:
-        return np.zeros((0, plant.n))
-    M, _ = found
-    try:
-        P = scipy.linalg.solve_discrete_lyapunov(M.T, np.eye(plant.n))
-        L = np.linalg.cholesky((P + P.T) / 2)
-    except (np.linalg.LinAlgError, ValueError):
-        return np.zeros((0, plant.n))
-    n = plant.n
-    if n == 2:
-        angles = np.linspace(0, 2 * math.pi, _LYAPUNOV_DIRECTIONS, endpoint=False)
-        unit = np.column_stack([np.cos(angles), np.sin(angles)])
-    else:
-        unit = directions(n)
-        unit = unit / np.linalg.norm(unit, axis=1, keepdims=True)
-    rows = unit @ L.T  # u·ζ with ζ = Lᵀ x: the level set is the unit ball in ζ
-    return rows / np.abs(rows).max(axis=1, keepdims=True)
-
-
-def template(policy: Policy, plant: Plant) -> np.ndarray:
-    H = directions(plant.n)
-    extra = lyapunov_directions(policy, plant)
-    return np.vstack([H, extra]) if len(extra) else H
 
 
 def find_invariant(
@@ -88,7 +55,7 @@ def find_invariant(
     plant = plant.bind(policy)
     loop = Loop(policy, plant)
     bad = unsafe_rows(plant, safe)
-    D = template(policy, plant)
+    D = invariant_template(policy, plant)
     n = plant.n
     f = Affine(D, np.zeros(len(D)), np.zeros(len(D)))
     x0 = Piece.box(*init)

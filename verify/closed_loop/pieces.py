@@ -41,7 +41,7 @@ import numpy as np
 
 from icct.ir import Policy, Split, Transform
 
-from ..lp import LP, maximize, maximize_directions, slack_lp
+from ..lp import LP, maximize, maximize_directions, slack_lp, vertices
 from ..plants import Plant
 from ..regions import regions
 from ..rounding import deployed, rounding_bounds
@@ -53,6 +53,7 @@ _ETA = 2.0**-1074
 _TANH_ERR = 1e-12  # assumed bound on |math.tanh - tanh| (as bmc), relative to the span
 TANH_WIDTH = 0.25  # a tanh_affine leaf value range wider than this is split...
 TANH_PARTS = 6  # ... into at most this many parts
+_TIGHT = 1e-7  # relative slack within which a row counts as tight at a vertex (prune_rows)
 
 
 @overload
@@ -201,6 +202,25 @@ def nonempty(pieces: Sequence[Piece], known: Sequence[int] | None = None) -> lis
         keys.append(i)
     for i, sol in zip(keys, maximize(todo), strict=True):
         out[i] = not sol.bound < 0
+    return out
+
+
+def prune_rows(pieces: Sequence[Piece], above: int) -> list[Piece]:
+    """The pieces with more than ``above`` rows without the rows tight at none of their
+    vertices (``lp.vertices``; redundant ones, left by leaf cells and clip and tanh parts
+    that later steps no longer touch). Dropping a row can only enlarge a piece, so a
+    wrong vertex list costs precision, never soundness; a piece whose vertices are not
+    found keeps every row."""
+    todo = [i for i, p in enumerate(pieces) if p.G.shape[0] > above]
+    out = list(pieces)
+    found = vertices([(pieces[i].G, pieces[i].g, pieces[i].lo, pieces[i].hi) for i in todo])
+    for i, V in zip(todo, found, strict=True):
+        if V is None:
+            continue
+        p = pieces[i]
+        slack = p.g[:, None] - p.G @ V.T
+        keep = (slack <= _TIGHT * (1.0 + np.abs(p.g))[:, None]).any(axis=1)
+        out[i] = replace(p, G=p.G[keep], g=p.g[keep])
     return out
 
 

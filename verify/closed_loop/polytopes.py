@@ -5,10 +5,14 @@ From the initial box, every step maps each piece (``pieces.py``) through the lea
 clip pieces it meets, so the reachable set is a union of affine images of polytopes with no
 wrapping. Each step checks, by LPs with rigorous bounds, that every piece's states satisfy
 the safe set and that its observations lie in the policy's declared domain (steps 0..N−1).
-To keep the number of pieces bounded, pieces are merged into one template polyhedron (box
-and octagon directions, supports by LP) when there are more than ``max_pieces``, and a piece
-whose polytope has grown many rows is re-based the same way. (Merging all pieces into one
-hull proved more precise on the examples than one hull per leaf: fewer merges.)
+To keep the number of pieces bounded, pieces are merged into one template polyhedron (box,
+octagon and the leaf modes' eigen-directions, ``templates.py``; supports by LP) when there
+are more than ``max_pieces``, and a piece whose polytope has grown many rows is re-based
+the same way. Rows tight at none of a piece's vertices are dropped first (``prune_rows``:
+the set stays the same, the LPs get small, and fewer pieces reach the re-basing limit).
+(Merging all pieces into one hull proved more precise on the examples than one hull per
+leaf: fewer merges; the modes' directions took the cart-pole example from 67 proved steps
+to 88 without splitting the initial box, and the pruning to all 100.)
 
 A check that fails yields a candidate: when the piece's base coordinates are still the
 initial state, the LP's point is a concrete initial state and is simulated in float64 with
@@ -21,7 +25,6 @@ the whole initial box).
 
 from __future__ import annotations
 
-import itertools
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -43,13 +46,16 @@ from .pieces import (
     interval,
     nonempty,
     obs_ranges,
+    prune_rows,
     step,
     supports,
     witness,
 )
+from .templates import reach_template
 
-MAX_PIECES = 16
+MAX_PIECES = 64
 MAX_ROWS = 128  # a piece with more rows (added by leaf cells since its hull) is re-based
+PRUNE_ROWS = 24  # a piece with more rows loses those tight at none of its vertices
 MAX_DEPTH = 12  # halvings of the initial box
 EXTRA_PIECES = 4  # pieces whose box normals join a hull's template
 CARRIED_ROWS = 32  # rows of the largest piece carried into it
@@ -81,19 +87,6 @@ class _Run:
     split: int | None = None  # the input to split the box along, for "open"
     sets: list[list[Piece]] | None = None
     stats: list[StepStats] | None = None
-
-
-def directions(n: int) -> np.ndarray:
-    """Template directions: ±eᵢ (first), then ±eᵢ ± eⱼ for up to 6 states."""
-    eye = np.eye(n)
-    rows = [*eye, *(-eye)]
-    if n <= 6:
-        for i, j in itertools.combinations(range(n), 2):
-            for si, sj in ((1, 1), (1, -1), (-1, 1), (-1, -1)):
-                v = np.zeros(n)
-                v[i], v[j] = si, sj
-                rows.append(v)
-    return np.array(rows)
 
 
 def hull(pieces: list[Piece], origin: int, H: np.ndarray) -> Piece:
@@ -177,6 +170,7 @@ def polytopes(
     start = time.perf_counter()
     plant = plant.bind(policy)
     loop = Loop(policy, plant)
+    H = reach_template(policy, plant)
     bad = unsafe_rows(plant, safe)
     lo0, hi0 = (np.asarray(a, float) for a in init)
     queue: list[tuple[np.ndarray, np.ndarray, int, int]] = [(lo0, hi0, 0, 0)]
@@ -188,6 +182,7 @@ def polytopes(
         lo, hi, depth, inherited = queue.pop()
         run = _reach(
             loop,
+            H,
             bad,
             safe,
             (lo, hi),
@@ -270,6 +265,7 @@ def polytopes(
 
 def _reach(
     loop: Loop,
+    H: np.ndarray,
     bad: list[Case],
     safe: Formula,
     box: tuple[np.ndarray, np.ndarray],
@@ -281,7 +277,6 @@ def _reach(
 ) -> _Run:
     policy, plant = loop.policy, loop.plant
     n = plant.n
-    H = directions(n)
     d_lo, d_hi, bounded = domain_bounds(policy)
     pieces = [Piece.box(*box)]
     sets: list[list[Piece]] | None = [pieces] if keep_sets else None
@@ -332,6 +327,7 @@ def _reach(
             return candidate(pieces[violated[0]], violated[1], k + 1, "safe set")
         if len(pieces) > max_pieces:
             pieces = [hull(pieces, k + 1, H)]
+        pieces = prune_rows(pieces, PRUNE_ROWS)
         pieces = [
             hull([p], k + 1, H) if p.G.shape[0] > MAX_ROWS and p.origin <= k else p for p in pieces
         ]

@@ -1,0 +1,100 @@
+"""Template directions: the normals of the polyhedra that reachable sets are merged into
+(``polytopes.hull``) and that invariants are searched in (``invariant.py``).
+
+A template polyhedron {x : D x ≤ h} is as tight as its directions D fit the sets it holds.
+Box and octagon directions fit sets that stay aligned with the axes; a closed loop that
+rotates its states (an oscillating mode) turns a set away from them, and every merge into
+a fixed octagon then gives back a larger set, step after step. The directions here follow
+the loop's own leaf modes (``lyapunov.modes``, tanh_affine replaced by its slope at 0):
+for each complex eigenvalue pair of a mode, a polygon of directions in that pair's real
+invariant plane (its real Jordan coordinates, in which the mode is a scaled rotation, so
+rotating a set keeps its polygon hull nearly as tight); for each real eigenvalue, its left
+eigenvector, along which the mode only scales. The directions change how tight the
+analysis is, never whether it is sound: every support is a rigorous LP bound.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+import scipy.linalg
+
+from icct.ir import Policy
+
+from ..plants import Plant
+
+MODE_POLYGON = 8  # directions per complex eigenvalue pair of a leaf mode
+_LYAPUNOV_DIRECTIONS = 24  # in the plane of a 2-state plant
+
+
+def directions(n: int) -> np.ndarray:
+    """Box and octagon directions: ±eᵢ (first), then ±eᵢ ± eⱼ for up to 6 states."""
+    eye = np.eye(n)
+    rows = [*eye, *(-eye)]
+    if n <= 6:
+        for i, j in itertools.combinations(range(n), 2):
+            for si, sj in ((1, 1), (1, -1), (-1, 1), (-1, -1)):
+                v = np.zeros(n)
+                v[i], v[j] = si, sj
+                rows.append(v)
+    return np.array(rows)
+
+
+def mode_directions(policy: Policy, plant: Plant, polygon: int = MODE_POLYGON) -> np.ndarray:
+    """Directions that follow each leaf mode's eigenvectors (see the module), each scaled
+    to largest entry 1; (0, n) when no mode gives any."""
+    from ..lyapunov import modes
+
+    n = plant.n
+    rows: list[np.ndarray] = []
+    angles = np.linspace(0, 2 * math.pi, polygon, endpoint=False)
+    for m in modes(policy, plant):
+        try:  # left eigenvectors u: uᴴ M = λ uᴴ, so z = uᴴ x moves as z⁺ = λ z
+            w, left = scipy.linalg.eig(m.M, left=True, right=False)
+        except (np.linalg.LinAlgError, ValueError):
+            continue
+        for k, lam in enumerate(w):
+            u = left[:, k]
+            if lam.imag > 0:  # one of each conjugate pair: a polygon in its plane
+                rows += [math.cos(a) * u.real + math.sin(a) * u.imag for a in angles]
+            elif lam.imag == 0:
+                rows += [u.real, -u.real]
+    out = [r / np.abs(r).max() for r in rows if np.isfinite(r).all() and np.abs(r).max() > 0]
+    return np.array(out).reshape(len(out), n)
+
+
+def lyapunov_directions(policy: Policy, plant: Plant) -> np.ndarray:
+    """Directions of a polygon around a Lyapunov level set of the leaf mode that holds its
+    own equilibrium (empty when there is none, or it is not stable)."""
+    from ..lyapunov import equilibrium_mode
+
+    found = equilibrium_mode(policy, plant)
+    if found is None:
+        return np.zeros((0, plant.n))
+    M, _ = found
+    try:
+        P = scipy.linalg.solve_discrete_lyapunov(M.T, np.eye(plant.n))
+        L = np.linalg.cholesky((P + P.T) / 2)
+    except (np.linalg.LinAlgError, ValueError):
+        return np.zeros((0, plant.n))
+    n = plant.n
+    if n == 2:
+        angles = np.linspace(0, 2 * math.pi, _LYAPUNOV_DIRECTIONS, endpoint=False)
+        unit = np.column_stack([np.cos(angles), np.sin(angles)])
+    else:
+        unit = directions(n)
+        unit = unit / np.linalg.norm(unit, axis=1, keepdims=True)
+    rows = unit @ L.T  # u·ζ with ζ = Lᵀ x: the level set is the unit ball in ζ
+    return rows / np.abs(rows).max(axis=1, keepdims=True)
+
+
+def reach_template(policy: Policy, plant: Plant) -> np.ndarray:
+    """The directions reachable sets are merged in: box, octagon, the modes'."""
+    return np.vstack([directions(plant.n), mode_directions(policy, plant)])
+
+
+def invariant_template(policy: Policy, plant: Plant) -> np.ndarray:
+    """The directions invariants are searched in: box, octagon, a Lyapunov level set's."""
+    return np.vstack([directions(plant.n), lyapunov_directions(policy, plant)])
