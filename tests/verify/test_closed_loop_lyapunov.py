@@ -6,7 +6,8 @@ import numpy as np
 import scipy.linalg
 
 from icct.ir import Input, LinearLeaf, LinearOutput, Output, Policy, Split, Term, load
-from verify.lyapunov import common_lyapunov, leaf_analysis, modes, piecewise_lyapunov
+from verify.lyapunov import common_lyapunov, leaf_analysis, piecewise_lyapunov
+from verify.modes import modes
 from verify.plants import Plant, load_plant
 
 

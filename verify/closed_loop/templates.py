@@ -5,7 +5,7 @@ A template polyhedron {x : D x ≤ h} is as tight as its directions D fit the se
 Box and octagon directions fit sets that stay aligned with the axes; a closed loop that
 rotates its states (an oscillating mode) turns a set away from them, and every merge into
 a fixed octagon then gives back a larger set, step after step. The directions here follow
-the loop's own leaf modes (``lyapunov.modes``, tanh_affine replaced by its slope at 0):
+the loop's own leaf modes (``verify.modes``, tanh_affine replaced by its slope at 0):
 for each complex eigenvalue pair of a mode, a polygon of directions in that pair's real
 invariant plane (its real Jordan coordinates, in which the mode is a scaled rotation, so
 rotating a set keeps its polygon hull nearly as tight); for each real eigenvalue, its left
@@ -45,7 +45,7 @@ def directions(n: int) -> np.ndarray:
 def mode_directions(policy: Policy, plant: Plant, polygon: int = MODE_POLYGON) -> np.ndarray:
     """Directions that follow each leaf mode's eigenvectors (see the module), each scaled
     to largest entry 1; (0, n) when no mode gives any."""
-    from ..lyapunov import modes
+    from ..modes import modes
 
     n = plant.n
     rows: list[np.ndarray] = []
@@ -68,7 +68,7 @@ def mode_directions(policy: Policy, plant: Plant, polygon: int = MODE_POLYGON) -
 def lyapunov_directions(policy: Policy, plant: Plant) -> np.ndarray:
     """Directions of a polygon around a Lyapunov level set of the leaf mode that holds its
     own equilibrium (empty when there is none, or it is not stable)."""
-    from ..lyapunov import equilibrium_mode
+    from ..modes import equilibrium_mode
 
     found = equilibrium_mode(policy, plant)
     if found is None:
