@@ -14,7 +14,13 @@ from scipy.spatial import HalfspaceIntersection
 
 from icct.ir import Input, LinearLeaf, LinearOutput, Output, Policy, Split
 from verify.closed_loop.pieces import Piece, prune_rows
-from verify.closed_loop.templates import directions, mode_directions, reach_template
+from verify.closed_loop.templates import (
+    MODE_LEAVES,
+    ReachTemplate,
+    directions,
+    mode_directions,
+    reach_template,
+)
 from verify.plants import Plant
 
 SETTINGS = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -60,8 +66,11 @@ def test_a_rotating_modes_polygon_maps_onto_itself(
         return  # a real (±1) rotation: no complex pair
     R = np.array([[math.cos(angle), -math.sin(angle)], [math.sin(angle), math.cos(angle)]])
     M = radius * S @ R @ np.linalg.inv(S)
-    rows = mode_directions(*one_mode(M), polygon=polygon)
-    assert len(rows) == 2 * polygon  # one polygon per leaf, both leaves the same mode
+    per_leaf = mode_directions(*one_mode(M), polygon=polygon)
+    assert sorted(per_leaf) == [1, 2]  # both leaves, the same mode
+    rows = per_leaf[1]
+    assert len(rows) == polygon
+    np.testing.assert_array_equal(per_leaf[2], rows)
     for d in rows:
         assert contains_direction(rows, d @ M)
 
@@ -76,21 +85,38 @@ def test_a_real_modes_directions_are_its_left_eigenvectors(
 ) -> None:
     S = np.array(entries).reshape(3, 3) + 5 * np.eye(3)
     M = S @ np.diag(eigenvalues) @ np.linalg.inv(S)
-    rows = mode_directions(*one_mode(M))
-    assert len(rows) == 2 * 2 * 3  # ± each eigenvector, two leaves
+    rows = mode_directions(*one_mode(M))[1]
+    assert len(rows) == 2 * 3  # ± each eigenvector
     for d in rows:
         dM = d @ M
         assert np.linalg.norm(dM - (dM @ d) / (d @ d) * d) <= 1e-9 * np.linalg.norm(dM)
         assert contains_direction(rows, -d)
 
 
-def test_the_reach_template_starts_with_the_box() -> None:
-    """hull() reads the box from the first 2n rows: ±eᵢ, then the octagon, then the modes."""
+def test_the_reach_template_starts_with_the_box_and_takes_the_pieces_leaves() -> None:
+    """hull() reads the box from the first 2n rows: ±eᵢ, then the octagon, then the modes
+    of the leaves the pieces came through (none for pieces fresh from a merge)."""
     M = np.array([[0.9, 0.2], [-0.2, 0.9]])
-    H = reach_template(*one_mode(M))
-    np.testing.assert_array_equal(H[:4], directions(2)[:4])
-    np.testing.assert_array_equal(H[: len(directions(2))], directions(2))
-    assert len(H) > len(directions(2))
+    template = reach_template(*one_mode(M))
+    base = directions(2)
+    np.testing.assert_array_equal(template.rows([None, None]), base)
+    rows = template.rows([1, None, 1])
+    np.testing.assert_array_equal(rows[: len(base)], base)
+    np.testing.assert_array_equal(rows[len(base) :], template.modes[1])
+    both = template.rows([2, 1, 2])
+    np.testing.assert_array_equal(
+        both[len(base) :], np.vstack([template.modes[2], template.modes[1]])
+    )
+
+
+def test_a_merge_takes_the_modes_of_at_most_a_few_leaves() -> None:
+    template = ReachTemplate(
+        directions(2), {leaf: np.full((3, 2), float(leaf)) for leaf in range(20)}
+    )
+    rows = template.rows([*range(20), 5, 5, 7])
+    chosen = rows[len(directions(2)) :: 3, 0].tolist()
+    assert len(chosen) == MODE_LEAVES == 8
+    assert chosen == [5.0, 7.0, 0.0, 1.0, 2.0, 3.0, 4.0, 6.0]  # the most used first, then by id
 
 
 @st.composite

@@ -51,7 +51,7 @@ from .pieces import (
     supports,
     witness,
 )
-from .templates import reach_template
+from .templates import ReachTemplate, reach_template
 
 MAX_PIECES = 64
 MAX_ROWS = 128  # a piece with more rows (added by leaf cells since its hull) is re-based
@@ -89,11 +89,12 @@ class _Run:
     stats: list[StepStats] | None = None
 
 
-def hull(pieces: list[Piece], origin: int, H: np.ndarray) -> Piece:
+def hull(pieces: list[Piece], origin: int, template: ReachTemplate) -> Piece:
     """One template polyhedron {x : D x ≤ h} containing every piece, h by rigorous LPs. D is
-    H (its first 2n rows ±eᵢ) plus the facet normals of the largest pieces' base boxes
-    carried through their maps to the state space, so a piece that is an affine image of
-    a box is contained tightly."""
+    the template's rows for the pieces' leaves (its first 2n rows ±eᵢ) plus the facet
+    normals of the largest pieces' base boxes carried through their maps to the state
+    space, so a piece that is an affine image of a box is contained tightly."""
+    H = template.rows([p.leaf for p in pieces])
     n = H.shape[1]
     extra: list[np.ndarray] = []
     sized = sorted(pieces, key=lambda p: -float(np.prod(p.hi - p.lo)))
@@ -265,7 +266,7 @@ def polytopes(
 
 def _reach(
     loop: Loop,
-    H: np.ndarray,
+    H: ReachTemplate,
     bad: list[Case],
     safe: Formula,
     box: tuple[np.ndarray, np.ndarray],

@@ -17,6 +17,9 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections import Counter
+from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
@@ -26,6 +29,7 @@ from icct.ir import Policy
 from ..plants import Plant
 
 MODE_POLYGON = 8  # directions per complex eigenvalue pair of a leaf mode
+MODE_LEAVES = 8  # a merge takes the mode directions of at most this many leaves
 _LYAPUNOV_DIRECTIONS = 24  # in the plane of a 2-state plant
 
 
@@ -42,15 +46,18 @@ def directions(n: int) -> np.ndarray:
     return np.array(rows)
 
 
-def mode_directions(policy: Policy, plant: Plant, polygon: int = MODE_POLYGON) -> np.ndarray:
-    """Directions that follow each leaf mode's eigenvectors (see the module), each scaled
-    to largest entry 1; (0, n) when no mode gives any."""
+def mode_directions(
+    policy: Policy, plant: Plant, polygon: int = MODE_POLYGON
+) -> dict[int, np.ndarray]:
+    """Per leaf (node id), directions that follow its mode's eigenvectors (see the
+    module), each scaled to largest entry 1."""
     from ..modes import modes
 
     n = plant.n
-    rows: list[np.ndarray] = []
     angles = np.linspace(0, 2 * math.pi, polygon, endpoint=False)
+    out: dict[int, np.ndarray] = {}
     for m in modes(policy, plant):
+        rows: list[np.ndarray] = []
         try:  # left eigenvectors u: uᴴ M = λ uᴴ, so z = uᴴ x moves as z⁺ = λ z
             w, left = scipy.linalg.eig(m.M, left=True, right=False)
         except (np.linalg.LinAlgError, ValueError):
@@ -61,8 +68,29 @@ def mode_directions(policy: Policy, plant: Plant, polygon: int = MODE_POLYGON) -
                 rows += [math.cos(a) * u.real + math.sin(a) * u.imag for a in angles]
             elif lam.imag == 0:
                 rows += [u.real, -u.real]
-    out = [r / np.abs(r).max() for r in rows if np.isfinite(r).all() and np.abs(r).max() > 0]
-    return np.array(out).reshape(len(out), n)
+        good = [r / np.abs(r).max() for r in rows if np.isfinite(r).all() and np.abs(r).max() > 0]
+        out[m.leaf] = np.array(good).reshape(len(good), n)
+    return out
+
+
+@dataclass(frozen=True)
+class ReachTemplate:
+    """The directions reachable sets are merged in: box and octagon (``base``, ±eᵢ first),
+    and the mode directions of the leaves the merged pieces came through."""
+
+    base: np.ndarray
+    modes: dict[int, np.ndarray]
+
+    def rows(self, leaves: Sequence[int | None]) -> np.ndarray:
+        """``base`` and the directions of the ``MODE_LEAVES`` leaves most pieces came
+        through (ties: the lower leaf id), so a large tree's template stays small."""
+        count = Counter(leaf for leaf in leaves if leaf is not None and leaf in self.modes)
+        chosen = sorted(count, key=lambda leaf: (-count[leaf], leaf))[:MODE_LEAVES]
+        return np.vstack([self.base, *(self.modes[leaf] for leaf in chosen)])
+
+
+def reach_template(policy: Policy, plant: Plant) -> ReachTemplate:
+    return ReachTemplate(directions(plant.n), mode_directions(policy, plant))
 
 
 def lyapunov_directions(policy: Policy, plant: Plant) -> np.ndarray:
@@ -88,11 +116,6 @@ def lyapunov_directions(policy: Policy, plant: Plant) -> np.ndarray:
         unit = unit / np.linalg.norm(unit, axis=1, keepdims=True)
     rows = unit @ L.T  # u·ζ with ζ = Lᵀ x: the level set is the unit ball in ζ
     return rows / np.abs(rows).max(axis=1, keepdims=True)
-
-
-def reach_template(policy: Policy, plant: Plant) -> np.ndarray:
-    """The directions reachable sets are merged in: box, octagon, the modes'."""
-    return np.vstack([directions(plant.n), mode_directions(policy, plant)])
 
 
 def invariant_template(policy: Policy, plant: Plant) -> np.ndarray:
