@@ -275,8 +275,11 @@ class Policy:
             return value
 
     def leaf_ids(self) -> tuple[int, ...]:
-        """Node ids of all leaves, in node order."""
-        return tuple(i for i, n in enumerate(self.nodes) if not isinstance(n, Split))
+        """Node ids of all leaves, in node order (computed once per policy)."""
+        return self.memo(
+            "ir.leaf_ids",
+            lambda: tuple(i for i, n in enumerate(self.nodes) if type(n) is not Split),
+        )
 
     # Jupyter display. The IR is the bottom layer: ``icct.ir`` never imports ``export`` when
     # it is loaded (that would make every import of the IR pay for Graphviz and the
