@@ -109,7 +109,8 @@ def summary_markdown(trials: Sequence[Trial], table: list[dict[str, Any]]) -> st
         "(2 per split, 1 per constant output, 1 + 2 per linear term); Table 7.1 counts "
         "3 per decision node (it adds the steepness), so its numbers are (leaves - 1) "
         "higher for the same tree. Table 7.1 (dissertation, chapter 7.7): mean ± "
-        "standard error over 5 seeds, with its own leaves and budget.",
+        "standard error over 5 seeds, with its own leaves and budget; a distilled tree "
+        "stands beside the SAC-trained row of its shape (the table has no distilled ICCT).",
         "",
         "| environment | configuration | trials ok | return: median [IQR] (min-max) "
         "| active parameters | seconds | Table 7.1 |",
@@ -127,7 +128,8 @@ def summary_markdown(trials: Sequence[Trial], table: list[dict[str, Any]]) -> st
             ""
             if paper is None
             else (
-                f"{paper.method}: {paper.mean:.1f} ± {paper.stderr:.1f} ("
+                ("SAC-trained " if g.trial.kind == "distill" else "")
+                + f"{paper.method}: {paper.mean:.1f} ± {paper.stderr:.1f} ("
                 + (f"{paper.leaves} leaves, " if paper.leaves else "")
                 + f"{paper.params} params)"
             )

@@ -57,11 +57,12 @@ TABLE_7_1: dict[str, dict[Any, Row]] = {
 
 
 def table_row(kind: str, settings: dict[str, Any]) -> Row | None:
-    """Table 7.1's row for a sweep trial's configuration (SAC trees and MLP actors), or
-    None where the table has none (PPO, distillation, PNT, other environments or
+    """Table 7.1's row for a sweep trial's configuration (SAC trees and MLP actors; a
+    distilled tree gets the row of the SAC-trained tree with its features: the table has
+    no distilled ICCT), or None where the table has none (PPO, PNT, other environments or
     feature counts)."""
     rows = TABLE_7_1.get(settings.get("env_id", ""))
-    if rows is None or kind != "train" or settings.get("algo", "sac") != "sac":
+    if rows is None or kind not in ("train", "distill") or settings.get("algo", "sac") != "sac":
         return None
     if settings.get("actor") == "mlp":
         return rows["mlp"]

@@ -85,6 +85,38 @@ def test_the_bench_config_is_table_7_1s_rows_and_checks() -> None:
     assert len({t.settings["seed"] for t in trials}) >= 10
 
 
+def test_the_small_bench_config_checks_and_every_tree_has_its_row() -> None:
+    """bench/sweeps/table71_small.toml: every trial is valid, each tree (SAC-trained or
+    distilled) is beside the Table 7.1 row with its leaves, on fresh seeds 300-309."""
+    from icct.sweep import check_trials
+
+    trials = parse_sweep(REPO / "bench" / "sweeps" / "table71_small.toml")
+    check_trials(trials)
+    for t in trials:
+        row = table_row(t.kind, t.settings)
+        assert row is not None, t.label
+        assert row.leaves == t.settings.get("leaves")
+    assert {t.settings["seed"] for t in trials} == set(range(300, 310))
+    assert {t.kind for t in trials} == {"train", "distill"}
+
+
+def test_a_distilled_tree_is_beside_the_sac_trained_row(tmp_path: Path) -> None:
+    trials = parse_doc(
+        {
+            "kind": "distill",
+            "env": "icct/LunarLanderContinuous-v3",
+            "expert": "bench.experts:lunar_lander",
+            "leaves": [8],
+            "features": [2],
+            "seeds": [0],
+        }
+    )
+    record = {**base_record(trials[0], tmp_path), "status": "ok", "return_ir": 250.0}
+    record.update(return_torch=250.0, active_parameters=100, seconds=5.0, steps=10)
+    text = summary_markdown(trials, [record])
+    assert "| SAC-trained ICCT-2-feature: 258.4 ± 7.0 (8 leaves, 101 params) |" in text
+
+
 def test_an_mlp_actor_counts_as_table_7_1s_mlp_max(tmp_path: Path) -> None:
     from dataclasses import asdict
 
