@@ -191,19 +191,22 @@ def test_double_integrator_example_is_safe_for_30_steps_and_forever() -> None:
     replays(policy, plant.bind(policy), tight, r.trajectory)
 
 
-def test_cartpole_example_is_safe_for_100_steps() -> None:
-    """The tanh_affine example whose set chatters across the tree's thresholds: proved for
-    100 steps (merges in the modes' directions), with dense simulation in agreement; a
-    bound the loop crosses is unsafe with a trajectory that replays."""
-    policy, plant = (
-        load("examples/inverted_pendulum.json"),
-        load_plant("examples/cartpole_plant.toml"),
-    )
+def cartpole() -> tuple[Policy, Plant, tuple[np.ndarray, np.ndarray]]:
+    """The shipped cart-pole example and the README's initial box."""
+    plant = load_plant("examples/cartpole_plant.toml")
     init = parse_init(
         plant,
         "cart_position=-0.05:0.05,pole_angle=-0.02:0.02,"
         "cart_velocity=-0.05:0.05,pole_angular_velocity=-0.05:0.05",
     )
+    return load("examples/inverted_pendulum.json"), plant, init
+
+
+def test_cartpole_example_is_safe_for_100_steps() -> None:
+    """The tanh_affine example whose set chatters across the tree's thresholds: proved for
+    100 steps (merges in the modes' directions), with dense simulation in agreement; a
+    bound the loop crosses is unsafe with a trajectory that replays."""
+    policy, plant, init = cartpole()
     safe = parse_safe(plant, "-0.2 <= pole_angle <= 0.2")
     r = check_closed_loop(policy, plant, init, safe, 100, timeout=120)
     assert r.status == "safe", r.reason
@@ -327,15 +330,7 @@ def test_a_loop_that_leaves_the_domain_is_unsafe_with_the_step() -> None:
 
 
 def test_the_timeout_bounds_the_whole_call() -> None:
-    policy, plant = (
-        load("examples/inverted_pendulum.json"),
-        load_plant("examples/cartpole_plant.toml"),
-    )
-    init = parse_init(
-        plant,
-        "cart_position=-0.05:0.05,pole_angle=-0.02:0.02,"
-        "cart_velocity=-0.05:0.05,pole_angular_velocity=-0.05:0.05",
-    )
+    policy, plant, init = cartpole()
     d = Deadline(1.0)
     r = check_closed_loop(policy, plant, init, "-0.2 <= pole_angle <= 0.2", 100, timeout=1.0)
     assert d.elapsed() < 4.0
