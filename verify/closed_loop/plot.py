@@ -70,7 +70,7 @@ def draw(
         if chosen[-1] != len(sets) - 1:
             chosen.append(len(sets) - 1)
         cmap = plt.get_cmap("viridis")
-        for k in chosen:
+        for k in reversed(chosen):  # the last steps first: earlier sets stay on top
             for verts in polygon(sets[k], i, j, n):
                 ax.add_patch(
                     Polygon(
