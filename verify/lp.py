@@ -186,7 +186,7 @@ def maximize_directions(items: Sequence[tuple[Polytope, np.ndarray]]) -> list[np
     vertexable = [
         i
         for i, ((G, *_), C) in enumerate(items)
-        if G.shape[1] <= _VERTEX_DIM and len(C) >= _VERTEX_MIN
+        if G.shape[1] <= VERTEX_DIM and len(C) >= _VERTEX_MIN
     ]
     found = vertices([items[i][0] for i in vertexable])
     for i, V in zip(vertexable, found, strict=True):
@@ -202,7 +202,7 @@ def maximize_directions(items: Sequence[tuple[Polytope, np.ndarray]]) -> list[np
     return [o for o in out if o is not None]
 
 
-_VERTEX_DIM = 6  # vertex enumeration for polytopes of at most this many variables...
+VERTEX_DIM = 6  # vertex enumeration for polytopes of at most this many variables...
 _VERTEX_MIN = 8  # ... asked for at least this many directions
 
 

@@ -21,6 +21,7 @@ from verify.closed_loop.templates import (
     mode_directions,
     reach_template,
 )
+from verify.lp import VERTEX_DIM
 from verify.plants import Plant
 
 SETTINGS = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -185,3 +186,20 @@ def test_pieces_with_few_rows_are_left_alone() -> None:
     )
     assert prune_rows([piece], 2)[0] is piece
     assert len(prune_rows([piece], 1)[0].G) == 1
+
+
+def test_plants_beyond_the_vertex_dimension_keep_the_lp_path() -> None:
+    """Above lp.VERTEX_DIM states Qhull's cost explodes and every support is an LP: no row
+    pruning, no mode directions (a 10-state loop took minutes with them, 29 s without)."""
+    n = VERTEX_DIM + 1
+    rng = np.random.default_rng(0)
+    G = rng.normal(size=(40, n))
+    piece = Piece(
+        G, np.full(40, 5.0), -np.ones(n), np.ones(n), np.eye(n), np.zeros(n), np.zeros(n), 0
+    )
+    assert prune_rows([piece], 0)[0] is piece
+    M = 0.9 * np.eye(n)
+    M[0, 1], M[1, 0] = 0.3, -0.3
+    template = reach_template(*one_mode(M))
+    assert template.modes == {}
+    assert len(reach_template(*one_mode(M[:2, :2])).modes) == 2

@@ -41,7 +41,7 @@ import numpy as np
 
 from icct.ir import Policy, Split, Transform
 
-from ..lp import LP, maximize, maximize_directions, slack_lp, vertices
+from ..lp import LP, VERTEX_DIM, maximize, maximize_directions, slack_lp, vertices
 from ..plants import Plant
 from ..regions import regions
 from ..rounding import deployed, rounding_bounds
@@ -210,8 +210,12 @@ def prune_rows(pieces: Sequence[Piece], above: int) -> list[Piece]:
     vertices (``lp.vertices``; redundant ones, left by leaf cells and clip and tanh parts
     that later steps no longer touch). Dropping a row can only enlarge a piece, so a
     wrong vertex list costs precision, never soundness; a piece whose vertices are not
-    found keeps every row."""
-    todo = [i for i, p in enumerate(pieces) if p.G.shape[0] > above]
+    found keeps every row, and so does every piece of more than ``lp.VERTEX_DIM`` states."""
+    todo = [
+        i
+        for i, p in enumerate(pieces)
+        if p.G.shape[0] > above and p.G.shape[1] <= VERTEX_DIM  # Qhull's cost explodes above
+    ]
     out = list(pieces)
     found = vertices([(pieces[i].G, pieces[i].g, pieces[i].lo, pieces[i].hi) for i in todo])
     for i, V in zip(todo, found, strict=True):

@@ -12,7 +12,10 @@ the same way. Rows tight at none of a piece's vertices are dropped first (``prun
 the set stays the same, the LPs get small, and fewer pieces reach the re-basing limit).
 (Merging all pieces into one hull proved more precise on the examples than one hull per
 leaf: fewer merges; the modes' directions took the cart-pole example from 67 proved steps
-to 88 without splitting the initial box, and the pruning to all 100.)
+to 88 without splitting the initial box, and the pruning to all 100.) Pruning, the modes'
+directions and 64 pieces need vertex enumeration to be cheap, so they apply to plants of
+at most ``lp.VERTEX_DIM`` states; larger plants merge above 16 pieces in box and octagon
+directions, every support an LP.
 
 A check that fails yields a candidate: when the piece's base coordinates are still the
 initial state, the LP's point is a concrete initial state and is simulated in float64 with
@@ -35,6 +38,7 @@ import numpy as np
 from icct.ir import Policy
 
 from ..expressions import Formula, nnf
+from ..lp import VERTEX_DIM
 from ..lp_properties import Case, cases
 from ..plants import Plant
 from .common import ClosedLoopResult, Deadline, falsify, replay, state_policy
@@ -53,7 +57,8 @@ from .pieces import (
 )
 from .templates import ReachTemplate, reach_template
 
-MAX_PIECES = 64
+MAX_PIECES = 64  # merge above this many pieces, for plants of at most lp.VERTEX_DIM states
+MAX_PIECES_LP = 16  # ... and above this many for larger plants, whose supports are all LPs
 MAX_ROWS = 128  # a piece with more rows (added by leaf cells since its hull) is re-based
 PRUNE_ROWS = 24  # a piece with more rows loses those tight at none of its vertices
 MAX_DEPTH = 12  # halvings of the initial box
@@ -163,13 +168,17 @@ def polytopes(
     horizon: int,
     *,
     deadline: Deadline,
-    max_pieces: int = MAX_PIECES,
+    max_pieces: int | None = None,
     progress: Progress | None = None,
     keep_sets: bool = False,
 ) -> ClosedLoopResult:
-    """Safety of ``safe`` for ``horizon`` steps from the box ``init`` (see the module)."""
+    """Safety of ``safe`` for ``horizon`` steps from the box ``init`` (see the module);
+    ``max_pieces`` None: ``MAX_PIECES`` up to ``lp.VERTEX_DIM`` states, ``MAX_PIECES_LP``
+    beyond."""
     start = time.perf_counter()
     plant = plant.bind(policy)
+    if max_pieces is None:
+        max_pieces = MAX_PIECES if plant.n <= VERTEX_DIM else MAX_PIECES_LP
     loop = Loop(policy, plant)
     H = reach_template(policy, plant)
     bad = unsafe_rows(plant, safe)

@@ -26,6 +26,7 @@ import scipy.linalg
 
 from icct.ir import Policy
 
+from ..lp import VERTEX_DIM
 from ..plants import Plant
 
 MODE_POLYGON = 8  # directions per complex eigenvalue pair of a leaf mode
@@ -90,7 +91,11 @@ class ReachTemplate:
 
 
 def reach_template(policy: Policy, plant: Plant) -> ReachTemplate:
-    return ReachTemplate(directions(plant.n), mode_directions(policy, plant))
+    """Box, octagon and, for plants of at most ``lp.VERTEX_DIM`` states (whose supports come
+    from vertices, cheap in many directions), the modes' directions; a larger plant's
+    supports are LPs, one per direction and piece, so its template stays box and octagon."""
+    small = plant.n <= VERTEX_DIM
+    return ReachTemplate(directions(plant.n), mode_directions(policy, plant) if small else {})
 
 
 def lyapunov_directions(policy: Policy, plant: Plant) -> np.ndarray:
