@@ -180,7 +180,7 @@ def polytopes(
     if max_pieces is None:
         max_pieces = MAX_PIECES if plant.n <= VERTEX_DIM else MAX_PIECES_LP
     loop = Loop(policy, plant)
-    H = reach_template(policy, plant)
+    template = reach_template(policy, plant)
     bad = unsafe_rows(plant, safe)
     lo0, hi0 = (np.asarray(a, float) for a in init)
     queue: list[tuple[np.ndarray, np.ndarray, int, int]] = [(lo0, hi0, 0, 0)]
@@ -192,7 +192,7 @@ def polytopes(
         lo, hi, depth, inherited = queue.pop()
         run = _reach(
             loop,
-            H,
+            template,
             bad,
             safe,
             (lo, hi),
@@ -275,7 +275,7 @@ def polytopes(
 
 def _reach(
     loop: Loop,
-    H: ReachTemplate,
+    template: ReachTemplate,
     bad: list[Case],
     safe: Formula,
     box: tuple[np.ndarray, np.ndarray],
@@ -336,10 +336,11 @@ def _reach(
         if violated is not None:
             return candidate(pieces[violated[0]], violated[1], k + 1, "safe set")
         if len(pieces) > max_pieces:
-            pieces = [hull(pieces, k + 1, H)]
+            pieces = [hull(pieces, k + 1, template)]
         pieces = prune_rows(pieces, PRUNE_ROWS)
         pieces = [
-            hull([p], k + 1, H) if p.G.shape[0] > MAX_ROWS and p.origin <= k else p for p in pieces
+            hull([p], k + 1, template) if p.G.shape[0] > MAX_ROWS and p.origin <= k else p
+            for p in pieces
         ]
         if sets is not None:
             sets.append(pieces)
