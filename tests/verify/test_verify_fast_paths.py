@@ -189,6 +189,92 @@ def test_output_ranges_equal_the_exact_path(
         assert_same_ranges(output_range(policy, box), ranges)
 
 
+EDGE_POINTS = [-2.0, -1.0, -0.0, 0.0, 0.5, 1.0, 2.0, 1e-300, -1e-300, 5e-324, -5e-324]
+EDGE_COEFS = [0.0, -0.0, 1.0, -1.0, 2.5, -3.0, 1e308, -1e308, 1e-320, 5e-324, -5e-324]
+EDGE_BIASES = [0.0, -0.0, 1.0, -1.0, 0.5, 1e308, -1e308]
+
+
+@st.composite
+def edge_policies(draw: st.DrawFn) -> Policy:
+    """Small trees whose numbers are the awkward ones: signed zeros and subnormals as
+    thresholds, domain ends and coefficients, zero coefficients, biases near DBL_MAX."""
+    from icct.ir import ConstantLeaf, Input, LinearLeaf, LinearOutput, Output, Term, Transform
+
+    n, m = draw(st.integers(1, 3)), draw(st.integers(1, 2))
+    inputs = []
+    for i in range(n):
+        lo = draw(st.sampled_from([None, -2.0, -1.0, -0.0, 0.0]))
+        hi = draw(st.sampled_from([None, -0.0, 0.0, 1.0, 2.0]))
+        if lo is not None and hi is not None and lo > hi:
+            lo, hi = hi, lo
+        inputs.append(Input(f"x{i}", low=lo, high=hi))
+    outputs = []
+    for j in range(m):
+        kind = draw(st.sampled_from(["identity", "clip", "tanh_affine"]))
+        low = draw(st.sampled_from([-1.0, -0.0, 0.0, 0.5]))
+        width = draw(st.sampled_from([0.0, 1.0, 2.0] if kind == "clip" else [1.0, 2.0]))
+        transform = Transform() if kind == "identity" else Transform(kind, low, low + width)
+        outputs.append(Output(f"y{j}", transform=transform))
+    nodes: list[object] = []
+
+    def grow(depth: int) -> int:
+        me = len(nodes)
+        nodes.append(None)
+        if depth == 0 or draw(st.integers(0, 9)) == 0:
+            if draw(st.booleans()):
+                nodes[me] = ConstantLeaf(
+                    tuple(draw(st.sampled_from(EDGE_BIASES)) for _ in range(m))
+                )
+            else:
+                outs = []
+                for _ in range(m):
+                    features = draw(st.lists(st.integers(0, n - 1), max_size=n, unique=True))
+                    terms = tuple(Term(f, draw(st.sampled_from(EDGE_COEFS))) for f in features)
+                    outs.append(LinearOutput(draw(st.sampled_from(EDGE_BIASES)), terms))
+                nodes[me] = LinearLeaf(tuple(outs))
+            return me
+        feature = draw(st.integers(0, n - 1))
+        op = draw(st.sampled_from(["<", "<="]))
+        threshold = draw(st.sampled_from(EDGE_POINTS))
+        true, false = grow(depth - 1), grow(depth - 1)
+        nodes[me] = Split(feature, op, threshold, true, false)
+        return me
+
+    grow(draw(st.integers(1, 5)))
+    return Policy("edges", tuple(inputs), tuple(outputs), tuple(nodes))  # type: ignore[arg-type]
+
+
+@settings(
+    max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(data=st.data())
+def test_small_trees_in_python_floats_equal_the_array_path_on_awkward_numbers(
+    data: st.DataObject, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The Python-float path against the array path, bit for bit, where the two could part:
+    -0.0 against 0.0 at every end and threshold, zero and subnormal coefficients, open ends
+    from strict splits, boxes ending on thresholds."""
+    policy = data.draw(edge_policies())
+    ends = st.sampled_from([None, *EDGE_POINTS])
+    boxes: list[Box | dict | None] = []
+    for _ in range(data.draw(st.integers(1, 3))):
+        box = {}
+        for inp in policy.inputs:
+            a, b = data.draw(ends), data.draw(ends)
+            if a is not None and b is not None and a > b:
+                a, b = b, a
+            box[inp.name] = (a, b)
+        boxes.append(box if data.draw(st.booleans()) else data.draw(open_boxes(policy)))
+    boxes = [b for b in boxes if meets_domain(policy, b)]
+    if not boxes:
+        return
+    small = output_ranges(policy, boxes)
+    monkeypatch.setattr(verify.ranges, "_SMALL_LEAVES", 0)
+    array = output_ranges(policy, boxes)
+    for got, want in zip(small, array, strict=True):
+        assert_same_ranges(got, want)
+
+
 @pytest.mark.parametrize("low", [-1.0, -0.0, 0.0, 0.5])
 @pytest.mark.parametrize("high", [-0.5, -0.0, 0.0, 1.0])
 def test_nearest_zero_is_numpys_clip_with_signed_zeros(low: float, high: float) -> None:
