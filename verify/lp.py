@@ -204,6 +204,7 @@ def maximize_directions(items: Sequence[tuple[Polytope, np.ndarray]]) -> list[np
 
 VERTEX_DIM = 6  # vertex enumeration for polytopes of at most this many variables...
 _VERTEX_MIN = 8  # ... asked for at least this many directions
+TIGHT = 1e-7  # relative slack within which a constraint counts as tight at a vertex
 
 
 def vertices(polytopes: Sequence[Polytope]) -> list[np.ndarray | None]:
@@ -244,7 +245,7 @@ def _vertex_multipliers(
     b = np.concatenate([h, hi, -lo])
     scale = 1.0 + np.abs(b)
     best = np.argmax(V @ C.T, axis=0)  # each direction's optimal vertex
-    tight = (b[:, None] - A @ V.T) <= 1e-7 * scale[:, None]  # (rows, vertices)
+    tight = (b[:, None] - A @ V.T) <= TIGHT * scale[:, None]  # (rows, vertices)
     count = tight.sum(axis=0)
     ys = np.zeros((len(C), len(b)))
     simple = np.flatnonzero(count[best] == n)
@@ -257,7 +258,7 @@ def _vertex_multipliers(
             except np.linalg.LinAlgError:  # a singular one: each alone below
                 Y = np.full((len(simple), n), -1.0)
         ok = np.isfinite(Y).all(axis=1) & (Y >= 0).all(axis=1)
-        ys[simple[ok]] = _scatter(ys[simple[ok]], rows[ok], Y[ok])
+        ys[simple[ok][:, None], rows[ok]] = Y[ok]
         rest = np.setdiff1d(np.arange(len(C)), simple[ok])
     else:
         rest = np.arange(len(C))
@@ -276,13 +277,6 @@ def _vertex_multipliers(
         ys[np.ix_(dirs, rows_v)] = np.maximum(Y.T, 0.0)
     m = G.shape[0]
     return list(ys[:, :m])  # the box's multipliers are implicit in upper_bound's box term
-
-
-def _scatter(base: np.ndarray, cols: np.ndarray, values: np.ndarray) -> np.ndarray:
-    """``base`` with ``values[k]`` written at columns ``cols[k]`` of row k."""
-    out = base.copy()
-    out[np.arange(len(out))[:, None], cols] = values
-    return out
 
 
 def _chebyshev(polytopes: Sequence[Polytope]) -> list[np.ndarray | None]:

@@ -54,6 +54,7 @@ from .regions import (
     region_box,
     regions,
 )
+from .rounding import deployed
 
 METHOD = "leaf boxes (exact)"
 _EXACT_ROWS = 64  # up to this many leaves, tanh_affine outputs are computed exactly for all
@@ -304,13 +305,12 @@ def _small_picks(policy: Policy, dom: Regions, fb: FloatBox) -> list[_Small] | N
                 elif c < 0:
                     down, up = down + c * b, up + c * a
                 else:  # the point nearest zero, as np.clip(0.0, a, b)
-                    z = 0.0 if a < 0.0 else a
-                    z = z if z < b else b
+                    z = _nearest_zero(a, b)
                     down, up = down + c * z, up + c * z
             low_u.append(down)
             high_u.append(up)
-        low_y = _deployed_all(out.transform, low_u)
-        high_y = _deployed_all(out.transform, high_u)
+        low_y = [deployed(out.transform, u) for u in low_u]
+        high_y = [deployed(out.transform, u) for u in high_u]
         at = range(len(rows))
         picks.append((j, False, rows[min(at, key=low_y.__getitem__)]))  # the first on ties
         picks.append((j, True, rows[max(at, key=high_y.__getitem__)]))
@@ -364,30 +364,28 @@ def _small_replay(policy: Policy, pending: list[list[_Small]]) -> list[tuple[Out
     got = [v[p.output] for p, v in zip(picks, values, strict=True)]
     if leaves != [p.leaf for p in picks] or any(math.isnan(v) for v in got):
         raise RuntimeError("a bound's witness failed its replay (please report)")
+    return _ranges(policy, pending, got, [tuple(p.witness) for p in picks])
+
+
+def _ranges(
+    policy: Policy,
+    pending: list[list[_Pick]] | list[list[_Small]],
+    values: list[float],
+    witnesses: list[tuple[float, ...]],
+) -> list[tuple[OutputRange, ...]]:
+    """Each box's ranges from its picks and their replayed values (in pick order)."""
     names = policy.output_names
-    out = []
+    out: list[tuple[OutputRange, ...]] = []
     k = 0
     for item in pending:
         ext: dict[tuple[int, bool], Extreme] = {}
         for p in item:
-            ext[p.output, p.upward] = Extreme(got[k], tuple(p.witness), p.leaf, p.open_end)
+            ext[p.output, p.upward] = Extreme(values[k], witnesses[k], p.leaf, p.open_end)
             k += 1
         out.append(
             tuple(OutputRange(name, ext[j, False], ext[j, True]) for j, name in enumerate(names))
         )
     return out
-
-
-def _deployed_all(transform: Transform, us: list[float]) -> list[float]:
-    """``rounding.deployed`` of each leaf value: the same float operations, in the same
-    order, with the transform's ends read once."""
-    if transform.kind == "identity":
-        return us
-    low, high = transform.ends()
-    if transform.kind == "clip":
-        return [low if u < low else (high if u > high else u) for u in us]
-    tanh, span = math.tanh, high - low
-    return [low + (0.5 * (tanh(u) + 1.0)) * span for u in us]
 
 
 def _constant_outputs(policy: Policy, dom: Regions) -> np.ndarray:
@@ -537,31 +535,17 @@ def _tanh_best(transform: Transform, u: np.ndarray, upward: bool) -> int:
 def _replay(policy: Policy, pending: list[list[_Pick]]) -> list[tuple[OutputRange, ...]]:
     """Replay every pick on the reference evaluator in one batch and build the ranges."""
     picks = [p for item in pending for p in item]
-    if picks:
-        W = np.array([p.witness for p in picks])
-        leaves = leaf_index(policy, W)
-        if not np.array_equal(leaves, [p.leaf for p in picks]):
-            raise RuntimeError("a bound's witness failed its replay (please report)")
-        # each witness reaches its leaf: its outputs there are what ``evaluate`` gives it
-        values = evaluate_in_leaves(policy, W, leaves)[
-            np.arange(len(picks)), [p.output for p in picks]
-        ]
-        if np.isnan(values).any():
-            raise RuntimeError("a bound's witness failed its replay (please report)")
-    names = policy.output_names
-    out: list[tuple[OutputRange, ...]] = []
-    k = 0
-    for item in pending:
-        ext: dict[tuple[int, bool], Extreme] = {}
-        for p in item:
-            ext[p.output, p.upward] = Extreme(
-                float(values[k]), tuple(p.witness.tolist()), p.leaf, p.open_end
-            )
-            k += 1
-        out.append(
-            tuple(OutputRange(name, ext[j, False], ext[j, True]) for j, name in enumerate(names))
-        )
-    return out
+    if not picks:
+        return _ranges(policy, pending, [], [])
+    W = np.array([p.witness for p in picks])
+    leaves = leaf_index(policy, W)
+    if not np.array_equal(leaves, [p.leaf for p in picks]):
+        raise RuntimeError("a bound's witness failed its replay (please report)")
+    # each witness reaches its leaf: its outputs there are what ``evaluate`` gives it
+    values = evaluate_in_leaves(policy, W, leaves)[np.arange(len(picks)), [p.output for p in picks]]
+    if np.isnan(values).any():
+        raise RuntimeError("a bound's witness failed its replay (please report)")
+    return _ranges(policy, pending, values.tolist(), [tuple(w) for w in W.tolist()])
 
 
 def nan_free(policy: Policy) -> tuple[bool, ...]:

@@ -41,7 +41,7 @@ import numpy as np
 
 from icct.ir import Policy, Split, Transform
 
-from ..lp import LP, VERTEX_DIM, maximize, maximize_directions, slack_lp, vertices
+from ..lp import LP, TIGHT, VERTEX_DIM, maximize, maximize_directions, slack_lp, vertices
 from ..plants import Plant
 from ..regions import regions
 from ..rounding import deployed, rounding_bounds
@@ -53,7 +53,6 @@ _ETA = 2.0**-1074
 _TANH_ERR = 1e-12  # assumed bound on |math.tanh - tanh| (as bmc), relative to the span
 TANH_WIDTH = 0.25  # a tanh_affine leaf value range wider than this is split...
 TANH_PARTS = 6  # ... into at most this many parts
-_TIGHT = 1e-7  # relative slack within which a row counts as tight at a vertex (prune_rows)
 
 
 @overload
@@ -223,7 +222,7 @@ def prune_rows(pieces: Sequence[Piece], above: int) -> list[Piece]:
             continue
         p = pieces[i]
         slack = p.g[:, None] - p.G @ V.T
-        keep = (slack <= _TIGHT * (1.0 + np.abs(p.g))[:, None]).any(axis=1)
+        keep = (slack <= TIGHT * (1.0 + np.abs(p.g))[:, None]).any(axis=1)
         out[i] = replace(p, G=p.G[keep], g=p.g[keep])
     return out
 
