@@ -19,8 +19,9 @@ Cases, all timed on the same pre-generated random inputs:
   from scikit-learn's on some rows: the check column says on how many). Generated Python
   per row against m2cgen's Python on sk4 and sk10.
 - ``big200k``: a random 200k-leaf IR tree compiled with the default options (auto), to
-  check that a tree that size compiles in well under 30 s; and the nested code of sk20 if
-  its size allows (its compile time shows why auto switches to tables).
+  check that a tree that size compiles in well under 30 s (auto writes tables beyond
+  ``export.c_codegen.AUTO_NODES`` nodes; sk20, at 34,757 nodes, is nested code, and its
+  row shows the compile time).
 
 C is compiled with ``gcc -O2 -std=c99`` (each generated file in its own translation unit,
 as a user links it) and timed by a harness loop that calls the entry point on every input
@@ -475,7 +476,7 @@ def main(argv: list[str] | None = None) -> int:
             modes = ["auto", "nested", "table"]
             for mode in modes:
                 if mode == "nested" and s.nodes > 20_000:
-                    continue  # minutes of gcc (see big200k)
+                    continue  # auto is nested there: the same code, gcc's seconds once
                 ns, check, sec = ours_c(work, policy, f"{case}_{mode}", X, calls, runs, mode=mode)
                 chosen = "nested" if s.nodes <= export.c_codegen.AUTO_NODES else "table"
                 label = f"ours C auto ({chosen})" if mode == "auto" else f"ours C {mode}"
@@ -516,7 +517,7 @@ def main(argv: list[str] | None = None) -> int:
         start = time.perf_counter()
         files = generate_c(big_tree, prefix="big")
         gen_s = time.perf_counter() - start
-        mode_chosen = "table" if "k_nodes" in files["big.c"] else "nested"
+        mode_chosen = "table" if "table mode" in files["big.c"].splitlines()[0] else "nested"
         compile_s = compile_c(work / "big", files)
         size = (work / "big" / "big.o").stat().st_size
         print(

@@ -20,14 +20,19 @@ tanh_affine constant (or span) beyond the float range is refused for the float v
 Nested mode writes the tree as if/else code that nests only the smaller side of each
 split and returns from each leaf (``plan.flat_preorder``): a chain of any depth stays
 flat. Table mode writes static tables (indices in the smallest unsigned type that holds
-them) and a loop. ``auto`` nests up to ``AUTO_NODES`` nodes, which gcc compiles in a few
-seconds, and uses tables beyond. One walk serves every entry point (eval, the batch, the
-leaf id, the probabilities). The domain check reads only the inputs the tree reads (the
-others cannot change the result), branch-free in one pass.
+them) and a loop. ``auto`` nests up to ``AUTO_NODES`` nodes, which gcc -O2 compiles in at
+most about 15 s, and uses tables beyond. The nested code is inlined into eval, its one
+caller (the batch calls eval); the leaf id and the probabilities walk the node table, data
+that compiles in a fraction of a second, so there is one copy of the code to compile. In
+trees of more than ``HINT_NODES`` nodes the smaller side of each split is marked unlikely
+(``__builtin_expect``): the larger side, which usually holds more of the inputs, stays on
+the straight path. The domain check reads only the inputs the tree reads (the others
+cannot change the result), branch-free in one pass.
 
 Contraction: GCC obeys the pragma even under ``-ffp-contract=fast`` (checked); clang's
 ``-ffp-contract=fast`` disregards every pragma by design, so do not use it (nor
-``-ffast-math``) for the double variant.
+``-ffast-math``) for the double variant. ``-ffinite-math-only`` (part of ``-ffast-math``)
+lets a compiler drop the finiteness part of the domain check.
 
 No allocation, no recursion, no mutable globals; only ``<math.h>`` and the freestanding
 ``<float.h>``, ``<stddef.h>`` and ``<stdint.h>``. The same policy and options always give
@@ -61,12 +66,13 @@ from .plan import (
     leaf_terms,
     nesting,
     node_note,
+    subtree_sizes,
 )
 
 DTYPES = ("double", "float")
 NESTED_LIMIT = 100  # C99 promises 127 nested blocks; keep a margin
-AUTO_NODES = 5_000  # auto: nested code up to this many nodes (gcc -O2: seconds), tables beyond
-INLINE_NODES = 512  # up to this many nodes the walk is inlined into every entry point
+AUTO_NODES = 40_000  # auto: nested code up to this many nodes (gcc -O2: 15 s), tables beyond
+HINT_NODES = 5_000  # beyond this many nodes, nested code marks the smaller side unlikely
 
 _NO_CONTRACT = """\
 #if defined(__clang__)
@@ -183,6 +189,7 @@ class _Writer:
         self.out_param = "int *action" if policy.is_discrete else f"{real.name} out[]"
         self.leaves = [i for i, node in enumerate(policy.nodes) if not isinstance(node, Split)]
         self.leaf_number = {k: r for r, k in enumerate(self.leaves)}
+        self.hint = mode == "nested" and len(policy.nodes) > HINT_NODES
 
     # ---------------------------------------------------------------- header
     def banner(self, filename: str) -> str:
@@ -330,48 +337,81 @@ class _Writer:
                 "#endif",
                 "",
             ]
-        if len(self.p.nodes) <= INLINE_NODES:
-            m = self.macro
+        m = self.macro
+        parts += [
+            "#if defined(__GNUC__)",
+            f"#define {m}_INLINE static inline __attribute__((always_inline))",
+            "#else",
+            f"#define {m}_INLINE static inline",
+            "#endif",
+            "",
+        ]
+        if self.mode == "nested":
             parts += [
+                "/* GCC's global common subexpression elimination takes most of the compile time",
+                "   of big trees (39 of 59 s at 34k nodes) and finds nothing to share in them. */",
+                "#if defined(__GNUC__) && !defined(__clang__)",
+                '#pragma GCC optimize ("no-gcse")',
+                "#endif",
+                "",
+            ]
+        if self.hint:
+            parts += [
+                "/* The smaller side of a split: the larger one, which usually holds more of the",
+                "   inputs, stays on the straight path. */",
                 "#if defined(__GNUC__)",
-                f"#define {m}_INLINE static inline __attribute__((always_inline))",
+                f"#define {m}_SMALLER(c) __builtin_expect(!!(c), 0)",
                 "#else",
-                f"#define {m}_INLINE static inline",
+                f"#define {m}_SMALLER(c) (c)",
                 "#endif",
                 "",
             ]
         parts.append(self.status_function())
-        if self.mode == "table":
-            parts.append(self.tables())
-            parts.append(self.table_walk())
-        else:
-            parts.append(self.leaf_tables())
-            parts.append(self.nested_walk())
+        parts.append(self.node_table())
+        if self.p.is_discrete:
+            parts.append(self.discrete_tables())
+        elif self.mode == "table":
+            parts.append(self.value_tables())
+        parts.append(self.route())
+        parts.append(self.table_walk() if self.mode == "table" else self.nested_walk())
         parts.append(self.entry_points())
         if self.p.is_discrete:
             parts.append(self.action_names())
         return "\n".join(parts)
 
     def status_function(self) -> str:
-        """The domain check over the inputs the tree reads: comparisons joined with ``&``
-        (no branches; NaN fails every comparison). An unbounded input needs only to be
-        finite: ``fabs(x) <= MAX``."""
+        """The domain check over the inputs the tree reads, without branches. A bounded
+        input is compared with its ends (NaN fails every comparison); an unbounded one
+        needs only to be finite: ``x - x`` is 0 for finite x and NaN for an infinity or a
+        NaN, so the differences add up to 0 exactly when all are finite (two sums, half
+        the chain of additions each)."""
         r = self.real
-        terms = []
+        tests, finite = [], []
         if self.domain_check:
-            fabs = "fabsf" if r.is_float else "fabs"
             for i in features_read(self.p):
                 inp = self.p.inputs[i]
-                lo, hi = r.bounds(inp.low, inp.high)
                 if inp.low is None and inp.high is None:
-                    terms.append(f"({fabs}(in[{i}]) <= {hi})")
+                    finite.append(i)
                 else:
-                    terms.append(f"(in[{i}] >= {lo}) & (in[{i}] <= {hi})")
-        lines = [*self.status_note(), f"static int {self.prefix}_status({self.in_type})", "{"]
-        if not terms:
+                    lo, hi = r.bounds(inp.low, inp.high)
+                    tests.append(f"(in[{i}] >= {lo}) & (in[{i}] <= {hi})")
+        lines = [
+            *self.status_note(),
+            f"{self.macro}_INLINE int {self.prefix}_status({self.in_type})",
+            "{",
+        ]
+        sums = [" + ".join(f"(in[{i}] - in[{i}])" for i in finite[k::2]) for k in (0, 1)]
+        for name, terms in zip("ab", sums, strict=True):
+            if terms:
+                lines.append(f"    const {r.name} {name} = {terms};")
+        if len(finite) > 1:
+            tests.append(f"(a + b == 0.0{r.suffix})")
+        elif finite:
+            tests.append(f"(a == 0.0{r.suffix})")
+        if not tests:
             lines += ["    (void)in;", "    return 0;"]
         else:
-            body = " &\n             ".join(terms)
+            body = " &\n             ".join(tests)
             lines.append(f"    return !({body});")
         return "\n".join([*lines, "}", ""])
 
@@ -412,22 +452,21 @@ class _Writer:
         return f"{lo} + (0.5{r.suffix} * ({r.tanh}({u}) + 1.0{r.suffix})) * {span}"
 
     def walk_signature(self) -> str:
-        # a small walk is inlined into each entry point (a call costs as much as a few
-        # levels of the tree); a big one is shared (one copy to compile)
-        inline = f"{self.macro}_INLINE " if len(self.p.nodes) <= INLINE_NODES else "static "
+        # the walk has one caller, eval, into which it is inlined: a call costs as much as
+        # a few levels of the tree
+        head = f"{self.macro}_INLINE"
         if self.p.is_discrete:
-            return f"{inline}size_t {self.prefix}_walk({self.in_type})"
-        return f"{inline}int {self.prefix}_walk({self.in_type}, {self.real.name} out[])"
+            return f"{head} size_t {self.prefix}_walk({self.in_type})"
+        return f"{head} void {self.prefix}_walk({self.in_type}, {self.real.name} out[])"
 
     def nested_walk(self) -> str:
         """The tree as nested if/else code: continuous leaves write their outputs and
-        return their node id; discrete leaves return their leaf number (the tables of
-        ``leaf_tables`` hold the rest)."""
+        return; discrete leaves return their leaf number (an index into the tables)."""
         p = self.p
         if p.is_discrete:
             what = "the leaf number of the leaf reached (an index into the tables above)"
         else:
-            what = "writes the deployed outputs of the leaf reached and returns its IR node id"
+            what = "writes the deployed outputs of the leaf reached"
         lines = [
             f"/* The tree, nesting only the smaller side of each split: {what}. */",
             self.walk_signature(),
@@ -435,6 +474,7 @@ class _Writer:
         ]
         if not any(isinstance(n, Split) for n in p.nodes):
             lines.append("    (void)in;")
+        size = subtree_sizes(p) if self.hint else []
         for event, i, level, side in flat_preorder(p):
             pad = "    " * (level + 1)
             node = p.nodes[i]
@@ -444,6 +484,9 @@ class _Writer:
                 cond = f"in[{node.feature}] {op} {lit}"
                 if not side:  # the false side: NaN goes there, as !(NaN op t) holds
                     cond = f"!({cond})"
+                inner, outer = (node.true, node.false) if side else (node.false, node.true)
+                if self.hint and size[inner] < size[outer]:
+                    cond = f"{self.macro}_SMALLER({cond})"
                 lines.append(f"{pad}if ({cond}) {{ /* {c_comment(node_note(p, i))} */")
             elif event == "end":
                 lines.append(f"{pad}}}")
@@ -454,15 +497,8 @@ class _Writer:
                     continue
                 lines += self.leaf_values(i, pad)
                 lines += [f"{pad}out[{j}] = y{j};" for j in range(len(p.outputs))]
-                lines.append(f"{pad}return {i};")
+                lines.append(f"{pad}return;")
         return "\n".join([*lines, "}", ""])
-
-    def leaf_tables(self) -> str:
-        """Per leaf number: its node id and, for a discrete policy, its action and class
-        probabilities (continuous nested code needs none of it)."""
-        if not self.p.is_discrete:
-            return ""
-        return self.discrete_tables()
 
     def discrete_tables(self) -> str:
         p, r = self.p, self.real
@@ -475,12 +511,8 @@ class _Writer:
         actions = [str(argmax(leaf.probs)) for leaf in cats]
         return "\n".join(
             [
-                "/* Per leaf number: the IR node id, the deployed action (argmax, lowest index on",
-                f"   ties) and the class probabilities ({k} per leaf). */",
-                _array(
-                    f"static const {_uint(len(p.nodes) - 1)} k_leaf_id[{len(self.leaves)}]",
-                    [str(i) for i in self.leaves],
-                ),
+                "/* Per leaf number: the deployed action (argmax, lowest index on ties) and the",
+                f"   class probabilities ({k} per leaf). */",
                 _array(f"static const {_uint(k - 1)} k_action[{len(actions)}]", actions),
                 _array(f"static const {r.name} k_proba[{len(probs)}]", probs),
                 "",
@@ -489,31 +521,34 @@ class _Writer:
 
     def entry_points(self) -> str:
         pre, p, t, m = self.prefix, self.p, self.real.name, self.macro
-        lines = []
+        leaf = [
+            f"int {pre}_leaf({self.in_type})",
+            "{",
+            f"    return (int)k_leaf_id[{pre}_route(in)];",
+            "}",
+            "",
+        ]
         if p.is_discrete:
-            lines += [
+            walk = f"{pre}_walk" if self.mode == "nested" else f"{pre}_route"
+            lines = [
                 f"int {pre}_eval({self.in_type}, int *action)",
                 "{",
                 f"    const int status = {pre}_status(in);  /* before any store: in may alias */",
-                f"    *action = (int)k_action[{pre}_walk(in)];",
+                f"    *action = (int)k_action[{walk}(in)];",
                 "    return status;",
                 "}",
                 "",
                 f"int {pre}_proba({self.in_type}, {t} proba[])",
                 "{",
                 f"    const int status = {pre}_status(in);",
-                f"    const {t} *p = k_proba + {m}_N_ACTIONS * {pre}_walk(in);",
+                f"    const {t} *p = k_proba + {m}_N_ACTIONS * {pre}_route(in);",
                 "    int k;",
                 f"    for (k = 0; k < {m}_N_ACTIONS; ++k)",
                 "        proba[k] = p[k];",
                 "    return status;",
                 "}",
                 "",
-                f"int {pre}_leaf({self.in_type})",
-                "{",
-                f"    return (int)k_leaf_id[{pre}_walk(in)];",
-                "}",
-                "",
+                *leaf,
                 f"size_t {pre}_eval_batch(size_t rows, {self.in_type}, int action[], "
                 "unsigned char status[])",
                 "{",
@@ -522,20 +557,15 @@ class _Writer:
                 f"        const int s = {pre}_eval(in + r * {m}_N_IN, action + r);",
             ]
         else:
-            lines += [
+            lines = [
                 f"int {pre}_eval({self.in_type}, {t} out[])",
                 "{",
                 f"    const int status = {pre}_status(in);  /* out may alias in */",
-                f"    (void){pre}_walk(in, out);",
+                f"    {pre}_walk(in, out);",
                 "    return status;",
                 "}",
                 "",
-                f"int {pre}_leaf({self.in_type})",
-                "{",
-                f"    {t} out[{m}_N_OUT];",
-                f"    return (int){pre}_walk(in, out);",
-                "}",
-                "",
+                *leaf,
                 f"size_t {pre}_eval_batch(size_t rows, {self.in_type}, {t} out[], "
                 "unsigned char status[])",
                 "{",
@@ -554,26 +584,32 @@ class _Writer:
         ]
         return "\n".join(lines)
 
-    # ---------------------------------------------------------------- table mode
-    def tables(self) -> str:
+    # ---------------------------------------------------------------- tables
+    def node_table(self) -> str:
+        """The tree as data, for the route (table mode's walk, and in nested mode the
+        entry points other than eval: one copy of the nested code, eval's, to compile):
+        one row per node, and each leaf number's IR node id."""
         p, r = self.p, self.real
         n = len(p.nodes)
         n_in = len(p.inputs)
         child_t = _uint(max(n - 1, len(self.leaves) - 1))
         feature_t = _uint(n_in)
-        rows = []
-        for i, node in enumerate(p.nodes):
-            if isinstance(node, Split):
-                _, lit = r.split(node, table=True)
-                rows.append(
-                    f"    {{{lit}, {node.feature}, {{{node.false}, {node.true}}}}}, "
-                    f"/* {c_comment(node_note(p, i))} */"
-                )
-            else:
-                k = self.leaf_number[i]
-                rows.append(f"    {{0, {n_in}, {{{k}, {k}}}}}, /* {c_comment(node_note(p, i))} */")
-        lines = (
-            [
+        lines = []
+        if any(isinstance(node, Split) for node in p.nodes):  # one leaf: no walk
+            rows = []
+            for i, node in enumerate(p.nodes):
+                if isinstance(node, Split):
+                    _, lit = r.split(node, table=True)
+                    rows.append(
+                        f"    {{{lit}, {node.feature}, {{{node.false}, {node.true}}}}}, "
+                        f"/* {c_comment(node_note(p, i))} */"
+                    )
+                else:
+                    k = self.leaf_number[i]
+                    rows.append(
+                        f"    {{0, {n_in}, {{{k}, {k}}}}}, /* {c_comment(node_note(p, i))} */"
+                    )
+            lines += [
                 "/* One row per IR node: threshold, feature, children {false, true}. A split sends",
                 "   x to child[in[feature] <= threshold]; a leaf has feature N_IN and holds its",
                 "   leaf number in child. */",
@@ -584,11 +620,20 @@ class _Writer:
                 "};",
                 "",
             ]
-            if any(isinstance(node, Split) for node in p.nodes)
-            else []
-        )  # one leaf: no walk
-        if p.is_discrete:
-            return "\n".join(lines) + "\n" + self.discrete_tables()
+        lines += [
+            "/* Per leaf number: its IR node id. */",
+            _array(
+                f"static const {_uint(n - 1)} k_leaf_id[{len(self.leaves)}]",
+                [str(i) for i in self.leaves],
+            ),
+            "",
+        ]
+        return "\n".join(lines)
+
+    def value_tables(self) -> str:
+        """Table mode's leaf values (continuous)."""
+        p, r = self.p, self.real
+        n_in = len(p.inputs)
         m = len(p.outputs)
         bias, start, feature, coef = [], [0], [], []
         for i in self.leaves:
@@ -597,7 +642,7 @@ class _Writer:
                 feature += [str(f) for f, _ in terms]
                 coef += [r.lit(c) for _, c in terms]
                 start.append(len(feature))
-        lines += [
+        lines = [
             f"/* Leaf values: output j of leaf l is k_bias[s] (s = l*{m} + j) plus the terms",
             "   k_coef[k] * in[k_feature[k]] for k from k_start[s] to k_start[s + 1] - 1,",
             "   added in this order, then transformed; without terms k_bias holds the deployed",
@@ -611,39 +656,37 @@ class _Writer:
                 feature or ["0"],
             ),
             _array(f"static const {r.name} k_coef[{max(1, len(coef))}]", coef or ["0"]),
-            _array(
-                f"static const {_uint(n - 1)} k_leaf_id[{len(self.leaves)}]",
-                [str(i) for i in self.leaves],
-            ),
             "",
         ]
         return "\n".join(lines)
 
-    def table_walk(self) -> str:
-        pre, r, p, m = self.prefix, self.real, self.p, self.macro
-        name = "walk" if p.is_discrete else "route"
-        route = [
+    def route(self) -> str:
+        """The leaf number the input reaches, by the node table."""
+        m = self.macro
+        lines = [
             "/* The leaf number of the leaf the input reaches. */",
-            f"static size_t {pre}_{name}({self.in_type})",
+            f"{m}_INLINE size_t {self.prefix}_route({self.in_type})",
             "{",
         ]
-        if any(isinstance(node, Split) for node in p.nodes):
-            route += [
+        if any(isinstance(node, Split) for node in self.p.nodes):
+            lines += [
                 "    size_t n = 0;",
                 f"    while (k_nodes[n].feature < {m}_N_IN)",
                 "        n = k_nodes[n].child[in[k_nodes[n].feature] <= k_nodes[n].threshold];",
                 "    return k_nodes[n].child[0];",
             ]
         else:
-            route += ["    (void)in;", "    return 0;"]
-        route += ["}", ""]
+            lines += ["    (void)in;", "    return 0;"]
+        return "\n".join([*lines, "}", ""])
+
+    def table_walk(self) -> str:
+        """Table mode's walk (continuous): the route, then the leaf's values."""
+        pre, r, p = self.prefix, self.real, self.p
         if p.is_discrete:
-            return "\n".join(route)
+            return ""
         n_out = len(p.outputs)
         body = [
-            *route,
-            "/* Writes the deployed outputs of the leaf the input reaches; returns its IR",
-            "   node id. */",
+            "/* Writes the deployed outputs of the leaf the input reaches. */",
             f"{self.walk_signature()}",
             "{",
             f"    const size_t leaf = {pre}_route(in);",
@@ -665,7 +708,6 @@ class _Writer:
                 f" ? u[{j}] : {self.transform(o.transform, f'u[{j}]')};"
                 for j, o in enumerate(p.outputs)
             ],
-            "    return (int)k_leaf_id[leaf];",
             "}",
             "",
         ]

@@ -15,7 +15,7 @@ from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 
 from export import ExportError, generate_c, generate_python
-from export.plan import features_read, nesting
+from export.plan import features_read, nesting, subtree_sizes
 from icct.ir import (
     ConstantLeaf,
     Input,
@@ -243,7 +243,8 @@ def test_depth_500_chain_is_flat_nested_code(tmp_path: Path) -> None:
     assert nesting(policy) == 1
     src = generate_c(policy, prefix="deep")["deep.c"]
     walk = src[src.index("deep_walk(") : src.index("\n}\n", src.index("deep_walk("))]
-    assert "k_nodes" not in src and "\n    if (" in walk and "\n        if (" not in walk
+    assert "nested mode" in src.splitlines()[0]
+    assert "\n    if (" in walk and "\n        if (" not in walk
     py = generate_python(policy, prefix="deep")["deep.py"]
     assert "_NODES" not in py and "\n            if " not in py
     units = [
@@ -269,11 +270,11 @@ def test_auto_mode_decides_by_node_count(monkeypatch: pytest.MonkeyPatch) -> Non
     import export.python_codegen
 
     policy = load(EXAMPLES / "lane_change.json")
-    assert "k_nodes" not in generate_c(policy)["policy.c"]
+    assert "nested mode" in generate_c(policy)["policy.c"].splitlines()[0]
     assert "_NODES" not in generate_python(policy)["policy.py"]
     monkeypatch.setattr(export.c_codegen, "AUTO_NODES", len(policy.nodes) - 1)
     monkeypatch.setattr(export.python_codegen, "AUTO_NODES", len(policy.nodes) - 1)
-    assert "k_nodes" in generate_c(policy)["policy.c"]
+    assert "table mode" in generate_c(policy)["policy.c"].splitlines()[0]
     assert "_NODES" in generate_python(policy)["policy.py"]
 
 
@@ -376,6 +377,40 @@ def test_examples_compile_and_match(tmp_path: Path) -> None:
         ]
     inputs = [
         double_probes(u.policy, 3) if u.dtype == "double" else float_probes(u.policy, 3)
+        for u in units
+    ]
+    for u, X, got in zip(
+        units, inputs, run_units(compile_units(units, tmp_path), units, inputs), strict=True
+    ):
+        check_c_results(u, X, got)
+
+
+@needs_gcc
+def test_nested_code_is_written_once_and_big_trees_mark_the_smaller_side(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Nested mode writes the tree's code once (inlined into eval; the leaf id and the
+    probabilities walk the node table). Beyond ``HINT_NODES`` nodes the smaller side of
+    each split is marked unlikely, and that code computes the same results."""
+    import export.c_codegen
+
+    monkeypatch.setattr(export.c_codegen, "HINT_NODES", 0)
+    names = ("inverted_pendulum", "lane_change")
+    policies = [load(EXAMPLES / f"{n}.json") for n in names] + [deep_chain(60)]
+    units, marked = [], 0
+    for k, p in enumerate(policies):
+        lines = generate_c(p, prefix=f"h{k}", mode="nested")[f"h{k}.c"].splitlines()
+        branches = [line for line in lines if "if (" in line and "/* node " in line]
+        splits = [n for n in p.nodes if isinstance(n, Split)]
+        size = subtree_sizes(p)
+        assert len(branches) == len(splits)
+        hinted = [line for line in branches if f"H{k}_SMALLER(" in line]
+        assert len(hinted) == sum(size[n.true] != size[n.false] for n in splits)
+        marked += len(hinted)
+        units += [Unit(p, d, "nested", f"h{k}_{d}") for d in ("double", "float")]
+    assert marked > 50
+    inputs = [
+        double_probes(u.policy, 5) if u.dtype == "double" else float_probes(u.policy, 5)
         for u in units
     ]
     for u, X, got in zip(
