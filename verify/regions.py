@@ -217,12 +217,12 @@ def leaf_float_bounds(
         return _as_arrays([], len(start.lo))
     # bushy trees have few levels; a thin deep one (a chain) is cheaper node by node
     found = _walk_levels(
-        _node_arrays(policy), start, min(_MAX_LEVELS, max(64, len(policy.nodes) // _BUSHY))
+        node_arrays(policy), start, min(_MAX_LEVELS, max(64, len(policy.nodes) // _BUSHY))
     )
     return found if found is not None else _walk_nodes(policy, start)
 
 
-class _NodeArrays(NamedTuple):
+class NodeArrays(NamedTuple):
     feature: np.ndarray  # (N,) intp, -1 for leaves
     cut_hi: np.ndarray  # (N,) the true side's largest double
     cut_lo: np.ndarray  # (N,) the false side's smallest double
@@ -231,11 +231,12 @@ class _NodeArrays(NamedTuple):
     false: np.ndarray  # (N,) intp
 
 
-def _node_arrays(policy: Policy) -> _NodeArrays:
+def node_arrays(policy: Policy) -> NodeArrays:
+    """The splits as arrays indexed by node id, built once per policy."""
     return policy.memo("verify.node_arrays", lambda: _build_node_arrays(policy))
 
 
-def _build_node_arrays(policy: Policy) -> _NodeArrays:
+def _build_node_arrays(policy: Policy) -> NodeArrays:
     nodes = policy.nodes
     ids = [i for i, node in enumerate(nodes) if type(node) is Split]
     splits = [node for node in nodes if type(node) is Split]
@@ -250,11 +251,11 @@ def _build_node_arrays(policy: Policy) -> _NodeArrays:
         strict[ids] = [s.op == "<" for s in splits]
     cut_hi = np.where(strict, np.nextafter(t, -np.inf), t)
     cut_lo = np.where(strict, t, np.nextafter(t, np.inf))
-    return _NodeArrays(feature, cut_hi, cut_lo, strict, true, false)
+    return NodeArrays(feature, cut_hi, cut_lo, strict, true, false)
 
 
 def _walk_levels(
-    a: _NodeArrays,
+    a: NodeArrays,
     start: FloatBox,
     max_levels: int | None = None,
 ) -> tuple[list[int], np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:

@@ -60,6 +60,7 @@ from icct.ir import (
 from icct.ir.boxes import Bounds
 from icct.ir.floats import DBL_MAX, float_down, float_up
 
+from .nearest import Dense, Indexed, Near, hierarchy
 from .perturbation import Perturbation, Query, method_text, outside
 from .ranges import nan_free, nan_witness, vertices
 from .regions import Regions, regions
@@ -73,6 +74,9 @@ _CHUNK_ELEMENTS = 1 << 21  # points × leaves (× inputs) per vectorized chunk
 _BRACKET = 2.0**-46  # relative width around t* searched over the doubles
 _GRID = 256  # most probes per bracket and round of that search
 _GRID_ROWS = 1 << 14  # probes per round over all brackets
+_INDEX_POINTS = 8  # batches of at least this many points
+_INDEX_ROWS = 2048  # over at least this many leaves find the near leaves by the tree's boxes
+_INDEX_CHUNK = 4096  # points per chunk then
 _TIE = 1e-9  # pairs whose crossing is within this (relative) of the best are bisected
 _EPS = float(np.finfo(np.float64).eps)
 
@@ -373,25 +377,6 @@ def _leaf_feasible(policy: Policy, reg: Regions, q: Query, sign: float) -> np.nd
     return found[1]
 
 
-def _distances(reg: Regions, q: Query, X: np.ndarray, rows: np.ndarray) -> np.ndarray:
-    """(P, len(rows)) weighted L∞ distance from each point to each leaf box over the
-    movable inputs; inf where a fixed input lies outside the leaf box. The same floats
-    as ``_Pairs.d`` (max is exact, and each term is the same float operations)."""
-    lo, hi = reg.lo[rows].T, reg.hi[rows].T  # (n, R): one contiguous row per input
-    d = np.zeros((len(X), len(rows)))
-    ok = np.ones((len(X), len(rows)), dtype=bool)
-    for k in range(X.shape[1]):
-        xk = X[:, k, None]
-        if q.movable[k]:
-            gap = np.maximum(lo[k] - xk, xk - hi[k])
-            if q.width[k] != 1.0:
-                gap /= q.width[k]
-            np.maximum(d, gap, out=d)
-        else:
-            ok &= (lo[k] <= xk) & (xk <= hi[k])
-    return np.where(ok, d, np.inf)
-
-
 def _side(
     policy: Policy, reg: Regions, q: Query, X: np.ndarray, sign: float, threshold: float
 ) -> tuple[_Pairs, np.ndarray, np.ndarray] | None:
@@ -411,15 +396,22 @@ def _side(
     rows = np.flatnonzero(_leaf_feasible(policy, reg, q, sign)) if every else np.arange(len(reg))
     if not len(rows):
         return None
-    d = _distances(reg, q, X, rows)
+    near_: Near
+    if every and len(X) >= _INDEX_POINTS and len(rows) >= _INDEX_ROWS:
+        key = ("verify.leaf_feasible", q.output, q.above, q.below, q.low, q.high, sign)
+        h = hierarchy(policy, reg, key, lambda: rows)
+        near_ = Indexed(h, reg, q, X, rows)
+    else:
+        near_ = Dense(reg, q, X, rows)
     if not every:  # fixed inputs: whether the vertex leaves depends on the point
+        assert isinstance(near_, Dense)
+        d = near_.d
         p, k = np.nonzero(np.isfinite(d))
         for part in _chunks(len(p), X.shape[1]):
             pairs = _Pairs.of(reg, q, X, sign, p[part], rows[k[part]])
             bad = _deployed_outside(policy, q, pairs.extreme(), reg.leaf[pairs.r])
             d[p[part][~bad], k[part][~bad]] = np.inf
-    near = np.argmin(d, axis=1)  # first nearest feasible leaf of each point
-    has = np.isfinite(d[np.arange(len(X)), near])
+    near, has = near_.nearest()  # first nearest feasible leaf of each point
     if not has.any():
         return None
     bound = np.full(len(X), -np.inf)  # no point's best t* is above this
@@ -429,7 +421,7 @@ def _side(
     # finite d only: a point's bound is inf where its nearest leaf cannot cross this
     # side's threshold (its extreme is outside on the other side), and inf <= inf would
     # take in every leaf that cannot be reached at all
-    p, k = np.nonzero(np.isfinite(d) & (d <= limit[:, None]))
+    p, k = near_.within(limit)
     r = rows[k]
     tstar, saturate = _tstar(reg, q, X, sign, threshold, p, r)
     low = np.full(len(X), np.inf)
@@ -441,10 +433,10 @@ def _side(
     best = np.full(len(X), np.inf)
     np.minimum.at(best, pairs.p, radius)
     # d is two roundings from the exact distance, which no witness of the leaf undercuts
-    tried = np.zeros(d.shape, dtype=bool)
-    tried[p[keep], k[keep]] = True
     with np.errstate(over="ignore"):
-        p2, k2 = np.nonzero(~tried & np.isfinite(d) & (d <= (best * (1 + 4 * _EPS))[:, None]))
+        p2, k2 = near_.within(best * (1 + 4 * _EPS))
+    untried = ~np.isin(p2 * len(rows) + k2, p[keep] * len(rows) + k[keep])
+    p2, k2 = p2[untried], k2[untried]
     if not len(p2):
         return pairs, radius, witness
     more = np.zeros(len(p2), dtype=bool)
@@ -718,7 +710,9 @@ def min_perturbation_batch(
         for p in rest:
             results[p] = min_perturbation_convex(policy, reg, q, X[p], norm)
         return _all_set(results)
-    per_chunk = max(1, _CHUNK_ELEMENTS // max(1, len(reg)))
+    # the dense search holds points × leaves distances; the tree's boxes far fewer
+    dense = len(rest) < _INDEX_POINTS or len(reg) < _INDEX_ROWS
+    per_chunk = max(1, _CHUNK_ELEMENTS // max(1, len(reg))) if dense else _INDEX_CHUNK
     for start in range(0, len(rest), per_chunk):
         rows = rest[start : start + per_chunk]
         radius, witness, leaf = _linf_chunk(policy, reg, q, X[rows])

@@ -19,6 +19,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+import verify.nearest
 import verify.ranges
 import verify.robustness
 from icct.ir import (
@@ -132,9 +133,9 @@ def test_level_walk_equals_node_walk(data: st.DataObject) -> None:
     if not meets_domain(policy, box):
         return
     start = float_box(domain_box(policy, box))
-    from verify.regions import _node_arrays
+    from verify.regions import node_arrays
 
-    levels = _walk_levels(_node_arrays(policy), start)
+    levels = _walk_levels(node_arrays(policy), start)
     nodes = _walk_nodes(policy, start)
     assert levels[0] == nodes[0]
     for a, b in zip(levels[1:], nodes[1:], strict=True):
@@ -316,17 +317,27 @@ def test_output_ranges_refuse_what_output_range_refuses() -> None:
 # L∞ robustness
 
 
-@pytest.mark.parametrize("chunk", [verify.robustness._CHUNK_ELEMENTS, 7])
+@pytest.mark.parametrize("path", ["dense", "dense, chunk 7", "indexed", "indexed, searches"])
 @settings(
     max_examples=120, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
 )  # one setting per run
 @given(data=st.data(), seed=st.integers(0, 2**32 - 1))
 def test_linf_batch_equals_the_exact_path(
-    chunk: int, data: st.DataObject, seed: int, monkeypatch: pytest.MonkeyPatch
+    path: str, data: st.DataObject, seed: int, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """One pass over the leaves for all points gives what the closed form over every
-    (point, leaf) pair gave (also with tiny chunks: chunk 7)."""
-    monkeypatch.setattr(verify.robustness, "_CHUNK_ELEMENTS", chunk)
+    (point, leaf) pair gave: also with tiny chunks, and with the near leaves found by the
+    tree's boxes (``verify.nearest.Indexed``, on every batch here), whose later caps are
+    answered from what it found, by every row for a few points, or by searches."""
+    if path == "dense, chunk 7":
+        monkeypatch.setattr(verify.robustness, "_CHUNK_ELEMENTS", 7)
+    if path.startswith("indexed"):
+        monkeypatch.setattr(verify.robustness, "_INDEX_POINTS", 1)
+        monkeypatch.setattr(verify.robustness, "_INDEX_ROWS", 1)
+        monkeypatch.setattr(verify.robustness, "_INDEX_CHUNK", 5)
+    if path == "indexed, searches":
+        monkeypatch.setattr(verify.nearest, "FEW", 0)
+        monkeypatch.setattr(verify.nearest, "SLACK", 0.0)
     policy = data.draw(continuous_policies(max_depth=data.draw(st.integers(1, 5))))
     box = data.draw(sub_boxes(policy)) if data.draw(st.booleans()) else None
     if not meets_domain(policy, box):
