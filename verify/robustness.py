@@ -74,8 +74,10 @@ _CHUNK_ELEMENTS = 1 << 21  # points × leaves (× inputs) per vectorized chunk
 _BRACKET = 2.0**-46  # relative width around t* searched over the doubles
 _GRID = 256  # most probes per bracket and round of that search
 _GRID_ROWS = 1 << 14  # probes per round over all brackets
-_INDEX_POINTS = 8  # batches of at least this many points
-_INDEX_ROWS = 2048  # over at least this many leaves find the near leaves by the tree's boxes
+# from this many leaves and (points × leaves) pairs, the near leaves are found by the tree's
+# boxes (measured: below, the matrix costs less than a descent level by level)
+_INDEX_ROWS = 2048
+_INDEX_PAIRS = 1 << 16
 _INDEX_CHUNK = 4096  # points per chunk then
 _TIE = 1e-9  # pairs whose crossing is within this (relative) of the best are bisected
 _EPS = float(np.finfo(np.float64).eps)
@@ -397,7 +399,7 @@ def _side(
     if not len(rows):
         return None
     near_: Near
-    if every and len(X) >= _INDEX_POINTS and len(rows) >= _INDEX_ROWS:
+    if every and len(rows) >= _INDEX_ROWS and len(X) * len(rows) >= _INDEX_PAIRS:
         key = ("verify.leaf_feasible", q.output, q.above, q.below, q.low, q.high, sign)
         h = hierarchy(policy, reg, key, lambda: rows)
         near_ = Indexed(h, reg, q, X, rows)
@@ -675,8 +677,11 @@ def min_perturbation_batch(
     domain: Box | Bounds | None = None,
     scale: Scale = "units",
 ) -> list[Perturbation]:
-    """``min_perturbation`` for every row of ``X`` (for L∞: one pass over the leaves for
-    all points, the same answers as one call per point)."""
+    """``min_perturbation`` for every row of ``X``, the same answers as one call per point.
+    For L∞ the points are answered together: by one (points × leaves) distance matrix, or,
+    from ``_INDEX_ROWS`` leaves and ``_INDEX_PAIRS`` (point, leaf) pairs, by a descent of
+    the tree's own bounding boxes (``verify.nearest``), which visits only the leaves near
+    each point."""
     if norm not in NORMS:
         raise IRError(f"unknown norm {norm!r}; use one of: {', '.join(NORMS)}")
     q = _query(policy, output, allowed, features, scale)
@@ -711,7 +716,7 @@ def min_perturbation_batch(
             results[p] = min_perturbation_convex(policy, reg, q, X[p], norm)
         return _all_set(results)
     # the dense search holds points × leaves distances; the tree's boxes far fewer
-    dense = len(rest) < _INDEX_POINTS or len(reg) < _INDEX_ROWS
+    dense = len(reg) < _INDEX_ROWS or len(rest) * len(reg) < _INDEX_PAIRS
     per_chunk = max(1, _CHUNK_ELEMENTS // max(1, len(reg))) if dense else _INDEX_CHUNK
     for start in range(0, len(rest), per_chunk):
         rows = rest[start : start + per_chunk]

@@ -332,7 +332,7 @@ def test_linf_batch_equals_the_exact_path(
     if path == "dense, chunk 7":
         monkeypatch.setattr(verify.robustness, "_CHUNK_ELEMENTS", 7)
     if path.startswith("indexed"):
-        monkeypatch.setattr(verify.robustness, "_INDEX_POINTS", 1)
+        monkeypatch.setattr(verify.robustness, "_INDEX_PAIRS", 1)
         monkeypatch.setattr(verify.robustness, "_INDEX_ROWS", 1)
         monkeypatch.setattr(verify.robustness, "_INDEX_CHUNK", 5)
     if path == "indexed, searches":
