@@ -77,7 +77,7 @@ _GRID_ROWS = 1 << 14  # probes per round over all brackets
 # from this many leaves and (points × leaves) pairs, the near leaves are found by the tree's
 # boxes (measured: below, the matrix costs less than a descent level by level)
 _INDEX_ROWS = 2048
-_INDEX_PAIRS = 1 << 16
+_INDEX_PAIRS = 1 << 17
 _INDEX_CHUNK = 4096  # points per chunk then
 _TIE = 1e-9  # pairs whose crossing is within this (relative) of the best are bisected
 _EPS = float(np.finfo(np.float64).eps)
@@ -701,9 +701,9 @@ def min_perturbation_batch(
     if len(reg) == 0:
         return [Perturbation(None, None, None, None, norm, method, q.scale)] * X.shape[0]
     # Points already outside the range (inside the region): radius 0, witness the point.
-    y0 = evaluate(policy, X)[:, q.output]
-    zero = region.contains(X) & outside(q, y0)
     leaf0 = leaf_index(policy, X)
+    y0 = evaluate_in_leaves(policy, X, leaf0)[:, q.output]  # as evaluate, routed once
+    zero = region.contains(X) & outside(q, y0)
     for p in np.flatnonzero(zero):
         results[p] = Perturbation(
             0.0, tuple(X[p].tolist()), int(leaf0[p]), float(y0[p]), norm, method, q.scale
