@@ -77,7 +77,7 @@ _GRID_ROWS = 1 << 14  # probes per round over all brackets
 # from this many leaves and (points × leaves) pairs, the near leaves are found by the tree's
 # boxes (measured: below, the matrix costs less than a descent level by level)
 _INDEX_ROWS = 2048
-_INDEX_PAIRS = 1 << 17
+_INDEX_PAIRS = 1 << 16
 _INDEX_CHUNK = 4096  # points per chunk then
 _TIE = 1e-9  # pairs whose crossing is within this (relative) of the best are bisected
 _EPS = float(np.finfo(np.float64).eps)
