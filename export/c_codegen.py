@@ -533,8 +533,9 @@ class _Writer:
             lines = [
                 f"int {pre}_eval({self.in_type}, int *action)",
                 "{",
+                f"    const size_t leaf = {walk}(in);",
                 f"    const int status = {pre}_status(in);  /* before any store: in may alias */",
-                f"    *action = (int)k_action[{walk}(in)];",
+                "    *action = (int)k_action[leaf];",
                 "    return status;",
                 "}",
                 "",
@@ -557,11 +558,17 @@ class _Writer:
                 f"        const int s = {pre}_eval(in + r * {m}_N_IN, action + r);",
             ]
         else:
+            n_out = len(p.outputs)
             lines = [
                 f"int {pre}_eval({self.in_type}, {t} out[])",
                 "{",
-                f"    const int status = {pre}_status(in);  /* out may alias in */",
-                f"    {pre}_walk(in, out);",
+                f"    {t} y[{m}_N_OUT];",
+                "    int status;",
+                f"    {pre}_walk(in, y);",
+                "    /* the check after the walk (measured faster), before any store to out,",
+                "       which may alias in */",
+                f"    status = {pre}_status(in);",
+                *[f"    out[{j}] = y[{j}];" for j in range(n_out)],
                 "    return status;",
                 "}",
                 "",
