@@ -55,6 +55,7 @@ from icct.ir import (
     domain_box,
     evaluate,
     evaluate_in_leaves,
+    evaluate_rows,
     leaf_index,
 )
 from icct.ir.boxes import Bounds
@@ -79,6 +80,7 @@ _GRID_ROWS = 1 << 14  # probes per round over all brackets
 _INDEX_ROWS = 2048
 _INDEX_PAIRS = 1 << 16
 _INDEX_CHUNK = 4096  # points per chunk then
+_REPLAY_ROWS = 64  # up to this many witnesses are replayed one Python float at a time
 _TIE = 1e-9  # pairs whose crossing is within this (relative) of the best are bisected
 _EPS = float(np.finfo(np.float64).eps)
 
@@ -437,8 +439,11 @@ def _side(
     # d is two roundings from the exact distance, which no witness of the leaf undercuts
     with np.errstate(over="ignore"):
         p2, k2 = near_.within(best * (1 + 4 * _EPS))
-    untried = ~np.isin(p2 * len(rows) + k2, p[keep] * len(rows) + k[keep])
-    p2, k2 = p2[untried], k2[untried]
+    tried = p[keep] * len(rows) + k[keep]  # ascending, as within gives the pairs
+    codes = p2 * len(rows) + k2
+    if len(tried):
+        untried = tried[np.minimum(np.searchsorted(tried, codes), len(tried) - 1)] != codes
+        p2, k2 = p2[untried], k2[untried]
     if not len(p2):
         return pairs, radius, witness
     more = np.zeros(len(p2), dtype=bool)
@@ -659,6 +664,15 @@ def min_perturbation(
     )[0]
 
 
+def _replay(policy: Policy, W: np.ndarray, output: int) -> tuple[np.ndarray, np.ndarray]:
+    """The leaf each witness reaches and its deployed output there, by the reference
+    evaluator: for a few witnesses its list path, which routes each one once."""
+    if len(W) <= _REPLAY_ROWS:
+        leaves, values = evaluate_rows(policy, W.tolist())
+        return np.array(leaves, dtype=np.intp), np.array([v[output] for v in values])
+    return leaf_index(policy, W), evaluate(policy, W)[:, output]
+
+
 def _all_set(results: list[Perturbation | None]) -> list[Perturbation]:
     """``results`` once every row has its answer (the caller sets each one)."""
     done = [r for r in results if r is not None]
@@ -687,7 +701,7 @@ def min_perturbation_batch(
     q = _query(policy, output, allowed, features, scale)
     X = _points(policy, X)
     region = domain_box(policy, domain)
-    reg = regions(policy, region)
+    reg = regions(policy) if domain is None else regions(policy, region)  # no Box hashing
     method = method_text(norm)
     nan = None if nan_free(policy)[q.output] else nan_witness(reg, q.output)
     if nan is not None:  # no radius would be right without the distance to the NaN set
@@ -724,11 +738,8 @@ def min_perturbation_batch(
         hit = leaf >= 0
         values = np.full(len(rows), np.nan)
         if hit.any():
-            values[hit] = evaluate(policy, witness[hit])[:, q.output]
-            if not (
-                np.array_equal(leaf_index(policy, witness[hit]), leaf[hit])
-                and outside(q, values[hit]).all()
-            ):
+            reached, values[hit] = _replay(policy, witness[hit], q.output)
+            if not (np.array_equal(reached, leaf[hit]) and outside(q, values[hit]).all()):
                 raise RuntimeError("a perturbation witness failed its replay (please report)")
         for k, p in enumerate(rows):
             results[p] = (
