@@ -20,7 +20,7 @@ Cases, all timed on the same pre-generated random inputs:
   per row against m2cgen's Python on sk4 and sk10.
 - ``big200k``: a random 200k-leaf IR tree compiled with the default options (auto), to
   check that a tree that size compiles in well under 30 s (auto writes tables beyond
-  ``export.c_codegen.AUTO_NODES`` nodes; sk20, at 34,757 nodes, is nested code, and its
+  ``export.c_codegen.AUTO_NODES`` nodes; sk20, at 34,349 nodes, is nested code, and its
   row shows the compile time).
 
 C is compiled with ``gcc -O2 -std=c99`` (each generated file in its own translation unit,
