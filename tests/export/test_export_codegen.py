@@ -51,6 +51,18 @@ EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 FLOAT32_MAX = float(np.finfo(np.float32).max)
 
 
+def run_and_check(units: list[Unit], workdir: Path, seed: int) -> None:
+    """Compile ``units``, run each on its probes (double or float ones, by its dtype) and
+    check every result against the reference."""
+    inputs = [
+        double_probes(u.policy, seed) if u.dtype == "double" else float_probes(u.policy, seed)
+        for u in units
+    ]
+    results = run_units(compile_units(units, workdir), units, inputs)
+    for u, X, got in zip(units, inputs, results, strict=True):
+        check_c_results(u, X, got)
+
+
 def check_c_results(u: Unit, X: np.ndarray, got: dict[str, np.ndarray]) -> None:
     p = u.policy
     X64 = X.astype(np.float64)
@@ -375,14 +387,7 @@ def test_examples_compile_and_match(tmp_path: Path) -> None:
             for d in ("double", "float")
             for m in ("nested", "table")
         ]
-    inputs = [
-        double_probes(u.policy, 3) if u.dtype == "double" else float_probes(u.policy, 3)
-        for u in units
-    ]
-    for u, X, got in zip(
-        units, inputs, run_units(compile_units(units, tmp_path), units, inputs), strict=True
-    ):
-        check_c_results(u, X, got)
+    run_and_check(units, tmp_path, 3)
 
 
 @needs_gcc
@@ -409,11 +414,4 @@ def test_nested_code_is_written_once_and_big_trees_mark_the_smaller_side(
         marked += len(hinted)
         units += [Unit(p, d, "nested", f"h{k}_{d}") for d in ("double", "float")]
     assert marked > 50
-    inputs = [
-        double_probes(u.policy, 5) if u.dtype == "double" else float_probes(u.policy, 5)
-        for u in units
-    ]
-    for u, X, got in zip(
-        units, inputs, run_units(compile_units(units, tmp_path), units, inputs), strict=True
-    ):
-        check_c_results(u, X, got)
+    run_and_check(units, tmp_path, 5)
