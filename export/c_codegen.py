@@ -20,9 +20,9 @@ tanh_affine constant (or span) beyond the float range is refused for the float v
 Nested mode writes the tree as if/else code that nests only the smaller side of each
 split and returns from each leaf (``plan.flat_preorder``): a chain of any depth stays
 flat. Table mode writes static tables (indices in the smallest unsigned type that holds
-them) and a loop. ``auto`` nests up to ``AUTO_NODES`` nodes, which gcc -O2 compiles in at
-most about 15 s, and uses tables beyond. The nested code is inlined into eval, its one
-caller (the batch calls eval); the leaf id and the probabilities walk the node table, data
+them) and a loop. ``auto`` nests up to ``AUTO_NODES`` nodes (gcc -O2 took 13-22 s on
+trees of 34-35k nodes), and uses tables beyond. The nested code is inlined into eval, its
+one caller (the batch calls eval); the leaf id and the probabilities walk the node table, data
 that compiles in a fraction of a second, so there is one copy of the code to compile. In
 trees of more than ``HINT_NODES`` nodes the smaller side of each split is marked unlikely
 (``__builtin_expect``): the larger side, which usually holds more of the inputs, stays on
@@ -71,7 +71,7 @@ from .plan import (
 
 DTYPES = ("double", "float")
 NESTED_LIMIT = 100  # C99 promises 127 nested blocks; keep a margin
-AUTO_NODES = 40_000  # auto: nested code up to this many nodes (gcc -O2: 15 s), tables beyond
+AUTO_NODES = 40_000  # auto: nested code up to this many nodes (gcc -O2: ~20 s), tables beyond
 HINT_NODES = 5_000  # beyond this many nodes, nested code marks the smaller side unlikely
 
 _NO_CONTRACT = """\
