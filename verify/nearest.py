@@ -64,10 +64,6 @@ class Dense:
         p, k = np.nonzero(np.isfinite(self.d) & (self.d <= cap[:, None]))
         return p, k
 
-    def distance(self, p: np.ndarray, k: np.ndarray) -> np.ndarray:
-        """The distance of each (point, row) pair."""
-        return self.d[p, k]
-
 
 FEW = 20_000  # up to this many points × rows, a search compares every row
 SLACK = 1e-6  # the nearest search keeps the pairs within this (relative) of the nearest
@@ -221,13 +217,14 @@ Near = Dense | Indexed
 def hierarchy(
     policy: Policy, reg: Regions, key: tuple[object, ...], rows: Callable[[], np.ndarray]
 ) -> _Hierarchy:
-    """The bounding boxes for ``rows()`` of ``reg``, kept per region and ``key``."""
+    """The bounding boxes for ``rows()`` of ``reg``, kept per region and ``key`` (the last
+    few: two (nodes × inputs) arrays each, 32 MB for 100k leaves and 10 inputs)."""
     cache: dict[tuple[int, tuple[object, ...]], tuple[Regions, _Hierarchy]] = policy.memo(
         "verify.leaf_hierarchy", dict
     )
     found = cache.get((id(reg), key))
     if found is None or found[0] is not reg:
-        if len(cache) >= 16:
+        if len(cache) >= 4:
             cache.pop(next(iter(cache)))
         found = cache[(id(reg), key)] = (reg, _build(policy, reg, rows()))
     return found[1]
