@@ -15,7 +15,6 @@ comparison sees). It is used when every input may move.
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from typing import NamedTuple
 
 import numpy as np
@@ -24,7 +23,7 @@ from icct.ir import Policy
 from icct.ir.floats import DBL_MAX
 
 from .perturbation import Query
-from .regions import Regions, node_arrays
+from .regions import Regions, node_arrays, per_region
 
 
 def distances(
@@ -215,16 +214,11 @@ Near = Dense | Indexed
 
 
 def hierarchy(
-    policy: Policy, reg: Regions, key: tuple[object, ...], rows: Callable[[], np.ndarray]
+    policy: Policy, reg: Regions, key: tuple[object, ...], rows: np.ndarray
 ) -> _Hierarchy:
-    """The bounding boxes for ``rows()`` of ``reg``, kept per region and ``key`` (the last
-    few: two (nodes × inputs) arrays each, 32 MB for 100k leaves and 10 inputs)."""
-    cache: dict[tuple[int, tuple[object, ...]], tuple[Regions, _Hierarchy]] = policy.memo(
-        "verify.leaf_hierarchy", dict
+    """The bounding boxes for ``rows`` of ``reg``, which ``key`` determines; kept for the
+    last 4 regions and keys (two (nodes × inputs) arrays each, 32 MB for 100k leaves and
+    10 inputs)."""
+    return per_region(
+        policy, "verify.leaf_hierarchy", reg, key, lambda: _build(policy, reg, rows), 4
     )
-    found = cache.get((id(reg), key))
-    if found is None or found[0] is not reg:
-        if len(cache) >= 4:
-            cache.pop(next(iter(cache)))
-        found = cache[(id(reg), key)] = (reg, _build(policy, reg, rows()))
-    return found[1]

@@ -17,9 +17,9 @@ and intersection does not depend on the order it is taken in).
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, TypeVar
 
 import numpy as np
 
@@ -33,6 +33,7 @@ from icct.ir import (
 from icct.ir.boxes import Bounds
 
 _CACHE_SIZE = 16  # regions kept per policy
+T = TypeVar("T")
 _BUSHY = 32  # the level-by-level walk is used when nodes >= _BUSHY * depth
 _MAX_LEVELS = 1024  # ... and the tree is at most this deep
 
@@ -81,6 +82,26 @@ def regions(policy: Policy, box: Box | Bounds | None = None) -> Regions:
             cache.pop(next(iter(cache)))
         cache[region] = found
     return cache[region]
+
+
+def per_region(
+    policy: Policy,
+    name: str,
+    reg: Regions,
+    key: tuple[object, ...],
+    build: Callable[[], T],
+    keep: int,
+) -> T:
+    """``build()``, kept on the policy under ``name`` per region and ``key`` (the last
+    ``keep`` of them). Regions are told apart by identity: a region that is gone may leave
+    its id to another, so the region itself is kept beside the value and compared."""
+    cache: dict[tuple[int, tuple[object, ...]], tuple[Regions, T]] = policy.memo(name, dict)
+    found = cache.get((id(reg), key))
+    if found is None or found[0] is not reg:
+        if len(cache) >= keep:
+            cache.pop(next(iter(cache)))
+        found = cache[(id(reg), key)] = (reg, build())
+    return found[1]
 
 
 def float_box(region: Box) -> FloatBox:

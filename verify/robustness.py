@@ -64,7 +64,7 @@ from icct.ir.floats import DBL_MAX, float_down, float_up
 from .nearest import Dense, Indexed, Near, hierarchy
 from .perturbation import Perturbation, Query, method_text, outside
 from .ranges import nan_free, nan_witness, vertices
-from .regions import Regions, regions
+from .regions import Regions, per_region, regions
 from .rounding import first_above, last_below
 
 Norm = Literal["inf", "1", "2"]
@@ -369,16 +369,22 @@ def _leaf_feasible(policy: Policy, reg: Regions, q: Query, sign: float) -> np.nd
     """(L,) whether each leaf's extreme vertex, all inputs moving, leaves the range (the
     sign of a zero term at the vertex can differ from the per-point vertex, never whether
     the output is outside). Cached per region and question."""
-    key = ("verify.leaf_feasible", q.output, q.above, q.below, q.low, q.high, sign)
-    cache = policy._cache.setdefault("verify.feasible", {})
-    found = cache.get((id(reg), key))
-    if found is None or found[0] is not reg:
+
+    def build() -> np.ndarray:
         V, _ = vertices(reg, q.output, sign > 0)
-        ok = _deployed_outside(policy, q, V, reg.leaf) if len(reg) else np.zeros(0, bool)
-        if len(cache) >= 64:
-            cache.pop(next(iter(cache)))
-        found = cache[(id(reg), key)] = (reg, ok)
-    return found[1]
+        return _deployed_outside(policy, q, V, reg.leaf) if len(reg) else np.zeros(0, bool)
+
+    return per_region(policy, "verify.leaf_feasible", reg, _side_key(q, sign), build, 64)
+
+
+def _side_key(q: Query, sign: float) -> tuple[object, ...]:
+    """What the feasible leaves of one side of a question depend on."""
+    return (q.output, q.above, q.below, q.low, q.high, sign)
+
+
+def _indexed(points: int, rows: int) -> bool:
+    """Whether the tree's boxes find the near leaves faster than the matrix (measured)."""
+    return rows >= _INDEX_ROWS and points * rows >= _INDEX_PAIRS
 
 
 def _side(
@@ -401,9 +407,9 @@ def _side(
     if not len(rows):
         return None
     near_: Near
-    if every and len(rows) >= _INDEX_ROWS and len(X) * len(rows) >= _INDEX_PAIRS:
-        key = ("verify.leaf_feasible", q.output, q.above, q.below, q.low, q.high, sign)
-        h = hierarchy(policy, reg, key, lambda: rows)
+    # the matrix where it costs less, and where it fits in a chunk's memory
+    if every and (_indexed(len(X), len(rows)) or len(X) * len(rows) > _CHUNK_ELEMENTS):
+        h = hierarchy(policy, reg, _side_key(q, sign), rows)
         near_ = Indexed(h, reg, q, X, rows)
     else:
         near_ = Dense(reg, q, X, rows)
@@ -701,7 +707,7 @@ def min_perturbation_batch(
     q = _query(policy, output, allowed, features, scale)
     X = _points(policy, X)
     region = domain_box(policy, domain)
-    reg = regions(policy) if domain is None else regions(policy, region)  # no Box hashing
+    reg = regions(policy, domain)
     method = method_text(norm)
     nan = None if nan_free(policy)[q.output] else nan_witness(reg, q.output)
     if nan is not None:  # no radius would be right without the distance to the NaN set
@@ -729,9 +735,10 @@ def min_perturbation_batch(
         for p in rest:
             results[p] = min_perturbation_convex(policy, reg, q, X[p], norm)
         return _all_set(results)
-    # the dense search holds points × leaves distances; the tree's boxes far fewer
-    dense = len(reg) < _INDEX_ROWS or len(rest) * len(reg) < _INDEX_PAIRS
-    per_chunk = max(1, _CHUNK_ELEMENTS // max(1, len(reg))) if dense else _INDEX_CHUNK
+    # the matrix holds points × leaves distances, the tree's boxes far fewer (with fixed
+    # inputs every search is the matrix)
+    indexed = bool(q.movable.all()) and _indexed(len(rest), len(reg))
+    per_chunk = _INDEX_CHUNK if indexed else max(1, _CHUNK_ELEMENTS // max(1, len(reg)))
     for start in range(0, len(rest), per_chunk):
         rows = rest[start : start + per_chunk]
         radius, witness, leaf = _linf_chunk(policy, reg, q, X[rows])

@@ -9,11 +9,12 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import verify.nearest
+from icct.ir import IRError
 from tests.support.strategies import probes
 from tests.support.verify_helpers import continuous_policies
 from verify.nearest import Dense, Indexed, hierarchy
 from verify.regions import regions
-from verify.robustness import _query
+from verify.robustness import _query, min_perturbation_batch
 
 
 @settings(
@@ -45,7 +46,7 @@ def test_indexed_finds_what_the_dense_matrix_holds(
     if not len(X):
         return
     dense = Dense(reg, q, X, rows)
-    indexed = Indexed(hierarchy(policy, reg, ("test", seed), lambda: rows), reg, q, X, rows)
+    indexed = Indexed(hierarchy(policy, reg, ("test", seed), rows), reg, q, X, rows)
     near, has = dense.nearest()
     got_near, got_has = indexed.nearest()
     assert np.array_equal(has, got_has)
@@ -61,3 +62,40 @@ def test_indexed_finds_what_the_dense_matrix_holds(
         p, k = indexed.within(cap)
         want_p, want_k = dense.within(cap)
         assert np.array_equal(p, want_p) and np.array_equal(k, want_k)
+
+
+@settings(
+    max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(data=st.data(), seed=st.integers(0, 2**32 - 1))
+def test_no_matrix_outgrows_a_chunk(
+    data: st.DataObject, seed: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The batches are cut for the tree's boxes when those will be used; a matrix built
+    anyway (fixed inputs, or a side with few feasible leaves) still holds at most a chunk's
+    (point, leaf) pairs, or one point's."""
+    import verify.robustness
+
+    monkeypatch.setattr(verify.robustness, "_CHUNK_ELEMENTS", 64)
+    rows_needed = data.draw(st.sampled_from([1, 2, 4, 8]))  # some sides below it
+    monkeypatch.setattr(verify.robustness, "_INDEX_ROWS", rows_needed)
+    monkeypatch.setattr(verify.robustness, "_INDEX_PAIRS", 1)
+    sizes: list[tuple[int, int]] = []
+    build = Dense.__init__
+
+    def recorded(self: Dense, reg: object, q: object, X: np.ndarray, rows: np.ndarray) -> None:
+        sizes.append((len(X), len(rows)))
+        build(self, reg, q, X, rows)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(Dense, "__init__", recorded)
+    policy = data.draw(continuous_policies(max_depth=data.draw(st.integers(2, 6))))
+    X = probes(policy, seed, count=8)
+    X = X[np.isfinite(X).all(axis=1)]
+    features = None
+    if data.draw(st.booleans()):
+        features = [n for n in policy.input_names if data.draw(st.booleans())]
+    try:
+        min_perturbation_batch(policy, X, 0, (-0.5, 0.5), features=features)
+    except IRError:  # NaN reachable
+        return
+    assert all(p * r <= 64 or p == 1 for p, r in sizes), sizes
