@@ -476,7 +476,7 @@ def main(argv: list[str] | None = None) -> int:
             modes = ["auto", "nested", "table"]
             for mode in modes:
                 if mode == "nested" and s.nodes > 20_000:
-                    continue  # auto is nested there: the same code, gcc's seconds once
+                    continue  # auto writes this same nested code: compiled once, not twice
                 ns, check, sec = ours_c(work, policy, f"{case}_{mode}", X, calls, runs, mode=mode)
                 chosen = "nested" if s.nodes <= export.c_codegen.AUTO_NODES else "table"
                 label = f"ours C auto ({chosen})" if mode == "auto" else f"ours C {mode}"
