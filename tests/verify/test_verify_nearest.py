@@ -76,7 +76,10 @@ def test_no_matrix_outgrows_a_chunk(
     (point, leaf) pairs, or one point's."""
     import verify.robustness
 
+    # the few-points search of the tree's boxes builds its matrix below a chunk too
+    assert verify.nearest.FEW <= verify.robustness._CHUNK_ELEMENTS
     monkeypatch.setattr(verify.robustness, "_CHUNK_ELEMENTS", 64)
+    monkeypatch.setattr(verify.nearest, "FEW", 64)
     rows_needed = data.draw(st.sampled_from([1, 2, 4, 8]))  # some sides below it
     monkeypatch.setattr(verify.robustness, "_INDEX_ROWS", rows_needed)
     monkeypatch.setattr(verify.robustness, "_INDEX_PAIRS", 1)
