@@ -15,11 +15,11 @@ value at its sign-picked vertex, computed with the reference evaluator's own flo
 operations over all met leaves at once. Only a ``tanh_affine`` output over many leaves
 takes an estimate (numpy's tanh), and then only to choose the few leaves that can hold the
 extreme, whose outputs are computed exactly. A tree of at most 64 leaves takes the same
-steps one Python float at a time (``_small_picks``: numpy's cost per call is more than the
-arithmetic there), and its witnesses are replayed by the evaluator's list form
-(``evaluate_rows``). Every witness is replayed on the reference evaluator. Where some
-leaf sum can be inf − inf (huge or unbounded domains), each box is answered leaf region
-by leaf region instead (``nan_witness``).
+steps one Python float at a time, by code generated for the policy (``verify.few_leaves``:
+numpy's cost per call is more than the arithmetic there), and its witnesses are replayed by
+the evaluator's list form (``evaluate_rows``). Every witness is replayed on the reference
+evaluator. Where some leaf sum can be inf − inf (huge or unbounded domains), each box is
+answered leaf region by leaf region instead (``nan_witness``).
 """
 
 from __future__ import annotations
@@ -46,15 +46,16 @@ from icct.ir import (
 from icct.ir.boxes import Bounds
 from icct.ir.floats import DBL_MAX
 
+from . import few_leaves
 from .regions import (
     FloatBox,
     Regions,
     clip_rows,
     meets,
     region_box,
+    region_lists,
     regions,
 )
-from .rounding import deployed
 
 METHOD = "leaf boxes (exact)"
 _EXACT_ROWS = 64  # up to this many leaves, tanh_affine outputs are computed exactly for all
@@ -161,14 +162,15 @@ def output_ranges(
             "a discrete policy has no continuous outputs to bound; "
             "use reachable_actions (or `icct bounds`, which lists the actions)"
         )
+    boxes = list(boxes)
     dom = regions(policy)
     if not all(nan_free(policy)):  # some leaf sum may be inf − inf: region by region
         return [_region_ranges(policy, regions(policy, box)) for box in boxes]
-    fbs = [region_box(policy, box) for box in boxes]
     if len(dom) <= _SMALL_LEAVES:
-        small = [_small_picks(policy, dom, fb) for fb in fbs]
+        small = [few_leaves.picks(policy, dom, region_lists(policy, box)) for box in boxes]
         if all(s is not None for s in small):
-            return _small_replay(policy, cast(list[list[_Small]], small))
+            return _small_replay(policy, cast(list[list[few_leaves.Bound]], small))
+    fbs = [region_box(policy, box) for box in boxes]
     if _slots(policy, dom).coef.shape[2] == 0:  # constant leaves: all boxes at once
         return _replay(policy, _constant_picks(policy, dom, fbs))
     return _replay(policy, [_box_picks(policy, dom, fb) for fb in fbs])
@@ -210,171 +212,41 @@ def _constant_picks(policy: Policy, dom: Regions, fbs: list[FloatBox]) -> list[l
     return out
 
 
-@dataclass(frozen=True)
-class _Leaves:
-    """The domain's leaves as Python lists, for ``_small_picks``: each leaf's box only
-    where it is narrower than the domain's (the inputs its path splits on), since a box
-    inside the domain meets the rest of it everywhere."""
-
-    leaf: list[int]
-    own: list[dict[int, tuple[float, float, bool, bool]]]  # input -> lo, hi, open ends
-    bias: list[list[float]]  # [row][output]
-    terms: tuple[tuple[tuple[tuple[int, float], ...], ...], ...]  # [row][output]: in order
-    coef: list[list[list[float]]]  # [row][output][input], 0.0 where absent
-    domain: tuple[list[float], list[float], list[bool], list[bool]]
-
-
-def _leaves(policy: Policy, dom: Regions) -> _Leaves:
-    def build() -> _Leaves:
-        d = region_box(policy)
-        dlo, dhi, dolo, dohi = (a.tolist() for a in d)
-        own = []
-        for lo, hi, olo, ohi in zip(
-            dom.lo.tolist(),
-            dom.hi.tolist(),
-            dom.open_low.tolist(),
-            dom.open_high.tolist(),
-            strict=True,
-        ):
-            same = [  # the domain's own doubles and flags (-0.0 is not 0.0)
-                _bits(lo[i]) == _bits(dlo[i])
-                and _bits(hi[i]) == _bits(dhi[i])
-                and olo[i] == dolo[i]
-                and ohi[i] == dohi[i]
-                for i in range(len(lo))
-            ]
-            own.append({i: (lo[i], hi[i], olo[i], ohi[i]) for i in range(len(lo)) if not same[i]})
-        return _Leaves(
-            dom.leaf.tolist(),
-            own,
-            dom.bias.tolist(),
-            dom.terms,
-            dom.coef.tolist(),
-            (dlo, dhi, dolo, dohi),
-        )
-
-    return policy.memo("verify.domain_leaf_lists", build)
+def _small_replay(
+    policy: Policy, pending: list[list[few_leaves.Bound]]
+) -> list[tuple[OutputRange, ...]]:
+    """``_replay`` for the bounds of ``verify.few_leaves`` (per box, the minima in output
+    order, then the maxima): every witness through the reference evaluator's few-rows
+    path (``evaluate_rows``)."""
+    m = len(policy.outputs)
+    leaves, values = evaluate_rows(policy, [w for item in pending for _, w, _ in item])
+    names = _output_names(policy)
+    out: list[tuple[OutputRange, ...]] = []
+    k = 0
+    for item in pending:
+        ext = []
+        for i, (leaf, w, open_end) in enumerate(item):
+            v = values[k][i % m]
+            if leaves[k] != leaf or math.isnan(v):
+                raise RuntimeError("a bound's witness failed its replay (please report)")
+            ext.append(Extreme(v, tuple(w), leaf, open_end))
+            k += 1
+        out.append(tuple(OutputRange(name, ext[j], ext[j + m]) for j, name in enumerate(names)))
+    return out
 
 
-def _bits(v: float) -> tuple[float, float]:
-    return v, math.copysign(1.0, v)
-
-
-def _clip(
-    lo: float, hi: float, olo: bool, ohi: bool, blo: float, bhi: float, bolo: bool, bohi: bool
-) -> tuple[float, float, bool, bool]:
-    """One input of a leaf box intersected with the box, as ``clip_rows`` does it."""
-    return (
-        lo if lo > blo else blo,
-        hi if hi < bhi else bhi,
-        olo if lo > blo else (bolo if blo > lo else olo and bolo),
-        ohi if hi < bhi else (bohi if bhi < hi else ohi and bohi),
-    )
-
-
-def _small_picks(policy: Policy, dom: Regions, fb: FloatBox) -> list[_Small] | None:
-    """``_box_picks`` for a tree of few leaves, one Python float at a time: the same
-    comparisons, the same float operations in the same order (Python floats are IEEE
-    doubles) and the same first-on-ties choices as the array path, without its numpy
-    calls, which cost more than the arithmetic at this size. None when the box holds no
-    double of some leaf (the array path decides that case)."""
-    t = _leaves(policy, dom)
-    blo, bhi = fb.lo.tolist(), fb.hi.tolist()
-    bolo, bohi = fb.open_low.tolist(), fb.open_high.tolist()
-    dlo, dhi, dolo, dohi = t.domain
-    rows = meets(dom, fb).tolist()  # numpy: faster than Python even at this size
-    if not rows:
-        return None
-    # every input of the domain clipped to the box (a leaf's inputs off its path)
-    base = [_clip(*v) for v in zip(dlo, dhi, dolo, dohi, blo, bhi, bolo, bohi, strict=True)]
-    picks: list[tuple[int, bool, int]] = []
-    for j, out in enumerate(policy.outputs):
-        low_u, high_u = [], []
-        for r in rows:
-            own = t.own[r]
-            down = up = t.bias[r][j]
-            for f, c in t.terms[r][j]:
-                mine = own.get(f)
-                if mine is None:
-                    a, b = base[f][0], base[f][1]
-                else:  # the box's end on ties, as clip_rows
-                    a = mine[0] if mine[0] > blo[f] else blo[f]
-                    b = mine[1] if mine[1] < bhi[f] else bhi[f]
-                if c > 0:
-                    down, up = down + c * a, up + c * b
-                elif c < 0:
-                    down, up = down + c * b, up + c * a
-                else:  # the point nearest zero, as np.clip(0.0, a, b)
-                    z = _nearest_zero(a, b)
-                    down, up = down + c * z, up + c * z
-            low_u.append(down)
-            high_u.append(up)
-        low_y = [deployed(out.transform, u) for u in low_u]
-        high_y = [deployed(out.transform, u) for u in high_u]
-        at = range(len(rows))
-        picks.append((j, False, rows[min(at, key=low_y.__getitem__)]))  # the first on ties
-        picks.append((j, True, rows[max(at, key=high_y.__getitem__)]))
-    picks.sort(key=lambda p: p[1])  # the minima first, then the maxima
-    zero = [_nearest_zero(a, b) for a, b, _, _ in base]
-    found = []
-    for j, upward, r in picks:
-        own = t.own[r]
-        x, open_end = list(zero), False
-        sign = 1.0 if upward else -1.0
-        for i, (lo, hi, _, _) in own.items():  # without a term (or a zero one) here
-            x[i] = _nearest_zero(lo if lo > blo[i] else blo[i], hi if hi < bhi[i] else bhi[i])
-        for f, c in t.terms[r][j]:
-            mine = own.get(f)
-            a, b, oa, ob = (
-                base[f] if mine is None else _clip(*mine, blo[f], bhi[f], bolo[f], bohi[f])
-            )
-            c = sign * c
-            if c > 0:
-                x[f] = b
-                open_end = open_end or ob
-            elif c < 0:
-                x[f] = a
-                open_end = open_end or oa
-        found.append(_Small(j, upward, x, t.leaf[r], open_end))
-    return found
-
-
-def _nearest_zero(a: float, b: float) -> float:
-    """np.clip(0.0, a, b), signed zeros included."""
-    z = 0.0 if a < 0.0 else a
-    return z if z < b else b
-
-
-@dataclass(frozen=True)
-class _Small:
-    """A bound found by ``_small_picks``, before its replay (the witness as a list)."""
-
-    output: int
-    upward: bool
-    witness: list[float]
-    leaf: int
-    open_end: bool
-
-
-def _small_replay(policy: Policy, pending: list[list[_Small]]) -> list[tuple[OutputRange, ...]]:
-    """``_replay`` for the picks of ``_small_picks``: every witness through the reference
-    evaluator's few-rows path (``evaluate_rows``)."""
-    picks = [p for item in pending for p in item]
-    leaves, values = evaluate_rows(policy, [p.witness for p in picks])
-    got = [v[p.output] for p, v in zip(picks, values, strict=True)]
-    if leaves != [p.leaf for p in picks] or any(math.isnan(v) for v in got):
-        raise RuntimeError("a bound's witness failed its replay (please report)")
-    return _ranges(policy, pending, got, [tuple(p.witness) for p in picks])
+def _output_names(policy: Policy) -> tuple[str, ...]:
+    return policy.memo("verify.output_names", lambda: policy.output_names)
 
 
 def _ranges(
     policy: Policy,
-    pending: list[list[_Pick]] | list[list[_Small]],
+    pending: list[list[_Pick]],
     values: list[float],
     witnesses: list[tuple[float, ...]],
 ) -> list[tuple[OutputRange, ...]]:
     """Each box's ranges from its picks and their replayed values (in pick order)."""
-    names = policy.output_names
+    names = _output_names(policy)
     out: list[tuple[OutputRange, ...]] = []
     k = 0
     for item in pending:

@@ -17,7 +17,7 @@ and intersection does not depend on the order it is taken in).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, NamedTuple, TypeVar
 
@@ -33,6 +33,7 @@ from icct.ir import (
 from icct.ir.boxes import Bounds
 
 _CACHE_SIZE = 16  # regions kept per policy
+_INF = math.inf
 T = TypeVar("T")
 _BUSHY = 32  # the level-by-level walk is used when nodes >= _BUSHY * depth
 _MAX_LEVELS = 1024  # ... and the tree is at most this deep
@@ -121,36 +122,75 @@ def float_box(region: Box) -> FloatBox:
     )
 
 
+class BoxLists(NamedTuple):
+    """A ``FloatBox`` as Python sequences, for code that reads one double at a time."""
+
+    lo: Sequence[float]
+    hi: Sequence[float]
+    open_low: Sequence[bool]
+    open_high: Sequence[bool]
+
+
 def region_box(policy: Policy, box: Box | Bounds | None = None) -> FloatBox:
-    """``float_box(domain_box(policy, box))``, without building Interval objects when
-    ``box`` is a mapping name -> (low, high) of plain numbers (the common case, and the
-    one a loop over many boxes pays for). Anything the fast path is unsure of (unknown
-    names, bad pairs, a box missing the domain) goes through ``domain_box``, which raises
-    the same IRError it always has."""
+    """``float_box(domain_box(policy, box))``: the box ∩ the declared domain, without
+    building Interval objects when ``box`` is a mapping name -> (low, high) of plain
+    numbers (the common case, and the one a loop over many boxes pays for). Anything that
+    fast path is unsure of (unknown names, bad pairs, a box missing the domain) goes
+    through ``domain_box``, which raises the same IRError it always has."""
     dom = _domain_bounds(policy)
     if box is None:
         return dom
-    if isinstance(box, Mapping):
-        lo, hi = dom.lo.tolist(), dom.hi.tolist()
-        index = _input_index(policy)
-        ok = True
-        for name, bounds in box.items():
+    ends = _closed_ends(policy, box)
+    if ends is None:
+        return float_box(domain_box(policy, box))
+    return FloatBox(np.array(ends[0]), np.array(ends[1]), dom.open_low, dom.open_high)
+
+
+def region_lists(policy: Policy, box: Box | Bounds | None = None) -> BoxLists:
+    """``region_box`` as Python sequences (the same doubles and flags)."""
+    dom = policy.memo(
+        "verify.domain_lists", lambda: BoxLists(*(tuple(a.tolist()) for a in region_box(policy)))
+    )
+    if box is None:
+        return dom
+    ends = _closed_ends(policy, box)
+    if ends is None:
+        return BoxLists(*(a.tolist() for a in float_box(domain_box(policy, box))))
+    return BoxLists(ends[0], ends[1], dom.open_low, dom.open_high)
+
+
+def _closed_ends(policy: Policy, box: Box | Bounds) -> tuple[list[float], list[float]] | None:
+    """The low and high doubles of ``box`` ∩ the declared domain when ``box`` is a mapping
+    of names to pairs of finite numbers or None (closed ends: the domain's open flags
+    stay), the domain's end (and sign of zero) on ties; None for anything else."""
+    if not isinstance(box, Mapping):
+        return None
+    dom = region_lists(policy)
+    lo, hi = list(dom.lo), list(dom.hi)
+    index = _input_index(policy)
+    for name, bounds in box.items():
+        i = index.get(name)
+        if i is None:
+            return None
+        if type(bounds) is tuple and len(bounds) == 2:  # the common case, checked inline
+            a, b = bounds
+            if not (type(a) is float and type(b) is float and -_INF < a <= b < _INF):
+                ends = _ends(bounds)
+                if ends is None:
+                    return None
+                a, b = ends
+        else:
             ends = _ends(bounds)
-            i = index.get(name)
-            if i is None or ends is None:
-                ok = False
-                break
+            if ends is None:
+                return None
             a, b = ends
-            if a is not None:
-                lo[i] = max(lo[i], a)  # the domain's end (and sign of zero) on ties
-            if b is not None:
-                hi[i] = min(hi[i], b)
-            if lo[i] > hi[i]:
-                ok = False
-                break
-        if ok:  # closed ends everywhere: no open flags
-            return FloatBox(np.array(lo), np.array(hi), dom.open_low, dom.open_high)
-    return float_box(domain_box(policy, box))
+        if a is not None and a > lo[i]:
+            lo[i] = a
+        if b is not None and b < hi[i]:
+            hi[i] = b
+        if lo[i] > hi[i]:
+            return None
+    return lo, hi
 
 
 def _ends(bounds: Any) -> tuple[float | None, float | None] | None:

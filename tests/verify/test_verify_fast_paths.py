@@ -282,7 +282,7 @@ def test_nearest_zero_is_numpys_clip_with_signed_zeros(low: float, high: float) 
     if low > high:
         return
     want = np.clip(0.0, np.array([low]), np.array([high]))[0]
-    assert bits(verify.ranges._nearest_zero(low, high)) == bits(float(want))
+    assert bits(verify.few_leaves._nearest_zero(low, high)) == bits(float(want))
 
 
 @settings(max_examples=200, deadline=None)
