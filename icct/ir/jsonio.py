@@ -8,11 +8,13 @@
 from __future__ import annotations
 
 import builtins
+import gc
 import json
 import math
 import os
 import re
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from typing import Any, cast
 
 from ..files import read_bytes, write_text_atomic
@@ -447,11 +449,25 @@ def loads(text: str | bytes) -> Policy:
             text = text.decode("utf-8")
         except UnicodeDecodeError as exc:
             raise IRError(f"not UTF-8 text: {exc.reason} at byte {exc.start}") from None
-    if len(text) >= _FAST_MIN_CHARS:
+    if len(text) < _FAST_MIN_CHARS:
+        return from_document(_decode(text))
+    with _collector_paused():
         policy = _fast_loads(text)
-        if policy is not None:
-            return policy
-    return from_document(_decode(text))
+        return policy if policy is not None else from_document(_decode(text))
+
+
+@contextmanager
+def _collector_paused() -> Iterator[None]:
+    """Python's cycle collector off while a big policy is built: it makes no cycles, and
+    each pass of the collector would walk every object made so far (about a tenth of a
+    100k-leaf load)."""
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
 
 
 def load(path: str | os.PathLike[str]) -> Policy:

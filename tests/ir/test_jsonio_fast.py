@@ -166,3 +166,28 @@ def test_a_nodes_key_nested_deeper_is_not_taken_for_the_nodes(fast_always: None)
     assert jsonio._fast_loads(damaged) is None
     assert outcome(loads, damaged) == outcome(strict, damaged)
     assert outcome(loads, damaged)[0] == "ok"
+
+
+@pytest.mark.parametrize("enabled", [True, False])
+@pytest.mark.parametrize("damaged", [False, True])
+def test_a_big_load_leaves_the_cycle_collector_as_it_found_it(
+    enabled: bool, damaged: bool, fast_always: None
+) -> None:
+    """The collector is paused while a big text is read, and restored after it, also when
+    the text is bad."""
+    import gc
+
+    text = base_continuous().replace('"op": "<="', '"op": "=="' if damaged else '"op": "<="')
+    was = gc.isenabled()
+    try:
+        if not enabled:
+            gc.disable()
+        if damaged:
+            with pytest.raises(IRError, match="op must be one of"):
+                loads(text)
+        else:
+            loads(text)
+        assert gc.isenabled() == enabled
+    finally:
+        if was:
+            gc.enable()
