@@ -15,6 +15,7 @@ import os
 import re
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from functools import cache
 from typing import Any, cast
 
 from ..files import read_bytes, write_text_atomic
@@ -323,7 +324,7 @@ def _from_document(doc: Any, nodes: tuple[Node, ...] | None) -> Policy:
 _FLOAT = r"-?(?:0|[1-9][0-9]{0,16})(?:\.[0-9]+(?:[eE][-+]?[0-9]{1,3})?|[eE][-+]?[0-9]{1,3})"
 _INDEX = r"(?:0|[1-9][0-9]{0,17})"
 _FLOATS = rf"(?:{_FLOAT}(?:, {_FLOAT})*)?"
-_NODE_LINES = re.compile(
+_NODE_LINES = (  # compiled on first use (by _node_lines): ~6 ms, which `icct info` notices
     rf'^    (?:\{{"split": \{{"feature": ({_INDEX}), "op": "(<=|<)", "threshold": ({_FLOAT})\}}, '
     rf'"true": ({_INDEX}), "false": ({_INDEX})\}}'
     rf'|\{{"leaf": \{{"kind": "constant", "values": (\[{_FLOATS}\])\}}\}}'
@@ -333,13 +334,17 @@ _NODE_LINES = re.compile(
     rf'(?:, \{{"feature": {_INDEX}, "coef": {_FLOAT}\}})*)?\]\}}'
     rf'(?:, \{{"bias": {_FLOAT}, "terms": \[(?:\{{"feature": {_INDEX}, "coef": {_FLOAT}\}}'
     rf'(?:, \{{"feature": {_INDEX}, "coef": {_FLOAT}\}})*)?\]\}})*)?\]\}}\}}))'
-    r"(?:,\n|\Z)",
-    re.MULTILINE,
+    r"(?:,\n|\Z)"
 )
 _NODES_START = '\n  "nodes": [\n'
 _NODES_END = "\n  ]"
 _STRINGS_AND_BRACKETS = re.compile(r'"(?:[^"\\]|\\.)*"|[][{}]')
 _FAST_MIN_CHARS = 1 << 16  # below this the strict path is as fast
+
+
+@cache
+def _node_lines() -> re.Pattern[str]:
+    return re.compile(_NODE_LINES, re.MULTILINE)
 
 
 def _fast_loads(text: str) -> Policy | None:
@@ -363,7 +368,7 @@ def _fast_loads(text: str) -> Policy | None:
     block = text[start + len(_NODES_START) : end]
     # each match is one whole line (from a line start to its separator): every line of
     # the block must match, so the counts must agree
-    found = _NODE_LINES.findall(block)
+    found = _node_lines().findall(block)
     if len(found) != block.count("\n") + 1:
         return None
     new = object.__new__
