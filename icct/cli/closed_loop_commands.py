@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -141,6 +140,8 @@ def _plot_states(state: tuple[str, ...], spec: str | None) -> tuple[int, int]:
 def _write_plot(
     r: Any, plant: Any, safe: Any, init: Any, path: str, states: tuple[int, int]
 ) -> None:
+    import tempfile  # here: every command would pay for it (~8 ms)
+
     from verify.closed_loop.plot import draw
 
     with tempfile.TemporaryDirectory() as tmp:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from fractions import Fraction
 
 from ..display import name_text, number
 from .errors import IRError
@@ -28,6 +27,8 @@ def _fold(out: LinearOutput, fixed: dict[int, float], new_index: dict[int, int])
         k += 1
     later = [t for t in out.terms[k:] if t.feature in fixed]
     if later:
+        from fractions import Fraction  # here: importing icct.ir (every command) need not
+
         bias = float(
             Fraction(bias) + sum(Fraction(t.coef) * Fraction(fixed[t.feature]) for t in later)
         )
