@@ -34,14 +34,15 @@ def distances(
     broadcasting to ``shape``."""
     d = np.zeros(shape)
     ok = np.ones(shape, dtype=bool)
-    for k in range(len(x)):
-        if q.movable[k]:
-            gap = np.maximum(lo[k] - x[k], x[k] - hi[k])
-            if q.width[k] != 1.0:
-                gap /= q.width[k]
-            np.maximum(d, gap, out=d)
-        else:
-            ok &= (lo[k] <= x[k]) & (x[k] <= hi[k])
+    with np.errstate(over="ignore"):  # a gap beyond DBL_MAX is inf: rounded up
+        for k in range(len(x)):
+            if q.movable[k]:
+                gap = np.maximum(lo[k] - x[k], x[k] - hi[k])
+                if q.width[k] != 1.0:
+                    gap /= q.width[k]
+                np.maximum(d, gap, out=d)
+            else:
+                ok &= (lo[k] <= x[k]) & (x[k] <= hi[k])
     return np.where(ok, d, np.inf)
 
 

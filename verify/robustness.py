@@ -271,7 +271,8 @@ class _Pairs:
         reg: Regions, q: Query, X: np.ndarray, sign: float, p: np.ndarray, r: np.ndarray
     ) -> _Pairs:
         x, lo, hi = X[p], reg.lo[r], reg.hi[r]
-        gap = np.where(q.movable, np.maximum(np.maximum(lo - x, x - hi), 0.0), 0.0) / q.width
+        with np.errstate(over="ignore"):  # a gap beyond DBL_MAX is inf: rounded up
+            gap = np.where(q.movable, np.maximum(np.maximum(lo - x, x - hi), 0.0), 0.0) / q.width
         return _Pairs(
             reg,
             q,
@@ -297,7 +298,8 @@ class _Pairs:
 
     def saturate(self) -> np.ndarray:
         """The radius at which every influential coordinate reached its box end."""
-        stop = np.where(self.c > 0, self.hi - self.x, self.x - self.lo) / self.q.width
+        with np.errstate(over="ignore"):  # beyond DBL_MAX: inf, rounded up
+            stop = np.where(self.c > 0, self.hi - self.x, self.x - self.lo) / self.q.width
         return np.maximum(self.d, np.where(np.abs(self.c) > 0, stop, 0.0).max(axis=1, initial=0.0))
 
     def rounding(self, t: np.ndarray) -> np.ndarray:

@@ -607,8 +607,8 @@ def test_linf_radius_near_dbl_max_is_exact_without_overflow() -> None:
     )
     x0, b = -DBL_MAX / 2, DBL_MAX / 2 * (1 - 2**-50)
     with warnings.catch_warnings():  # (x0 − DBL_MAX, the distance to the far end, does
-        # overflow to -inf, harmlessly: that end is on the other side)
-        warnings.filterwarnings("error", "overflow encountered in multiply", RuntimeWarning)
+        # overflow, harmlessly and silently: that end is on the other side)
+        warnings.simplefilter("error", RuntimeWarning)
         res = min_perturbation(p, [x0], "y", (None, b))
     assert res.witness is not None and res.witness[0] > b
     # the nearest leaving input is the double above b; the radius is the smallest double
