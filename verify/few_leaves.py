@@ -1,13 +1,15 @@
 """Output bounds over a box for a tree of few leaves, one Python float at a time.
 
-At up to 64 leaves numpy's cost per call is more than the arithmetic, so the bounds of a
-box are found by Python code generated once per policy from its domain's leaf rows
-(``verify.regions``): per row, whether its leaf box meets the box, each output's leaf sum
-at the vertices the coefficients' signs pick in the leaf box clipped to the box, the
-deployed outputs there, and the first row holding each output's extreme. These are the
-comparisons, the float operations in their order (Python floats are IEEE doubles) and the
-first-on-ties choices of the array path in ``verify.ranges``, which the tests hold this
-path to, bit for bit. The witnesses are then built for the picked rows only.
+At up to 64 leaves and ``MAX_TERMS`` leaf terms numpy's cost per call is more than the
+arithmetic, so the bounds of a box are found by Python code generated once per policy
+from its domain's leaf rows (``verify.regions``): per row, whether its leaf box meets the
+box, each output's leaf sum at the vertices the coefficients' signs pick in the leaf box
+clipped to the box, its deployed output where it can beat the best row so far, and the
+first row holding each output's extreme. These are the comparisons, the float operations
+in their order (Python floats are IEEE doubles) and the first-on-ties choices of the array
+path in ``verify.ranges``, which the tests hold this path to, bit for bit. The witnesses
+are then built for the picked rows only. Bigger trees take the array path: the generated
+code would cost more to compile than it saves (about 50 µs per term).
 
 The generated source holds float literals (``repr``, which round-trips every double),
 row and input numbers and fixed names, nothing else of the policy: no string of an input
@@ -27,7 +29,8 @@ from .regions import BoxLists, Regions, region_lists
 
 Floats = Sequence[float]
 Flags = Sequence[bool]
-Picker = Callable[[Floats, Floats], tuple[int, ...] | None]
+Picker = Callable[[Floats, Floats], tuple[int, ...]]
+MAX_TERMS = 512  # leaf terms (over rows and outputs) up to which code is generated
 Witness = Callable[[Floats, Floats, Flags, Flags, list[float]], tuple[list[float], bool]]
 Ends = tuple[float, float, bool, bool]  # an input's low and high double, open low, open high
 
@@ -54,15 +57,23 @@ class _Leaves:
     witnesses: dict[tuple[int, int], Witness]  # (row, pick number) -> its witness, on demand
 
 
-def picks(policy: Policy, dom: Regions, box: BoxLists) -> list[Bound] | None:
-    """The bounds of every output over ``box`` (from ``region_lists``: inside the declared
-    domain, whose leaf rows ``dom`` are): the minima in output order, then the maxima. None
-    when the box holds no double of any leaf (the array path decides that case)."""
+def small(policy: Policy, dom: Regions) -> bool:
+    """Whether the domain's leaf rows ``dom`` hold at most ``MAX_TERMS`` terms."""
+    terms = policy.memo(
+        "verify.few_leaves_terms", lambda: sum(len(out) for row in dom.terms for out in row)
+    )
+    return terms <= MAX_TERMS
+
+
+def picks(policy: Policy, dom: Regions, box: BoxLists) -> list[Bound]:
+    """The bounds of every output over ``box`` (from ``region_lists``: a box of doubles
+    inside the declared domain, whose leaf rows ``dom`` are): the minima in output order,
+    then the maxima."""
     t = _leaves(policy, dom)
     blo, bhi, bolo, bohi = box
     rows = t.picker(blo, bhi)
-    if rows is None:
-        return None
+    if rows[0] < 0:  # the rows cover the domain, and the box holds a double of it
+        raise RuntimeError("no leaf meets a box inside the domain (please report)")
     zero = t.zeros(blo, bhi)
     m = len(policy.outputs)
     found = []
@@ -119,22 +130,15 @@ def _same(a: Ends, b: Ends) -> bool:
 
 def _compiled(source: str, name: str) -> Any:
     """The function ``name`` defined by ``source``."""
-    space: dict[str, object] = {
-        "_tanh": math.tanh,
-        "_nz": _nearest_zero,
-        "_INF": math.inf,
-        "_NAN": math.nan,
-    }
+    space: dict[str, object] = {"_tanh": math.tanh, "_nz": _nearest_zero}
     exec(compile(source, f"<verify.few_leaves {name}>", "exec"), space)
     return space[name]
 
 
 def _lit(v: float) -> str:
-    """A double as Python source that evaluates to exactly it."""
-    if math.isnan(v):
-        return "_NAN"
-    if math.isinf(v):
-        return "_INF" if v > 0 else "(-_INF)"
+    """A finite double as Python source that evaluates to exactly it (the leaf boxes'
+    ends are doubles of the domain, coefficients and transform ends finite: an inf would
+    be a NameError here, not a wrong bound)."""
     return f"({float(v)!r})"
 
 
@@ -160,12 +164,10 @@ def _source(
 ) -> str:
     """The picker: ``pick(blo, bhi)`` gives, for a box of doubles inside the domain, the
     row of each output's minimum (in output order) and then of each maximum, the first row
-    on ties; None when the box is empty."""
+    on ties (-1 where no row meets the box). Leaf sums are written one term a line: the
+    same additions in the same order, and no nesting that Python's parser limits."""
     m = len(transforms)
     lines = ["def pick(blo, bhi):"]
-    if domain:
-        nonempty = " and ".join(f"blo[{i}] <= bhi[{i}]" for i in range(len(domain)))
-        lines += [f"    if not ({nonempty}):", "        return None"]
     shared = {f for r, row in enumerate(terms) for out in row for f, _ in out if f not in own[r]}
     for f in sorted(shared):  # the domain's ends clipped to the box, as for every row
         lo, hi = _lit(domain[f][0]), _lit(domain[f][1])
@@ -186,18 +188,15 @@ def _source(
             lines.append(f"        a{f} = {lo} if {lo} > blo[{f}] else blo[{f}]")
             lines.append(f"        b{f} = {hi} if {hi} < bhi[{f}] else bhi[{f}]")
         for j in range(m):
-            down = up = _lit(bias[r][j])
+            lines.append(f"        d = u = {_lit(bias[r][j])}")
             for f, c in row[j]:
                 a, b = (f"a{f}", f"b{f}") if f in own[r] else (f"A{f}", f"B{f}")
-                if c > 0:
-                    down, up = f"({down} + {_lit(c)} * {a})", f"({up} + {_lit(c)} * {b})"
-                elif c < 0:
-                    down, up = f"({down} + {_lit(c)} * {b})", f"({up} + {_lit(c)} * {a})"
-                else:  # the point nearest zero, as np.clip(0.0, a, b)
-                    z = f"_nz({a}, {b})"
-                    down, up = f"({down} + {_lit(c)} * {z})", f"({up} + {_lit(c)} * {z})"
-            lines.append(f"        d = {down}")
-            lines.append(f"        u = {up}")
+                if c < 0:
+                    a, b = b, a
+                elif c == 0:  # the point nearest zero, as np.clip(0.0, a, b)
+                    a = b = f"_nz({a}, {b})"
+                lines.append(f"        d = d + {_lit(c)} * {a}")
+                lines.append(f"        u = u + {_lit(c)} * {b}")
             t = transforms[j]
             if t.kind == "identity":
                 lines.append(f"        if d < v{j} or k{j} < 0:")
@@ -207,8 +206,9 @@ def _source(
                 lines.append(f"            V{j} = u")
                 lines.append(f"            K{j} = {r}")
                 continue
-            # deployed is non-decreasing: a leaf value not below the best row's cannot
-            # give a smaller output, so only the others are transformed
+            # deployed is non-decreasing (what the bounds rest on, verify.rounding): a
+            # leaf value not below the best row's cannot give a smaller output, so only
+            # the others are transformed
             lines.append(f"        if d < s{j} or k{j} < 0:")
             lines.append(f"            y = {_deployed(t, 'd')}")
             lines.append(f"            if y < v{j} or k{j} < 0:")
@@ -219,16 +219,15 @@ def _source(
             lines.append(f"                V{j}, S{j}, K{j} = y, u, {r}")
     lows = ", ".join(f"k{j}" for j in range(m))
     highs = ", ".join(f"K{j}" for j in range(m))
-    lines.append("    if k0 < 0:")
-    lines.append("        return None")
     lines.append(f"    return ({lows}, {highs})")
     return "\n".join(lines) + "\n"
 
 
 def _witness_source(t: _Leaves, r: int, j: int, upward: bool) -> str:
-    """``witness(blo, bhi, bolo, bohi)`` for output j's bound in row r: the vertex of the
-    row's box clipped to the box that the coefficients' signs pick (the end the maximum
-    needs, or the minimum), the point nearest zero on the other inputs, and whether a
+    """``witness(blo, bhi, bolo, bohi, zero)`` for output j's bound in row r: the vertex of
+    the row's box clipped to the box that the coefficients' signs pick (the end the maximum
+    needs, or the minimum), the point nearest zero on the other inputs (``zero`` holds the
+    domain's, clipped to the box), and whether a
     picked end is open (open only if open in both the row's box and the box, where the
     two share it, as ``clip_rows``)."""
     sign = 1.0 if upward else -1.0

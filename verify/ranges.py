@@ -14,12 +14,13 @@ built once per policy: the leaves a box meets, their boxes clipped to it, and ea
 value at its sign-picked vertex, computed with the reference evaluator's own float
 operations over all met leaves at once. Only a ``tanh_affine`` output over many leaves
 takes an estimate (numpy's tanh), and then only to choose the few leaves that can hold the
-extreme, whose outputs are computed exactly. A tree of at most 64 leaves takes the same
-steps one Python float at a time, by code generated for the policy (``verify.few_leaves``:
-numpy's cost per call is more than the arithmetic there), and its witnesses are replayed by
-the evaluator's list form (``evaluate_rows``). Every witness is replayed on the reference
-evaluator. Where some leaf sum can be inf − inf (huge or unbounded domains), each box is
-answered leaf region by leaf region instead (``nan_witness``).
+extreme, whose outputs are computed exactly. A tree of at most 64 leaves (and 512 leaf
+terms) takes the same steps one Python float at a time, by code generated for the policy
+(``verify.few_leaves``: numpy's cost per call is more than the arithmetic there), and its
+witnesses are replayed by the evaluator's list form (``evaluate_rows``). Every witness is
+replayed on the reference evaluator. Where some leaf sum can be inf − inf (huge or
+unbounded domains), each box is answered leaf region by leaf region instead
+(``nan_witness``).
 """
 
 from __future__ import annotations
@@ -27,7 +28,6 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import cast
 
 import numpy as np
 
@@ -166,10 +166,9 @@ def output_ranges(
     dom = regions(policy)
     if not all(nan_free(policy)):  # some leaf sum may be inf − inf: region by region
         return [_region_ranges(policy, regions(policy, box)) for box in boxes]
-    if len(dom) <= _SMALL_LEAVES:
-        small = [few_leaves.picks(policy, dom, region_lists(policy, box)) for box in boxes]
-        if all(s is not None for s in small):
-            return _small_replay(policy, cast(list[list[few_leaves.Bound]], small))
+    if len(dom) <= _SMALL_LEAVES and few_leaves.small(policy, dom):
+        bounds = [few_leaves.picks(policy, dom, region_lists(policy, box)) for box in boxes]
+        return _small_replay(policy, bounds)
     fbs = [region_box(policy, box) for box in boxes]
     if _slots(policy, dom).coef.shape[2] == 0:  # constant leaves: all boxes at once
         return _replay(policy, _constant_picks(policy, dom, fbs))

@@ -24,10 +24,16 @@ import verify.ranges
 import verify.robustness
 from icct.ir import (
     Box,
+    Input,
     Interval,
     IRError,
+    LinearLeaf,
+    LinearOutput,
+    Output,
     Policy,
     Split,
+    Term,
+    Transform,
     domain_box,
     evaluate,
     leaf_index,
@@ -270,8 +276,46 @@ def test_small_trees_in_python_floats_equal_the_array_path_on_awkward_numbers(
     if not boxes:
         return
     small = output_ranges(policy, boxes)
-    monkeypatch.setattr(verify.ranges, "_SMALL_LEAVES", 0)
-    array = output_ranges(policy, boxes)
+    with monkeypatch.context() as m:  # for this example only: the next takes its own path
+        m.setattr(verify.ranges, "_SMALL_LEAVES", 0)
+        array = output_ranges(policy, boxes)
+    for got, want in zip(small, array, strict=True):
+        assert_same_ranges(got, want)
+
+
+@settings(
+    max_examples=20, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(
+    terms=st.sampled_from([199, 200, 300, verify.few_leaves.MAX_TERMS + 1]),
+    seed=st.integers(0, 2**32 - 1),
+    kind=st.sampled_from(["identity", "clip", "tanh_affine"]),
+)
+def test_wide_leaves_equal_the_array_path(
+    terms: int, seed: int, kind: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Leaf sums of hundreds of terms (Python's parser refuses 200 nested parentheses; above
+    ``MAX_TERMS`` the array path is taken), bit for bit as the array path."""
+    rng = np.random.default_rng(seed)
+    coefs = rng.choice([1.0, -1.0, 0.0, -0.0, 0.3, -2.5], size=(2, terms)).tolist()
+    inputs = tuple(Input(f"x{i}", low=-1.0, high=1.0) for i in range(terms))
+    transform = Transform(kind) if kind == "identity" else Transform(kind, -2.0, 3.0)
+
+    def leaf(row: list[float]) -> LinearLeaf:
+        return LinearLeaf((LinearOutput(0.5, tuple(Term(i, c) for i, c in enumerate(row))),))
+
+    policy = Policy(
+        "wide",
+        inputs,
+        (Output("y", transform=transform),),
+        (Split(0, "<=", 0.0, 1, 2), leaf(coefs[0]), leaf(coefs[1])),
+    )
+    starts = rng.uniform(-1.0, 0.5, size=(3, terms))
+    boxes = [{f"x{i}": (a, a + 0.5) for i, a in enumerate(row.tolist())} for row in starts]
+    small = output_ranges(policy, boxes)
+    with monkeypatch.context() as m:  # for this example only: the next takes its own path
+        m.setattr(verify.ranges, "_SMALL_LEAVES", 0)
+        array = output_ranges(policy, boxes)
     for got, want in zip(small, array, strict=True):
         assert_same_ranges(got, want)
 
