@@ -385,7 +385,9 @@ def test_box_method_equals_exact_truth_and_z3() -> None:
     # of these generated properties over five runs (one drawn tree can carry dozens of them,
     # so the share jumps between runs); a regression that made z3 mostly unknown would show.
     assert tally["unknown"] <= 0.25 * tally["n"], tally
-    assert tally["violated"] > 0.2 * tally["n"] and tally["proved"] > 0.2 * tally["n"], tally
+    # both verdicts in fair share, so the check is not vacuous (seven runs: violated 18-42 %,
+    # proved 53-77 %)
+    assert tally["violated"] > 0.1 * tally["n"] and tally["proved"] > 0.1 * tally["n"], tally
 
 
 def discrete_truth(policy: Policy, box: Box | None, g: Spec) -> bool:
