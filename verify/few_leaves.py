@@ -8,17 +8,19 @@ clipped to the box, its deployed output where it can beat the best row so far, a
 first row holding each output's extreme. These are the comparisons, the float operations
 in their order (Python floats are IEEE doubles) and the first-on-ties choices of the array
 path in ``verify.ranges``, which the tests hold this path to, bit for bit. The witnesses
-are then built for the picked rows only. Bigger trees take the array path: the generated
-code would cost more to compile than it saves (about 50 µs per term).
+are then built for the picked rows only. Bigger trees, and a policy's first
+``ARRAY_BOXES`` boxes, take the array path: the code would cost more to compile than it
+saves (``worth_it``).
 
 The generated source holds float literals (``repr``, which round-trips every double),
 row and input numbers and fixed names, nothing else of the policy: no string of an input
-file reaches it.
+file reaches it, and every token is checked to be one of those before the source runs.
 """
 
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -31,6 +33,7 @@ Floats = Sequence[float]
 Flags = Sequence[bool]
 Picker = Callable[[Floats, Floats], tuple[int, ...]]
 MAX_TERMS = 512  # leaf terms (over rows and outputs) up to which code is generated
+ARRAY_BOXES = 32  # a policy's first boxes, answered by the array path before code is made
 Witness = Callable[[Floats, Floats, Flags, Flags, list[float]], tuple[list[float], bool]]
 Ends = tuple[float, float, bool, bool]  # an input's low and high double, open low, open high
 
@@ -57,12 +60,18 @@ class _Leaves:
     witnesses: dict[tuple[int, int], Witness]  # (row, pick number) -> its witness, on demand
 
 
-def small(policy: Policy, dom: Regions) -> bool:
-    """Whether the domain's leaf rows ``dom`` hold at most ``MAX_TERMS`` terms."""
+def worth_it(policy: Policy, dom: Regions, boxes: int) -> bool:
+    """Whether ``boxes`` more boxes are answered here: the domain's leaf rows ``dom`` hold
+    at most ``MAX_TERMS`` terms, and the policy has been asked for more than
+    ``ARRAY_BOXES`` boxes with these. Compiling costs about 0.2 ms a term and saves about
+    2 µs a term on each box (measured on a 2-core machine), so a policy asked a few times
+    is answered sooner by the array path, one asked many times by the code."""
     terms = policy.memo(
         "verify.few_leaves_terms", lambda: sum(len(out) for row in dom.terms for out in row)
     )
-    return terms <= MAX_TERMS
+    asked = policy.memo("verify.few_leaves_boxes", lambda: [0])  # a count, kept per policy
+    asked[0] += boxes
+    return terms <= MAX_TERMS and asked[0] > ARRAY_BOXES
 
 
 def picks(policy: Policy, dom: Regions, box: BoxLists) -> list[Bound]:
@@ -128,8 +137,25 @@ def _same(a: Ends, b: Ends) -> bool:
     )
 
 
+# Every name the generated functions use: keywords, their own names, variables, and
+# numbered variables (an output's or an input's number after one letter); "row" is in
+# their comments.
+_NAMES = re.compile(
+    r"(def|if|else|and|or|not|return|True|False|pick|zeros|witness|copy|row"
+    r"|blo|bhi|bolo|bohi|zero|x|d|u|y|z|a|b|_tanh|_nz|[vVsSkKaAbB][0-9]+)"
+)
+_WORDS = re.compile(r"(?<!\w)[A-Za-z_]\w*")  # names (not the e of 1e-05)
+
+
 def _compiled(source: str, name: str) -> Any:
-    """The function ``name`` defined by ``source``."""
+    """The function ``name`` defined by ``source``, once ``source`` is seen to hold no
+    string, escape or other character outside ASCII and no name but ``_NAMES``: numbers,
+    operators and fixed names only, whatever went into writing it."""
+    unknown = [w for w in _WORDS.findall(source) if not _NAMES.fullmatch(w)]
+    if unknown or not source.isascii() or any(c in source for c in "'\"\\"):
+        raise RuntimeError(
+            f"generated code holds {unknown[:1] or 'a quote or escape'} (please report)"
+        )
     space: dict[str, object] = {"_tanh": math.tanh, "_nz": _nearest_zero}
     exec(compile(source, f"<verify.few_leaves {name}>", "exec"), space)
     return space[name]
@@ -239,14 +265,14 @@ def _witness_source(t: _Leaves, r: int, j: int, upward: bool) -> str:
         if sign * c > 0:
             picked[f] = f"({hi_s} if {hi_s} < bhi[{f}] else bhi[{f}])"
             opens.append(
-                f"({ohi} if {hi_s} < bhi[{f}] else "
-                f"(bohi[{f}] if bhi[{f}] < {hi_s} else ({ohi} and bohi[{f}])))"
+                f"({bool(ohi)} if {hi_s} < bhi[{f}] else "
+                f"(bohi[{f}] if bhi[{f}] < {hi_s} else ({bool(ohi)} and bohi[{f}])))"
             )
         elif sign * c < 0:
             picked[f] = f"({lo_s} if {lo_s} > blo[{f}] else blo[{f}])"
             opens.append(
-                f"({olo} if {lo_s} > blo[{f}] else "
-                f"(bolo[{f}] if blo[{f}] > {lo_s} else ({olo} and bolo[{f}])))"
+                f"({bool(olo)} if {lo_s} > blo[{f}] else "
+                f"(bolo[{f}] if blo[{f}] > {lo_s} else ({bool(olo)} and bolo[{f}])))"
             )
     lines = ["def witness(blo, bhi, bolo, bohi, zero):", "    x = zero.copy()"]
     for i, (lo, hi, _, _) in sorted(t.own[r].items()):

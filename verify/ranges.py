@@ -15,9 +15,10 @@ value at its sign-picked vertex, computed with the reference evaluator's own flo
 operations over all met leaves at once. Only a ``tanh_affine`` output over many leaves
 takes an estimate (numpy's tanh), and then only to choose the few leaves that can hold the
 extreme, whose outputs are computed exactly. A tree of at most 64 leaves (and 512 leaf
-terms) takes the same steps one Python float at a time, by code generated for the policy
-(``verify.few_leaves``: numpy's cost per call is more than the arithmetic there), and its
-witnesses are replayed by the evaluator's list form (``evaluate_rows``). Every witness is
+terms), once asked for more than a few boxes, takes the same steps one Python float at a
+time, by code generated for the policy (``verify.few_leaves``: numpy's cost per call is
+more than the arithmetic there), and its witnesses are replayed by the evaluator's list
+form (``evaluate_rows``). Every witness is
 replayed on the reference evaluator. Where some leaf sum can be inf − inf (huge or
 unbounded domains), each box is answered leaf region by leaf region instead
 (``nan_witness``).
@@ -166,7 +167,7 @@ def output_ranges(
     dom = regions(policy)
     if not all(nan_free(policy)):  # some leaf sum may be inf − inf: region by region
         return [_region_ranges(policy, regions(policy, box)) for box in boxes]
-    if len(dom) <= _SMALL_LEAVES and few_leaves.small(policy, dom):
+    if len(dom) <= _SMALL_LEAVES and few_leaves.worth_it(policy, dom, len(boxes)):
         bounds = [few_leaves.picks(policy, dom, region_lists(policy, box)) for box in boxes]
         return _small_replay(policy, bounds)
     fbs = [region_box(policy, box) for box in boxes]

@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 import struct
 from fractions import Fraction
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -37,6 +38,7 @@ from icct.ir import (
     domain_box,
     evaluate,
     leaf_index,
+    load,
 )
 from icct.ir.evaluate import _FEW
 from tests.support.exact_paths import exact_linf_batch, exact_output_range, walked_regions
@@ -183,6 +185,7 @@ def test_output_ranges_equal_the_exact_path(
     output (exact_rows 0)."""
     monkeypatch.setattr(verify.ranges, "_EXACT_ROWS", exact_rows)
     monkeypatch.setattr(verify.ranges, "_SMALL_LEAVES", small_leaves)
+    monkeypatch.setattr(verify.few_leaves, "ARRAY_BOXES", 0)  # generated from the first box
     policy = data.draw(continuous_policies(max_depth=data.draw(st.integers(1, 6))))
     boxes = [
         b
@@ -261,6 +264,7 @@ def test_small_trees_in_python_floats_equal_the_array_path_on_awkward_numbers(
     """The Python-float path against the array path, bit for bit, where the two could part:
     -0.0 against 0.0 at every end and threshold, zero and subnormal coefficients, open ends
     from strict splits, boxes ending on thresholds."""
+    monkeypatch.setattr(verify.few_leaves, "ARRAY_BOXES", 0)
     policy = data.draw(edge_policies())
     ends = st.sampled_from([None, *EDGE_POINTS])
     boxes: list[Box | dict | None] = []
@@ -296,6 +300,7 @@ def test_wide_leaves_equal_the_array_path(
 ) -> None:
     """Leaf sums of hundreds of terms (Python's parser refuses 200 nested parentheses; above
     ``MAX_TERMS`` the array path is taken), bit for bit as the array path."""
+    monkeypatch.setattr(verify.few_leaves, "ARRAY_BOXES", 0)
     rng = np.random.default_rng(seed)
     coefs = rng.choice([1.0, -1.0, 0.0, -0.0, 0.3, -2.5], size=(2, terms)).tolist()
     inputs = tuple(Input(f"x{i}", low=-1.0, high=1.0) for i in range(terms))
@@ -318,6 +323,67 @@ def test_wide_leaves_equal_the_array_path(
         array = output_ranges(policy, boxes)
     for got, want in zip(small, array, strict=True):
         assert_same_ranges(got, want)
+
+
+@pytest.mark.parametrize(
+    "source",
+    [
+        'def pick(blo, bhi):\n    return "x"\n',
+        "def pick(blo, bhi):\n    return __import__\n",
+        "def pick(blo, bhi):\n    return (inf)\n",
+    ],
+)
+def test_generated_code_runs_only_with_numbers_and_fixed_names(source: str) -> None:
+    """A string, or any name but the generator's own, stops the source before it runs."""
+    with pytest.raises(RuntimeError, match="generated code holds"):
+        verify.few_leaves._compiled(source, "pick")
+
+
+def test_names_from_the_file_do_not_reach_the_generated_code(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Input and output names that are code elsewhere give the same bounds as plain ones."""
+    monkeypatch.setattr(verify.few_leaves, "ARRAY_BOXES", 0)
+    hostile = ['__import__("os")', "x0\nimport os", "_tanh"]
+    plain = ["p", "q", "r"]
+    ranges = []
+    for names in (hostile, plain):
+        policy = Policy(
+            "n",
+            tuple(Input(n, low=-1.0, high=1.0) for n in names[:2]),
+            (Output(names[2], transform=Transform("tanh_affine", -1.0, 1.0)),),
+            (
+                Split(0, "<", 0.25, 1, 2),
+                LinearLeaf((LinearOutput(0.5, (Term(1, -2.0), Term(0, 3.0))),)),
+                LinearLeaf((LinearOutput(-0.5, (Term(0, 1.0),)),)),
+            ),
+        )
+        ranges.append(output_range(policy, {names[0]: (-0.5, 0.75)}))
+    for got, want in zip(*ranges, strict=True):
+        assert (bits(got.min.value), got.min.witness) == (bits(want.min.value), want.min.witness)
+        assert (bits(got.max.value), got.max.witness) == (bits(want.max.value), want.max.witness)
+
+
+def test_code_is_generated_for_a_policy_asked_many_times_only(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A policy's first ``ARRAY_BOXES`` boxes take the array path (no compiling); the next
+    ones the generated code, with the same answers."""
+    made: list[str] = []
+    real = verify.few_leaves._compiled
+
+    def spy(source: str, name: str) -> object:
+        made.append(name)
+        return real(source, name)
+
+    monkeypatch.setattr(verify.few_leaves, "_compiled", spy)
+    policy = load(Path(__file__).resolve().parents[2] / "examples" / "inverted_pendulum.json")
+    first = [output_range(policy) for _ in range(verify.few_leaves.ARRAY_BOXES)]
+    assert made == []
+    later = output_range(policy)
+    assert "pick" in made
+    for got, want in zip(later, first[0], strict=True):
+        assert_same_ranges((got,), (want,))
 
 
 @pytest.mark.parametrize("low", [-1.0, -0.0, 0.0, 0.5])
