@@ -18,10 +18,9 @@ extreme, whose outputs are computed exactly. A tree of at most 64 leaves (and 51
 terms), once asked for more than a few boxes, takes the same steps one Python float at a
 time, by code generated for the policy (``verify.few_leaves``: numpy's cost per call is
 more than the arithmetic there), and its witnesses are replayed by the evaluator's list
-form (``evaluate_rows``). Every witness is
-replayed on the reference evaluator. Where some leaf sum can be inf − inf (huge or
-unbounded domains), each box is answered leaf region by leaf region instead
-(``nan_witness``).
+form (``evaluate_rows``). Every witness is replayed on the reference evaluator. Where
+some leaf sum can be inf − inf (huge or unbounded domains), each box is answered leaf
+region by leaf region instead (``nan_witness``).
 """
 
 from __future__ import annotations
