@@ -254,6 +254,18 @@ def edge_policies(draw: st.DrawFn) -> Policy:
     return Policy("edges", tuple(inputs), tuple(outputs), tuple(nodes))  # type: ignore[arg-type]
 
 
+def assert_small_path_is_the_array_path(
+    policy: Policy, boxes: list, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``output_ranges`` of ``boxes`` by the path they take, bit for bit the array path's."""
+    small = output_ranges(policy, boxes)
+    with monkeypatch.context() as m:  # for this example only: the next takes its own path
+        m.setattr(verify.ranges, "_SMALL_LEAVES", 0)
+        array = output_ranges(policy, boxes)
+    for got, want in zip(small, array, strict=True):
+        assert_same_ranges(got, want)
+
+
 @settings(
     max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
 )
@@ -279,12 +291,7 @@ def test_small_trees_in_python_floats_equal_the_array_path_on_awkward_numbers(
     boxes = [b for b in boxes if meets_domain(policy, b)]
     if not boxes:
         return
-    small = output_ranges(policy, boxes)
-    with monkeypatch.context() as m:  # for this example only: the next takes its own path
-        m.setattr(verify.ranges, "_SMALL_LEAVES", 0)
-        array = output_ranges(policy, boxes)
-    for got, want in zip(small, array, strict=True):
-        assert_same_ranges(got, want)
+    assert_small_path_is_the_array_path(policy, boxes, monkeypatch)
 
 
 @settings(
@@ -317,12 +324,7 @@ def test_wide_leaves_equal_the_array_path(
     )
     starts = rng.uniform(-1.0, 0.5, size=(3, terms))
     boxes = [{f"x{i}": (a, a + 0.5) for i, a in enumerate(row.tolist())} for row in starts]
-    small = output_ranges(policy, boxes)
-    with monkeypatch.context() as m:  # for this example only: the next takes its own path
-        m.setattr(verify.ranges, "_SMALL_LEAVES", 0)
-        array = output_ranges(policy, boxes)
-    for got, want in zip(small, array, strict=True):
-        assert_same_ranges(got, want)
+    assert_small_path_is_the_array_path(policy, boxes, monkeypatch)
 
 
 @pytest.mark.parametrize(
