@@ -8,8 +8,10 @@ whether it came from a file, a learner or a tree operation.
 from __future__ import annotations
 
 import math
+import operator
 from collections.abc import Mapping
-from typing import TYPE_CHECKING
+from itertools import chain, compress
+from typing import TYPE_CHECKING, cast
 
 from .errors import IRError
 from .model import (
@@ -178,10 +180,12 @@ def _plainly_valid(policy: Policy) -> bool:
     n_in, n_out = len(policy.inputs), len(policy.outputs)
     n_act = None if policy.actions is None else len(policy.actions)
     kinds = list(map(type, nodes))
-    if not set(kinds) <= {Split, ConstantLeaf, LinearLeaf, CategoricalLeaf}:
+    kind_set = set(kinds)
+    if not kind_set <= {Split, ConstantLeaf, LinearLeaf, CategoricalLeaf}:
         return False
-    splits = [node for node in nodes if type(node) is Split]
-    ids = [i for i, kind in enumerate(kinds) if kind is Split]
+    is_split = [kind is Split for kind in kinds]
+    splits = cast("list[Split]", list(compress(nodes, is_split)))
+    ids = list(compress(range(count), is_split))
     features = [s.feature for s in splits]
     thresholds = [s.threshold for s in splits]
     trues = [s.true for s in splits]
@@ -194,18 +198,18 @@ def _plainly_valid(policy: Policy) -> bool:
         and set(map(type, thresholds)) <= {float}
         and all(map(math.isfinite, thresholds))
         and set(map(type, trues)) | set(map(type, falses)) == {int}
-        and min(map(int.__sub__, trues, ids)) > 0
-        and min(map(int.__sub__, falses, ids)) > 0
+        and all(map(operator.gt, trues, ids))
+        and all(map(operator.gt, falses, ids))
         and max(trues) < count
         and max(falses) < count
     ):
         return False
-    children = set(trues) | set(falses)
+    children = set(trues + falses)
     if len(children) != 2 * len(splits) or len(children) != count - 1:
         return False  # a node with two parents, or one no split refers to
     constants = [node.values for node in nodes if type(node) is ConstantLeaf]
     probs = [node.probs for node in nodes if type(node) is CategoricalLeaf]
-    if (constants or LinearLeaf in kinds) and n_act is not None:
+    if (constants or LinearLeaf in kind_set) and n_act is not None:
         return False
     if probs and n_act is None:
         return False
@@ -214,7 +218,7 @@ def _plainly_valid(policy: Policy) -> bool:
             continue
         if set(map(len, groups)) != {size}:
             return False
-        flat = [v for group in groups for v in group]
+        flat = list(chain.from_iterable(groups))
         if not (set(map(type, flat)) <= {float} and all(map(math.isfinite, flat))):
             return False
     if probs and (
@@ -222,9 +226,10 @@ def _plainly_valid(policy: Policy) -> bool:
         or any(abs(math.fsum(group) - 1.0) > PROB_SUM_TOLERANCE for group in probs)
     ):
         return False
-    for i, kind in enumerate(kinds):
-        if kind is LinearLeaf:
-            _check_leaf(nodes[i], f"$.nodes[{i}].leaf", n_in, n_out, n_act)
+    if LinearLeaf in kind_set:
+        for i, kind in enumerate(kinds):
+            if kind is LinearLeaf:
+                _check_leaf(nodes[i], f"$.nodes[{i}].leaf", n_in, n_out, n_act)
     return True
 
 
