@@ -33,17 +33,22 @@ def distances(
     input lies outside the box. ``lo[k]``, ``hi[k]`` and ``x[k]`` are input k's columns,
     broadcasting to ``shape``."""
     d = np.zeros(shape)
+    below, above = np.empty(shape), np.empty(shape)  # reused for every input
     ok = np.ones(shape, dtype=bool)
     with np.errstate(over="ignore"):  # a gap beyond DBL_MAX is inf: rounded up
         for k in range(len(x)):
             if q.movable[k]:
-                gap = np.maximum(lo[k] - x[k], x[k] - hi[k])
+                gap = np.maximum(
+                    np.subtract(lo[k], x[k], out=below),
+                    np.subtract(x[k], hi[k], out=above),
+                    out=below,
+                )
                 if q.width[k] != 1.0:
                     gap /= q.width[k]
                 np.maximum(d, gap, out=d)
             else:
                 ok &= (lo[k] <= x[k]) & (x[k] <= hi[k])
-    return np.where(ok, d, np.inf)
+    return d if q.movable.all() else np.where(ok, d, np.inf)
 
 
 class Dense:
