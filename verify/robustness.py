@@ -426,6 +426,8 @@ def _side(
     near, has = near_.nearest()  # first nearest feasible leaf of each point
     if not has.any():
         return None
+    if every and q.scale == "units" and not reg.coef[rows, q.output, :].any():
+        return _nearest_boxes(reg, q, X, sign, near_, rows, near, has)
     bound = np.full(len(X), -np.inf)  # no point's best t* is above this
     bound[has] = _tstar(reg, q, X, sign, threshold, np.flatnonzero(has), rows[near[has]])[0]
     with np.errstate(over="ignore"):  # as the candidates' test below, at its loosest
@@ -469,6 +471,32 @@ def _side(
     radius2, witness2 = _bisect(policy, q, extra, tstar2, saturate2)
     both = _Pairs.of(reg, q, X, sign, np.concatenate([pairs.p, p2]), np.concatenate([pairs.r, r2]))
     return both, np.concatenate([radius, radius2]), np.concatenate([witness, witness2])
+
+
+def _nearest_boxes(
+    reg: Regions,
+    q: Query,
+    X: np.ndarray,
+    sign: float,
+    near_: Near,
+    rows: np.ndarray,
+    near: np.ndarray,
+    has: np.ndarray,
+) -> tuple[_Pairs, np.ndarray, np.ndarray]:
+    """``_side`` where the output is constant in every feasible leaf (no coefficient on
+    it), every input moves and is measured in its own unit: a leaf's witness at every
+    radius is its box's point nearest x, so each pair's radius is that point's distance,
+    rounded up (what ``_bisect`` finds, without the search). A pair's rounded distance d
+    is at most its radius, and the radius at most the double above d (rounding is
+    monotone), so every pair with d at most the double above the nearest's is measured:
+    no other pair can be as near."""
+    idx = np.flatnonzero(has)
+    cap = np.full(len(X), -np.inf)
+    cap[idx] = np.nextafter(_Pairs.of(reg, q, X, sign, idx, rows[near[idx]]).d, np.inf)
+    p, k = near_.within(cap)
+    pairs = _Pairs.of(reg, q, X, sign, p, rows[k])
+    witness = np.clip(pairs.x, pairs.lo, pairs.hi)
+    return pairs, _linf_distance(witness, pairs.x), witness
 
 
 def _chunks(count: int, n: int) -> list[slice]:

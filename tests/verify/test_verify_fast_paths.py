@@ -25,6 +25,7 @@ import verify.ranges
 import verify.robustness
 from icct.ir import (
     Box,
+    ConstantLeaf,
     Input,
     Interval,
     IRError,
@@ -41,9 +42,10 @@ from icct.ir import (
     load,
 )
 from icct.ir.evaluate import _FEW
+from icct.ir.floats import DBL_MAX, float_up
 from tests.support.exact_paths import exact_linf_batch, exact_output_range, walked_regions
 from tests.support.strategies import policies, probes
-from tests.support.verify_helpers import continuous_policies, sub_boxes
+from tests.support.verify_helpers import continuous_policies, leaf_float_boxes, sub_boxes
 from verify.ranges import output_range, output_ranges
 from verify.regions import _walk_levels, _walk_nodes, float_box, regions
 from verify.robustness import min_perturbation, min_perturbation_batch
@@ -487,6 +489,105 @@ def test_linf_batch_equals_the_exact_path(
             w.norm,
             w.method,
         )
+
+
+# Doubles whose sums and differences round: gaps between them that are equal in real
+# arithmetic can differ by an ulp in floats, and the other way round.
+AWKWARD = [0.1, 0.2, 0.3, 0.1 + 0.2, 1 / 3, 0.7, -0.1, -0.3, -0.7, 1e-300, 5e-324, 1e15 + 0.3]
+AWKWARD += [-v for v in AWKWARD] + [math.nextafter(v, math.inf) for v in AWKWARD]
+
+
+@st.composite
+def constant_trees(draw: st.DrawFn) -> Policy:
+    """Trees whose leaves are constant (or linear with only zero coefficients) with
+    thresholds among ``AWKWARD`` on 1-3 inputs, unbounded or with awkward domain ends."""
+    n_in = draw(st.integers(1, 3))
+    zero_terms = draw(st.booleans())
+    nodes: list[object] = []
+
+    def grow(depth: int) -> int:
+        k = len(nodes)
+        nodes.append(None)
+        if depth < 4 and draw(st.integers(0, 9)) < 7:
+            f, op = draw(st.integers(0, n_in - 1)), draw(st.sampled_from(["<=", "<"]))
+            t = draw(st.sampled_from(AWKWARD))
+            true, false = grow(depth + 1), grow(depth + 1)
+            nodes[k] = Split(f, op, t, true, false)
+        else:
+            v = float(draw(st.integers(-2, 2)))
+            terms = (Term(0, 0.0),) if zero_terms else ()
+            nodes[k] = LinearLeaf((LinearOutput(v, terms),)) if zero_terms else ConstantLeaf((v,))
+        return k
+
+    grow(0)
+    inputs = []
+    for i in range(n_in):
+        ends = sorted(draw(st.lists(st.sampled_from(AWKWARD), min_size=2, max_size=2)))
+        bounded = draw(st.booleans())
+        inputs.append(
+            Input(f"x{i}", low=ends[0] if bounded else None, high=ends[1] if bounded else None)
+        )
+    return Policy("constant", inputs, [Output("y")], nodes)
+
+
+def brute_linf(policy: Policy, x: np.ndarray, allowed: tuple) -> tuple:
+    """The smallest exact L∞ distance from x to a leaf box whose value leaves the range,
+    rounded up, with that box's point nearest x and the lowest such leaf: by rationals
+    over every leaf (``leaf_float_boxes``, a walk of its own); (None, None, None) if none."""
+    a, b = allowed
+    best = None
+    for leaf, fb in leaf_float_boxes(policy).items():
+        w = np.clip(x, fb.lo, fb.hi)
+        y = evaluate(policy, w)[0]
+        if not ((a is not None and y < a) or (b is not None and y > b)):
+            continue
+        exact = max(abs(Fraction(float(u)) - Fraction(float(v))) for u, v in zip(w, x, strict=True))
+        if exact > Fraction(DBL_MAX):
+            continue  # no double is that far: unreachable in floats
+        key = (float_up(exact), leaf)
+        if best is None or key < best[:2]:
+            best = (*key, tuple(w.tolist()))
+    return (None, None, None) if best is None else best
+
+
+@pytest.mark.parametrize("indexed", [False, True])
+@settings(
+    max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(policy=constant_trees(), data=st.data())
+def test_linf_to_constant_leaves_is_the_nearest_box_by_rationals(
+    indexed: bool, policy: Policy, data: st.DataObject, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Where no leaf's output depends on the inputs the search is the nearest box's point
+    (``_nearest_boxes``), with no bisection: its radius, witness and leaf are those of a
+    brute force in rationals over every leaf box, on points and thresholds whose gaps round
+    (ties in floats that are not ties in reals, and the other way round), by the matrix and
+    by the tree's boxes; and that path is the one taken."""
+    if indexed:
+        monkeypatch.setattr(verify.robustness, "_INDEX_PAIRS", 1)
+        monkeypatch.setattr(verify.robustness, "_INDEX_ROWS", 1)
+    taken = []
+    original = verify.robustness._nearest_boxes
+    monkeypatch.setattr(
+        verify.robustness, "_nearest_boxes", lambda *a: taken.append(1) or original(*a)
+    )
+    n = len(policy.inputs)
+    X = np.array(
+        data.draw(
+            st.lists(
+                st.lists(st.sampled_from(AWKWARD), min_size=n, max_size=n), min_size=1, max_size=6
+            )
+        )
+    )
+    allowed = data.draw(st.sampled_from([(-0.5, 0.5), (None, 0.5), (-0.5, None), (-1.5, 1.5)]))
+    got = min_perturbation_batch(policy, X, 0, allowed)
+    for x, g in zip(X, got, strict=True):
+        radius, leaf, witness = brute_linf(policy, x, allowed)
+        assert (bits(g.radius), g.leaf) == (bits(radius), leaf), (x, g)
+        if witness is not None:
+            assert [bits(v) for v in g.witness] == [bits(v) for v in witness], (x, g)
+    if any(g.radius not in (None, 0.0) for g in got):
+        assert taken
 
 
 # ---------------------------------------------------------------------------------------
