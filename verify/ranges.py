@@ -18,7 +18,7 @@ extreme, whose outputs are computed exactly. A tree of at most 64 leaves (and 51
 terms), once asked for more than a few boxes, takes the same steps one Python float at a
 time, by code generated for the policy (``verify.few_leaves``: numpy's cost per call is
 more than the arithmetic there), and its witnesses are replayed by the evaluator's list
-form (``evaluate_rows``). Every witness is replayed on the reference evaluator. Where
+form (``evaluate_row_outputs``). Every witness is replayed on the reference evaluator. Where
 some leaf sum can be inf − inf (huge or unbounded domains), each box is answered leaf
 region by leaf region instead (``nan_witness``).
 """
@@ -39,7 +39,7 @@ from icct.ir import (
     apply_transform,
     evaluate,
     evaluate_in_leaves,
-    evaluate_rows,
+    evaluate_row_outputs,
     leaf_index,
     leaf_table,
 )
@@ -216,16 +216,20 @@ def _small_replay(
 ) -> list[tuple[OutputRange, ...]]:
     """``_replay`` for the bounds of ``verify.few_leaves`` (per box, the minima in output
     order, then the maxima): every witness through the reference evaluator's few-rows
-    path (``evaluate_rows``)."""
+    path (``evaluate_row_outputs``)."""
     m = len(policy.outputs)
-    leaves, values = evaluate_rows(policy, [w for item in pending for _, w, _ in item])
+    leaves, values = evaluate_row_outputs(
+        policy,
+        [w for item in pending for _, w, _ in item],
+        [i % m for item in pending for i in range(len(item))],
+    )
     names = _output_names(policy)
     out: list[tuple[OutputRange, ...]] = []
     k = 0
     for item in pending:
         ext = []
-        for i, (leaf, w, open_end) in enumerate(item):
-            v = values[k][i % m]
+        for leaf, w, open_end in item:
+            v = values[k]
             if leaves[k] != leaf or math.isnan(v):
                 raise RuntimeError("a bound's witness failed its replay (please report)")
             ext.append(Extreme(v, tuple(w), leaf, open_end))

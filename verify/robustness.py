@@ -55,7 +55,7 @@ from icct.ir import (
     domain_box,
     evaluate,
     evaluate_in_leaves,
-    evaluate_rows,
+    evaluate_row_outputs,
     leaf_index,
 )
 from icct.ir.boxes import Bounds
@@ -704,8 +704,8 @@ def _replay(policy: Policy, W: np.ndarray, output: int) -> tuple[np.ndarray, np.
     """The leaf each witness reaches and its deployed output there, by the reference
     evaluator: for a few witnesses its list path, which routes each one once."""
     if len(W) <= _REPLAY_ROWS:
-        leaves, values = evaluate_rows(policy, W.tolist())
-        return np.array(leaves, dtype=np.intp), np.array([v[output] for v in values])
+        leaves, values = evaluate_row_outputs(policy, W.tolist(), [output] * len(W))
+        return np.array(leaves, dtype=np.intp), np.array(values)
     return leaf_index(policy, W), evaluate(policy, W)[:, output]
 
 

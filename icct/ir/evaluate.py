@@ -26,7 +26,15 @@ from typing import Any, cast
 import numpy as np
 
 from .errors import IRError
-from .model import CategoricalLeaf, ConstantLeaf, LinearLeaf, Policy, Split, Transform
+from .model import (
+    CategoricalLeaf,
+    ConstantLeaf,
+    LinearLeaf,
+    LinearOutput,
+    Policy,
+    Split,
+    Transform,
+)
 from .tables import leaf_table
 
 _CHUNK = 1 << 15
@@ -326,13 +334,7 @@ def _row_values(
     for x, i in zip(rows, leaves, strict=True):
         node = nodes[i]
         if isinstance(node, LinearLeaf):
-            out = []
-            for lin in node.outputs:
-                v = lin.bias
-                for term in lin.terms:
-                    v = v + term.coef * x[term.feature]
-                out.append(v)
-            values.append(out)
+            values.append([_leaf_sum(lin, x) for lin in node.outputs])
         else:
             values.append(cast(ConstantLeaf, node).values)
     if not raw:
@@ -354,6 +356,37 @@ def evaluate_rows(
         raise IRError("evaluate_rows is for continuous policies; use evaluate")
     leaves = [_route_one(policy.nodes, x) for x in rows]
     return leaves, _row_values(policy, rows, leaves, False)
+
+
+def evaluate_row_outputs(
+    policy: Policy, rows: list[list[float]], outputs: Sequence[int]
+) -> tuple[list[int], list[float]]:
+    """``evaluate_rows`` of one output per row, ``outputs[k]`` of ``rows[k]``: the same leaf
+    and the same double, without the other outputs' sums and transforms. The replays of
+    witnesses, each found for one output, call it."""
+    if policy.is_discrete:
+        raise IRError("evaluate_row_outputs is for continuous policies; use evaluate")
+    nodes = policy.nodes
+    transforms = [out.transform for out in policy.outputs]
+    leaves, values = [], []
+    for x, j in zip(rows, outputs, strict=True):
+        i = _route_one(nodes, x)
+        node = nodes[i]
+        if isinstance(node, LinearLeaf):
+            v = _leaf_sum(node.outputs[j], x)
+        else:
+            v = cast(ConstantLeaf, node).values[j]
+        leaves.append(i)
+        values.append(_deployed_one(transforms[j], v))
+    return leaves, values
+
+
+def _leaf_sum(lin: LinearOutput, x: list[float]) -> float:
+    """``bias + c0*x[f0] + c1*x[f1] + ...``, left to right, one double at a time."""
+    v = lin.bias
+    for term in lin.terms:
+        v = v + term.coef * x[term.feature]
+    return v
 
 
 def _deployed_one(transform: Transform, u: float) -> float:

@@ -402,16 +402,22 @@ def test_nearest_zero_is_numpys_clip_with_signed_zeros(low: float, high: float) 
 @settings(max_examples=200, deadline=None)
 @given(st.data())
 def test_evaluate_rows_is_evaluate(data: st.DataObject) -> None:
-    """The list form of the few-rows evaluator: the same leaves and the same doubles."""
-    from icct.ir import evaluate_rows
+    """The list form of the few-rows evaluator, and its form for one output per row: the
+    same leaves and the same doubles."""
+    from icct.ir import evaluate_row_outputs, evaluate_rows
 
     policy = data.draw(continuous_policies(max_depth=4))
     X = probes(policy, data.draw(st.integers(0, 2**32 - 1)), count=8)
     X = X[data.draw(st.integers(0, max(0, len(X) - _FEW))) :][:_FEW]
     leaves, values = evaluate_rows(policy, X.tolist())
     assert leaves == leaf_index(policy, X).tolist()
+    Y = evaluate(policy, X)
+    assert same_array(np.array(values, dtype=np.float64).reshape(X.shape[0], -1), Y)
+    outputs = [data.draw(st.integers(0, len(policy.outputs) - 1)) for _ in range(len(X))]
+    leaves_j, values_j = evaluate_row_outputs(policy, X.tolist(), outputs)
+    assert leaves_j == leaves
     assert same_array(
-        np.array(values, dtype=np.float64).reshape(X.shape[0], -1), evaluate(policy, X)
+        np.array(values_j, dtype=np.float64), Y[np.arange(len(X)), outputs].reshape(-1)
     )
 
 
