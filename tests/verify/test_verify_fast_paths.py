@@ -421,6 +421,16 @@ def test_evaluate_rows_is_evaluate(data: st.DataObject) -> None:
     )
 
 
+def test_row_evaluators_refuse_discrete_policies() -> None:
+    from icct.ir import CategoricalLeaf, evaluate_row_outputs, evaluate_rows
+
+    policy = Policy("d", [Input("x")], [], [CategoricalLeaf((1.0,))], actions=["a"])
+    with pytest.raises(IRError, match="evaluate_rows is for continuous"):
+        evaluate_rows(policy, [[0.0]])
+    with pytest.raises(IRError, match="evaluate_row_outputs is for continuous"):
+        evaluate_row_outputs(policy, [[0.0]], [0])
+
+
 def test_output_ranges_refuse_what_output_range_refuses() -> None:
     from tests.verify.test_verify_ranges import linear, one_input
 
