@@ -362,6 +362,9 @@ class _Pairs:
         return tstar
 
 
+_Found = tuple[_Pairs, np.ndarray, np.ndarray]  # pairs, their radii and witnesses
+
+
 def _deployed_outside(policy: Policy, q: Query, V: np.ndarray, leaves: np.ndarray) -> np.ndarray:
     """Whether the deployed output at each vertex (in the given leaf) leaves the range."""
     return outside(q, evaluate_in_leaves(policy, V, leaves)[:, q.output])
@@ -381,7 +384,7 @@ def _leaf_feasible(policy: Policy, reg: Regions, q: Query, sign: float) -> np.nd
 
 def _side_key(q: Query, sign: float) -> tuple[object, ...]:
     """What the feasible leaves of one side of a question depend on."""
-    return (q.output, q.above, q.below, q.low, q.high, sign)
+    return (q.output, q.above, q.below, q.low, q.high, sign)  # 0.0: both sides
 
 
 def _indexed(points: int, rows: int) -> bool:
@@ -391,7 +394,7 @@ def _indexed(points: int, rows: int) -> bool:
 
 def _side(
     policy: Policy, reg: Regions, q: Query, X: np.ndarray, sign: float, threshold: float
-) -> tuple[_Pairs, np.ndarray, np.ndarray] | None:
+) -> _Found | None:
     """Every pair that can decide each point's answer on one side, bisected: (pairs,
     radius, witness).
 
@@ -408,13 +411,7 @@ def _side(
     rows = np.flatnonzero(_leaf_feasible(policy, reg, q, sign)) if every else np.arange(len(reg))
     if not len(rows):
         return None
-    near_: Near
-    # the matrix where it costs less, and where it fits in a chunk's memory
-    if every and (_indexed(len(X), len(rows)) or len(X) * len(rows) > _CHUNK_ELEMENTS):
-        h = hierarchy(policy, reg, _side_key(q, sign), rows)
-        near_ = Indexed(h, reg, q, X, rows)
-    else:
-        near_ = Dense(reg, q, X, rows)
+    near_ = _near(policy, reg, q, X, rows, _side_key(q, sign))
     if not every:  # fixed inputs: whether the vertex leaves depends on the point
         assert isinstance(near_, Dense)
         d = near_.d
@@ -426,8 +423,6 @@ def _side(
     near, has = near_.nearest()  # first nearest feasible leaf of each point
     if not has.any():
         return None
-    if every and q.scale == "units" and not reg.coef[rows, q.output, :].any():
-        return _nearest_boxes(reg, q, X, sign, near_, rows, near, has)
     bound = np.full(len(X), -np.inf)  # no point's best t* is above this
     bound[has] = _tstar(reg, q, X, sign, threshold, np.flatnonzero(has), rows[near[has]])[0]
     with np.errstate(over="ignore"):  # as the candidates' test below, at its loosest
@@ -477,26 +472,56 @@ def _nearest_boxes(
     reg: Regions,
     q: Query,
     X: np.ndarray,
-    sign: float,
     near_: Near,
     rows: np.ndarray,
     near: np.ndarray,
     has: np.ndarray,
-) -> tuple[_Pairs, np.ndarray, np.ndarray]:
-    """``_side`` where the output is constant in every feasible leaf (no coefficient on
-    it), every input moves and is measured in its own unit: a leaf's witness at every
-    radius is its box's point nearest x, so each pair's radius is that point's distance,
-    rounded up (what ``_bisect`` finds, without the search). A pair's rounded distance d
-    is at most its radius, and the radius at most the double above d (rounding is
-    monotone), so every pair with d at most the double above the nearest's is measured:
-    no other pair can be as near."""
+) -> _Found:
+    """The pairs, radii and witnesses of ``_side`` for ``rows`` whose output is constant
+    (``_constant_sides``): a leaf's witness at every radius is its box's point nearest x,
+    so each pair's radius is that point's distance, rounded up (what ``_bisect`` finds,
+    without the search). A pair's rounded distance d is at most its radius, and the radius
+    at most the double above d (rounding is monotone), so every pair with d at most the
+    double above the nearest's is measured: no other pair can be as near."""
     idx = np.flatnonzero(has)
     cap = np.full(len(X), -np.inf)
-    cap[idx] = np.nextafter(_Pairs.of(reg, q, X, sign, idx, rows[near[idx]]).d, np.inf)
+    cap[idx] = np.nextafter(_Pairs.of(reg, q, X, 1.0, idx, rows[near[idx]]).d, np.inf)
     p, k = near_.within(cap)
-    pairs = _Pairs.of(reg, q, X, sign, p, rows[k])
+    pairs = _Pairs.of(reg, q, X, 1.0, p, rows[k])
     witness = np.clip(pairs.x, pairs.lo, pairs.hi)
     return pairs, _linf_distance(witness, pairs.x), witness
+
+
+def _near(
+    policy: Policy, reg: Regions, q: Query, X: np.ndarray, rows: np.ndarray, key: tuple[object, ...]
+) -> Near:
+    """The distances from the points to the leaf boxes of ``rows`` (which ``key``
+    determines): the matrix where it costs less, and where it fits in a chunk's memory;
+    else the tree's boxes (every input moving)."""
+    if q.movable.all() and (_indexed(len(X), len(rows)) or len(X) * len(rows) > _CHUNK_ELEMENTS):
+        return Indexed(hierarchy(policy, reg, key, rows), reg, q, X, rows)
+    return Dense(reg, q, X, rows)
+
+
+def _constant_sides(policy: Policy, reg: Regions, q: Query, X: np.ndarray) -> list[_Found] | None:
+    """Both sides at once where the output is constant in every leaf that leaves the range
+    (no coefficient on it), every input moves and is measured in its own unit: the nearest
+    such leaf box is the answer, whichever side it leaves by, so one search over all of
+    them (``_nearest_boxes``); None where that does not hold."""
+    if not (q.movable.all() and q.scale == "units"):
+        return None
+    feasible = np.zeros(len(reg), dtype=bool)
+    for sign, threshold in ((1.0, q.above), (-1.0, q.below)):
+        if threshold is not None:  # a leaf with a coefficient may be feasible on one side
+            feasible |= _leaf_feasible(policy, reg, q, sign)
+    rows = np.flatnonzero(feasible)
+    if reg.coef[rows, q.output, :].any():
+        return None
+    if not len(rows):
+        return []
+    near_ = _near(policy, reg, q, X, rows, _side_key(q, 0.0))
+    near, has = near_.nearest()
+    return [_nearest_boxes(reg, q, X, near_, rows, near, has)] if has.any() else []
 
 
 def _chunks(count: int, n: int) -> list[slice]:
@@ -531,13 +556,15 @@ def _linf_chunk(
     best_t = np.full(P, np.inf)
     best_x = np.zeros_like(X)
     best_leaf = np.full(P, -1, dtype=np.intp)
-    for sign, threshold in ((1.0, q.above), (-1.0, q.below)):
-        if threshold is None:
-            continue
-        found = _side(policy, reg, q, X, sign, threshold)
-        if found is None:
-            continue
-        pairs, radius, witness = found
+    sides = _constant_sides(policy, reg, q, X)
+    if sides is None:
+        found = (
+            _side(policy, reg, q, X, sign, threshold)
+            for sign, threshold in ((1.0, q.above), (-1.0, q.below))
+            if threshold is not None
+        )
+        sides = [f for f in found if f is not None]
+    for pairs, radius, witness in sides:
         leaf = reg.leaf[pairs.r]
         # per point: smallest radius, then lowest leaf id, against what the other side found
         radius = np.concatenate([best_t, radius])

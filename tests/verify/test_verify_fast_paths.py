@@ -606,6 +606,38 @@ def test_linf_to_constant_leaves_is_the_nearest_box_by_rationals(
         assert taken
 
 
+@pytest.mark.parametrize("indexed", [False, True])
+@pytest.mark.parametrize("right", [2.0, -2.0])
+def test_linf_radii_that_tie_after_rounding_go_to_the_lower_leaf(
+    indexed: bool, right: float, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """x's distance to leaf 1 (x <= low) rounds to the double above its distance to leaf 4
+    (x >= high), yet both exact distances round up to that double: the radii tie, and the
+    answer is leaf 1, the lower id, though its rounded distance is the larger; on the
+    same side of the range and on opposite sides (numbers found by a search in
+    rationals, checked here by ``brute_linf``)."""
+    if indexed:
+        monkeypatch.setattr(verify.robustness, "_INDEX_PAIRS", 1)
+        monkeypatch.setattr(verify.robustness, "_INDEX_ROWS", 1)
+    x, low, high = 0.16456619284649213, -2.7959447794084626, 3.125077165101447
+    assert math.nextafter(high - x, math.inf) == x - low  # adjacent rounded distances
+    policy = Policy(
+        "tie",
+        [Input("x")],
+        [Output("y")],
+        [
+            Split(0, "<=", low, 1, 2),
+            ConstantLeaf((2.0,)),
+            Split(0, "<", high, 3, 4),
+            ConstantLeaf((0.0,)),
+            ConstantLeaf((right,)),
+        ],
+    )
+    got = min_perturbation_batch(policy, np.array([[x]]), 0, (-0.5, 0.5))[0]
+    assert (got.radius, got.leaf, got.witness) == (x - low, 1, (low,))
+    assert (got.radius, got.leaf, got.witness) == brute_linf(policy, np.array([x]), (-0.5, 0.5))
+
+
 # ---------------------------------------------------------------------------------------
 # The reference evaluator's few-rows path
 
