@@ -202,12 +202,15 @@ def _ends(bounds: Any) -> tuple[float | None, float | None] | None:
     if not (a is None or type(a) in (float, int)) or not (b is None or type(b) in (float, int)):
         return None
     try:
-        a = None if a is None else float(a)
-        b = None if b is None else float(b)
+        fa = None if a is None else float(a)
+        fb = None if b is None else float(b)
     except OverflowError:
         return None
-    if (a is not None and not math.isfinite(a)) or (b is not None and not math.isfinite(b)):
-        return None
+    if (fa is not None and not (math.isfinite(fa) and fa == a)) or (
+        fb is not None and not (math.isfinite(fb) and fb == b)
+    ):
+        return None  # not finite, or an integer float64 cannot hold: domain_box names it
+    a, b = fa, fb
     if a is not None and b is not None and a > b:
         return None
     return a, b

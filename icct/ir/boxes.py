@@ -9,6 +9,7 @@ box contains a float64 (``(1.0, nextafter(1.0, 2.0))`` contains reals but no dou
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -176,19 +177,35 @@ def domain_box(policy: Policy, domain: Box | Bounds | None = None) -> Box:
 def _bounds(name: str, bounds: Any) -> tuple[float | None, float | None]:
     try:
         low, high = bounds
-        ends = (None if low is None else float(low), None if high is None else float(high))
-    except (TypeError, ValueError, OverflowError):
+    except (TypeError, ValueError):
         raise IRError(
             f"domain of {name!r} must be a pair (low, high) of numbers or None, got {bounds!r}"
         ) from None
-    for end in ends:
-        if end is not None and not math.isfinite(end):
-            raise IRError(
-                f"domain of {name!r}: ends must be finite numbers (use None for unbounded)"
-            )
+    ends = (_end(name, low), _end(name, high))
     if ends[0] is not None and ends[1] is not None and ends[0] > ends[1]:
         raise IRError(f"domain of {name!r}: low {ends[0]!r} > high {ends[1]!r}")
     return ends
+
+
+def _end(name: str, value: Any) -> float | None:
+    """A box end as the double it is: None, or a real number (not a bool, not a string)
+    that float64 holds exactly and finitely; IRError naming what is wrong otherwise."""
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise IRError(
+            f"domain of {name!r}: ends must be numbers or None, "
+            f"got {type(value).__name__} {value!r}"
+        )
+    try:
+        end = float(value)
+    except OverflowError:
+        end = math.inf
+    if not math.isfinite(end):
+        raise IRError(f"domain of {name!r}: ends must be finite numbers (use None for unbounded)")
+    if end != value:
+        raise IRError(f"domain of {name!r}: end {value!r} is not a float64 number")
+    return end
 
 
 def _walk(policy: Policy, domain: Box | Bounds | None) -> Iterator[tuple[int, list[Interval]]]:

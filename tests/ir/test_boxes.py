@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from fractions import Fraction
 from itertools import product
 
 import numpy as np
@@ -133,6 +134,32 @@ def test_given_domain_is_intersected_with_the_declared_one() -> None:
         leaf_boxes(p, {"nope": (0.0, 1.0)})
     with pytest.raises(IRError, match="low"):
         leaf_boxes(p, {"x": (0.9, 0.1)})
+
+
+@pytest.mark.parametrize(
+    ("end", "message"),
+    [
+        ("0.5", "ends must be numbers or None, got str '0.5'"),
+        (True, "ends must be numbers or None, got bool True"),
+        (2**53 + 1, "end 9007199254740993 is not a float64 number"),
+        (Fraction(1, 3), "end Fraction.1, 3. is not a float64 number"),
+        (math.nan, "ends must be finite"),
+        (10**400, "ends must be finite"),
+    ],
+)
+def test_box_ends_are_doubles_as_given_or_an_error_naming_them(end: object, message: str) -> None:
+    """A box end is a real number float64 holds exactly (not a string or bool, not an
+    integer or rational it would round), the same by every path that reads boxes: the
+    leaf boxes and the bounds' fast reading of a mapping."""
+    from verify import output_range
+
+    p = Policy("p", [Input("x", low=0.0, high=1.0)], [Output("y")], [ConstantLeaf([1.0])])
+    for analysis in (leaf_boxes, output_range):
+        with pytest.raises(IRError, match=message):
+            analysis(p, {"x": (end, None)})
+    exact = leaf_boxes(p, {"x": (np.float64(0.25), np.int64(1))})[0][0]
+    assert exact == Interval(0.25, 1.0, True, True)
+    assert leaf_boxes(p, {"x": (Fraction(1, 4), 2**0)})[0][0] == exact
 
 
 def test_infinite_ends_are_open() -> None:
