@@ -9,7 +9,9 @@ same run:
 - dtai-veritas's bound search where it applies (constant-leaf trees), and one
   ``min_perturbation`` call per point against the batch;
 - for the command line: Python's own start-up, ``json.loads`` of the big file (no checks)
-  against ``icct.ir.load`` (every check), and ``icct info``/``icct bounds`` end to end.
+  against ``icct.ir.load`` (every check), the load in a fresh interpreter (the issue's
+  "the 100k-leaf file in ≤ 1 s end to end"), and ``icct info``/``icct bounds`` end to end
+  (``info`` also walks the tree for its reachable leaves).
 
 Trees: scikit-learn regression trees (10 inputs) with about 1k, 10k and 100k leaves
 (constant leaves, unbounded domains, as ``from_sklearn`` gives them), and a 16-leaf one for
@@ -148,12 +150,14 @@ def addtree(est: Any) -> Any:
 
 def cli_seconds(argv: list[str], repeats: int, env: dict[str, str]) -> float:
     """Median wall seconds of one ``icct`` call in a fresh interpreter (bytecode cached)."""
-    cmd = [
-        sys.executable,
-        "-c",
-        "import sys; from icct.cli import main; sys.exit(main(sys.argv[1:]))",
-        *argv,
-    ]
+    code = "import sys; from icct.cli import main; sys.exit(main(sys.argv[1:]))"
+    return fresh_seconds(code, argv, repeats, env)
+
+
+def fresh_seconds(code: str, argv: list[str], repeats: int, env: dict[str, str]) -> float:
+    """Median wall seconds of ``python -c code argv...`` (bytecode cached): start-up,
+    imports and the work, end to end."""
+    cmd = [sys.executable, "-c", code, *argv]
     subprocess.run(cmd, env=env, capture_output=True, check=True)  # warm the bytecode cache
     times = []
     for _ in range(repeats):
@@ -339,6 +343,10 @@ def main(argv: list[str] | None = None) -> int:
                 f"  100k-leaf file ({len(text) / 1e6:.1f} MB): json.loads {t_json:.2f} s, "
                 f"icct.ir.load {t_load:.2f} s (every check)"
             )
+            code = "import sys; from icct.ir import load; load(sys.argv[1])"
+            t = fresh_seconds(code, [str(path)], max(1, repeats - 2), env)
+            cli["load 100k"] = t
+            print(f"  icct.ir.load in a fresh interpreter (100k leaves): {t:.2f} s")
             for cmd in ("info", "bounds"):
                 t = cli_seconds([cmd, str(path)], max(1, repeats - 2), env)
                 cli[f"{cmd} 100k"] = t
@@ -359,7 +367,7 @@ def main(argv: list[str] | None = None) -> int:
         v * 1e3 <= INFO_MS for k, v in cli.items() if k.startswith("info ") and "100k" not in k
     )
     if "icct_load_100k_seconds" in cli:
-        goals["load_100k_end_to_end_under_1s"] = cli["info 100k"] <= BIG_LOAD_S
+        goals["load_100k_end_to_end_under_1s"] = cli["load 100k"] <= BIG_LOAD_S
         goals["bounds_100k_under_2s"] = cli["bounds 100k"] <= BIG_BOUNDS_S
     result["goals"] = goals
     print(
