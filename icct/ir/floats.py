@@ -17,16 +17,21 @@ import numpy as np
 
 DBL_MAX = sys.float_info.max
 FLOAT_MAX = float(np.finfo(np.float32).max)
+_DBL_MAX_Q = Fraction(DBL_MAX)
 
 
 def float_down(q: Fraction) -> float:
-    """Largest double <= q."""
+    """Largest double <= q (DBL_MAX above it, -inf below -DBL_MAX)."""
+    if abs(q) > _DBL_MAX_Q:
+        return DBL_MAX if q > 0 else -math.inf
     f = float(q)
     return f if Fraction(f) <= q else math.nextafter(f, -math.inf)
 
 
 def float_up(q: Fraction) -> float:
-    """Smallest double >= q."""
+    """Smallest double >= q (inf above DBL_MAX, -DBL_MAX below -DBL_MAX)."""
+    if abs(q) > _DBL_MAX_Q:
+        return math.inf if q > 0 else -DBL_MAX
     f = float(q)
     return f if Fraction(f) >= q else math.nextafter(f, math.inf)
 
