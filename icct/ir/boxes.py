@@ -28,6 +28,9 @@ class Interval:
     high_closed: bool = False
 
     def __post_init__(self) -> None:
+        if type(self.low) is not float or type(self.high) is not float:
+            object.__setattr__(self, "low", _double(self.low, "interval"))
+            object.__setattr__(self, "high", _double(self.high, "interval"))
         if math.isnan(self.low) or math.isnan(self.high):
             raise IRError("interval ends must not be NaN")
         if math.isinf(self.low):
@@ -38,8 +41,8 @@ class Interval:
     @classmethod
     def closed(cls, low: float | None, high: float | None) -> Interval:
         """``[low, high]``, with ``None`` for an unbounded end."""
-        lo = -math.inf if low is None else float(low)
-        hi = math.inf if high is None else float(high)
+        lo = -math.inf if low is None else _double(low, "interval")
+        hi = math.inf if high is None else _double(high, "interval")
         return cls(lo, hi, low is not None, high is not None)
 
     def float_bounds(self) -> tuple[float, float]:
@@ -187,24 +190,35 @@ def _bounds(name: str, bounds: Any) -> tuple[float | None, float | None]:
     return ends
 
 
-def _end(name: str, value: Any) -> float | None:
-    """A box end as the double it is: None, or a real number (not a bool, not a string)
-    that float64 holds exactly and finitely; IRError naming what is wrong otherwise."""
-    if value is None:
-        return None
+def _double(value: Any, where: str) -> float:
+    """An end ``value`` as the double it is: a real number (not a bool, not a string) that
+    float64 holds exactly, infinities and NaN included; IRError saying ``where``
+    otherwise, so no end is rounded on the way in."""
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise IRError(
-            f"domain of {name!r}: ends must be numbers or None, "
+            f"{where}: ends must be real numbers (int, float, a numpy number or a Fraction), "
             f"got {type(value).__name__} {value!r}"
         )
     try:
         end = float(value)
     except OverflowError:
-        end = math.inf
+        raise IRError(f"{where}: an end beyond the float64 range") from None
+    if isinstance(value, numbers.Integral):
+        exact = int(value) == end  # exact: a numpy integer compares after rounding
+    else:
+        exact = math.isnan(end) or end == value
+    if not exact:
+        raise IRError(f"{where}: end {value!r} is not a float64 number")
+    return end
+
+
+def _end(name: str, value: Any) -> float | None:
+    """A box end: None, or a finite ``double``."""
+    if value is None:
+        return None
+    end = _double(value, f"domain of {name!r}")
     if not math.isfinite(end):
         raise IRError(f"domain of {name!r}: ends must be finite numbers (use None for unbounded)")
-    if end != value:
-        raise IRError(f"domain of {name!r}: end {value!r} is not a float64 number")
     return end
 
 

@@ -139,27 +139,44 @@ def test_given_domain_is_intersected_with_the_declared_one() -> None:
 @pytest.mark.parametrize(
     ("end", "message"),
     [
-        ("0.5", "ends must be numbers or None, got str '0.5'"),
-        (True, "ends must be numbers or None, got bool True"),
+        ("0.5", "must be real numbers .* got str '0.5'"),
+        (True, "must be real numbers .* got bool True"),
+        (np.bool_(True), "must be real numbers .* got bool"),
         (2**53 + 1, "end 9007199254740993 is not a float64 number"),
-        (Fraction(1, 3), "end Fraction.1, 3. is not a float64 number"),
-        (math.nan, "ends must be finite"),
-        (10**400, "ends must be finite"),
+        (np.int64(2**53 + 1), r"end np.int64\(9007199254740993\) is not a float64 number"),
+        (np.uint64(2**64 - 1), r"np.uint64\(18446744073709551615\) is not a float64 number"),
+        (Fraction(1, 3), r"end Fraction\(1, 3\) is not a float64 number"),
+        (np.longdouble(1) / 3, "is not a float64 number"),
+        (10**400, "an end beyond the float64 range"),
     ],
 )
 def test_box_ends_are_doubles_as_given_or_an_error_naming_them(end: object, message: str) -> None:
     """A box end is a real number float64 holds exactly (not a string or bool, not an
-    integer or rational it would round), the same by every path that reads boxes: the
-    leaf boxes and the bounds' fast reading of a mapping."""
+    integer or rational it would round, whatever its type), by every path that reads
+    boxes: a mapping through the leaf boxes and through the bounds' fast reading, and an
+    Interval."""
     from verify import output_range
 
     p = Policy("p", [Input("x", low=0.0, high=1.0)], [Output("y")], [ConstantLeaf([1.0])])
     for analysis in (leaf_boxes, output_range):
         with pytest.raises(IRError, match=message):
             analysis(p, {"x": (end, None)})
+    with pytest.raises(IRError, match=message):
+        Interval(end, math.inf)  # type: ignore[arg-type]
+    with pytest.raises(IRError, match=message):
+        Interval.closed(None, end)  # type: ignore[arg-type]
+
+
+def test_exact_box_ends_of_any_real_type_are_read_as_their_doubles() -> None:
+    p = Policy("p", [Input("x", low=0.0, high=1.0)], [Output("y")], [ConstantLeaf([1.0])])
     exact = leaf_boxes(p, {"x": (np.float64(0.25), np.int64(1))})[0][0]
     assert exact == Interval(0.25, 1.0, True, True)
     assert leaf_boxes(p, {"x": (Fraction(1, 4), 2**0)})[0][0] == exact
+    assert leaf_boxes(p, Box((Interval(Fraction(1, 4), np.int64(1), True, True),)))[0][0] == exact
+    assert type(Interval(np.int64(2**53), 2**60).low) is float
+    for end in (math.nan, math.inf):
+        with pytest.raises(IRError, match="ends must be finite"):
+            leaf_boxes(p, {"x": (end, None)})
 
 
 def test_infinite_ends_are_open() -> None:
