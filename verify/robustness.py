@@ -246,6 +246,9 @@ def _floor_add_mul(x: np.ndarray, t: np.ndarray, w: np.ndarray) -> np.ndarray:
     if not sure.all():
         out = np.array(out, dtype=np.float64)
         for i in zip(*np.nonzero(~sure), strict=True):
+            if math.isinf(t[i]) or math.isinf(w[i]):  # t, w > 0: x + t·w is +inf
+                out[i] = DBL_MAX
+                continue
             value = Fraction(float(x[i])) + Fraction(float(t[i])) * Fraction(float(w[i]))
             out[i] = DBL_MAX if value >= Fraction(DBL_MAX) else max(-DBL_MAX, float_down(value))
     return out
@@ -485,7 +488,8 @@ def _nearest_boxes(
     double above the nearest's is measured: no other pair can be as near."""
     idx = np.flatnonzero(has)
     cap = np.full(len(X), -np.inf)
-    cap[idx] = np.nextafter(_Pairs.of(reg, q, X, 1.0, idx, rows[near[idx]]).d, np.inf)
+    with np.errstate(over="ignore"):  # above DBL_MAX: inf, which no finite d exceeds
+        cap[idx] = np.nextafter(_Pairs.of(reg, q, X, 1.0, idx, rows[near[idx]]).d, np.inf)
     p, k = near_.within(cap)
     pairs = _Pairs.of(reg, q, X, 1.0, p, rows[k])
     witness = np.clip(pairs.x, pairs.lo, pairs.hi)
@@ -524,6 +528,43 @@ def _constant_sides(policy: Policy, reg: Regions, q: Query, X: np.ndarray) -> li
     return [_nearest_boxes(reg, q, X, near_, rows, near, has)] if has.any() else []
 
 
+def _beyond_doubles(
+    policy: Policy, reg: Regions, q: Query, X: np.ndarray, none: np.ndarray, far: np.ndarray
+) -> int | None:
+    """The first point whose nearest input leaving the range is farther than every
+    double, so that no radius (and no "none") is right: one with a leaf found at radius
+    inf (``far``), or one left without a leaf (``none``) that some leaf able to leave the
+    range (at a vertex, every input moving) holds on its fixed inputs but lies farther
+    from, on the moving ones, than every double (the gap, or its ratio to the unit,
+    overflows, so the search saw no finite distance). Cheap where no gap can overflow."""
+    candidates = [int(p) for p in np.flatnonzero(far)]
+    points = np.flatnonzero(none)
+    feasible = np.zeros(len(reg), dtype=bool)
+    for sign, threshold in ((1.0, q.above), (-1.0, q.below)):
+        if threshold is not None:
+            feasible |= _leaf_feasible(policy, reg, q, sign)
+    if not len(points) or not feasible.any():
+        return min(candidates, default=None)
+    lo, hi = reg.lo[feasible], reg.hi[feasible]
+    mov = q.movable
+    ends = np.abs(np.concatenate([lo[:, mov], hi[:, mov]]).reshape(-1))
+    with np.errstate(over="ignore"):
+        largest = np.abs(X[points][:, mov]).max(initial=0.0) + ends[np.isfinite(ends)].max(
+            initial=0.0
+        )
+        if largest / q.width[mov].min(initial=np.inf) < DBL_MAX / 4:
+            return min(candidates, default=None)  # every gap is below DBL_MAX, with room
+    for p in points:
+        x = X[p]
+        with np.errstate(over="ignore", invalid="ignore"):
+            gap = np.maximum(lo - x, x - hi) / q.width
+        holds = ((lo <= x) & (x <= hi))[:, ~mov].all(axis=1)
+        if (holds & (gap[:, mov] == np.inf).any(axis=1)).any():
+            candidates.append(int(p))
+            break
+    return min(candidates, default=None)
+
+
 def _chunks(count: int, n: int) -> list[slice]:
     step = max(1, _CHUNK_ELEMENTS // max(1, n))
     return [slice(s, min(count, s + step)) for s in range(0, count, step)]
@@ -551,7 +592,8 @@ def _tstar(
 def _linf_chunk(
     policy: Policy, reg: Regions, q: Query, X: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per point: the L∞ radius (inf: none), its witness and its leaf id (-1: none)."""
+    """Per point: the L∞ radius, its witness and its leaf id (-1: none; a leaf with radius
+    inf: the nearest input leaving the range is farther than every double)."""
     P = X.shape[0]
     best_t = np.full(P, np.inf)
     best_x = np.zeros_like(X)
@@ -573,10 +615,9 @@ def _linf_chunk(
         witness = np.concatenate([best_x, witness])
         order = np.lexsort((leaf, radius, owner))
         first = order[np.r_[True, owner[order][1:] != owner[order][:-1]]]
-        found_ = np.isfinite(radius[first])
         best_t = radius[first]
         best_x = witness[first]
-        best_leaf = np.where(found_, leaf[first], -1)
+        best_leaf = np.where(leaf[first] == np.iinfo(np.intp).max, -1, leaf[first])
     return best_t, best_x, best_leaf
 
 
@@ -799,6 +840,12 @@ def min_perturbation_batch(
     for start in range(0, len(rest), per_chunk):
         rows = rest[start : start + per_chunk]
         radius, witness, leaf = _linf_chunk(policy, reg, q, X[rows])
+        far = _beyond_doubles(policy, reg, q, X[rows], leaf < 0, (leaf >= 0) & (radius == np.inf))
+        if far is not None:
+            raise IRError(
+                f"point {int(rows[far])}: the inputs nearest to it that leave the range lie "
+                "farther than the largest double: bound the domain to analyse robustness"
+            )
         hit = leaf >= 0
         values = np.full(len(rows), np.nan)
         if hit.any():

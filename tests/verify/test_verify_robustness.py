@@ -752,6 +752,45 @@ def test_nan_output_is_not_called_robust() -> None:
     assert min_perturbation(q, [0.0, 0.0], "y", (None, 2.0)).radius == 0.5 + 2**-53
 
 
+@pytest.mark.parametrize("scale", ["units", {"x": 1.0}, {"x": 1e-300}])
+def test_a_perturbation_farther_than_every_double_is_refused_not_called_none(
+    scale: object,
+) -> None:
+    """From x = -DBL_MAX on an unbounded domain the inputs that leave the range lie beyond
+    DBL_MAX: through a leaf's crossing (y = x > 0.5) or through a leaf box's own gap (a
+    constant leaf from DBL_MAX/2 on). No double is the radius, and "none" (robust
+    everywhere) would be wrong: the answer is a refusal that says so, from one point and
+    from a batch; from x = 0 the same trees have ordinary answers (but for the tiny unit,
+    which puts even that distance beyond every double)."""
+    crossing = Policy(
+        "crossing",
+        [Input("x")],
+        [Output("y")],
+        [
+            Split(0, "<", 0.0, 1, 2),
+            ConstantLeaf((-1.0,)),
+            LinearLeaf((LinearOutput(0.0, (Term(0, 1.0),)),)),
+        ],
+    )
+    gap = Policy(
+        "gap",
+        [Input("x")],
+        [Output("y")],
+        [Split(0, "<", DBL_MAX / 2, 1, 2), ConstantLeaf((0.0,)), ConstantLeaf((1.0,))],
+    )
+    for policy, outside_already in ((crossing, 1.0), (gap, DBL_MAX)):
+        with pytest.raises(IRError, match="farther than the largest double"):
+            min_perturbation(policy, [-DBL_MAX], "y", (None, 0.5), scale=scale)
+        batch = [[outside_already], [-DBL_MAX]]  # radius 0, then no double
+        with pytest.raises(IRError, match=r"point 1: .* farther than the largest double"):
+            min_perturbation_batch(policy, batch, "y", (None, 0.5), scale=scale)
+        if scale == {"x": 1e-300}:
+            continue
+        near = min_perturbation(policy, [0.0], "y", (None, 0.5), scale=scale)
+        assert near.witness is not None and evaluate(policy, near.witness)[0] > 0.5
+        assert near.radius == near.witness[0]  # from 0, the distance is the witness
+
+
 def test_l2_radius_of_a_tiny_perturbation_is_not_zero() -> None:
     """From x = 0 the output leaves at the next double, 5e-324 away: the L2 (and L1) radius
     is that distance, not 0 (radius 0 means x itself is already outside)."""
