@@ -539,11 +539,13 @@ def _beyond_doubles(
     overflows, so the search saw no finite distance). Cheap where no gap can overflow."""
     candidates = [int(p) for p in np.flatnonzero(far)]
     points = np.flatnonzero(none)
+    if not len(points):
+        return min(candidates, default=None)
     feasible = np.zeros(len(reg), dtype=bool)
     for sign, threshold in ((1.0, q.above), (-1.0, q.below)):
         if threshold is not None:
             feasible |= _leaf_feasible(policy, reg, q, sign)
-    if not len(points) or not feasible.any():
+    if not feasible.any():
         return min(candidates, default=None)
     lo, hi = reg.lo[feasible], reg.hi[feasible]
     mov = q.movable
