@@ -34,21 +34,23 @@ def distances(
     broadcasting to ``shape``."""
     d = np.zeros(shape)
     below, above = np.empty(shape), np.empty(shape)  # reused for every input
-    ok = np.ones(shape, dtype=bool)
     with np.errstate(over="ignore"):  # a gap beyond DBL_MAX is inf: rounded up
-        for k in range(len(x)):
-            if q.movable[k]:
-                gap = np.maximum(
-                    np.subtract(lo[k], x[k], out=below),
-                    np.subtract(x[k], hi[k], out=above),
-                    out=below,
-                )
-                if q.width[k] != 1.0:
-                    gap /= q.width[k]
-                np.maximum(d, gap, out=d)
-            else:
-                ok &= (lo[k] <= x[k]) & (x[k] <= hi[k])
-    return d if q.movable.all() else np.where(ok, d, np.inf)
+        for k in np.flatnonzero(q.movable):
+            gap = np.maximum(
+                np.subtract(lo[k], x[k], out=below),
+                np.subtract(x[k], hi[k], out=above),
+                out=below,
+            )
+            if q.width[k] != 1.0:
+                gap /= q.width[k]
+            np.maximum(d, gap, out=d)
+    fixed = np.flatnonzero(~q.movable)
+    if not len(fixed):
+        return d
+    ok = np.ones(shape, dtype=bool)
+    for k in fixed:
+        ok &= (lo[k] <= x[k]) & (x[k] <= hi[k])
+    return np.where(ok, d, np.inf)
 
 
 class Dense:

@@ -385,6 +385,16 @@ def _leaf_feasible(policy: Policy, reg: Regions, q: Query, sign: float) -> np.nd
     return per_region(policy, "verify.leaf_feasible", reg, _side_key(q, sign), build, 64)
 
 
+def _feasible_either(policy: Policy, reg: Regions, q: Query) -> np.ndarray:
+    """(L,) ``_leaf_feasible`` by either end of the range (a leaf with a coefficient may
+    leave it at one side's vertex only)."""
+    feasible = np.zeros(len(reg), dtype=bool)
+    for sign, threshold in ((1.0, q.above), (-1.0, q.below)):
+        if threshold is not None:
+            feasible |= _leaf_feasible(policy, reg, q, sign)
+    return feasible
+
+
 def _side_key(q: Query, sign: float) -> tuple[object, ...]:
     """What the feasible leaves of one side of a question depend on."""
     return (q.output, q.above, q.below, q.low, q.high, sign)  # 0.0: both sides
@@ -514,11 +524,7 @@ def _constant_sides(policy: Policy, reg: Regions, q: Query, X: np.ndarray) -> li
     them (``_nearest_boxes``); None where that does not hold."""
     if not (q.movable.all() and q.scale == "units"):
         return None
-    feasible = np.zeros(len(reg), dtype=bool)
-    for sign, threshold in ((1.0, q.above), (-1.0, q.below)):
-        if threshold is not None:  # a leaf with a coefficient may be feasible on one side
-            feasible |= _leaf_feasible(policy, reg, q, sign)
-    rows = np.flatnonzero(feasible)
+    rows = np.flatnonzero(_feasible_either(policy, reg, q))
     if reg.coef[rows, q.output, :].any():
         return None
     if not len(rows):
@@ -541,10 +547,7 @@ def _beyond_doubles(
     points = np.flatnonzero(none)
     if not len(points):
         return min(candidates, default=None)
-    feasible = np.zeros(len(reg), dtype=bool)
-    for sign, threshold in ((1.0, q.above), (-1.0, q.below)):
-        if threshold is not None:
-            feasible |= _leaf_feasible(policy, reg, q, sign)
+    feasible = _feasible_either(policy, reg, q)
     if not feasible.any():
         return min(candidates, default=None)
     lo, hi = reg.lo[feasible], reg.hi[feasible]
